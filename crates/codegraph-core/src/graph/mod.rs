@@ -1,0 +1,320 @@
+//! The semantic graph `G_t = (V_t, E_t)`: task-relevant objects, their relations, the robot and
+//! the planner's task memory. Invariants (unique ids, edges and `holding` naming known nodes,
+//! groundings in declared views, one mask size per view) hold for every value of the type.
+
+mod json;
+
+pub use json::GRAPH_SCHEMA;
+
+use crate::error::{CoreError, Result};
+use crate::ids::{ObjectId, StepIndex, ViewId};
+use crate::mask::{Mask, PixelBox, PixelPoint};
+use serde::{Deserialize, Serialize};
+use std::collections::BTreeMap;
+use std::fmt;
+
+/// A typed relation between two objects (`holding` lives on [`RobotState`]).
+#[derive(Clone, Copy, Debug, PartialEq, Eq, PartialOrd, Ord, Hash, Serialize, Deserialize)]
+#[serde(rename_all = "lowercase")]
+pub enum Relation {
+    /// `src` is contained in `dst` (a cube in a cup).
+    In,
+    /// `src` rests on `dst` (a cup on a plate, a cup stacked on a cup).
+    On,
+    /// `src` and `dst` are close; emitted in both directions.
+    Near,
+}
+
+impl Relation {
+    /// The JSON / planner spelling.
+    pub fn as_str(self) -> &'static str {
+        match self {
+            Relation::In => "in",
+            Relation::On => "on",
+            Relation::Near => "near",
+        }
+    }
+}
+
+impl fmt::Display for Relation {
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        f.write_str(self.as_str())
+    }
+}
+
+/// A directed edge `(src, rel, dst)`.
+#[derive(Clone, Debug, PartialEq, Eq, PartialOrd, Ord, Hash, Serialize, Deserialize)]
+pub struct Edge {
+    /// Subject.
+    pub src: ObjectId,
+    /// Relation type.
+    pub rel: Relation,
+    /// Object.
+    pub dst: ObjectId,
+}
+
+impl Edge {
+    /// An edge from its parts.
+    pub fn new(src: impl Into<ObjectId>, rel: Relation, dst: impl Into<ObjectId>) -> Self {
+        Self { src: src.into(), rel, dst: dst.into() }
+    }
+}
+
+/// An object's grounding in one view: its mask plus the box, centroid and area derived from it.
+#[derive(Clone, Debug, PartialEq)]
+pub struct Grounding {
+    mask: Mask,
+    bbox: PixelBox,
+    centroid: PixelPoint,
+    area: u64,
+}
+
+impl Grounding {
+    /// Grounds an object by a non-empty mask.
+    pub fn new(mask: Mask) -> Result<Self> {
+        let (Some(bbox), Some(centroid)) = (mask.bbox(), mask.centroid()) else {
+            return Err(CoreError::EmptyMask("a grounding needs at least one pixel".into()));
+        };
+        let area = mask.area();
+        Ok(Self { mask, bbox, centroid, area })
+    }
+
+    /// The mask.
+    pub fn mask(&self) -> &Mask {
+        &self.mask
+    }
+
+    /// Tight half-open bounding box.
+    pub fn bbox(&self) -> PixelBox {
+        self.bbox
+    }
+
+    /// Centre of mass in pixels.
+    pub fn centroid(&self) -> PixelPoint {
+        self.centroid
+    }
+
+    /// Pixel count.
+    pub fn area(&self) -> u64 {
+        self.area
+    }
+}
+
+/// A graph node: one task-relevant object.
+#[derive(Clone, Debug, PartialEq)]
+pub struct Node {
+    /// Stable id for the episode.
+    pub id: ObjectId,
+    /// Human-readable name, e.g. `black cup`.
+    pub name: String,
+    /// Object class, e.g. `cup`.
+    pub class: String,
+    /// Task-relevant attributes, e.g. `color = black`.
+    pub attributes: BTreeMap<String, String>,
+    /// Whether some view sees it at the current step.
+    pub visible: bool,
+    /// The last step at which some view saw it.
+    pub last_seen_step: StepIndex,
+    /// Per-view grounding (the last one seen, kept while occluded).
+    pub views: BTreeMap<ViewId, Grounding>,
+}
+
+impl Node {
+    /// A visible node with no grounding yet.
+    pub fn new(id: impl Into<ObjectId>, name: impl Into<String>, class: impl Into<String>) -> Self {
+        Self {
+            id: id.into(),
+            name: name.into(),
+            class: class.into(),
+            attributes: BTreeMap::new(),
+            visible: true,
+            last_seen_step: StepIndex(0),
+            views: BTreeMap::new(),
+        }
+    }
+
+    /// Adds an attribute (builder style).
+    #[must_use]
+    pub fn with_attribute(mut self, key: impl Into<String>, value: impl Into<String>) -> Self {
+        self.attributes.insert(key.into(), value.into());
+        self
+    }
+
+    /// Adds a grounding (builder style).
+    #[must_use]
+    pub fn with_grounding(mut self, view: impl Into<ViewId>, grounding: Grounding) -> Self {
+        self.views.insert(view.into(), grounding);
+        self
+    }
+}
+
+/// The robot part of the state.
+#[derive(Clone, Debug, Default, PartialEq, Eq, Serialize, Deserialize)]
+pub struct RobotState {
+    /// Gripper state from proprioception.
+    pub gripper_closed: bool,
+    /// The object the robot holds, if any.
+    pub holding: Option<ObjectId>,
+}
+
+/// The semantic graph state `G_t`.
+#[derive(Clone, Debug, PartialEq)]
+pub struct SemanticGraph {
+    /// Replanning step.
+    pub step: StepIndex,
+    /// The long-horizon task instruction.
+    pub instruction: String,
+    /// The planner's persistent memory (any JSON values; usually completed subtasks).
+    pub task_memory: Vec<serde_json::Value>,
+    views: Vec<ViewId>,
+    nodes: Vec<Node>,
+    edges: Vec<Edge>,
+    robot: RobotState,
+}
+
+impl SemanticGraph {
+    /// An empty graph over the given views.
+    pub fn new(instruction: impl Into<String>, views: Vec<ViewId>) -> Self {
+        Self {
+            step: StepIndex(0),
+            instruction: instruction.into(),
+            task_memory: Vec::new(),
+            views,
+            nodes: Vec::new(),
+            edges: Vec::new(),
+            robot: RobotState::default(),
+        }
+    }
+
+    /// The declared views.
+    pub fn views(&self) -> &[ViewId] {
+        &self.views
+    }
+
+    /// The nodes, in insertion order.
+    pub fn nodes(&self) -> &[Node] {
+        &self.nodes
+    }
+
+    /// The edges, sorted by `(src, rel, dst)`.
+    pub fn edges(&self) -> &[Edge] {
+        &self.edges
+    }
+
+    /// The robot state.
+    pub fn robot(&self) -> &RobotState {
+        &self.robot
+    }
+
+    /// The node with this id.
+    pub fn node(&self, id: &str) -> Option<&Node> {
+        self.nodes.iter().find(|n| n.id.as_str() == id)
+    }
+
+    /// Mutable access to a node's fields other than its groundings' views (use
+    /// [`SemanticGraph::set_grounding`] to change those).
+    pub fn node_mut(&mut self, id: &str) -> Option<&mut Node> {
+        self.nodes.iter_mut().find(|n| n.id.as_str() == id)
+    }
+
+    /// Whether a node has this id.
+    pub fn contains(&self, id: &str) -> bool {
+        self.node(id).is_some()
+    }
+
+    /// Adds a node, checking its id is new and its groundings fit the declared views.
+    pub fn add_node(&mut self, node: Node) -> Result<()> {
+        if self.contains(node.id.as_str()) {
+            return Err(CoreError::DuplicateObject(node.id.to_string()));
+        }
+        for (view, grounding) in &node.views {
+            self.check_grounding(&node.id, view, grounding)?;
+        }
+        self.nodes.push(node);
+        Ok(())
+    }
+
+    /// Sets (or replaces) a node's grounding in one view.
+    pub fn set_grounding(&mut self, id: &str, view: &ViewId, grounding: Grounding) -> Result<()> {
+        let object = ObjectId::new(id);
+        self.check_grounding(&object, view, &grounding)?;
+        let node = self.node_mut(id).ok_or_else(|| CoreError::UnknownObject {
+            id: id.to_owned(),
+            context: "set_grounding".into(),
+        })?;
+        node.views.insert(view.clone(), grounding);
+        Ok(())
+    }
+
+    /// Replaces all edges, checking each names known nodes and is not a self-loop; stores them
+    /// sorted and deduplicated.
+    pub fn set_edges(&mut self, mut edges: Vec<Edge>) -> Result<()> {
+        for edge in &edges {
+            for id in [&edge.src, &edge.dst] {
+                if !self.contains(id.as_str()) {
+                    return Err(CoreError::UnknownObject {
+                        id: id.to_string(),
+                        context: format!("edge {} {} {}", edge.src, edge.rel, edge.dst),
+                    });
+                }
+            }
+            if edge.src == edge.dst {
+                return Err(CoreError::InvalidGraph(format!(
+                    "self-loop edge {} {} {}",
+                    edge.src, edge.rel, edge.dst
+                )));
+            }
+        }
+        edges.sort();
+        edges.dedup();
+        self.edges = edges;
+        Ok(())
+    }
+
+    /// Sets the robot state, checking `holding` names a known node.
+    pub fn set_robot(&mut self, robot: RobotState) -> Result<()> {
+        if let Some(id) = &robot.holding {
+            if !self.contains(id.as_str()) {
+                return Err(CoreError::UnknownObject {
+                    id: id.to_string(),
+                    context: "robot.holding".into(),
+                });
+            }
+        }
+        self.robot = robot;
+        Ok(())
+    }
+
+    /// The edges leaving `id` with relation `rel`.
+    pub fn edges_from<'a>(&'a self, id: &'a str, rel: Relation) -> impl Iterator<Item = &'a Edge> {
+        self.edges.iter().filter(move |e| e.src.as_str() == id && e.rel == rel)
+    }
+
+    fn check_grounding(&self, id: &ObjectId, view: &ViewId, grounding: &Grounding) -> Result<()> {
+        if !self.views.contains(view) {
+            return Err(CoreError::UnknownView {
+                view: view.to_string(),
+                context: format!("grounding of `{id}`"),
+            });
+        }
+        let size = grounding.mask().size();
+        let other = self
+            .nodes
+            .iter()
+            .filter(|n| &n.id != id)
+            .find_map(|n| n.views.get(view))
+            .map(|g| g.mask().size());
+        match other {
+            Some(expected) if expected != size => Err(CoreError::MaskSizeMismatch {
+                left_width: size.0,
+                left_height: size.1,
+                right_width: expected.0,
+                right_height: expected.1,
+            }),
+            _ => Ok(()),
+        }
+    }
+}
+
+#[cfg(test)]
+mod tests;

@@ -1,0 +1,19 @@
+//! CodeGraph core: the persistent semantic-graph state of CodeGraphVLP (paper section 3.2).
+//!
+//! Pure and IO-free: newtype ids, bit-packed masks, the graph and its JSON contract
+//! (`codegraph.graph/v1`), and geometric relation induction. Modules are private; this file
+//! re-exports the public API once.
+
+mod error;
+mod graph;
+mod ids;
+mod mask;
+mod relations;
+
+pub use error::{CoreError, Result};
+pub use graph::{Edge, Grounding, Node, Relation, RobotState, SemanticGraph, GRAPH_SCHEMA};
+pub use ids::{ObjectId, StepIndex, ViewId};
+pub use mask::{CocoRle, Mask, PixelBox, PixelPoint, MAX_MASK_SIDE_PX};
+pub use relations::{
+    induce_relations, RelationConfig, RelationEvidence, SceneObject, SceneRelations, ViewScene,
+};

@@ -1,0 +1,201 @@
+//! Mask interchange: COCO uncompressed RLE, instance-id buffers and PNG.
+
+use super::{Mask, MAX_MASK_SIDE_PX};
+use crate::error::{CoreError, Result};
+use serde::{Deserialize, Serialize};
+use std::collections::BTreeMap;
+
+/// COCO uncompressed RLE: `size = [height, width]`; `counts` are run lengths over the pixels in
+/// column-major (Fortran) order, alternating background/foreground and starting with background
+/// (a leading 0 when the first pixel is set). Readable by `pycocotools.mask.frPyObjects`.
+#[derive(Clone, Debug, PartialEq, Eq, Serialize, Deserialize)]
+pub struct CocoRle {
+    /// `[height, width]`.
+    pub size: [u32; 2],
+    /// Alternating run lengths, background first.
+    pub counts: Vec<u32>,
+}
+
+impl Mask {
+    /// Encodes as COCO uncompressed RLE. Runs outside the bounding box are computed
+    /// arithmetically, so the cost is proportional to the box, not the image.
+    pub fn to_coco_rle(&self) -> CocoRle {
+        let (w, h) = (self.width, self.height);
+        let mut counts = Vec::new();
+        let Some(bbox) = self.bbox() else {
+            counts.push(w * h);
+            return CocoRle { size: [h, w], counts };
+        };
+        let mut current = false; // the value of the open run
+        let mut run: u32 = bbox.x0 * h; // full background columns before the box
+        for x in bbox.x0..bbox.x1 {
+            // Rows above the box are background.
+            push_pixels(&mut counts, &mut current, &mut run, false, bbox.y0);
+            let (word, bit) = (x as usize / 64, x % 64);
+            for y in bbox.y0..bbox.y1 {
+                let value = (self.row(y)[word] >> bit) & 1 == 1;
+                push_pixels(&mut counts, &mut current, &mut run, value, 1);
+            }
+            push_pixels(&mut counts, &mut current, &mut run, false, h - bbox.y1);
+        }
+        push_pixels(&mut counts, &mut current, &mut run, false, (w - bbox.x1) * h);
+        counts.push(run);
+        CocoRle { size: [h, w], counts }
+    }
+
+    /// Decodes COCO uncompressed RLE, rejecting counts that do not cover exactly `h * w` pixels.
+    pub fn from_coco_rle(rle: &CocoRle) -> Result<Mask> {
+        let [h, w] = rle.size;
+        if w > MAX_MASK_SIDE_PX || h > MAX_MASK_SIDE_PX {
+            return Err(CoreError::MaskTooLarge {
+                width: u64::from(w),
+                height: u64::from(h),
+                max: MAX_MASK_SIDE_PX,
+            });
+        }
+        let total = u64::from(w) * u64::from(h);
+        let sum: u64 = rle.counts.iter().map(|&c| u64::from(c)).sum();
+        if sum != total {
+            return Err(CoreError::InvalidRle(format!(
+                "counts sum to {sum} pixels but size [{h}, {w}] has {total}"
+            )));
+        }
+        let mut mask = Mask::new(w, h)?;
+        let mut position: u64 = 0;
+        for (i, &count) in rle.counts.iter().enumerate() {
+            if i % 2 == 1 {
+                for p in position..position + u64::from(count) {
+                    let (x, y) = ((p / u64::from(h)) as u32, (p % u64::from(h)) as u32);
+                    mask.set_unchecked(x, y);
+                }
+            }
+            position += u64::from(count);
+        }
+        Ok(mask)
+    }
+
+    /// The mask of the pixels equal to `id` in a row-major instance-id buffer.
+    pub fn from_instance_ids(ids: &[u32], width: u32, height: u32, id: u32) -> Result<Mask> {
+        check_buffer(ids.len(), width, height)?;
+        let mut mask = Mask::new(width, height)?;
+        for (y, row) in ids.chunks_exact(width.max(1) as usize).enumerate().take(height as usize) {
+            for (x, &value) in row.iter().enumerate() {
+                if value == id {
+                    mask.set_unchecked(x as u32, y as u32);
+                }
+            }
+        }
+        Ok(mask)
+    }
+
+    /// Splits a row-major instance-id buffer into one mask per non-zero id, in one pass
+    /// (0 is background).
+    pub fn split_instance_ids(ids: &[u32], width: u32, height: u32) -> Result<BTreeMap<u32, Mask>> {
+        check_buffer(ids.len(), width, height)?;
+        let empty = Mask::new(width, height)?;
+        let mut masks: BTreeMap<u32, Mask> = BTreeMap::new();
+        for (y, row) in ids.chunks_exact(width.max(1) as usize).enumerate().take(height as usize) {
+            for (x, &value) in row.iter().enumerate() {
+                if value != 0 {
+                    masks
+                        .entry(value)
+                        .or_insert_with(|| empty.clone())
+                        .set_unchecked(x as u32, y as u32);
+                }
+            }
+        }
+        Ok(masks)
+    }
+
+    /// Writes `id` into a row-major instance-id buffer wherever the mask is set.
+    pub fn paint_instance_id(&self, ids: &mut [u32], id: u32) -> Result<()> {
+        check_buffer(ids.len(), self.width, self.height)?;
+        for y in 0..self.height {
+            for (i, &word) in self.row(y).iter().enumerate() {
+                let mut bits = word;
+                while bits != 0 {
+                    let x = i * 64 + bits.trailing_zeros() as usize;
+                    ids[y as usize * self.width as usize + x] = id;
+                    bits &= bits - 1;
+                }
+            }
+        }
+        Ok(())
+    }
+
+    /// Encodes as an 8-bit greyscale PNG (set = 255, unset = 0).
+    pub fn to_png(&self) -> Result<Vec<u8>> {
+        let mut pixels = vec![0u8; self.width as usize * self.height as usize];
+        for y in 0..self.height {
+            for x in 0..self.width {
+                if self.get(x, y) {
+                    pixels[y as usize * self.width as usize + x as usize] = 255;
+                }
+            }
+        }
+        let mut out = Vec::new();
+        let mut encoder = png::Encoder::new(&mut out, self.width, self.height);
+        encoder.set_color(png::ColorType::Grayscale);
+        encoder.set_depth(png::BitDepth::Eight);
+        let mut writer = encoder.write_header().map_err(|e| CoreError::Png(e.to_string()))?;
+        writer.write_image_data(&pixels).map_err(|e| CoreError::Png(e.to_string()))?;
+        writer.finish().map_err(|e| CoreError::Png(e.to_string()))?;
+        Ok(out)
+    }
+
+    /// Decodes a PNG of any colour type and depth: a pixel is set when any colour channel is
+    /// non-zero (alpha is ignored).
+    pub fn from_png(bytes: &[u8]) -> Result<Mask> {
+        let mut decoder = png::Decoder::new(std::io::Cursor::new(bytes));
+        decoder.set_transformations(png::Transformations::EXPAND | png::Transformations::STRIP_16);
+        let mut reader = decoder.read_info().map_err(|e| CoreError::Png(e.to_string()))?;
+        let (width, height) = {
+            let info = reader.info();
+            (info.width, info.height)
+        };
+        let mut mask = Mask::new(width, height)?;
+        let size = reader
+            .output_buffer_size()
+            .ok_or_else(|| CoreError::Png("image too large to decode".into()))?;
+        let mut buffer = vec![0u8; size];
+        let frame = reader.next_frame(&mut buffer).map_err(|e| CoreError::Png(e.to_string()))?;
+        let channels = frame.color_type.samples();
+        let colour_channels = match frame.color_type {
+            png::ColorType::GrayscaleAlpha => 1,
+            png::ColorType::Rgba => 3,
+            _ => channels,
+        };
+        for y in 0..height as usize {
+            let row = &buffer[y * frame.line_size..(y + 1) * frame.line_size];
+            for x in 0..width as usize {
+                let pixel = &row[x * channels..x * channels + colour_channels];
+                if pixel.iter().any(|&v| v != 0) {
+                    mask.set_unchecked(x as u32, y as u32);
+                }
+            }
+        }
+        Ok(mask)
+    }
+}
+
+/// Appends `n` pixels of `value` to the run-length encoding being built.
+fn push_pixels(counts: &mut Vec<u32>, current: &mut bool, run: &mut u32, value: bool, n: u32) {
+    if n == 0 {
+        return;
+    }
+    if value != *current {
+        counts.push(*run);
+        *run = 0;
+        *current = value;
+    }
+    *run += n;
+}
+
+fn check_buffer(len: usize, width: u32, height: u32) -> Result<()> {
+    let expected = width as usize * height as usize;
+    if len == expected {
+        Ok(())
+    } else {
+        Err(CoreError::BufferLength { width, height, expected, actual: len })
+    }
+}

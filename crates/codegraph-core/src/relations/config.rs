@@ -1,0 +1,99 @@
+//! Thresholds of the relation rules, in one place.
+
+use crate::error::{CoreError, Result};
+use serde::{Deserialize, Serialize};
+
+/// Thresholds for relation induction. Every field has a documented default; [`validate`] rejects
+/// NaN, infinite, negative or out-of-range values by name.
+///
+/// [`validate`]: RelationConfig::validate
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(default, deny_unknown_fields)]
+pub struct RelationConfig {
+    /// `near`: centroid distance divided by the image diagonal must be at most this. Default 0.2.
+    pub near_max_distance: f32,
+    /// `in`: fraction of the subject's pixels inside the container's mask or its filled convex
+    /// hull (so a cube seen through a cup's opening counts). Default 0.8.
+    pub in_min_containment: f32,
+    /// `in` (and enclosed `on`): the subject's area may be at most this fraction of the
+    /// container hull's area, so a cup covering another is not "in" it. Default 0.9.
+    pub in_max_area_ratio: f32,
+    /// `on`: distance in pixels within which two masks count as touching. Default 2.
+    pub contact_tolerance_px: u32,
+    /// `on`: touching pixels of the support, per pixel of subject width and of tolerance, at
+    /// least this (1 = a full-width contact band). Default 0.3.
+    pub on_min_contact: f32,
+    /// `on` (stacked case): overlap of the x-ranges as a fraction of the subject's width.
+    /// Default 0.5.
+    pub on_min_horizontal_overlap: f32,
+    /// `holding`: distance in pixels within which an object touches the fingers. Default 3.
+    pub holding_tolerance_px: u32,
+    /// `holding`: fraction of the object's pixels inside the grasp region (the filled convex hull
+    /// of the fingers). Default 0.2.
+    pub holding_min_fraction: f32,
+    /// Classes that can contain things (`in` needs one of them as container; a support of
+    /// another class may have things `on` it seen from above). Empty = every class.
+    pub container_classes: Vec<String>,
+}
+
+impl Default for RelationConfig {
+    fn default() -> Self {
+        Self {
+            near_max_distance: 0.2,
+            in_min_containment: 0.8,
+            in_max_area_ratio: 0.9,
+            contact_tolerance_px: 2,
+            on_min_contact: 0.3,
+            on_min_horizontal_overlap: 0.5,
+            holding_tolerance_px: 3,
+            holding_min_fraction: 0.2,
+            container_classes: ["cup", "bowl", "mug", "box", "basket", "bin", "jar", "pot"]
+                .map(String::from)
+                .to_vec(),
+        }
+    }
+}
+
+impl RelationConfig {
+    /// Checks every threshold is finite and in range.
+    pub fn validate(&self) -> Result<()> {
+        // (field, value, smallest allowed, largest allowed, whether the smallest is allowed)
+        let ranges = [
+            ("near_max_distance", self.near_max_distance, 0.0, 2.0, false),
+            ("in_min_containment", self.in_min_containment, 0.0, 1.0, false),
+            ("in_max_area_ratio", self.in_max_area_ratio, 0.0, 100.0, false),
+            ("on_min_contact", self.on_min_contact, 0.0, 1.0, false),
+            ("on_min_horizontal_overlap", self.on_min_horizontal_overlap, 0.0, 1.0, true),
+            ("holding_min_fraction", self.holding_min_fraction, 0.0, 1.0, false),
+        ];
+        for (name, value, lo, hi, lo_allowed) in ranges {
+            if !value.is_finite() {
+                return Err(invalid(name, value, "must be a finite number"));
+            }
+            if value < 0.0 {
+                return Err(invalid(name, value, "must not be negative"));
+            }
+            if value > hi || value < lo || (value == lo && !lo_allowed) {
+                return Err(invalid(name, value, "is out of range (see RelationConfig docs)"));
+            }
+        }
+        for (name, value) in [
+            ("contact_tolerance_px", self.contact_tolerance_px),
+            ("holding_tolerance_px", self.holding_tolerance_px),
+        ] {
+            if value == 0 || value > 64 {
+                return Err(invalid(name, f64::from(value) as f32, "must be 1..=64 pixels"));
+            }
+        }
+        Ok(())
+    }
+
+    /// Whether `class` can contain other objects.
+    pub fn is_container(&self, class: &str) -> bool {
+        self.container_classes.is_empty() || self.container_classes.iter().any(|c| c == class)
+    }
+}
+
+fn invalid(name: &'static str, value: f32, reason: &'static str) -> CoreError {
+    CoreError::InvalidThreshold { name, value: f64::from(value), reason }
+}

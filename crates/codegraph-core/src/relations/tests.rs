@@ -1,0 +1,274 @@
+//! Hand-made scenes for each relation. Scenes are painted back to front into an instance-id
+//! buffer (as a renderer or segmenter would deliver them), so nearer objects occlude farther ones.
+
+use super::*;
+use crate::mask::{PixelBox, PixelPoint};
+
+const W: u32 = 640;
+const H: u32 = 480;
+
+struct Painter {
+    ids: Vec<u32>,
+    names: Vec<(u32, ObjectId, &'static str)>,
+}
+
+impl Painter {
+    fn new() -> Self {
+        Self { ids: vec![0; (W * H) as usize], names: Vec::new() }
+    }
+
+    fn object(&mut self, name: &str, class: &'static str) -> u32 {
+        let id = self.names.len() as u32 + 1;
+        self.names.push((id, ObjectId::new(name), class));
+        id
+    }
+
+    fn paint(&mut self, id: u32, shape: &Mask) {
+        shape.paint_instance_id(&mut self.ids, id).unwrap_or_else(|e| panic!("{e}"));
+    }
+
+    fn rect(&mut self, id: u32, x0: u32, y0: u32, x1: u32, y1: u32) {
+        let mut m = Mask::new(W, H).unwrap_or_else(|e| panic!("{e}"));
+        m.fill_box(PixelBox::new(x0, y0, x1, y1));
+        self.paint(id, &m);
+    }
+
+    fn ellipse(&mut self, id: u32, cx: f32, cy: f32, rx: f32, ry: f32) {
+        let mut m = Mask::new(W, H).unwrap_or_else(|e| panic!("{e}"));
+        m.fill_ellipse(PixelPoint::new(cx, cy), rx, ry);
+        self.paint(id, &m);
+    }
+
+    fn masks(&self) -> Vec<(ObjectId, &'static str, Mask)> {
+        let split = Mask::split_instance_ids(&self.ids, W, H).unwrap_or_else(|e| panic!("{e}"));
+        self.names
+            .iter()
+            .filter_map(|(id, name, class)| split.get(id).map(|m| (name.clone(), *class, m.clone())))
+            .collect()
+    }
+}
+
+fn induce(views: &[&Painter], gripper: Option<&Mask>, closed: bool) -> SceneRelations {
+    let view_ids: Vec<ViewId> = (0..views.len()).map(|i| ViewId::new(format!("view{i}"))).collect();
+    let masks: Vec<_> = views.iter().map(|p| p.masks()).collect();
+    let scenes: Vec<ViewScene<'_>> = masks
+        .iter()
+        .zip(&view_ids)
+        .map(|(objects, view)| ViewScene {
+            view,
+            objects: objects
+                .iter()
+                .map(|(id, class, mask)| SceneObject { id, class, mask })
+                .collect(),
+            gripper,
+        })
+        .collect();
+    induce_relations(&scenes, closed, &RelationConfig::default()).unwrap_or_else(|e| panic!("{e}"))
+}
+
+fn has(rel: &SceneRelations, src: &str, r: Relation, dst: &str) -> bool {
+    rel.edges.contains(&Edge::new(src, r, dst))
+}
+
+/// Side view: a flat plate (ellipse) with a cube standing on it, in front of the plate's back rim.
+fn cube_on_plate_side() -> Painter {
+    let mut p = Painter::new();
+    let plate = p.object("plate", "plate");
+    let cube = p.object("cube", "cube");
+    p.ellipse(plate, 320.0, 320.0, 90.0, 22.0);
+    p.rect(cube, 305, 290, 335, 325);
+    p
+}
+
+#[test]
+fn cube_on_plate_from_the_side() {
+    let rel = induce(&[&cube_on_plate_side()], None, false);
+    assert!(has(&rel, "cube", Relation::On, "plate"), "{rel:#?}");
+    assert!(!has(&rel, "plate", Relation::On, "cube"));
+    assert!(!has(&rel, "cube", Relation::In, "plate"), "a plate is no container");
+    assert!(!has(&rel, "cube", Relation::Near, "plate"), "supported pairs are not also near");
+}
+
+#[test]
+fn cube_on_plate_from_above() {
+    let mut p = Painter::new();
+    let plate = p.object("plate", "plate");
+    let cube = p.object("cube", "cube");
+    p.ellipse(plate, 320.0, 240.0, 80.0, 80.0);
+    p.rect(cube, 300, 220, 340, 260);
+    let rel = induce(&[&p], None, false);
+    assert_eq!(rel.edges, vec![Edge::new("cube", Relation::On, "plate")], "{rel:#?}");
+}
+
+/// Top view into a cup: the cup's rim and floor surround the cube.
+fn cube_in_cup_above() -> Painter {
+    let mut p = Painter::new();
+    let cup = p.object("cup", "cup");
+    let cube = p.object("cube", "cube");
+    p.ellipse(cup, 200.0, 200.0, 50.0, 50.0);
+    p.rect(cube, 188, 188, 212, 212);
+    p
+}
+
+#[test]
+fn cube_in_cup_from_above() {
+    let rel = induce(&[&cube_in_cup_above()], None, false);
+    assert_eq!(rel.edges, vec![Edge::new("cube", Relation::In, "cup")], "{rel:#?}");
+}
+
+#[test]
+fn cube_in_cup_seen_through_the_opening_from_the_side() {
+    // Oblique side view: cup body (box) topped by its elliptic opening; the cube shows through
+    // the opening only, so its mask is enclosed by the cup's convex extent, not by its pixels.
+    let mut p = Painter::new();
+    let cup = p.object("cup", "cup");
+    let cube = p.object("cube", "cube");
+    p.rect(cup, 270, 200, 370, 300);
+    p.ellipse(cup, 320.0, 200.0, 50.0, 14.0);
+    p.rect(cube, 308, 193, 332, 204);
+    let masks = p.masks();
+    let cube_mask = &masks[1].2;
+    assert_eq!(cube_mask.containment_in(&masks[0].2).ok(), Some(0.0));
+    let rel = induce(&[&p], None, false);
+    assert!(has(&rel, "cube", Relation::In, "cup"), "{rel:#?}");
+    assert!(!has(&rel, "cube", Relation::On, "cup"), "in outranks on for one pair");
+}
+
+#[test]
+fn hidden_cube_does_not_vote_and_top_view_decides() {
+    // Side view: the cube is inside, invisible; only the cup is segmented.
+    let mut side = Painter::new();
+    let cup = side.object("cup", "cup");
+    side.object("cube", "cube");
+    side.rect(cup, 270, 200, 370, 300);
+    let rel = induce(&[&side, &cube_in_cup_above()], None, false);
+    assert_eq!(rel.edges, vec![Edge::new("cube", Relation::In, "cup")], "{rel:#?}");
+    let ev = rel.evidence.iter().find(|e| e.edge.rel == Relation::In).unwrap_or_else(|| panic!());
+    assert_eq!((ev.yes_views, ev.no_views), (1, 0));
+}
+
+#[test]
+fn cup_stacked_on_cup() {
+    let mut p = Painter::new();
+    let red = p.object("red_cup", "cup");
+    let blue = p.object("blue_cup", "cup");
+    p.rect(red, 280, 300, 360, 390);
+    p.ellipse(red, 320.0, 300.0, 40.0, 10.0);
+    p.rect(blue, 282, 215, 358, 300);
+    p.ellipse(blue, 320.0, 215.0, 38.0, 10.0);
+    let rel = induce(&[&p], None, false);
+    assert_eq!(rel.edges, vec![Edge::new("blue_cup", Relation::On, "red_cup")], "{rel:#?}");
+}
+
+#[test]
+fn a_cup_covering_another_from_above_is_not_in_it() {
+    let mut p = Painter::new();
+    let red = p.object("red_cup", "cup");
+    let blue = p.object("blue_cup", "cup");
+    p.ellipse(red, 320.0, 240.0, 42.0, 42.0);
+    p.ellipse(blue, 320.0, 240.0, 40.0, 40.0);
+    let rel = induce(&[&p], None, false);
+    assert!(!has(&rel, "blue_cup", Relation::In, "red_cup"), "{rel:#?}");
+}
+
+#[test]
+fn near_versus_far() {
+    let mut p = Painter::new();
+    let a = p.object("a", "cube");
+    let b = p.object("b", "cube");
+    let c = p.object("c", "cube");
+    p.rect(a, 100, 300, 130, 330);
+    p.rect(b, 160, 300, 190, 330);
+    p.rect(c, 560, 80, 590, 110);
+    let rel = induce(&[&p], None, false);
+    assert_eq!(
+        rel.edges,
+        vec![Edge::new("a", Relation::Near, "b"), Edge::new("b", Relation::Near, "a")],
+        "{rel:#?}"
+    );
+}
+
+#[test]
+fn holding_needs_a_closed_gripper_touching_the_object() {
+    let mut p = Painter::new();
+    let plate = p.object("plate", "plate");
+    let cube = p.object("cube", "cube");
+    p.ellipse(plate, 320.0, 320.0, 90.0, 22.0);
+    p.rect(cube, 305, 290, 335, 325);
+    // Two fingers on either side of the cube.
+    let mut gripper = Mask::new(W, H).unwrap_or_else(|e| panic!("{e}"));
+    gripper.fill_box(PixelBox::new(296, 270, 304, 320));
+    gripper.fill_box(PixelBox::new(336, 270, 344, 320));
+    let closed = induce(&[&p], Some(&gripper), true);
+    assert_eq!(closed.holding, Some(ObjectId::new("cube")), "{closed:#?}");
+    assert!(!has(&closed, "cube", Relation::On, "plate"), "a held object has no support");
+    let open = induce(&[&p], Some(&gripper), false);
+    assert_eq!(open.holding, None);
+    assert!(has(&open, "cube", Relation::On, "plate"));
+}
+
+#[test]
+fn views_vote_and_ties_hold() {
+    // View 0 shows the cube on the plate; view 1 shows them apart: a 1-1 tie holds.
+    let mut apart = Painter::new();
+    let plate = apart.object("plate", "plate");
+    let cube = apart.object("cube", "cube");
+    apart.ellipse(plate, 320.0, 320.0, 90.0, 22.0);
+    apart.rect(cube, 40, 100, 70, 130);
+    let rel = induce(&[&cube_on_plate_side(), &apart], None, false);
+    assert!(has(&rel, "cube", Relation::On, "plate"));
+    // Two views against one: it does not hold.
+    let rel = induce(&[&cube_on_plate_side(), &apart, &apart], None, false);
+    assert!(!has(&rel, "cube", Relation::On, "plate"), "{rel:#?}");
+}
+
+#[test]
+fn bad_input_is_a_typed_error() {
+    let (a, b) = (ObjectId::new("a"), ObjectId::new("b"));
+    let view = ViewId::new("v");
+    let small = Mask::from_fn(10, 10, |x, _| x < 5).unwrap_or_else(|e| panic!("{e}"));
+    let big = Mask::from_fn(10, 12, |x, _| x < 5).unwrap_or_else(|e| panic!("{e}"));
+    let empty = Mask::new(10, 10).unwrap_or_else(|e| panic!("{e}"));
+    let scene = |m1: &Mask, m2: &Mask| -> Result<SceneRelations> {
+        let scene = ViewScene {
+            view: &view,
+            objects: vec![
+                SceneObject { id: &a, class: "cube", mask: m1 },
+                SceneObject { id: &b, class: "cube", mask: m2 },
+            ],
+            gripper: None,
+        };
+        induce_relations(&[scene], false, &RelationConfig::default())
+    };
+    assert!(matches!(scene(&small, &big), Err(CoreError::MaskSizeMismatch { .. })));
+    let err = scene(&small, &empty).map(|_| ()).unwrap_err();
+    assert!(matches!(err, CoreError::EmptyMask(_)) && err.to_string().contains("`b`"), "{err}");
+
+    let dup = ViewScene {
+        view: &view,
+        objects: vec![
+            SceneObject { id: &a, class: "cube", mask: &small },
+            SceneObject { id: &a, class: "cube", mask: &small },
+        ],
+        gripper: None,
+    };
+    assert!(matches!(
+        induce_relations(&[dup], false, &RelationConfig::default()),
+        Err(CoreError::DuplicateObject(_))
+    ));
+
+    for config in [
+        RelationConfig { near_max_distance: f32::NAN, ..RelationConfig::default() },
+        RelationConfig { in_min_containment: -0.5, ..RelationConfig::default() },
+        RelationConfig { on_min_contact: 3.0, ..RelationConfig::default() },
+        RelationConfig { contact_tolerance_px: 0, ..RelationConfig::default() },
+    ] {
+        let err = config.validate().unwrap_err();
+        assert!(matches!(err, CoreError::InvalidThreshold { .. }), "{err}");
+        assert!(induce_relations(&[], false, &config).is_err());
+    }
+    let err = RelationConfig { near_max_distance: f32::NAN, ..RelationConfig::default() }
+        .validate()
+        .unwrap_err();
+    assert!(err.to_string().contains("near_max_distance"), "{err}");
+}
