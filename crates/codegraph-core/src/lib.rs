@@ -13,7 +13,7 @@ mod relations;
 pub use error::{CoreError, Result};
 pub use graph::{Edge, Grounding, Node, Relation, RobotState, SemanticGraph, GRAPH_SCHEMA};
 pub use ids::{ObjectId, StepIndex, ViewId};
-pub use mask::{CocoRle, Mask, PixelBox, PixelPoint, MAX_MASK_SIDE_PX};
+pub use mask::{CocoRle, Mask, MaskSummary, PixelBox, PixelPoint, MAX_MASK_SIDE_PX};
 pub use relations::{
     induce_relations, RelationConfig, RelationEvidence, SceneObject, SceneRelations, ViewScene,
 };

@@ -113,12 +113,17 @@ impl SemanticGraph {
 
     fn from_doc(doc: GraphDoc) -> Result<Self> {
         if doc.schema != GRAPH_SCHEMA {
-            return Err(CoreError::SchemaVersion { found: doc.schema, expected: GRAPH_SCHEMA });
+            return Err(CoreError::SchemaVersion {
+                found: doc.schema,
+                expected: GRAPH_SCHEMA,
+            });
         }
         let mut graph = SemanticGraph::new(doc.instruction, Vec::new());
         for view in doc.views {
             if graph.views.contains(&view) {
-                return Err(CoreError::InvalidGraph(format!("view `{view}` declared twice")));
+                return Err(CoreError::InvalidGraph(format!(
+                    "view `{view}` declared twice"
+                )));
             }
             graph.views.push(view);
         }

@@ -56,7 +56,11 @@ pub struct Edge {
 impl Edge {
     /// An edge from its parts.
     pub fn new(src: impl Into<ObjectId>, rel: Relation, dst: impl Into<ObjectId>) -> Self {
-        Self { src: src.into(), rel, dst: dst.into() }
+        Self {
+            src: src.into(),
+            rel,
+            dst: dst.into(),
+        }
     }
 }
 
@@ -73,10 +77,17 @@ impl Grounding {
     /// Grounds an object by a non-empty mask.
     pub fn new(mask: Mask) -> Result<Self> {
         let (Some(bbox), Some(centroid)) = (mask.bbox(), mask.centroid()) else {
-            return Err(CoreError::EmptyMask("a grounding needs at least one pixel".into()));
+            return Err(CoreError::EmptyMask(
+                "a grounding needs at least one pixel".into(),
+            ));
         };
         let area = mask.area();
-        Ok(Self { mask, bbox, centroid, area })
+        Ok(Self {
+            mask,
+            bbox,
+            centroid,
+            area,
+        })
     }
 
     /// The mask.
@@ -287,7 +298,9 @@ impl SemanticGraph {
 
     /// The edges leaving `id` with relation `rel`.
     pub fn edges_from<'a>(&'a self, id: &'a str, rel: Relation) -> impl Iterator<Item = &'a Edge> {
-        self.edges.iter().filter(move |e| e.src.as_str() == id && e.rel == rel)
+        self.edges
+            .iter()
+            .filter(move |e| e.src.as_str() == id && e.rel == rel)
     }
 
     fn check_grounding(&self, id: &ObjectId, view: &ViewId, grounding: &Grounding) -> Result<()> {

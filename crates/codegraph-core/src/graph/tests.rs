@@ -39,8 +39,13 @@ pub(crate) fn swap_scene() -> SemanticGraph {
         Edge::new("cup_2", Relation::On, "plate_2"),
     ])
     .unwrap_or_else(|e| panic!("{e}"));
-    g.set_robot(RobotState { gripper_closed: true, holding: None }).unwrap_or_else(|e| panic!("{e}"));
-    g.task_memory.push(serde_json::json!("pick up the black cup"));
+    g.set_robot(RobotState {
+        gripper_closed: true,
+        holding: None,
+    })
+    .unwrap_or_else(|e| panic!("{e}"));
+    g.task_memory
+        .push(serde_json::json!("pick up the black cup"));
     g
 }
 
@@ -59,7 +64,9 @@ fn json_round_trip_is_identity() {
 
 #[test]
 fn json_layout_is_the_contract() {
-    let v = swap_scene().to_json_value().unwrap_or_else(|e| panic!("{e}"));
+    let v = swap_scene()
+        .to_json_value()
+        .unwrap_or_else(|e| panic!("{e}"));
     assert_eq!(v["schema"], "codegraph.graph/v1");
     let shoulder = &v["nodes"][0]["views"]["shoulder"];
     assert_eq!(shoulder["bbox"], serde_json::json!([10, 10, 20, 22]));
@@ -69,12 +76,20 @@ fn json_layout_is_the_contract() {
     // Column-major, background first: 10 full columns + 10 rows of column 10.
     assert_eq!(shoulder["mask_rle"]["counts"][0], 10 * 48 + 10);
     assert_eq!(shoulder["mask_rle"]["counts"][1], 12);
-    assert_eq!(v["edges"][0], serde_json::json!({"src": "cup_1", "rel": "on", "dst": "plate_1"}));
-    assert_eq!(v["robot"], serde_json::json!({"gripper_closed": true, "holding": null}));
+    assert_eq!(
+        v["edges"][0],
+        serde_json::json!({"src": "cup_1", "rel": "on", "dst": "plate_1"})
+    );
+    assert_eq!(
+        v["robot"],
+        serde_json::json!({"gripper_closed": true, "holding": null})
+    );
 }
 
 fn mutate(f: impl FnOnce(&mut serde_json::Value)) -> Result<SemanticGraph> {
-    let mut v = swap_scene().to_json_value().unwrap_or_else(|e| panic!("{e}"));
+    let mut v = swap_scene()
+        .to_json_value()
+        .unwrap_or_else(|e| panic!("{e}"));
     f(&mut v);
     SemanticGraph::from_json_value(v)
 }
@@ -84,9 +99,15 @@ fn bad_documents_are_typed_errors() {
     let err = mutate(|v| v["schema"] = "codegraph.graph/v2".into()).unwrap_err();
     assert!(matches!(err, CoreError::SchemaVersion { .. }), "{err}");
     let err = mutate(|v| v["edges"][0]["dst"] = "plate_9".into()).unwrap_err();
-    assert!(matches!(&err, CoreError::UnknownObject { id, .. } if id == "plate_9"), "{err}");
+    assert!(
+        matches!(&err, CoreError::UnknownObject { id, .. } if id == "plate_9"),
+        "{err}"
+    );
     let err = mutate(|v| v["robot"]["holding"] = "ghost".into()).unwrap_err();
-    assert!(matches!(&err, CoreError::UnknownObject { id, .. } if id == "ghost"), "{err}");
+    assert!(
+        matches!(&err, CoreError::UnknownObject { id, .. } if id == "ghost"),
+        "{err}"
+    );
     let err = mutate(|v| v["nodes"][1]["id"] = "cup_1".into()).unwrap_err();
     assert!(matches!(err, CoreError::DuplicateObject(_)), "{err}");
     let err = mutate(|v| v["nodes"][0]["views"]["shoulder"]["area"] = 7.into()).unwrap_err();
@@ -100,7 +121,10 @@ fn bad_documents_are_typed_errors() {
     assert!(matches!(err, CoreError::Json(_)), "{err}");
     let err = mutate(|v| v["nodes"][0]["colour"] = "x".into()).unwrap_err();
     assert!(err.to_string().contains("unknown field"), "{err}");
-    assert!(matches!(SemanticGraph::from_json("{"), Err(CoreError::Json(_))));
+    assert!(matches!(
+        SemanticGraph::from_json("{"),
+        Err(CoreError::Json(_))
+    ));
 }
 
 #[test]
@@ -114,8 +138,9 @@ fn graph_invariants_hold_for_programmatic_edits() {
         g.set_edges(vec![Edge::new("cup_1", Relation::In, "cup_1")]),
         Err(CoreError::InvalidGraph(_))
     ));
-    let wrong_size = Grounding::new(Mask::from_fn(10, 10, |_, _| true).unwrap_or_else(|e| panic!("{e}")))
-        .unwrap_or_else(|e| panic!("{e}"));
+    let wrong_size =
+        Grounding::new(Mask::from_fn(10, 10, |_, _| true).unwrap_or_else(|e| panic!("{e}")))
+            .unwrap_or_else(|e| panic!("{e}"));
     assert!(matches!(
         g.set_grounding("cup_2", &ViewId::new("shoulder"), wrong_size),
         Err(CoreError::MaskSizeMismatch { .. })

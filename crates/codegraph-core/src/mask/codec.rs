@@ -24,7 +24,10 @@ impl Mask {
         let mut counts = Vec::new();
         let Some(bbox) = self.bbox() else {
             counts.push(w * h);
-            return CocoRle { size: [h, w], counts };
+            return CocoRle {
+                size: [h, w],
+                counts,
+            };
         };
         let mut current = false; // the value of the open run
         let mut run: u32 = bbox.x0 * h; // full background columns before the box
@@ -38,9 +41,18 @@ impl Mask {
             }
             push_pixels(&mut counts, &mut current, &mut run, false, h - bbox.y1);
         }
-        push_pixels(&mut counts, &mut current, &mut run, false, (w - bbox.x1) * h);
+        push_pixels(
+            &mut counts,
+            &mut current,
+            &mut run,
+            false,
+            (w - bbox.x1) * h,
+        );
         counts.push(run);
-        CocoRle { size: [h, w], counts }
+        CocoRle {
+            size: [h, w],
+            counts,
+        }
     }
 
     /// Decodes COCO uncompressed RLE, rejecting counts that do not cover exactly `h * w` pixels.
@@ -78,7 +90,11 @@ impl Mask {
     pub fn from_instance_ids(ids: &[u32], width: u32, height: u32, id: u32) -> Result<Mask> {
         check_buffer(ids.len(), width, height)?;
         let mut mask = Mask::new(width, height)?;
-        for (y, row) in ids.chunks_exact(width.max(1) as usize).enumerate().take(height as usize) {
+        for (y, row) in ids
+            .chunks_exact(width.max(1) as usize)
+            .enumerate()
+            .take(height as usize)
+        {
             for (x, &value) in row.iter().enumerate() {
                 if value == id {
                     mask.set_unchecked(x as u32, y as u32);
@@ -94,7 +110,11 @@ impl Mask {
         check_buffer(ids.len(), width, height)?;
         let empty = Mask::new(width, height)?;
         let mut masks: BTreeMap<u32, Mask> = BTreeMap::new();
-        for (y, row) in ids.chunks_exact(width.max(1) as usize).enumerate().take(height as usize) {
+        for (y, row) in ids
+            .chunks_exact(width.max(1) as usize)
+            .enumerate()
+            .take(height as usize)
+        {
             for (x, &value) in row.iter().enumerate() {
                 if value != 0 {
                     masks
@@ -137,8 +157,12 @@ impl Mask {
         let mut encoder = png::Encoder::new(&mut out, self.width, self.height);
         encoder.set_color(png::ColorType::Grayscale);
         encoder.set_depth(png::BitDepth::Eight);
-        let mut writer = encoder.write_header().map_err(|e| CoreError::Png(e.to_string()))?;
-        writer.write_image_data(&pixels).map_err(|e| CoreError::Png(e.to_string()))?;
+        let mut writer = encoder
+            .write_header()
+            .map_err(|e| CoreError::Png(e.to_string()))?;
+        writer
+            .write_image_data(&pixels)
+            .map_err(|e| CoreError::Png(e.to_string()))?;
         writer.finish().map_err(|e| CoreError::Png(e.to_string()))?;
         Ok(out)
     }
@@ -148,7 +172,9 @@ impl Mask {
     pub fn from_png(bytes: &[u8]) -> Result<Mask> {
         let mut decoder = png::Decoder::new(std::io::Cursor::new(bytes));
         decoder.set_transformations(png::Transformations::EXPAND | png::Transformations::STRIP_16);
-        let mut reader = decoder.read_info().map_err(|e| CoreError::Png(e.to_string()))?;
+        let mut reader = decoder
+            .read_info()
+            .map_err(|e| CoreError::Png(e.to_string()))?;
         let (width, height) = {
             let info = reader.info();
             (info.width, info.height)
@@ -158,7 +184,9 @@ impl Mask {
             .output_buffer_size()
             .ok_or_else(|| CoreError::Png("image too large to decode".into()))?;
         let mut buffer = vec![0u8; size];
-        let frame = reader.next_frame(&mut buffer).map_err(|e| CoreError::Png(e.to_string()))?;
+        let frame = reader
+            .next_frame(&mut buffer)
+            .map_err(|e| CoreError::Png(e.to_string()))?;
         let channels = frame.color_type.samples();
         let colour_channels = match frame.color_type {
             png::ColorType::GrayscaleAlpha => 1,
@@ -196,6 +224,11 @@ fn check_buffer(len: usize, width: u32, height: u32) -> Result<()> {
     if len == expected {
         Ok(())
     } else {
-        Err(CoreError::BufferLength { width, height, expected, actual: len })
+        Err(CoreError::BufferLength {
+            width,
+            height,
+            expected,
+            actual: len,
+        })
     }
 }

@@ -17,6 +17,17 @@ use std::fmt;
 /// The largest accepted mask side, in pixels (guards against absurd allocations from bad input).
 pub const MAX_MASK_SIDE_PX: u32 = 16_384;
 
+/// Area, tight bounding box and centroid of a non-empty mask.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct MaskSummary {
+    /// Number of set pixels.
+    pub area: u64,
+    /// Tight half-open bounding box.
+    pub bbox: PixelBox,
+    /// Centre of mass (pixel centres at `+0.5`).
+    pub centroid: PixelPoint,
+}
+
 /// A binary image mask of `width x height` pixels.
 #[derive(Clone, PartialEq, Eq, Hash)]
 pub struct Mask {
@@ -33,7 +44,7 @@ impl fmt::Debug for Mask {
             .field("height", &self.height)
             .field("area", &self.area())
             .field("bbox", &self.bbox())
-            .finish()
+            .finish_non_exhaustive()
     }
 }
 
@@ -172,7 +183,7 @@ impl Mask {
     pub fn bbox(&self) -> Option<PixelBox> {
         let mut rows = (0..self.height).filter(|&y| self.row(y).iter().any(|&w| w != 0));
         let y0 = rows.next()?;
-        let y1 = rows.last().unwrap_or(y0) + 1;
+        let y1 = rows.next_back().unwrap_or(y0) + 1;
         let (mut x0, mut x1) = (u32::MAX, 0);
         for y in y0..y1 {
             for (i, &word) in self.row(y).iter().enumerate() {
@@ -188,30 +199,59 @@ impl Mask {
 
     /// Centre of mass of the set pixels (pixel centres at `+0.5`), `None` when empty.
     pub fn centroid(&self) -> Option<PixelPoint> {
-        let (mut sum_x, mut sum_y, mut count) = (0f64, 0f64, 0u64);
+        self.summary().map(|s| s.centroid)
+    }
+
+    /// Area, bounding box and centroid in one pass over the words; `None` when empty.
+    pub fn summary(&self) -> Option<MaskSummary> {
+        let (mut sum_x, mut sum_y, mut area) = (0u64, 0u64, 0u64);
+        let (mut x0, mut x1, mut y0, mut y1) = (u32::MAX, 0u32, u32::MAX, 0u32);
         for y in 0..self.height {
             for (i, &word) in self.row(y).iter().enumerate() {
-                let mut bits = word;
-                let n = u64::from(bits.count_ones());
-                if n == 0 {
+                if word == 0 {
                     continue;
                 }
-                count += n;
-                sum_y += (f64::from(y) + 0.5) * n as f64;
-                let base = (i * 64) as f64 + 0.5;
-                while bits != 0 {
-                    sum_x += base + f64::from(bits.trailing_zeros());
-                    bits &= bits - 1;
-                }
+                let n = u64::from(word.count_ones());
+                let base = (i * 64) as u64;
+                area += n;
+                sum_y += u64::from(y) * n;
+                sum_x += base * n + bit_index_sum(word);
+                x0 = x0.min(base as u32 + word.trailing_zeros());
+                x1 = x1.max(base as u32 + 64 - word.leading_zeros());
+                y0 = y0.min(y);
+                y1 = y + 1;
             }
         }
-        (count > 0).then(|| PixelPoint::new((sum_x / count as f64) as f32, (sum_y / count as f64) as f32))
+        (area > 0).then(|| MaskSummary {
+            area,
+            bbox: PixelBox { x0, y0, x1, y1 },
+            centroid: PixelPoint::new(
+                (sum_x as f64 / area as f64 + 0.5) as f32,
+                (sum_y as f64 / area as f64 + 0.5) as f32,
+            ),
+        })
+    }
+
+    /// Number of set pixels inside `region`.
+    pub fn area_within(&self, region: PixelBox) -> u64 {
+        let (w0, w1) = self.word_range(region);
+        let mut total = 0u64;
+        for y in region.y0..region.y1.min(self.height) {
+            let row = &self.row(y)[w0..w1];
+            total += row.iter().map(|w| u64::from(w.count_ones())).sum::<u64>();
+        }
+        total
     }
 
     /// `|self ∩ other|`.
     pub fn intersection_area(&self, other: &Mask) -> Result<u64> {
         self.check_same_size(other)?;
-        Ok(self.words.iter().zip(&other.words).map(|(a, b)| u64::from((a & b).count_ones())).sum())
+        Ok(self
+            .words
+            .iter()
+            .zip(&other.words)
+            .map(|(a, b)| u64::from((a & b).count_ones()))
+            .sum())
     }
 
     /// `|self ∩ other|`, counting only rows and words that `region` touches. The caller knows
@@ -223,7 +263,11 @@ impl Mask {
             let start = y as usize * self.words_per_row;
             let a = &self.words[start + w0..start + w1];
             let b = &other.words[start + w0..start + w1];
-            total += a.iter().zip(b).map(|(a, b)| u64::from((a & b).count_ones())).sum::<u64>();
+            total += a
+                .iter()
+                .zip(b)
+                .map(|(a, b)| u64::from((a & b).count_ones()))
+                .sum::<u64>();
         }
         total
     }
@@ -231,7 +275,12 @@ impl Mask {
     /// `|self ∪ other|`.
     pub fn union_area(&self, other: &Mask) -> Result<u64> {
         self.check_same_size(other)?;
-        Ok(self.words.iter().zip(&other.words).map(|(a, b)| u64::from((a | b).count_ones())).sum())
+        Ok(self
+            .words
+            .iter()
+            .zip(&other.words)
+            .map(|(a, b)| u64::from((a | b).count_ones()))
+            .sum())
     }
 
     /// Intersection over union in `[0, 1]`; two empty masks have IoU 0.
@@ -354,8 +403,16 @@ impl Mask {
         let (first, last) = (x0 as usize / 64, (x1 as usize - 1) / 64);
         for (i, word) in row.iter_mut().enumerate().take(last + 1).skip(first) {
             let lo = if i == first { x0 as usize % 64 } else { 0 };
-            let hi = if i == last { (x1 as usize - 1) % 64 + 1 } else { 64 };
-            let bits = if hi - lo == 64 { u64::MAX } else { ((1u64 << (hi - lo)) - 1) << lo };
+            let hi = if i == last {
+                (x1 as usize - 1) % 64 + 1
+            } else {
+                64
+            };
+            let bits = if hi - lo == 64 {
+                u64::MAX
+            } else {
+                ((1u64 << (hi - lo)) - 1) << lo
+            };
             *word |= bits;
         }
     }
@@ -371,6 +428,24 @@ impl Mask {
             row[wpr - 1] &= keep;
         }
     }
+}
+
+/// Sum of the indices of the set bits of `word`: bit `k` of an index contributes `2^k` for every
+/// set bit whose index has bit `k` set, so six popcounts replace a loop over the bits.
+fn bit_index_sum(word: u64) -> u64 {
+    const INDEX_BIT: [u64; 6] = [
+        0xAAAA_AAAA_AAAA_AAAA,
+        0xCCCC_CCCC_CCCC_CCCC,
+        0xF0F0_F0F0_F0F0_F0F0,
+        0xFF00_FF00_FF00_FF00,
+        0xFFFF_0000_FFFF_0000,
+        0xFFFF_FFFF_0000_0000,
+    ];
+    INDEX_BIT
+        .iter()
+        .enumerate()
+        .map(|(k, m)| u64::from((word & m).count_ones()) << k)
+        .sum()
 }
 
 #[cfg(test)]

@@ -13,9 +13,10 @@ impl Mask {
         if radius_px == 0 {
             return self.clone();
         }
-        let mut horizontal = self.clone();
+        let mut horizontal = self.empty_like();
         for y in bbox.y0..bbox.y1 {
             let row = horizontal.row_mut(y);
+            row.copy_from_slice(self.row(y));
             for _ in 0..radius_px.min(self.width) {
                 spread_row_once(row);
             }
@@ -129,6 +130,7 @@ fn convex_hull(mut points: Vec<(i64, i64)>) -> Vec<(i64, i64)> {
 
 /// The pixel columns `[x0, x1)` whose centres lie in the hull on row `y`.
 fn hull_span(hull: &[(i64, i64)], y: i64) -> Option<(u32, u32)> {
+    const EPS: f64 = 1e-9;
     match hull.len() {
         0 => return None,
         1 => {
@@ -157,7 +159,6 @@ fn hull_span(hull: &[(i64, i64)], y: i64) -> Option<(u32, u32)> {
     if lo > hi {
         return None;
     }
-    const EPS: f64 = 1e-9;
     let x0 = (lo - EPS).ceil().max(0.0) as u32;
     let x1 = (hi + EPS).floor().max(0.0) as u32 + 1;
     Some((x0, x1))

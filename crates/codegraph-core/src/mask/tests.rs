@@ -2,8 +2,10 @@ use super::*;
 use proptest::prelude::*;
 
 fn random_mask(width: u32, height: u32, bits: &[bool]) -> Mask {
-    Mask::from_fn(width, height, |x, y| bits[(y * width + x) as usize % bits.len()])
-        .unwrap_or_else(|e| panic!("{e}"))
+    Mask::from_fn(width, height, |x, y| {
+        bits[(y * width + x) as usize % bits.len()]
+    })
+    .unwrap_or_else(|e| panic!("{e}"))
 }
 
 prop_compose! {
@@ -17,7 +19,11 @@ prop_compose! {
 
 /// A blob-like mask: a union of a few random boxes, more like a segment than noise.
 fn blob_mask() -> impl Strategy<Value = Mask> {
-    (1u32..130, 1u32..70, prop::collection::vec((0u32..130, 0u32..70, 1u32..40, 1u32..30), 0..4))
+    (
+        1u32..130,
+        1u32..70,
+        prop::collection::vec((0u32..130, 0u32..70, 1u32..40, 1u32..30), 0..4),
+    )
         .prop_map(|(w, h, boxes)| {
             let mut m = Mask::new(w, h).unwrap_or_else(|e| panic!("{e}"));
             for (x, y, bw, bh) in boxes {
@@ -81,18 +87,18 @@ proptest! {
 
     #[test]
     fn erosion_is_inside_and_closing_covers(m in blob_mask(), r in 0u32..3) {
-        prop_assert_eq!(m.erode(r).containment_in(&m).ok().map(|c| c == 1.0 || m.erode(r).is_empty()), Some(true));
-        prop_assert_eq!(m.containment_in(&m.dilate(r).erode(r)).ok().map(|c| c == 1.0 || m.is_empty()), Some(true));
+        prop_assert!(m.erode(r).difference(&m).unwrap().is_empty());
+        prop_assert!(m.difference(&m.dilate(r).erode(r)).unwrap().is_empty());
     }
 
     #[test]
     fn hull_contains_mask_and_is_inside_bbox(m in blob_mask()) {
         let hull = m.convex_hull();
-        prop_assert!(m.difference(&hull).map(|d| d.is_empty()).unwrap_or(false));
+        prop_assert!(m.difference(&hull).unwrap().is_empty());
         if let Some(b) = m.bbox() {
             let mut boxed = m.empty_like();
             boxed.fill_box(b);
-            prop_assert!(hull.difference(&boxed).map(|d| d.is_empty()).unwrap_or(false));
+            prop_assert!(hull.difference(&boxed).unwrap().is_empty());
         }
     }
 
@@ -112,6 +118,28 @@ proptest! {
     }
 }
 
+proptest! {
+    #[test]
+    fn summary_matches_brute_force(m in blob_mask()) {
+        let pixels: Vec<(u32, u32)> = (0..m.height())
+            .flat_map(|y| (0..m.width()).map(move |x| (x, y)))
+            .filter(|&(x, y)| m.get(x, y))
+            .collect();
+        let summary = m.summary();
+        prop_assert_eq!(summary.is_none(), pixels.is_empty());
+        if let Some(s) = summary {
+            let n = pixels.len() as f64;
+            let cx = pixels.iter().map(|p| f64::from(p.0) + 0.5).sum::<f64>() / n;
+            let cy = pixels.iter().map(|p| f64::from(p.1) + 0.5).sum::<f64>() / n;
+            prop_assert_eq!(s.area, pixels.len() as u64);
+            prop_assert_eq!(Some(s.bbox), m.bbox());
+            prop_assert!((f64::from(s.centroid.x) - cx).abs() < 1e-3);
+            prop_assert!((f64::from(s.centroid.y) - cy).abs() < 1e-3);
+            prop_assert_eq!(m.area_within(s.bbox), s.area);
+        }
+    }
+}
+
 #[test]
 fn area_bbox_centroid_of_a_box() {
     let mut m = Mask::new(200, 100).unwrap_or_else(|e| panic!("{e}"));
@@ -119,7 +147,10 @@ fn area_bbox_centroid_of_a_box() {
     assert_eq!(m.area(), 200);
     assert_eq!(m.bbox(), Some(PixelBox::new(60, 10, 70, 30)));
     let c = m.centroid().unwrap_or_else(|| panic!("non-empty"));
-    assert!((c.x - 65.0).abs() < 1e-4 && (c.y - 20.0).abs() < 1e-4, "{c:?}");
+    assert!(
+        (c.x - 65.0).abs() < 1e-4 && (c.y - 20.0).abs() < 1e-4,
+        "{c:?}"
+    );
 }
 
 #[test]
@@ -151,23 +182,41 @@ fn bad_input_is_a_typed_error() {
     let a = Mask::new(10, 10).unwrap_or_else(|e| panic!("{e}"));
     let b = Mask::new(10, 11).unwrap_or_else(|e| panic!("{e}"));
     assert!(matches!(a.iou(&b), Err(CoreError::MaskSizeMismatch { .. })));
-    assert!(matches!(a.boundary_contact(&b, 1), Err(CoreError::MaskSizeMismatch { .. })));
-    assert!(matches!(Mask::new(100_000, 2), Err(CoreError::MaskTooLarge { .. })));
     assert!(matches!(
-        Mask::from_coco_rle(&CocoRle { size: [2, 2], counts: vec![1, 2] }),
+        a.boundary_contact(&b, 1),
+        Err(CoreError::MaskSizeMismatch { .. })
+    ));
+    assert!(matches!(
+        Mask::new(100_000, 2),
+        Err(CoreError::MaskTooLarge { .. })
+    ));
+    assert!(matches!(
+        Mask::from_coco_rle(&CocoRle {
+            size: [2, 2],
+            counts: vec![1, 2]
+        }),
         Err(CoreError::InvalidRle(_))
     ));
     assert!(matches!(
-        Mask::from_coco_rle(&CocoRle { size: [2, 2], counts: vec![u32::MAX, u32::MAX] }),
+        Mask::from_coco_rle(&CocoRle {
+            size: [2, 2],
+            counts: vec![u32::MAX, u32::MAX]
+        }),
         Err(CoreError::InvalidRle(_))
     ));
     assert!(matches!(
         Mask::from_instance_ids(&[0, 1, 2], 2, 2, 1),
         Err(CoreError::BufferLength { .. })
     ));
-    assert!(matches!(Mask::from_png(b"not a png"), Err(CoreError::Png(_))));
+    assert!(matches!(
+        Mask::from_png(b"not a png"),
+        Err(CoreError::Png(_))
+    ));
     let mut m = Mask::new(4, 4).unwrap_or_else(|e| panic!("{e}"));
-    assert!(matches!(m.set(4, 0, true), Err(CoreError::OutOfBounds { .. })));
+    assert!(matches!(
+        m.set(4, 0, true),
+        Err(CoreError::OutOfBounds { .. })
+    ));
 }
 
 #[test]

@@ -60,11 +60,35 @@ impl RelationConfig {
         // (field, value, smallest allowed, largest allowed, whether the smallest is allowed)
         let ranges = [
             ("near_max_distance", self.near_max_distance, 0.0, 2.0, false),
-            ("in_min_containment", self.in_min_containment, 0.0, 1.0, false),
-            ("in_max_area_ratio", self.in_max_area_ratio, 0.0, 100.0, false),
+            (
+                "in_min_containment",
+                self.in_min_containment,
+                0.0,
+                1.0,
+                false,
+            ),
+            (
+                "in_max_area_ratio",
+                self.in_max_area_ratio,
+                0.0,
+                100.0,
+                false,
+            ),
             ("on_min_contact", self.on_min_contact, 0.0, 1.0, false),
-            ("on_min_horizontal_overlap", self.on_min_horizontal_overlap, 0.0, 1.0, true),
-            ("holding_min_fraction", self.holding_min_fraction, 0.0, 1.0, false),
+            (
+                "on_min_horizontal_overlap",
+                self.on_min_horizontal_overlap,
+                0.0,
+                1.0,
+                true,
+            ),
+            (
+                "holding_min_fraction",
+                self.holding_min_fraction,
+                0.0,
+                1.0,
+                false,
+            ),
         ];
         for (name, value, lo, hi, lo_allowed) in ranges {
             if !value.is_finite() {
@@ -73,8 +97,12 @@ impl RelationConfig {
             if value < 0.0 {
                 return Err(invalid(name, value, "must not be negative"));
             }
-            if value > hi || value < lo || (value == lo && !lo_allowed) {
-                return Err(invalid(name, value, "is out of range (see RelationConfig docs)"));
+            if value > hi || value < lo || (value <= lo && !lo_allowed) {
+                return Err(invalid(
+                    name,
+                    value,
+                    "is out of range (see RelationConfig docs)",
+                ));
             }
         }
         for (name, value) in [
@@ -82,7 +110,11 @@ impl RelationConfig {
             ("holding_tolerance_px", self.holding_tolerance_px),
         ] {
             if value == 0 || value > 64 {
-                return Err(invalid(name, f64::from(value) as f32, "must be 1..=64 pixels"));
+                return Err(invalid(
+                    name,
+                    f64::from(value) as f32,
+                    "must be 1..=64 pixels",
+                ));
             }
         }
         Ok(())
@@ -95,5 +127,9 @@ impl RelationConfig {
 }
 
 fn invalid(name: &'static str, value: f32, reason: &'static str) -> CoreError {
-    CoreError::InvalidThreshold { name, value: f64::from(value), reason }
+    CoreError::InvalidThreshold {
+        name,
+        value: f64::from(value),
+        reason,
+    }
 }

@@ -100,6 +100,48 @@ impl Vote {
     }
 }
 
+/// Votes of every ordered pair and relation, densely indexed by interned object index.
+struct Ballot {
+    ids: Vec<ObjectId>,
+    pairs: Vec<Vote>,
+    holding: Vec<Vote>,
+}
+
+impl Ballot {
+    const RELATIONS: [Relation; 3] = [Relation::In, Relation::On, Relation::Near];
+
+    fn new(ids: Vec<ObjectId>) -> Self {
+        let n = ids.len();
+        Self {
+            ids,
+            pairs: vec![Vote::default(); n * n * 3],
+            holding: vec![Vote::default(); n],
+        }
+    }
+
+    fn slot(&self, a: usize, rel: Relation, b: usize) -> usize {
+        let r = match rel {
+            Relation::In => 0,
+            Relation::On => 1,
+            Relation::Near => 2,
+        };
+        (a * self.ids.len() + b) * 3 + r
+    }
+
+    fn cast(&mut self, a: usize, rel: Relation, b: usize, score: Option<f32>) {
+        let slot = self.slot(a, rel, b);
+        self.pairs[slot].cast(score);
+    }
+
+    fn vote(&self, edge: &Edge) -> Vote {
+        let index = |id: &ObjectId| self.ids.binary_search(id).ok();
+        match (index(&edge.src), index(&edge.dst)) {
+            (Some(a), Some(b)) => self.pairs[self.slot(a, edge.rel, b)],
+            _ => Vote::default(),
+        }
+    }
+}
+
 /// Induces `in`, `on`, `near` and `holding` from per-view masks (see the module docs for the
 /// combination rule).
 pub fn induce_relations(
@@ -108,32 +150,38 @@ pub fn induce_relations(
     config: &RelationConfig,
 ) -> Result<SceneRelations> {
     config.validate()?;
-    let mut votes: BTreeMap<(ObjectId, Relation, ObjectId), Vote> = BTreeMap::new();
-    let mut holding_votes: BTreeMap<ObjectId, Vote> = BTreeMap::new();
+    let ids: BTreeSet<&ObjectId> = views
+        .iter()
+        .flat_map(|v| v.objects.iter().map(|o| o.id))
+        .collect();
+    let mut ballot = Ballot::new(ids.into_iter().cloned().collect());
     for scene in views {
         let features = view_features(scene, config)?;
+        let index: Vec<usize> = features
+            .iter()
+            .map(|f| ballot.ids.binary_search(f.id).unwrap_or_default())
+            .collect();
         for (i, a) in features.iter().enumerate() {
             for (j, b) in features.iter().enumerate() {
                 if i == j {
                     continue;
                 }
-                let key = |rel| (a.id.clone(), rel, b.id.clone());
-                votes.entry(key(Relation::In)).or_default().cast(rules::inside(a, b, config));
-                votes.entry(key(Relation::On)).or_default().cast(rules::on(a, b, config));
-                if i < j {
-                    votes.entry(key(Relation::Near)).or_default().cast(rules::near(a, b, config));
+                let (ia, ib) = (index[i], index[j]);
+                ballot.cast(ia, Relation::In, ib, rules::inside(a, b, config));
+                ballot.cast(ia, Relation::On, ib, rules::on(a, b, config));
+                if ia < ib {
+                    ballot.cast(ia, Relation::Near, ib, rules::near(a, b, config));
                 }
             }
         }
         if let (true, Some(gripper)) = (gripper_closed, scene.gripper) {
             let region = rules::GripperRegion::new(gripper, config.holding_tolerance_px);
-            for object in &features {
-                let score = rules::holding(&region, object, config)?;
-                holding_votes.entry(object.id.clone()).or_default().cast(score);
+            for (i, object) in features.iter().enumerate() {
+                ballot.holding[index[i]].cast(rules::holding(&region, object, config)?);
             }
         }
     }
-    Ok(resolve(&votes, &holding_votes))
+    Ok(resolve(&ballot))
 }
 
 fn view_features<'a>(scene: &ViewScene<'a>, config: &RelationConfig) -> Result<Vec<Features<'a>>> {
@@ -141,7 +189,10 @@ fn view_features<'a>(scene: &ViewScene<'a>, config: &RelationConfig) -> Result<V
     let mut features: Vec<Features<'a>> = Vec::with_capacity(scene.objects.len());
     for object in &scene.objects {
         if !seen.insert(object.id) {
-            return Err(CoreError::DuplicateObject(format!("{} (view `{}`)", object.id, scene.view)));
+            return Err(CoreError::DuplicateObject(format!(
+                "{} (view `{}`)",
+                object.id, scene.view
+            )));
         }
         if let Some(first) = features.first() {
             first.mask.check_same_size(object.mask)?;
@@ -157,39 +208,46 @@ fn view_features<'a>(scene: &ViewScene<'a>, config: &RelationConfig) -> Result<V
     Ok(features)
 }
 
-fn resolve(
-    votes: &BTreeMap<(ObjectId, Relation, ObjectId), Vote>,
-    holding_votes: &BTreeMap<ObjectId, Vote>,
-) -> SceneRelations {
-    let evidence: Vec<RelationEvidence> = votes
+fn resolve(ballot: &Ballot) -> SceneRelations {
+    let n = ballot.ids.len();
+    let mut evidence = Vec::new();
+    for a in 0..n {
+        for rel in Ballot::RELATIONS {
+            for b in 0..n {
+                let vote = ballot.pairs[ballot.slot(a, rel, b)];
+                if vote.yes > 0 {
+                    evidence.push(RelationEvidence {
+                        edge: Edge {
+                            src: ballot.ids[a].clone(),
+                            rel,
+                            dst: ballot.ids[b].clone(),
+                        },
+                        yes_views: vote.yes,
+                        no_views: vote.no,
+                        score: vote.score(),
+                    });
+                }
+            }
+        }
+    }
+    let holding = ballot
+        .ids
         .iter()
-        .filter(|(_, v)| v.yes > 0)
-        .map(|((src, rel, dst), v)| RelationEvidence {
-            edge: Edge { src: src.clone(), rel: *rel, dst: dst.clone() },
-            yes_views: v.yes,
-            no_views: v.no,
-            score: v.score(),
-        })
-        .collect();
-    let holding = holding_votes
-        .iter()
+        .zip(&ballot.holding)
         .filter(|(_, v)| v.holds())
         .max_by(|(ia, a), (ib, b)| a.score().total_cmp(&b.score()).then_with(|| ib.cmp(ia)))
         .map(|(id, _)| id.clone());
 
-    // Support candidates: best parent per subject; `in` outranks `on`.
+    // Support candidates: best parent per subject; `in` outranks `on` for the same pair.
     let rank = |rel: Relation| u8::from(rel == Relation::In);
     let mut best: BTreeMap<&ObjectId, (&RelationEvidence, u8)> = BTreeMap::new();
     for ev in evidence.iter().filter(|e| e.edge.rel != Relation::Near) {
-        if !votes[&(ev.edge.src.clone(), ev.edge.rel, ev.edge.dst.clone())].holds()
-            || holding.as_ref() == Some(&ev.edge.src)
-        {
+        if !ballot.vote(&ev.edge).holds() || holding.as_ref() == Some(&ev.edge.src) {
             continue;
         }
         let candidate = (ev, rank(ev.edge.rel));
         let better = |cur: &(&RelationEvidence, u8)| {
-            let same_pair = cur.0.edge.dst == ev.edge.dst;
-            if same_pair && candidate.1 != cur.1 {
+            if cur.0.edge.dst == ev.edge.dst && candidate.1 != cur.1 {
                 candidate.1 > cur.1
             } else {
                 ev.score > cur.0.score
@@ -202,13 +260,19 @@ fn resolve(
             }
         }
     }
-    // No mutual support: drop the weaker of a <-> b.
+    // No mutual support: drop the weaker of a <-> b (on a tie, the one whose subject sorts last).
     let mut supports: Vec<&RelationEvidence> = Vec::new();
     for (src, (ev, _)) in &best {
-        let mutual = best.get(&ev.edge.dst).filter(|(back, _)| &back.edge.dst == *src);
-        match mutual {
-            Some((back, _)) if back.score > ev.score || (back.score == ev.score && src > &&ev.edge.dst) => {}
-            _ => supports.push(ev),
+        let back = best
+            .get(&ev.edge.dst)
+            .filter(|(back, _)| &back.edge.dst == *src);
+        let weaker = back.is_some_and(|(back, _)| match back.score.total_cmp(&ev.score) {
+            std::cmp::Ordering::Greater => true,
+            std::cmp::Ordering::Equal => *src > &ev.edge.dst,
+            std::cmp::Ordering::Less => false,
+        });
+        if !weaker {
+            supports.push(ev);
         }
     }
     let mut edges: Vec<Edge> = supports.iter().map(|e| e.edge.clone()).collect();
@@ -217,14 +281,21 @@ fn resolve(
         .flat_map(|e| [(&e.edge.src, &e.edge.dst), (&e.edge.dst, &e.edge.src)])
         .collect();
     for ev in evidence.iter().filter(|e| e.edge.rel == Relation::Near) {
-        let key = (ev.edge.src.clone(), Relation::Near, ev.edge.dst.clone());
-        if votes[&key].holds() && !related.contains(&(&ev.edge.src, &ev.edge.dst)) {
+        if ballot.vote(&ev.edge).holds() && !related.contains(&(&ev.edge.src, &ev.edge.dst)) {
             edges.push(ev.edge.clone());
-            edges.push(Edge { src: ev.edge.dst.clone(), rel: Relation::Near, dst: ev.edge.src.clone() });
+            edges.push(Edge {
+                src: ev.edge.dst.clone(),
+                rel: Relation::Near,
+                dst: ev.edge.src.clone(),
+            });
         }
     }
     edges.sort();
-    SceneRelations { edges, holding, evidence }
+    SceneRelations {
+        edges,
+        holding,
+        evidence,
+    }
 }
 
 #[cfg(test)]

@@ -27,8 +27,8 @@ impl<'a> Features<'a> {
     /// `None` for an empty mask.
     pub(super) fn new(object: &SceneObject<'a>, config: &RelationConfig) -> Option<Self> {
         let mask = object.mask;
-        let bbox = mask.bbox()?;
-        let centroid = mask.centroid()?;
+        let summary = mask.summary()?;
+        let bbox = summary.bbox;
         let hull = mask.convex_hull();
         let tolerance_px = config.contact_tolerance_px;
         let (w, h) = mask.size();
@@ -36,11 +36,11 @@ impl<'a> Features<'a> {
             id: object.id,
             mask,
             container: config.is_container(object.class),
-            area: mask.area(),
+            area: summary.area,
             bbox,
-            centroid,
+            centroid: summary.centroid,
             diagonal_px: (w as f32).hypot(h as f32),
-            hull_area: hull.area(),
+            hull_area: hull.area_within(bbox),
             hull,
             dilated: mask.dilate(tolerance_px),
             dilated_bbox: bbox.expand(tolerance_px, w, h),
@@ -93,10 +93,10 @@ pub(super) fn on(a: &Features<'_>, b: &Features<'_>, config: &RelationConfig) ->
     }
     let stacked = a.centroid.y < b.centroid.y
         && a.bbox.y1 <= b.bbox.y1 + a.tolerance_px
-        && a.bbox.x_overlap(&b.bbox) as f32 >= config.on_min_horizontal_overlap * a.bbox.width() as f32;
-    let enclosed = !b.container
-        && a.enclosure_in(b) >= config.in_min_containment
-        && a.fits_inside(b, config);
+        && a.bbox.x_overlap(&b.bbox) as f32
+            >= config.on_min_horizontal_overlap * a.bbox.width() as f32;
+    let enclosed =
+        !b.container && a.enclosure_in(b) >= config.in_min_containment && a.fits_inside(b, config);
     (stacked || enclosed).then_some(contact)
 }
 
@@ -111,12 +111,19 @@ pub(super) fn near(a: &Features<'_>, b: &Features<'_>, config: &RelationConfig) 
 pub(super) struct GripperRegion {
     grasp: Mask,
     band: Mask,
+    /// Box of `grasp` (which contains `band`).
+    bbox: Option<PixelBox>,
 }
 
 impl GripperRegion {
     pub(super) fn new(gripper: &Mask, tolerance_px: u32) -> Self {
         let band = gripper.dilate(tolerance_px);
-        Self { grasp: band.convex_hull(), band }
+        let grasp = band.convex_hull();
+        Self {
+            bbox: band.bbox(),
+            grasp,
+            band,
+        }
     }
 }
 
@@ -128,9 +135,12 @@ pub(super) fn holding(
     config: &RelationConfig,
 ) -> Result<Option<f32>> {
     gripper.band.check_same_size(a.mask)?;
-    if gripper.band.intersection_area(a.mask)? == 0 {
+    let Some(region) = gripper.bbox.and_then(|b| b.intersect(&a.bbox)) else {
+        return Ok(None);
+    };
+    if gripper.band.intersection_area_within(a.mask, region) == 0 {
         return Ok(None);
     }
-    let inside = a.mask.intersection_area(&gripper.grasp)? as f32 / a.area as f32;
+    let inside = a.mask.intersection_area_within(&gripper.grasp, region) as f32 / a.area as f32;
     Ok((inside >= config.holding_min_fraction).then_some(inside))
 }

@@ -14,7 +14,10 @@ struct Painter {
 
 impl Painter {
     fn new() -> Self {
-        Self { ids: vec![0; (W * H) as usize], names: Vec::new() }
+        Self {
+            ids: vec![0; (W * H) as usize],
+            names: Vec::new(),
+        }
     }
 
     fn object(&mut self, name: &str, class: &'static str) -> u32 {
@@ -24,7 +27,9 @@ impl Painter {
     }
 
     fn paint(&mut self, id: u32, shape: &Mask) {
-        shape.paint_instance_id(&mut self.ids, id).unwrap_or_else(|e| panic!("{e}"));
+        shape
+            .paint_instance_id(&mut self.ids, id)
+            .unwrap_or_else(|e| panic!("{e}"));
     }
 
     fn rect(&mut self, id: u32, x0: u32, y0: u32, x1: u32, y1: u32) {
@@ -43,13 +48,17 @@ impl Painter {
         let split = Mask::split_instance_ids(&self.ids, W, H).unwrap_or_else(|e| panic!("{e}"));
         self.names
             .iter()
-            .filter_map(|(id, name, class)| split.get(id).map(|m| (name.clone(), *class, m.clone())))
+            .filter_map(|(id, name, class)| {
+                split.get(id).map(|m| (name.clone(), *class, m.clone()))
+            })
             .collect()
     }
 }
 
 fn induce(views: &[&Painter], gripper: Option<&Mask>, closed: bool) -> SceneRelations {
-    let view_ids: Vec<ViewId> = (0..views.len()).map(|i| ViewId::new(format!("view{i}"))).collect();
+    let view_ids: Vec<ViewId> = (0..views.len())
+        .map(|i| ViewId::new(format!("view{i}")))
+        .collect();
     let masks: Vec<_> = views.iter().map(|p| p.masks()).collect();
     let scenes: Vec<ViewScene<'_>> = masks
         .iter()
@@ -85,8 +94,14 @@ fn cube_on_plate_from_the_side() {
     let rel = induce(&[&cube_on_plate_side()], None, false);
     assert!(has(&rel, "cube", Relation::On, "plate"), "{rel:#?}");
     assert!(!has(&rel, "plate", Relation::On, "cube"));
-    assert!(!has(&rel, "cube", Relation::In, "plate"), "a plate is no container");
-    assert!(!has(&rel, "cube", Relation::Near, "plate"), "supported pairs are not also near");
+    assert!(
+        !has(&rel, "cube", Relation::In, "plate"),
+        "a plate is no container"
+    );
+    assert!(
+        !has(&rel, "cube", Relation::Near, "plate"),
+        "supported pairs are not also near"
+    );
 }
 
 #[test]
@@ -97,7 +112,11 @@ fn cube_on_plate_from_above() {
     p.ellipse(plate, 320.0, 240.0, 80.0, 80.0);
     p.rect(cube, 300, 220, 340, 260);
     let rel = induce(&[&p], None, false);
-    assert_eq!(rel.edges, vec![Edge::new("cube", Relation::On, "plate")], "{rel:#?}");
+    assert_eq!(
+        rel.edges,
+        vec![Edge::new("cube", Relation::On, "plate")],
+        "{rel:#?}"
+    );
 }
 
 /// Top view into a cup: the cup's rim and floor surround the cube.
@@ -113,7 +132,11 @@ fn cube_in_cup_above() -> Painter {
 #[test]
 fn cube_in_cup_from_above() {
     let rel = induce(&[&cube_in_cup_above()], None, false);
-    assert_eq!(rel.edges, vec![Edge::new("cube", Relation::In, "cup")], "{rel:#?}");
+    assert_eq!(
+        rel.edges,
+        vec![Edge::new("cube", Relation::In, "cup")],
+        "{rel:#?}"
+    );
 }
 
 #[test]
@@ -131,7 +154,10 @@ fn cube_in_cup_seen_through_the_opening_from_the_side() {
     assert_eq!(cube_mask.containment_in(&masks[0].2).ok(), Some(0.0));
     let rel = induce(&[&p], None, false);
     assert!(has(&rel, "cube", Relation::In, "cup"), "{rel:#?}");
-    assert!(!has(&rel, "cube", Relation::On, "cup"), "in outranks on for one pair");
+    assert!(
+        !has(&rel, "cube", Relation::On, "cup"),
+        "in outranks on for one pair"
+    );
 }
 
 #[test]
@@ -142,8 +168,16 @@ fn hidden_cube_does_not_vote_and_top_view_decides() {
     side.object("cube", "cube");
     side.rect(cup, 270, 200, 370, 300);
     let rel = induce(&[&side, &cube_in_cup_above()], None, false);
-    assert_eq!(rel.edges, vec![Edge::new("cube", Relation::In, "cup")], "{rel:#?}");
-    let ev = rel.evidence.iter().find(|e| e.edge.rel == Relation::In).unwrap_or_else(|| panic!());
+    assert_eq!(
+        rel.edges,
+        vec![Edge::new("cube", Relation::In, "cup")],
+        "{rel:#?}"
+    );
+    let ev = rel
+        .evidence
+        .iter()
+        .find(|e| e.edge.rel == Relation::In)
+        .unwrap_or_else(|| panic!());
     assert_eq!((ev.yes_views, ev.no_views), (1, 0));
 }
 
@@ -157,7 +191,11 @@ fn cup_stacked_on_cup() {
     p.rect(blue, 282, 215, 358, 300);
     p.ellipse(blue, 320.0, 215.0, 38.0, 10.0);
     let rel = induce(&[&p], None, false);
-    assert_eq!(rel.edges, vec![Edge::new("blue_cup", Relation::On, "red_cup")], "{rel:#?}");
+    assert_eq!(
+        rel.edges,
+        vec![Edge::new("blue_cup", Relation::On, "red_cup")],
+        "{rel:#?}"
+    );
 }
 
 #[test]
@@ -183,7 +221,10 @@ fn near_versus_far() {
     let rel = induce(&[&p], None, false);
     assert_eq!(
         rel.edges,
-        vec![Edge::new("a", Relation::Near, "b"), Edge::new("b", Relation::Near, "a")],
+        vec![
+            Edge::new("a", Relation::Near, "b"),
+            Edge::new("b", Relation::Near, "a")
+        ],
         "{rel:#?}"
     );
 }
@@ -201,7 +242,10 @@ fn holding_needs_a_closed_gripper_touching_the_object() {
     gripper.fill_box(PixelBox::new(336, 270, 344, 320));
     let closed = induce(&[&p], Some(&gripper), true);
     assert_eq!(closed.holding, Some(ObjectId::new("cube")), "{closed:#?}");
-    assert!(!has(&closed, "cube", Relation::On, "plate"), "a held object has no support");
+    assert!(
+        !has(&closed, "cube", Relation::On, "plate"),
+        "a held object has no support"
+    );
     let open = induce(&[&p], Some(&gripper), false);
     assert_eq!(open.holding, None);
     assert!(has(&open, "cube", Relation::On, "plate"));
@@ -233,22 +277,44 @@ fn bad_input_is_a_typed_error() {
         let scene = ViewScene {
             view: &view,
             objects: vec![
-                SceneObject { id: &a, class: "cube", mask: m1 },
-                SceneObject { id: &b, class: "cube", mask: m2 },
+                SceneObject {
+                    id: &a,
+                    class: "cube",
+                    mask: m1,
+                },
+                SceneObject {
+                    id: &b,
+                    class: "cube",
+                    mask: m2,
+                },
             ],
             gripper: None,
         };
         induce_relations(&[scene], false, &RelationConfig::default())
     };
-    assert!(matches!(scene(&small, &big), Err(CoreError::MaskSizeMismatch { .. })));
+    assert!(matches!(
+        scene(&small, &big),
+        Err(CoreError::MaskSizeMismatch { .. })
+    ));
     let err = scene(&small, &empty).map(|_| ()).unwrap_err();
-    assert!(matches!(err, CoreError::EmptyMask(_)) && err.to_string().contains("`b`"), "{err}");
+    assert!(
+        matches!(err, CoreError::EmptyMask(_)) && err.to_string().contains("`b`"),
+        "{err}"
+    );
 
     let dup = ViewScene {
         view: &view,
         objects: vec![
-            SceneObject { id: &a, class: "cube", mask: &small },
-            SceneObject { id: &a, class: "cube", mask: &small },
+            SceneObject {
+                id: &a,
+                class: "cube",
+                mask: &small,
+            },
+            SceneObject {
+                id: &a,
+                class: "cube",
+                mask: &small,
+            },
         ],
         gripper: None,
     };
@@ -258,17 +324,32 @@ fn bad_input_is_a_typed_error() {
     ));
 
     for config in [
-        RelationConfig { near_max_distance: f32::NAN, ..RelationConfig::default() },
-        RelationConfig { in_min_containment: -0.5, ..RelationConfig::default() },
-        RelationConfig { on_min_contact: 3.0, ..RelationConfig::default() },
-        RelationConfig { contact_tolerance_px: 0, ..RelationConfig::default() },
+        RelationConfig {
+            near_max_distance: f32::NAN,
+            ..RelationConfig::default()
+        },
+        RelationConfig {
+            in_min_containment: -0.5,
+            ..RelationConfig::default()
+        },
+        RelationConfig {
+            on_min_contact: 3.0,
+            ..RelationConfig::default()
+        },
+        RelationConfig {
+            contact_tolerance_px: 0,
+            ..RelationConfig::default()
+        },
     ] {
         let err = config.validate().unwrap_err();
         assert!(matches!(err, CoreError::InvalidThreshold { .. }), "{err}");
         assert!(induce_relations(&[], false, &config).is_err());
     }
-    let err = RelationConfig { near_max_distance: f32::NAN, ..RelationConfig::default() }
-        .validate()
-        .unwrap_err();
+    let err = RelationConfig {
+        near_max_distance: f32::NAN,
+        ..RelationConfig::default()
+    }
+    .validate()
+    .unwrap_err();
     assert!(err.to_string().contains("near_max_distance"), "{err}");
 }
