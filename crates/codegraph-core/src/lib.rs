@@ -4,12 +4,14 @@
 //! (`codegraph.graph/v1`), and geometric relation induction. Modules are private; this file
 //! re-exports the public API once.
 
+mod association;
 mod error;
 mod graph;
 mod ids;
 mod mask;
 mod relations;
 
+pub use association::{associate_views, AssociationConfig, Cluster, Detection, ViewDetections};
 pub use error::{CoreError, Result};
 pub use graph::{Edge, Grounding, Node, Relation, RobotState, SemanticGraph, GRAPH_SCHEMA};
 pub use ids::{ObjectId, StepIndex, ViewId};

@@ -50,6 +50,32 @@ impl Mask {
         self.complement().dilate(radius_px).complement()
     }
 
+    /// The mask moved by `(dx_px, dy_px)`; pixels moved outside the image are dropped.
+    #[must_use]
+    pub fn translated(&self, dx_px: i32, dy_px: i32) -> Mask {
+        let mut out = self.empty_like();
+        let Some(bbox) = self.bbox() else {
+            return out;
+        };
+        for y in bbox.y0..bbox.y1 {
+            let ny = i64::from(y) + i64::from(dy_px);
+            if ny < 0 || ny >= i64::from(self.height) {
+                continue;
+            }
+            for (i, &word) in self.row(y).iter().enumerate() {
+                let mut bits = word;
+                while bits != 0 {
+                    let nx = (i * 64) as i64 + i64::from(bits.trailing_zeros()) + i64::from(dx_px);
+                    if nx >= 0 && nx < i64::from(self.width) {
+                        out.set_unchecked(nx as u32, ny as u32);
+                    }
+                    bits &= bits - 1;
+                }
+            }
+        }
+        out
+    }
+
     /// The filled convex hull of the set pixels: every pixel whose centre lies in the convex
     /// hull of the set pixels' centres. Empty for an empty mask.
     #[must_use]

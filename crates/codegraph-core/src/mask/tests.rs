@@ -257,3 +257,13 @@ fn wide_masks_cross_word_boundaries() {
     assert_eq!(d.area(), 18);
     assert_eq!(m.complement().area(), 598);
 }
+
+#[test]
+fn translation_moves_and_clips() {
+    let mut m = Mask::new(100, 50).unwrap();
+    m.fill_box(PixelBox::new(10, 10, 20, 20));
+    let t = m.translated(85, -5);
+    assert_eq!(t.bbox(), Some(PixelBox::new(95, 5, 100, 15)));
+    assert_eq!(t.area(), 50);
+    assert_eq!(m.translated(3, 4).translated(-3, -4), m);
+}

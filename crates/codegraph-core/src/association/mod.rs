@@ -1,0 +1,257 @@
+//! Multi-view association (paper section 3.2): link per-view detections into view-consistent
+//! objects. First semantic matching (embedding cosine distance under `tau_vis`, label-gated),
+//! then the rest by normalized distance signatures to the semantic anchors (`d / max_a d`)
+//! under `tau_geo`; both steps solve an optimal assignment (Hungarian), not a greedy one.
+
+pub(crate) mod assign;
+
+use crate::error::{CoreError, Result};
+use crate::ids::ViewId;
+use crate::mask::{Mask, MaskSummary};
+use serde::{Deserialize, Serialize};
+use std::collections::BTreeMap;
+
+/// One instance found by a segmenter in one view.
+#[derive(Clone, Debug, PartialEq)]
+pub struct Detection {
+    /// Class label, e.g. `cup`.
+    pub label: String,
+    /// Detector confidence in `[0, 1]`.
+    pub score: f32,
+    /// The instance mask (non-empty).
+    pub mask: Mask,
+    /// Appearance embedding of the masked crop (e.g. CLIP), if available.
+    pub embedding: Option<Vec<f32>>,
+    /// Attributes, e.g. `color = black`.
+    pub attributes: BTreeMap<String, String>,
+}
+
+impl Detection {
+    /// A detection with a label and mask, score 1, no embedding or attributes.
+    pub fn new(label: impl Into<String>, mask: Mask) -> Self {
+        Self {
+            label: label.into(),
+            score: 1.0,
+            mask,
+            embedding: None,
+            attributes: BTreeMap::new(),
+        }
+    }
+}
+
+/// The detections of one view at one step, plus the gripper fingers' mask if segmented.
+#[derive(Clone, Debug, PartialEq)]
+pub struct ViewDetections {
+    /// Which view.
+    pub view: ViewId,
+    /// Its detections.
+    pub detections: Vec<Detection>,
+    /// Gripper fingers' mask (for `holding` and for predicting carried objects).
+    pub gripper: Option<Mask>,
+}
+
+/// Thresholds of multi-view association.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(default, deny_unknown_fields)]
+pub struct AssociationConfig {
+    /// Semantic matching accepts pairs with embedding cosine distance below this. Default 0.2.
+    pub tau_vis: f32,
+    /// Geometric matching accepts pairs whose normalized signatures differ (mean absolute
+    /// difference) by less than this. Default 0.15.
+    pub tau_geo: f32,
+    /// Fewest anchors for geometric matching (one anchor gives a constant signature). Default 2.
+    pub min_anchors: usize,
+}
+
+impl Default for AssociationConfig {
+    fn default() -> Self {
+        Self { tau_vis: 0.2, tau_geo: 0.15, min_anchors: 2 }
+    }
+}
+
+impl AssociationConfig {
+    /// Checks the thresholds are finite and positive.
+    pub fn validate(&self) -> Result<()> {
+        for (name, value) in [("tau_vis", self.tau_vis), ("tau_geo", self.tau_geo)] {
+            if !value.is_finite() || value <= 0.0 || value > 2.0 {
+                return Err(CoreError::InvalidThreshold {
+                    name,
+                    value: f64::from(value),
+                    reason: "must be a finite number in (0, 2]",
+                });
+            }
+        }
+        Ok(())
+    }
+}
+
+/// A view-consistent object: for each view that sees it, the index of its detection there.
+#[derive(Clone, Debug, PartialEq, Eq, PartialOrd, Ord)]
+pub struct Cluster {
+    /// View index (into the input slice) -> detection index in that view.
+    pub members: BTreeMap<usize, usize>,
+}
+
+/// Cosine distance `1 - cos(a, b)`, `None` when either is missing, empty, zero or of another
+/// length.
+pub(crate) fn cosine_distance(a: Option<&[f32]>, b: Option<&[f32]>) -> Option<f64> {
+    let (a, b) = (a?, b?);
+    if a.len() != b.len() || a.is_empty() {
+        return None;
+    }
+    let (mut dot, mut na, mut nb) = (0f64, 0f64, 0f64);
+    for (x, y) in a.iter().zip(b) {
+        let (x, y) = (f64::from(*x), f64::from(*y));
+        dot += x * y;
+        na += x * x;
+        nb += y * y;
+    }
+    let norm = (na * nb).sqrt();
+    (norm > 0.0 && norm.is_finite()).then(|| 1.0 - dot / norm)
+}
+
+/// Per-detection geometry, computed once.
+pub(crate) fn summarize(views: &[ViewDetections]) -> Result<Vec<Vec<MaskSummary>>> {
+    views
+        .iter()
+        .map(|v| {
+            v.detections
+                .iter()
+                .enumerate()
+                .map(|(i, d)| {
+                    d.mask.summary().ok_or_else(|| {
+                        CoreError::EmptyMask(format!("detection {i} (`{}`) in view `{}`", d.label, v.view))
+                    })
+                })
+                .collect()
+        })
+        .collect()
+}
+
+/// Distance signature of `point` to `anchors`, normalized by its largest entry; `None` when
+/// every anchor coincides with the point.
+pub(crate) fn signature(point: crate::PixelPoint, anchors: &[crate::PixelPoint]) -> Option<Vec<f64>> {
+    let d: Vec<f64> = anchors.iter().map(|a| f64::from(point.distance(a))).collect();
+    let max = d.iter().copied().fold(0.0, f64::max);
+    (max > 0.0).then(|| d.iter().map(|x| x / max).collect())
+}
+
+/// Mean absolute difference of two signatures of equal length.
+pub(crate) fn signature_distance(a: &[f64], b: &[f64]) -> f64 {
+    a.iter().zip(b).map(|(x, y)| (x - y).abs()).sum::<f64>() / a.len().max(1) as f64
+}
+
+/// Links the detections of several views into view-consistent clusters (see the module docs).
+/// Every detection ends up in exactly one cluster; the result is sorted canonically (by label,
+/// then by first view, then by centroid), so it does not depend on the order of detections.
+pub fn associate_views(views: &[ViewDetections], config: &AssociationConfig) -> Result<Vec<Cluster>> {
+    config.validate()?;
+    let summaries = summarize(views)?;
+    let mut clusters: Vec<Cluster> = Vec::new();
+    for (v, view) in views.iter().enumerate() {
+        let detections = &view.detections;
+        let label_of = |c: &Cluster| {
+            let (&u, &i) = c.members.iter().next()?;
+            Some(views[u].detections[i].label.as_str())
+        };
+        // 1. Semantic matching against the clusters built from earlier views.
+        let semantic: Vec<Vec<Option<f64>>> = clusters
+            .iter()
+            .map(|c| {
+                let embedding = cluster_embedding(views, c);
+                detections
+                    .iter()
+                    .map(|d| {
+                        if label_of(c) != Some(d.label.as_str()) {
+                            return None;
+                        }
+                        cosine_distance(embedding.as_deref(), d.embedding.as_deref())
+                    })
+                    .collect()
+            })
+            .collect();
+        let mut taken = vec![false; detections.len()];
+        let mut matched_cluster = vec![false; clusters.len()];
+        for (c, d) in assign::assign(&semantic, detections.len(), f64::from(config.tau_vis)) {
+            clusters[c].members.insert(v, d);
+            taken[d] = true;
+            matched_cluster[c] = true;
+        }
+        // 2. Geometric matching of the rest, relative to the semantic anchors.
+        let anchors: Vec<usize> = (0..clusters.len()).filter(|&c| matched_cluster[c]).collect();
+        if anchors.len() >= config.min_anchors.max(1) {
+            let open: Vec<usize> = (0..clusters.len()).filter(|&c| !matched_cluster[c]).collect();
+            let free: Vec<usize> = (0..detections.len()).filter(|&d| !taken[d]).collect();
+            let geometric: Vec<Vec<Option<f64>>> = open
+                .iter()
+                .map(|&c| {
+                    free.iter()
+                        .map(|&d| {
+                            if label_of(&clusters[c]) != Some(detections[d].label.as_str()) {
+                                return None;
+                            }
+                            geometric_cost(&clusters, &summaries, &anchors, c, v, d, config)
+                        })
+                        .collect()
+                })
+                .collect();
+            for (row, col) in assign::assign(&geometric, free.len(), f64::from(config.tau_geo)) {
+                clusters[open[row]].members.insert(v, free[col]);
+                taken[free[col]] = true;
+            }
+        }
+        // 3. The rest start new clusters.
+        for (d, _) in taken.iter().enumerate().filter(|(_, t)| !**t) {
+            clusters.push(Cluster { members: BTreeMap::from([(v, d)]) });
+        }
+    }
+    let key = |c: &Cluster| {
+        let (&u, &i) = c.members.iter().next().map_or((&0, &0), |m| m);
+        let s = summaries[u][i];
+        (views[u].detections[i].label.clone(), u, s.centroid.y.to_bits(), s.centroid.x.to_bits(), i)
+    };
+    clusters.sort_by_cached_key(key);
+    Ok(clusters)
+}
+
+/// Signature distance between unmatched cluster `c` (in the first earlier view where it and
+/// enough anchors are seen) and detection `d` of view `v`.
+fn geometric_cost(
+    clusters: &[Cluster],
+    summaries: &[Vec<MaskSummary>],
+    anchors: &[usize],
+    c: usize,
+    v: usize,
+    d: usize,
+    config: &AssociationConfig,
+) -> Option<f64> {
+    for (&u, &i) in &clusters[c].members {
+        let shared: Vec<usize> = anchors.iter().copied().filter(|&a| clusters[a].members.contains_key(&u)).collect();
+        if shared.len() < config.min_anchors.max(1) {
+            continue;
+        }
+        let in_u: Vec<_> = shared.iter().map(|&a| summaries[u][clusters[a].members[&u]].centroid).collect();
+        let in_v: Vec<_> = shared.iter().map(|&a| summaries[v][clusters[a].members[&v]].centroid).collect();
+        let sig_c = signature(summaries[u][i].centroid, &in_u)?;
+        let sig_d = signature(summaries[v][d].centroid, &in_v)?;
+        return Some(signature_distance(&sig_c, &sig_d));
+    }
+    None
+}
+
+/// Mean of the members' embeddings (all present ones of one length).
+fn cluster_embedding(views: &[ViewDetections], c: &Cluster) -> Option<Vec<f32>> {
+    let mut sum: Option<Vec<f32>> = None;
+    for (&u, &i) in &c.members {
+        let Some(e) = views[u].detections[i].embedding.as_ref() else { continue };
+        match &mut sum {
+            None => sum = Some(e.clone()),
+            Some(s) if s.len() == e.len() => s.iter_mut().zip(e).for_each(|(a, b)| *a += b),
+            Some(_) => {}
+        }
+    }
+    sum
+}
+
+#[cfg(test)]
+mod tests;

@@ -1,0 +1,150 @@
+use super::*;
+use crate::mask::{PixelBox, PixelPoint};
+use proptest::prelude::*;
+
+fn det(label: &str, x: u32, y: u32, embedding: Option<Vec<f32>>) -> Detection {
+    let mut m = Mask::new(320, 240).unwrap();
+    m.fill_box(PixelBox::new(x, y, x + 12, y + 12));
+    Detection { embedding, ..Detection::new(label, m) }
+}
+
+fn view(name: &str, detections: Vec<Detection>) -> ViewDetections {
+    ViewDetections { view: ViewId::new(name), detections, gripper: None }
+}
+
+fn members(clusters: &[Cluster]) -> Vec<Vec<(usize, usize)>> {
+    let mut out: Vec<Vec<(usize, usize)>> =
+        clusters.iter().map(|c| c.members.iter().map(|(&v, &d)| (v, d)).collect()).collect();
+    out.sort();
+    out
+}
+
+#[test]
+fn semantic_matching_links_by_embedding_and_label() {
+    let red = Some(vec![1.0, 0.0, 0.0]);
+    let blue = Some(vec![0.0, 1.0, 0.1]);
+    let a = view("a", vec![det("cup", 10, 10, red.clone()), det("cup", 100, 10, blue.clone())]);
+    // The other view sees them in swapped places and order: only embeddings can tell.
+    let b = view("b", vec![det("cup", 200, 200, blue), det("cup", 50, 150, red.clone())]);
+    let clusters = associate_views(&[a, b], &AssociationConfig::default()).unwrap();
+    assert_eq!(members(&clusters), vec![vec![(0, 0), (1, 1)], vec![(0, 1), (1, 0)]]);
+    // A label mismatch is never linked, whatever the embedding.
+    let a = view("a", vec![det("cup", 10, 10, red.clone())]);
+    let b = view("b", vec![det("bowl", 10, 10, red)]);
+    assert_eq!(associate_views(&[a, b], &AssociationConfig::default()).unwrap().len(), 2);
+}
+
+#[test]
+fn geometric_matching_resolves_identical_objects_by_layout() {
+    // Two distinct anchors with embeddings; two identical cubes without, left and right.
+    let (p, q) = (Some(vec![1.0, 0.0]), Some(vec![0.0, 1.0]));
+    let a = view(
+        "a",
+        vec![
+            det("plate", 20, 100, p.clone()),
+            det("plate", 280, 100, q.clone()),
+            det("cube", 60, 100, None),
+            det("cube", 240, 100, None),
+        ],
+    );
+    // View b is mirrored and scaled: left/right swap, distances halve.
+    let b = view(
+        "b",
+        vec![
+            det("cube", 200, 50, None),
+            det("cube", 120, 50, None),
+            det("plate", 220, 50, p),
+            det("plate", 100, 50, q),
+        ],
+    );
+    let clusters = associate_views(&[a, b], &AssociationConfig::default()).unwrap();
+    let m = members(&clusters);
+    assert!(m.contains(&vec![(0, 2), (1, 0)]), "{m:?}");
+    assert!(m.contains(&vec![(0, 3), (1, 1)]), "{m:?}");
+    assert_eq!(m.len(), 4);
+}
+
+#[test]
+fn views_with_different_subsets_and_a_single_view() {
+    let e = |x: f32| Some(vec![x, 1.0 - x]);
+    let a = view("a", vec![det("cup", 10, 10, e(0.0)), det("cube", 40, 10, e(1.0))]);
+    let b = view("b", vec![det("cup", 10, 10, e(0.0)), det("plate", 90, 90, e(0.5))]);
+    let clusters = associate_views(&[a.clone(), b], &AssociationConfig::default()).unwrap();
+    assert_eq!(members(&clusters), vec![vec![(0, 0), (1, 0)], vec![(0, 1)], vec![(1, 1)]]);
+    let single = associate_views(&[a], &AssociationConfig::default()).unwrap();
+    assert_eq!(single.len(), 2);
+    assert!(associate_views(&[], &AssociationConfig::default()).unwrap().is_empty());
+}
+
+#[test]
+fn bad_input_is_a_typed_error() {
+    let empty = Detection::new("cup", Mask::new(10, 10).unwrap());
+    let err = associate_views(&[view("a", vec![empty])], &AssociationConfig::default()).unwrap_err();
+    assert!(matches!(err, CoreError::EmptyMask(_)), "{err}");
+    let bad = AssociationConfig { tau_vis: f32::NAN, ..AssociationConfig::default() };
+    assert!(matches!(associate_views(&[], &bad), Err(CoreError::InvalidThreshold { .. })));
+    assert_eq!(cosine_distance(Some(&[1.0, 0.0]), Some(&[1.0])), None);
+    assert_eq!(cosine_distance(Some(&[0.0, 0.0]), Some(&[1.0, 0.0])), None);
+}
+
+prop_compose! {
+    /// A scene of up to 6 objects at distinct places, seen by two views (the second shifted),
+    /// each view missing some objects.
+    fn scene()(n in 2usize..6, seed in prop::collection::vec((0u32..40, 0u32..18, any::<bool>(), any::<bool>(), 0u8..3), 6))
+        -> (Vec<ViewDetections>, usize) {
+        let mut a = Vec::new();
+        let mut b = Vec::new();
+        let labels = ["cup", "cube", "plate"];
+        for (k, &(gx, gy, in_a, in_b, label)) in seed.iter().take(n).enumerate() {
+            // Distinct columns per object, so no two objects coincide.
+            let (x, y) = (k as u32 * 50 + gx, gy * 12);
+            let embedding = Some(vec![k as f32, 1.0, (k * k) as f32 * 0.5]);
+            let label = labels[label as usize];
+            if in_a || !in_b { a.push(det(label, x, y, embedding.clone())); }
+            if in_b { b.push(det(label, x / 2 + 10, y / 2 + 5, embedding)); }
+        }
+        (vec![view("a", a), view("b", b)], n)
+    }
+}
+
+proptest! {
+    #[test]
+    fn association_is_invariant_to_detection_order((views, _n) in scene(), rot_a in 0usize..6, rot_b in 0usize..6) {
+        let config = AssociationConfig::default();
+        let base = associate_views(&views, &config).unwrap();
+        let mut permuted = views.clone();
+        let la = permuted[0].detections.len().max(1);
+        let lb = permuted[1].detections.len().max(1);
+        permuted[0].detections.rotate_left(rot_a % la);
+        permuted[1].detections.rotate_left(rot_b % lb);
+        permuted[1].detections.reverse();
+        let again = associate_views(&permuted, &config).unwrap();
+        // Map the permuted clusters back to original detection indices, then compare.
+        let back = |v: usize, i: usize| {
+            let len = views[v].detections.len();
+            if v == 0 { (i + rot_a % la) % len } else { ((len - 1 - i) + rot_b % lb) % len }
+        };
+        let canon = |cs: &[Cluster], f: &dyn Fn(usize, usize) -> usize| {
+            let mut out: Vec<Vec<(usize, usize)>> = cs.iter()
+                .map(|c| c.members.iter().map(|(&v, &d)| (v, f(v, d))).collect())
+                .collect();
+            out.sort();
+            out
+        };
+        prop_assert_eq!(canon(&base, &|_, d| d), canon(&again, &back));
+        // Canonical order: the same sequence of clusters, not just the same set.
+        let seq = |cs: &[Cluster], f: &dyn Fn(usize, usize) -> usize| -> Vec<Vec<(usize, usize)>> {
+            cs.iter().map(|c| c.members.iter().map(|(&v, &d)| (v, f(v, d))).collect()).collect()
+        };
+        prop_assert_eq!(seq(&base, &|_, d| d), seq(&again, &back));
+    }
+}
+
+#[test]
+fn signature_normalizes_scale() {
+    let anchors = [PixelPoint::new(0.0, 0.0), PixelPoint::new(10.0, 0.0)];
+    let big = [PixelPoint::new(0.0, 0.0), PixelPoint::new(20.0, 0.0)];
+    let s1 = signature(PixelPoint::new(2.0, 0.0), &anchors).unwrap();
+    let s2 = signature(PixelPoint::new(4.0, 0.0), &big).unwrap();
+    assert!(signature_distance(&s1, &s2) < 1e-9);
+}
