@@ -10,6 +10,7 @@ mod graph;
 mod ids;
 mod mask;
 mod relations;
+mod tracker;
 
 pub use association::{associate_views, AssociationConfig, Cluster, Detection, ViewDetections};
 pub use error::{CoreError, Result};
@@ -18,4 +19,7 @@ pub use ids::{ObjectId, StepIndex, ViewId};
 pub use mask::{CocoRle, Mask, MaskSummary, PixelBox, PixelPoint, MAX_MASK_SIDE_PX};
 pub use relations::{
     induce_relations, RelationConfig, RelationEvidence, SceneObject, SceneRelations, ViewScene,
+};
+pub use tracker::{
+    AllRelevant, GraphTracker, Observation, RelevanceFilter, TrackerConfig, UpdateReport,
 };

@@ -158,3 +158,49 @@ pub fn write(dir: &Path) -> std::io::Result<()> {
     });
     std::fs::write(dir.join("scene.json"), manifest.to_string())
 }
+
+/// The scene as detector output: the ten objects (with 16-d embeddings) plus two distractor
+/// bottles per view, 12 detections a view, and the gripper masks.
+pub fn observation() -> codegraph_core::Observation {
+    use codegraph_core::{Detection, Observation, ViewDetections};
+    let masks = masks();
+    let embedding = |i: usize| {
+        (0..16)
+            .map(|k| ((i * 7 + k * 3) % 11) as f32)
+            .collect::<Vec<f32>>()
+    };
+    let views = masks
+        .views
+        .iter()
+        .zip(&masks.objects)
+        .zip(&masks.grippers)
+        .map(|((view, objects), gripper)| {
+            let mut detections: Vec<Detection> = objects
+                .iter()
+                .map(|(i, m)| Detection {
+                    embedding: Some(embedding(*i)),
+                    ..Detection::new(OBJECTS[*i].1, m.clone())
+                })
+                .collect();
+            for (k, x) in [560u32, 600].into_iter().enumerate() {
+                let mut m = Mask::new(WIDTH, HEIGHT).unwrap_or_else(|e| panic!("{e}"));
+                m.fill_box(PixelBox::new(
+                    x,
+                    40 + 30 * k as u32,
+                    x + 20,
+                    90 + 30 * k as u32,
+                ));
+                detections.push(Detection::new("bottle", m));
+            }
+            ViewDetections {
+                view: view.clone(),
+                detections,
+                gripper: gripper.clone(),
+            }
+        })
+        .collect();
+    Observation {
+        views,
+        gripper_closed: true,
+    }
+}

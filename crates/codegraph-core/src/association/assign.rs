@@ -9,7 +9,11 @@ const SCALE: f64 = 1e6;
 /// Rows x columns costs; `None` = infeasible. Returns the `(row, column)` pairs of the
 /// assignment that minimizes total cost where every row may instead stay unassigned at cost
 /// `reject`; only pairs with cost below `reject` are returned, sorted by row.
-pub(crate) fn assign(costs: &[Vec<Option<f64>>], columns: usize, reject: f64) -> Vec<(usize, usize)> {
+pub(crate) fn assign(
+    costs: &[Vec<Option<f64>>],
+    columns: usize,
+    reject: f64,
+) -> Vec<(usize, usize)> {
     let rows = costs.len();
     if rows == 0 || columns == 0 {
         return Vec::new();
@@ -21,7 +25,11 @@ pub(crate) fn assign(costs: &[Vec<Option<f64>>], columns: usize, reject: f64) ->
     let mut values = Vec::with_capacity(rows * width);
     for (r, row) in costs.iter().enumerate() {
         for c in 0..columns {
-            let cost = row.get(c).copied().flatten().filter(|x| x.is_finite() && *x < reject);
+            let cost = row
+                .get(c)
+                .copied()
+                .flatten()
+                .filter(|x| x.is_finite() && *x < reject);
             values.push(cost.map_or(infeasible, |x| (x.max(0.0) * SCALE).round() as i64));
         }
         for dummy in 0..rows {
@@ -52,7 +60,10 @@ mod tests {
 
     #[test]
     fn rejects_and_handles_rectangles() {
-        let costs = vec![vec![Some(0.5), None, Some(0.1)], vec![None, None, Some(0.2)]];
+        let costs = vec![
+            vec![Some(0.5), None, Some(0.1)],
+            vec![None, None, Some(0.2)],
+        ];
         assert_eq!(assign(&costs, 3, 0.4), vec![(0, 2)]);
         assert_eq!(assign(&costs, 3, 1.0), vec![(0, 0), (1, 2)]);
         let tall = vec![vec![Some(0.3)], vec![Some(0.1)], vec![Some(0.2)]];

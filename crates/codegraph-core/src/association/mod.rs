@@ -65,7 +65,11 @@ pub struct AssociationConfig {
 
 impl Default for AssociationConfig {
     fn default() -> Self {
-        Self { tau_vis: 0.2, tau_geo: 0.15, min_anchors: 2 }
+        Self {
+            tau_vis: 0.2,
+            tau_geo: 0.15,
+            min_anchors: 2,
+        }
     }
 }
 
@@ -120,7 +124,10 @@ pub(crate) fn summarize(views: &[ViewDetections]) -> Result<Vec<Vec<MaskSummary>
                 .enumerate()
                 .map(|(i, d)| {
                     d.mask.summary().ok_or_else(|| {
-                        CoreError::EmptyMask(format!("detection {i} (`{}`) in view `{}`", d.label, v.view))
+                        CoreError::EmptyMask(format!(
+                            "detection {i} (`{}`) in view `{}`",
+                            d.label, v.view
+                        ))
                     })
                 })
                 .collect()
@@ -130,8 +137,14 @@ pub(crate) fn summarize(views: &[ViewDetections]) -> Result<Vec<Vec<MaskSummary>
 
 /// Distance signature of `point` to `anchors`, normalized by its largest entry; `None` when
 /// every anchor coincides with the point.
-pub(crate) fn signature(point: crate::PixelPoint, anchors: &[crate::PixelPoint]) -> Option<Vec<f64>> {
-    let d: Vec<f64> = anchors.iter().map(|a| f64::from(point.distance(a))).collect();
+pub(crate) fn signature(
+    point: crate::PixelPoint,
+    anchors: &[crate::PixelPoint],
+) -> Option<Vec<f64>> {
+    let d: Vec<f64> = anchors
+        .iter()
+        .map(|a| f64::from(point.distance(a)))
+        .collect();
     let max = d.iter().copied().fold(0.0, f64::max);
     (max > 0.0).then(|| d.iter().map(|x| x / max).collect())
 }
@@ -143,8 +156,11 @@ pub(crate) fn signature_distance(a: &[f64], b: &[f64]) -> f64 {
 
 /// Links the detections of several views into view-consistent clusters (see the module docs).
 /// Every detection ends up in exactly one cluster; the result is sorted canonically (by label,
-/// then by first view, then by centroid), so it does not depend on the order of detections.
-pub fn associate_views(views: &[ViewDetections], config: &AssociationConfig) -> Result<Vec<Cluster>> {
+/// then by first view, then by centroid x and y), so it does not depend on detection order.
+pub fn associate_views(
+    views: &[ViewDetections],
+    config: &AssociationConfig,
+) -> Result<Vec<Cluster>> {
     config.validate()?;
     let summaries = summarize(views)?;
     let mut clusters: Vec<Cluster> = Vec::new();
@@ -178,9 +194,13 @@ pub fn associate_views(views: &[ViewDetections], config: &AssociationConfig) -> 
             matched_cluster[c] = true;
         }
         // 2. Geometric matching of the rest, relative to the semantic anchors.
-        let anchors: Vec<usize> = (0..clusters.len()).filter(|&c| matched_cluster[c]).collect();
+        let anchors: Vec<usize> = (0..clusters.len())
+            .filter(|&c| matched_cluster[c])
+            .collect();
         if anchors.len() >= config.min_anchors.max(1) {
-            let open: Vec<usize> = (0..clusters.len()).filter(|&c| !matched_cluster[c]).collect();
+            let open: Vec<usize> = (0..clusters.len())
+                .filter(|&c| !matched_cluster[c])
+                .collect();
             let free: Vec<usize> = (0..detections.len()).filter(|&d| !taken[d]).collect();
             let geometric: Vec<Vec<Option<f64>>> = open
                 .iter()
@@ -202,13 +222,21 @@ pub fn associate_views(views: &[ViewDetections], config: &AssociationConfig) -> 
         }
         // 3. The rest start new clusters.
         for (d, _) in taken.iter().enumerate().filter(|(_, t)| !**t) {
-            clusters.push(Cluster { members: BTreeMap::from([(v, d)]) });
+            clusters.push(Cluster {
+                members: BTreeMap::from([(v, d)]),
+            });
         }
     }
     let key = |c: &Cluster| {
         let (&u, &i) = c.members.iter().next().map_or((&0, &0), |m| m);
         let s = summaries[u][i];
-        (views[u].detections[i].label.clone(), u, s.centroid.y.to_bits(), s.centroid.x.to_bits(), i)
+        (
+            views[u].detections[i].label.clone(),
+            u,
+            s.centroid.x.to_bits(),
+            s.centroid.y.to_bits(),
+            i,
+        )
     };
     clusters.sort_by_cached_key(key);
     Ok(clusters)
@@ -226,12 +254,22 @@ fn geometric_cost(
     config: &AssociationConfig,
 ) -> Option<f64> {
     for (&u, &i) in &clusters[c].members {
-        let shared: Vec<usize> = anchors.iter().copied().filter(|&a| clusters[a].members.contains_key(&u)).collect();
+        let shared: Vec<usize> = anchors
+            .iter()
+            .copied()
+            .filter(|&a| clusters[a].members.contains_key(&u))
+            .collect();
         if shared.len() < config.min_anchors.max(1) {
             continue;
         }
-        let in_u: Vec<_> = shared.iter().map(|&a| summaries[u][clusters[a].members[&u]].centroid).collect();
-        let in_v: Vec<_> = shared.iter().map(|&a| summaries[v][clusters[a].members[&v]].centroid).collect();
+        let in_u: Vec<_> = shared
+            .iter()
+            .map(|&a| summaries[u][clusters[a].members[&u]].centroid)
+            .collect();
+        let in_v: Vec<_> = shared
+            .iter()
+            .map(|&a| summaries[v][clusters[a].members[&v]].centroid)
+            .collect();
         let sig_c = signature(summaries[u][i].centroid, &in_u)?;
         let sig_d = signature(summaries[v][d].centroid, &in_v)?;
         return Some(signature_distance(&sig_c, &sig_d));
@@ -243,7 +281,9 @@ fn geometric_cost(
 fn cluster_embedding(views: &[ViewDetections], c: &Cluster) -> Option<Vec<f32>> {
     let mut sum: Option<Vec<f32>> = None;
     for (&u, &i) in &c.members {
-        let Some(e) = views[u].detections[i].embedding.as_ref() else { continue };
+        let Some(e) = views[u].detections[i].embedding.as_ref() else {
+            continue;
+        };
         match &mut sum {
             None => sum = Some(e.clone()),
             Some(s) if s.len() == e.len() => s.iter_mut().zip(e).for_each(|(a, b)| *a += b),

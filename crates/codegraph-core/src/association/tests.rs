@@ -5,16 +5,25 @@ use proptest::prelude::*;
 fn det(label: &str, x: u32, y: u32, embedding: Option<Vec<f32>>) -> Detection {
     let mut m = Mask::new(320, 240).unwrap();
     m.fill_box(PixelBox::new(x, y, x + 12, y + 12));
-    Detection { embedding, ..Detection::new(label, m) }
+    Detection {
+        embedding,
+        ..Detection::new(label, m)
+    }
 }
 
 fn view(name: &str, detections: Vec<Detection>) -> ViewDetections {
-    ViewDetections { view: ViewId::new(name), detections, gripper: None }
+    ViewDetections {
+        view: ViewId::new(name),
+        detections,
+        gripper: None,
+    }
 }
 
 fn members(clusters: &[Cluster]) -> Vec<Vec<(usize, usize)>> {
-    let mut out: Vec<Vec<(usize, usize)>> =
-        clusters.iter().map(|c| c.members.iter().map(|(&v, &d)| (v, d)).collect()).collect();
+    let mut out: Vec<Vec<(usize, usize)>> = clusters
+        .iter()
+        .map(|c| c.members.iter().map(|(&v, &d)| (v, d)).collect())
+        .collect();
     out.sort();
     out
 }
@@ -23,15 +32,32 @@ fn members(clusters: &[Cluster]) -> Vec<Vec<(usize, usize)>> {
 fn semantic_matching_links_by_embedding_and_label() {
     let red = Some(vec![1.0, 0.0, 0.0]);
     let blue = Some(vec![0.0, 1.0, 0.1]);
-    let a = view("a", vec![det("cup", 10, 10, red.clone()), det("cup", 100, 10, blue.clone())]);
+    let a = view(
+        "a",
+        vec![
+            det("cup", 10, 10, red.clone()),
+            det("cup", 100, 10, blue.clone()),
+        ],
+    );
     // The other view sees them in swapped places and order: only embeddings can tell.
-    let b = view("b", vec![det("cup", 200, 200, blue), det("cup", 50, 150, red.clone())]);
+    let b = view(
+        "b",
+        vec![det("cup", 200, 200, blue), det("cup", 50, 150, red.clone())],
+    );
     let clusters = associate_views(&[a, b], &AssociationConfig::default()).unwrap();
-    assert_eq!(members(&clusters), vec![vec![(0, 0), (1, 1)], vec![(0, 1), (1, 0)]]);
+    assert_eq!(
+        members(&clusters),
+        vec![vec![(0, 0), (1, 1)], vec![(0, 1), (1, 0)]]
+    );
     // A label mismatch is never linked, whatever the embedding.
     let a = view("a", vec![det("cup", 10, 10, red.clone())]);
     let b = view("b", vec![det("bowl", 10, 10, red)]);
-    assert_eq!(associate_views(&[a, b], &AssociationConfig::default()).unwrap().len(), 2);
+    assert_eq!(
+        associate_views(&[a, b], &AssociationConfig::default())
+            .unwrap()
+            .len(),
+        2
+    );
 }
 
 #[test]
@@ -67,22 +93,40 @@ fn geometric_matching_resolves_identical_objects_by_layout() {
 #[test]
 fn views_with_different_subsets_and_a_single_view() {
     let e = |x: f32| Some(vec![x, 1.0 - x]);
-    let a = view("a", vec![det("cup", 10, 10, e(0.0)), det("cube", 40, 10, e(1.0))]);
-    let b = view("b", vec![det("cup", 10, 10, e(0.0)), det("plate", 90, 90, e(0.5))]);
+    let a = view(
+        "a",
+        vec![det("cup", 10, 10, e(0.0)), det("cube", 40, 10, e(1.0))],
+    );
+    let b = view(
+        "b",
+        vec![det("cup", 10, 10, e(0.0)), det("plate", 90, 90, e(0.5))],
+    );
     let clusters = associate_views(&[a.clone(), b], &AssociationConfig::default()).unwrap();
-    assert_eq!(members(&clusters), vec![vec![(0, 0), (1, 0)], vec![(0, 1)], vec![(1, 1)]]);
+    assert_eq!(
+        members(&clusters),
+        vec![vec![(0, 0), (1, 0)], vec![(0, 1)], vec![(1, 1)]]
+    );
     let single = associate_views(&[a], &AssociationConfig::default()).unwrap();
     assert_eq!(single.len(), 2);
-    assert!(associate_views(&[], &AssociationConfig::default()).unwrap().is_empty());
+    assert!(associate_views(&[], &AssociationConfig::default())
+        .unwrap()
+        .is_empty());
 }
 
 #[test]
 fn bad_input_is_a_typed_error() {
     let empty = Detection::new("cup", Mask::new(10, 10).unwrap());
-    let err = associate_views(&[view("a", vec![empty])], &AssociationConfig::default()).unwrap_err();
+    let err =
+        associate_views(&[view("a", vec![empty])], &AssociationConfig::default()).unwrap_err();
     assert!(matches!(err, CoreError::EmptyMask(_)), "{err}");
-    let bad = AssociationConfig { tau_vis: f32::NAN, ..AssociationConfig::default() };
-    assert!(matches!(associate_views(&[], &bad), Err(CoreError::InvalidThreshold { .. })));
+    let bad = AssociationConfig {
+        tau_vis: f32::NAN,
+        ..AssociationConfig::default()
+    };
+    assert!(matches!(
+        associate_views(&[], &bad),
+        Err(CoreError::InvalidThreshold { .. })
+    ));
     assert_eq!(cosine_distance(Some(&[1.0, 0.0]), Some(&[1.0])), None);
     assert_eq!(cosine_distance(Some(&[0.0, 0.0]), Some(&[1.0, 0.0])), None);
 }

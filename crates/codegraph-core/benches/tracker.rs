@@ -1,0 +1,47 @@
+//! `cargo bench -p codegraph-core --bench tracker`: one full online update step (2 views at
+//! 640x480, 10 tracked objects, 12 detections a view: matching, pending candidates, carry,
+//! relation refresh).
+
+#![allow(missing_docs)]
+
+#[path = "scene/mod.rs"]
+mod scene;
+
+use codegraph_core::{Detection, GraphTracker, TrackerConfig, ViewId};
+
+fn main() {
+    divan::main();
+}
+
+#[divan::bench]
+fn update_step_2_views_10_objects_12_detections(bencher: divan::Bencher<'_, '_>) {
+    let observation = scene::observation();
+    let relevant = |d: &Detection| d.label != "bottle";
+    let views = vec![ViewId::new("shoulder"), ViewId::new("wrist")];
+    let mut tracker = GraphTracker::init(
+        "bench",
+        views,
+        &observation,
+        &relevant,
+        TrackerConfig::default(),
+    )
+    .unwrap_or_else(|e| panic!("{e}"));
+    assert_eq!(tracker.graph().nodes().len(), 10);
+    bencher.bench_local(|| tracker.update(divan::black_box(&observation), &relevant));
+}
+
+#[divan::bench]
+fn init_2_views_10_objects(bencher: divan::Bencher<'_, '_>) {
+    let observation = scene::observation();
+    let relevant = |d: &Detection| d.label != "bottle";
+    let views = vec![ViewId::new("shoulder"), ViewId::new("wrist")];
+    bencher.bench_local(|| {
+        GraphTracker::init(
+            "bench",
+            views.clone(),
+            &observation,
+            &relevant,
+            TrackerConfig::default(),
+        )
+    });
+}

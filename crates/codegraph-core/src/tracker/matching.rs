@@ -1,0 +1,244 @@
+//! Matching detections to nodes: prediction of carried objects, per-view optimal assignment
+//! (IoU, motion, appearance; label, attribute and motion gates), and cross-view completion by
+//! distance signatures.
+
+use super::GraphTracker;
+use crate::association::{
+    assign::assign, cosine_distance, signature, signature_distance, ViewDetections,
+};
+use crate::graph::{Relation, SemanticGraph};
+use crate::ids::{ObjectId, ViewId};
+use crate::mask::{Mask, MaskSummary, PixelPoint};
+use std::collections::{BTreeMap, BTreeSet};
+
+/// `(node, view index) -> detection index`.
+pub(super) type Matches = BTreeMap<(ObjectId, usize), usize>;
+
+/// A node's expected mask in a view at this step.
+pub(super) struct Predicted {
+    mask: Mask,
+    summary: MaskSummary,
+}
+
+/// The held object and everything resting in or on it, transitively.
+pub(super) fn carried(graph: &SemanticGraph) -> BTreeSet<ObjectId> {
+    let mut carried: BTreeSet<ObjectId> = graph.robot().holding.iter().cloned().collect();
+    loop {
+        let before = carried.len();
+        for e in graph.edges() {
+            if e.rel != Relation::Near && carried.contains(&e.dst) {
+                carried.insert(e.src.clone());
+            }
+        }
+        if carried.len() == before {
+            return carried;
+        }
+    }
+}
+
+/// The image diagonal of the first mask found (1 when there is none).
+pub(super) fn diagonal(views: &[ViewDetections]) -> f32 {
+    views
+        .iter()
+        .flat_map(|v| {
+            v.detections
+                .iter()
+                .map(|d| d.mask.size())
+                .chain(v.gripper.iter().map(Mask::size))
+        })
+        .next()
+        .map_or(1.0, |(w, h)| (w as f32).hypot(h as f32).max(1.0))
+}
+
+/// Attributes present on both sides must agree (`color = black` never matches `blue`).
+pub(super) fn attributes_agree(a: &BTreeMap<String, String>, b: &BTreeMap<String, String>) -> bool {
+    a.iter().all(|(k, v)| b.get(k).is_none_or(|w| w == v))
+}
+
+/// Expected masks: the last grounding, moved with the gripper for carried objects.
+pub(super) fn predict(
+    tracker: &GraphTracker,
+    observed: &[ViewDetections],
+) -> BTreeMap<(ObjectId, ViewId), Predicted> {
+    let carried = carried(&tracker.graph);
+    let mut out = BTreeMap::new();
+    for node in tracker.graph.nodes() {
+        for (view, grounding) in &node.views {
+            let shift = carried
+                .contains(&node.id)
+                .then(|| {
+                    let now = observed
+                        .iter()
+                        .find(|v| &v.view == view)?
+                        .gripper
+                        .as_ref()?
+                        .centroid()?;
+                    let before = tracker.gripper_centroids.get(view)?;
+                    Some((now.x - before.x, now.y - before.y))
+                })
+                .flatten();
+            let mask = match shift {
+                Some((dx, dy)) => grounding
+                    .mask()
+                    .translated(dx.round() as i32, dy.round() as i32),
+                None => grounding.mask().clone(),
+            };
+            if let Some(summary) = mask.summary() {
+                out.insert((node.id.clone(), view.clone()), Predicted { mask, summary });
+            }
+        }
+    }
+    out
+}
+
+fn iou(a: &Mask, sa: &MaskSummary, b: &Mask, sb: &MaskSummary) -> f64 {
+    let Some(region) = sa.bbox.intersect(&sb.bbox) else {
+        return 0.0;
+    };
+    let inter = a.intersection_area_within(b, region);
+    inter as f64 / (sa.area + sb.area - inter) as f64
+}
+
+/// Per-view optimal assignment of detections to nodes.
+pub(super) fn match_views(
+    tracker: &GraphTracker,
+    observed: &[ViewDetections],
+    prediction: &BTreeMap<(ObjectId, ViewId), Predicted>,
+) -> Matches {
+    let config = &tracker.config;
+    let tau = f64::from(config.association.tau_vis);
+    let diag = f64::from(diagonal(observed));
+    let nodes = tracker.graph.nodes();
+    let mut matches = Matches::new();
+    for (v, view) in observed.iter().enumerate() {
+        let summaries: Vec<Option<MaskSummary>> =
+            view.detections.iter().map(|d| d.mask.summary()).collect();
+        let costs: Vec<Vec<Option<f64>>> = nodes
+            .iter()
+            .map(|node| {
+                view.detections
+                    .iter()
+                    .zip(&summaries)
+                    .map(|(d, s)| {
+                        let s = s.as_ref()?;
+                        if node.class != d.label
+                            || !attributes_agree(&node.attributes, &d.attributes)
+                        {
+                            return None;
+                        }
+                        let appearance = cosine_distance(
+                            tracker.embeddings.get(&node.id).map(Vec::as_slice),
+                            d.embedding.as_deref(),
+                        );
+                        if appearance.is_some_and(|x| x > 2.0 * tau) {
+                            return None;
+                        }
+                        let mut terms: Vec<f64> =
+                            appearance.map(|x| x / (2.0 * tau)).into_iter().collect();
+                        match prediction.get(&(node.id.clone(), view.view.clone())) {
+                            Some(p) => {
+                                let seen_before = tracker
+                                    .seen_now
+                                    .contains(&(node.id.clone(), view.view.clone()));
+                                let gate = f64::from(if seen_before {
+                                    config.max_motion
+                                } else {
+                                    config.max_motion_unseen
+                                });
+                                let motion =
+                                    f64::from(p.summary.centroid.distance(&s.centroid)) / diag;
+                                if motion > gate {
+                                    return None;
+                                }
+                                terms.push(1.0 - iou(&p.mask, &p.summary, &d.mask, s));
+                                terms.push(motion / gate);
+                            }
+                            // Never grounded in this view: appearance alone decides, at a premium;
+                            // without it, cross-view completion may still place it.
+                            None if appearance.is_some() => terms.push(0.5),
+                            None => return None,
+                        }
+                        Some(terms.iter().sum::<f64>() / terms.len() as f64)
+                    })
+                    .collect()
+            })
+            .collect();
+        for (n, d) in assign(
+            &costs,
+            view.detections.len(),
+            f64::from(config.max_match_cost),
+        ) {
+            matches.insert((nodes[n].id.clone(), v), d);
+        }
+    }
+    matches
+}
+
+/// Places nodes matched in some view but not in view `v` onto leftover detections of `v`, by
+/// their distance signatures to nodes matched in both views (the paper's geometric step).
+pub(super) fn complete_across_views(
+    tracker: &GraphTracker,
+    observed: &[ViewDetections],
+    matches: &mut Matches,
+) {
+    let config = &tracker.config.association;
+    let centroid = |v: usize, d: usize| observed[v].detections[d].mask.centroid();
+    for v in 0..observed.len() {
+        let taken: BTreeSet<usize> = matches
+            .iter()
+            .filter(|((_, w), _)| *w == v)
+            .map(|(_, d)| *d)
+            .collect();
+        let free: Vec<usize> = (0..observed[v].detections.len())
+            .filter(|d| !taken.contains(d))
+            .collect();
+        let open: Vec<(&crate::graph::Node, usize)> = tracker
+            .graph
+            .nodes()
+            .iter()
+            .filter(|n| !matches.contains_key(&(n.id.clone(), v)))
+            .filter_map(|n| {
+                (0..observed.len())
+                    .find(|&u| u != v && matches.contains_key(&(n.id.clone(), u)))
+                    .map(|u| (n, u))
+            })
+            .collect();
+        if free.is_empty() || open.is_empty() {
+            continue;
+        }
+        let costs: Vec<Vec<Option<f64>>> = open
+            .iter()
+            .map(|&(node, u)| {
+                let anchors: Vec<(PixelPoint, PixelPoint)> = tracker
+                    .graph
+                    .nodes()
+                    .iter()
+                    .filter_map(|a| {
+                        let du = *matches.get(&(a.id.clone(), u))?;
+                        let dv = *matches.get(&(a.id.clone(), v))?;
+                        Some((centroid(u, du)?, centroid(v, dv)?))
+                    })
+                    .collect();
+                free.iter()
+                    .map(|&d| {
+                        let det = &observed[v].detections[d];
+                        if anchors.len() < config.min_anchors.max(1)
+                            || det.label != node.class
+                            || !attributes_agree(&node.attributes, &det.attributes)
+                        {
+                            return None;
+                        }
+                        let (in_u, in_v): (Vec<_>, Vec<_>) = anchors.iter().copied().unzip();
+                        let own_u = centroid(u, matches[&(node.id.clone(), u)])?;
+                        let sig_u = signature(own_u, &in_u)?;
+                        let sig_v = signature(centroid(v, d)?, &in_v)?;
+                        Some(signature_distance(&sig_u, &sig_v))
+                    })
+                    .collect()
+            })
+            .collect();
+        for (row, col) in assign(&costs, free.len(), f64::from(config.tau_geo)) {
+            matches.insert((open[row].0.id.clone(), v), free[col]);
+        }
+    }
+}

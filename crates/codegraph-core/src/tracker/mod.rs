@@ -1,0 +1,479 @@
+//! Online semantic-graph update (paper section 3.2): initialization from per-view detections,
+//! then, each step, matching detections to nodes, persisting occluded objects and their
+//! relations, confirming new objects, and refreshing relations. The rules are written out in
+//! ARCHITECTURE.md ("Online update").
+
+mod config;
+mod matching;
+mod refresh;
+
+pub use config::{AllRelevant, RelevanceFilter, TrackerConfig};
+
+use crate::association::{associate_views, cosine_distance, Cluster, Detection, ViewDetections};
+use crate::error::{CoreError, Result};
+use crate::graph::{Grounding, Node, SemanticGraph};
+use crate::ids::{ObjectId, StepIndex, ViewId};
+use crate::mask::PixelPoint;
+use std::collections::{BTreeMap, BTreeSet};
+
+/// What the robot delivers each step: per-view detections and the gripper state.
+#[derive(Clone, Debug, PartialEq)]
+pub struct Observation {
+    /// One entry per view (views may be missing; a missing view sees nothing).
+    pub views: Vec<ViewDetections>,
+    /// Gripper state from proprioception.
+    pub gripper_closed: bool,
+}
+
+/// What one update did.
+#[derive(Clone, Debug, Default, PartialEq, Eq)]
+pub struct UpdateReport {
+    /// The step the graph is now at.
+    pub step: StepIndex,
+    /// Nodes matched by at least one detection.
+    pub matched: Vec<ObjectId>,
+    /// Nodes created this step.
+    pub added: Vec<ObjectId>,
+    /// Invisible nodes seen again.
+    pub reappeared: Vec<ObjectId>,
+    /// Nodes that became invisible this step (kept, with their last grounding and relations).
+    pub hidden: Vec<ObjectId>,
+    /// Relevant detections not (yet) part of any node.
+    pub unmatched_detections: usize,
+}
+
+/// A candidate object seen in consecutive steps but not yet confirmed.
+#[derive(Clone, Debug, PartialEq)]
+struct Pending {
+    label: String,
+    attributes: BTreeMap<String, String>,
+    embedding: Option<Vec<f32>>,
+    centroids: BTreeMap<ViewId, PixelPoint>,
+    seen_steps: u32,
+}
+
+/// Owns `G_t` and the state needed to update it.
+#[derive(Clone, Debug)]
+pub struct GraphTracker {
+    graph: SemanticGraph,
+    config: TrackerConfig,
+    embeddings: BTreeMap<ObjectId, Vec<f32>>,
+    /// `(node, view)` pairs matched at the latest step.
+    seen_now: BTreeSet<(ObjectId, ViewId)>,
+    gripper_centroids: BTreeMap<ViewId, PixelPoint>,
+    pending: Vec<Pending>,
+    next_index: BTreeMap<String, u32>,
+}
+
+impl GraphTracker {
+    /// Builds `G_0` from the first observation: relevant detections, associated across views.
+    pub fn init(
+        instruction: impl Into<String>,
+        views: Vec<ViewId>,
+        observation: &Observation,
+        relevance: &dyn RelevanceFilter,
+        config: TrackerConfig,
+    ) -> Result<Self> {
+        config.validate()?;
+        let mut tracker = Self {
+            graph: SemanticGraph::new(instruction, views),
+            config,
+            embeddings: BTreeMap::new(),
+            seen_now: BTreeSet::new(),
+            gripper_centroids: BTreeMap::new(),
+            pending: Vec::new(),
+            next_index: BTreeMap::new(),
+        };
+        let observed = tracker.accept(observation)?;
+        let relevant: Vec<ViewDetections> = observed
+            .iter()
+            .map(|v| ViewDetections {
+                detections: v
+                    .detections
+                    .iter()
+                    .filter(|d| relevance.is_relevant(d))
+                    .cloned()
+                    .collect(),
+                ..v.clone()
+            })
+            .collect();
+        for cluster in associate_views(&relevant, &tracker.config.association)? {
+            tracker.add_node(&relevant, &cluster, StepIndex(0))?;
+        }
+        tracker.finish_step(&observed, observation.gripper_closed, &BTreeMap::new())?;
+        Ok(tracker)
+    }
+
+    /// The current graph.
+    pub fn graph(&self) -> &SemanticGraph {
+        &self.graph
+    }
+
+    /// Mutable access to the graph (the planner writes `task_memory` back through it).
+    pub fn graph_mut(&mut self) -> &mut SemanticGraph {
+        &mut self.graph
+    }
+
+    /// The configuration.
+    pub fn config(&self) -> &TrackerConfig {
+        &self.config
+    }
+
+    /// Whether `id` was matched in `view` at the latest step.
+    pub fn is_seen_in(&self, id: &ObjectId, view: &ViewId) -> bool {
+        self.seen_now.contains(&(id.clone(), view.clone()))
+    }
+
+    /// Advances the graph by one observation.
+    pub fn update(
+        &mut self,
+        observation: &Observation,
+        relevance: &dyn RelevanceFilter,
+    ) -> Result<UpdateReport> {
+        let observed = self.accept(observation)?;
+        let step = self.graph.step.next();
+        let previous = refresh::centroids(&self.graph);
+        let was_visible: BTreeSet<ObjectId> = self
+            .graph
+            .nodes()
+            .iter()
+            .filter(|n| n.visible)
+            .map(|n| n.id.clone())
+            .collect();
+
+        // Match detections to nodes, per view and then across views.
+        let prediction = matching::predict(self, &observed);
+        let mut matches = matching::match_views(self, &observed, &prediction);
+        matching::complete_across_views(self, &observed, &mut matches);
+
+        let mut report = UpdateReport {
+            step,
+            ..UpdateReport::default()
+        };
+        self.seen_now.clear();
+        for ((id, v), d) in &matches {
+            let detection = &observed[*v].detections[*d];
+            self.apply_match(id, &observed[*v].view, detection, step)?;
+        }
+        report.matched = matches
+            .keys()
+            .map(|(id, _)| id.clone())
+            .collect::<BTreeSet<_>>()
+            .into_iter()
+            .collect();
+
+        // Leftover relevant detections: candidates for new (or re-identified) objects.
+        let taken: BTreeSet<(usize, usize)> = matches.iter().map(|((_, v), d)| (*v, *d)).collect();
+        let leftovers: Vec<ViewDetections> = observed
+            .iter()
+            .enumerate()
+            .map(|(v, view)| ViewDetections {
+                detections: view
+                    .detections
+                    .iter()
+                    .enumerate()
+                    .filter(|(d, det)| !taken.contains(&(v, *d)) && relevance.is_relevant(det))
+                    .map(|(_, det)| det.clone())
+                    .collect(),
+                ..view.clone()
+            })
+            .collect();
+        let clusters = associate_views(&leftovers, &self.config.association)?;
+        let (confirmed, unconfirmed) = self.track_pending(&leftovers, &clusters);
+        report.unmatched_detections = unconfirmed;
+        for cluster in confirmed {
+            match self.reidentify(&leftovers, &cluster) {
+                Some(id) => {
+                    for (&v, &d) in &cluster.members {
+                        self.apply_match(
+                            &id,
+                            &leftovers[v].view,
+                            &leftovers[v].detections[d],
+                            step,
+                        )?;
+                    }
+                    report.matched.push(id.clone());
+                    report.reappeared.push(id);
+                }
+                None => report
+                    .added
+                    .push(self.add_node(&leftovers, &cluster, step)?),
+            }
+        }
+
+        self.graph.step = step;
+        for node in self.graph.nodes().to_vec() {
+            let visible = self.seen_now.iter().any(|(id, _)| id == &node.id);
+            if let Some(n) = self.graph.node_mut(node.id.as_str()) {
+                n.visible = visible;
+            }
+            if visible && !was_visible.contains(&node.id) && !report.added.contains(&node.id) {
+                if !report.reappeared.contains(&node.id) {
+                    report.reappeared.push(node.id.clone());
+                }
+            } else if !visible && was_visible.contains(&node.id) {
+                report.hidden.push(node.id.clone());
+            }
+        }
+        report.matched.sort();
+        report.matched.dedup();
+        self.finish_step(&observed, observation.gripper_closed, &previous)?;
+        Ok(report)
+    }
+
+    /// Validates an observation and keeps the detections that score high enough.
+    fn accept(&self, observation: &Observation) -> Result<Vec<ViewDetections>> {
+        let mut out: Vec<ViewDetections> = Vec::new();
+        for view in &observation.views {
+            if !self.graph.views().contains(&view.view) {
+                return Err(CoreError::UnknownView {
+                    view: view.view.to_string(),
+                    context: "observation".into(),
+                });
+            }
+            if out.iter().any(|v| v.view == view.view) {
+                return Err(CoreError::InvalidGraph(format!(
+                    "view `{}` observed twice",
+                    view.view
+                )));
+            }
+            if view.detections.len() > self.config.max_detections_per_view {
+                return Err(CoreError::InvalidGraph(format!(
+                    "view `{}` has {} detections (limit {})",
+                    view.view,
+                    view.detections.len(),
+                    self.config.max_detections_per_view
+                )));
+            }
+            let size = view.detections.first().map(|d| d.mask.size());
+            for d in &view.detections {
+                if let Some(expected) = size {
+                    let actual = d.mask.size();
+                    if actual != expected {
+                        return Err(CoreError::MaskSizeMismatch {
+                            left_width: actual.0,
+                            left_height: actual.1,
+                            right_width: expected.0,
+                            right_height: expected.1,
+                        });
+                    }
+                }
+                if d.mask.is_empty() {
+                    return Err(CoreError::EmptyMask(format!(
+                        "`{}` detection in view `{}`",
+                        d.label, view.view
+                    )));
+                }
+                if !d.score.is_finite() {
+                    return Err(CoreError::InvalidGraph(format!(
+                        "`{}` detection in view `{}` has score {}",
+                        d.label, view.view, d.score
+                    )));
+                }
+            }
+            if let (Some(g), Some(expected)) = (&view.gripper, size) {
+                if g.size() != expected {
+                    return Err(CoreError::MaskSizeMismatch {
+                        left_width: g.width(),
+                        left_height: g.height(),
+                        right_width: expected.0,
+                        right_height: expected.1,
+                    });
+                }
+            }
+            out.push(ViewDetections {
+                detections: view
+                    .detections
+                    .iter()
+                    .filter(|d| d.score >= self.config.min_score)
+                    .cloned()
+                    .collect(),
+                ..view.clone()
+            });
+        }
+        Ok(out)
+    }
+
+    /// Creates a node from a cluster of detections.
+    fn add_node(
+        &mut self,
+        views: &[ViewDetections],
+        cluster: &Cluster,
+        step: StepIndex,
+    ) -> Result<ObjectId> {
+        if self.graph.nodes().len() >= self.config.max_nodes {
+            return Err(CoreError::InvalidGraph(format!(
+                "the graph already holds {} nodes (limit max_nodes)",
+                self.config.max_nodes
+            )));
+        }
+        let (&v0, &d0) = cluster
+            .members
+            .iter()
+            .next()
+            .ok_or_else(|| CoreError::InvalidGraph("empty cluster".into()))?;
+        let first = &views[v0].detections[d0];
+        let index = self.next_index.entry(first.label.clone()).or_insert(0);
+        *index += 1;
+        let id = ObjectId::new(format!("{}_{}", first.label.replace(' ', "_"), index));
+        let mut attributes = BTreeMap::new();
+        for (&v, &d) in &cluster.members {
+            for (k, val) in &views[v].detections[d].attributes {
+                attributes.entry(k.clone()).or_insert_with(|| val.clone());
+            }
+        }
+        let name = match attributes.get("color") {
+            Some(color) => format!("{color} {}", first.label),
+            None => first.label.clone(),
+        };
+        let mut node = Node::new(id.clone(), name, first.label.clone());
+        node.attributes = attributes;
+        node.last_seen_step = step;
+        self.graph.add_node(node)?;
+        for (&v, &d) in &cluster.members {
+            self.apply_match(&id, &views[v].view, &views[v].detections[d], step)?;
+        }
+        Ok(id)
+    }
+
+    /// Writes a matched detection into its node.
+    fn apply_match(
+        &mut self,
+        id: &ObjectId,
+        view: &ViewId,
+        detection: &Detection,
+        step: StepIndex,
+    ) -> Result<()> {
+        self.graph
+            .set_grounding(id.as_str(), view, Grounding::new(detection.mask.clone())?)?;
+        if let Some(node) = self.graph.node_mut(id.as_str()) {
+            node.visible = true;
+            node.last_seen_step = step;
+        }
+        if let Some(new) = &detection.embedding {
+            let momentum = self.config.embedding_momentum;
+            match self.embeddings.get_mut(id) {
+                Some(old) if old.len() == new.len() => {
+                    for (o, n) in old.iter_mut().zip(new) {
+                        *o = momentum * *o + (1.0 - momentum) * n;
+                    }
+                }
+                _ => {
+                    self.embeddings.insert(id.clone(), new.clone());
+                }
+            }
+        }
+        self.seen_now.insert((id.clone(), view.clone()));
+        Ok(())
+    }
+
+    /// Matches leftover clusters to pending candidates; returns the clusters confirmed this step
+    /// and the number of leftover detections still unconfirmed.
+    fn track_pending(
+        &mut self,
+        views: &[ViewDetections],
+        clusters: &[Cluster],
+    ) -> (Vec<Cluster>, usize) {
+        let diag = matching::diagonal(views);
+        let mut next = Vec::new();
+        let mut confirmed = Vec::new();
+        let mut unconfirmed = 0;
+        let mut used = vec![false; self.pending.len()];
+        for cluster in clusters {
+            let Some((&v0, &d0)) = cluster.members.iter().next() else {
+                continue;
+            };
+            let first = &views[v0].detections[d0];
+            let centroids: BTreeMap<ViewId, PixelPoint> = cluster
+                .members
+                .iter()
+                .filter_map(|(&v, &d)| {
+                    Some((
+                        views[v].view.clone(),
+                        views[v].detections[d].mask.centroid()?,
+                    ))
+                })
+                .collect();
+            let previous = self.pending.iter().enumerate().find(|(i, p)| {
+                !used[*i]
+                    && p.label == first.label
+                    && centroids.iter().any(|(view, c)| {
+                        p.centroids
+                            .get(view)
+                            .is_some_and(|pc| pc.distance(c) / diag <= self.config.max_motion)
+                    })
+            });
+            let seen_steps = match previous {
+                Some((i, p)) => {
+                    used[i] = true;
+                    p.seen_steps + 1
+                }
+                None => 1,
+            };
+            if seen_steps >= self.config.confirm_steps {
+                confirmed.push(cluster.clone());
+            } else {
+                unconfirmed += cluster.members.len();
+                next.push(Pending {
+                    label: first.label.clone(),
+                    attributes: first.attributes.clone(),
+                    embedding: first.embedding.clone(),
+                    centroids,
+                    seen_steps,
+                });
+            }
+        }
+        self.pending = next;
+        (confirmed, unconfirmed)
+    }
+
+    /// An invisible node of the same class and attributes (and, when both have one, a close
+    /// embedding) that a confirmed candidate is taken to be.
+    fn reidentify(&self, views: &[ViewDetections], cluster: &Cluster) -> Option<ObjectId> {
+        let (&v0, &d0) = cluster.members.iter().next()?;
+        let first = &views[v0].detections[d0];
+        let tau = f64::from(self.config.association.tau_vis);
+        self.graph
+            .nodes()
+            .iter()
+            .filter(|n| {
+                !n.visible
+                    && n.class == first.label
+                    && matching::attributes_agree(&n.attributes, &first.attributes)
+            })
+            .filter_map(|n| {
+                let distance = cosine_distance(
+                    self.embeddings.get(&n.id).map(Vec::as_slice),
+                    first.embedding.as_deref(),
+                );
+                match distance {
+                    Some(d) if d < tau => Some((d, n.id.clone())),
+                    Some(_) => None,
+                    None => Some((tau, n.id.clone())),
+                }
+            })
+            .min_by(|a, b| a.0.total_cmp(&b.0).then_with(|| a.1.cmp(&b.1)))
+            .map(|(_, id)| id)
+    }
+
+    /// Carries unseen contents with their containers, refreshes relations and the robot state,
+    /// and remembers the gripper positions.
+    fn finish_step(
+        &mut self,
+        observed: &[ViewDetections],
+        gripper_closed: bool,
+        previous: &BTreeMap<(ObjectId, ViewId), PixelPoint>,
+    ) -> Result<()> {
+        let gripper_now: BTreeMap<ViewId, PixelPoint> = observed
+            .iter()
+            .filter_map(|v| Some((v.view.clone(), v.gripper.as_ref()?.centroid()?)))
+            .collect();
+        refresh::carry_contents(self, previous, &gripper_now)?;
+        refresh::refresh_relations(self, observed, gripper_closed)?;
+        self.gripper_centroids = gripper_now;
+        Ok(())
+    }
+}
+
+#[cfg(test)]
+mod tests;

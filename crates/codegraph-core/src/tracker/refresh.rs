@@ -1,0 +1,273 @@
+//! End of an update: unseen contents move with their containers, and relations are refreshed
+//! without losing what occlusion hides.
+
+use super::GraphTracker;
+use crate::association::ViewDetections;
+use crate::error::Result;
+use crate::graph::{Edge, Grounding, Relation, RobotState, SemanticGraph};
+use crate::ids::{ObjectId, ViewId};
+use crate::mask::PixelPoint;
+use crate::relations::{induce_relations, SceneObject, ViewScene};
+use std::collections::{BTreeMap, BTreeSet};
+
+/// Every node's grounding centroid per view.
+pub(super) fn centroids(graph: &SemanticGraph) -> BTreeMap<(ObjectId, ViewId), PixelPoint> {
+    graph
+        .nodes()
+        .iter()
+        .flat_map(|n| {
+            n.views
+                .iter()
+                .map(|(v, g)| ((n.id.clone(), v.clone()), g.centroid()))
+        })
+        .collect()
+}
+
+/// The object `id` rests in or on, if any.
+fn parent_of<'a>(graph: &'a SemanticGraph, id: &ObjectId) -> Option<&'a ObjectId> {
+    graph
+        .edges()
+        .iter()
+        .find(|e| &e.src == id && e.rel != Relation::Near)
+        .map(|e| &e.dst)
+}
+
+/// Moves the groundings of objects not seen in a view with whatever carries them there: the
+/// gripper for the held object, the container's (or support's) measured motion for contents.
+/// Parents move before their contents, so a cube in a cup in a carried box follows too.
+pub(super) fn carry_contents(
+    tracker: &mut GraphTracker,
+    previous: &BTreeMap<(ObjectId, ViewId), PixelPoint>,
+    gripper_now: &BTreeMap<ViewId, PixelPoint>,
+) -> Result<()> {
+    let graph = &tracker.graph;
+    let depth = |id: &ObjectId| {
+        let mut d = 0usize;
+        let mut cur = id;
+        while let Some(p) = parent_of(graph, cur) {
+            d += 1;
+            cur = p;
+            if d > graph.nodes().len() {
+                break; // a cycle; cannot happen through set_edges' callers, but stay bounded
+            }
+        }
+        d
+    };
+    let mut order: Vec<(usize, ObjectId)> = graph
+        .nodes()
+        .iter()
+        .map(|n| (depth(&n.id), n.id.clone()))
+        .collect();
+    order.sort();
+    let holding = graph.robot().holding.clone();
+    let mut shifts: BTreeMap<(ObjectId, ViewId), (f32, f32)> = BTreeMap::new();
+    for view in graph.views().to_vec() {
+        for (_, id) in &order {
+            let key = (id.clone(), view.clone());
+            if tracker.seen_now.contains(&key) {
+                if let (Some(now), Some(before)) = (
+                    tracker
+                        .graph
+                        .node(id.as_str())
+                        .and_then(|n| n.views.get(&view)),
+                    previous.get(&key),
+                ) {
+                    shifts.insert(
+                        key,
+                        (now.centroid().x - before.x, now.centroid().y - before.y),
+                    );
+                }
+                continue;
+            }
+            let shift = if holding.as_ref() == Some(id) {
+                match (gripper_now.get(&view), tracker.gripper_centroids.get(&view)) {
+                    (Some(now), Some(before)) => Some((now.x - before.x, now.y - before.y)),
+                    _ => None,
+                }
+            } else {
+                parent_of(&tracker.graph, id)
+                    .and_then(|p| shifts.get(&(p.clone(), view.clone())).copied())
+            };
+            let Some((dx, dy)) = shift.filter(|(dx, dy)| dx.abs() >= 0.5 || dy.abs() >= 0.5) else {
+                continue;
+            };
+            let moved = tracker
+                .graph
+                .node(id.as_str())
+                .and_then(|n| n.views.get(&view))
+                .map(|g| g.mask().translated(dx.round() as i32, dy.round() as i32));
+            if let Some(grounding) = moved.and_then(|m| Grounding::new(m).ok()) {
+                tracker.graph.set_grounding(id.as_str(), &view, grounding)?;
+                shifts.insert(key, (dx, dy));
+            }
+        }
+    }
+    Ok(())
+}
+
+/// Induces relations on what is seen now, then keeps earlier `in`/`on` edges that nothing
+/// contradicts (see ARCHITECTURE.md, "Online update").
+pub(super) fn refresh_relations(
+    tracker: &mut GraphTracker,
+    observed: &[ViewDetections],
+    gripper_closed: bool,
+) -> Result<()> {
+    let graph = &tracker.graph;
+    let scenes: Vec<ViewScene<'_>> = observed
+        .iter()
+        .map(|v| ViewScene {
+            view: &v.view,
+            objects: graph
+                .nodes()
+                .iter()
+                .filter(|n| tracker.seen_now.contains(&(n.id.clone(), v.view.clone())))
+                .filter_map(|n| {
+                    Some(SceneObject {
+                        id: &n.id,
+                        class: &n.class,
+                        mask: n.views.get(&v.view)?.mask(),
+                    })
+                })
+                .collect(),
+            gripper: v.gripper.as_ref(),
+        })
+        .collect();
+    let induced = induce_relations(&scenes, gripper_closed, &tracker.config.relations)?;
+    let visible = |id: &ObjectId| tracker.seen_now.iter().any(|(n, _)| n == id);
+    let previous_holding = graph.robot().holding.clone();
+
+    let holding = if gripper_closed {
+        induced.holding.clone().or_else(|| {
+            let x = previous_holding.clone()?;
+            let rests = induced
+                .edges
+                .iter()
+                .any(|e| e.src == x && e.rel != Relation::Near);
+            (!rests).then_some(x)
+        })
+    } else {
+        None
+    };
+    let mut supports: Vec<Edge> = induced
+        .edges
+        .iter()
+        .filter(|e| e.rel != Relation::Near && Some(&e.src) != holding.as_ref())
+        .cloned()
+        .collect();
+    let has_support = |edges: &[Edge], id: &ObjectId| edges.iter().any(|e| &e.src == id);
+    let diag = super::matching::diagonal(observed);
+    for edge in graph.edges().iter().filter(|e| e.rel != Relation::Near) {
+        if Some(&edge.src) == holding.as_ref()
+            || has_support(&supports, &edge.src)
+            || supports
+                .iter()
+                .any(|e| e.src == edge.dst && e.dst == edge.src)
+            || contradicted(tracker, edge, diag)
+        {
+            continue;
+        }
+        supports.push(edge.clone());
+    }
+    // Released out of sight: the object went into (or onto) what was under the gripper.
+    if let Some(x) =
+        previous_holding.filter(|x| holding.is_none() && !visible(x) && !has_support(&supports, x))
+    {
+        if let Some(edge) = released_onto(graph, &x, &tracker.config.relations) {
+            supports.push(edge);
+        }
+    }
+    let related: BTreeSet<(ObjectId, ObjectId)> = supports
+        .iter()
+        .flat_map(|e| {
+            [
+                (e.src.clone(), e.dst.clone()),
+                (e.dst.clone(), e.src.clone()),
+            ]
+        })
+        .collect();
+    let mut edges = supports;
+    edges.extend(
+        induced.edges.into_iter().filter(|e| {
+            e.rel == Relation::Near && !related.contains(&(e.src.clone(), e.dst.clone()))
+        }),
+    );
+    tracker.graph.set_edges(edges)?;
+    tracker.graph.set_robot(RobotState {
+        gripper_closed,
+        holding,
+    })
+}
+
+/// Evidence against an earlier support edge: a view now sees both objects (and induction did
+/// not re-derive the edge), or the subject is seen away from where its parent was.
+fn contradicted(tracker: &GraphTracker, edge: &Edge, diag: f32) -> bool {
+    let graph = &tracker.graph;
+    let (Some(src), Some(dst)) = (graph.node(edge.src.as_str()), graph.node(edge.dst.as_str()))
+    else {
+        return true;
+    };
+    src.views.iter().any(|(view, g)| {
+        let key = |id: &ObjectId| (id.clone(), view.clone());
+        if !tracker.seen_now.contains(&key(&edge.src)) {
+            return false;
+        }
+        if tracker.seen_now.contains(&key(&edge.dst)) {
+            return true;
+        }
+        dst.views.get(view).is_some_and(|d| {
+            g.centroid().distance(&d.centroid()) / diag > tracker.config.max_motion
+        })
+    })
+}
+
+/// Where a released, unseen object went: the nearest object whose last box (grown by 5 % of the
+/// diagonal) holds the object's last centroid in some view; a container takes it `in`,
+/// anything else `on`.
+fn released_onto(
+    graph: &SemanticGraph,
+    id: &ObjectId,
+    config: &crate::RelationConfig,
+) -> Option<Edge> {
+    let node = graph.node(id.as_str())?;
+    let mut best: Option<(bool, f32, ObjectId)> = None;
+    for (view, g) in &node.views {
+        let c = g.centroid();
+        let (w, h) = g.mask().size();
+        let margin = 0.05 * (w as f32).hypot(h as f32);
+        for other in graph.nodes().iter().filter(|o| &o.id != id) {
+            let Some(og) = other.views.get(view) else {
+                continue;
+            };
+            let b = og.bbox();
+            let inside = c.x >= b.x0 as f32 - margin
+                && c.x <= b.x1 as f32 + margin
+                && c.y >= b.y0 as f32 - margin
+                && c.y <= b.y1 as f32 + margin;
+            if !inside {
+                continue;
+            }
+            let candidate = (
+                !config.is_container(&other.class),
+                c.distance(&og.centroid()),
+                other.id.clone(),
+            );
+            if best
+                .as_ref()
+                .is_none_or(|b| (candidate.0, candidate.1) < (b.0, b.1))
+            {
+                best = Some(candidate);
+            }
+        }
+    }
+    let (not_container, _, dst) = best?;
+    let rel = if not_container {
+        Relation::On
+    } else {
+        Relation::In
+    };
+    Some(Edge {
+        src: id.clone(),
+        rel,
+        dst,
+    })
+}

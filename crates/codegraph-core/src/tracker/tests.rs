@@ -1,0 +1,159 @@
+use super::*;
+use crate::mask::{Mask, PixelBox};
+use proptest::prelude::*;
+
+fn boxed(x: u32, y: u32, w: u32, h: u32) -> Mask {
+    let mut m = Mask::new(160, 120).unwrap();
+    m.fill_box(PixelBox::new(x, y, x + w, y + h));
+    m
+}
+
+fn views() -> Vec<ViewId> {
+    vec![ViewId::new("side"), ViewId::new("top")]
+}
+
+fn obs(detections: Vec<Detection>) -> Observation {
+    Observation {
+        views: vec![ViewDetections {
+            view: ViewId::new("side"),
+            detections,
+            gripper: None,
+        }],
+        gripper_closed: false,
+    }
+}
+
+#[test]
+fn bad_observations_are_typed_errors() {
+    let good = obs(vec![Detection::new("cup", boxed(10, 10, 10, 10))]);
+    let mut t =
+        GraphTracker::init("t", views(), &good, &AllRelevant, TrackerConfig::default()).unwrap();
+
+    let mut unknown = good.clone();
+    unknown.views[0].view = ViewId::new("ceiling");
+    assert!(matches!(
+        t.update(&unknown, &AllRelevant),
+        Err(CoreError::UnknownView { .. })
+    ));
+
+    let mut sizes = good.clone();
+    sizes.views[0].detections.push(Detection::new(
+        "cup",
+        Mask::from_fn(10, 10, |_, _| true).unwrap(),
+    ));
+    assert!(matches!(
+        t.update(&sizes, &AllRelevant),
+        Err(CoreError::MaskSizeMismatch { .. })
+    ));
+
+    let empty = obs(vec![Detection::new("cup", Mask::new(160, 120).unwrap())]);
+    assert!(matches!(
+        t.update(&empty, &AllRelevant),
+        Err(CoreError::EmptyMask(_))
+    ));
+
+    let mut nan = good.clone();
+    nan.views[0].detections[0].score = f32::NAN;
+    assert!(t
+        .update(&nan, &AllRelevant)
+        .unwrap_err()
+        .to_string()
+        .contains("score NaN"));
+
+    let mut twice = good.clone();
+    twice.views.push(twice.views[0].clone());
+    assert!(t
+        .update(&twice, &AllRelevant)
+        .unwrap_err()
+        .to_string()
+        .contains("observed twice"));
+
+    let many = obs((0..300)
+        .map(|i| Detection::new("cup", boxed(i % 150, 0, 1, 1)))
+        .collect());
+    assert!(t
+        .update(&many, &AllRelevant)
+        .unwrap_err()
+        .to_string()
+        .contains("limit"));
+
+    let config = TrackerConfig {
+        max_motion: -1.0,
+        ..TrackerConfig::default()
+    };
+    let err = GraphTracker::init("t", views(), &good, &AllRelevant, config).unwrap_err();
+    assert!(
+        matches!(
+            err,
+            CoreError::InvalidThreshold {
+                name: "max_motion",
+                ..
+            }
+        ),
+        "{err}"
+    );
+
+    // The tracker is still usable after every rejected observation.
+    assert_eq!(
+        t.update(&good, &AllRelevant).unwrap().matched,
+        vec![ObjectId::new("cup_1")]
+    );
+}
+
+#[test]
+fn graph_size_is_bounded() {
+    let config = TrackerConfig {
+        max_nodes: 2,
+        confirm_steps: 1,
+        ..TrackerConfig::default()
+    };
+    let three: Vec<Detection> = (0..3)
+        .map(|i| Detection::new("cube", boxed(i * 40, 10, 10, 10)))
+        .collect();
+    let err = GraphTracker::init("t", views(), &obs(three), &AllRelevant, config).unwrap_err();
+    assert!(err.to_string().contains("max_nodes"), "{err}");
+}
+
+#[test]
+fn low_scores_and_irrelevant_detections_are_ignored() {
+    let mut weak = Detection::new("cup", boxed(10, 10, 10, 10));
+    weak.score = 0.1;
+    let plate = Detection::new("plate", boxed(60, 60, 30, 10));
+    let only_plates = |d: &Detection| d.label == "plate";
+    let t = GraphTracker::init(
+        "t",
+        views(),
+        &obs(vec![weak, plate]),
+        &only_plates,
+        TrackerConfig::default(),
+    )
+    .unwrap();
+    let ids: Vec<&str> = t.graph().nodes().iter().map(|n| n.id.as_str()).collect();
+    assert_eq!(ids, vec!["plate_1"]);
+}
+
+proptest! {
+    #[test]
+    fn initial_graph_is_invariant_to_detection_order(
+        places in prop::collection::btree_set((0u32..7, 0u32..5), 1..8),
+        rotation in 0usize..8,
+    ) {
+        let labels = ["cup", "cube", "plate"];
+        let detections: Vec<Detection> = places
+            .iter()
+            .enumerate()
+            .map(|(k, &(gx, gy))| {
+                let mut d = Detection::new(labels[k % 3], boxed(gx * 20 + 2, gy * 20 + 2, 12, 12));
+                d.embedding = Some(vec![k as f32, 1.0]);
+                d
+            })
+            .collect();
+        let mut rotated = detections.clone();
+        let len = rotated.len();
+        rotated.rotate_left(rotation % len);
+        rotated.reverse();
+        let a = GraphTracker::init("t", views(), &obs(detections), &AllRelevant, TrackerConfig::default()).unwrap();
+        let b = GraphTracker::init("t", views(), &obs(rotated), &AllRelevant, TrackerConfig::default()).unwrap();
+        prop_assert_eq!(a.graph().to_json().unwrap(), b.graph().to_json().unwrap());
+    }
+}
