@@ -1,1 +1,14 @@
-//! placeholder
+//! CodeGraph's Code-as-Planner runtime (paper section 3.3): planners are small Python programs
+//! defining `policy(graph)`, run by the embedded `monty` interpreter with time, recursion,
+//! memory and output limits, no filesystem, network or environment access, and validated
+//! output. `task_memory` is the planner's only persistent state; it is snapshotted after every
+//! step so a crashed runtime resumes without repeating completed subtasks.
+
+mod error;
+mod runtime;
+mod value;
+mod view;
+
+pub use error::{PlannerError, Result};
+pub use runtime::{graph_api_doc, PlanStep, Planner, PlannerLimits, PRELUDE};
+pub use view::{EdgeView, GraphView, ObjView};

@@ -1,0 +1,112 @@
+"""CodeGraph planner API (codegraph.planner/v1)
+
+You write a Python program that defines `policy(graph)`. CodeGraph calls it once per replanning
+step (after every action chunk) with the current semantic graph, and your return value tells the
+robot what to do next. The program runs in a sandbox: no imports, no files, no network, no
+clock; a few milliseconds and megabytes at most. Module-level code may only define functions
+and constants; everything else happens inside `policy`.
+
+graph (read-only; rebuilt for every call):
+  graph.step          int, the replanning step (0 at the start)
+  graph.instruction   str, the long-horizon task instruction
+  graph.objects       list[Obj], the task-relevant objects
+  graph.edges         list[Edge], their relations
+  graph.holding       Obj or None, what the gripper holds
+  graph.task_memory   list, YOURS: append to it (str, int, float, bool, None, list, dict);
+                      it persists across calls and is the only state that does
+Obj:   .id (str, stable), .name (e.g. "black cup"), .cls (e.g. "cup"), .attrs (dict, e.g.
+       {"color": "black"}), .visible (bool: seen now; an occluded object keeps its node and
+       its last relations)
+Edge:  .src, .rel ("in" | "on" | "near"), .dst (object ids); "near" appears in both directions
+Helpers:
+  graph.get(id) -> Obj or None
+  graph.find(cls=None, **attrs) -> list[Obj]       e.g. graph.find("cup", color="black")
+  graph.has(src, rel, dst) -> bool                 e.g. graph.has(cube.id, "in", cup.id)
+  graph.parent(id) -> Obj or None                  what the object is in or on
+  graph.children(id) -> list[Obj]                  what is in or on the object
+
+Return (subtask, relevant):
+  subtask   a short imperative instruction in the executor's grammar:
+              "pick up the <name>", "put the <name> on the <name>",
+              "put the <name> inside the <name>", "stack the <name> on the <name>"
+  relevant  list of the object ids the subtask needs (the robot sees only these)
+Return ("done", []) when the task is complete.
+
+Pattern: bind roles once and store the plan in graph.task_memory; each call, check with graph
+predicates (holding, in, on) whether the current subtask is satisfied; if so record it as
+completed in task_memory and move on; otherwise re-issue it. Never repeat a completed subtask.
+"""
+
+
+class _CgObj:
+    def __init__(self, d):
+        self.id = d["id"]
+        self.name = d["name"]
+        self.cls = d["cls"]
+        self.attrs = d["attrs"]
+        self.visible = d["visible"]
+
+    def __repr__(self):
+        return "Obj(" + repr(self.id) + ")"
+
+
+class _CgEdge:
+    def __init__(self, d):
+        self.src = d["src"]
+        self.rel = d["rel"]
+        self.dst = d["dst"]
+
+    def __repr__(self):
+        return "Edge(" + repr(self.src) + ", " + repr(self.rel) + ", " + repr(self.dst) + ")"
+
+
+class _CgGraph:
+    def __init__(self, d):
+        self.step = d["step"]
+        self.instruction = d["instruction"]
+        self.objects = [_CgObj(o) for o in d["objects"]]
+        self.edges = [_CgEdge(e) for e in d["edges"]]
+        self.task_memory = d["task_memory"]
+        self.holding = None
+        for o in self.objects:
+            if o.id == d["holding"]:
+                self.holding = o
+
+    def get(self, id):
+        for o in self.objects:
+            if o.id == id:
+                return o
+        return None
+
+    def find(self, cls=None, **attrs):
+        out = []
+        for o in self.objects:
+            if cls is not None and o.cls != cls:
+                continue
+            if all(o.attrs.get(k) == v for k, v in attrs.items()):
+                out.append(o)
+        return out
+
+    def has(self, src, rel, dst):
+        for e in self.edges:
+            if e.src == src and e.rel == rel and e.dst == dst:
+                return True
+        return False
+
+    def parent(self, id):
+        for e in self.edges:
+            if e.src == id and e.rel != "near":
+                return self.get(e.dst)
+        return None
+
+    def children(self, id):
+        return [self.get(e.src) for e in self.edges if e.dst == id and e.rel != "near"]
+
+
+def __cg_call(data):
+    g = _CgGraph(data)
+    out = policy(g)
+    return (out, g.task_memory)
+
+
+__cg_call(__cg_input)

@@ -1,0 +1,260 @@
+//! The in-process planner runtime: compile once, call `policy(graph)` every step.
+//!
+//! Each call re-runs the compiled module from a clean interpreter state, so `task_memory` is the
+//! only thing that survives between calls (a planner cannot hide state in globals) and a call
+//! is a pure function of `(graph, task_memory)`.
+
+use crate::error::{PlannerError, Result};
+use crate::value::{monty_to_json, py_type, view_to_monty, ValueBudget};
+use crate::view::GraphView;
+use codegraph_core::ObjectId;
+use monty::MontyRun;
+use monty_types::{CompileOptions, ExcType, MontyException, MontyObject, PrintWriter, ResourceLimits, ResourceTracker};
+use serde::{Deserialize, Serialize};
+use std::time::{Duration, Instant};
+
+/// The prelude: the Python side of the graph API. Its docstring is the API documentation.
+pub const PRELUDE: &str = include_str!("prelude.py");
+
+/// The graph API documentation given to planner authors and to the LLM (the prelude's
+/// docstring).
+pub fn graph_api_doc() -> &'static str {
+    PRELUDE.split("\"\"\"").nth(1).unwrap_or(PRELUDE).trim()
+}
+
+/// Per-call limits.
+#[derive(Clone, Debug, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(default, deny_unknown_fields)]
+pub struct PlannerLimits {
+    /// Wall-clock budget of one call. Default 50 ms (good planners take microseconds).
+    pub time_ms: u64,
+    /// Deepest call stack. Default 100.
+    pub max_recursion_depth: usize,
+    /// Memory budget of one call; enforced in the worker subprocess, which installs monty's
+    /// counting allocator. Default 64 MiB.
+    pub max_memory_bytes: u64,
+    /// Most bytes of `print` output kept per call. Default 4096.
+    pub max_output_bytes: usize,
+    /// Longest subtask, in characters. Default 200.
+    pub max_subtask_chars: usize,
+    /// Most relevant ids. Default 32.
+    pub max_relevant: usize,
+}
+
+impl Default for PlannerLimits {
+    fn default() -> Self {
+        Self {
+            time_ms: 50,
+            max_recursion_depth: 100,
+            max_memory_bytes: 64 << 20,
+            max_output_bytes: 4096,
+            max_subtask_chars: 200,
+            max_relevant: 32,
+        }
+    }
+}
+
+impl PlannerLimits {
+    /// Rejects zero and absurd limits.
+    pub fn validate(&self) -> Result<()> {
+        let checks = [
+            (self.time_ms == 0 || self.time_ms > 60_000, "time_ms must be 1..=60000"),
+            (self.max_recursion_depth == 0 || self.max_recursion_depth > 10_000, "max_recursion_depth must be 1..=10000"),
+            (self.max_memory_bytes < 1 << 20 || self.max_memory_bytes > 16 << 30, "max_memory_bytes must be 1 MiB..=16 GiB"),
+            (self.max_subtask_chars == 0, "max_subtask_chars must be at least 1"),
+            (self.max_relevant == 0, "max_relevant must be at least 1"),
+        ];
+        match checks.iter().find(|(bad, _)| *bad) {
+            Some((_, why)) => Err(PlannerError::InvalidLimits((*why).to_owned())),
+            None => Ok(()),
+        }
+    }
+}
+
+/// What one call of `policy(graph)` decided.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct PlanStep {
+    /// The subtask instruction (`"done"` when finished).
+    pub subtask: String,
+    /// The objects the subtask needs (deduplicated, in the planner's order).
+    pub relevant: Vec<ObjectId>,
+    /// Whether the planner declared the task complete.
+    pub done: bool,
+    /// `graph.task_memory` after the call.
+    pub task_memory: Vec<serde_json::Value>,
+    /// Time inside the interpreter, in microseconds.
+    pub elapsed_us: u64,
+    /// What the planner printed (truncated to the output limit).
+    pub printed: String,
+}
+
+/// A compiled planner.
+#[derive(Debug)]
+pub struct Planner {
+    run: MontyRun,
+    filename: String,
+    source_lines: u32,
+    limits: PlannerLimits,
+}
+
+impl Planner {
+    /// Compiles planner source (once); `filename` appears in tracebacks.
+    pub fn compile(source: &str, filename: &str, limits: PlannerLimits) -> Result<Self> {
+        limits.validate()?;
+        let source_lines = u32::try_from(source.lines().count()).unwrap_or(u32::MAX);
+        let code = format!("{source}\n{PRELUDE}");
+        let run = MontyRun::new(code, filename, vec!["__cg_input".to_owned()], CompileOptions::default())
+            .map_err(|e| PlannerError::Compile { traceback: relabel(&e, filename, source_lines).to_string() })?;
+        Ok(Self { run, filename: filename.to_owned(), source_lines, limits })
+    }
+
+    /// The limits it runs under.
+    pub fn limits(&self) -> &PlannerLimits {
+        &self.limits
+    }
+
+    /// Calls `policy(graph)` once and validates what it returns.
+    pub fn step(&self, view: &GraphView) -> Result<PlanStep> {
+        let limits = ResourceLimits {
+            max_duration: Some(Duration::from_millis(self.limits.time_ms)),
+            max_memory: usize::try_from(self.limits.max_memory_bytes).ok(),
+            max_recursion_depth: self.limits.max_recursion_depth,
+            ..ResourceLimits::default()
+        };
+        let mut printed = String::new();
+        let started = Instant::now();
+        let result = self.run.run(
+            vec![view_to_monty(view)],
+            ResourceTracker::new(limits),
+            PrintWriter::CollectString(&mut printed, Some(self.limits.max_output_bytes)),
+        );
+        let elapsed_us = u64::try_from(started.elapsed().as_micros()).unwrap_or(u64::MAX);
+        let value = result.map_err(|e| self.runtime_error(&e))?;
+        let (subtask, relevant, task_memory) = self.check_output(value, view)?;
+        let done = subtask == "done";
+        Ok(PlanStep { subtask, relevant, done, task_memory, elapsed_us, printed })
+    }
+
+    fn runtime_error(&self, e: &MontyException) -> PlannerError {
+        let traceback = relabel(e, &self.filename, self.source_lines).to_string();
+        match e.exc_type() {
+            ExcType::TimeoutError => PlannerError::Timeout { limit_ms: self.limits.time_ms, traceback },
+            ExcType::MemoryError => PlannerError::Memory { limit_bytes: self.limits.max_memory_bytes, traceback },
+            ExcType::RecursionError => PlannerError::Recursion { limit: self.limits.max_recursion_depth, traceback },
+            kind => {
+                let mut message = e.message().unwrap_or_default().to_owned();
+                if kind == ExcType::NameError && message.contains("'policy'") {
+                    message.push_str(" (a planner must define `def policy(graph):`)");
+                }
+                let line = e
+                    .traceback()
+                    .iter()
+                    .rev()
+                    .find(|f| f.start.line <= self.source_lines)
+                    .map(|f| f.start.line);
+                PlannerError::Exception { kind: format!("{kind:?}"), message, line, traceback }
+            }
+        }
+    }
+
+    fn check_output(&self, value: MontyObject, view: &GraphView) -> Result<(String, Vec<ObjectId>, Vec<serde_json::Value>)> {
+        let invalid = |reason: String| PlannerError::InvalidOutput { reason };
+        let MontyObject::Tuple(mut pair) = value else {
+            return Err(invalid("internal: the prelude did not return (output, task_memory)".into()));
+        };
+        let (Some(memory), Some(out)) = (pair.pop(), pair.pop()) else {
+            return Err(invalid("internal: the prelude did not return (output, task_memory)".into()));
+        };
+        let items = match out {
+            MontyObject::Tuple(items) | MontyObject::List(items) if items.len() == 2 => items,
+            other => {
+                return Err(invalid(format!(
+                    "it must return a tuple (subtask: str, relevant: list[str]), e.g. (\"pick up the cube\", [\"cube_1\"]); it returned {}{}",
+                    py_type(&other),
+                    match &other {
+                        MontyObject::Tuple(v) | MontyObject::List(v) => format!(" of length {}", v.len()),
+                        _ => String::new(),
+                    }
+                )))
+            }
+        };
+        let mut items = items.into_iter();
+        let (Some(subtask), Some(relevant)) = (items.next(), items.next()) else {
+            return Err(invalid("it must return two items".into()));
+        };
+        let MontyObject::String(subtask) = subtask else {
+            return Err(invalid(format!("the subtask (first item) must be a str, not {}", py_type(&subtask))));
+        };
+        let subtask = subtask.trim().to_owned();
+        if subtask.is_empty() {
+            return Err(invalid("the subtask is empty; return (\"done\", []) when the task is complete".into()));
+        }
+        let chars = subtask.chars().count();
+        if chars > self.limits.max_subtask_chars {
+            return Err(invalid(format!(
+                "the subtask is {chars} characters long; keep it under {} (a short imperative like \"pick up the black cup\")",
+                self.limits.max_subtask_chars
+            )));
+        }
+        let ids = match relevant {
+            MontyObject::List(v) | MontyObject::Tuple(v) => v,
+            other => {
+                return Err(invalid(format!(
+                    "relevant (second item) must be a list of object ids (str), not {}",
+                    py_type(&other)
+                )))
+            }
+        };
+        if ids.len() > self.limits.max_relevant {
+            return Err(invalid(format!("relevant lists {} ids; at most {} are allowed", ids.len(), self.limits.max_relevant)));
+        }
+        let mut relevant: Vec<ObjectId> = Vec::with_capacity(ids.len());
+        for id in ids {
+            let MontyObject::String(id) = id else {
+                return Err(invalid(format!(
+                    "relevant must hold object ids as str (use obj.id, not the Obj itself); found {}",
+                    py_type(&id)
+                )));
+            };
+            if !view.contains(&id) {
+                let known: Vec<&str> = view.objects.iter().map(|o| o.id.as_str()).collect();
+                return Err(PlannerError::UnknownId { id, known: known.join(", ") });
+            }
+            if !relevant.iter().any(|r| r.as_str() == id) {
+                relevant.push(ObjectId::new(id));
+            }
+        }
+        let task_memory = match memory {
+            MontyObject::List(_) | MontyObject::Tuple(_) => match monty_to_json(memory, ValueBudget::default()) {
+                Ok(serde_json::Value::Array(items)) => items,
+                Ok(_) => Vec::new(),
+                Err(reason) => return Err(PlannerError::TaskMemory { reason }),
+            },
+            other => {
+                return Err(PlannerError::TaskMemory {
+                    reason: format!("graph.task_memory must stay a list; it was set to {}", py_type(&other)),
+                })
+            }
+        };
+        Ok((subtask, relevant, task_memory))
+    }
+}
+
+/// Renames prelude frames (lines past the planner's source) so tracebacks point at planner
+/// lines only.
+fn relabel(e: &MontyException, filename: &str, source_lines: u32) -> MontyException {
+    let frames = e
+        .traceback()
+        .iter()
+        .map(|f| {
+            let mut f = f.clone();
+            if f.filename == filename && f.start.line > source_lines {
+                f.filename = "<codegraph prelude>".to_owned();
+                f.start.line -= source_lines + 1;
+                f.end.line = f.end.line.saturating_sub(source_lines + 1);
+            }
+            f
+        })
+        .collect();
+    MontyException::with_traceback(e.exc_type(), e.message().map(str::to_owned), frames)
+}

@@ -1,0 +1,83 @@
+//! What a planner sees of the graph (BRIEF 3.2): ids, names, classes, attributes, visibility,
+//! edges, the held object and task memory; no masks. Serializable, so the worker subprocess
+//! receives exactly this.
+
+use codegraph_core::SemanticGraph;
+use serde::{Deserialize, Serialize};
+use std::collections::BTreeMap;
+
+/// One object as the planner sees it.
+#[derive(Clone, Debug, PartialEq, Eq, Serialize, Deserialize)]
+pub struct ObjView {
+    /// Stable id.
+    pub id: String,
+    /// Name, e.g. `black cup`.
+    pub name: String,
+    /// Class, e.g. `cup`.
+    pub cls: String,
+    /// Attributes.
+    pub attrs: BTreeMap<String, String>,
+    /// Seen now.
+    pub visible: bool,
+}
+
+/// One edge as the planner sees it.
+#[derive(Clone, Debug, PartialEq, Eq, Serialize, Deserialize)]
+pub struct EdgeView {
+    /// Subject id.
+    pub src: String,
+    /// `in`, `on` or `near`.
+    pub rel: String,
+    /// Object id.
+    pub dst: String,
+}
+
+/// The planner's input for one call.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct GraphView {
+    /// Replanning step.
+    pub step: u64,
+    /// Task instruction.
+    pub instruction: String,
+    /// Objects.
+    pub objects: Vec<ObjView>,
+    /// Edges.
+    pub edges: Vec<EdgeView>,
+    /// Held object id.
+    pub holding: Option<String>,
+    /// The planner's memory going into this call.
+    pub task_memory: Vec<serde_json::Value>,
+}
+
+impl GraphView {
+    /// The planner view of a graph (task memory included).
+    pub fn of(graph: &SemanticGraph) -> Self {
+        Self {
+            step: graph.step.0,
+            instruction: graph.instruction.clone(),
+            objects: graph
+                .nodes()
+                .iter()
+                .map(|n| ObjView {
+                    id: n.id.to_string(),
+                    name: n.name.clone(),
+                    cls: n.class.clone(),
+                    attrs: n.attributes.clone(),
+                    visible: n.visible,
+                })
+                .collect(),
+            edges: graph
+                .edges()
+                .iter()
+                .map(|e| EdgeView { src: e.src.to_string(), rel: e.rel.to_string(), dst: e.dst.to_string() })
+                .collect(),
+            holding: graph.robot().holding.as_ref().map(ToString::to_string),
+            task_memory: graph.task_memory.clone(),
+        }
+    }
+
+    /// Whether an object has this id.
+    pub fn contains(&self, id: &str) -> bool {
+        self.objects.iter().any(|o| o.id == id)
+    }
+}

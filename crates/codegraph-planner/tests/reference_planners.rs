@@ -1,0 +1,117 @@
+//! The reference planners in `planners/` drive their tasks to completion on hand-built graph
+//! sequences, recover from failed subtasks, and never repeat a completed one.
+
+#![allow(clippy::unwrap_used)]
+
+mod world;
+
+use codegraph_planner::{Planner, PlannerLimits};
+use world::{obj, World};
+
+fn planner(file: &str) -> Planner {
+    let path = format!("{}/../../planners/{file}", env!("CARGO_MANIFEST_DIR"));
+    let source = std::fs::read_to_string(&path).unwrap();
+    Planner::compile(&source, file, PlannerLimits::default()).unwrap()
+}
+
+/// Runs until done (or 40 steps); `fail(i)` makes the i-th subtask have no effect.
+fn drive(planner: &Planner, mut world: World, fail: impl Fn(usize) -> bool) -> (World, Vec<String>) {
+    let mut subtasks = Vec::new();
+    for i in 0..40 {
+        let step = planner.step(&world.view()).unwrap_or_else(|e| panic!("step {i}: {e}"));
+        if step.done {
+            world.apply(&step, false);
+            return (world, subtasks);
+        }
+        subtasks.push(step.subtask.clone());
+        world.apply(&step, fail(i));
+    }
+    panic!("not done after 40 steps: {subtasks:#?}");
+}
+
+fn pnp_world() -> World {
+    World::new(
+        "pick up the cube, place it on the other plate, then put it back",
+        vec![obj("cube_1", "cube", "cube", None), obj("plate_1", "plate", "plate", None), obj("plate_2", "plate", "plate", None)],
+    )
+    .place("cube_1", "on", "plate_2")
+}
+
+#[test]
+fn pick_place_twice_goes_there_and_back() {
+    let (world, subtasks) = drive(&planner("pick_place_twice.py"), pnp_world(), |_| false);
+    assert_eq!(
+        subtasks,
+        ["pick up the cube", "put the cube on the plate", "pick up the cube", "put the cube on the plate"]
+    );
+    assert!(world.rests("cube_1", "on", "plate_2"));
+    let dones = world.task_memory.iter().filter(|m| m.get("done").is_some()).count();
+    assert_eq!(dones, 2);
+}
+
+#[test]
+fn pick_place_twice_retries_failed_subtasks() {
+    let (world, subtasks) = drive(&planner("pick_place_twice.py"), pnp_world(), |i| i % 2 == 0);
+    assert_eq!(subtasks.len(), 8, "{subtasks:#?}");
+    assert!(world.rests("cube_1", "on", "plate_2"));
+}
+
+fn stack_world() -> World {
+    let mut w = World::new(
+        "put the cube into the nearest cup, then stack the other cup on it",
+        vec![obj("cube_1", "cube", "cube", None), obj("cup_1", "red cup", "cup", Some("red")), obj("cup_2", "blue cup", "cup", Some("blue"))],
+    );
+    w.near.push(("cube_1".into(), "cup_2".into()));
+    w
+}
+
+#[test]
+fn place_and_stack_uses_the_cup_that_holds_the_hidden_cube() {
+    let (world, subtasks) = drive(&planner("place_and_stack.py"), stack_world(), |_| false);
+    assert_eq!(
+        subtasks,
+        ["pick up the cube", "put the cube inside the blue cup", "pick up the red cup", "stack the red cup on the blue cup"]
+    );
+    assert!(world.rests("cube_1", "in", "cup_2"));
+    assert!(world.rests("cup_1", "on", "cup_2"));
+}
+
+fn swap_world(instruction: &str) -> World {
+    World::new(
+        instruction,
+        vec![
+            obj("cup_1", "black cup", "cup", Some("black")),
+            obj("cup_2", "blue cup", "cup", Some("blue")),
+            obj("plate_1", "plate", "plate", None),
+            obj("plate_2", "plate", "plate", None),
+            obj("plate_3", "plate", "plate", None),
+        ],
+    )
+    .place("cup_1", "on", "plate_1")
+    .place("cup_2", "on", "plate_3")
+}
+
+#[test]
+fn swap_cups_both_variants() {
+    for (instruction, first) in [
+        ("swap the black cup and the blue cup, start with the black cup", "black cup"),
+        ("swap the two cups; start with the blue cup", "blue cup"),
+    ] {
+        let (world, subtasks) = drive(&planner("swap_cups.py"), swap_world(instruction), |_| false);
+        assert_eq!(subtasks.len(), 6, "{subtasks:#?}");
+        assert_eq!(subtasks[0], format!("pick up the {first}"));
+        assert!(world.rests("cup_1", "on", "plate_3"), "{instruction}: {:?}", world.parents);
+        assert!(world.rests("cup_2", "on", "plate_1"), "{instruction}: {:?}", world.parents);
+        let plan = world.task_memory.iter().find_map(|m| m.get("swap_plan")).unwrap();
+        assert_eq!(plan.as_array().map(Vec::len), Some(3));
+    }
+}
+
+#[test]
+fn swap_cups_recovers_from_a_dropped_cup() {
+    // The third subtask (pick the second cup) fails twice: re-issued, no completed step repeated.
+    let (world, subtasks) =
+        drive(&planner("swap_cups.py"), swap_world("swap the cups, start with the black cup"), |i| i == 2 || i == 3);
+    assert_eq!(subtasks.len(), 8, "{subtasks:#?}");
+    assert!(world.rests("cup_1", "on", "plate_3") && world.rests("cup_2", "on", "plate_1"));
+}

@@ -1,0 +1,62 @@
+# Pick-and-Place Twice: move the cube from its plate to the other plate, then back.
+# The start and end scenes look the same, so progress lives in graph.task_memory.
+
+def cube_of(graph):
+    cubes = graph.find("cube")
+    return cubes[0] if cubes else None
+
+
+def support_of(graph, obj_id):
+    """The plate (or anything) the object rests on, or None."""
+    return graph.parent(obj_id)
+
+
+def is_held(graph, obj_id):
+    return graph.holding is not None and graph.holding.id == obj_id
+
+
+def placed(graph, obj_id, rel, dst_id):
+    """The object rests on/in dst and the gripper has let go of it."""
+    return graph.has(obj_id, rel, dst_id) and not is_held(graph, obj_id)
+
+
+def bind_plan(graph):
+    """Role binding, once: remember which plate the cube started on."""
+    for entry in graph.task_memory:
+        if isinstance(entry, dict) and "plan" in entry:
+            return entry["plan"]
+    cube = cube_of(graph)
+    if cube is None:
+        return None
+    start = support_of(graph, cube.id)
+    plates = graph.find("plate")
+    if start is None or len(plates) < 2:
+        return None
+    other = [p for p in plates if p.id != start.id][0]
+    plan = [[cube.id, "on", other.id], [cube.id, "on", start.id]]
+    graph.task_memory.append({"plan": plan})
+    return plan
+
+
+def completed(graph):
+    return [e for e in graph.task_memory if isinstance(e, dict) and "done" in e]
+
+
+def name(graph, obj_id):
+    return graph.get(obj_id).name
+
+
+def policy(graph):
+    plan = bind_plan(graph)
+    if plan is None:
+        raise ValueError("pick-and-place twice needs a cube resting on one of two plates")
+    k = len(completed(graph))
+    while k < len(plan) and placed(graph, plan[k][0], plan[k][1], plan[k][2]):
+        graph.task_memory.append({"done": k, "subtask": "put the cube on the plate"})
+        k += 1
+    if k >= len(plan):
+        return ("done", [])
+    obj, rel, dst = plan[k]
+    if is_held(graph, obj):
+        return ("put the " + name(graph, obj) + " on the " + name(graph, dst), [obj, dst])
+    return ("pick up the " + name(graph, obj), [obj])

@@ -1,0 +1,57 @@
+# Place-and-Stack: put the cube into the cup nearest to it, then stack the other cup on that
+# cup. Once inside, the cube is hidden, so which cup holds it is remembered in task_memory.
+
+def is_held(graph, obj_id):
+    return graph.holding is not None and graph.holding.id == obj_id
+
+
+def placed(graph, obj_id, rel, dst_id):
+    return graph.has(obj_id, rel, dst_id) and not is_held(graph, obj_id)
+
+
+def nearest_cup(graph, cube, cups):
+    """The cup the cube starts near (a near edge); else the first cup."""
+    for cup in cups:
+        if graph.has(cube.id, "near", cup.id):
+            return cup
+    return cups[0]
+
+
+def bind_plan(graph):
+    for entry in graph.task_memory:
+        if isinstance(entry, dict) and "plan" in entry:
+            return entry["plan"]
+    cubes = graph.find("cube")
+    cups = graph.find("cup")
+    if not cubes or len(cups) < 2:
+        return None
+    cube = cubes[0]
+    target = nearest_cup(graph, cube, cups)
+    other = [c for c in cups if c.id != target.id][0]
+    plan = [[cube.id, "in", target.id, "put"], [other.id, "on", target.id, "stack"]]
+    graph.task_memory.append({"plan": plan})
+    return plan
+
+
+def phrase(graph, step):
+    obj, rel, dst, verb = step
+    a, b = graph.get(obj).name, graph.get(dst).name
+    if verb == "stack":
+        return "stack the " + a + " on the " + b
+    return "put the " + a + " inside the " + b
+
+
+def policy(graph):
+    plan = bind_plan(graph)
+    if plan is None:
+        raise ValueError("place-and-stack needs a cube and two cups")
+    k = len([e for e in graph.task_memory if isinstance(e, dict) and "done" in e])
+    while k < len(plan) and placed(graph, plan[k][0], plan[k][1], plan[k][2]):
+        graph.task_memory.append({"done": k, "subtask": phrase(graph, plan[k])})
+        k += 1
+    if k >= len(plan):
+        return ("done", [])
+    obj, rel, dst, verb = plan[k]
+    if is_held(graph, obj):
+        return (phrase(graph, plan[k]), [obj, dst])
+    return ("pick up the " + graph.get(obj).name, [obj])

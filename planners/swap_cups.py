@@ -1,0 +1,71 @@
+# Swap Cups: swap the plates of the black and the blue cup using the empty plate as a buffer,
+# starting with the cup the instruction names ("start with the black cup" / "... blue cup").
+
+def cup(graph, color):
+    found = graph.find("cup", color=color)
+    return found[0] if found else None
+
+
+def is_held(graph, obj_id):
+    return graph.holding is not None and graph.holding.id == obj_id
+
+
+def placed(graph, obj_id, dst_id):
+    return graph.has(obj_id, "on", dst_id) and not is_held(graph, obj_id)
+
+
+def first_color(instruction):
+    """The cup to move first, read from the instruction (black unless blue is named first)."""
+    text = instruction.lower()
+    at = text.find("start with")
+    if at >= 0:
+        rest = text[at:]
+        black, blue = rest.find("black"), rest.find("blue")
+        if blue >= 0 and (black < 0 or blue < black):
+            return "blue"
+    return "black"
+
+
+def empty_plate(graph, plates):
+    """A plate with nothing on it (the buffer)."""
+    for p in plates:
+        if not graph.children(p.id):
+            return p
+    return None
+
+
+def bind_swap_plan(graph):
+    """Role binding, once: the two cups, their start plates and the buffer; the three transfers
+    respect container exclusivity (one cup per plate)."""
+    for entry in graph.task_memory:
+        if isinstance(entry, dict) and "swap_plan" in entry:
+            return entry["swap_plan"]
+    first_c = first_color(graph.instruction)
+    second_c = "blue" if first_c == "black" else "black"
+    first, second = cup(graph, first_c), cup(graph, second_c)
+    if first is None or second is None:
+        return None
+    first_plate, second_plate = graph.parent(first.id), graph.parent(second.id)
+    buffer = empty_plate(graph, graph.find("plate"))
+    if first_plate is None or second_plate is None or buffer is None:
+        return None
+    plan = [[first.id, buffer.id], [second.id, first_plate.id], [first.id, second_plate.id]]
+    graph.task_memory.append({"swap_plan": plan})
+    return plan
+
+
+def policy(graph):
+    plan = bind_swap_plan(graph)
+    if plan is None:
+        raise ValueError("swap cups needs a black and a blue cup on two plates and an empty plate")
+    k = len([e for e in graph.task_memory if isinstance(e, dict) and "done" in e])
+    while k < len(plan) and placed(graph, plan[k][0], plan[k][1]):
+        graph.task_memory.append({"done": k})
+        k += 1
+    if k >= len(plan):
+        return ("done", [])
+    obj, dst = plan[k]
+    name, dst_name = graph.get(obj).name, graph.get(dst).name
+    if is_held(graph, obj):
+        return ("put the " + name + " on the " + dst_name, [obj, dst])
+    return ("pick up the " + name, [obj])
