@@ -1,10 +1,12 @@
 //! The one error type of `codegraph-planner`.
 
+use serde::{Deserialize, Serialize};
 use thiserror::Error;
 
 /// Everything that can go wrong compiling, running or checking a planner. Variants that come
 /// from planner code carry its traceback (CPython format, with the planner's file and line).
-#[derive(Debug, Error)]
+#[derive(Debug, Error, Clone, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(tag = "error", rename_all = "snake_case")]
 #[non_exhaustive]
 pub enum PlannerError {
     /// The planner does not parse or compile.
@@ -24,6 +26,14 @@ pub enum PlannerError {
         /// 1-based line in the planner file of the innermost planner frame, if any.
         line: Option<u32>,
         /// The whole traceback.
+        traceback: String,
+    },
+    /// The planner tried to reach the filesystem, environment or OS, which planners cannot.
+    #[error("planners have no filesystem, environment or OS access (it called {operation})\n{traceback}")]
+    Forbidden {
+        /// The OS function it called, e.g. `open`.
+        operation: String,
+        /// Where.
         traceback: String,
     },
     /// The planner ran longer than its time limit.
@@ -85,8 +95,11 @@ pub enum PlannerError {
         reason: String,
     },
     /// A limit that is zero or absurd.
-    #[error("invalid planner limits: {0}")]
-    InvalidLimits(String),
+    #[error("invalid planner limits: {reason}")]
+    InvalidLimits {
+        /// Which limit and why.
+        reason: String,
+    },
 }
 
 impl PlannerError {
@@ -95,6 +108,7 @@ impl PlannerError {
         match self {
             Self::Compile { traceback }
             | Self::Exception { traceback, .. }
+            | Self::Forbidden { traceback, .. }
             | Self::Timeout { traceback, .. }
             | Self::Memory { traceback, .. }
             | Self::Recursion { traceback, .. } => Some(traceback),

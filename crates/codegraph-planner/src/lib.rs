@@ -6,9 +6,13 @@
 
 mod error;
 mod runtime;
+mod session;
 mod value;
 mod view;
+mod worker;
 
 pub use error::{PlannerError, Result};
 pub use runtime::{graph_api_doc, PlanStep, Planner, PlannerLimits, PRELUDE};
 pub use view::{EdgeView, GraphView, ObjView};
+pub use worker::{serve_worker, WorkerCommand, WorkerPlanner};
+pub use session::{fingerprint, PlannerBackend, PlannerSession, PlannerSnapshot, SNAPSHOT_SCHEMA};

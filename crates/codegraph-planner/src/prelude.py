@@ -39,37 +39,40 @@ completed in task_memory and move on; otherwise re-issue it. Never repeat a comp
 
 
 class _CgObj:
-    def __init__(self, d):
-        self.id = d["id"]
-        self.name = d["name"]
-        self.cls = d["cls"]
-        self.attrs = d["attrs"]
-        self.visible = d["visible"]
+    def __init__(self, t):
+        self.id = t[0]
+        self.name = t[1]
+        self.cls = t[2]
+        self.attrs = t[3]
+        self.visible = t[4]
 
     def __repr__(self):
         return "Obj(" + repr(self.id) + ")"
 
 
 class _CgEdge:
-    def __init__(self, d):
-        self.src = d["src"]
-        self.rel = d["rel"]
-        self.dst = d["dst"]
+    def __init__(self, t):
+        self.src = t[0]
+        self.rel = t[1]
+        self.dst = t[2]
 
     def __repr__(self):
         return "Edge(" + repr(self.src) + ", " + repr(self.rel) + ", " + repr(self.dst) + ")"
 
 
 class _CgGraph:
-    def __init__(self, d):
-        self.step = d["step"]
-        self.instruction = d["instruction"]
-        self.objects = [_CgObj(o) for o in d["objects"]]
-        self.edges = [_CgEdge(e) for e in d["edges"]]
-        self.task_memory = d["task_memory"]
+    def __init__(self, t):
+        self.step = t[0]
+        self.instruction = t[1]
+        self.task_memory = t[5]
+        holding = t[4]
+        objects = t[2]
+        edges = t[3]
+        self.objects = [_CgObj(o) for o in objects]
+        self.edges = [_CgEdge(e) for e in edges]
         self.holding = None
         for o in self.objects:
-            if o.id == d["holding"]:
+            if o.id == holding:
                 self.holding = o
 
     def get(self, id):

@@ -65,7 +65,7 @@ impl PlannerLimits {
             (self.max_relevant == 0, "max_relevant must be at least 1"),
         ];
         match checks.iter().find(|(bad, _)| *bad) {
-            Some((_, why)) => Err(PlannerError::InvalidLimits((*why).to_owned())),
+            Some((_, why)) => Err(PlannerError::InvalidLimits { reason: (*why).to_owned() }),
             None => Ok(()),
         }
     }
@@ -141,6 +141,13 @@ impl Planner {
             ExcType::TimeoutError => PlannerError::Timeout { limit_ms: self.limits.time_ms, traceback },
             ExcType::MemoryError => PlannerError::Memory { limit_bytes: self.limits.max_memory_bytes, traceback },
             ExcType::RecursionError => PlannerError::Recursion { limit: self.limits.max_recursion_depth, traceback },
+            ExcType::NotImplementedError
+                if e.message().is_some_and(|m| m.starts_with("OS function")) =>
+            {
+                let message = e.message().unwrap_or_default();
+                let operation = message.split('\'').nth(1).unwrap_or(message).to_owned();
+                PlannerError::Forbidden { operation, traceback }
+            }
             kind => {
                 let mut message = e.message().unwrap_or_default().to_owned();
                 if kind == ExcType::NameError && message.contains("'policy'") {

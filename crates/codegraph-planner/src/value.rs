@@ -42,40 +42,36 @@ pub(crate) fn json_to_monty(value: &Value) -> MontyObject {
     }
 }
 
-/// The planner input dict read by the prelude's `_CgGraph`.
+/// The planner input read by the prelude's `_CgGraph`: tuples, which convert faster than
+/// dicts: `(step, instruction, [(id, name, cls, attrs, visible)], [(src, rel, dst)], holding,
+/// task_memory)`.
 pub(crate) fn view_to_monty(view: &GraphView) -> MontyObject {
     let objects = view
         .objects
         .iter()
         .map(|o| {
             let attrs = o.attrs.iter().map(|(k, v)| (str_obj(k), str_obj(v))).collect::<Vec<_>>();
-            MontyObject::dict(vec![
-                (str_obj("id"), str_obj(&o.id)),
-                (str_obj("name"), str_obj(&o.name)),
-                (str_obj("cls"), str_obj(&o.cls)),
-                (str_obj("attrs"), MontyObject::dict(attrs)),
-                (str_obj("visible"), MontyObject::Bool(o.visible)),
+            MontyObject::Tuple(vec![
+                str_obj(&o.id),
+                str_obj(&o.name),
+                str_obj(&o.cls),
+                MontyObject::dict(attrs),
+                MontyObject::Bool(o.visible),
             ])
         })
         .collect();
     let edges = view
         .edges
         .iter()
-        .map(|e| {
-            MontyObject::dict(vec![
-                (str_obj("src"), str_obj(&e.src)),
-                (str_obj("rel"), str_obj(&e.rel)),
-                (str_obj("dst"), str_obj(&e.dst)),
-            ])
-        })
+        .map(|e| MontyObject::Tuple(vec![str_obj(&e.src), str_obj(&e.rel), str_obj(&e.dst)]))
         .collect();
-    MontyObject::dict(vec![
-        (str_obj("step"), MontyObject::Int(i64::try_from(view.step).unwrap_or(i64::MAX))),
-        (str_obj("instruction"), str_obj(&view.instruction)),
-        (str_obj("objects"), MontyObject::List(objects)),
-        (str_obj("edges"), MontyObject::List(edges)),
-        (str_obj("holding"), view.holding.as_deref().map_or(MontyObject::None, str_obj)),
-        (str_obj("task_memory"), MontyObject::List(view.task_memory.iter().map(json_to_monty).collect())),
+    MontyObject::Tuple(vec![
+        MontyObject::Int(i64::try_from(view.step).unwrap_or(i64::MAX)),
+        str_obj(&view.instruction),
+        MontyObject::List(objects),
+        MontyObject::List(edges),
+        view.holding.as_deref().map_or(MontyObject::None, str_obj),
+        MontyObject::List(view.task_memory.iter().map(json_to_monty).collect()),
     ])
 }
 

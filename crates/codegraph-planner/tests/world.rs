@@ -7,18 +7,18 @@ use codegraph_planner::{EdgeView, GraphView, ObjView, PlanStep};
 use std::collections::BTreeMap;
 
 #[derive(Clone, Debug)]
-pub struct World {
-    pub instruction: String,
-    pub objects: Vec<ObjView>,
+pub(crate) struct World {
+    pub(crate) instruction: String,
+    pub(crate) objects: Vec<ObjView>,
     /// `obj -> (rel, parent)`.
-    pub parents: BTreeMap<String, (String, String)>,
-    pub near: Vec<(String, String)>,
-    pub holding: Option<String>,
-    pub step: u64,
-    pub task_memory: Vec<serde_json::Value>,
+    pub(crate) parents: BTreeMap<String, (String, String)>,
+    pub(crate) near: Vec<(String, String)>,
+    pub(crate) holding: Option<String>,
+    pub(crate) step: u64,
+    pub(crate) task_memory: Vec<serde_json::Value>,
 }
 
-pub fn obj(id: &str, name: &str, cls: &str, color: Option<&str>) -> ObjView {
+pub(crate) fn obj(id: &str, name: &str, cls: &str, color: Option<&str>) -> ObjView {
     let mut attrs = BTreeMap::new();
     if let Some(c) = color {
         attrs.insert("color".to_owned(), c.to_owned());
@@ -27,7 +27,7 @@ pub fn obj(id: &str, name: &str, cls: &str, color: Option<&str>) -> ObjView {
 }
 
 impl World {
-    pub fn new(instruction: &str, objects: Vec<ObjView>) -> Self {
+    pub(crate) fn new(instruction: &str, objects: Vec<ObjView>) -> Self {
         Self {
             instruction: instruction.into(),
             objects,
@@ -39,12 +39,12 @@ impl World {
         }
     }
 
-    pub fn place(mut self, obj: &str, rel: &str, dst: &str) -> Self {
+    pub(crate) fn place(mut self, obj: &str, rel: &str, dst: &str) -> Self {
         self.parents.insert(obj.into(), (rel.into(), dst.into()));
         self
     }
 
-    pub fn view(&self) -> GraphView {
+    pub(crate) fn view(&self) -> GraphView {
         let mut edges: Vec<EdgeView> = self
             .parents
             .iter()
@@ -74,7 +74,7 @@ impl World {
     }
 
     /// Applies a planner step: task memory comes back; the subtask takes effect unless `fail`.
-    pub fn apply(&mut self, step: &PlanStep, fail: bool) {
+    pub(crate) fn apply(&mut self, step: &PlanStep, fail: bool) {
         self.task_memory = step.task_memory.clone();
         self.step += 1;
         if fail || step.done {
@@ -98,7 +98,7 @@ impl World {
         }
     }
 
-    pub fn rests(&self, obj: &str, rel: &str, dst: &str) -> bool {
+    pub(crate) fn rests(&self, obj: &str, rel: &str, dst: &str) -> bool {
         self.parents.get(obj) == Some(&(rel.to_owned(), dst.to_owned()))
     }
 }

@@ -1,0 +1,156 @@
+//! A planner session: one planner driving one task, with its task memory snapshotted after
+//! every step, so a runtime that crashed resumes without repeating completed subtasks.
+
+use crate::error::{PlannerError, Result};
+use crate::runtime::{PlanStep, Planner};
+use crate::view::GraphView;
+use crate::worker::WorkerPlanner;
+use codegraph_core::SemanticGraph;
+use serde::{Deserialize, Serialize};
+use std::path::{Path, PathBuf};
+
+/// The `schema` of snapshot files this build reads and writes.
+pub const SNAPSHOT_SCHEMA: &str = "codegraph.planner-snapshot/v1";
+
+/// Where `policy(graph)` runs: in this process, or in a worker subprocess.
+#[derive(Debug)]
+pub enum PlannerBackend {
+    /// In-process: time, recursion and output limits; memory is not bounded.
+    InProcess(Planner),
+    /// Worker subprocess: all limits, crash isolation.
+    Worker(WorkerPlanner),
+}
+
+impl PlannerBackend {
+    /// One `policy(graph)` call.
+    pub fn step(&mut self, view: &GraphView) -> Result<PlanStep> {
+        match self {
+            Self::InProcess(p) => p.step(view),
+            Self::Worker(w) => w.step(view),
+        }
+    }
+}
+
+/// What persists of a planner between steps.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct PlannerSnapshot {
+    /// Always [`SNAPSHOT_SCHEMA`].
+    pub schema: String,
+    /// Fingerprint of the planner source (a resumed session must run the same planner).
+    pub planner_fingerprint: String,
+    /// Steps taken so far.
+    pub steps: u64,
+    /// `graph.task_memory` after the last step.
+    pub task_memory: Vec<serde_json::Value>,
+    /// The last step's output.
+    pub last: Option<PlanStep>,
+}
+
+/// FNV-1a (64-bit) of the source: identifies a planner version, not a security digest; hand
+/// written to avoid a hashing dependency for eight lines.
+pub fn fingerprint(source: &str) -> String {
+    let mut hash: u64 = 0xcbf2_9ce4_8422_2325;
+    for byte in source.bytes() {
+        hash ^= u64::from(byte);
+        hash = hash.wrapping_mul(0x0100_0000_01b3);
+    }
+    format!("fnv1a64:{hash:016x}")
+}
+
+impl PlannerSnapshot {
+    /// Reads a snapshot; `Ok(None)` when the file does not exist.
+    pub fn load(path: &Path) -> Result<Option<Self>> {
+        let err = |reason: String| PlannerError::Snapshot { path: path.display().to_string(), reason };
+        let text = match std::fs::read_to_string(path) {
+            Ok(t) => t,
+            Err(e) if e.kind() == std::io::ErrorKind::NotFound => return Ok(None),
+            Err(e) => return Err(err(e.to_string())),
+        };
+        let snapshot: Self = serde_json::from_str(&text).map_err(|e| err(e.to_string()))?;
+        if snapshot.schema != SNAPSHOT_SCHEMA {
+            return Err(err(format!("schema `{}`, expected `{SNAPSHOT_SCHEMA}`", snapshot.schema)));
+        }
+        Ok(Some(snapshot))
+    }
+
+    /// Writes atomically: a temporary file in the same directory, synced, then renamed over.
+    pub fn save(&self, path: &Path) -> Result<()> {
+        let err = |reason: String| PlannerError::Snapshot { path: path.display().to_string(), reason };
+        let text = serde_json::to_string_pretty(self).map_err(|e| err(e.to_string()))?;
+        let tmp = path.with_extension("tmp");
+        let write = || -> std::io::Result<()> {
+            use std::io::Write;
+            let mut f = std::fs::File::create(&tmp)?;
+            f.write_all(text.as_bytes())?;
+            f.sync_all()?;
+            std::fs::rename(&tmp, path)
+        };
+        write().map_err(|e| err(e.to_string()))
+    }
+}
+
+/// A planner plus its persisted state.
+#[derive(Debug)]
+pub struct PlannerSession {
+    backend: PlannerBackend,
+    snapshot_path: Option<PathBuf>,
+    snapshot: PlannerSnapshot,
+}
+
+impl PlannerSession {
+    /// A session for the planner whose source is `source`; with a `snapshot_path`, resumes from
+    /// it when it exists (refusing a snapshot of another planner) and saves after every step.
+    pub fn new(backend: PlannerBackend, source: &str, snapshot_path: Option<PathBuf>) -> Result<Self> {
+        let planner_fingerprint = fingerprint(source);
+        let existing = match &snapshot_path {
+            Some(path) => PlannerSnapshot::load(path)?,
+            None => None,
+        };
+        let snapshot = match existing {
+            Some(s) if s.planner_fingerprint != planner_fingerprint => {
+                return Err(PlannerError::Snapshot {
+                    path: snapshot_path.map(|p| p.display().to_string()).unwrap_or_default(),
+                    reason: format!(
+                        "it was written by another planner ({}, this one is {planner_fingerprint}); delete it to start over",
+                        s.planner_fingerprint
+                    ),
+                })
+            }
+            Some(s) => s,
+            None => PlannerSnapshot {
+                schema: SNAPSHOT_SCHEMA.to_owned(),
+                planner_fingerprint,
+                steps: 0,
+                task_memory: Vec::new(),
+                last: None,
+            },
+        };
+        Ok(Self { backend, snapshot_path, snapshot })
+    }
+
+    /// The persisted state.
+    pub fn snapshot(&self) -> &PlannerSnapshot {
+        &self.snapshot
+    }
+
+    /// Plans one step on `view` (its `task_memory` is replaced by the session's), then saves.
+    pub fn step_view(&mut self, mut view: GraphView) -> Result<PlanStep> {
+        view.task_memory = self.snapshot.task_memory.clone();
+        let step = self.backend.step(&view)?;
+        self.snapshot.steps += 1;
+        self.snapshot.task_memory = step.task_memory.clone();
+        self.snapshot.last = Some(step.clone());
+        if let Some(path) = &self.snapshot_path {
+            self.snapshot.save(path)?;
+        }
+        Ok(step)
+    }
+
+    /// Plans one step on the graph and writes the task memory back into it.
+    pub fn step(&mut self, graph: &mut SemanticGraph) -> Result<PlanStep> {
+        let step = self.step_view(GraphView::of(graph))?;
+        graph.task_memory = step.task_memory.clone();
+        Ok(step)
+    }
+}
