@@ -12,13 +12,24 @@ fn main() {
 }
 
 fn obj(id: &str, name: &str, cls: &str, color: Option<&str>) -> ObjView {
-    let attrs: BTreeMap<String, String> =
-        color.map(|c| [("color".to_owned(), c.to_owned())].into()).unwrap_or_default();
-    ObjView { id: id.into(), name: name.into(), cls: cls.into(), attrs, visible: true }
+    let attrs: BTreeMap<String, String> = color
+        .map(|c| [("color".to_owned(), c.to_owned())].into())
+        .unwrap_or_default();
+    ObjView {
+        id: id.into(),
+        name: name.into(),
+        cls: cls.into(),
+        attrs,
+        visible: true,
+    }
 }
 
 fn edge(src: &str, rel: &str, dst: &str) -> EdgeView {
-    EdgeView { src: src.into(), rel: rel.into(), dst: dst.into() }
+    EdgeView {
+        src: src.into(),
+        rel: rel.into(),
+        dst: dst.into(),
+    }
 }
 
 /// Mid-task: the plan is bound and the first transfer is done; 12 nodes (2 cups, 3 plates and
@@ -38,7 +49,11 @@ pub fn swap_graph() -> GraphView {
         step: 7,
         instruction: "swap the black cup and the blue cup, start with the black cup".into(),
         objects,
-        edges: vec![edge("cup_1", "on", "plate_3"), edge("cup_2", "on", "plate_2"), edge("block_1", "near", "plate_1")],
+        edges: vec![
+            edge("cup_1", "on", "plate_3"),
+            edge("cup_2", "on", "plate_2"),
+            edge("block_1", "near", "plate_1"),
+        ],
         holding: None,
         task_memory: vec![
             serde_json::json!({"swap_plan": [["cup_1", "plate_3"], ["cup_2", "plate_1"], ["cup_1", "plate_2"]]}),
@@ -49,7 +64,8 @@ pub fn swap_graph() -> GraphView {
 
 fn swap_planner() -> Planner {
     let source = include_str!("../../../planners/swap_cups.py");
-    Planner::compile(source, "swap_cups.py", PlannerLimits::default()).unwrap_or_else(|e| panic!("{e}"))
+    Planner::compile(source, "swap_cups.py", PlannerLimits::default())
+        .unwrap_or_else(|e| panic!("{e}"))
 }
 
 #[divan::bench]
@@ -62,13 +78,23 @@ fn swap_cups_policy_call_12_nodes(bencher: divan::Bencher<'_, '_>) {
 #[divan::bench]
 fn compile_swap_cups(bencher: divan::Bencher<'_, '_>) {
     let source = include_str!("../../../planners/swap_cups.py");
-    bencher.bench_local(|| Planner::compile(divan::black_box(source), "swap_cups.py", PlannerLimits::default()));
+    bencher.bench_local(|| {
+        Planner::compile(
+            divan::black_box(source),
+            "swap_cups.py",
+            PlannerLimits::default(),
+        )
+    });
 }
 
 #[divan::bench]
 fn empty_policy_call_12_nodes_overhead(bencher: divan::Bencher<'_, '_>) {
-    let planner = Planner::compile("def policy(graph):\n    return ('done', [])\n", "t.py", PlannerLimits::default())
-        .unwrap_or_else(|e| panic!("{e}"));
+    let planner = Planner::compile(
+        "def policy(graph):\n    return ('done', [])\n",
+        "t.py",
+        PlannerLimits::default(),
+    )
+    .unwrap_or_else(|e| panic!("{e}"));
     let graph = swap_graph();
     bencher.bench_local(|| planner.step(divan::black_box(&graph)));
 }

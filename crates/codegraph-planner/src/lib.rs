@@ -13,6 +13,6 @@ mod worker;
 
 pub use error::{PlannerError, Result};
 pub use runtime::{graph_api_doc, PlanStep, Planner, PlannerLimits, PRELUDE};
+pub use session::{fingerprint, PlannerBackend, PlannerSession, PlannerSnapshot, SNAPSHOT_SCHEMA};
 pub use view::{EdgeView, GraphView, ObjView};
 pub use worker::{serve_worker, WorkerCommand, WorkerPlanner};
-pub use session::{fingerprint, PlannerBackend, PlannerSession, PlannerSnapshot, SNAPSHOT_SCHEMA};

@@ -9,7 +9,10 @@ use crate::value::{monty_to_json, py_type, view_to_monty, ValueBudget};
 use crate::view::GraphView;
 use codegraph_core::ObjectId;
 use monty::MontyRun;
-use monty_types::{CompileOptions, ExcType, MontyException, MontyObject, PrintWriter, ResourceLimits, ResourceTracker};
+use monty_types::{
+    CompileOptions, ExcType, MontyException, MontyObject, PrintWriter, ResourceLimits,
+    ResourceTracker,
+};
 use serde::{Deserialize, Serialize};
 use std::time::{Duration, Instant};
 
@@ -58,14 +61,28 @@ impl PlannerLimits {
     /// Rejects zero and absurd limits.
     pub fn validate(&self) -> Result<()> {
         let checks = [
-            (self.time_ms == 0 || self.time_ms > 60_000, "time_ms must be 1..=60000"),
-            (self.max_recursion_depth == 0 || self.max_recursion_depth > 10_000, "max_recursion_depth must be 1..=10000"),
-            (self.max_memory_bytes < 1 << 20 || self.max_memory_bytes > 16 << 30, "max_memory_bytes must be 1 MiB..=16 GiB"),
-            (self.max_subtask_chars == 0, "max_subtask_chars must be at least 1"),
+            (
+                self.time_ms == 0 || self.time_ms > 60_000,
+                "time_ms must be 1..=60000",
+            ),
+            (
+                self.max_recursion_depth == 0 || self.max_recursion_depth > 10_000,
+                "max_recursion_depth must be 1..=10000",
+            ),
+            (
+                self.max_memory_bytes < 1 << 20 || self.max_memory_bytes > 16 << 30,
+                "max_memory_bytes must be 1 MiB..=16 GiB",
+            ),
+            (
+                self.max_subtask_chars == 0,
+                "max_subtask_chars must be at least 1",
+            ),
             (self.max_relevant == 0, "max_relevant must be at least 1"),
         ];
         match checks.iter().find(|(bad, _)| *bad) {
-            Some((_, why)) => Err(PlannerError::InvalidLimits { reason: (*why).to_owned() }),
+            Some((_, why)) => Err(PlannerError::InvalidLimits {
+                reason: (*why).to_owned(),
+            }),
             None => Ok(()),
         }
     }
@@ -103,9 +120,21 @@ impl Planner {
         limits.validate()?;
         let source_lines = u32::try_from(source.lines().count()).unwrap_or(u32::MAX);
         let code = format!("{source}\n{PRELUDE}");
-        let run = MontyRun::new(code, filename, vec!["__cg_input".to_owned()], CompileOptions::default())
-            .map_err(|e| PlannerError::Compile { traceback: relabel(&e, filename, source_lines).to_string() })?;
-        Ok(Self { run, filename: filename.to_owned(), source_lines, limits })
+        let run = MontyRun::new(
+            code,
+            filename,
+            vec!["__cg_input".to_owned()],
+            CompileOptions::default(),
+        )
+        .map_err(|e| PlannerError::Compile {
+            traceback: relabel(&e, filename, source_lines).to_string(),
+        })?;
+        Ok(Self {
+            run,
+            filename: filename.to_owned(),
+            source_lines,
+            limits,
+        })
     }
 
     /// The limits it runs under.
@@ -132,21 +161,40 @@ impl Planner {
         let value = result.map_err(|e| self.runtime_error(&e))?;
         let (subtask, relevant, task_memory) = self.check_output(value, view)?;
         let done = subtask == "done";
-        Ok(PlanStep { subtask, relevant, done, task_memory, elapsed_us, printed })
+        Ok(PlanStep {
+            subtask,
+            relevant,
+            done,
+            task_memory,
+            elapsed_us,
+            printed,
+        })
     }
 
     fn runtime_error(&self, e: &MontyException) -> PlannerError {
         let traceback = relabel(e, &self.filename, self.source_lines).to_string();
         match e.exc_type() {
-            ExcType::TimeoutError => PlannerError::Timeout { limit_ms: self.limits.time_ms, traceback },
-            ExcType::MemoryError => PlannerError::Memory { limit_bytes: self.limits.max_memory_bytes, traceback },
-            ExcType::RecursionError => PlannerError::Recursion { limit: self.limits.max_recursion_depth, traceback },
+            ExcType::TimeoutError => PlannerError::Timeout {
+                limit_ms: self.limits.time_ms,
+                traceback,
+            },
+            ExcType::MemoryError => PlannerError::Memory {
+                limit_bytes: self.limits.max_memory_bytes,
+                traceback,
+            },
+            ExcType::RecursionError => PlannerError::Recursion {
+                limit: self.limits.max_recursion_depth,
+                traceback,
+            },
             ExcType::NotImplementedError
                 if e.message().is_some_and(|m| m.starts_with("OS function")) =>
             {
                 let message = e.message().unwrap_or_default();
                 let operation = message.split('\'').nth(1).unwrap_or(message).to_owned();
-                PlannerError::Forbidden { operation, traceback }
+                PlannerError::Forbidden {
+                    operation,
+                    traceback,
+                }
             }
             kind => {
                 let mut message = e.message().unwrap_or_default().to_owned();
@@ -159,18 +207,31 @@ impl Planner {
                     .rev()
                     .find(|f| f.start.line <= self.source_lines)
                     .map(|f| f.start.line);
-                PlannerError::Exception { kind: format!("{kind:?}"), message, line, traceback }
+                PlannerError::Exception {
+                    kind: format!("{kind:?}"),
+                    message,
+                    line,
+                    traceback,
+                }
             }
         }
     }
 
-    fn check_output(&self, value: MontyObject, view: &GraphView) -> Result<(String, Vec<ObjectId>, Vec<serde_json::Value>)> {
+    fn check_output(
+        &self,
+        value: MontyObject,
+        view: &GraphView,
+    ) -> Result<(String, Vec<ObjectId>, Vec<serde_json::Value>)> {
         let invalid = |reason: String| PlannerError::InvalidOutput { reason };
         let MontyObject::Tuple(mut pair) = value else {
-            return Err(invalid("internal: the prelude did not return (output, task_memory)".into()));
+            return Err(invalid(
+                "internal: the prelude did not return (output, task_memory)".into(),
+            ));
         };
         let (Some(memory), Some(out)) = (pair.pop(), pair.pop()) else {
-            return Err(invalid("internal: the prelude did not return (output, task_memory)".into()));
+            return Err(invalid(
+                "internal: the prelude did not return (output, task_memory)".into(),
+            ));
         };
         let items = match out {
             MontyObject::Tuple(items) | MontyObject::List(items) if items.len() == 2 => items,
@@ -190,11 +251,16 @@ impl Planner {
             return Err(invalid("it must return two items".into()));
         };
         let MontyObject::String(subtask) = subtask else {
-            return Err(invalid(format!("the subtask (first item) must be a str, not {}", py_type(&subtask))));
+            return Err(invalid(format!(
+                "the subtask (first item) must be a str, not {}",
+                py_type(&subtask)
+            )));
         };
         let subtask = subtask.trim().to_owned();
         if subtask.is_empty() {
-            return Err(invalid("the subtask is empty; return (\"done\", []) when the task is complete".into()));
+            return Err(invalid(
+                "the subtask is empty; return (\"done\", []) when the task is complete".into(),
+            ));
         }
         let chars = subtask.chars().count();
         if chars > self.limits.max_subtask_chars {
@@ -213,7 +279,11 @@ impl Planner {
             }
         };
         if ids.len() > self.limits.max_relevant {
-            return Err(invalid(format!("relevant lists {} ids; at most {} are allowed", ids.len(), self.limits.max_relevant)));
+            return Err(invalid(format!(
+                "relevant lists {} ids; at most {} are allowed",
+                ids.len(),
+                self.limits.max_relevant
+            )));
         }
         let mut relevant: Vec<ObjectId> = Vec::with_capacity(ids.len());
         for id in ids {
@@ -225,21 +295,29 @@ impl Planner {
             };
             if !view.contains(&id) {
                 let known: Vec<&str> = view.objects.iter().map(|o| o.id.as_str()).collect();
-                return Err(PlannerError::UnknownId { id, known: known.join(", ") });
+                return Err(PlannerError::UnknownId {
+                    id,
+                    known: known.join(", "),
+                });
             }
             if !relevant.iter().any(|r| r.as_str() == id) {
                 relevant.push(ObjectId::new(id));
             }
         }
         let task_memory = match memory {
-            MontyObject::List(_) | MontyObject::Tuple(_) => match monty_to_json(memory, ValueBudget::default()) {
-                Ok(serde_json::Value::Array(items)) => items,
-                Ok(_) => Vec::new(),
-                Err(reason) => return Err(PlannerError::TaskMemory { reason }),
-            },
+            MontyObject::List(_) | MontyObject::Tuple(_) => {
+                match monty_to_json(memory, ValueBudget::default()) {
+                    Ok(serde_json::Value::Array(items)) => items,
+                    Ok(_) => Vec::new(),
+                    Err(reason) => return Err(PlannerError::TaskMemory { reason }),
+                }
+            }
             other => {
                 return Err(PlannerError::TaskMemory {
-                    reason: format!("graph.task_memory must stay a list; it was set to {}", py_type(&other)),
+                    reason: format!(
+                        "graph.task_memory must stay a list; it was set to {}",
+                        py_type(&other)
+                    ),
                 })
             }
         };
@@ -256,7 +334,7 @@ fn relabel(e: &MontyException, filename: &str, source_lines: u32) -> MontyExcept
         .map(|f| {
             let mut f = f.clone();
             if f.filename == filename && f.start.line > source_lines {
-                f.filename = "<codegraph prelude>".to_owned();
+                "<codegraph prelude>".clone_into(&mut f.filename);
                 f.start.line -= source_lines + 1;
                 f.end.line = f.end.line.saturating_sub(source_lines + 1);
             }
@@ -264,4 +342,69 @@ fn relabel(e: &MontyException, filename: &str, source_lines: u32) -> MontyExcept
         })
         .collect();
     MontyException::with_traceback(e.exc_type(), e.message().map(str::to_owned), frames)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn the_api_doc_is_the_prelude_docstring() {
+        let doc = graph_api_doc();
+        assert!(doc.starts_with("CodeGraph planner API"));
+        for needle in [
+            "policy(graph)",
+            "graph.task_memory",
+            "Obj:",
+            "Edge:",
+            "(\"done\", [])",
+        ] {
+            assert!(doc.contains(needle), "{needle}");
+        }
+    }
+
+    #[test]
+    fn limits_are_validated() {
+        assert!(PlannerLimits::default().validate().is_ok());
+        for bad in [
+            PlannerLimits {
+                time_ms: 0,
+                ..PlannerLimits::default()
+            },
+            PlannerLimits {
+                max_recursion_depth: 0,
+                ..PlannerLimits::default()
+            },
+            PlannerLimits {
+                max_memory_bytes: 10,
+                ..PlannerLimits::default()
+            },
+        ] {
+            assert!(matches!(
+                Planner::compile("", "x.py", bad),
+                Err(PlannerError::InvalidLimits { .. })
+            ));
+        }
+    }
+
+    #[test]
+    fn printed_output_is_kept_and_done_is_recognized() {
+        let p = Planner::compile(
+            "def policy(graph):\n    print('hi', graph.step)\n    return (' done ', [])\n",
+            "p.py",
+            PlannerLimits::default(),
+        )
+        .unwrap();
+        let view = GraphView {
+            step: 4,
+            instruction: String::new(),
+            objects: vec![],
+            edges: vec![],
+            holding: None,
+            task_memory: vec![],
+        };
+        let step = p.step(&view).unwrap();
+        assert!(step.done);
+        assert_eq!(step.printed, "hi 4\n");
+    }
 }

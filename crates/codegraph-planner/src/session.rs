@@ -16,7 +16,7 @@ pub const SNAPSHOT_SCHEMA: &str = "codegraph.planner-snapshot/v1";
 #[derive(Debug)]
 pub enum PlannerBackend {
     /// In-process: time, recursion and output limits; memory is not bounded.
-    InProcess(Planner),
+    InProcess(Box<Planner>),
     /// Worker subprocess: all limits, crash isolation.
     Worker(WorkerPlanner),
 }
@@ -61,7 +61,10 @@ pub fn fingerprint(source: &str) -> String {
 impl PlannerSnapshot {
     /// Reads a snapshot; `Ok(None)` when the file does not exist.
     pub fn load(path: &Path) -> Result<Option<Self>> {
-        let err = |reason: String| PlannerError::Snapshot { path: path.display().to_string(), reason };
+        let err = |reason: String| PlannerError::Snapshot {
+            path: path.display().to_string(),
+            reason,
+        };
         let text = match std::fs::read_to_string(path) {
             Ok(t) => t,
             Err(e) if e.kind() == std::io::ErrorKind::NotFound => return Ok(None),
@@ -69,14 +72,20 @@ impl PlannerSnapshot {
         };
         let snapshot: Self = serde_json::from_str(&text).map_err(|e| err(e.to_string()))?;
         if snapshot.schema != SNAPSHOT_SCHEMA {
-            return Err(err(format!("schema `{}`, expected `{SNAPSHOT_SCHEMA}`", snapshot.schema)));
+            return Err(err(format!(
+                "schema `{}`, expected `{SNAPSHOT_SCHEMA}`",
+                snapshot.schema
+            )));
         }
         Ok(Some(snapshot))
     }
 
     /// Writes atomically: a temporary file in the same directory, synced, then renamed over.
     pub fn save(&self, path: &Path) -> Result<()> {
-        let err = |reason: String| PlannerError::Snapshot { path: path.display().to_string(), reason };
+        let err = |reason: String| PlannerError::Snapshot {
+            path: path.display().to_string(),
+            reason,
+        };
         let text = serde_json::to_string_pretty(self).map_err(|e| err(e.to_string()))?;
         let tmp = path.with_extension("tmp");
         let write = || -> std::io::Result<()> {
@@ -101,7 +110,11 @@ pub struct PlannerSession {
 impl PlannerSession {
     /// A session for the planner whose source is `source`; with a `snapshot_path`, resumes from
     /// it when it exists (refusing a snapshot of another planner) and saves after every step.
-    pub fn new(backend: PlannerBackend, source: &str, snapshot_path: Option<PathBuf>) -> Result<Self> {
+    pub fn new(
+        backend: PlannerBackend,
+        source: &str,
+        snapshot_path: Option<PathBuf>,
+    ) -> Result<Self> {
         let planner_fingerprint = fingerprint(source);
         let existing = match &snapshot_path {
             Some(path) => PlannerSnapshot::load(path)?,
@@ -126,7 +139,11 @@ impl PlannerSession {
                 last: None,
             },
         };
-        Ok(Self { backend, snapshot_path, snapshot })
+        Ok(Self {
+            backend,
+            snapshot_path,
+            snapshot,
+        })
     }
 
     /// The persisted state.
@@ -139,7 +156,7 @@ impl PlannerSession {
         view.task_memory = self.snapshot.task_memory.clone();
         let step = self.backend.step(&view)?;
         self.snapshot.steps += 1;
-        self.snapshot.task_memory = step.task_memory.clone();
+        self.snapshot.task_memory.clone_from(&step.task_memory);
         self.snapshot.last = Some(step.clone());
         if let Some(path) = &self.snapshot_path {
             self.snapshot.save(path)?;
@@ -150,7 +167,18 @@ impl PlannerSession {
     /// Plans one step on the graph and writes the task memory back into it.
     pub fn step(&mut self, graph: &mut SemanticGraph) -> Result<PlanStep> {
         let step = self.step_view(GraphView::of(graph))?;
-        graph.task_memory = step.task_memory.clone();
+        graph.task_memory.clone_from(&step.task_memory);
         Ok(step)
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn fingerprints_are_stable_and_distinct() {
+        assert_eq!(fingerprint(""), "fnv1a64:cbf29ce484222325");
+        assert_ne!(fingerprint("a"), fingerprint("b"));
     }
 }

@@ -6,6 +6,7 @@ use serde_json::Value;
 
 /// Limits on what `graph.task_memory` may hold, so a planner cannot grow host state unboundedly.
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
+#[allow(clippy::struct_field_names)]
 pub(crate) struct ValueBudget {
     /// Deepest nesting of lists and dicts.
     pub(crate) max_depth: usize,
@@ -17,7 +18,11 @@ pub(crate) struct ValueBudget {
 
 impl Default for ValueBudget {
     fn default() -> Self {
-        Self { max_depth: 16, max_items: 10_000, max_string_bytes: 256 * 1024 }
+        Self {
+            max_depth: 16,
+            max_items: 10_000,
+            max_string_bytes: 256 * 1024,
+        }
     }
 }
 
@@ -36,9 +41,11 @@ pub(crate) fn json_to_monty(value: &Value) -> MontyObject {
         },
         Value::String(s) => str_obj(s),
         Value::Array(items) => MontyObject::List(items.iter().map(json_to_monty).collect()),
-        Value::Object(map) => {
-            MontyObject::dict(map.iter().map(|(k, v)| (str_obj(k), json_to_monty(v))).collect::<Vec<_>>())
-        }
+        Value::Object(map) => MontyObject::dict(
+            map.iter()
+                .map(|(k, v)| (str_obj(k), json_to_monty(v)))
+                .collect::<Vec<_>>(),
+        ),
     }
 }
 
@@ -50,7 +57,11 @@ pub(crate) fn view_to_monty(view: &GraphView) -> MontyObject {
         .objects
         .iter()
         .map(|o| {
-            let attrs = o.attrs.iter().map(|(k, v)| (str_obj(k), str_obj(v))).collect::<Vec<_>>();
+            let attrs = o
+                .attrs
+                .iter()
+                .map(|(k, v)| (str_obj(k), str_obj(v)))
+                .collect::<Vec<_>>();
             MontyObject::Tuple(vec![
                 str_obj(&o.id),
                 str_obj(&o.name),
@@ -121,12 +132,17 @@ fn convert(
         MontyObject::String(s) => {
             *bytes += s.len();
             if *bytes > budget.max_string_bytes {
-                return Err(format!("more than {} bytes of text", budget.max_string_bytes));
+                return Err(format!(
+                    "more than {} bytes of text",
+                    budget.max_string_bytes
+                ));
             }
             Value::String(s)
         }
         MontyObject::List(v) | MontyObject::Tuple(v) => Value::Array(
-            v.into_iter().map(|x| convert(x, depth + 1, budget, items, bytes)).collect::<Result<_, _>>()?,
+            v.into_iter()
+                .map(|x| convert(x, depth + 1, budget, items, bytes))
+                .collect::<Result<_, _>>()?,
         ),
         MontyObject::Dict(pairs) => {
             let mut map = serde_json::Map::new();
@@ -146,4 +162,43 @@ fn convert(
             ))
         }
     })
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use serde_json::json;
+
+    #[test]
+    fn json_round_trips_through_the_interpreter_types() {
+        let v = json!([1, -2, 2.5, "x", null, true, {"a": [1, {"b": "c"}]}]);
+        assert_eq!(
+            monty_to_json(json_to_monty(&v), ValueBudget::default()),
+            Ok(v)
+        );
+    }
+
+    #[test]
+    fn budgets_are_enforced() {
+        let deep = (0..30).fold(json!(1), |acc, _| json!([acc]));
+        let err = monty_to_json(json_to_monty(&deep), ValueBudget::default()).unwrap_err();
+        assert!(err.contains("nested deeper"), "{err}");
+        let many = json!((0..20_000).collect::<Vec<_>>());
+        assert!(monty_to_json(json_to_monty(&many), ValueBudget::default())
+            .unwrap_err()
+            .contains("values"));
+        let long = json!("x".repeat(300_000));
+        assert!(monty_to_json(json_to_monty(&long), ValueBudget::default())
+            .unwrap_err()
+            .contains("bytes"));
+        let set = MontyObject::Set(vec![MontyObject::Int(1)]);
+        assert!(monty_to_json(set, ValueBudget::default())
+            .unwrap_err()
+            .contains("set"));
+        let int_key = MontyObject::dict(vec![(MontyObject::Int(1), MontyObject::None)]);
+        assert!(monty_to_json(int_key, ValueBudget::default())
+            .unwrap_err()
+            .contains("keys must be str"));
+        assert!(monty_to_json(MontyObject::Float(f64::NAN), ValueBudget::default()).is_err());
+    }
 }

@@ -69,7 +69,11 @@ impl GraphView {
             edges: graph
                 .edges()
                 .iter()
-                .map(|e| EdgeView { src: e.src.to_string(), rel: e.rel.to_string(), dst: e.dst.to_string() })
+                .map(|e| EdgeView {
+                    src: e.src.to_string(),
+                    rel: e.rel.to_string(),
+                    dst: e.dst.to_string(),
+                })
                 .collect(),
             holding: graph.robot().holding.as_ref().map(ToString::to_string),
             task_memory: graph.task_memory.clone(),

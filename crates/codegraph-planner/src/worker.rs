@@ -28,7 +28,11 @@ const HOST_GRACE: Duration = Duration::from_secs(2);
 #[derive(Serialize, Deserialize)]
 #[serde(rename_all = "snake_case")]
 enum Request {
-    Load { source: String, filename: String, limits: PlannerLimits },
+    Load {
+        source: String,
+        filename: String,
+        limits: PlannerLimits,
+    },
     Step(GraphView),
 }
 
@@ -56,15 +60,27 @@ pub fn serve_worker(input: impl Read, mut output: impl Write) -> std::io::Result
     let mut line = String::new();
     loop {
         line.clear();
-        let n = reader.by_ref().take(MAX_LINE_BYTES as u64).read_line(&mut line)?;
+        let n = reader
+            .by_ref()
+            .take(MAX_LINE_BYTES as u64)
+            .read_line(&mut line)?;
         if n == 0 {
             return Ok(());
         }
         let response = match serde_json::from_str::<Request>(&line) {
-            Err(e) => Response::Err(PlannerError::Worker { reason: format!("bad request: {e}") }),
-            Ok(Request::Load { source, filename, limits }) => {
+            Err(e) => Response::Err(PlannerError::Worker {
+                reason: format!("bad request: {e}"),
+            }),
+            Ok(Request::Load {
+                source,
+                filename,
+                limits,
+            }) => {
                 // Address-space backstop well above the soft limit (set once; it only tightens).
-                let cap = limits.max_memory_bytes.saturating_mul(4).saturating_add(1 << 30);
+                let cap = limits
+                    .max_memory_bytes
+                    .saturating_mul(4)
+                    .saturating_add(1 << 30);
                 let _ = rlimit::setrlimit(rlimit::Resource::AS, cap, cap);
                 let _ = rlimit::setrlimit(rlimit::Resource::CORE, 0, 0);
                 match Planner::compile(&source, &filename, limits) {
@@ -76,7 +92,9 @@ pub fn serve_worker(input: impl Read, mut output: impl Write) -> std::io::Result
                 }
             }
             Ok(Request::Step(view)) => match &planner {
-                None => Response::Err(PlannerError::Worker { reason: "step before load".into() }),
+                None => Response::Err(PlannerError::Worker {
+                    reason: "step before load".into(),
+                }),
                 Some(p) => {
                     let max_memory = usize::try_from(p.limits().max_memory_bytes).ok();
                     // Arms the allocator's soft limit for this call (fails only when the
@@ -124,13 +142,21 @@ pub struct WorkerPlanner {
 
 impl std::fmt::Debug for WorkerPlanner {
     fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
-        f.debug_struct("WorkerPlanner").field("command", &self.command).field("filename", &self.filename).finish_non_exhaustive()
+        f.debug_struct("WorkerPlanner")
+            .field("command", &self.command)
+            .field("filename", &self.filename)
+            .finish_non_exhaustive()
     }
 }
 
 impl WorkerPlanner {
     /// Starts a worker and compiles the planner in it (compile errors surface here).
-    pub fn spawn(command: WorkerCommand, source: &str, filename: &str, limits: PlannerLimits) -> Result<Self> {
+    pub fn spawn(
+        command: WorkerCommand,
+        source: &str,
+        filename: &str,
+        limits: PlannerLimits,
+    ) -> Result<Self> {
         limits.validate()?;
         let mut planner = Self {
             command,
@@ -153,7 +179,9 @@ impl WorkerPlanner {
         self.ensure_running()?;
         match self.request(&Request::Step(view.clone()))? {
             Response::Ok(Some(step)) => Ok(step),
-            Response::Ok(None) => Err(PlannerError::Worker { reason: "empty step response".into() }),
+            Response::Ok(None) => Err(PlannerError::Worker {
+                reason: "empty step response".into(),
+            }),
             Response::Err(e) => Err(e),
         }
     }
@@ -174,14 +202,20 @@ impl WorkerPlanner {
                 reason: format!("cannot start `{}`: {e}", self.command.program.display()),
             })?;
         let (Some(stdin), Some(stdout)) = (child.stdin.take(), child.stdout.take()) else {
-            return Err(PlannerError::Worker { reason: "worker pipes unavailable".into() });
+            return Err(PlannerError::Worker {
+                reason: "worker pipes unavailable".into(),
+            });
         };
         let (tx, rx) = mpsc::channel();
         std::thread::spawn(move || {
             let mut reader = BufReader::new(stdout);
             loop {
                 let mut line = String::new();
-                match reader.by_ref().take(MAX_LINE_BYTES as u64).read_line(&mut line) {
+                match reader
+                    .by_ref()
+                    .take(MAX_LINE_BYTES as u64)
+                    .read_line(&mut line)
+                {
                     Ok(0) => return,
                     Ok(_) => {
                         if tx.send(Ok(line)).is_err() {
@@ -195,8 +229,16 @@ impl WorkerPlanner {
                 }
             }
         });
-        self.running = Some(Running { child, stdin, lines: rx });
-        let load = Request::Load { source: self.source.clone(), filename: self.filename.clone(), limits: self.limits.clone() };
+        self.running = Some(Running {
+            child,
+            stdin,
+            lines: rx,
+        });
+        let load = Request::Load {
+            source: self.source.clone(),
+            filename: self.filename.clone(),
+            limits: self.limits.clone(),
+        };
         match self.request(&load)? {
             Response::Ok(_) => Ok(()),
             Response::Err(e) => {
@@ -210,18 +252,27 @@ impl WorkerPlanner {
     fn request(&mut self, request: &Request) -> Result<Response> {
         let budget = Duration::from_millis(self.limits.time_ms) + HOST_GRACE;
         let Some(running) = self.running.as_mut() else {
-            return Err(PlannerError::Worker { reason: "worker not running".into() });
+            return Err(PlannerError::Worker {
+                reason: "worker not running".into(),
+            });
         };
-        let text = serde_json::to_string(request).map_err(|e| PlannerError::Worker { reason: e.to_string() })?;
+        let text = serde_json::to_string(request).map_err(|e| PlannerError::Worker {
+            reason: e.to_string(),
+        })?;
         let sent = writeln!(running.stdin, "{text}").and_then(|()| running.stdin.flush());
         let received = match sent {
             Ok(()) => running.lines.recv_timeout(budget),
             Err(_) => Err(RecvTimeoutError::Disconnected),
         };
         let outcome = match received {
-            Ok(Ok(line)) => serde_json::from_str::<Response>(&line)
-                .map_err(|e| PlannerError::Worker { reason: format!("unreadable worker response: {e}") }),
-            Ok(Err(e)) => Err(PlannerError::Worker { reason: format!("reading from the worker: {e}") }),
+            Ok(Ok(line)) => {
+                serde_json::from_str::<Response>(&line).map_err(|e| PlannerError::Worker {
+                    reason: format!("unreadable worker response: {e}"),
+                })
+            }
+            Ok(Err(e)) => Err(PlannerError::Worker {
+                reason: format!("reading from the worker: {e}"),
+            }),
             Err(RecvTimeoutError::Timeout) => Err(PlannerError::Timeout {
                 limit_ms: self.limits.time_ms,
                 traceback: format!("the worker did not answer within {budget:?} and was killed"),
@@ -242,7 +293,12 @@ impl WorkerPlanner {
                 limit_bytes: self.limits.max_memory_bytes,
                 traceback: "the worker reached its hard memory ceiling and was stopped".into(),
             },
-            _ => PlannerError::Worker { reason: format!("the worker exited ({})", status.map_or_else(|| "unknown status".into(), |s| s.to_string())) },
+            _ => PlannerError::Worker {
+                reason: format!(
+                    "the worker exited ({})",
+                    status.map_or_else(|| "unknown status".into(), |s| s.to_string())
+                ),
+            },
         }
     }
 }

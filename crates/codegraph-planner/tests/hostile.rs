@@ -5,15 +5,24 @@
 
 mod world;
 
-use codegraph_planner::{GraphView, PlanStep, Planner, PlannerError, PlannerLimits, WorkerCommand, WorkerPlanner};
+use codegraph_planner::{
+    GraphView, PlanStep, Planner, PlannerError, PlannerLimits, WorkerCommand, WorkerPlanner,
+};
 use std::time::{Duration, Instant};
 
 fn view() -> GraphView {
-    world::World::new("pick up the cube", vec![world::obj("cube_1", "cube", "cube", None)]).view()
+    world::World::new(
+        "pick up the cube",
+        vec![world::obj("cube_1", "cube", "cube", None)],
+    )
+    .view()
 }
 
 fn worker() -> WorkerCommand {
-    WorkerCommand { program: env!("CARGO_BIN_EXE_codegraph-planner-worker").into(), args: vec![] }
+    WorkerCommand {
+        program: env!("CARGO_BIN_EXE_codegraph-planner-worker").into(),
+        args: vec![],
+    }
 }
 
 const GOOD: &str = "def policy(graph):\n    return ('pick up the cube', [graph.objects[0].id])\n";
@@ -23,7 +32,8 @@ fn in_process(source: &str) -> Result<PlanStep, PlannerError> {
 }
 
 fn in_worker(source: &str) -> Result<PlanStep, PlannerError> {
-    WorkerPlanner::spawn(worker(), source, "hostile.py", PlannerLimits::default()).and_then(|mut p| p.step(&view()))
+    WorkerPlanner::spawn(worker(), source, "hostile.py", PlannerLimits::default())
+        .and_then(|mut p| p.step(&view()))
 }
 
 type Check = fn(&PlannerError) -> bool;
@@ -93,9 +103,15 @@ fn cases() -> Vec<(&'static str, &'static str, Check)> {
 fn hostile_planners_in_process() {
     for (name, source, check) in cases() {
         let started = Instant::now();
-        let err = in_process(source).err().unwrap_or_else(|| panic!("{name}: no error"));
+        let err = in_process(source)
+            .err()
+            .unwrap_or_else(|| panic!("{name}: no error"));
         assert!(check(&err), "{name}: wrong error: {err}");
-        assert!(started.elapsed() < Duration::from_secs(2), "{name}: took {:?}", started.elapsed());
+        assert!(
+            started.elapsed() < Duration::from_secs(2),
+            "{name}: took {:?}",
+            started.elapsed()
+        );
         assert!(in_process(GOOD).is_ok(), "good planner after {name}");
     }
 }
@@ -103,7 +119,9 @@ fn hostile_planners_in_process() {
 #[test]
 fn hostile_planners_in_the_worker() {
     for (name, source, check) in cases() {
-        let err = in_worker(source).err().unwrap_or_else(|| panic!("{name}: no error"));
+        let err = in_worker(source)
+            .err()
+            .unwrap_or_else(|| panic!("{name}: no error"));
         assert!(check(&err), "{name}: wrong error: {err}");
     }
     assert!(in_worker(GOOD).is_ok());
@@ -112,12 +130,20 @@ fn hostile_planners_in_the_worker() {
 #[test]
 fn memory_bomb_hits_the_memory_limit_in_the_worker() {
     let bomb = "def policy(graph):\n    x = []\n    while True:\n        x.append('a' * 100000)\n";
-    let limits = PlannerLimits { time_ms: 5_000, max_memory_bytes: 32 << 20, ..PlannerLimits::default() };
+    let limits = PlannerLimits {
+        time_ms: 5_000,
+        max_memory_bytes: 32 << 20,
+        ..PlannerLimits::default()
+    };
     let mut planner = WorkerPlanner::spawn(worker(), bomb, "bomb.py", limits.clone()).unwrap();
     let started = Instant::now();
     let err = planner.step(&view()).unwrap_err();
     assert!(matches!(err, PlannerError::Memory { .. }), "{err}");
-    assert!(started.elapsed() < Duration::from_secs(5), "stopped by memory, not time: {:?}", started.elapsed());
+    assert!(
+        started.elapsed() < Duration::from_secs(5),
+        "stopped by memory, not time: {:?}",
+        started.elapsed()
+    );
     // The same handle keeps working (a dead worker is replaced on the next call).
     let err = planner.step(&view()).unwrap_err();
     assert!(matches!(err, PlannerError::Memory { .. }), "{err}");
@@ -138,10 +164,14 @@ fn a_planner_cannot_mutate_the_graph_or_keep_hidden_state() {
 
 #[test]
 fn a_worker_that_is_killed_is_replaced() {
-    let mut planner = WorkerPlanner::spawn(worker(), GOOD, "good.py", PlannerLimits::default()).unwrap();
+    let mut planner =
+        WorkerPlanner::spawn(worker(), GOOD, "good.py", PlannerLimits::default()).unwrap();
     assert!(planner.step(&view()).is_ok());
     let pid = planner.worker_pid().unwrap();
-    let killed = std::process::Command::new("kill").args(["-9", &pid.to_string()]).status().unwrap();
+    let killed = std::process::Command::new("kill")
+        .args(["-9", &pid.to_string()])
+        .status()
+        .unwrap();
     assert!(killed.success());
     std::thread::sleep(Duration::from_millis(50));
     let err = planner.step(&view()).unwrap_err();
@@ -149,7 +179,10 @@ fn a_worker_that_is_killed_is_replaced() {
     assert_eq!(planner.step(&view()).unwrap().subtask, "pick up the cube");
     assert_ne!(planner.worker_pid(), Some(pid));
 
-    let bad = WorkerCommand { program: "/nonexistent/worker".into(), args: vec![] };
+    let bad = WorkerCommand {
+        program: "/nonexistent/worker".into(),
+        args: vec![],
+    };
     let err = WorkerPlanner::spawn(bad, GOOD, "good.py", PlannerLimits::default()).unwrap_err();
     assert!(err.to_string().contains("cannot start"), "{err}");
 }

@@ -15,10 +15,16 @@ fn planner(file: &str) -> Planner {
 }
 
 /// Runs until done (or 40 steps); `fail(i)` makes the i-th subtask have no effect.
-fn drive(planner: &Planner, mut world: World, fail: impl Fn(usize) -> bool) -> (World, Vec<String>) {
+fn drive(
+    planner: &Planner,
+    mut world: World,
+    fail: impl Fn(usize) -> bool,
+) -> (World, Vec<String>) {
     let mut subtasks = Vec::new();
     for i in 0..40 {
-        let step = planner.step(&world.view()).unwrap_or_else(|e| panic!("step {i}: {e}"));
+        let step = planner
+            .step(&world.view())
+            .unwrap_or_else(|e| panic!("step {i}: {e}"));
         if step.done {
             world.apply(&step, false);
             return (world, subtasks);
@@ -32,7 +38,11 @@ fn drive(planner: &Planner, mut world: World, fail: impl Fn(usize) -> bool) -> (
 fn pnp_world() -> World {
     World::new(
         "pick up the cube, place it on the other plate, then put it back",
-        vec![obj("cube_1", "cube", "cube", None), obj("plate_1", "plate", "plate", None), obj("plate_2", "plate", "plate", None)],
+        vec![
+            obj("cube_1", "cube", "cube", None),
+            obj("plate_1", "plate", "plate", None),
+            obj("plate_2", "plate", "plate", None),
+        ],
     )
     .place("cube_1", "on", "plate_2")
 }
@@ -42,10 +52,19 @@ fn pick_place_twice_goes_there_and_back() {
     let (world, subtasks) = drive(&planner("pick_place_twice.py"), pnp_world(), |_| false);
     assert_eq!(
         subtasks,
-        ["pick up the cube", "put the cube on the plate", "pick up the cube", "put the cube on the plate"]
+        [
+            "pick up the cube",
+            "put the cube on the plate",
+            "pick up the cube",
+            "put the cube on the plate"
+        ]
     );
     assert!(world.rests("cube_1", "on", "plate_2"));
-    let dones = world.task_memory.iter().filter(|m| m.get("done").is_some()).count();
+    let dones = world
+        .task_memory
+        .iter()
+        .filter(|m| m.get("done").is_some())
+        .count();
     assert_eq!(dones, 2);
 }
 
@@ -59,7 +78,11 @@ fn pick_place_twice_retries_failed_subtasks() {
 fn stack_world() -> World {
     let mut w = World::new(
         "put the cube into the nearest cup, then stack the other cup on it",
-        vec![obj("cube_1", "cube", "cube", None), obj("cup_1", "red cup", "cup", Some("red")), obj("cup_2", "blue cup", "cup", Some("blue"))],
+        vec![
+            obj("cube_1", "cube", "cube", None),
+            obj("cup_1", "red cup", "cup", Some("red")),
+            obj("cup_2", "blue cup", "cup", Some("blue")),
+        ],
     );
     w.near.push(("cube_1".into(), "cup_2".into()));
     w
@@ -70,7 +93,12 @@ fn place_and_stack_uses_the_cup_that_holds_the_hidden_cube() {
     let (world, subtasks) = drive(&planner("place_and_stack.py"), stack_world(), |_| false);
     assert_eq!(
         subtasks,
-        ["pick up the cube", "put the cube inside the blue cup", "pick up the red cup", "stack the red cup on the blue cup"]
+        [
+            "pick up the cube",
+            "put the cube inside the blue cup",
+            "pick up the red cup",
+            "stack the red cup on the blue cup"
+        ]
     );
     assert!(world.rests("cube_1", "in", "cup_2"));
     assert!(world.rests("cup_1", "on", "cup_2"));
@@ -94,15 +122,30 @@ fn swap_world(instruction: &str) -> World {
 #[test]
 fn swap_cups_both_variants() {
     for (instruction, first) in [
-        ("swap the black cup and the blue cup, start with the black cup", "black cup"),
+        (
+            "swap the black cup and the blue cup, start with the black cup",
+            "black cup",
+        ),
         ("swap the two cups; start with the blue cup", "blue cup"),
     ] {
         let (world, subtasks) = drive(&planner("swap_cups.py"), swap_world(instruction), |_| false);
         assert_eq!(subtasks.len(), 6, "{subtasks:#?}");
         assert_eq!(subtasks[0], format!("pick up the {first}"));
-        assert!(world.rests("cup_1", "on", "plate_3"), "{instruction}: {:?}", world.parents);
-        assert!(world.rests("cup_2", "on", "plate_1"), "{instruction}: {:?}", world.parents);
-        let plan = world.task_memory.iter().find_map(|m| m.get("swap_plan")).unwrap();
+        assert!(
+            world.rests("cup_1", "on", "plate_3"),
+            "{instruction}: {:?}",
+            world.parents
+        );
+        assert!(
+            world.rests("cup_2", "on", "plate_1"),
+            "{instruction}: {:?}",
+            world.parents
+        );
+        let plan = world
+            .task_memory
+            .iter()
+            .find_map(|m| m.get("swap_plan"))
+            .unwrap();
         assert_eq!(plan.as_array().map(Vec::len), Some(3));
     }
 }
@@ -110,8 +153,11 @@ fn swap_cups_both_variants() {
 #[test]
 fn swap_cups_recovers_from_a_dropped_cup() {
     // The third subtask (pick the second cup) fails twice: re-issued, no completed step repeated.
-    let (world, subtasks) =
-        drive(&planner("swap_cups.py"), swap_world("swap the cups, start with the black cup"), |i| i == 2 || i == 3);
+    let (world, subtasks) = drive(
+        &planner("swap_cups.py"),
+        swap_world("swap the cups, start with the black cup"),
+        |i| i == 2 || i == 3,
+    );
     assert_eq!(subtasks.len(), 8, "{subtasks:#?}");
     assert!(world.rests("cup_1", "on", "plate_3") && world.rests("cup_2", "on", "plate_1"));
 }

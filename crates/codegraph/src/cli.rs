@@ -14,6 +14,33 @@ pub(crate) struct Cli {
 pub(crate) enum Command {
     /// Run the paper's three tasks in the built-in simulator and write a report.
     Demo(DemoArgs),
+    /// Run one planner step: policy(graph) on a graph JSON file.
+    Plan(PlanArgs),
+    /// Serve planner calls over stdin/stdout (internal: the sandbox worker process).
+    #[command(hide = true)]
+    PlannerWorker,
+}
+
+#[derive(Debug, clap::Args)]
+pub(crate) struct PlanArgs {
+    /// The planner (Python defining `policy(graph)`).
+    #[arg(long)]
+    pub(crate) planner: std::path::PathBuf,
+    /// The graph (`codegraph.graph/v1` JSON).
+    #[arg(long)]
+    pub(crate) graph: std::path::PathBuf,
+    /// Task memory to use instead of the graph's (a JSON list).
+    #[arg(long)]
+    pub(crate) memory: Option<std::path::PathBuf>,
+    /// Print one JSON document on stdout.
+    #[arg(long)]
+    pub(crate) json: bool,
+    /// Run the planner in this process instead of the sandbox worker (no memory limit).
+    #[arg(long)]
+    pub(crate) in_process: bool,
+    /// Time limit of the call, in milliseconds.
+    #[arg(long, default_value_t = 50)]
+    pub(crate) time_limit_ms: u64,
 }
 
 #[derive(Debug, clap::Args)]

@@ -1,5 +1,7 @@
 //! CLI output snapshots.
 
+#![allow(clippy::unwrap_used)]
+
 use std::process::Command;
 
 fn codegraph(args: &[&str]) -> (String, String, i32) {
@@ -26,4 +28,102 @@ fn bad_usage_exits_2() {
     let (_, stderr, code) = codegraph(&["frobnicate"]);
     assert_eq!(code, 2);
     assert!(stderr.contains("unrecognized subcommand"), "{stderr}");
+}
+
+fn repo(path: &str) -> String {
+    format!("{}/../../{path}", env!("CARGO_MANIFEST_DIR"))
+}
+
+fn temp_file(name: &str, text: &str) -> String {
+    let dir = std::env::temp_dir().join(format!("codegraph-cli-{}", std::process::id()));
+    std::fs::create_dir_all(&dir).unwrap();
+    let path = dir.join(name);
+    std::fs::write(&path, text).unwrap();
+    path.to_string_lossy().into_owned()
+}
+
+#[test]
+fn plan_json_in_the_worker() {
+    let (stdout, stderr, code) = codegraph(&[
+        "plan",
+        "--planner",
+        &repo("planners/swap_cups.py"),
+        "--graph",
+        &repo("examples/swap_cups_g0.json"),
+        "--json",
+    ]);
+    assert_eq!(code, 0, "{stderr}");
+    let mut doc: serde_json::Value = serde_json::from_str(&stdout).unwrap();
+    assert!(doc["elapsed_us"].as_u64().is_some());
+    doc["elapsed_us"] = 0.into();
+    insta::assert_json_snapshot!(doc);
+}
+
+#[test]
+fn plan_human_output_with_memory() {
+    let memory = temp_file(
+        "memory.json",
+        r#"[{"swap_plan": [["cup_2", "plate_3"], ["cup_1", "plate_2"], ["cup_2", "plate_1"]]}, {"done": 0}]"#,
+    );
+    let (stdout, stderr, code) = codegraph(&[
+        "plan",
+        "--planner",
+        &repo("planners/swap_cups.py"),
+        "--graph",
+        &repo("examples/swap_cups_g0.json"),
+        "--memory",
+        &memory,
+        "--in-process",
+    ]);
+    assert_eq!(code, 0, "{stderr}");
+    let stable = stdout
+        .lines()
+        .filter(|l| !l.starts_with("elapsed:"))
+        .collect::<Vec<_>>()
+        .join(
+            "
+",
+        );
+    insta::assert_snapshot!(stable);
+}
+
+#[test]
+fn plan_errors_exit_1_with_the_traceback() {
+    let planner = temp_file(
+        "bad.py",
+        "def policy(graph):\n    x = graph.get('nope').name\n    return (x, [])\n",
+    );
+    let (_, stderr, code) = codegraph(&[
+        "plan",
+        "--planner",
+        &planner,
+        "--graph",
+        &repo("examples/swap_cups_g0.json"),
+    ]);
+    assert_eq!(code, 1);
+    assert!(
+        stderr.contains("AttributeError") && stderr.contains("line 2, in policy"),
+        "{stderr}"
+    );
+
+    let graph = temp_file("g.json", r#"{"schema": "codegraph.graph/v9"}"#);
+    let (_, stderr, code) = codegraph(&[
+        "plan",
+        "--planner",
+        &repo("planners/swap_cups.py"),
+        "--graph",
+        &graph,
+    ]);
+    assert_eq!(code, 1);
+    assert!(
+        stderr.contains("not a codegraph.graph/v1 document"),
+        "{stderr}"
+    );
+
+    let (_, stderr, code) = codegraph(&["plan", "--planner", "/nonexistent.py", "--graph", &graph]);
+    assert_eq!(code, 1);
+    assert!(
+        stderr.contains("cannot read the planner /nonexistent.py"),
+        "{stderr}"
+    );
 }

@@ -1,11 +1,17 @@
 //! Command implementations; `anyhow` lives here, at the binary edge.
 
 mod demo;
+mod plan;
 
 use crate::cli::{Cli, Command};
 
 pub(crate) fn run(cli: Cli) -> anyhow::Result<()> {
     match cli.command {
         Command::Demo(args) => demo::run(&args),
+        Command::Plan(args) => plan::run(&args),
+        Command::PlannerWorker => {
+            codegraph_planner::serve_worker(std::io::stdin().lock(), std::io::stdout().lock())?;
+            Ok(())
+        }
     }
 }

@@ -23,7 +23,13 @@ pub(crate) fn obj(id: &str, name: &str, cls: &str, color: Option<&str>) -> ObjVi
     if let Some(c) = color {
         attrs.insert("color".to_owned(), c.to_owned());
     }
-    ObjView { id: id.into(), name: name.into(), cls: cls.into(), attrs, visible: true }
+    ObjView {
+        id: id.into(),
+        name: name.into(),
+        cls: cls.into(),
+        attrs,
+        visible: true,
+    }
 }
 
 impl World {
@@ -48,11 +54,23 @@ impl World {
         let mut edges: Vec<EdgeView> = self
             .parents
             .iter()
-            .map(|(o, (r, d))| EdgeView { src: o.clone(), rel: r.clone(), dst: d.clone() })
+            .map(|(o, (r, d))| EdgeView {
+                src: o.clone(),
+                rel: r.clone(),
+                dst: d.clone(),
+            })
             .collect();
         for (a, b) in &self.near {
-            edges.push(EdgeView { src: a.clone(), rel: "near".into(), dst: b.clone() });
-            edges.push(EdgeView { src: b.clone(), rel: "near".into(), dst: a.clone() });
+            edges.push(EdgeView {
+                src: a.clone(),
+                rel: "near".into(),
+                dst: b.clone(),
+            });
+            edges.push(EdgeView {
+                src: b.clone(),
+                rel: "near".into(),
+                dst: a.clone(),
+            });
         }
         // What is inside a cup cannot be seen.
         let objects = self
@@ -60,7 +78,10 @@ impl World {
             .iter()
             .map(|o| {
                 let hidden = self.parents.get(&o.id).is_some_and(|(r, _)| r == "in");
-                ObjView { visible: !hidden, ..o.clone() }
+                ObjView {
+                    visible: !hidden,
+                    ..o.clone()
+                }
             })
             .collect();
         GraphView {
@@ -75,7 +96,7 @@ impl World {
 
     /// Applies a planner step: task memory comes back; the subtask takes effect unless `fail`.
     pub(crate) fn apply(&mut self, step: &PlanStep, fail: bool) {
-        self.task_memory = step.task_memory.clone();
+        self.task_memory.clone_from(&step.task_memory);
         self.step += 1;
         if fail || step.done {
             return;
@@ -89,7 +110,11 @@ impl World {
                 self.holding = Some(target);
             }
         } else if let Some(holding) = self.holding.clone() {
-            let rel = if step.subtask.contains(" inside ") { "in" } else { "on" };
+            let rel = if step.subtask.contains(" inside ") {
+                "in"
+            } else {
+                "on"
+            };
             assert_eq!(ids[0], holding, "placing something not held: {step:?}");
             self.parents.insert(holding, (rel.into(), ids[1].clone()));
             self.holding = None;
