@@ -16,6 +16,9 @@ pub(crate) enum Command {
     Demo(DemoArgs),
     /// Run one planner step: policy(graph) on a graph JSON file.
     Plan(PlanArgs),
+    /// The built-in simulator.
+    #[command(subcommand)]
+    Sim(SimCommand),
     /// Serve planner calls over stdin/stdout (internal: the sandbox worker process).
     #[command(hide = true)]
     PlannerWorker,
@@ -47,5 +50,33 @@ pub(crate) struct PlanArgs {
 pub(crate) struct DemoArgs {
     /// Where the report and pictures go.
     #[arg(long, default_value = "codegraph-out")]
+    pub(crate) out: std::path::PathBuf,
+}
+
+#[derive(Debug, Subcommand)]
+pub(crate) enum SimCommand {
+    /// Render both views of a task's initial scene (RGB and colourized instance ids) as PNG.
+    Render(SimRenderArgs),
+}
+
+#[derive(Debug, clap::Args)]
+pub(crate) struct SimRenderArgs {
+    /// pick-place-twice | place-and-stack | swap-cups-black | swap-cups-blue
+    #[arg(long)]
+    pub(crate) task: String,
+    /// Layout seed.
+    #[arg(long, default_value_t = 0)]
+    pub(crate) seed: u64,
+    /// Number of clutter distractors.
+    #[arg(long, default_value_t = 0)]
+    pub(crate) clutter: usize,
+    /// Image width.
+    #[arg(long, default_value_t = 320)]
+    pub(crate) width: u32,
+    /// Image height.
+    #[arg(long, default_value_t = 240)]
+    pub(crate) height: u32,
+    /// Output directory.
+    #[arg(long)]
     pub(crate) out: std::path::PathBuf,
 }

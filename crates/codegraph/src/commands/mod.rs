@@ -2,13 +2,15 @@
 
 mod demo;
 mod plan;
+mod sim;
 
-use crate::cli::{Cli, Command};
+use crate::cli::{Cli, Command, SimCommand};
 
 pub(crate) fn run(cli: Cli) -> anyhow::Result<()> {
     match cli.command {
         Command::Demo(args) => demo::run(&args),
         Command::Plan(args) => plan::run(&args),
+        Command::Sim(SimCommand::Render(args)) => sim::render(&args),
         Command::PlannerWorker => {
             codegraph_planner::serve_worker(std::io::stdin().lock(), std::io::stdout().lock())?;
             Ok(())

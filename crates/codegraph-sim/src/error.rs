@@ -1,0 +1,36 @@
+//! The one error type of `codegraph-sim`.
+
+use thiserror::Error;
+
+/// What can go wrong configuring or running the simulator.
+#[derive(Debug, Error)]
+#[non_exhaustive]
+pub enum SimError {
+    /// A configuration value out of range.
+    #[error("invalid simulator config: {0}")]
+    InvalidConfig(String),
+    /// An unknown task name.
+    #[error("unknown task `{0}` (expected pick-place-twice, place-and-stack, swap-cups-black or swap-cups-blue)")]
+    UnknownTask(String),
+    /// A subtask outside the executor's grammar.
+    #[error("cannot parse subtask `{0}` (grammar: pick up the X | put the X on the Y | put the X inside the Y | stack the X on the Y)")]
+    BadSubtask(String),
+    /// An image of the wrong size handed to the executor.
+    #[error("image of {got} bytes, expected {expected} ({width}x{height} RGB)")]
+    ImageSize {
+        /// Bytes given.
+        got: usize,
+        /// Bytes expected.
+        expected: usize,
+        /// Width.
+        width: u32,
+        /// Height.
+        height: u32,
+    },
+    /// PNG encoding failed.
+    #[error("PNG encoding: {0}")]
+    Png(String),
+}
+
+/// Result alias for the simulator crate.
+pub type Result<T, E = SimError> = std::result::Result<T, E>;

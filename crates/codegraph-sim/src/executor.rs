@@ -1,0 +1,489 @@
+//! The scripted executor: the VLA's stand-in. It reads the subtask (BRIEF 3.2 grammar), finds
+//! its targets in the images it is given (colour and shape cues; masked images hide everything
+//! else), back-projects them onto horizontal planes with the known cameras, and emits an action
+//! chunk of approach / grasp / lift / move / release primitives. It never reads simulator
+//! state: clutter in unmasked images really can mislead it.
+
+use crate::camera::Camera;
+use crate::error::{Result, SimError};
+use crate::scene::Colour;
+use crate::sim::{Action, GripperCommand, Proprio};
+use glam::Vec3;
+
+/// Actions per chunk (the paper's H = 10).
+pub const CHUNK: usize = 10;
+
+/// An object as the subtask names it: `[colour] class`.
+#[derive(Clone, Debug, PartialEq, Eq)]
+pub struct ObjectRef {
+    /// Colour word, if named.
+    pub colour: Option<Colour>,
+    /// Class word (`cup`, `plate`, `cube`, `bowl`, `block`).
+    pub class: String,
+}
+
+/// A parsed subtask.
+#[derive(Clone, Debug, PartialEq, Eq)]
+pub enum Subtask {
+    /// `pick up the X`.
+    Pick(ObjectRef),
+    /// `put the X on the Y`, `put the X inside the Y`, `stack the X on the Y`.
+    Place {
+        /// The held object.
+        object: ObjectRef,
+        /// Where it goes.
+        destination: ObjectRef,
+        /// `inside` rather than `on`.
+        inside: bool,
+    },
+}
+
+fn object_ref(words: &str) -> Option<ObjectRef> {
+    let words: Vec<&str> = words.split_whitespace().filter(|w| *w != "the").collect();
+    let class = words
+        .iter()
+        .rev()
+        .find(|w| w.parse::<u32>().is_err())?
+        .to_string();
+    let colour = words.iter().find_map(|w| Colour::from_word(w));
+    Some(ObjectRef { colour, class })
+}
+
+/// Parses a subtask of the grammar.
+pub fn parse_subtask(text: &str) -> Result<Subtask> {
+    let t = text.trim().to_lowercase();
+    let bad = || SimError::BadSubtask(text.to_owned());
+    if let Some(rest) = t.strip_prefix("pick up ") {
+        return object_ref(rest).map(Subtask::Pick).ok_or_else(bad);
+    }
+    let (rest, inside) = if let Some(r) = t.strip_prefix("stack ") {
+        (r, false)
+    } else if let Some(r) = t.strip_prefix("put ") {
+        (r, r.contains(" inside ") || r.contains(" into "))
+    } else {
+        return Err(bad());
+    };
+    let sep = [" inside ", " into ", " on "]
+        .into_iter()
+        .find(|s| rest.contains(s))
+        .ok_or_else(bad)?;
+    let (a, b) = rest.split_once(sep).ok_or_else(bad)?;
+    Ok(Subtask::Place {
+        object: object_ref(a).ok_or_else(bad)?,
+        destination: object_ref(b).ok_or_else(bad)?,
+        inside,
+    })
+}
+
+/// One image the executor may look at.
+#[derive(Clone, Copy, Debug)]
+pub struct ExecutorView<'a> {
+    /// Row-major RGB (possibly masked: black outside the relevant objects).
+    pub rgb: &'a [u8],
+    /// The camera that took it.
+    pub camera: Camera,
+}
+
+/// Typical heights per class, metres (the executor's prior, not simulator state).
+fn class_height(class: &str) -> f32 {
+    match class {
+        "plate" => 0.015,
+        "cup" => 0.12,
+        "bowl" => 0.05,
+        "block" => 0.045,
+        _ => 0.04,
+    }
+}
+
+/// Expected bounding-box height/width of the class in the oblique shoulder view.
+fn class_aspect(class: &str) -> f32 {
+    match class {
+        "plate" => 0.35,
+        "cup" => 1.35,
+        "bowl" => 0.6,
+        _ => 1.0,
+    }
+}
+
+/// Whether a shaded pixel shows `colour`: the best brightness scale of the base colour is in
+/// the shading range and the residual is small.
+fn matches_colour(px: [u8; 3], colour: Colour) -> bool {
+    let c = colour.rgb().map(f32::from);
+    let p = px.map(f32::from);
+    let cc: f32 = c.iter().map(|x| x * x).sum();
+    let k = (p[0] * c[0] + p[1] * c[1] + p[2] * c[2]) / cc;
+    if !(0.3..=1.1).contains(&k) {
+        return false;
+    }
+    let residual: f32 = (0..3)
+        .map(|i| (p[i] - k * c[i]).powi(2))
+        .sum::<f32>()
+        .sqrt();
+    residual < 26.0 + 0.06 * k * cc.sqrt()
+}
+
+/// A connected blob of matching pixels.
+#[derive(Clone, Copy, Debug)]
+struct Blob {
+    area: usize,
+    centroid: (f32, f32),
+    bbox: (usize, usize, usize, usize),
+    touches_border: bool,
+}
+
+/// Connected components (4-neighbourhood) of `mask`, at least `min_area` pixels.
+fn blobs(mask: &[bool], width: usize, height: usize, min_area: usize) -> Vec<Blob> {
+    let mut label = vec![false; mask.len()];
+    let mut out = Vec::new();
+    let mut stack = Vec::new();
+    for start in 0..mask.len() {
+        if !mask[start] || label[start] {
+            continue;
+        }
+        let (mut area, mut sx, mut sy) = (0usize, 0f32, 0f32);
+        let mut bbox = (usize::MAX, usize::MAX, 0, 0);
+        let mut border = false;
+        label[start] = true;
+        stack.push(start);
+        while let Some(i) = stack.pop() {
+            let (x, y) = (i % width, i / width);
+            area += 1;
+            sx += x as f32 + 0.5;
+            sy += y as f32 + 0.5;
+            bbox = (
+                bbox.0.min(x),
+                bbox.1.min(y),
+                bbox.2.max(x + 1),
+                bbox.3.max(y + 1),
+            );
+            border |= x == 0 || y == 0 || x + 1 == width || y + 1 == height;
+            let neighbours = [
+                (x > 0).then(|| i - 1),
+                (x + 1 < width).then(|| i + 1),
+                (y > 0).then(|| i - width),
+                (y + 1 < height).then(|| i + width),
+            ];
+            for n in neighbours.into_iter().flatten() {
+                if mask[n] && !label[n] {
+                    label[n] = true;
+                    stack.push(n);
+                }
+            }
+        }
+        if area >= min_area {
+            out.push(Blob {
+                area,
+                centroid: (sx / area as f32, sy / area as f32),
+                bbox,
+                touches_border: border,
+            });
+        }
+    }
+    out
+}
+
+/// Where an object named `target` is, from one image: the centre of its base on the table
+/// plane (world frame), with a confidence score.
+fn locate_in(
+    view: &ExecutorView<'_>,
+    target: &ObjectRef,
+    oblique: bool,
+) -> Result<Option<(Vec3, f32)>> {
+    let k = &view.camera.intrinsics;
+    let (w, h) = (k.width as usize, k.height as usize);
+    if view.rgb.len() != w * h * 3 {
+        return Err(SimError::ImageSize {
+            got: view.rgb.len(),
+            expected: w * h * 3,
+            width: k.width,
+            height: k.height,
+        });
+    }
+    let colours: Vec<Colour> = target
+        .colour
+        .map_or_else(|| Colour::ALL.to_vec(), |c| vec![c]);
+    let mut best: Option<(Vec3, f32)> = None;
+    for colour in colours {
+        let mask: Vec<bool> = view
+            .rgb
+            .chunks_exact(3)
+            .map(|p| matches_colour([p[0], p[1], p[2]], colour))
+            .collect();
+        for blob in blobs(&mask, w, h, 12) {
+            // A top-down view only counts when it shows the object whole.
+            if !oblique && blob.touches_border {
+                continue;
+            }
+            let (x0, y0, x1, y1) = blob.bbox;
+            let aspect = (y1 - y0) as f32 / (x1 - x0).max(1) as f32;
+            let shape = if oblique {
+                (-(aspect / class_aspect(&target.class)).ln().abs()).exp()
+            } else {
+                1.0
+            };
+            let score =
+                (blob.area as f32).sqrt() * shape * if blob.touches_border { 0.5 } else { 1.0 };
+            // Back-project the blob's centroid onto the plane at the class's mid-height (plus a
+            // plate's thickness, the usual support).
+            let z = 0.5 * class_height(&target.class)
+                + if target.class == "plate" { 0.0 } else { 0.0075 };
+            let Some(p) = view
+                .camera
+                .back_project_to_plane(blob.centroid.0, blob.centroid.1, z)
+            else {
+                continue;
+            };
+            let mut base = Vec3::new(p.x, p.y, 0.0);
+            if oblique {
+                // Calibrated per class on the simulator's layouts: a plate's visible part is its
+                // front (cups hide the back); a cup shows its rim's far side.
+                let away = (base - view.camera.eye())
+                    .truncate()
+                    .normalize_or_zero()
+                    .extend(0.0);
+                base += away
+                    * match target.class.as_str() {
+                        "plate" => 0.017,
+                        "cup" => -0.006,
+                        _ => 0.0,
+                    };
+            }
+            if best.as_ref().is_none_or(|b| score > b.1) {
+                best = Some((base, score));
+            }
+        }
+    }
+    Ok(best)
+}
+
+/// The scripted executor.
+#[derive(Clone, Copy, Debug, Default)]
+pub struct ScriptedExecutor;
+
+impl ScriptedExecutor {
+    /// Locates `target` in the oblique shoulder view, refined by the top-down wrist view when it
+    /// shows the object whole and agrees (the gripper or a held object can hide part of it).
+    pub fn locate(
+        &self,
+        shoulder: &ExecutorView<'_>,
+        wrist: Option<&ExecutorView<'_>>,
+        target: &ObjectRef,
+    ) -> Result<Option<Vec3>> {
+        let from_shoulder = locate_in(shoulder, target, true)?.map(|(p, _)| p);
+        let from_wrist = match wrist {
+            Some(w) => locate_in(w, target, false)?.map(|(p, _)| p),
+            None => None,
+        };
+        Ok(match (from_shoulder, from_wrist) {
+            (Some(s), Some(w)) if s.distance(w) < 0.03 => Some(0.5 * (s + w)),
+            (Some(s), _) => Some(s),
+            (None, w) => w,
+        })
+    }
+
+    /// The next action chunk for `subtask`, from the given images and proprioception.
+    pub fn act(
+        &self,
+        subtask: &str,
+        shoulder: &ExecutorView<'_>,
+        wrist: Option<&ExecutorView<'_>>,
+        proprio: &Proprio,
+    ) -> Result<Vec<Action>> {
+        let task = parse_subtask(subtask)?;
+        let tcp = proprio.tcp_position;
+        let holding = proprio.gripper_closed && proprio.gripper_width > 0.005;
+        let mut plan = Plan::new(tcp, proprio.gripper_closed);
+        match task {
+            Subtask::Pick(target) => {
+                if holding {
+                    plan.go(Vec3::new(tcp.x, tcp.y, 0.32), GripperCommand::Close);
+                } else if proprio.gripper_closed {
+                    plan.gripper(GripperCommand::Open);
+                    plan.go(Vec3::new(tcp.x, tcp.y, 0.3), GripperCommand::Open);
+                } else if let Some(base) = self.locate(shoulder, wrist, &target)? {
+                    let height = class_height(&target.class);
+                    let grasp = base + Vec3::Z * (0.015 + (0.5 * height).min(0.05));
+                    let above = Vec3::new(grasp.x, grasp.y, (height + 0.17).max(tcp.z.min(0.35)));
+                    plan.go(above, GripperCommand::Open);
+                    // Closed loop: descend only from right above the target, after looking again
+                    // from there (the next chunk), as a VLA re-queried every chunk would.
+                    if horizontal(tcp, grasp) < ALIGNED_M {
+                        plan.go(grasp, GripperCommand::Open);
+                        plan.gripper(GripperCommand::Close);
+                        plan.go(Vec3::new(grasp.x, grasp.y, 0.3), GripperCommand::Close);
+                    }
+                } else {
+                    plan.go(search_pose(tcp), GripperCommand::Open);
+                }
+            }
+            Subtask::Place {
+                object,
+                destination,
+                inside,
+            } => {
+                if !holding {
+                    plan.go(Vec3::new(tcp.x, tcp.y, 0.3), GripperCommand::Open);
+                } else if let Some(base) = self.locate(shoulder, wrist, &destination)? {
+                    let held = (0.5 * class_height(&object.class)).min(0.05);
+                    let top = class_height(&destination.class)
+                        + if destination.class == "plate" {
+                            0.0
+                        } else {
+                            0.015
+                        };
+                    let release = base + Vec3::Z * (top + held + if inside { 0.03 } else { 0.012 });
+                    let travel = Vec3::new(
+                        release.x,
+                        release.y,
+                        (release.z + 0.12).max(tcp.z.min(0.35)),
+                    );
+                    if horizontal(tcp, release) < ALIGNED_M {
+                        plan.go(release, GripperCommand::Close);
+                        plan.gripper(GripperCommand::Open);
+                        plan.go(Vec3::new(release.x, release.y, 0.32), GripperCommand::Open);
+                    } else {
+                        plan.go(Vec3::new(tcp.x, tcp.y, travel.z), GripperCommand::Close);
+                        plan.go(travel, GripperCommand::Close);
+                    }
+                } else {
+                    plan.go(Vec3::new(tcp.x, tcp.y, 0.35), GripperCommand::Close);
+                }
+            }
+        }
+        Ok(plan.finish())
+    }
+}
+
+/// How close above its target (horizontally) the TCP must be before descending.
+const ALIGNED_M: f32 = 0.02;
+
+fn horizontal(a: Vec3, b: Vec3) -> f32 {
+    a.truncate().distance(b.truncate())
+}
+
+/// Where to look next when the target is in no image: cycle home -> left -> right -> home,
+/// read off where the arm is now (the executor keeps no state between chunks).
+fn search_pose(tcp: Vec3) -> Vec3 {
+    let poses = [
+        Vec3::new(0.62, 0.0, 0.45),
+        Vec3::new(0.62, 0.28, 0.45),
+        Vec3::new(0.62, -0.28, 0.45),
+    ];
+    let nearest = (0..poses.len())
+        .min_by(|&a, &b| poses[a].distance(tcp).total_cmp(&poses[b].distance(tcp)))
+        .unwrap_or(0);
+    if poses[nearest].distance(tcp) < 0.05 {
+        poses[(nearest + 1) % poses.len()]
+    } else {
+        poses[0]
+    }
+}
+
+/// Turns waypoints into per-tick actions at the simulator's speed.
+struct Plan {
+    at: Vec3,
+    gripper: GripperCommand,
+    actions: Vec<Action>,
+}
+
+/// Distance covered per tick by the plan (a little under the arm's limit so it keeps up).
+const STEP_M: f32 = 0.075;
+
+impl Plan {
+    fn new(tcp: Vec3, closed: bool) -> Self {
+        Self {
+            at: tcp,
+            gripper: if closed {
+                GripperCommand::Close
+            } else {
+                GripperCommand::Open
+            },
+            actions: Vec::new(),
+        }
+    }
+
+    fn push(&mut self) {
+        if self.actions.len() < CHUNK {
+            self.actions.push(Action {
+                tcp_target: self.at,
+                yaw: 0.0,
+                gripper: self.gripper,
+            });
+        }
+    }
+
+    fn go(&mut self, to: Vec3, gripper: GripperCommand) {
+        self.gripper = gripper;
+        while self.actions.len() < CHUNK && self.at.distance(to) > 1e-4 {
+            let d = to - self.at;
+            self.at += d.clamp_length_max(STEP_M);
+            self.push();
+        }
+    }
+
+    fn gripper(&mut self, command: GripperCommand) {
+        self.gripper = command;
+        self.push();
+    }
+
+    fn finish(mut self) -> Vec<Action> {
+        while self.actions.len() < CHUNK {
+            self.push();
+        }
+        self.actions
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn grammar() {
+        assert_eq!(
+            parse_subtask("pick up the blue cup").ok(),
+            Some(Subtask::Pick(ObjectRef {
+                colour: Some(Colour::Blue),
+                class: "cup".into()
+            }))
+        );
+        let Ok(Subtask::Place {
+            object,
+            destination,
+            inside,
+        }) = parse_subtask("put the red cube inside the green cup")
+        else {
+            panic!()
+        };
+        assert_eq!(
+            (object.class.as_str(), destination.colour, inside),
+            ("cube", Some(Colour::Green), true)
+        );
+        let Ok(Subtask::Place { inside, .. }) =
+            parse_subtask("stack the blue cup on the green cup")
+        else {
+            panic!()
+        };
+        assert!(!inside);
+        assert!(parse_subtask("dance").is_err());
+        assert!(parse_subtask("put the cube").is_err());
+    }
+
+    #[test]
+    fn colours_survive_shading() {
+        for c in Colour::ALL {
+            for shade in [0.4f32, 0.7, 1.0] {
+                let px = c.rgb().map(|v| (f32::from(v) * shade) as u8);
+                assert!(matches_colour(px, c), "{c:?} at {shade}");
+                for other in Colour::ALL.into_iter().filter(|o| *o != c) {
+                    if shade > 0.6 {
+                        assert!(
+                            !matches_colour(px, other),
+                            "{c:?} at {shade} looks {other:?}"
+                        );
+                    }
+                }
+            }
+        }
+    }
+}

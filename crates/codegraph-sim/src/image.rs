@@ -1,0 +1,51 @@
+//! PNG encoding of frames: RGB as is, instance ids colourized (a stable colour per id).
+
+use crate::error::{Result, SimError};
+use crate::raster::Frame;
+
+/// Encodes 8-bit RGB pixels as PNG.
+pub fn rgb_png(width: u32, height: u32, rgb: &[u8]) -> Result<Vec<u8>> {
+    let mut out = Vec::new();
+    let mut encoder = png::Encoder::new(&mut out, width, height);
+    encoder.set_color(png::ColorType::Rgb);
+    encoder.set_depth(png::BitDepth::Eight);
+    let mut writer = encoder
+        .write_header()
+        .map_err(|e| SimError::Png(e.to_string()))?;
+    writer
+        .write_image_data(rgb)
+        .map_err(|e| SimError::Png(e.to_string()))?;
+    writer.finish().map_err(|e| SimError::Png(e.to_string()))?;
+    Ok(out)
+}
+
+/// A stable, well-spread colour for an instance id (0 stays black).
+pub fn id_colour(id: u32) -> [u8; 3] {
+    if id == 0 {
+        return [0, 0, 0];
+    }
+    let h = id.wrapping_mul(0x9E37_79B1).rotate_left(13) ^ 0x5bd1_e995;
+    [
+        (h & 0xff) as u8 | 0x30,
+        ((h >> 8) & 0xff) as u8 | 0x30,
+        ((h >> 16) & 0xff) as u8 | 0x30,
+    ]
+}
+
+impl Frame {
+    /// The RGB image as PNG.
+    pub fn rgb_png(&self) -> Result<Vec<u8>> {
+        rgb_png(self.width, self.height, &self.rgb)
+    }
+
+    /// The id buffer as a colourized PNG.
+    pub fn ids_png(&self) -> Result<Vec<u8>> {
+        let rgb: Vec<u8> = self.ids.iter().flat_map(|&id| id_colour(id)).collect();
+        rgb_png(self.width, self.height, &rgb)
+    }
+
+    /// Number of pixels showing instance `id`.
+    pub fn pixel_count(&self, id: u32) -> usize {
+        self.ids.iter().filter(|&&i| i == id).count()
+    }
+}

@@ -1,0 +1,37 @@
+//! A pure-Rust kinematic tabletop simulator of the CodeGraphVLP tasks (BRIEF section 4): a
+//! UR10e-like arm with a parallel gripper, plates, hollow cups, cubes and clutter, two cameras
+//! rendered by a software z-buffer rasterizer (RGB + instance ids), the three tasks with the
+//! paper's milestones, and a scripted executor that stands in for the VLA and works only from
+//! the pixels it is given.
+
+mod camera;
+mod error;
+mod executor;
+mod image;
+mod mesh;
+mod raster;
+mod rng;
+mod robot;
+mod scene;
+mod sim;
+mod tasks;
+
+pub use camera::{Camera, Intrinsics};
+pub use error::{Result, SimError};
+pub use executor::{parse_subtask, ExecutorView, ObjectRef, ScriptedExecutor, Subtask, CHUNK};
+pub use image::{id_colour, rgb_png};
+pub use mesh::{MeshBuilder, Triangle};
+pub use raster::{render, Frame};
+pub use rng::Rng;
+pub use robot::{
+    down_rotation, joint_frames, tcp_pose, Arm, DH_A, DH_ALPHA, DH_D, GRIPPER_OPEN_WIDTH, HOME,
+    TCP_OFFSET,
+};
+pub use scene::{
+    layout, Colour, Shape, SimObject, Support, TaskKind, FINGER_IDS, OBJECT_ID_BASE, ROBOT_ID_BASE,
+    TABLE_ID, WORKSPACE,
+};
+pub use sim::{
+    Action, GripperCommand, Observation, Placement, Proprio, Sim, SimConfig, CONTROL_HZ,
+};
+pub use tasks::{milestone_name, progress, Progress};

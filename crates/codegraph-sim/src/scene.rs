@@ -1,0 +1,476 @@
+//! Scene contents: objects, colours, supports, and the seeded layouts of the three tasks.
+
+use crate::rng::Rng;
+use glam::Vec3;
+use serde::{Deserialize, Serialize};
+
+/// Instance id of the table in id buffers (0 is "nothing").
+pub const TABLE_ID: u32 = 1;
+/// Instance id of the first object; object `i` has `OBJECT_ID_BASE + i`.
+pub const OBJECT_ID_BASE: u32 = 10;
+/// Instance id of the first robot link; link `k` has `ROBOT_ID_BASE + k`.
+pub const ROBOT_ID_BASE: u32 = 100;
+/// Instance ids of the two gripper fingers.
+pub const FINGER_IDS: [u32; 2] = [200, 201];
+
+/// Object colours (also the attribute value, e.g. `color = blue`).
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Hash, Serialize, Deserialize)]
+#[serde(rename_all = "lowercase")]
+pub enum Colour {
+    /// Near black.
+    Black,
+    /// Saturated blue.
+    Blue,
+    /// Saturated red.
+    Red,
+    /// Green.
+    Green,
+    /// Yellow.
+    Yellow,
+    /// Pink.
+    Pink,
+    /// Orange.
+    Orange,
+    /// Off-white.
+    White,
+}
+
+impl Colour {
+    /// Every colour, for parsing and palette matching.
+    pub const ALL: [Colour; 8] = [
+        Colour::Black,
+        Colour::Blue,
+        Colour::Red,
+        Colour::Green,
+        Colour::Yellow,
+        Colour::Pink,
+        Colour::Orange,
+        Colour::White,
+    ];
+
+    /// Base RGB before shading.
+    pub fn rgb(self) -> [u8; 3] {
+        match self {
+            Colour::Black => [28, 28, 32],
+            Colour::Blue => [35, 70, 205],
+            Colour::Red => [205, 35, 35],
+            Colour::Green => [40, 165, 60],
+            Colour::Yellow => [225, 200, 35],
+            Colour::Pink => [235, 120, 180],
+            Colour::Orange => [235, 125, 25],
+            Colour::White => [232, 232, 228],
+        }
+    }
+
+    /// The word used in names.
+    pub fn word(self) -> &'static str {
+        match self {
+            Colour::Black => "black",
+            Colour::Blue => "blue",
+            Colour::Red => "red",
+            Colour::Green => "green",
+            Colour::Yellow => "yellow",
+            Colour::Pink => "pink",
+            Colour::Orange => "orange",
+            Colour::White => "white",
+        }
+    }
+
+    /// Parses a colour word.
+    pub fn from_word(word: &str) -> Option<Colour> {
+        Colour::ALL.into_iter().find(|c| c.word() == word)
+    }
+}
+
+/// Geometry of an object, in metres; `position` is the centre of its bottom face.
+#[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
+pub enum Shape {
+    /// A flat cylinder.
+    Plate {
+        /// Radius.
+        radius: f32,
+        /// Thickness.
+        height: f32,
+    },
+    /// An open-top hollow cylinder.
+    Cup {
+        /// Outer radius.
+        radius: f32,
+        /// Height.
+        height: f32,
+        /// Wall and floor thickness.
+        wall: f32,
+    },
+    /// A cube.
+    Cube {
+        /// Edge length.
+        size: f32,
+    },
+    /// A wide, low open-top hollow cylinder.
+    Bowl {
+        /// Outer radius.
+        radius: f32,
+        /// Height.
+        height: f32,
+        /// Wall thickness.
+        wall: f32,
+    },
+    /// A box.
+    Block {
+        /// Extent along x.
+        sx: f32,
+        /// Extent along y.
+        sy: f32,
+        /// Height.
+        sz: f32,
+    },
+}
+
+impl Shape {
+    /// Height above its bottom.
+    pub fn height(&self) -> f32 {
+        match *self {
+            Shape::Plate { height, .. }
+            | Shape::Cup { height, .. }
+            | Shape::Bowl { height, .. } => height,
+            Shape::Cube { size } => size,
+            Shape::Block { sz, .. } => sz,
+        }
+    }
+
+    /// Radius of the smallest vertical cylinder around it.
+    pub fn footprint_radius(&self) -> f32 {
+        match *self {
+            Shape::Plate { radius, .. }
+            | Shape::Cup { radius, .. }
+            | Shape::Bowl { radius, .. } => radius,
+            Shape::Cube { size } => size * std::f32::consts::FRAC_1_SQRT_2,
+            Shape::Block { sx, sy, .. } => 0.5 * sx.hypot(sy),
+        }
+    }
+
+    /// Width the gripper closes to when holding it.
+    pub fn grasp_width(&self) -> f32 {
+        match *self {
+            Shape::Plate { radius, .. }
+            | Shape::Cup { radius, .. }
+            | Shape::Bowl { radius, .. } => 2.0 * radius,
+            Shape::Cube { size } => size,
+            Shape::Block { sx, sy, .. } => sx.min(sy),
+        }
+    }
+
+    /// Class label.
+    pub fn class(&self) -> &'static str {
+        match self {
+            Shape::Plate { .. } => "plate",
+            Shape::Cup { .. } => "cup",
+            Shape::Cube { .. } => "cube",
+            Shape::Bowl { .. } => "bowl",
+            Shape::Block { .. } => "block",
+        }
+    }
+
+    /// Standard shapes.
+    pub fn plate() -> Shape {
+        Shape::Plate {
+            radius: 0.085,
+            height: 0.015,
+        }
+    }
+    /// A cup tall enough that its contents are hidden from the shoulder camera.
+    pub fn cup() -> Shape {
+        Shape::Cup {
+            radius: 0.045,
+            height: 0.12,
+            wall: 0.006,
+        }
+    }
+    /// A 4 cm cube.
+    pub fn cube() -> Shape {
+        Shape::Cube { size: 0.04 }
+    }
+    /// A bowl.
+    pub fn bowl() -> Shape {
+        Shape::Bowl {
+            radius: 0.065,
+            height: 0.05,
+            wall: 0.006,
+        }
+    }
+    /// A small box.
+    pub fn block() -> Shape {
+        Shape::Block {
+            sx: 0.05,
+            sy: 0.035,
+            sz: 0.045,
+        }
+    }
+}
+
+/// What an object rests on.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize)]
+pub enum Support {
+    /// The table.
+    Table,
+    /// On top of object `i`.
+    On(usize),
+    /// Inside object `i`.
+    In(usize),
+    /// In the gripper.
+    Held,
+}
+
+/// One object of the scene.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct SimObject {
+    /// Unique name, e.g. `blue cup`.
+    pub name: String,
+    /// Colour.
+    pub colour: Colour,
+    /// Geometry.
+    pub shape: Shape,
+    /// Centre of the bottom face, world frame.
+    pub position: Vec3,
+    /// Rotation about z, radians.
+    pub yaw: f32,
+    /// What it rests on.
+    pub support: Support,
+    /// Whether the task involves it (false for clutter).
+    pub task_object: bool,
+}
+
+impl SimObject {
+    fn new(colour: Colour, shape: Shape, position: Vec3, task_object: bool) -> Self {
+        Self {
+            name: format!("{} {}", colour.word(), shape.class()),
+            colour,
+            shape,
+            position,
+            yaw: 0.0,
+            support: Support::Table,
+            task_object,
+        }
+    }
+
+    /// Height of its top surface.
+    pub fn top_z(&self) -> f32 {
+        self.position.z + self.shape.height()
+    }
+}
+
+/// The tasks of the paper's section 4.1.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Hash, Serialize, Deserialize)]
+pub enum TaskKind {
+    /// Cube to the other plate and back.
+    PickPlaceTwice,
+    /// Cube into the nearest cup, then the other cup stacked on it.
+    PlaceAndStack,
+    /// Swap the cups, starting with the black one.
+    SwapCupsBlackFirst,
+    /// Swap the cups, starting with the blue one.
+    SwapCupsBlueFirst,
+}
+
+impl TaskKind {
+    /// All tasks (both swap variants).
+    pub const ALL: [TaskKind; 4] = [
+        TaskKind::PickPlaceTwice,
+        TaskKind::PlaceAndStack,
+        TaskKind::SwapCupsBlackFirst,
+        TaskKind::SwapCupsBlueFirst,
+    ];
+
+    /// The CLI name.
+    pub fn name(self) -> &'static str {
+        match self {
+            TaskKind::PickPlaceTwice => "pick-place-twice",
+            TaskKind::PlaceAndStack => "place-and-stack",
+            TaskKind::SwapCupsBlackFirst => "swap-cups-black",
+            TaskKind::SwapCupsBlueFirst => "swap-cups-blue",
+        }
+    }
+
+    /// Parses a CLI name.
+    pub fn parse(name: &str) -> crate::Result<TaskKind> {
+        TaskKind::ALL
+            .into_iter()
+            .find(|t| t.name() == name)
+            .ok_or_else(|| crate::SimError::UnknownTask(name.to_owned()))
+    }
+
+    /// The long-horizon instruction.
+    pub fn instruction(self) -> &'static str {
+        match self {
+            TaskKind::PickPlaceTwice => "pick up the cube, place it on the other plate, then put it back on its original plate",
+            TaskKind::PlaceAndStack => "put the cube into the cup nearest to it, then stack the other cup on that cup",
+            TaskKind::SwapCupsBlackFirst => "swap the black cup and the blue cup, start with the black cup",
+            TaskKind::SwapCupsBlueFirst => "swap the black cup and the blue cup, start with the blue cup",
+        }
+    }
+}
+
+/// Samples a free table position at least `clearance` away from every placed footprint.
+fn free_spot(
+    rng: &mut Rng,
+    placed: &[(Vec3, f32)],
+    radius: f32,
+    region: ([f32; 2], [f32; 2]),
+) -> Vec3 {
+    let ([x0, x1], [y0, y1]) = region;
+    let mut best = Vec3::new(0.5 * (x0 + x1), 0.5 * (y0 + y1), 0.0);
+    let mut best_gap = f32::NEG_INFINITY;
+    for _ in 0..200 {
+        let p = Vec3::new(rng.range(x0, x1), rng.range(y0, y1), 0.0);
+        let gap = placed
+            .iter()
+            .map(|(q, r)| p.truncate().distance(q.truncate()) - r - radius)
+            .fold(f32::INFINITY, f32::min);
+        if gap > 0.02 {
+            return p;
+        }
+        if gap > best_gap {
+            best_gap = gap;
+            best = p;
+        }
+    }
+    best
+}
+
+/// The workspace in front of the robot where objects are laid out, `([x0, x1], [y0, y1])`.
+pub const WORKSPACE: ([f32; 2], [f32; 2]) = ([0.45, 0.85], [-0.38, 0.38]);
+
+/// Seeded layout of a task with `clutter` distractors.
+pub fn layout(task: TaskKind, seed: u64, clutter: usize) -> Vec<SimObject> {
+    let mut rng = Rng::new(seed.wrapping_mul(0x2545_F491_4F6C_DD1D) ^ task as u64);
+    let mut objects: Vec<SimObject> = Vec::new();
+    let mut placed: Vec<(Vec3, f32)> = Vec::new();
+    let put = |objects: &mut Vec<SimObject>, placed: &mut Vec<(Vec3, f32)>, o: SimObject| {
+        placed.push((o.position, o.shape.footprint_radius()));
+        objects.push(o);
+        objects.len() - 1
+    };
+    let plate_colours = {
+        let mut c = vec![Colour::Yellow, Colour::Green, Colour::Pink, Colour::White];
+        for i in (1..c.len()).rev() {
+            c.swap(i, rng.below(i + 1));
+        }
+        c
+    };
+    match task {
+        TaskKind::PickPlaceTwice => {
+            let mut plates = Vec::new();
+            for colour in plate_colours.iter().take(2) {
+                let p = free_spot(&mut rng, &placed, 0.085, WORKSPACE);
+                plates.push(put(
+                    &mut objects,
+                    &mut placed,
+                    SimObject::new(*colour, Shape::plate(), p, true),
+                ));
+            }
+            let start = plates[rng.below(2)];
+            let base = objects[start].position
+                + Vec3::new(rng.range(-0.02, 0.02), rng.range(-0.02, 0.02), 0.015);
+            let mut cube = SimObject::new(Colour::Red, Shape::cube(), base, true);
+            cube.support = Support::On(start);
+            cube.yaw = rng.range(-0.4, 0.4);
+            objects.push(cube);
+        }
+        TaskKind::PlaceAndStack => {
+            let side = if rng.unit() < 0.5 { 1.0 } else { -1.0 };
+            let (x_a, x_b) = (rng.range(0.55, 0.75), rng.range(0.55, 0.75));
+            let a = put(
+                &mut objects,
+                &mut placed,
+                SimObject::new(
+                    Colour::Blue,
+                    Shape::cup(),
+                    Vec3::new(x_a, 0.26 * side, 0.0),
+                    true,
+                ),
+            );
+            let b = put(
+                &mut objects,
+                &mut placed,
+                SimObject::new(
+                    Colour::Green,
+                    Shape::cup(),
+                    Vec3::new(x_b, -0.26 * side, 0.0),
+                    true,
+                ),
+            );
+            let near = if rng.unit() < 0.5 { a } else { b };
+            // On the side facing the over-shoulder camera (-y, -x), so the cup does not hide it.
+            let angle = rng.range(3.4, 5.4);
+            let d = rng.range(0.10, 0.13);
+            let mut p = objects[near].position + Vec3::new(angle.cos() * d, angle.sin() * d, 0.0);
+            p.x = p.x.clamp(WORKSPACE.0[0], WORKSPACE.0[1]);
+            let mut cube = SimObject::new(Colour::Red, Shape::cube(), p, true);
+            cube.yaw = rng.range(-0.4, 0.4);
+            put(&mut objects, &mut placed, cube);
+        }
+        TaskKind::SwapCupsBlackFirst | TaskKind::SwapCupsBlueFirst => {
+            let mut plates = Vec::new();
+            let ys = [-0.27, 0.0, 0.27];
+            for (k, colour) in plate_colours.iter().take(3).enumerate() {
+                let p = Vec3::new(rng.range(0.58, 0.72), ys[k] + rng.range(-0.03, 0.03), 0.0);
+                plates.push(put(
+                    &mut objects,
+                    &mut placed,
+                    SimObject::new(*colour, Shape::plate(), p, true),
+                ));
+            }
+            let empty = rng.below(3);
+            let with_cups: Vec<usize> = (0..3).filter(|&k| k != empty).collect();
+            let (first, second) = if rng.unit() < 0.5 {
+                (with_cups[0], with_cups[1])
+            } else {
+                (with_cups[1], with_cups[0])
+            };
+            for (plate, colour) in [
+                (plates[first], Colour::Black),
+                (plates[second], Colour::Blue),
+            ] {
+                let mut cup = SimObject::new(
+                    colour,
+                    Shape::cup(),
+                    objects[plate].position + Vec3::Z * 0.015,
+                    true,
+                );
+                cup.support = Support::On(plate);
+                objects.push(cup);
+            }
+        }
+    }
+    // Clutter: confusable colours and shapes first.
+    let confusers = [
+        (Colour::Black, Shape::bowl()),
+        (Colour::Blue, Shape::block()),
+        (Colour::Red, Shape::block()),
+        (Colour::Green, Shape::cube()),
+        (Colour::Blue, Shape::bowl()),
+        (Colour::Orange, Shape::cube()),
+        (Colour::Yellow, Shape::block()),
+        (Colour::Red, Shape::bowl()),
+    ];
+    let mut placed: Vec<(Vec3, f32)> = objects
+        .iter()
+        .map(|o| (o.position, o.shape.footprint_radius()))
+        .collect();
+    for &(colour, shape) in confusers.iter().cycle().take(clutter.min(16)) {
+        let region = ([0.40, 0.92], [-0.45, 0.45]);
+        let p = free_spot(&mut rng, &placed, shape.footprint_radius(), region);
+        placed.push((p, shape.footprint_radius()));
+        let mut o = SimObject::new(colour, shape, p, false);
+        o.yaw = rng.range(-1.0, 1.0);
+        let same = objects
+            .iter()
+            .filter(|x| x.name.starts_with(&o.name))
+            .count();
+        if same > 0 {
+            o.name = format!("{} {}", o.name, same + 1);
+        }
+        objects.push(o);
+    }
+    objects
+}

@@ -1,0 +1,412 @@
+//! The simulated world: objects, arm and gripper, kinematic grasp/place with support and
+//! containment parenting, 10 Hz control, and the two cameras.
+
+use crate::camera::{Camera, Intrinsics};
+use crate::error::{Result, SimError};
+use crate::mesh::{MeshBuilder, Triangle};
+use crate::raster::{render, Frame};
+use crate::rng::Rng;
+use crate::robot::{joint_frames, tcp_pose, Arm, GRIPPER_OPEN_WIDTH};
+use crate::scene::{layout, Shape, SimObject, Support, TaskKind, OBJECT_ID_BASE, TABLE_ID};
+use glam::{Mat4, Vec3};
+use serde::{Deserialize, Serialize};
+
+/// Control rate.
+pub const CONTROL_HZ: f32 = 10.0;
+
+/// Simulator settings.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(default, deny_unknown_fields)]
+pub struct SimConfig {
+    /// Image width of both cameras. Default 320.
+    pub width: u32,
+    /// Image height. Default 240.
+    pub height: u32,
+    /// Number of clutter distractors. Default 0.
+    pub clutter: usize,
+    /// Probability that closing on an object fails to grasp it. Default 0.
+    pub grasp_failure: f32,
+    /// Standard deviation of the placement error at release, metres. Default 0.
+    pub placement_noise_m: f32,
+    /// Fastest TCP motion per control tick, metres. Default 0.08 (0.8 m/s).
+    pub max_tcp_step_m: f32,
+}
+
+impl Default for SimConfig {
+    fn default() -> Self {
+        Self {
+            width: 320,
+            height: 240,
+            clutter: 0,
+            grasp_failure: 0.0,
+            placement_noise_m: 0.0,
+            max_tcp_step_m: 0.08,
+        }
+    }
+}
+
+impl SimConfig {
+    /// Checks ranges.
+    pub fn validate(&self) -> Result<()> {
+        let bad = |m: &str| Err(SimError::InvalidConfig(m.to_owned()));
+        if !(16..=4096).contains(&self.width) || !(16..=4096).contains(&self.height) {
+            return bad("width and height must be 16..=4096");
+        }
+        if !(0.0..=1.0).contains(&self.grasp_failure) {
+            return bad("grasp_failure must be a probability");
+        }
+        if !(0.0..=0.1).contains(&self.placement_noise_m) {
+            return bad("placement_noise_m must be 0..=0.1");
+        }
+        if !(0.001..=0.5).contains(&self.max_tcp_step_m) {
+            return bad("max_tcp_step_m must be 0.001..=0.5");
+        }
+        if self.clutter > 16 {
+            return bad("clutter must be at most 16");
+        }
+        Ok(())
+    }
+}
+
+/// Gripper command.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize)]
+pub enum GripperCommand {
+    /// Open (releases what it holds).
+    Open,
+    /// Close (grasps what is between the fingers).
+    Close,
+}
+
+/// One control action: a TCP target (pointing down) and a gripper command.
+#[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
+pub struct Action {
+    /// TCP target, world frame, metres.
+    pub tcp_target: Vec3,
+    /// Finger-axis yaw, radians.
+    pub yaw: f32,
+    /// Gripper command.
+    pub gripper: GripperCommand,
+}
+
+/// Proprioception.
+#[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
+pub struct Proprio {
+    /// Joint angles.
+    pub joints: [f64; 6],
+    /// TCP position.
+    pub tcp_position: Vec3,
+    /// Finger gap, metres (0 when closed on nothing).
+    pub gripper_width: f32,
+    /// Whether the gripper is closed.
+    pub gripper_closed: bool,
+}
+
+/// A release event: which object came to rest where, at which tick.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize)]
+pub struct Placement {
+    /// Object index.
+    pub object: usize,
+    /// Where it came to rest.
+    pub support: Support,
+    /// Control tick.
+    pub tick: u64,
+}
+
+/// Both views rendered at one instant.
+#[derive(Clone, Debug)]
+pub struct Observation {
+    /// Over-shoulder view.
+    pub shoulder: Frame,
+    /// Wrist view.
+    pub wrist: Frame,
+    /// Over-shoulder camera.
+    pub shoulder_camera: Camera,
+    /// Wrist camera (moves with the flange).
+    pub wrist_camera: Camera,
+    /// Proprioception.
+    pub proprio: Proprio,
+}
+
+/// The simulator.
+#[derive(Clone, Debug)]
+pub struct Sim {
+    task: TaskKind,
+    config: SimConfig,
+    objects: Vec<SimObject>,
+    initial: Vec<SimObject>,
+    arm: Arm,
+    gripper_closed: bool,
+    gripper_width: f32,
+    held: Option<usize>,
+    held_offset: Vec3,
+    rng: Rng,
+    tick: u64,
+    placements: Vec<Placement>,
+}
+
+impl Sim {
+    /// A seeded episode of `task`.
+    pub fn new(task: TaskKind, seed: u64, config: SimConfig) -> Result<Self> {
+        config.validate()?;
+        let objects = layout(task, seed, config.clutter);
+        let mut arm = Arm::home();
+        arm.solve_ik(Vec3::new(0.6, 0.0, 0.42), 0.0, 200);
+        Ok(Self {
+            task,
+            initial: objects.clone(),
+            objects,
+            arm,
+            gripper_closed: false,
+            gripper_width: GRIPPER_OPEN_WIDTH,
+            held: None,
+            held_offset: Vec3::ZERO,
+            rng: Rng::new(seed ^ 0xA5A5_5A5A),
+            tick: 0,
+            placements: Vec::new(),
+            config,
+        })
+    }
+
+    /// The task.
+    pub fn task(&self) -> TaskKind {
+        self.task
+    }
+
+    /// The configuration.
+    pub fn config(&self) -> &SimConfig {
+        &self.config
+    }
+
+    /// Objects now.
+    pub fn objects(&self) -> &[SimObject] {
+        &self.objects
+    }
+
+    /// Objects at the start of the episode.
+    pub fn initial_objects(&self) -> &[SimObject] {
+        &self.initial
+    }
+
+    /// Release events so far.
+    pub fn placements(&self) -> &[Placement] {
+        &self.placements
+    }
+
+    /// Control ticks so far.
+    pub fn tick(&self) -> u64 {
+        self.tick
+    }
+
+    /// The held object.
+    pub fn held(&self) -> Option<usize> {
+        self.held
+    }
+
+    /// Proprioception.
+    pub fn proprio(&self) -> Proprio {
+        Proprio {
+            joints: self.arm.q,
+            tcp_position: self.arm.tcp_position(),
+            gripper_width: self.gripper_width,
+            gripper_closed: self.gripper_closed,
+        }
+    }
+
+    fn intrinsics(&self) -> Intrinsics {
+        Intrinsics::with_fov(self.config.width, self.config.height, 60.0)
+    }
+
+    /// The fixed over-shoulder camera.
+    pub fn shoulder_camera(&self) -> Camera {
+        Camera::look_at(
+            self.intrinsics(),
+            Vec3::new(-0.2, -0.8, 0.65),
+            Vec3::new(0.64, 0.0, 0.0),
+            Vec3::Z,
+        )
+    }
+
+    /// The wrist camera: beside the flange, looking past the fingertips.
+    pub fn wrist_camera(&self) -> Camera {
+        let flange = joint_frames(&self.arm.q)[6].as_mat4();
+        let tcp = tcp_pose(&self.arm.q).as_mat4();
+        let (fx, fy, fz) = (
+            flange.x_axis.truncate(),
+            flange.y_axis.truncate(),
+            flange.z_axis.truncate(),
+        );
+        let eye = flange.w_axis.truncate() + fy * 0.1 - fz * 0.06;
+        let target = tcp.w_axis.truncate() + fz * 0.25 + fy * 0.07;
+        Camera::look_at(self.intrinsics(), eye, target, fx)
+    }
+
+    /// Every triangle of the scene (table, objects, arm).
+    pub fn triangles(&self) -> Vec<Triangle> {
+        let mut out = Vec::with_capacity(2048);
+        MeshBuilder::new(&mut out, Mat4::IDENTITY, TABLE_ID, [150, 112, 76])
+            .cuboid(2.4, 2.4, -0.04, 0.0);
+        for (i, o) in self.objects.iter().enumerate() {
+            let m = Mat4::from_rotation_translation(glam::Quat::from_rotation_z(o.yaw), o.position);
+            let mut b = MeshBuilder::new(&mut out, m, OBJECT_ID_BASE + i as u32, o.colour.rgb());
+            match o.shape {
+                Shape::Plate { radius, height } => b.cylinder(radius, 0.0, height),
+                Shape::Cup {
+                    radius,
+                    height,
+                    wall,
+                }
+                | Shape::Bowl {
+                    radius,
+                    height,
+                    wall,
+                } => b.hollow(radius, height, wall),
+                Shape::Cube { size } => b.cuboid(size, size, 0.0, size),
+                Shape::Block { sx, sy, sz } => b.cuboid(sx, sy, 0.0, sz),
+            }
+        }
+        self.arm.triangles(self.gripper_width, &mut out);
+        out
+    }
+
+    /// Renders both views.
+    pub fn observe(&self) -> Observation {
+        let triangles = self.triangles();
+        let (shoulder_camera, wrist_camera) = (self.shoulder_camera(), self.wrist_camera());
+        Observation {
+            shoulder: render(&triangles, &shoulder_camera),
+            wrist: render(&triangles, &wrist_camera),
+            shoulder_camera,
+            wrist_camera,
+            proprio: self.proprio(),
+        }
+    }
+
+    /// Executes one control tick.
+    pub fn step(&mut self, action: &Action) {
+        self.tick += 1;
+        let current = self.arm.tcp_position();
+        let mut target = action.tcp_target;
+        target.z = target.z.max(0.005);
+        let delta = target - current;
+        let step = delta.clamp_length_max(self.config.max_tcp_step_m);
+        self.arm.solve_ik(current + step, action.yaw, 30);
+        if let Some(i) = self.held {
+            let tcp = self.arm.tcp_position();
+            self.move_with_contents(i, tcp + self.held_offset);
+        }
+        match (action.gripper, self.gripper_closed) {
+            (GripperCommand::Close, false) => self.close(),
+            (GripperCommand::Open, true) => self.open(),
+            _ => {}
+        }
+    }
+
+    /// Moves object `i` to `position`, and everything resting in or on it by the same amount.
+    fn move_with_contents(&mut self, i: usize, position: Vec3) {
+        let delta = position - self.objects[i].position;
+        for j in self.subtree(i) {
+            self.objects[j].position += delta;
+        }
+    }
+
+    /// `i` and everything resting in or on it, transitively.
+    fn subtree(&self, i: usize) -> Vec<usize> {
+        let mut out = vec![i];
+        let mut k = 0;
+        while k < out.len() {
+            let parent = out[k];
+            for (j, o) in self.objects.iter().enumerate() {
+                if matches!(o.support, Support::On(p) | Support::In(p) if p == parent)
+                    && !out.contains(&j)
+                {
+                    out.push(j);
+                }
+            }
+            k += 1;
+        }
+        out
+    }
+
+    fn close(&mut self) {
+        self.gripper_closed = true;
+        let tcp = self.arm.tcp_position();
+        let candidate = self
+            .objects
+            .iter()
+            .enumerate()
+            .filter(|(_, o)| o.shape.grasp_width() < GRIPPER_OPEN_WIDTH - 0.005)
+            .filter(|(_, o)| tcp.z >= o.position.z - 0.005 && tcp.z <= o.top_z() + 0.005)
+            .map(|(i, o)| (i, (tcp.truncate() - o.position.truncate()).length()))
+            .filter(|(_, d)| *d < 0.025)
+            .min_by(|a, b| a.1.total_cmp(&b.1));
+        let failed = self.config.grasp_failure > 0.0 && self.rng.unit() < self.config.grasp_failure;
+        match candidate {
+            Some((i, _)) if !failed => {
+                self.held = Some(i);
+                self.held_offset = self.objects[i].position - tcp;
+                self.objects[i].support = Support::Held;
+                self.gripper_width = self.objects[i].shape.grasp_width();
+            }
+            _ => self.gripper_width = 0.0,
+        }
+    }
+
+    fn open(&mut self) {
+        self.gripper_closed = false;
+        self.gripper_width = GRIPPER_OPEN_WIDTH;
+        let Some(i) = self.held.take() else { return };
+        let noise = self.config.placement_noise_m;
+        if noise > 0.0 {
+            let offset = Vec3::new(self.rng.normal() * noise, self.rng.normal() * noise, 0.0);
+            let p = self.objects[i].position + offset;
+            self.move_with_contents(i, p);
+        }
+        let (support, resting) = self.support_below(i);
+        self.objects[i].support = support;
+        self.move_with_contents(i, resting);
+        self.placements.push(Placement {
+            object: i,
+            support,
+            tick: self.tick,
+        });
+    }
+
+    /// Where a released object comes to rest: the highest support under its centre (plate top,
+    /// cup floor if it fits inside, else the rim), else the table.
+    fn support_below(&self, i: usize) -> (Support, Vec3) {
+        let o = &self.objects[i];
+        let subtree = self.subtree(i);
+        let p = o.position;
+        let mut best: Option<(f32, Support, Vec3)> = None;
+        for (j, s) in self.objects.iter().enumerate() {
+            if subtree.contains(&j) || s.support == Support::Held {
+                continue;
+            }
+            let d = (p.truncate() - s.position.truncate()).length();
+            let radius = s.shape.footprint_radius();
+            if d > radius {
+                continue;
+            }
+            let centre = Vec3::new(s.position.x, s.position.y, 0.0);
+            let (z, support, xy) = match s.shape {
+                Shape::Cup { radius, wall, .. } | Shape::Bowl { radius, wall, .. }
+                    if o.shape.footprint_radius() < radius - wall - 0.003 =>
+                {
+                    (s.position.z + wall, Support::In(j), centre)
+                }
+                Shape::Cup { .. } | Shape::Bowl { .. } => (s.top_z(), Support::On(j), centre),
+                _ => (s.top_z(), Support::On(j), Vec3::new(p.x, p.y, 0.0)),
+            };
+            if z > p.z + 0.03 {
+                continue; // the object is below this support's top: it cannot land on it
+            }
+            if best.as_ref().is_none_or(|b| z > b.0) {
+                best = Some((z, support, Vec3::new(xy.x, xy.y, z)));
+            }
+        }
+        match best {
+            Some((_, support, at)) => (support, at),
+            None => (Support::Table, Vec3::new(p.x, p.y, 0.0)),
+        }
+    }
+}
