@@ -1,6 +1,9 @@
 //! A UR10e-like arm: standard DH forward kinematics, damped-least-squares IK, a two-finger
 //! gripper, and the link geometry for rendering.
 
+// Dense 6x6 matrix code reads best with explicit indices.
+#![allow(clippy::needless_range_loop)]
+
 use crate::mesh::{MeshBuilder, Triangle};
 use crate::scene::{FINGER_IDS, ROBOT_ID_BASE};
 use glam::{DMat3, DMat4, DVec3, Mat4, Vec3};
@@ -198,8 +201,7 @@ impl Arm {
             .collect();
         // UR links have offsets along the joint axes; connect consecutive joint origins via the
         // corner where the DH offset `d` lands, so the silhouette follows the real arm.
-        let mut k = 0u32;
-        for i in 0..6 {
+        for (i, k) in (0..6).zip(0u32..) {
             let corner = (frames[i] * DMat4::from_translation(DVec3::Z * DH_D[i]))
                 .w_axis
                 .truncate()
@@ -209,7 +211,6 @@ impl Arm {
                     segment(out, a, b, 0.075 - 0.006 * i as f32, ROBOT_ID_BASE + k, grey);
                 }
             }
-            k += 1;
         }
         // Gripper body and fingers in the flange frame.
         let flange = frames[6].as_mat4();

@@ -127,3 +127,42 @@ fn plan_errors_exit_1_with_the_traceback() {
         "{stderr}"
     );
 }
+
+#[test]
+fn sim_render_writes_both_views() {
+    let dir = std::env::temp_dir().join(format!("codegraph-render-{}", std::process::id()));
+    let (_, stderr, code) = codegraph(&[
+        "sim",
+        "render",
+        "--task",
+        "swap-cups-blue",
+        "--seed",
+        "2",
+        "--clutter",
+        "3",
+        "--out",
+        &dir.to_string_lossy(),
+    ]);
+    assert_eq!(code, 0, "{stderr}");
+    let mut names: Vec<String> = std::fs::read_dir(&dir)
+        .unwrap()
+        .map(|e| e.unwrap().file_name().to_string_lossy().into_owned())
+        .collect();
+    names.sort();
+    insta::assert_snapshot!(names.join("\n"));
+    for name in &names {
+        let bytes = std::fs::read(dir.join(name)).unwrap();
+        assert_eq!(&bytes[1..4], b"PNG", "{name}");
+    }
+    let (_, stderr, code) = codegraph(&[
+        "sim",
+        "render",
+        "--task",
+        "juggle",
+        "--out",
+        &dir.to_string_lossy(),
+    ]);
+    assert_eq!(code, 1);
+    assert!(stderr.contains("unknown task `juggle`"), "{stderr}");
+    let _ = std::fs::remove_dir_all(&dir);
+}
