@@ -124,7 +124,9 @@ def rule_on(a, b, cfg):
     if c < cfg["on_min_contact"]:
         return None
     x_overlap = max(0, min(a.bbox[2], b.bbox[2]) - max(a.bbox[0], b.bbox[0]))
-    stacked = (a.centroid[1] < b.centroid[1] and a.bbox[3] <= b.bbox[3] + a.tol
+    b_width = b.bbox[2] - b.bbox[0]
+    stacked = (a.centroid[1] < b.centroid[1] and b_width >= cfg["on_min_support_width"] * a.width
+               and a.bbox[3] <= b.bbox[3] + a.tol
                and x_overlap >= cfg["on_min_horizontal_overlap"] * a.width)
     enclosed = (not b.container and a.enclosure_in(b) >= cfg["in_min_containment"]
                 and a.fits_inside(b, cfg))

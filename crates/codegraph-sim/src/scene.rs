@@ -302,10 +302,10 @@ impl TaskKind {
     /// The long-horizon instruction.
     pub fn instruction(self) -> &'static str {
         match self {
-            TaskKind::PickPlaceTwice => "pick up the cube, place it on the other plate, then put it back on its original plate",
-            TaskKind::PlaceAndStack => "put the cube into the cup nearest to it, then stack the other cup on that cup",
-            TaskKind::SwapCupsBlackFirst => "swap the black cup and the blue cup, start with the black cup",
-            TaskKind::SwapCupsBlueFirst => "swap the black cup and the blue cup, start with the blue cup",
+            TaskKind::PickPlaceTwice => "pick up the red cube, place it on the other plate, then put it back on its original plate",
+            TaskKind::PlaceAndStack => "put the red cube into the cup nearest to it, then stack the other cup on that cup",
+            TaskKind::SwapCupsBlackFirst => "swap the plates of the black cup and the blue cup, start with the black cup",
+            TaskKind::SwapCupsBlueFirst => "swap the plates of the black cup and the blue cup, start with the blue cup",
         }
     }
 }

@@ -26,6 +26,9 @@ pub struct RelationConfig {
     /// `on` (stacked case): overlap of the x-ranges as a fraction of the subject's width.
     /// Default 0.5.
     pub on_min_horizontal_overlap: f32,
+    /// `on` (stacked case): the support's width as a fraction of the subject's, at least this
+    /// (a cup does not rest on a cube in front of it). Default 0.8.
+    pub on_min_support_width: f32,
     /// `holding`: distance in pixels within which an object touches the fingers. Default 3.
     pub holding_tolerance_px: u32,
     /// `holding`: fraction of the object's pixels inside the grasp region (the filled convex hull
@@ -45,6 +48,7 @@ impl Default for RelationConfig {
             contact_tolerance_px: 2,
             on_min_contact: 0.3,
             on_min_horizontal_overlap: 0.5,
+            on_min_support_width: 0.8,
             holding_tolerance_px: 3,
             holding_min_fraction: 0.2,
             container_classes: ["cup", "bowl", "mug", "box", "basket", "bin", "jar", "pot"]

@@ -84,7 +84,7 @@ pub(super) fn inside(a: &Features<'_>, b: &Features<'_>, config: &RelationConfig
 }
 
 /// `a on b`: the masks touch, and either `a` sits above `b` in the image (centroid higher, bottom
-/// edge not below `b`'s, x-ranges overlapping: the side view), or `b` is a non-container support
+/// edge not below `b`'s, x-ranges overlapping, `b` about as wide or wider: the side view), or `b` is a non-container support
 /// whose extent encloses `a` (the top-down view of a cube on a plate).
 pub(super) fn on(a: &Features<'_>, b: &Features<'_>, config: &RelationConfig) -> Option<f32> {
     let contact = a.contact_with(b);
@@ -92,6 +92,7 @@ pub(super) fn on(a: &Features<'_>, b: &Features<'_>, config: &RelationConfig) ->
         return None;
     }
     let stacked = a.centroid.y < b.centroid.y
+        && b.bbox.width() as f32 >= config.on_min_support_width * a.bbox.width() as f32
         && a.bbox.y1 <= b.bbox.y1 + a.tolerance_px
         && a.bbox.x_overlap(&b.bbox) as f32
             >= config.on_min_horizontal_overlap * a.bbox.width() as f32;

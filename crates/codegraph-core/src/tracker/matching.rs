@@ -206,6 +206,24 @@ pub(super) fn complete_across_views(
         if free.is_empty() || open.is_empty() {
             continue;
         }
+        // Without enough shared anchors, a node and a detection that are each the only one of
+        // their class and attributes on their side still match when they look alike.
+        let unique_node = |node: &crate::graph::Node| {
+            open.iter()
+                .filter(|(o, _)| o.class == node.class && o.attributes == node.attributes)
+                .count()
+                == 1
+        };
+        let unique_detection = |d: usize| {
+            let det = &observed[v].detections[d];
+            free.iter()
+                .filter(|&&f| {
+                    let other = &observed[v].detections[f];
+                    other.label == det.label && other.attributes == det.attributes
+                })
+                .count()
+                == 1
+        };
         let costs: Vec<Vec<Option<f64>>> = open
             .iter()
             .map(|&(node, u)| {
@@ -222,11 +240,19 @@ pub(super) fn complete_across_views(
                 free.iter()
                     .map(|&d| {
                         let det = &observed[v].detections[d];
-                        if anchors.len() < config.min_anchors.max(1)
-                            || det.label != node.class
+                        if det.label != node.class
                             || !attributes_agree(&node.attributes, &det.attributes)
                         {
                             return None;
+                        }
+                        if anchors.len() < config.min_anchors.max(1) {
+                            let looks = cosine_distance(
+                                tracker.embeddings.get(&node.id).map(Vec::as_slice),
+                                det.embedding.as_deref(),
+                            )?;
+                            let unique = unique_node(node) && unique_detection(d);
+                            return (unique && looks < f64::from(config.tau_vis))
+                                .then(|| 0.5 * f64::from(config.tau_geo));
                         }
                         let (in_u, in_v): (Vec<_>, Vec<_>) = anchors.iter().copied().unzip();
                         let own_u = centroid(u, matches[&(node.id.clone(), u)])?;

@@ -220,9 +220,9 @@ fn contradicted(tracker: &GraphTracker, edge: &Edge, diag: f32) -> bool {
     })
 }
 
-/// Where a released, unseen object went: the nearest object whose last box (grown by 5 % of the
-/// diagonal) holds the object's last centroid in some view; a container takes it `in`,
-/// anything else `on`.
+/// Where a released, unseen object went: the object under its last centroid in some view (its
+/// box, grown by 5 % of the diagonal sideways, spans the centroid's column and reaches below
+/// it); the nearest such box wins, a container takes it `in`, anything else `on`.
 fn released_onto(
     graph: &SemanticGraph,
     id: &ObjectId,
@@ -239,18 +239,17 @@ fn released_onto(
                 continue;
             };
             let b = og.bbox();
-            let inside = c.x >= b.x0 as f32 - margin
+            let spans = c.x >= b.x0 as f32 - margin
                 && c.x <= b.x1 as f32 + margin
-                && c.y >= b.y0 as f32 - margin
                 && c.y <= b.y1 as f32 + margin;
-            if !inside {
+            if !spans {
                 continue;
             }
-            let candidate = (
-                !config.is_container(&other.class),
-                c.distance(&og.centroid()),
-                other.id.clone(),
-            );
+            // Distance from the drop point down to the box (0 when inside it).
+            let gap = (b.y0 as f32 - c.y).max(0.0)
+                + (b.x0 as f32 - c.x).max(0.0)
+                + (c.x - b.x1 as f32).max(0.0);
+            let candidate = (!config.is_container(&other.class), gap, other.id.clone());
             if best
                 .as_ref()
                 .is_none_or(|b| (candidate.0, candidate.1) < (b.0, b.1))

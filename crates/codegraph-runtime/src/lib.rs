@@ -1,0 +1,17 @@
+//! The CodeGraph closed loop on the built-in simulator: perception (ground-truth or noisy
+//! segmentation behind [`Segmenter`]), the online graph, the sandboxed planner, clutter-free
+//! prompting and the scripted executor; per-stage timings, JSON-lines episode logs, replay, and
+//! the evaluation that reproduces the paper's Tables 1 and 3.
+
+mod episode;
+mod error;
+mod perception;
+
+pub use episode::{
+    reference_planner, run_episode, EpisodeConfig, EpisodeResult, KeyFrame, Method, StageTimings,
+    StepRecord,
+};
+pub use error::{Result, RuntimeError};
+pub use perception::{
+    GroundTruthSegmenter, InstructionRelevance, SegmentationNoise, Segmented, Segmenter,
+};

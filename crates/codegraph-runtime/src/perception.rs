@@ -1,0 +1,256 @@
+//! Perception behind a trait: the simulator's ground-truth segmenter, optionally made noisy
+//! (masks eroded or dilated, detections dropped, false positives added), and the rule-based
+//! relevance filter.
+
+use codegraph_core::{Detection, Mask, PixelBox, RelevanceFilter, ViewDetections, ViewId};
+use codegraph_sim::{Colour, Frame, Rng, Sim, FINGER_IDS, OBJECT_ID_BASE, ROBOT_ID_BASE};
+use serde::{Deserialize, Serialize};
+use std::collections::BTreeMap;
+
+/// One view's segmentation: detections (with the gripper) and the robot's own mask.
+#[derive(Clone, Debug)]
+pub struct Segmented {
+    /// Detections of the view, gripper fingers included.
+    pub detections: ViewDetections,
+    /// Robot links and fingers.
+    pub robot: Mask,
+}
+
+/// Turns frames into detections.
+pub trait Segmenter: Send {
+    /// Segments one view; `step` seeds any randomness.
+    fn segment(
+        &mut self,
+        view: &ViewId,
+        frame: &Frame,
+        step: u64,
+    ) -> codegraph_core::Result<Segmented>;
+}
+
+/// Noise of the noisy ground-truth segmenter.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(default, deny_unknown_fields)]
+pub struct SegmentationNoise {
+    /// Probability a detection is missing in a frame.
+    pub drop: f32,
+    /// Probability per view and frame of one false-positive detection.
+    pub false_positive: f32,
+    /// Probability a mask is eroded or dilated by one pixel.
+    pub morph: f32,
+}
+
+impl Default for SegmentationNoise {
+    fn default() -> Self {
+        Self {
+            drop: 0.1,
+            false_positive: 0.1,
+            morph: 0.5,
+        }
+    }
+}
+
+/// The simulator's ground truth (instance ids and object colours), optionally noisy.
+#[derive(Clone, Debug)]
+pub struct GroundTruthSegmenter {
+    /// `(class, colour)` of every object, by instance id.
+    objects: BTreeMap<u32, (String, Colour)>,
+    noise: Option<SegmentationNoise>,
+    seed: u64,
+}
+
+impl GroundTruthSegmenter {
+    /// For the objects of `sim`; `noise = None` is exact.
+    pub fn new(sim: &Sim, noise: Option<SegmentationNoise>, seed: u64) -> Self {
+        let objects = sim
+            .objects()
+            .iter()
+            .enumerate()
+            .map(|(i, o)| {
+                (
+                    OBJECT_ID_BASE + i as u32,
+                    (o.shape.class().to_owned(), o.colour),
+                )
+            })
+            .collect();
+        Self {
+            objects,
+            noise,
+            seed,
+        }
+    }
+}
+
+/// Appearance embedding from the pixels under a mask: mean normalized RGB and brightness.
+fn embedding(frame: &Frame, mask: &Mask) -> Vec<f32> {
+    let (mut sum, mut n) = ([0f64; 3], 0f64);
+    if let Some(b) = mask.bbox() {
+        for y in b.y0..b.y1 {
+            for x in b.x0..b.x1 {
+                if mask.get(x, y) {
+                    let i = 3 * (y as usize * frame.width as usize + x as usize);
+                    for c in 0..3 {
+                        sum[c] += f64::from(frame.rgb[i + c]);
+                    }
+                    n += 1.0;
+                }
+            }
+        }
+    }
+    let mean = sum.map(|s| s / n.max(1.0));
+    let total = (mean[0] + mean[1] + mean[2]).max(1.0);
+    vec![
+        (mean[0] / total) as f32,
+        (mean[1] / total) as f32,
+        (mean[2] / total) as f32,
+        (total / 765.0) as f32,
+    ]
+}
+
+impl Segmenter for GroundTruthSegmenter {
+    fn segment(
+        &mut self,
+        view: &ViewId,
+        frame: &Frame,
+        step: u64,
+    ) -> codegraph_core::Result<Segmented> {
+        let masks = Mask::split_instance_ids(&frame.ids, frame.width, frame.height)?;
+        let mut rng = Rng::new(
+            self.seed ^ step.wrapping_mul(0x9E37) ^ u64::from(view.as_str().len() as u32) << 40,
+        );
+        let mut detections = Vec::new();
+        let mut robot = Mask::new(frame.width, frame.height)?;
+        let mut gripper = Mask::new(frame.width, frame.height)?;
+        for (id, mask) in &masks {
+            if *id >= ROBOT_ID_BASE {
+                robot.union_in_place(mask)?;
+                if FINGER_IDS.contains(id) {
+                    gripper.union_in_place(mask)?;
+                }
+                continue;
+            }
+            let Some((class, colour)) = self.objects.get(id) else {
+                continue;
+            };
+            let mut mask = mask.clone();
+            if let Some(noise) = &self.noise {
+                if rng.unit() < noise.drop {
+                    continue;
+                }
+                if rng.unit() < noise.morph {
+                    mask = if rng.unit() < 0.5 {
+                        mask.erode(1)
+                    } else {
+                        mask.dilate(1)
+                    };
+                }
+            }
+            if mask.area() < 4 {
+                continue;
+            }
+            let mut d = Detection::new(class.clone(), mask);
+            d.embedding = Some(embedding(frame, &d.mask));
+            d.attributes.insert("color".into(), colour.word().into());
+            detections.push(d);
+        }
+        if let Some(noise) = &self.noise {
+            if rng.unit() < noise.false_positive {
+                let (w, h) = (frame.width, frame.height);
+                let (x, y) = (
+                    (rng.unit() * (w - 12) as f32) as u32,
+                    (rng.unit() * (h - 12) as f32) as u32,
+                );
+                let mut m = Mask::new(w, h)?;
+                m.fill_box(PixelBox::new(x, y, x + 8, y + 8));
+                let (class, colour) = self
+                    .objects
+                    .values()
+                    .nth(rng.below(self.objects.len()))
+                    .cloned()
+                    .unwrap_or_else(|| ("cube".to_owned(), Colour::Red));
+                let mut d = Detection::new(class, m);
+                d.embedding = Some(embedding(frame, &d.mask));
+                d.attributes.insert("color".into(), colour.word().into());
+                d.score = 0.6;
+                detections.push(d);
+            }
+        }
+        let gripper = (!gripper.is_empty()).then_some(gripper);
+        Ok(Segmented {
+            detections: ViewDetections {
+                view: view.clone(),
+                detections,
+                gripper,
+            },
+            robot,
+        })
+    }
+}
+
+/// The offline relevance rule: a detection is relevant when its class is named in the
+/// instruction and, if colours are named right before that class, its colour is one of them
+/// ("the black cup and the blue cup" keeps black and blue cups; "the other plate" any plate).
+#[derive(Clone, Debug, PartialEq, Eq)]
+pub struct InstructionRelevance {
+    classes: BTreeMap<String, Vec<String>>,
+}
+
+impl InstructionRelevance {
+    /// Words a class may appear as.
+    const CLASSES: [&'static str; 5] = ["plate", "cup", "cube", "bowl", "block"];
+
+    /// Reads the instruction.
+    pub fn new(instruction: &str) -> Self {
+        let words: Vec<String> = instruction
+            .to_lowercase()
+            .split(|c: char| !c.is_alphanumeric())
+            .filter(|w| !w.is_empty())
+            .map(String::from)
+            .collect();
+        let mut classes: BTreeMap<String, Vec<String>> = BTreeMap::new();
+        for (i, w) in words.iter().enumerate() {
+            let singular = w.strip_suffix('s').unwrap_or(w);
+            if let Some(class) = Self::CLASSES.iter().find(|c| **c == w || **c == singular) {
+                let colours = classes.entry((*class).to_owned()).or_default();
+                if let Some(colour) = i.checked_sub(1).and_then(|k| Colour::from_word(&words[k])) {
+                    colours.push(colour.word().to_owned());
+                }
+            }
+        }
+        Self { classes }
+    }
+}
+
+impl RelevanceFilter for InstructionRelevance {
+    fn is_relevant(&self, d: &Detection) -> bool {
+        self.classes.get(&d.label).is_some_and(|colours| {
+            colours.is_empty()
+                || d.attributes
+                    .get("color")
+                    .is_some_and(|c| colours.contains(c))
+        })
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn relevance_reads_classes_and_colours() {
+        let r = InstructionRelevance::new(
+            "swap the plates of the black cup and the blue cup, start with the black cup",
+        );
+        let det = |label: &str, colour: &str| {
+            let mut d = Detection::new(
+                label,
+                Mask::from_fn(4, 4, |_, _| true).unwrap_or_else(|e| panic!("{e}")),
+            );
+            d.attributes.insert("color".into(), colour.into());
+            d
+        };
+        assert!(r.is_relevant(&det("cup", "black")) && r.is_relevant(&det("cup", "blue")));
+        assert!(!r.is_relevant(&det("cup", "red")));
+        assert!(r.is_relevant(&det("plate", "pink")));
+        assert!(!r.is_relevant(&det("bowl", "black")));
+    }
+}
