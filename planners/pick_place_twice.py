@@ -49,7 +49,14 @@ def name(graph, obj_id):
 def policy(graph):
     plan = bind_plan(graph)
     if plan is None:
-        raise ValueError("pick-and-place twice needs a cube resting on one of two plates")
+        # Roles cannot be bound from this state (e.g. the cube is already in the hand and no
+        # memory says where it came from): best effort from the present alone.
+        cube, plates = cube_of(graph), graph.find("plate")
+        if cube is None or not plates:
+            raise ValueError("pick-and-place twice needs a cube and two plates")
+        if is_held(graph, cube.id):
+            return ("put the " + cube.name + " on the " + plates[0].name, [cube.id, plates[0].id])
+        return ("pick up the " + cube.name, [cube.id])
     k = len(completed(graph))
     while k < len(plan) and placed(graph, plan[k][0], plan[k][1], plan[k][2]):
         graph.task_memory.append({"done": k, "subtask": "put the cube on the plate"})

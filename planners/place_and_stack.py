@@ -44,7 +44,18 @@ def phrase(graph, step):
 def policy(graph):
     plan = bind_plan(graph)
     if plan is None:
-        raise ValueError("place-and-stack needs a cube and two cups")
+        # No cube in the graph (e.g. hidden inside a cup, with no memory of which): best effort,
+        # stack the second cup on the first.
+        cups = graph.find("cup")
+        if len(cups) < 2:
+            raise ValueError("place-and-stack needs a cube and two cups")
+        base, top = cups[0], cups[1]
+        step = [top.id, "on", base.id, "stack"]
+        if placed(graph, top.id, "on", base.id):
+            return ("done", [])
+        if is_held(graph, top.id):
+            return (phrase(graph, step), [top.id, base.id])
+        return ("pick up the " + top.name, [top.id])
     k = len([e for e in graph.task_memory if isinstance(e, dict) and "done" in e])
     while k < len(plan) and placed(graph, plan[k][0], plan[k][1], plan[k][2]):
         graph.task_memory.append({"done": k, "subtask": phrase(graph, plan[k])})

@@ -57,6 +57,11 @@ def bind_swap_plan(graph):
 def policy(graph):
     plan = bind_swap_plan(graph)
     if plan is None:
+        # Roles cannot be bound from this state (a cup is in the hand and no memory says where
+        # it came from): best effort from the present alone, stage the held cup on a free plate.
+        buffer = empty_plate(graph, graph.find("plate"))
+        if graph.holding is not None and buffer is not None:
+            return ("put the " + graph.holding.name + " on the " + buffer.name, [graph.holding.id, buffer.id])
         raise ValueError("swap cups needs a black and a blue cup on two plates and an empty plate")
     k = len([e for e in graph.task_memory if isinstance(e, dict) and "done" in e])
     while k < len(plan) and placed(graph, plan[k][0], plan[k][1]):

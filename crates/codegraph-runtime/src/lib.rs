@@ -5,7 +5,9 @@
 
 mod episode;
 mod error;
+mod eval;
 mod perception;
+mod replay;
 
 pub use episode::{
     reference_planner, run_episode, EpisodeConfig, EpisodeResult, KeyFrame, Method, StageTimings,
@@ -15,3 +17,5 @@ pub use error::{Result, RuntimeError};
 pub use perception::{
     GroundTruthSegmenter, InstructionRelevance, SegmentationNoise, Segmented, Segmenter,
 };
+pub use eval::{aggregate, markdown, run_many, table, task_label, Percentiles, Row, StageMs};
+pub use replay::{replay, ReplayReport};

@@ -31,3 +31,82 @@ fn codegraph_solves_every_task() {
     }
     assert!(failures.is_empty(), "{}", failures.join("\n"));
 }
+
+#[test]
+fn markovian_fails_pick_place_twice_because_start_and_end_look_alike() {
+    for seed in 0..3 {
+        let r = run_episode(&EpisodeConfig::new(TaskKind::PickPlaceTwice, seed, Method::Markovian), None, None).unwrap();
+        assert!(!r.success, "seed {seed}");
+        // It never knows it is done: it keeps moving the cube between the plates.
+        assert_eq!(r.failure.as_deref(), Some("step_cap"), "seed {seed}");
+        let puts = r.records.iter().filter(|s| s.subtask.starts_with("put")).count();
+        assert!(puts >= 4, "seed {seed}: only {puts} placements");
+    }
+}
+
+#[test]
+fn without_the_clutter_free_cue_clutter_hurts() {
+    let rate = |method| {
+        let configs: Vec<EpisodeConfig> = [TaskKind::PlaceAndStack, TaskKind::SwapCupsBlackFirst, TaskKind::SwapCupsBlueFirst]
+            .into_iter()
+            .flat_map(|task| (0..4).map(move |seed| (task, seed)))
+            .map(|(task, seed)| {
+                let mut c = EpisodeConfig::new(task, seed, method);
+                c.sim = SimConfig { clutter: 6, ..SimConfig::default() };
+                c
+            })
+            .collect();
+        let results = codegraph_runtime::run_many(&configs, 2, &|_| {}).unwrap();
+        results.iter().filter(|r| r.success).count() as f64 / results.len() as f64
+    };
+    let (masked, raw) = (rate(Method::CodeGraph), rate(Method::NoMask));
+    assert!(masked >= raw + 0.25, "codegraph {masked:.2} vs no-mask {raw:.2}");
+}
+
+#[test]
+fn a_planner_error_mid_episode_ends_it_with_the_cause() {
+    let planner = "def policy(graph):\n    if graph.step >= 2:\n        raise RuntimeError('planner gave up')\n    cube = graph.find('cube')[0]\n    return ('pick up the ' + cube.name, [cube.id])\n";
+    let mut config = EpisodeConfig::new(TaskKind::PickPlaceTwice, 0, Method::CodeGraph);
+    config.planner = Some(("flaky.py".into(), planner.into()));
+    let r = run_episode(&config, None, None).unwrap();
+    assert!(!r.success);
+    assert_eq!(r.steps, 2);
+    let cause = r.failure.unwrap();
+    assert!(cause.starts_with("planner_error") && cause.contains("RuntimeError"), "{cause}");
+}
+
+#[test]
+fn episodes_are_deterministic_and_logged() {
+    let config = EpisodeConfig::new(TaskKind::SwapCupsBlueFirst, 1, Method::CodeGraph);
+    let mut a = Vec::new();
+    let mut b = Vec::new();
+    let ra = run_episode(&config, Some(&mut a), None).unwrap();
+    let rb = run_episode(&config, Some(&mut b), None).unwrap();
+    let strip = |r: &codegraph_runtime::EpisodeResult| {
+        r.records.iter().map(|s| (s.subtask.clone(), s.relevant.clone(), s.graph.clone(), s.task_memory.clone())).collect::<Vec<_>>()
+    };
+    assert_eq!(strip(&ra), strip(&rb));
+    let text = String::from_utf8(a).unwrap();
+    let lines: Vec<&str> = text.lines().collect();
+    assert_eq!(lines.len(), ra.records.len() + 2, "header, one line per step, end");
+    let header: serde_json::Value = serde_json::from_str(lines[0]).unwrap();
+    assert_eq!(header["config"]["task"], "SwapCupsBlueFirst");
+    let step: serde_json::Value = serde_json::from_str(lines[1]).unwrap();
+    assert_eq!(step["graph"]["schema"], "codegraph.graph/v1");
+    assert!(step["timings"]["planner_us"].as_u64().is_some());
+}
+
+#[test]
+fn replay_reproduces_a_logged_episode_and_spots_tampering() {
+    let config = EpisodeConfig::new(TaskKind::PlaceAndStack, 2, Method::CodeGraph);
+    let mut log = Vec::new();
+    let r = run_episode(&config, Some(&mut log), None).unwrap();
+    let text = String::from_utf8(log).unwrap();
+    let report = codegraph_runtime::replay(&text, "ep.jsonl").unwrap();
+    assert_eq!((report.logged_steps, report.matching_steps, report.divergence.clone()), (r.steps, r.steps, None));
+    let tampered = text.replacen("pick up the red cube", "pick up the blue cup", 1);
+    let report = codegraph_runtime::replay(&tampered, "ep.jsonl").unwrap();
+    assert!(report.divergence.unwrap().starts_with("step 0"));
+    assert!(codegraph_runtime::replay("{}", "x.jsonl").is_err());
+    assert!(codegraph_runtime::replay("", "x.jsonl").is_err());
+}

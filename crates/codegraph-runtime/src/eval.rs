@@ -1,0 +1,190 @@
+//! Evaluation: many episodes (in parallel), aggregated per task x method as in the paper's
+//! Tables 1 and 3, rendered as Markdown and JSON.
+
+use crate::episode::{run_episode, EpisodeConfig, EpisodeResult, Method};
+use crate::error::Result;
+use codegraph_sim::{milestone_name, TaskKind};
+use serde::Serialize;
+use std::collections::BTreeMap;
+use std::sync::atomic::{AtomicUsize, Ordering};
+use std::sync::Mutex;
+
+/// Mean time per step and stage, milliseconds.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Serialize)]
+pub struct StageMs {
+    /// Segmentation.
+    pub perception: f64,
+    /// Graph update.
+    pub graph: f64,
+    /// Planner.
+    pub planner: f64,
+    /// Masking.
+    pub prompt: f64,
+    /// Executor.
+    pub executor: f64,
+    /// Simulation and rendering.
+    pub sim: f64,
+}
+
+/// Median and 95th percentile.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Serialize)]
+pub struct Percentiles {
+    /// Median.
+    pub median: f64,
+    /// 95th percentile.
+    pub p95: f64,
+}
+
+/// One row: a task and a method.
+#[derive(Clone, Debug, PartialEq, Serialize)]
+pub struct Row {
+    /// Task name.
+    pub task: String,
+    /// Method name.
+    pub method: String,
+    /// Episodes run.
+    pub episodes: usize,
+    /// Fraction successful.
+    pub success_rate: f64,
+    /// The milestone's name (PnP Once, Drop Cube, Stage Cup).
+    pub milestone: String,
+    /// Fraction reaching it.
+    pub milestone_rate: f64,
+    /// Mean planner steps.
+    pub mean_steps: f64,
+    /// Planner call time, microseconds.
+    pub planner_us: Percentiles,
+    /// Mean step time by stage.
+    pub step_ms: StageMs,
+    /// Failure causes and their counts.
+    pub failures: BTreeMap<String, usize>,
+}
+
+fn percentiles(mut v: Vec<f64>) -> Percentiles {
+    if v.is_empty() {
+        return Percentiles::default();
+    }
+    v.sort_by(f64::total_cmp);
+    let at = |q: f64| v[((v.len() - 1) as f64 * q).round() as usize];
+    Percentiles { median: at(0.5), p95: at(0.95) }
+}
+
+/// Aggregates results of one task and method.
+pub fn aggregate(task: TaskKind, method: Method, results: &[&EpisodeResult]) -> Row {
+    let n = results.len().max(1) as f64;
+    let steps: Vec<_> = results.iter().flat_map(|r| &r.records).collect();
+    let s = steps.len().max(1) as f64;
+    let mean = |f: &dyn Fn(&crate::StageTimings) -> u64| steps.iter().map(|r| f(&r.timings) as f64).sum::<f64>() / s / 1000.0;
+    let mut failures = BTreeMap::new();
+    for r in results {
+        if let Some(cause) = &r.failure {
+            let key = cause.split(':').next().unwrap_or(cause).to_owned();
+            *failures.entry(key).or_insert(0) += 1;
+        }
+    }
+    Row {
+        task: task.name().to_owned(),
+        method: method.name().to_owned(),
+        episodes: results.len(),
+        success_rate: results.iter().filter(|r| r.success).count() as f64 / n,
+        milestone: milestone_name(task).to_owned(),
+        milestone_rate: results.iter().filter(|r| r.milestone).count() as f64 / n,
+        mean_steps: results.iter().map(|r| r.steps as f64).sum::<f64>() / n,
+        planner_us: percentiles(steps.iter().map(|r| r.timings.planner_us as f64).collect()),
+        step_ms: StageMs {
+            perception: mean(&|t| t.perception_us),
+            graph: mean(&|t| t.graph_us),
+            planner: mean(&|t| t.planner_us),
+            prompt: mean(&|t| t.prompt_us),
+            executor: mean(&|t| t.executor_us),
+            sim: mean(&|t| t.sim_us),
+        },
+        failures,
+    }
+}
+
+/// Runs `configs` on `threads` worker threads; `on_done` is called after each episode (for a
+/// progress bar). Results come back in input order.
+pub fn run_many(configs: &[EpisodeConfig], threads: usize, on_done: &(dyn Fn(&EpisodeResult) + Sync)) -> Result<Vec<EpisodeResult>> {
+    let next = AtomicUsize::new(0);
+    let slots: Mutex<Vec<Option<Result<EpisodeResult>>>> = Mutex::new((0..configs.len()).map(|_| None).collect());
+    std::thread::scope(|scope| {
+        for _ in 0..threads.max(1) {
+            scope.spawn(|| loop {
+                let i = next.fetch_add(1, Ordering::Relaxed);
+                let Some(config) = configs.get(i) else { return };
+                let result = run_episode(config, None, None);
+                if let Ok(r) = &result {
+                    on_done(r);
+                }
+                if let Ok(mut slots) = slots.lock() {
+                    slots[i] = Some(result);
+                }
+            });
+        }
+    });
+    let slots = slots.into_inner().unwrap_or_default();
+    slots.into_iter().map(|s| s.unwrap_or_else(|| Err(crate::RuntimeError::Invalid("episode did not run".into())))).collect()
+}
+
+/// Rows for every (task, method) present in `results`, in a stable order.
+pub fn table(results: &[EpisodeResult]) -> Vec<Row> {
+    let mut groups: BTreeMap<(String, Method), (TaskKind, Vec<&EpisodeResult>)> = BTreeMap::new();
+    for r in results {
+        // Both swap variants report as one task, as in the paper.
+        let task = match r.config.task {
+            TaskKind::SwapCupsBlueFirst => TaskKind::SwapCupsBlackFirst,
+            t => t,
+        };
+        let key = (task_label(task).to_owned(), r.config.method);
+        groups.entry(key).or_insert_with(|| (task, Vec::new())).1.push(r);
+    }
+    let order = |t: &str| ["pick-place-twice", "place-and-stack", "swap-cups"].iter().position(|x| *x == t).unwrap_or(9);
+    let mut rows: Vec<Row> = groups
+        .into_iter()
+        .map(|((label, method), (task, rs))| {
+            let mut row = aggregate(task, method, &rs);
+            row.task = label;
+            row
+        })
+        .collect();
+    rows.sort_by_key(|r| (order(&r.task), Method::parse(&r.method).ok()));
+    rows
+}
+
+/// The task name used in reports (swap variants merged).
+pub fn task_label(task: TaskKind) -> &'static str {
+    match task {
+        TaskKind::SwapCupsBlackFirst | TaskKind::SwapCupsBlueFirst => "swap-cups",
+        t => t.name(),
+    }
+}
+
+/// The Table-1-style Markdown table.
+pub fn markdown(rows: &[Row]) -> String {
+    let mut out = String::from("| task | method | episodes | milestone | milestone rate | success rate | mean steps | planner us (median / p95) | step ms (perception / graph / planner / prompt / executor / sim) | failures |\n|---|---|---|---|---|---|---|---|---|---|\n");
+    for r in rows {
+        let failures: Vec<String> = r.failures.iter().map(|(k, v)| format!("{k} x{v}")).collect();
+        let t = r.step_ms;
+        out.push_str(&format!(
+            "| {} | {} | {} | {} | {:.0} % | {:.0} % | {:.1} | {:.0} / {:.0} | {:.2} / {:.2} / {:.3} / {:.2} / {:.2} / {:.1} | {} |\n",
+            r.task,
+            r.method,
+            r.episodes,
+            r.milestone,
+            100.0 * r.milestone_rate,
+            100.0 * r.success_rate,
+            r.mean_steps,
+            r.planner_us.median,
+            r.planner_us.p95,
+            t.perception,
+            t.graph,
+            t.planner,
+            t.prompt,
+            t.executor,
+            t.sim,
+            if failures.is_empty() { "-".into() } else { failures.join(", ") },
+        ));
+    }
+    out
+}
