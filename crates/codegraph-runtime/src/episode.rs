@@ -283,12 +283,11 @@ pub fn run_episode(
         frames: Vec::new(),
         sim,
     };
-    let (file, source) = match &config.planner {
-        Some((f, s)) => (f.clone(), s.clone()),
-        None => {
-            let (f, s) = reference_planner(config.task);
-            (f.to_owned(), s.to_owned())
-        }
+    let (file, source) = if let Some((f, s)) = &config.planner {
+        (f.clone(), s.clone())
+    } else {
+        let (f, s) = reference_planner(config.task);
+        (f.to_owned(), s.to_owned())
     };
     let planner = Planner::compile(&source, &file, PlannerLimits::default())?;
     let executor = ScriptedExecutor;
@@ -311,7 +310,7 @@ pub fn run_episode(
     let mut last_subtask = String::new();
     for step in 0..config.max_steps as u64 {
         let mut view = GraphView::of(tracker.graph());
-        view.task_memory = memory.clone();
+        view.task_memory.clone_from(&memory);
         let plan = match planner.step(&view) {
             Ok(p) => p,
             Err(e) => {
@@ -443,7 +442,7 @@ pub fn run_episode(
         failure,
         records,
     };
-    if let Some(w) = log.as_deref_mut() {
+    if let Some(w) = log {
         let summary = serde_json::json!({"end": {"success": result.success, "milestone": result.milestone, "steps": result.steps, "failure": result.failure}});
         writeln!(w, "{summary}").map_err(io)?;
     }

@@ -1,6 +1,9 @@
 //! Evaluation: many episodes (in parallel), aggregated per task x method as in the paper's
 //! Tables 1 and 3, rendered as Markdown and JSON.
 
+// Markdown rows are assembled from formatted fragments.
+#![allow(clippy::format_push_string)]
+
 use crate::episode::{run_episode, EpisodeConfig, EpisodeResult, Method};
 use crate::error::Result;
 use codegraph_sim::{milestone_name, TaskKind};
@@ -66,7 +69,10 @@ fn percentiles(mut v: Vec<f64>) -> Percentiles {
     }
     v.sort_by(f64::total_cmp);
     let at = |q: f64| v[((v.len() - 1) as f64 * q).round() as usize];
-    Percentiles { median: at(0.5), p95: at(0.95) }
+    Percentiles {
+        median: at(0.5),
+        p95: at(0.95),
+    }
 }
 
 /// Aggregates results of one task and method.
@@ -74,7 +80,9 @@ pub fn aggregate(task: TaskKind, method: Method, results: &[&EpisodeResult]) -> 
     let n = results.len().max(1) as f64;
     let steps: Vec<_> = results.iter().flat_map(|r| &r.records).collect();
     let s = steps.len().max(1) as f64;
-    let mean = |f: &dyn Fn(&crate::StageTimings) -> u64| steps.iter().map(|r| f(&r.timings) as f64).sum::<f64>() / s / 1000.0;
+    let mean = |f: &dyn Fn(&crate::StageTimings) -> u64| {
+        steps.iter().map(|r| f(&r.timings) as f64).sum::<f64>() / s / 1000.0
+    };
     let mut failures = BTreeMap::new();
     for r in results {
         if let Some(cause) = &r.failure {
@@ -103,17 +111,49 @@ pub fn aggregate(task: TaskKind, method: Method, results: &[&EpisodeResult]) -> 
     }
 }
 
-/// Runs `configs` on `threads` worker threads; `on_done` is called after each episode (for a
-/// progress bar). Results come back in input order.
-pub fn run_many(configs: &[EpisodeConfig], threads: usize, on_done: &(dyn Fn(&EpisodeResult) + Sync)) -> Result<Vec<EpisodeResult>> {
+/// The log file name of an episode.
+pub fn log_name(config: &EpisodeConfig) -> String {
+    format!(
+        "{}_{}_seed{}.jsonl",
+        config.task.name(),
+        config.method.name(),
+        config.seed
+    )
+}
+
+/// Runs `configs` on `threads` worker threads, writing each episode's log into `log_dir` when
+/// given; `on_done` is called after each episode (for a progress bar). Results come back in
+/// input order.
+pub fn run_many(
+    configs: &[EpisodeConfig],
+    threads: usize,
+    log_dir: Option<&std::path::Path>,
+    on_done: &(dyn Fn(&EpisodeResult) + Sync),
+) -> Result<Vec<EpisodeResult>> {
     let next = AtomicUsize::new(0);
-    let slots: Mutex<Vec<Option<Result<EpisodeResult>>>> = Mutex::new((0..configs.len()).map(|_| None).collect());
+    let slots: Mutex<Vec<Option<Result<EpisodeResult>>>> =
+        Mutex::new((0..configs.len()).map(|_| None).collect());
     std::thread::scope(|scope| {
         for _ in 0..threads.max(1) {
             scope.spawn(|| loop {
                 let i = next.fetch_add(1, Ordering::Relaxed);
                 let Some(config) = configs.get(i) else { return };
-                let result = run_episode(config, None, None);
+                let result = match log_dir {
+                    None => run_episode(config, None, None),
+                    Some(dir) => {
+                        let path = dir.join(log_name(config));
+                        match std::fs::File::create(&path) {
+                            Ok(file) => {
+                                let mut w = std::io::BufWriter::new(file);
+                                run_episode(config, Some(&mut w), None)
+                            }
+                            Err(source) => Err(crate::RuntimeError::Io {
+                                path: path.display().to_string(),
+                                source,
+                            }),
+                        }
+                    }
+                };
                 if let Ok(r) = &result {
                     on_done(r);
                 }
@@ -124,7 +164,12 @@ pub fn run_many(configs: &[EpisodeConfig], threads: usize, on_done: &(dyn Fn(&Ep
         }
     });
     let slots = slots.into_inner().unwrap_or_default();
-    slots.into_iter().map(|s| s.unwrap_or_else(|| Err(crate::RuntimeError::Invalid("episode did not run".into())))).collect()
+    slots
+        .into_iter()
+        .map(|s| {
+            s.unwrap_or_else(|| Err(crate::RuntimeError::Invalid("episode did not run".into())))
+        })
+        .collect()
 }
 
 /// Rows for every (task, method) present in `results`, in a stable order.
@@ -137,9 +182,18 @@ pub fn table(results: &[EpisodeResult]) -> Vec<Row> {
             t => t,
         };
         let key = (task_label(task).to_owned(), r.config.method);
-        groups.entry(key).or_insert_with(|| (task, Vec::new())).1.push(r);
+        groups
+            .entry(key)
+            .or_insert_with(|| (task, Vec::new()))
+            .1
+            .push(r);
     }
-    let order = |t: &str| ["pick-place-twice", "place-and-stack", "swap-cups"].iter().position(|x| *x == t).unwrap_or(9);
+    let order = |t: &str| {
+        ["pick-place-twice", "place-and-stack", "swap-cups"]
+            .iter()
+            .position(|x| *x == t)
+            .unwrap_or(9)
+    };
     let mut rows: Vec<Row> = groups
         .into_iter()
         .map(|((label, method), (task, rs))| {
@@ -164,7 +218,11 @@ pub fn task_label(task: TaskKind) -> &'static str {
 pub fn markdown(rows: &[Row]) -> String {
     let mut out = String::from("| task | method | episodes | milestone | milestone rate | success rate | mean steps | planner us (median / p95) | step ms (perception / graph / planner / prompt / executor / sim) | failures |\n|---|---|---|---|---|---|---|---|---|---|\n");
     for r in rows {
-        let failures: Vec<String> = r.failures.iter().map(|(k, v)| format!("{k} x{v}")).collect();
+        let failures: Vec<String> = r
+            .failures
+            .iter()
+            .map(|(k, v)| format!("{k} x{v}"))
+            .collect();
         let t = r.step_ms;
         out.push_str(&format!(
             "| {} | {} | {} | {} | {:.0} % | {:.0} % | {:.1} | {:.0} / {:.0} | {:.2} / {:.2} / {:.3} / {:.2} / {:.2} / {:.1} | {} |\n",

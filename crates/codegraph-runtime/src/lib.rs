@@ -8,14 +8,18 @@ mod error;
 mod eval;
 mod perception;
 mod replay;
+mod report;
 
 pub use episode::{
     reference_planner, run_episode, EpisodeConfig, EpisodeResult, KeyFrame, Method, StageTimings,
     StepRecord,
 };
 pub use error::{Result, RuntimeError};
+pub use eval::{
+    aggregate, log_name, markdown, run_many, table, task_label, Percentiles, Row, StageMs,
+};
 pub use perception::{
     GroundTruthSegmenter, InstructionRelevance, SegmentationNoise, Segmented, Segmenter,
 };
-pub use eval::{aggregate, markdown, run_many, table, task_label, Percentiles, Row, StageMs};
 pub use replay::{replay, ReplayReport};
+pub use report::{contact_sheet_svg, success_chart_svg};

@@ -88,8 +88,8 @@ fn embedding(frame: &Frame, mask: &Mask) -> Vec<f32> {
             for x in b.x0..b.x1 {
                 if mask.get(x, y) {
                     let i = 3 * (y as usize * frame.width as usize + x as usize);
-                    for c in 0..3 {
-                        sum[c] += f64::from(frame.rgb[i + c]);
+                    for (c, total) in sum.iter_mut().enumerate() {
+                        *total += f64::from(frame.rgb[i + c]);
                     }
                     n += 1.0;
                 }

@@ -35,11 +35,20 @@ fn codegraph_solves_every_task() {
 #[test]
 fn markovian_fails_pick_place_twice_because_start_and_end_look_alike() {
     for seed in 0..3 {
-        let r = run_episode(&EpisodeConfig::new(TaskKind::PickPlaceTwice, seed, Method::Markovian), None, None).unwrap();
+        let r = run_episode(
+            &EpisodeConfig::new(TaskKind::PickPlaceTwice, seed, Method::Markovian),
+            None,
+            None,
+        )
+        .unwrap();
         assert!(!r.success, "seed {seed}");
         // It never knows it is done: it keeps moving the cube between the plates.
         assert_eq!(r.failure.as_deref(), Some("step_cap"), "seed {seed}");
-        let puts = r.records.iter().filter(|s| s.subtask.starts_with("put")).count();
+        let puts = r
+            .records
+            .iter()
+            .filter(|s| s.subtask.starts_with("put"))
+            .count();
         assert!(puts >= 4, "seed {seed}: only {puts} placements");
     }
 }
@@ -47,20 +56,30 @@ fn markovian_fails_pick_place_twice_because_start_and_end_look_alike() {
 #[test]
 fn without_the_clutter_free_cue_clutter_hurts() {
     let rate = |method| {
-        let configs: Vec<EpisodeConfig> = [TaskKind::PlaceAndStack, TaskKind::SwapCupsBlackFirst, TaskKind::SwapCupsBlueFirst]
-            .into_iter()
-            .flat_map(|task| (0..4).map(move |seed| (task, seed)))
-            .map(|(task, seed)| {
-                let mut c = EpisodeConfig::new(task, seed, method);
-                c.sim = SimConfig { clutter: 6, ..SimConfig::default() };
-                c
-            })
-            .collect();
-        let results = codegraph_runtime::run_many(&configs, 2, &|_| {}).unwrap();
+        let configs: Vec<EpisodeConfig> = [
+            TaskKind::PlaceAndStack,
+            TaskKind::SwapCupsBlackFirst,
+            TaskKind::SwapCupsBlueFirst,
+        ]
+        .into_iter()
+        .flat_map(|task| (0..4).map(move |seed| (task, seed)))
+        .map(|(task, seed)| {
+            let mut c = EpisodeConfig::new(task, seed, method);
+            c.sim = SimConfig {
+                clutter: 6,
+                ..SimConfig::default()
+            };
+            c
+        })
+        .collect();
+        let results = codegraph_runtime::run_many(&configs, 2, None, &|_| {}).unwrap();
         results.iter().filter(|r| r.success).count() as f64 / results.len() as f64
     };
     let (masked, raw) = (rate(Method::CodeGraph), rate(Method::NoMask));
-    assert!(masked >= raw + 0.25, "codegraph {masked:.2} vs no-mask {raw:.2}");
+    assert!(
+        masked >= raw + 0.25,
+        "codegraph {masked:.2} vs no-mask {raw:.2}"
+    );
 }
 
 #[test]
@@ -72,7 +91,10 @@ fn a_planner_error_mid_episode_ends_it_with_the_cause() {
     assert!(!r.success);
     assert_eq!(r.steps, 2);
     let cause = r.failure.unwrap();
-    assert!(cause.starts_with("planner_error") && cause.contains("RuntimeError"), "{cause}");
+    assert!(
+        cause.starts_with("planner_error") && cause.contains("RuntimeError"),
+        "{cause}"
+    );
 }
 
 #[test]
@@ -83,12 +105,26 @@ fn episodes_are_deterministic_and_logged() {
     let ra = run_episode(&config, Some(&mut a), None).unwrap();
     let rb = run_episode(&config, Some(&mut b), None).unwrap();
     let strip = |r: &codegraph_runtime::EpisodeResult| {
-        r.records.iter().map(|s| (s.subtask.clone(), s.relevant.clone(), s.graph.clone(), s.task_memory.clone())).collect::<Vec<_>>()
+        r.records
+            .iter()
+            .map(|s| {
+                (
+                    s.subtask.clone(),
+                    s.relevant.clone(),
+                    s.graph.clone(),
+                    s.task_memory.clone(),
+                )
+            })
+            .collect::<Vec<_>>()
     };
     assert_eq!(strip(&ra), strip(&rb));
     let text = String::from_utf8(a).unwrap();
     let lines: Vec<&str> = text.lines().collect();
-    assert_eq!(lines.len(), ra.records.len() + 2, "header, one line per step, end");
+    assert_eq!(
+        lines.len(),
+        ra.records.len() + 2,
+        "header, one line per step, end"
+    );
     let header: serde_json::Value = serde_json::from_str(lines[0]).unwrap();
     assert_eq!(header["config"]["task"], "SwapCupsBlueFirst");
     let step: serde_json::Value = serde_json::from_str(lines[1]).unwrap();
@@ -103,7 +139,14 @@ fn replay_reproduces_a_logged_episode_and_spots_tampering() {
     let r = run_episode(&config, Some(&mut log), None).unwrap();
     let text = String::from_utf8(log).unwrap();
     let report = codegraph_runtime::replay(&text, "ep.jsonl").unwrap();
-    assert_eq!((report.logged_steps, report.matching_steps, report.divergence.clone()), (r.steps, r.steps, None));
+    assert_eq!(
+        (
+            report.logged_steps,
+            report.matching_steps,
+            report.divergence.clone()
+        ),
+        (r.steps, r.steps, None)
+    );
     let tampered = text.replacen("pick up the red cube", "pick up the blue cup", 1);
     let report = codegraph_runtime::replay(&tampered, "ep.jsonl").unwrap();
     assert!(report.divergence.unwrap().starts_with("step 0"));

@@ -14,6 +14,10 @@ pub(crate) struct Cli {
 pub(crate) enum Command {
     /// Run the paper's three tasks in the built-in simulator and write a report.
     Demo(DemoArgs),
+    /// Evaluate methods on the simulator's tasks (the paper's Tables 1 and 3).
+    Eval(EvalArgs),
+    /// Re-run a logged episode and check it is reproduced step for step.
+    Replay(ReplayArgs),
     /// Run one planner step: policy(graph) on a graph JSON file.
     Plan(PlanArgs),
     /// The built-in simulator.
@@ -51,6 +55,58 @@ pub(crate) struct DemoArgs {
     /// Where the report and pictures go.
     #[arg(long, default_value = "codegraph-out")]
     pub(crate) out: std::path::PathBuf,
+    /// Episodes per task and method.
+    #[arg(long, default_value_t = 20)]
+    pub(crate) episodes: usize,
+    /// Clutter distractors per scene.
+    #[arg(long, default_value_t = 4)]
+    pub(crate) clutter: usize,
+    /// Worker threads.
+    #[arg(long, default_value_t = 2)]
+    pub(crate) threads: usize,
+}
+
+#[derive(Debug, clap::Args)]
+pub(crate) struct EvalArgs {
+    /// pick-place-twice | place-and-stack | swap-cups | all
+    #[arg(long, default_value = "all")]
+    pub(crate) task: String,
+    /// codegraph | markovian | no-mask | all (comma-separated lists work too)
+    #[arg(long, default_value = "all")]
+    pub(crate) method: String,
+    /// Episodes per task and method (swap-cups alternates its two variants).
+    #[arg(long, default_value_t = 20)]
+    pub(crate) episodes: usize,
+    /// First seed.
+    #[arg(long, default_value_t = 0)]
+    pub(crate) seed: u64,
+    /// Clutter distractors per scene.
+    #[arg(long, default_value_t = 0)]
+    pub(crate) clutter: usize,
+    /// Use the noisy segmenter (eroded/dilated masks, dropped detections, false positives).
+    #[arg(long)]
+    pub(crate) noisy: bool,
+    /// Grasp failure probability of the simulated gripper.
+    #[arg(long, default_value_t = 0.0)]
+    pub(crate) grasp_failure: f32,
+    /// Step cap per episode.
+    #[arg(long, default_value_t = 40)]
+    pub(crate) max_steps: usize,
+    /// Worker threads.
+    #[arg(long, default_value_t = 2)]
+    pub(crate) threads: usize,
+    /// Directory for report.md, report.json and the episode logs.
+    #[arg(long)]
+    pub(crate) out: Option<std::path::PathBuf>,
+    /// Print one JSON document on stdout.
+    #[arg(long)]
+    pub(crate) json: bool,
+}
+
+#[derive(Debug, clap::Args)]
+pub(crate) struct ReplayArgs {
+    /// An episode log (JSON lines) written by `eval --out` or `demo`.
+    pub(crate) log: std::path::PathBuf,
 }
 
 #[derive(Debug, Subcommand)]

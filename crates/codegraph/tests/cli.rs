@@ -17,10 +17,71 @@ fn codegraph(args: &[&str]) -> (String, String, i32) {
 }
 
 #[test]
-fn demo_runs() {
-    let (stdout, _stderr, code) = codegraph(&["demo"]);
-    assert_eq!(code, 0);
-    insta::assert_snapshot!(stdout);
+fn demo_writes_the_report_and_pictures() {
+    let dir = std::env::temp_dir().join(format!("codegraph-demo-{}", std::process::id()));
+    let (_, stderr, code) =
+        codegraph(&["demo", "--episodes", "1", "--out", &dir.to_string_lossy()]);
+    assert_eq!(code, 0, "{stderr}");
+    let mut names: Vec<String> = std::fs::read_dir(&dir)
+        .unwrap()
+        .map(|e| e.unwrap().file_name().to_string_lossy().into_owned())
+        .collect();
+    names.sort();
+    insta::assert_snapshot!(names.join("\n"));
+    let report = std::fs::read_to_string(dir.join("report.md")).unwrap();
+    assert!(
+        report.contains("| pick-place-twice | codegraph | 1 | PnP Once |"),
+        "{report}"
+    );
+    let json: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(dir.join("report.json")).unwrap()).unwrap();
+    assert_eq!(json["rows"].as_array().map(Vec::len), Some(9));
+    let logs = std::fs::read_dir(dir.join("logs")).unwrap().count();
+    assert_eq!(logs, 9);
+    // A logged episode replays step for step.
+    let log = dir.join("logs/place-and-stack_codegraph_seed0.jsonl");
+    let (stdout, stderr, code) = codegraph(&["replay", &log.to_string_lossy()]);
+    assert_eq!(code, 0, "{stderr}");
+    assert!(stdout.starts_with("reproduced:"), "{stdout}");
+    let _ = std::fs::remove_dir_all(&dir);
+}
+
+#[test]
+fn eval_json_reports_each_task_and_method() {
+    let (stdout, stderr, code) = codegraph(&[
+        "eval",
+        "--task",
+        "pick-place-twice",
+        "--method",
+        "codegraph,markovian",
+        "--episodes",
+        "2",
+        "--json",
+    ]);
+    assert_eq!(code, 0, "{stderr}");
+    assert!(
+        stderr.contains("| pick-place-twice | codegraph |"),
+        "markdown table on stderr: {stderr}"
+    );
+    let doc: serde_json::Value = serde_json::from_str(&stdout).unwrap();
+    let rows = doc["rows"].as_array().unwrap();
+    assert_eq!(rows.len(), 2);
+    for key in [
+        "episodes",
+        "success_rate",
+        "milestone_rate",
+        "mean_steps",
+        "planner_us",
+        "step_ms",
+        "failures",
+    ] {
+        assert!(rows[0].get(key).is_some(), "missing {key}");
+    }
+    assert_eq!(rows[0]["success_rate"], 1.0);
+    assert_eq!(rows[1]["method"], "markovian");
+    let (_, stderr, code) = codegraph(&["eval", "--method", "oracle"]);
+    assert_eq!(code, 1);
+    assert!(stderr.contains("unknown method `oracle`"), "{stderr}");
 }
 
 #[test]

@@ -1,60 +1,87 @@
-//! `codegraph demo`. Until the simulator and closed loop land, it exercises the semantic-graph
-//! core on a built-in scene and says what the full demo will do.
+//! `codegraph demo`: the paper's three tasks x three methods on the built-in simulator, with a
+//! Table-1-style report and pictures under `codegraph-out/`.
 
+use super::eval::{configs, run_with_progress, write_report};
 use crate::cli::DemoArgs;
-use codegraph_core::{induce_relations, Mask, ObjectId, PixelBox, PixelPoint, RelationConfig};
-use codegraph_core::{SceneObject, ViewId, ViewScene};
+use anyhow::Context;
+use codegraph_runtime::{
+    contact_sheet_svg, run_episode, success_chart_svg, table, EpisodeConfig, Method,
+};
+use codegraph_sim::{SimConfig, TaskKind};
+use std::fmt::Write as _;
 
 pub(crate) fn run(args: &DemoArgs) -> anyhow::Result<()> {
-    eprintln!("codegraph demo: the closed loop (simulator + planner + masking) is not built yet.");
-    eprintln!("When it is, this runs Pick-and-Place Twice, Place-and-Stack and Swap Cups with the");
-    eprintln!(
-        "codegraph, markovian and no-mask methods and writes {}/report.md.",
-        args.out.display()
-    );
-    eprintln!();
-    eprintln!(
-        "Today: relation induction on a built-in top-down scene (a cube in a cup on a plate):"
-    );
-    let (w, h) = (320, 240);
-    let mut plate = Mask::new(w, h)?;
-    plate.fill_disk(PixelPoint::new(160.0, 120.0), 80.0);
-    let mut cup = Mask::new(w, h)?;
-    cup.fill_disk(PixelPoint::new(160.0, 120.0), 40.0);
-    let mut cube = Mask::new(w, h)?;
-    cube.fill_box(PixelBox::new(150, 110, 170, 130));
-    let cup = cup.difference(&cube)?;
-    let plate = plate.difference(&cup)?.difference(&cube)?;
-    let ids = [
-        ObjectId::new("plate_1"),
-        ObjectId::new("cup_1"),
-        ObjectId::new("cube_1"),
-    ];
-    let view = ViewId::new("wrist");
-    let scene = ViewScene {
-        view: &view,
-        objects: vec![
-            SceneObject {
-                id: &ids[0],
-                class: "plate",
-                mask: &plate,
-            },
-            SceneObject {
-                id: &ids[1],
-                class: "cup",
-                mask: &cup,
-            },
-            SceneObject {
-                id: &ids[2],
-                class: "cube",
-                mask: &cube,
-            },
-        ],
-        gripper: None,
+    let out = &args.out;
+    let logs = out.join("logs");
+    std::fs::create_dir_all(&logs).with_context(|| format!("cannot create {}", logs.display()))?;
+    let mut base = EpisodeConfig::new(TaskKind::PickPlaceTwice, 0, Method::CodeGraph);
+    base.sim = SimConfig {
+        clutter: args.clutter,
+        ..SimConfig::default()
     };
-    let relations = induce_relations(&[scene], false, &RelationConfig::default())?;
-    for edge in &relations.edges {
-        println!("{} {} {}", edge.src, edge.rel, edge.dst);
+    let tasks = ["pick-place-twice", "place-and-stack", "swap-cups"];
+    let configs = configs(&tasks, &Method::ALL, args.episodes.max(1), 0, &base);
+    eprintln!(
+        "codegraph demo: {} episodes ({} tasks x {} methods x {}), clutter {}, {} threads",
+        configs.len(),
+        tasks.len(),
+        Method::ALL.len(),
+        args.episodes.max(1),
+        args.clutter,
+        args.threads
+    );
+    let results = run_with_progress(&configs, args.threads, Some(&logs))?;
+    let rows = table(&results);
+    let mut pictures =
+        String::from("\n## Pictures\n\n![success by method](success_by_method.svg)\n\n");
+    std::fs::write(out.join("success_by_method.svg"), success_chart_svg(&rows))?;
+    for task in [
+        TaskKind::PickPlaceTwice,
+        TaskKind::PlaceAndStack,
+        TaskKind::SwapCupsBlueFirst,
+    ] {
+        let mut config = base.clone();
+        config.task = task;
+        config.seed = u64::from(task == TaskKind::SwapCupsBlueFirst);
+        let mut frames = Vec::new();
+        let r = run_episode(&config, None, Some(&mut frames))?;
+        let title = format!(
+            "{} (codegraph, seed {}): {}",
+            task.name(),
+            config.seed,
+            if r.success { "success" } else { "failed" }
+        );
+        let file = format!("contact_sheet_{}.svg", task.name());
+        std::fs::write(out.join(&file), contact_sheet_svg(&title, &frames)?)?;
+        let _ = write!(
+            pictures,
+            "### {}
+
+`{}`
+
+![{}]({file})
+
+",
+            task.name(),
+            task.instruction(),
+            task.name()
+        );
     }
+    let notes = format!(
+        "\nMethods: **codegraph** (persistent semantic graph, task memory, clutter-free masked images, subtask language); **markovian** (the same perception, planner code and executor, but the graph is rebuilt from the latest observation and task memory is dropped every step); **no-mask** (codegraph, but the executor sees the raw images). Episode logs are in `logs/` (`codegraph replay LOG` reproduces one).\n{pictures}"
+    );
+    let settings = serde_json::json!({"episodes": args.episodes, "clutter": args.clutter});
+    write_report(
+        out,
+        "CodeGraph demo: the paper's Table 1 in simulation",
+        &rows,
+        &notes,
+        &settings,
+    )?;
+    eprintln!("{}", codegraph_runtime::markdown(&rows));
+    eprintln!(
+        "wrote {}/report.md, report.json, success_by_method.svg, contact sheets and logs/",
+        out.display()
+    );
     Ok(())
 }
