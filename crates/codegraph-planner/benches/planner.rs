@@ -98,3 +98,21 @@ fn empty_policy_call_12_nodes_overhead(bencher: divan::Bencher<'_, '_>) {
     let graph = swap_graph();
     bencher.bench_local(|| planner.step(divan::black_box(&graph)));
 }
+
+#[divan::bench]
+fn swap_cups_policy_call_12_nodes_in_worker(bencher: divan::Bencher<'_, '_>) {
+    let command = codegraph_planner::WorkerCommand {
+        program: env!("CARGO_BIN_EXE_codegraph-planner-worker").into(),
+        args: Vec::new(),
+    };
+    let source = include_str!("../../../planners/swap_cups.py");
+    let mut planner = codegraph_planner::WorkerPlanner::spawn(
+        command,
+        source,
+        "swap_cups.py",
+        PlannerLimits::default(),
+    )
+    .unwrap_or_else(|e| panic!("{e}"));
+    let graph = swap_graph();
+    bencher.bench_local(|| planner.step(divan::black_box(&graph)));
+}
