@@ -89,6 +89,9 @@ pub(crate) struct EvalArgs {
     /// Grasp failure probability of the simulated gripper.
     #[arg(long, default_value_t = 0.0)]
     pub(crate) grasp_failure: f32,
+    /// Black out the robot too in the masked images (by default its pixels are kept).
+    #[arg(long)]
+    pub(crate) hide_robot: bool,
     /// Step cap per episode.
     #[arg(long, default_value_t = 40)]
     pub(crate) max_steps: usize,

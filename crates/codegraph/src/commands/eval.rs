@@ -130,6 +130,7 @@ pub(crate) fn run(args: &EvalArgs) -> anyhow::Result<()> {
     base.sim.validate()?;
     base.noise = args.noisy.then(SegmentationNoise::default);
     base.max_steps = args.max_steps;
+    base.keep_robot_visible = !args.hide_robot;
     let configs = configs(&tasks, &methods, args.episodes, args.seed, &base);
     let log_dir = args.out.as_ref().map(|o| o.join("logs"));
     if let Some(dir) = &log_dir {
@@ -138,7 +139,7 @@ pub(crate) fn run(args: &EvalArgs) -> anyhow::Result<()> {
     let results = run_with_progress(&configs, args.threads, log_dir.as_deref())?;
     let rows = table(&results);
     eprintln!("{}", markdown(&rows));
-    let settings = serde_json::json!({"episodes": args.episodes, "seed": args.seed, "clutter": args.clutter, "noisy": args.noisy, "grasp_failure": args.grasp_failure, "max_steps": args.max_steps});
+    let settings = serde_json::json!({"episodes": args.episodes, "seed": args.seed, "clutter": args.clutter, "noisy": args.noisy, "grasp_failure": args.grasp_failure, "max_steps": args.max_steps, "hide_robot": args.hide_robot});
     if let Some(out) = &args.out {
         write_report(out, "CodeGraph evaluation", &rows, "", &settings)?;
         eprintln!("wrote {}/report.md, report.json and logs/", out.display());
