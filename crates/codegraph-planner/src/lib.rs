@@ -8,11 +8,15 @@ mod error;
 mod runtime;
 mod session;
 mod value;
+mod verify;
 mod view;
 mod worker;
+mod world;
 
 pub use error::{PlannerError, Result};
 pub use runtime::{graph_api_doc, PlanStep, Planner, PlannerLimits, PRELUDE};
 pub use session::{fingerprint, PlannerBackend, PlannerSession, PlannerSnapshot, SNAPSHOT_SCHEMA};
+pub use verify::{verify, Check, TaskGoal, VerifyReport};
 pub use view::{EdgeView, GraphView, ObjView};
 pub use worker::{serve_worker, WorkerCommand, WorkerPlanner};
+pub use world::{Infeasible, SymbolicWorld};

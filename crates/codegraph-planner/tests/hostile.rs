@@ -11,7 +11,7 @@ use codegraph_planner::{
 use std::time::{Duration, Instant};
 
 fn view() -> GraphView {
-    world::World::new(
+    <world::World as world::WorldExt>::new(
         "pick up the cube",
         vec![world::obj("cube_1", "cube", "cube", None)],
     )

@@ -6,7 +6,7 @@
 mod world;
 
 use codegraph_planner::{Planner, PlannerLimits};
-use world::{obj, World};
+use world::{obj, World, WorldExt};
 
 fn planner(file: &str) -> Planner {
     let path = format!("{}/../../planners/{file}", env!("CARGO_MANIFEST_DIR"));
@@ -26,11 +26,11 @@ fn drive(
             .step(&world.view())
             .unwrap_or_else(|e| panic!("step {i}: {e}"));
         if step.done {
-            world.apply(&step, false);
+            world.apply_ok(&step, false);
             return (world, subtasks);
         }
         subtasks.push(step.subtask.clone());
-        world.apply(&step, fail(i));
+        world.apply_ok(&step, fail(i));
     }
     panic!("not done after 40 steps: {subtasks:#?}");
 }

@@ -7,6 +7,8 @@
 
 mod world;
 
+use world::WorldExt as _;
+
 use codegraph_planner::{Planner, PlannerBackend, PlannerLimits, PlannerSession};
 use std::path::{Path, PathBuf};
 use std::time::{Duration, Instant};
@@ -74,7 +76,7 @@ fn run(dir: &Path, pause: Duration) -> Vec<String> {
         log.push_str(&step.subtask);
         log.push('\n');
         std::fs::write(dir.join("log.txt"), log).unwrap();
-        w.apply(&step, false);
+        w.apply_ok(&step, false);
         save_world(dir, &w);
         std::thread::sleep(pause);
     }

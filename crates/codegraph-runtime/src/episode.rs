@@ -455,3 +455,27 @@ fn write_record(log: &mut Option<&mut dyn Write>, record: &StepRecord) -> std::i
         None => Ok(()),
     }
 }
+
+/// `G_0` of a task as the loop would build it: the first frame of a seeded episode, segmented
+/// (exactly), filtered by the instruction and associated across views.
+pub fn initial_graph(task: TaskKind, seed: u64, sim: SimConfig) -> Result<SemanticGraph> {
+    let sim = Sim::new(task, seed, sim)?;
+    let instruction = task.instruction();
+    let mut lp = Loop {
+        segmenter: GroundTruthSegmenter::new(&sim, None, seed),
+        relevance: InstructionRelevance::new(instruction),
+        views: VIEWS.iter().map(|v| ViewId::new(*v)).collect(),
+        robot_masks: Vec::new(),
+        frames: Vec::new(),
+        sim,
+    };
+    let (obs, _, _) = lp.perceive(0)?;
+    let tracker = GraphTracker::init(
+        instruction,
+        lp.views.clone(),
+        &obs,
+        &lp.relevance,
+        TrackerConfig::default(),
+    )?;
+    Ok(tracker.graph().clone())
+}

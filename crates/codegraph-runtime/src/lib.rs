@@ -11,8 +11,8 @@ mod replay;
 mod report;
 
 pub use episode::{
-    reference_planner, run_episode, EpisodeConfig, EpisodeResult, KeyFrame, Method, StageTimings,
-    StepRecord,
+    initial_graph, reference_planner, run_episode, EpisodeConfig, EpisodeResult, KeyFrame, Method,
+    StageTimings, StepRecord,
 };
 pub use error::{Result, RuntimeError};
 pub use eval::{

@@ -18,6 +18,8 @@ pub(crate) enum Command {
     Eval(EvalArgs),
     /// Re-run a logged episode and check it is reproduced step for step.
     Replay(ReplayArgs),
+    /// Check a planner symbolically before it touches a robot.
+    Verify(VerifyArgs),
     /// Run one planner step: policy(graph) on a graph JSON file.
     Plan(PlanArgs),
     /// The built-in simulator.
@@ -138,4 +140,26 @@ pub(crate) struct SimRenderArgs {
     /// Output directory.
     #[arg(long)]
     pub(crate) out: std::path::PathBuf,
+}
+
+#[derive(Debug, clap::Args)]
+pub(crate) struct VerifyArgs {
+    /// The planner (Python defining `policy(graph)`).
+    #[arg(long)]
+    pub(crate) planner: std::path::PathBuf,
+    /// pick-place-twice | place-and-stack | swap-cups-black | swap-cups-blue
+    #[arg(long)]
+    pub(crate) task: String,
+    /// `G_0` (`codegraph.graph/v1`); default: the task's first simulator frame (seed 0).
+    #[arg(long)]
+    pub(crate) graph: Option<std::path::PathBuf>,
+    /// Runs with injected executor failures.
+    #[arg(long, default_value_t = 12)]
+    pub(crate) trials: usize,
+    /// Step budget of a nominal run.
+    #[arg(long, default_value_t = 30)]
+    pub(crate) budget: usize,
+    /// Print one JSON document on stdout.
+    #[arg(long)]
+    pub(crate) json: bool,
 }

@@ -227,3 +227,35 @@ fn sim_render_writes_both_views() {
     assert!(stderr.contains("unknown task `juggle`"), "{stderr}");
     let _ = std::fs::remove_dir_all(&dir);
 }
+
+#[test]
+fn verify_passes_reference_planners_and_fails_broken_ones() {
+    let (stdout, stderr, code) = codegraph(&[
+        "verify",
+        "--planner",
+        &repo("planners/place_and_stack.py"),
+        "--task",
+        "place-and-stack",
+    ]);
+    assert_eq!(code, 0, "{stderr}");
+    insta::assert_snapshot!(stdout);
+    let broken = temp_file("loop.py", "def policy(graph):\n    return ('pick up the ' + graph.objects[0].name, [graph.objects[0].id])\n");
+    let (stdout, stderr, code) = codegraph(&[
+        "verify",
+        "--planner",
+        &broken,
+        "--task",
+        "pick-place-twice",
+        "--json",
+    ]);
+    assert_eq!(code, 1);
+    assert!(stderr.contains("checks failed"), "{stderr}");
+    let doc: serde_json::Value = serde_json::from_str(&stdout).unwrap();
+    let terminates = doc["checks"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .find(|c| c["name"] == "terminates")
+        .unwrap();
+    assert_eq!(terminates["passed"], false);
+}

@@ -1,0 +1,62 @@
+//! `codegraph verify`.
+
+use crate::cli::VerifyArgs;
+use anyhow::{bail, Context};
+use codegraph_core::SemanticGraph;
+use codegraph_planner::{verify, GraphView, Planner, PlannerLimits, TaskGoal};
+use codegraph_sim::{SimConfig, TaskKind};
+
+pub(crate) fn run(args: &VerifyArgs) -> anyhow::Result<()> {
+    let goal = TaskGoal::parse(&args.task)
+        .with_context(|| format!("unknown task `{}` (pick-place-twice, place-and-stack, swap-cups-black, swap-cups-blue)", args.task))?;
+    let source = std::fs::read_to_string(&args.planner)
+        .with_context(|| format!("cannot read the planner {}", args.planner.display()))?;
+    let g0 = if let Some(path) = &args.graph {
+        let text = std::fs::read_to_string(path)
+            .with_context(|| format!("cannot read the graph {}", path.display()))?;
+        SemanticGraph::from_json(&text)
+            .with_context(|| format!("{} is not a codegraph.graph/v1 document", path.display()))?
+    } else {
+        let task = if args.task == "swap-cups" {
+            TaskKind::SwapCupsBlackFirst
+        } else {
+            TaskKind::parse(&args.task)?
+        };
+        codegraph_runtime::initial_graph(task, 0, SimConfig::default())?
+    };
+    let filename = args
+        .planner
+        .file_name()
+        .map_or_else(|| "planner.py".into(), |n| n.to_string_lossy().into_owned());
+    let planner = Planner::compile(&source, &filename, PlannerLimits::default())?;
+    let report = verify(
+        &planner,
+        &GraphView::of(&g0),
+        goal,
+        args.trials,
+        args.budget,
+    );
+    if args.json {
+        println!("{}", serde_json::to_string(&report)?);
+    } else {
+        for c in &report.checks {
+            println!(
+                "{} {:<24} {}",
+                if c.passed { "PASS" } else { "FAIL" },
+                c.name,
+                c.detail
+            );
+            for line in &c.trace {
+                println!("       {line}");
+            }
+        }
+    }
+    if !report.passed() {
+        bail!(
+            "{} of {} checks failed",
+            report.checks.iter().filter(|c| !c.passed).count(),
+            report.checks.len()
+        );
+    }
+    Ok(())
+}
