@@ -94,6 +94,20 @@ pub enum PlannerError {
         /// What is wrong.
         reason: String,
     },
+    /// The LLM endpoint failed or is not configured.
+    #[error("LLM: {reason}")]
+    Llm {
+        /// What happened.
+        reason: String,
+    },
+    /// Synthesis did not produce a planner that passes its checks.
+    #[error("synthesis did not converge after {rounds} rounds: {last}")]
+    NoConvergence {
+        /// Rounds tried.
+        rounds: usize,
+        /// The last failure sent back to the model.
+        last: String,
+    },
     /// A limit that is zero or absurd.
     #[error("invalid planner limits: {reason}")]
     InvalidLimits {

@@ -5,8 +5,10 @@
 //! step so a crashed runtime resumes without repeating completed subtasks.
 
 mod error;
+mod llm;
 mod runtime;
 mod session;
+mod synth;
 mod value;
 mod verify;
 mod view;
@@ -14,8 +16,12 @@ mod worker;
 mod world;
 
 pub use error::{PlannerError, Result};
+pub use llm::{Chat, Endpoint, HttpChat, Message, API_KEY_ENV, BASE_URL_ENV};
 pub use runtime::{graph_api_doc, PlanStep, Planner, PlannerLimits, PRELUDE};
 pub use session::{fingerprint, PlannerBackend, PlannerSession, PlannerSnapshot, SNAPSHOT_SCHEMA};
+pub use synth::{
+    cache_key, extract_code, prompt, synthesize, SynthOutcome, SynthRequest, EXAMPLES,
+};
 pub use verify::{verify, Check, TaskGoal, VerifyReport};
 pub use view::{EdgeView, GraphView, ObjView};
 pub use worker::{serve_worker, WorkerCommand, WorkerPlanner};

@@ -1,9 +1,6 @@
 //! Evaluation: many episodes (in parallel), aggregated per task x method as in the paper's
 //! Tables 1 and 3, rendered as Markdown and JSON.
 
-// Markdown rows are assembled from formatted fragments.
-#![allow(clippy::format_push_string)]
-
 use crate::episode::{run_episode, EpisodeConfig, EpisodeResult, Method};
 use crate::error::Result;
 use codegraph_sim::{milestone_name, TaskKind};

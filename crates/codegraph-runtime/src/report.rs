@@ -2,9 +2,6 @@
 //! view, what the executor was given, the subtask, the graph as a diagram) and a bar chart of
 //! success and milestone rates by method.
 
-// SVG and Markdown are assembled from formatted fragments; `write!` would only add noise.
-#![allow(clippy::format_push_string)]
-
 use crate::episode::KeyFrame;
 use crate::error::Result;
 use crate::eval::Row;

@@ -18,6 +18,8 @@ pub(crate) enum Command {
     Eval(EvalArgs),
     /// Re-run a logged episode and check it is reproduced step for step.
     Replay(ReplayArgs),
+    /// Have an LLM write (and repair) a planner for an instruction, verified before it is saved.
+    Synth(SynthArgs),
     /// Check a planner symbolically before it touches a robot.
     Verify(VerifyArgs),
     /// Run one planner step: policy(graph) on a graph JSON file.
@@ -162,4 +164,32 @@ pub(crate) struct VerifyArgs {
     /// Print one JSON document on stdout.
     #[arg(long)]
     pub(crate) json: bool,
+}
+
+#[derive(Debug, clap::Args)]
+pub(crate) struct SynthArgs {
+    /// The long-horizon instruction.
+    #[arg(long)]
+    pub(crate) instruction: String,
+    /// The task-relevant initial graph `G_0` (`codegraph.graph/v1`).
+    #[arg(long)]
+    pub(crate) graph: std::path::PathBuf,
+    /// Where to write the planner (its verification report goes beside it as .verify.json).
+    #[arg(long)]
+    pub(crate) out: std::path::PathBuf,
+    /// OpenAI-compatible base URL, e.g. http://localhost:8000/v1 (default: $OPENAI_BASE_URL).
+    #[arg(long)]
+    pub(crate) base_url: Option<String>,
+    /// Model name.
+    #[arg(long)]
+    pub(crate) model: Option<String>,
+    /// Verify against a known task's goal (pick-place-twice, place-and-stack, swap-cups).
+    #[arg(long)]
+    pub(crate) task: Option<String>,
+    /// Most rounds (first attempt plus repairs).
+    #[arg(long, default_value_t = 4)]
+    pub(crate) rounds: usize,
+    /// Cache directory for synthesized planners.
+    #[arg(long, default_value = ".codegraph-cache/planners")]
+    pub(crate) cache: std::path::PathBuf,
 }

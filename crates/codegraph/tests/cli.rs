@@ -259,3 +259,92 @@ fn verify_passes_reference_planners_and_fails_broken_ones() {
         .unwrap();
     assert_eq!(terminates["passed"], false);
 }
+
+#[test]
+fn synth_without_an_endpoint_says_how_to_configure_one() {
+    let out = Command::new(env!("CARGO_BIN_EXE_codegraph"))
+        .args([
+            "synth",
+            "--instruction",
+            "swap the cups",
+            "--graph",
+            &repo("examples/swap_cups_g0.json"),
+            "--out",
+            "/tmp/x.py",
+        ])
+        .env_remove("OPENAI_BASE_URL")
+        .output()
+        .unwrap();
+    assert_eq!(out.status.code(), Some(1));
+    let stderr = String::from_utf8_lossy(&out.stderr);
+    assert!(
+        stderr.contains("no LLM endpoint configured") && stderr.contains("--base-url"),
+        "{stderr}"
+    );
+}
+
+#[test]
+fn synth_writes_the_planner_and_its_report() {
+    use std::io::{BufRead, BufReader, Read, Write};
+    let listener = std::net::TcpListener::bind("127.0.0.1:0").unwrap();
+    let url = format!("http://{}/v1", listener.local_addr().unwrap());
+    let planner = std::fs::read_to_string(repo("planners/swap_cups.py")).unwrap();
+    std::thread::spawn(move || {
+        for stream in listener.incoming() {
+            let Ok(mut stream) = stream else { return };
+            let mut reader = BufReader::new(stream.try_clone().unwrap());
+            let mut length = 0;
+            loop {
+                let mut line = String::new();
+                if reader.read_line(&mut line).unwrap_or(0) == 0 || line == "\r\n" {
+                    break;
+                }
+                if let Some(v) = line.to_ascii_lowercase().strip_prefix("content-length:") {
+                    length = v.trim().parse().unwrap_or(0);
+                }
+            }
+            let mut body = vec![0u8; length];
+            let _ = reader.read_exact(&mut body);
+            let reply = serde_json::json!({"choices": [{"message": {"content": format!("```python\n{planner}```")}}]}).to_string();
+            let _ = write!(
+                stream,
+                "HTTP/1.1 200 OK\r\nContent-Length: {}\r\nConnection: close\r\n\r\n{reply}",
+                reply.len()
+            );
+        }
+    });
+    let dir = std::env::temp_dir().join(format!("codegraph-synth-cli-{}", std::process::id()));
+    std::fs::create_dir_all(&dir).unwrap();
+    let out = dir.join("swap.py");
+    let (_, stderr, code) = codegraph(&[
+        "synth",
+        "--instruction",
+        "swap the plates of the black cup and the blue cup, start with the blue cup",
+        "--graph",
+        &repo("examples/swap_cups_g0.json"),
+        "--out",
+        &out.to_string_lossy(),
+        "--base-url",
+        &url,
+        "--model",
+        "replay",
+        "--task",
+        "swap-cups",
+        "--cache",
+        &dir.join("cache").to_string_lossy(),
+    ]);
+    assert_eq!(code, 0, "{stderr}");
+    assert!(std::fs::read_to_string(&out)
+        .unwrap()
+        .contains("def policy(graph)"));
+    let report: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(dir.join("swap.verify.json")).unwrap())
+            .unwrap();
+    assert_eq!(report["rounds"], 1);
+    assert!(report["verification"]["checks"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .all(|c| c["passed"] == true));
+    let _ = std::fs::remove_dir_all(&dir);
+}

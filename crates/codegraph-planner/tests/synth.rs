@@ -1,0 +1,253 @@
+//! Synthesis against a local HTTP server on 127.0.0.1 that replays recorded completions.
+
+#![allow(clippy::unwrap_used)]
+
+mod world;
+
+use codegraph_planner::{synthesize, Endpoint, HttpChat, PlannerError, SynthRequest, TaskGoal};
+use std::io::{BufRead, BufReader, Read, Write};
+use std::net::TcpListener;
+use std::sync::{Arc, Mutex};
+use std::time::Duration;
+use world::{obj, World, WorldExt};
+
+/// One scripted answer: status, body, delay before answering.
+#[derive(Clone)]
+struct Reply(u16, String, u64);
+
+fn completion(content: &str) -> Reply {
+    Reply(
+        200,
+        serde_json::json!({"choices": [{"message": {"role": "assistant", "content": content}}]})
+            .to_string(),
+        0,
+    )
+}
+
+fn fenced(code: &str) -> String {
+    format!("Here is the planner.\n```python\n{code}```\n")
+}
+
+/// Serves `replies` in order (the last one repeats); returns the base URL and the request bodies.
+fn serve(replies: Vec<Reply>) -> (String, Arc<Mutex<Vec<String>>>) {
+    let listener = TcpListener::bind("127.0.0.1:0").unwrap();
+    let url = format!("http://{}/v1", listener.local_addr().unwrap());
+    let seen = Arc::new(Mutex::new(Vec::new()));
+    let log = Arc::clone(&seen);
+    std::thread::spawn(move || {
+        for (i, stream) in listener.incoming().enumerate() {
+            let Ok(mut stream) = stream else { return };
+            let (log, replies) = (Arc::clone(&log), replies.clone());
+            // One thread a connection: a slow reply must not hold up the next request.
+            std::thread::spawn(move || {
+                let mut reader = BufReader::new(stream.try_clone().unwrap());
+                let mut length = 0usize;
+                loop {
+                    let mut line = String::new();
+                    if reader.read_line(&mut line).unwrap_or(0) == 0 || line == "\r\n" {
+                        break;
+                    }
+                    if let Some(v) = line.to_ascii_lowercase().strip_prefix("content-length:") {
+                        length = v.trim().parse().unwrap_or(0);
+                    }
+                }
+                let mut body = vec![0u8; length];
+                let _ = reader.read_exact(&mut body);
+                log.lock()
+                    .unwrap()
+                    .push(String::from_utf8_lossy(&body).into_owned());
+                let Reply(status, text, delay) = replies[i.min(replies.len() - 1)].clone();
+                std::thread::sleep(Duration::from_millis(delay));
+                let _ = write!(stream, "HTTP/1.1 {status} X\r\nContent-Type: application/json\r\nContent-Length: {}\r\nConnection: close\r\n\r\n{text}", text.len());
+            });
+        }
+    });
+    (url, seen)
+}
+
+fn client(url: &str, timeout_secs: u64) -> HttpChat {
+    HttpChat::new(Endpoint {
+        base_url: url.into(),
+        model: "test-model".into(),
+        api_key: None,
+        timeout_secs,
+        max_retries: 3,
+        backoff_ms: 10,
+    })
+}
+
+fn reference() -> String {
+    std::fs::read_to_string(format!(
+        "{}/../../planners/swap_cups.py",
+        env!("CARGO_MANIFEST_DIR")
+    ))
+    .unwrap()
+}
+
+fn request() -> SynthRequest {
+    let g0 = World::new(
+        "swap the plates of the black cup and the blue cup, start with the blue cup",
+        vec![
+            obj("cup_1", "black cup", "cup", Some("black")),
+            obj("cup_2", "blue cup", "cup", Some("blue")),
+            obj("plate_1", "yellow plate", "plate", Some("yellow")),
+            obj("plate_2", "pink plate", "plate", Some("pink")),
+            obj("plate_3", "green plate", "plate", Some("green")),
+        ],
+    )
+    .place("cup_1", "on", "plate_1")
+    .place("cup_2", "on", "plate_3")
+    .view();
+    SynthRequest {
+        instruction: g0.instruction.clone(),
+        g0,
+        task: Some(TaskGoal::SwapCups),
+        max_rounds: 3,
+        trials: 6,
+    }
+}
+
+#[test]
+fn a_correct_planner_in_one_round() {
+    let (url, seen) = serve(vec![completion(&fenced(&reference()))]);
+    let out = synthesize(&client(&url, 5), &request(), None).unwrap();
+    assert_eq!(out.rounds, 1);
+    assert!(out.report.unwrap().passed());
+    let first: serde_json::Value = serde_json::from_str(&seen.lock().unwrap()[0]).unwrap();
+    assert_eq!(first["model"], "test-model");
+    let user = first["messages"][1]["content"].as_str().unwrap();
+    assert!(
+        user.contains("start with the blue cup")
+            && user.contains("\"plate_3\"")
+            && user.contains("pick_place_twice.py")
+    );
+    assert!(first["messages"][0]["content"]
+        .as_str()
+        .unwrap()
+        .contains("graph.task_memory"));
+}
+
+#[test]
+fn a_syntax_error_is_repaired_with_its_traceback() {
+    let (url, seen) = serve(vec![
+        completion(&fenced("def policy(graph)\n    return 1\n")),
+        completion(&fenced(&reference())),
+    ]);
+    let out = synthesize(&client(&url, 5), &request(), None).unwrap();
+    assert_eq!(out.rounds, 2);
+    let second = &seen.lock().unwrap()[1];
+    assert!(
+        second.contains("does not compile") && second.contains("SyntaxError"),
+        "{second}"
+    );
+}
+
+#[test]
+fn a_planner_that_never_passes_fails_after_k_rounds() {
+    let broken = reference().replace(
+        "    if k >= len(plan):\n        return (\"done\", [])",
+        "    if k >= len(plan) - 1:\n        return (\"done\", [])",
+    );
+    let (url, seen) = serve(vec![completion(&fenced(&broken))]);
+    let err = synthesize(&client(&url, 5), &request(), None).unwrap_err();
+    assert!(
+        matches!(&err, PlannerError::NoConvergence { rounds: 3, last } if last.contains("goal_reached")),
+        "{err}"
+    );
+    assert_eq!(seen.lock().unwrap().len(), 3);
+}
+
+#[test]
+fn loops_and_imports_are_stopped_by_the_sandbox_and_repaired() {
+    let (url, seen) = serve(vec![
+        completion(&fenced(
+            "def policy(graph):\n    while True:\n        pass\n",
+        )),
+        completion(&fenced(
+            "import os\n\ndef policy(graph):\n    return (str(os.listdir('/')), [])\n",
+        )),
+        completion(&fenced(&reference())),
+    ]);
+    let out = synthesize(&client(&url, 5), &request(), None).unwrap();
+    assert_eq!(out.rounds, 3);
+    let seen = seen.lock().unwrap();
+    assert!(seen[1].contains("time limit"), "{}", seen[1]);
+    assert!(seen[2].contains("no filesystem"), "{}", seen[2]);
+}
+
+#[test]
+fn malformed_responses_are_clear_errors() {
+    for (body, expected) in [
+        ("not json", "not JSON"),
+        (r#"{"object": "error"}"#, "no choices[0].message.content"),
+    ] {
+        let (url, _) = serve(vec![Reply(200, body.into(), 0)]);
+        let err = synthesize(&client(&url, 5), &request(), None).unwrap_err();
+        assert!(
+            matches!(&err, PlannerError::Llm { reason } if reason.contains(expected)),
+            "{err}"
+        );
+    }
+    let (url, _) = serve(vec![Reply(401, r#"{"error": "bad key"}"#.into(), 0)]);
+    let err = synthesize(&client(&url, 5), &request(), None).unwrap_err();
+    assert!(err.to_string().contains("401"), "{err}");
+    let (url, _) = serve(vec![completion("I cannot help with that.")]);
+    let err = synthesize(&client(&url, 5), &request(), None).unwrap_err();
+    assert!(err.to_string().contains("no ```python code block"), "{err}");
+}
+
+#[test]
+fn rate_limits_back_off_then_succeed() {
+    let busy = Reply(429, r#"{"error": "rate limited"}"#.into(), 0);
+    let (url, seen) = serve(vec![busy.clone(), busy, completion(&fenced(&reference()))]);
+    let out = synthesize(&client(&url, 5), &request(), None).unwrap();
+    assert_eq!(out.rounds, 1);
+    assert_eq!(seen.lock().unwrap().len(), 3);
+}
+
+#[test]
+fn timeouts_are_retried_then_reported() {
+    let (url, seen) = serve(vec![Reply(200, "{}".into(), 2_500)]);
+    let err = synthesize(&client(&url, 1), &request(), None).unwrap_err();
+    assert!(
+        matches!(&err, PlannerError::Llm { reason } if reason.contains("gave up after 3 retries")),
+        "{err}"
+    );
+    assert_eq!(seen.lock().unwrap().len(), 4);
+}
+
+#[test]
+fn no_endpoint_configured_is_a_clear_message() {
+    std::env::remove_var(codegraph_planner::BASE_URL_ENV);
+    let err = Endpoint::configure(None, None).unwrap_err();
+    assert!(
+        err.to_string().contains("no LLM endpoint configured")
+            && err.to_string().contains("--base-url"),
+        "{err}"
+    );
+}
+
+#[test]
+fn results_are_cached_by_instruction_graph_and_model() {
+    let dir = std::env::temp_dir().join(format!("codegraph-synth-cache-{}", std::process::id()));
+    let (url, seen) = serve(vec![completion(&fenced(&reference()))]);
+    let chat = client(&url, 5);
+    let first = synthesize(&chat, &request(), Some(&dir)).unwrap();
+    let again = synthesize(&chat, &request(), Some(&dir)).unwrap();
+    assert_eq!((first.rounds, again.rounds), (1, 0));
+    assert_eq!(first.source, again.source);
+    assert_eq!(
+        seen.lock().unwrap().len(),
+        1,
+        "the second call came from the cache"
+    );
+    let mut other = request();
+    other.instruction.push_str(" carefully");
+    let _ = synthesize(&chat, &other, Some(&dir)).unwrap();
+    assert_eq!(
+        seen.lock().unwrap().len(),
+        2,
+        "another instruction is another key"
+    );
+    let _ = std::fs::remove_dir_all(&dir);
+}

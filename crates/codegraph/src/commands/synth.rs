@@ -1,0 +1,60 @@
+//! `codegraph synth`.
+
+use crate::cli::SynthArgs;
+use anyhow::Context;
+use codegraph_core::SemanticGraph;
+use codegraph_planner::{synthesize, Endpoint, GraphView, HttpChat, SynthRequest, TaskGoal};
+
+pub(crate) fn run(args: &SynthArgs) -> anyhow::Result<()> {
+    let text = std::fs::read_to_string(&args.graph)
+        .with_context(|| format!("cannot read the graph {}", args.graph.display()))?;
+    let g0 = SemanticGraph::from_json(&text).with_context(|| {
+        format!(
+            "{} is not a codegraph.graph/v1 document",
+            args.graph.display()
+        )
+    })?;
+    let task = match &args.task {
+        Some(t) => Some(TaskGoal::parse(t).with_context(|| {
+            format!("unknown task `{t}` (pick-place-twice, place-and-stack, swap-cups)")
+        })?),
+        None => None,
+    };
+    let endpoint = Endpoint::configure(args.base_url.clone(), args.model.clone())?;
+    eprintln!(
+        "synthesizing with {} at {} (up to {} rounds)",
+        endpoint.model, endpoint.base_url, args.rounds
+    );
+    let mut view = GraphView::of(&g0);
+    view.instruction.clone_from(&args.instruction);
+    let request = SynthRequest {
+        instruction: args.instruction.clone(),
+        g0: view,
+        task,
+        max_rounds: args.rounds,
+        trials: 12,
+    };
+    let outcome = synthesize(&HttpChat::new(endpoint), &request, Some(&args.cache))?;
+    std::fs::write(&args.out, &outcome.source)
+        .with_context(|| format!("cannot write {}", args.out.display()))?;
+    let report_path = args.out.with_extension("verify.json");
+    let report = serde_json::json!({
+        "rounds": outcome.rounds,
+        "from_cache": outcome.rounds == 0,
+        "verification": outcome.report,
+        "transcript": outcome.transcript,
+    });
+    std::fs::write(&report_path, serde_json::to_string_pretty(&report)?)
+        .with_context(|| format!("cannot write {}", report_path.display()))?;
+    let how = if outcome.rounds == 0 {
+        "from the cache".to_owned()
+    } else {
+        format!("in {} round(s)", outcome.rounds)
+    };
+    eprintln!(
+        "wrote {} ({how}) and {}",
+        args.out.display(),
+        report_path.display()
+    );
+    Ok(())
+}
