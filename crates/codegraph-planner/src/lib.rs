@@ -17,12 +17,12 @@ mod world;
 
 pub use error::{PlannerError, Result};
 pub use llm::{Chat, Endpoint, HttpChat, Message, API_KEY_ENV, BASE_URL_ENV};
-pub use runtime::{graph_api_doc, PlanStep, Planner, PlannerLimits, PRELUDE};
+pub use runtime::{graph_api_doc, GoalCheck, PlanStep, Planner, PlannerLimits, PRELUDE};
 pub use session::{fingerprint, PlannerBackend, PlannerSession, PlannerSnapshot, SNAPSHOT_SCHEMA};
 pub use synth::{
     cache_key, extract_code, prompt, synthesize, SynthOutcome, SynthRequest, EXAMPLES,
 };
-pub use verify::{verify, Check, TaskGoal, VerifyReport};
+pub use verify::{verify, Check, Goal, TaskGoal, VerifyReport};
 pub use view::{EdgeView, GraphView, ObjView};
 pub use worker::{serve_worker, WorkerCommand, WorkerPlanner};
 pub use world::{Infeasible, SymbolicWorld};

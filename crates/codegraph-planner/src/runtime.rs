@@ -117,9 +117,19 @@ pub struct Planner {
 impl Planner {
     /// Compiles planner source (once); `filename` appears in tracebacks.
     pub fn compile(source: &str, filename: &str, limits: PlannerLimits) -> Result<Self> {
+        Self::compile_with(source, filename, limits, PRELUDE)
+    }
+
+    /// Compiles `source` followed by `prelude` (which ends with the entry expression).
+    fn compile_with(
+        source: &str,
+        filename: &str,
+        limits: PlannerLimits,
+        prelude: &str,
+    ) -> Result<Self> {
         limits.validate()?;
         let source_lines = u32::try_from(source.lines().count()).unwrap_or(u32::MAX);
-        let code = format!("{source}\n{PRELUDE}");
+        let code = format!("{source}\n{prelude}");
         let run = MontyRun::new(
             code,
             filename,
@@ -322,6 +332,47 @@ impl Planner {
             }
         };
         Ok((subtask, relevant, task_memory))
+    }
+}
+
+/// A planner's `goal(g0, g)`: whether the task is complete in `g`, given the initial `g0`
+/// (written by the LLM for instructions without a built-in goal).
+#[derive(Debug)]
+pub struct GoalCheck(Planner);
+
+impl GoalCheck {
+    /// Compiles the `goal` function of a planner's source.
+    pub fn compile(source: &str, filename: &str, limits: PlannerLimits) -> Result<Self> {
+        let classes = PRELUDE.split("def __cg_call").next().unwrap_or(PRELUDE);
+        let prelude = format!("{classes}def __cg_goal(data):\n    return goal(_CgGraph(data[0]), _CgGraph(data[1]))\n\n\n__cg_goal(__cg_input)\n");
+        Planner::compile_with(source, filename, limits, &prelude).map(Self)
+    }
+
+    /// `goal(g0, g)`.
+    pub fn holds(&self, g0: &GraphView, g: &GraphView) -> Result<bool> {
+        let p = &self.0;
+        let limits = ResourceLimits {
+            max_duration: Some(Duration::from_millis(p.limits.time_ms)),
+            max_memory: usize::try_from(p.limits.max_memory_bytes).ok(),
+            max_recursion_depth: p.limits.max_recursion_depth,
+            ..ResourceLimits::default()
+        };
+        let input = MontyObject::Tuple(vec![view_to_monty(g0), view_to_monty(g)]);
+        let mut printed = String::new();
+        let value = p
+            .run
+            .run(
+                vec![input],
+                ResourceTracker::new(limits),
+                PrintWriter::CollectString(&mut printed, Some(p.limits.max_output_bytes)),
+            )
+            .map_err(|e| p.runtime_error(&e))?;
+        match value {
+            MontyObject::Bool(b) => Ok(b),
+            other => Err(PlannerError::InvalidOutput {
+                reason: format!("goal(g0, g) must return a bool, not {}", py_type(&other)),
+            }),
+        }
     }
 }
 

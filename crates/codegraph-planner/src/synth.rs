@@ -6,9 +6,9 @@
 
 use crate::error::{PlannerError, Result};
 use crate::llm::{Chat, Message};
-use crate::runtime::{graph_api_doc, Planner, PlannerLimits};
+use crate::runtime::{graph_api_doc, GoalCheck, Planner, PlannerLimits};
 use crate::session::fingerprint;
-use crate::verify::{verify, TaskGoal, VerifyReport};
+use crate::verify::{verify, Goal, TaskGoal, VerifyReport};
 use crate::view::GraphView;
 use std::path::{Path, PathBuf};
 
@@ -35,8 +35,8 @@ pub struct SynthRequest {
     pub instruction: String,
     /// The task-relevant initial graph.
     pub g0: GraphView,
-    /// The goal to verify against, for the known tasks; otherwise the planner is only compiled
-    /// and dry-run on `G_0`.
+    /// The goal to verify against, for the known tasks; otherwise the model also writes
+    /// `goal(g0, g)`, which is checked for consistency and used instead.
     pub task: Option<TaskGoal>,
     /// Most rounds (the first attempt plus repairs).
     pub max_rounds: usize,
@@ -66,6 +66,11 @@ pub fn prompt(request: &SynthRequest) -> Vec<Message> {
         examples.push_str(&format!("### {file}\n```python\n{source}```\n\n"));
     }
     let g0 = serde_json::to_string_pretty(&request.g0).unwrap_or_default();
+    let goal = if request.task.is_none() {
+        "\n\nAlso define `goal(g0, g)`: True when the task is complete in graph g, given the initial graph g0 (same API); it must be False for g0 itself."
+    } else {
+        ""
+    };
     vec![
         Message::new(
             "system",
@@ -76,7 +81,7 @@ pub fn prompt(request: &SynthRequest) -> Vec<Message> {
         ),
         Message::new(
             "user",
-            format!("Reference planners for other tasks:\n\n{examples}Instruction: {}\n\nThe initial graph G_0 (what policy(graph) sees at step 0):\n```json\n{g0}\n```\n\nWrite the planner.", request.instruction),
+            format!("Reference planners for other tasks:\n\n{examples}Instruction: {}\n\nThe initial graph G_0 (what policy(graph) sees at step 0):\n```json\n{g0}\n```\n\nWrite the planner.{goal}", request.instruction),
         ),
     ]
 }
@@ -120,32 +125,41 @@ fn problems(source: &str, request: &SynthRequest) -> (Option<String>, Option<Ver
         Ok(p) => p,
         Err(e) => return (Some(e.to_string()), None),
     };
-    match request.task {
-        Some(task) => {
-            let report = verify(&planner, &request.g0, task, request.trials, 40);
-            let failed: Vec<String> = report
-                .checks
-                .iter()
-                .filter(|c| !c.passed)
-                .map(|c| {
-                    format!(
-                        "check `{}` failed: {}\n{}",
-                        c.name,
-                        c.detail,
-                        c.trace.join("\n")
-                    )
-                })
-                .collect();
-            (
-                (!failed.is_empty()).then(|| failed.join("\n\n")),
-                Some(report),
-            )
-        }
-        None => match planner.step(&request.g0) {
-            Ok(_) => (None, None),
-            Err(e) => (Some(e.to_string()), None),
+    let custom;
+    let goal = match request.task {
+        Some(task) => Goal::Known(task),
+        None => match GoalCheck::compile(source, "planner.py", PlannerLimits::default()) {
+            Ok(g) if source.contains("def goal(") => {
+                custom = g;
+                Goal::Custom(&custom)
+            }
+            Ok(_) => {
+                return (
+                    Some("The program must also define goal(g0, g) -> bool.".into()),
+                    None,
+                )
+            }
+            Err(e) => return (Some(e.to_string()), None),
         },
-    }
+    };
+    let report = verify(&planner, &request.g0, goal, request.trials, 40);
+    let failed: Vec<String> = report
+        .checks
+        .iter()
+        .filter(|c| !c.passed)
+        .map(|c| {
+            format!(
+                "check `{}` failed: {}\n{}",
+                c.name,
+                c.detail,
+                c.trace.join("\n")
+            )
+        })
+        .collect();
+    (
+        (!failed.is_empty()).then(|| failed.join("\n\n")),
+        Some(report),
+    )
 }
 
 /// Synthesizes (or loads from `cache_dir`) a planner that passes its checks.

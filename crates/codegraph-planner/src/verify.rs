@@ -3,7 +3,7 @@
 //! subtasks, reaches the task's goal, never repeats a completed subtask, recovers from injected
 //! executor failures, and is deterministic. No planner reaches a robot unchecked.
 
-use crate::runtime::{PlanStep, Planner};
+use crate::runtime::{GoalCheck, PlanStep, Planner};
 use crate::view::GraphView;
 use crate::world::SymbolicWorld;
 use serde::Serialize;
@@ -147,6 +147,44 @@ impl TaskGoal {
     }
 }
 
+/// What "done" means: a built-in task goal, or the planner's own `goal(g0, g)`.
+#[derive(Clone, Copy, Debug)]
+pub enum Goal<'a> {
+    /// A known task.
+    Known(TaskGoal),
+    /// A goal function written with the planner (new instructions).
+    Custom(&'a GoalCheck),
+}
+
+impl Goal<'_> {
+    fn name(&self) -> String {
+        match self {
+            Goal::Known(t) => serde_json::to_value(t)
+                .ok()
+                .and_then(|v| v.as_str().map(str::to_owned))
+                .unwrap_or_default(),
+            Goal::Custom(_) => "custom goal(g0, g)".into(),
+        }
+    }
+
+    fn reached(
+        &self,
+        g0: &GraphView,
+        start: &SymbolicWorld,
+        world: &SymbolicWorld,
+        history: &[String],
+    ) -> Result<(), String> {
+        match self {
+            Goal::Known(t) => t.reached(start, world, history),
+            Goal::Custom(check) => match check.holds(g0, &world.view()) {
+                Ok(true) => Ok(()),
+                Ok(false) => Err("goal(g0, g) is false for the final state".into()),
+                Err(e) => Err(format!("goal(g0, g) failed: {e}")),
+            },
+        }
+    }
+}
+
 /// One check's outcome.
 #[derive(Clone, Debug, PartialEq, Serialize)]
 pub struct Check {
@@ -163,8 +201,8 @@ pub struct Check {
 /// The verifier's report.
 #[derive(Clone, Debug, PartialEq, Serialize)]
 pub struct VerifyReport {
-    /// Task verified.
-    pub task: TaskGoal,
+    /// The goal verified against.
+    pub task: String,
     /// Every check.
     pub checks: Vec<Check>,
 }
@@ -193,6 +231,8 @@ struct Run {
     world: SymbolicWorld,
     done: bool,
     error: Option<String>,
+    /// Whether a world state (with task memory) recurred after an effective subtask: a cycle.
+    cycled: bool,
 }
 
 fn trace(steps: &[PlanStep]) -> Vec<String> {
@@ -220,7 +260,12 @@ fn run(planner: &Planner, g0: &GraphView, budget: usize, fault: Option<Fault>) -
         world: world.clone(),
         done: false,
         error: None,
+        cycled: false,
     };
+    let mut states = vec![format!(
+        "{:?}{:?}{:?}",
+        world.parents, world.holding, world.task_memory
+    )];
     for i in 0..budget {
         let step = match planner.step(&world.view()) {
             Ok(s) => s,
@@ -248,6 +293,12 @@ fn run(planner: &Planner, g0: &GraphView, budget: usize, fault: Option<Fault>) -
                     }
                     out.effective.pop();
                 }
+                let state = format!(
+                    "{:?}{:?}{:?}",
+                    world.parents, world.holding, world.task_memory
+                );
+                out.cycled |= states.contains(&state);
+                states.push(state);
             }
             Ok(false) => {}
             Err(e) => {
@@ -271,7 +322,7 @@ fn run(planner: &Planner, g0: &GraphView, budget: usize, fault: Option<Fault>) -
 pub fn verify(
     planner: &Planner,
     g0: &GraphView,
-    task: TaskGoal,
+    goal: Goal<'_>,
     trials: usize,
     budget: usize,
 ) -> VerifyReport {
@@ -316,31 +367,54 @@ pub fn verify(
         (None, true) => format!("done after {} steps", nominal.steps.len()),
     };
     checks.push(check("terminates", terminates, detail, &t));
-    let goal = if terminates {
-        task.reached(&start, &nominal.world, &nominal.effective)
+    let reached = if terminates {
+        goal.reached(g0, &start, &nominal.world, &nominal.effective)
     } else {
         Err("did not terminate".into())
     };
     checks.push(check(
         "goal_reached",
-        goal.is_ok(),
-        goal.err()
+        reached.is_ok(),
+        reached
+            .err()
             .unwrap_or_else(|| "the final state satisfies the goal".into()),
         &t,
     ));
-    let extra = nominal.effective.len() as i64 - task.minimal_subtasks() as i64;
-    let no_repeat = terminates && extra <= 0;
-    checks.push(check(
-        "no_repeated_subtask",
-        no_repeat,
-        format!(
-            "{} effective subtasks, {} needed: {:?}",
-            nominal.effective.len(),
-            task.minimal_subtasks(),
-            nominal.effective
-        ),
-        &t,
-    ));
+    match goal {
+        Goal::Known(task) => {
+            let no_repeat = terminates && nominal.effective.len() <= task.minimal_subtasks();
+            checks.push(check(
+                "no_repeated_subtask",
+                no_repeat,
+                format!(
+                    "{} effective subtasks, {} needed: {:?}",
+                    nominal.effective.len(),
+                    task.minimal_subtasks(),
+                    nominal.effective
+                ),
+                &t,
+            ));
+        }
+        Goal::Custom(g) => {
+            let no_repeat = terminates && !nominal.cycled;
+            checks.push(check(
+                "no_repeated_subtask",
+                no_repeat,
+                format!("no state revisited by {:?}", nominal.effective),
+                &t,
+            ));
+            let trivial = g.holds(g0, &start.view());
+            let consistent = matches!(trivial, Ok(false));
+            let detail = match trivial {
+                Ok(false) => "goal(g0, g0) is false: the task is not done at the start".to_owned(),
+                Ok(true) => {
+                    "goal(g0, g0) is true: the goal holds before anything is done".to_owned()
+                }
+                Err(e) => format!("goal(g0, g0) failed: {e}"),
+            };
+            checks.push(check("goal_consistent", consistent, detail, &[]));
+        }
+    }
 
     // Recovery: failures injected at different steps.
     let mut failed_trial = None;
@@ -353,7 +427,7 @@ pub fn verify(
         };
         let r = run(planner, g0, budget + 6, Some(fault));
         let ok =
-            r.done && r.error.is_none() && task.reached(&start, &r.world, &r.effective).is_ok();
+            r.done && r.error.is_none() && goal.reached(g0, &start, &r.world, &r.effective).is_ok();
         if !ok {
             failed_trial = Some((fault, r));
             break;
@@ -392,5 +466,8 @@ pub fn verify(
         "identical input gives identical output".into(),
         &t,
     ));
-    VerifyReport { task, checks }
+    VerifyReport {
+        task: goal.name(),
+        checks,
+    }
 }

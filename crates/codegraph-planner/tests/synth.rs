@@ -251,3 +251,45 @@ fn results_are_cached_by_instruction_graph_and_model() {
     );
     let _ = std::fs::remove_dir_all(&dir);
 }
+
+#[test]
+fn a_new_instruction_gets_a_goal_written_and_checked() {
+    let planner = "def policy(graph):\n    cube = graph.find('cube')[0]\n    plate = graph.find('plate', color='yellow')[0]\n    if graph.has(cube.id, 'on', plate.id) and graph.holding is None:\n        return ('done', [])\n    if graph.holding is not None:\n        return ('put the ' + cube.name + ' on the ' + plate.name, [cube.id, plate.id])\n    return ('pick up the ' + cube.name, [cube.id])\n";
+    let without_goal = fenced(planner);
+    let with_goal = fenced(&format!("{planner}\n\ndef goal(g0, g):\n    c = g.find('cube')[0]\n    p = g.find('plate', color='yellow')[0]\n    return g.has(c.id, 'on', p.id) and g.holding is None\n"));
+    let (url, seen) = serve(vec![completion(&without_goal), completion(&with_goal)]);
+    let g0 = World::new(
+        "put the red cube on the yellow plate",
+        vec![
+            obj("cube_1", "red cube", "cube", Some("red")),
+            obj("plate_1", "yellow plate", "plate", Some("yellow")),
+            obj("plate_2", "green plate", "plate", Some("green")),
+        ],
+    )
+    .place("cube_1", "on", "plate_2")
+    .view();
+    let request = SynthRequest {
+        instruction: g0.instruction.clone(),
+        g0,
+        task: None,
+        max_rounds: 3,
+        trials: 4,
+    };
+    let out = synthesize(&client(&url, 5), &request, None).unwrap();
+    assert_eq!(out.rounds, 2);
+    let report = out.report.unwrap();
+    assert!(
+        report.passed() && report.checks.iter().any(|c| c.name == "goal_consistent"),
+        "{report:#?}"
+    );
+    let seen = seen.lock().unwrap();
+    assert!(
+        seen[0].contains("Also define `goal(g0, g)`"),
+        "the prompt asks for a goal"
+    );
+    assert!(
+        seen[1].contains("must also define goal(g0, g)"),
+        "{}",
+        seen[1]
+    );
+}

@@ -18,7 +18,7 @@ fn source(file: &str) -> String {
 
 fn check(src: &str, g0: &GraphView, task: TaskGoal) -> VerifyReport {
     let planner = Planner::compile(src, "planner.py", PlannerLimits::default()).unwrap();
-    verify(&planner, g0, task, 9, 30)
+    verify(&planner, g0, codegraph_planner::Goal::Known(task), 9, 30)
 }
 
 fn failed(report: &VerifyReport) -> Vec<&'static str> {
@@ -197,5 +197,64 @@ fn the_wrong_first_cup_and_unknown_ids_are_caught() {
     assert!(
         failed(&report).contains(&"relevant_ids_exist"),
         "{report:#?}"
+    );
+}
+
+const NEW_TASK: &str = r#"
+def is_held(graph, i):
+    return graph.holding is not None and graph.holding.id == i
+
+
+def policy(graph):
+    cube = graph.find("cube")[0]
+    plate = graph.find("plate", color="yellow")[0]
+    if graph.has(cube.id, "on", plate.id) and not is_held(graph, cube.id):
+        return ("done", [])
+    if is_held(graph, cube.id):
+        return ("put the " + cube.name + " on the " + plate.name, [cube.id, plate.id])
+    return ("pick up the " + cube.name, [cube.id])
+
+
+def goal(g0, g):
+    cube = g.find("cube")[0]
+    plate = g.find("plate", color="yellow")[0]
+    return g.has(cube.id, "on", plate.id) and g.holding is None
+"#;
+
+#[test]
+fn a_new_instruction_is_verified_against_its_own_goal() {
+    let planner = Planner::compile(NEW_TASK, "new.py", PlannerLimits::default()).unwrap();
+    let goal = codegraph_planner::GoalCheck::compile(NEW_TASK, "new.py", PlannerLimits::default())
+        .unwrap();
+    let report = verify(
+        &planner,
+        &pnp_g0(),
+        codegraph_planner::Goal::Custom(&goal),
+        6,
+        20,
+    );
+    assert!(report.passed(), "{report:#?}");
+    assert!(report.checks.iter().any(|c| c.name == "goal_consistent"));
+
+    // A goal that already holds at the start is inconsistent.
+    let trivial = format!("{NEW_TASK}\n\ndef goal(g0, g):\n    return True\n");
+    let goal =
+        codegraph_planner::GoalCheck::compile(&trivial, "t.py", PlannerLimits::default()).unwrap();
+    let report = verify(
+        &planner,
+        &pnp_g0(),
+        codegraph_planner::Goal::Custom(&goal),
+        3,
+        20,
+    );
+    assert_eq!(failed(&report), ["goal_consistent"]);
+    // A goal of the wrong type is reported in words.
+    let wrong = format!("{NEW_TASK}\n\ndef goal(g0, g):\n    return 'yes'\n");
+    let goal =
+        codegraph_planner::GoalCheck::compile(&wrong, "w.py", PlannerLimits::default()).unwrap();
+    let err = goal.holds(&pnp_g0(), &pnp_g0()).unwrap_err();
+    assert!(
+        err.to_string().contains("must return a bool, not str"),
+        "{err}"
     );
 }

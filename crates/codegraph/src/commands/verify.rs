@@ -32,7 +32,7 @@ pub(crate) fn run(args: &VerifyArgs) -> anyhow::Result<()> {
     let report = verify(
         &planner,
         &GraphView::of(&g0),
-        goal,
+        codegraph_planner::Goal::Known(goal),
         args.trials,
         args.budget,
     );
