@@ -1,0 +1,417 @@
+//! msgpack-numpy codec over `rmpv` (which caps pre-allocation and nesting while reading).
+
+use rmpv::Value as Raw;
+use thiserror::Error;
+
+/// Why a message was rejected.
+#[derive(Debug, Error, PartialEq, Eq)]
+#[non_exhaustive]
+pub enum CodecError {
+    /// Not valid msgpack (or truncated).
+    #[error("malformed msgpack: {0}")]
+    Msgpack(String),
+    /// More bytes than the frame limit.
+    #[error("message of {size} bytes exceeds the limit of {limit}")]
+    TooLarge {
+        /// Bytes received.
+        size: usize,
+        /// The limit.
+        limit: usize,
+    },
+    /// Bytes left after the message.
+    #[error("{0} trailing bytes after the message")]
+    Trailing(usize),
+    /// A map key that is neither a string nor an openpi array marker.
+    #[error("map keys must be strings (found {0}); numpy arrays must use bin keys as openpi does")]
+    KeyType(String),
+    /// An array map with a missing or mistyped field.
+    #[error("bad numpy array: {0}")]
+    BadArray(String),
+    /// A dtype this codec does not carry.
+    #[error("unsupported dtype `{0}` (u8, i32, i64, f32, f64, bool: |u1 <i4 <i8 <f4 <f8 |b1)")]
+    DType(String),
+    /// Data length that does not match shape x itemsize.
+    #[error("array data is {got} bytes but shape {shape:?} x {itemsize} bytes needs {expected}")]
+    DataLength {
+        /// Bytes given.
+        got: usize,
+        /// Bytes needed.
+        expected: usize,
+        /// Declared shape.
+        shape: Vec<u64>,
+        /// Bytes per element.
+        itemsize: usize,
+    },
+    /// A shape with too many elements or dimensions.
+    #[error("absurd array shape {0:?}")]
+    Shape(Vec<u64>),
+}
+
+/// Bounds on what a decoder accepts.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub struct CodecLimits {
+    /// Largest message, bytes. Default 512 MiB (openpi has no limit; images are large).
+    pub max_bytes: usize,
+    /// Deepest nesting of maps and arrays. Default 32.
+    pub max_depth: usize,
+    /// Most dimensions of an array. Default 8.
+    pub max_dims: usize,
+}
+
+impl Default for CodecLimits {
+    fn default() -> Self {
+        Self {
+            max_bytes: 512 << 20,
+            max_depth: 32,
+            max_dims: 8,
+        }
+    }
+}
+
+/// Element types openpi messages use.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum DType {
+    /// `|u1`.
+    U8,
+    /// `<i4`.
+    I32,
+    /// `<i8`.
+    I64,
+    /// `<f4`.
+    F32,
+    /// `<f8`.
+    F64,
+    /// `|b1`.
+    Bool,
+}
+
+impl DType {
+    /// numpy's `dtype.str`.
+    pub fn numpy_str(self) -> &'static str {
+        match self {
+            DType::U8 => "|u1",
+            DType::I32 => "<i4",
+            DType::I64 => "<i8",
+            DType::F32 => "<f4",
+            DType::F64 => "<f8",
+            DType::Bool => "|b1",
+        }
+    }
+
+    /// Parses numpy's `dtype.str` (little-endian only, as every openpi peer sends).
+    pub fn parse(s: &str) -> Option<DType> {
+        [
+            DType::U8,
+            DType::I32,
+            DType::I64,
+            DType::F32,
+            DType::F64,
+            DType::Bool,
+        ]
+        .into_iter()
+        .find(|d| d.numpy_str() == s)
+    }
+
+    /// Bytes per element.
+    pub fn itemsize(self) -> usize {
+        match self {
+            DType::U8 | DType::Bool => 1,
+            DType::I32 | DType::F32 => 4,
+            DType::I64 | DType::F64 => 8,
+        }
+    }
+}
+
+/// A numpy array: C-order little-endian bytes.
+#[derive(Clone, Debug, PartialEq)]
+pub struct NdArray {
+    /// Element type.
+    pub dtype: DType,
+    /// Shape.
+    pub shape: Vec<usize>,
+    /// `shape.product() * itemsize` bytes.
+    pub data: Vec<u8>,
+}
+
+impl NdArray {
+    /// An array from f32 values.
+    pub fn from_f32(shape: Vec<usize>, values: &[f32]) -> Self {
+        Self {
+            dtype: DType::F32,
+            shape,
+            data: values.iter().flat_map(|v| v.to_le_bytes()).collect(),
+        }
+    }
+
+    /// An array from f64 values.
+    pub fn from_f64(shape: Vec<usize>, values: &[f64]) -> Self {
+        Self {
+            dtype: DType::F64,
+            shape,
+            data: values.iter().flat_map(|v| v.to_le_bytes()).collect(),
+        }
+    }
+
+    /// The elements as f64 (any numeric dtype).
+    pub fn to_f64(&self) -> Vec<f64> {
+        let w = self.dtype.itemsize();
+        self.data
+            .chunks_exact(w)
+            .map(|c| match self.dtype {
+                DType::U8 => f64::from(c[0]),
+                DType::Bool => f64::from(u8::from(c[0] != 0)),
+                DType::I32 => f64::from(i32::from_le_bytes([c[0], c[1], c[2], c[3]])),
+                DType::F32 => f64::from(f32::from_le_bytes([c[0], c[1], c[2], c[3]])),
+                DType::I64 => {
+                    i64::from_le_bytes([c[0], c[1], c[2], c[3], c[4], c[5], c[6], c[7]]) as f64
+                }
+                DType::F64 => f64::from_le_bytes([c[0], c[1], c[2], c[3], c[4], c[5], c[6], c[7]]),
+            })
+            .collect()
+    }
+}
+
+/// A decoded openpi message value.
+#[derive(Clone, Debug, PartialEq)]
+pub enum Value {
+    /// `None`.
+    Nil,
+    /// A bool.
+    Bool(bool),
+    /// An integer.
+    Int(i64),
+    /// A float (Python floats are f64).
+    Float(f64),
+    /// A string.
+    Str(String),
+    /// Bytes.
+    Bin(Vec<u8>),
+    /// A list or tuple.
+    Array(Vec<Value>),
+    /// A str-keyed map, in wire order.
+    Map(Vec<(String, Value)>),
+    /// A numpy array.
+    NdArray(NdArray),
+    /// A numpy scalar: its dtype and Python value.
+    Scalar(DType, Box<Value>),
+}
+
+impl Value {
+    /// The entry `key` of a map.
+    pub fn get(&self, key: &str) -> Option<&Value> {
+        match self {
+            Value::Map(entries) => entries.iter().find(|(k, _)| k == key).map(|(_, v)| v),
+            _ => None,
+        }
+    }
+}
+
+fn bin_key(k: &str) -> Raw {
+    Raw::Binary(k.as_bytes().to_vec())
+}
+
+fn to_raw(v: &Value) -> Raw {
+    match v {
+        Value::Nil => Raw::Nil,
+        Value::Bool(b) => Raw::Boolean(*b),
+        Value::Int(i) => Raw::from(*i),
+        Value::Float(f) => Raw::F64(*f),
+        Value::Str(s) => Raw::from(s.as_str()),
+        Value::Bin(b) => Raw::Binary(b.clone()),
+        Value::Array(items) => Raw::Array(items.iter().map(to_raw).collect()),
+        Value::Map(entries) => Raw::Map(
+            entries
+                .iter()
+                .map(|(k, v)| (Raw::from(k.as_str()), to_raw(v)))
+                .collect(),
+        ),
+        Value::NdArray(a) => Raw::Map(vec![
+            (bin_key("__ndarray__"), Raw::Boolean(true)),
+            (bin_key("data"), Raw::Binary(a.data.clone())),
+            (bin_key("dtype"), Raw::from(a.dtype.numpy_str())),
+            (
+                bin_key("shape"),
+                Raw::Array(a.shape.iter().map(|&d| Raw::from(d as u64)).collect()),
+            ),
+        ]),
+        Value::Scalar(dtype, value) => Raw::Map(vec![
+            (bin_key("__npgeneric__"), Raw::Boolean(true)),
+            (bin_key("data"), to_raw(value)),
+            (bin_key("dtype"), Raw::from(dtype.numpy_str())),
+        ]),
+    }
+}
+
+/// Encodes a message exactly as openpi_client's `msgpack_numpy.packb` would.
+pub fn encode(value: &Value) -> Vec<u8> {
+    let mut out = Vec::new();
+    // Writing into a Vec cannot fail.
+    let _ = rmpv::encode::write_value(&mut out, &to_raw(value));
+    out
+}
+
+fn describe(raw: &Raw) -> String {
+    match raw {
+        Raw::Integer(i) => format!("integer {i}"),
+        Raw::Nil => "nil".into(),
+        Raw::Boolean(b) => format!("bool {b}"),
+        Raw::F32(_) | Raw::F64(_) => "float".into(),
+        Raw::Binary(b) => format!("bytes {:?}", String::from_utf8_lossy(b)),
+        Raw::Array(_) => "array".into(),
+        Raw::Map(_) => "map".into(),
+        Raw::String(_) => "string".into(),
+        Raw::Ext(t, _) => format!("ext type {t}"),
+    }
+}
+
+fn from_raw(raw: Raw, limits: &CodecLimits) -> Result<Value, CodecError> {
+    Ok(match raw {
+        Raw::Nil => Value::Nil,
+        Raw::Boolean(b) => Value::Bool(b),
+        Raw::Integer(i) => match i.as_i64() {
+            Some(v) => Value::Int(v),
+            None => return Err(CodecError::Msgpack(format!("integer {i} does not fit i64"))),
+        },
+        Raw::F32(f) => Value::Float(f64::from(f)),
+        Raw::F64(f) => Value::Float(f),
+        Raw::String(s) => Value::Str(
+            s.into_str()
+                .ok_or_else(|| CodecError::Msgpack("string is not UTF-8".into()))?,
+        ),
+        Raw::Binary(b) => Value::Bin(b),
+        Raw::Array(items) => Value::Array(
+            items
+                .into_iter()
+                .map(|x| from_raw(x, limits))
+                .collect::<Result<_, _>>()?,
+        ),
+        Raw::Ext(t, _) => {
+            return Err(CodecError::Msgpack(format!(
+                "msgpack ext type {t} is not used by openpi"
+            )))
+        }
+        Raw::Map(entries) => {
+            let marker = |name: &[u8]| {
+                entries
+                    .iter()
+                    .any(|(k, _)| matches!(k, Raw::Binary(b) if b == name))
+            };
+            if marker(b"__ndarray__") {
+                return array(entries, limits).map(Value::NdArray);
+            }
+            if marker(b"__npgeneric__") {
+                return scalar(entries, limits);
+            }
+            let mut out = Vec::with_capacity(entries.len());
+            for (k, v) in entries {
+                let Raw::String(s) = k else {
+                    return Err(CodecError::KeyType(describe(&k)));
+                };
+                let key = s
+                    .into_str()
+                    .ok_or_else(|| CodecError::Msgpack("map key is not UTF-8".into()))?;
+                out.push((key, from_raw(v, limits)?));
+            }
+            Value::Map(out)
+        }
+    })
+}
+
+/// The bin-keyed fields of an array or scalar map, moved out (no copy of the data).
+#[derive(Default)]
+struct Fields {
+    data: Option<Raw>,
+    dtype: Option<Raw>,
+    shape: Option<Raw>,
+}
+
+fn fields(entries: Vec<(Raw, Raw)>) -> Fields {
+    let mut f = Fields::default();
+    for (k, v) in entries {
+        match &k {
+            Raw::Binary(b) if b == b"data" => f.data = Some(v),
+            Raw::Binary(b) if b == b"dtype" => f.dtype = Some(v),
+            Raw::Binary(b) if b == b"shape" => f.shape = Some(v),
+            _ => {}
+        }
+    }
+    f
+}
+
+fn dtype_of(dtype: Option<Raw>, what: &str) -> Result<DType, CodecError> {
+    let Some(Raw::String(s)) = dtype else {
+        return Err(CodecError::BadArray(format!(
+            "{what} without a str `dtype`"
+        )));
+    };
+    let s = s.into_str().unwrap_or_default();
+    DType::parse(&s).ok_or(CodecError::DType(s))
+}
+
+fn array(entries: Vec<(Raw, Raw)>, limits: &CodecLimits) -> Result<NdArray, CodecError> {
+    let f = fields(entries);
+    let dtype = dtype_of(f.dtype, "array")?;
+    let Some(Raw::Binary(data)) = f.data else {
+        return Err(CodecError::BadArray("no bin `data`".into()));
+    };
+    let Some(Raw::Array(dims)) = f.shape else {
+        return Err(CodecError::BadArray("no `shape` list".into()));
+    };
+    let shape: Vec<u64> = dims
+        .iter()
+        .map(|d| {
+            d.as_u64()
+                .ok_or_else(|| CodecError::BadArray(format!("shape entry {}", describe(d))))
+        })
+        .collect::<Result<_, _>>()?;
+    if shape.len() > limits.max_dims {
+        return Err(CodecError::Shape(shape));
+    }
+    let count = shape
+        .iter()
+        .try_fold(1u64, |acc, &d| acc.checked_mul(d))
+        .ok_or_else(|| CodecError::Shape(shape.clone()))?;
+    let expected = count
+        .checked_mul(dtype.itemsize() as u64)
+        .filter(|&n| n <= limits.max_bytes as u64)
+        .ok_or_else(|| CodecError::Shape(shape.clone()))?;
+    if expected != data.len() as u64 {
+        return Err(CodecError::DataLength {
+            got: data.len(),
+            expected: expected as usize,
+            shape,
+            itemsize: dtype.itemsize(),
+        });
+    }
+    Ok(NdArray {
+        dtype,
+        shape: shape.into_iter().map(|d| d as usize).collect(),
+        data,
+    })
+}
+
+fn scalar(entries: Vec<(Raw, Raw)>, limits: &CodecLimits) -> Result<Value, CodecError> {
+    let f = fields(entries);
+    let dtype = dtype_of(f.dtype, "numpy scalar")?;
+    let data = f
+        .data
+        .ok_or_else(|| CodecError::BadArray("numpy scalar without `data`".into()))?;
+    Ok(Value::Scalar(dtype, Box::new(from_raw(data, limits)?)))
+}
+
+/// Decodes one message, rejecting malformed input.
+pub fn decode(bytes: &[u8], limits: &CodecLimits) -> Result<Value, CodecError> {
+    if bytes.len() > limits.max_bytes {
+        return Err(CodecError::TooLarge {
+            size: bytes.len(),
+            limit: limits.max_bytes,
+        });
+    }
+    let mut reader = bytes;
+    let raw = rmpv::decode::read_value_with_max_depth(&mut reader, limits.max_depth)
+        .map_err(|e| CodecError::Msgpack(e.to_string()))?;
+    if !reader.is_empty() {
+        return Err(CodecError::Trailing(reader.len()));
+    }
+    from_raw(raw, limits)
+}
