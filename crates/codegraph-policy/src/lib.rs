@@ -4,6 +4,8 @@
 //! item, b"dtype": str}`. Decoding rejects malformed input with a typed error; nothing from the
 //! wire is trusted (sizes, nesting, data length against shape x itemsize).
 
+mod client;
 mod codec;
 
+pub use client::{actions, ActionChunkBroker, ClientConfig, PolicyClient, PolicyError};
 pub use codec::{decode, encode, CodecError, CodecLimits, DType, NdArray, Value};

@@ -1,0 +1,247 @@
+//! An openpi websocket client: connect (with retries and backoff), read the server's metadata
+//! frame, `infer` (keepalive pings while waiting, server text-frame errors surfaced with their
+//! traceback), and an action-chunk broker as openpi's `ActionChunkBroker`.
+
+use crate::codec::{decode, encode, CodecError, CodecLimits, NdArray, Value};
+use std::net::TcpStream;
+use std::time::{Duration, Instant};
+use thiserror::Error;
+use tungstenite::{Message, WebSocket};
+
+/// What can go wrong talking to a policy server.
+#[derive(Debug, Error)]
+#[non_exhaustive]
+pub enum PolicyError {
+    /// Could not connect (after retries).
+    #[error("cannot connect to {url}: {reason}")]
+    Connect {
+        /// The server.
+        url: String,
+        /// The last failure.
+        reason: String,
+    },
+    /// The server sent an error (a text frame with its traceback) and closed.
+    #[error("policy server error:\n{traceback}")]
+    Server {
+        /// The server's traceback.
+        traceback: String,
+    },
+    /// The server went away.
+    #[error("policy server disconnected: {0}")]
+    Disconnected(String),
+    /// No answer in time.
+    #[error("no response within {0:?}")]
+    Timeout(Duration),
+    /// A frame that is not valid openpi msgpack.
+    #[error(transparent)]
+    Codec(#[from] CodecError),
+    /// A response without usable `actions`.
+    #[error("bad response: {0}")]
+    BadResponse(String),
+}
+
+/// Client settings.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct ClientConfig {
+    /// Connection attempts before giving up.
+    pub connect_attempts: u32,
+    /// First backoff between attempts; doubles each time.
+    pub backoff_ms: u64,
+    /// Longest wait for one inference.
+    pub infer_timeout: Duration,
+    /// Keepalive ping interval while waiting (openpi clients ping every 20 s).
+    pub ping_interval: Duration,
+    /// Decoder limits.
+    pub limits: CodecLimits,
+}
+
+impl Default for ClientConfig {
+    fn default() -> Self {
+        Self {
+            connect_attempts: 5,
+            backoff_ms: 500,
+            infer_timeout: Duration::from_mins(1),
+            ping_interval: Duration::from_secs(20),
+            limits: CodecLimits::default(),
+        }
+    }
+}
+
+/// A connected client.
+pub struct PolicyClient {
+    url: String,
+    config: ClientConfig,
+    socket: WebSocket<TcpStream>,
+    metadata: Value,
+}
+
+impl std::fmt::Debug for PolicyClient {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.debug_struct("PolicyClient")
+            .field("url", &self.url)
+            .finish_non_exhaustive()
+    }
+}
+
+fn open(url: &str) -> Result<WebSocket<TcpStream>, String> {
+    let authority = url
+        .strip_prefix("ws://")
+        .ok_or("only ws:// URLs are supported (openpi servers are plain websocket)")?;
+    let host = authority.split('/').next().unwrap_or(authority);
+    let stream = TcpStream::connect(host).map_err(|e| e.to_string())?;
+    stream.set_nodelay(true).map_err(|e| e.to_string())?;
+    let (socket, _) = tungstenite::client(url, stream).map_err(|e| e.to_string())?;
+    Ok(socket)
+}
+
+impl PolicyClient {
+    /// Connects and reads the metadata frame, retrying with exponential backoff.
+    pub fn connect(url: &str, config: ClientConfig) -> Result<Self, PolicyError> {
+        let mut last = String::new();
+        for attempt in 0..config.connect_attempts.max(1) {
+            if attempt > 0 {
+                std::thread::sleep(Duration::from_millis(
+                    config.backoff_ms << (attempt - 1).min(6),
+                ));
+            }
+            match open(url) {
+                Ok(socket) => {
+                    let mut client = Self {
+                        url: url.to_owned(),
+                        config,
+                        socket,
+                        metadata: Value::Nil,
+                    };
+                    client.metadata = client.receive(Instant::now() + config.infer_timeout)?;
+                    return Ok(client);
+                }
+                Err(e) => last = e,
+            }
+        }
+        Err(PolicyError::Connect {
+            url: url.to_owned(),
+            reason: last,
+        })
+    }
+
+    /// The server's metadata (often an empty map).
+    pub fn metadata(&self) -> &Value {
+        &self.metadata
+    }
+
+    /// One inference: sends the observation, returns the server's response.
+    pub fn infer(&mut self, observation: &Value) -> Result<Value, PolicyError> {
+        self.socket
+            .send(Message::binary(encode(observation)))
+            .map_err(|e| PolicyError::Disconnected(e.to_string()))?;
+        self.receive(Instant::now() + self.config.infer_timeout)
+    }
+
+    /// Waits for a binary frame, answering and sending pings meanwhile.
+    fn receive(&mut self, deadline: Instant) -> Result<Value, PolicyError> {
+        let tick = Duration::from_millis(200);
+        let _ = self.socket.get_ref().set_read_timeout(Some(tick));
+        let mut last_ping = Instant::now();
+        loop {
+            if Instant::now() > deadline {
+                return Err(PolicyError::Timeout(self.config.infer_timeout));
+            }
+            if last_ping.elapsed() >= self.config.ping_interval {
+                let _ = self.socket.send(Message::Ping(Vec::new().into()));
+                last_ping = Instant::now();
+            }
+            match self.socket.read() {
+                Ok(Message::Binary(bytes)) => return Ok(decode(&bytes, &self.config.limits)?),
+                Ok(Message::Text(text)) => {
+                    return Err(PolicyError::Server {
+                        traceback: text.to_string(),
+                    })
+                }
+                Ok(Message::Close(frame)) => {
+                    return Err(PolicyError::Disconnected(frame.map_or_else(
+                        || "closed".into(),
+                        |f| format!("closed {}: {}", f.code, f.reason),
+                    )))
+                }
+                Ok(_) => {}
+                Err(tungstenite::Error::Io(e))
+                    if matches!(
+                        e.kind(),
+                        std::io::ErrorKind::WouldBlock | std::io::ErrorKind::TimedOut
+                    ) => {}
+                Err(e) => return Err(PolicyError::Disconnected(e.to_string())),
+            }
+        }
+    }
+
+    /// Reconnects after a failure (same URL and settings).
+    pub fn reconnect(&mut self) -> Result<(), PolicyError> {
+        *self = Self::connect(&self.url, self.config)?;
+        Ok(())
+    }
+}
+
+/// Hands out one action row per control tick, re-querying the server every `horizon` ticks.
+#[derive(Debug)]
+pub struct ActionChunkBroker {
+    client: PolicyClient,
+    horizon: usize,
+    chunk: Vec<Vec<f64>>,
+    next: usize,
+    last_response: Option<Value>,
+}
+
+impl ActionChunkBroker {
+    /// A broker with chunk length `horizon` (the paper's H = 10).
+    pub fn new(client: PolicyClient, horizon: usize) -> Self {
+        Self {
+            client,
+            horizon: horizon.max(1),
+            chunk: Vec::new(),
+            next: 0,
+            last_response: None,
+        }
+    }
+
+    /// The action for this tick.
+    pub fn act(&mut self, observation: &Value) -> Result<Vec<f64>, PolicyError> {
+        if self.next >= self.chunk.len().min(self.horizon) {
+            let response = self.client.infer(observation)?;
+            self.chunk = actions(&response)?;
+            self.next = 0;
+            self.last_response = Some(response);
+        }
+        let row = self.chunk[self.next].clone();
+        self.next += 1;
+        Ok(row)
+    }
+
+    /// The response the current chunk came from.
+    pub fn last_response(&self) -> Option<&Value> {
+        self.last_response.as_ref()
+    }
+}
+
+/// The `(H, D)` `actions` array of a response, as rows.
+pub fn actions(response: &Value) -> Result<Vec<Vec<f64>>, PolicyError> {
+    let Some(Value::NdArray(a)) = response.get("actions") else {
+        return Err(PolicyError::BadResponse("no `actions` array".into()));
+    };
+    actions_of(a)
+}
+
+fn actions_of(a: &NdArray) -> Result<Vec<Vec<f64>>, PolicyError> {
+    let [h, d] = a.shape[..] else {
+        return Err(PolicyError::BadResponse(format!(
+            "`actions` has shape {:?}, expected (H, D)",
+            a.shape
+        )));
+    };
+    if h == 0 || d == 0 {
+        return Err(PolicyError::BadResponse(format!(
+            "`actions` has shape {:?}",
+            a.shape
+        )));
+    }
+    Ok(a.to_f64().chunks(d).map(<[f64]>::to_vec).collect())
+}
