@@ -191,6 +191,34 @@ struct Loop {
 }
 
 impl Loop {
+    /// A simulator episode with its segmenter and relevance rule.
+    fn new(
+        task: TaskKind,
+        seed: u64,
+        sim: SimConfig,
+        noise: Option<SegmentationNoise>,
+    ) -> Result<Self> {
+        let sim = Sim::new(task, seed, sim)?;
+        Ok(Self {
+            segmenter: GroundTruthSegmenter::new(&sim, noise, seed),
+            relevance: InstructionRelevance::new(task.instruction()),
+            views: VIEWS.iter().map(|v| ViewId::new(*v)).collect(),
+            robot_masks: Vec::new(),
+            frames: Vec::new(),
+            sim,
+        })
+    }
+
+    /// A graph built from `obs` alone (`G_0`, or the Markovian baseline's every step).
+    fn fresh_graph(&self, obs: &Observation) -> Result<GraphTracker> {
+        Ok(GraphTracker::init(
+            self.sim.task().instruction(),
+            self.views.clone(),
+            obs,
+            &self.relevance,
+            TrackerConfig::default(),
+        )?)
+    }
     /// Renders and segments both views; returns the observation, perception and render time.
     fn perceive(&mut self, step: u64) -> Result<(Observation, u64, u64)> {
         let started = Instant::now();
@@ -273,16 +301,12 @@ pub fn run_episode(
         )
         .map_err(io)?;
     }
-    let sim = Sim::new(config.task, config.seed, config.sim.clone())?;
-    let instruction = config.task.instruction();
-    let mut lp = Loop {
-        segmenter: GroundTruthSegmenter::new(&sim, config.noise.clone(), config.seed),
-        relevance: InstructionRelevance::new(instruction),
-        views: VIEWS.iter().map(|v| ViewId::new(*v)).collect(),
-        robot_masks: Vec::new(),
-        frames: Vec::new(),
-        sim,
-    };
+    let mut lp = Loop::new(
+        config.task,
+        config.seed,
+        config.sim.clone(),
+        config.noise.clone(),
+    )?;
     let (file, source) = if let Some((f, s)) = &config.planner {
         (f.clone(), s.clone())
     } else {
@@ -293,13 +317,7 @@ pub fn run_episode(
     let executor = ScriptedExecutor;
     let (obs, perception_us, render_us) = lp.perceive(0)?;
     let started = Instant::now();
-    let mut tracker = GraphTracker::init(
-        instruction,
-        lp.views.clone(),
-        &obs,
-        &lp.relevance,
-        TrackerConfig::default(),
-    )?;
+    let mut tracker = lp.fresh_graph(&obs)?;
     let mut graph_us = elapsed_us(started);
     let mut perception_us = perception_us;
     let mut sim_us = render_us;
@@ -411,13 +429,7 @@ pub fn run_episode(
         let started = Instant::now();
         match config.method {
             Method::Markovian => {
-                tracker = GraphTracker::init(
-                    instruction,
-                    lp.views.clone(),
-                    &obs,
-                    &lp.relevance,
-                    TrackerConfig::default(),
-                )?;
+                tracker = lp.fresh_graph(&obs)?;
                 tracker.graph_mut().step = codegraph_core::StepIndex(step + 1);
             }
             _ => {
@@ -459,23 +471,7 @@ fn write_record(log: &mut Option<&mut dyn Write>, record: &StepRecord) -> std::i
 /// `G_0` of a task as the loop would build it: the first frame of a seeded episode, segmented
 /// (exactly), filtered by the instruction and associated across views.
 pub fn initial_graph(task: TaskKind, seed: u64, sim: SimConfig) -> Result<SemanticGraph> {
-    let sim = Sim::new(task, seed, sim)?;
-    let instruction = task.instruction();
-    let mut lp = Loop {
-        segmenter: GroundTruthSegmenter::new(&sim, None, seed),
-        relevance: InstructionRelevance::new(instruction),
-        views: VIEWS.iter().map(|v| ViewId::new(*v)).collect(),
-        robot_masks: Vec::new(),
-        frames: Vec::new(),
-        sim,
-    };
+    let mut lp = Loop::new(task, seed, sim, None)?;
     let (obs, _, _) = lp.perceive(0)?;
-    let tracker = GraphTracker::init(
-        instruction,
-        lp.views.clone(),
-        &obs,
-        &lp.relevance,
-        TrackerConfig::default(),
-    )?;
-    Ok(tracker.graph().clone())
+    Ok(lp.fresh_graph(&obs)?.graph().clone())
 }
