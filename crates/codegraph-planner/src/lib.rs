@@ -18,7 +18,9 @@ mod world;
 pub use error::{PlannerError, Result};
 pub use llm::{Chat, Endpoint, HttpChat, Message, API_KEY_ENV, BASE_URL_ENV};
 pub use runtime::{graph_api_doc, GoalCheck, PlanStep, Planner, PlannerLimits, PRELUDE};
-pub use session::{fingerprint, PlannerBackend, PlannerSession, PlannerSnapshot, SNAPSHOT_SCHEMA};
+pub use session::{
+    fingerprint, PlannerBackend, PlannerSession, PlannerSnapshot, PolicyStep, SNAPSHOT_SCHEMA,
+};
 pub use synth::{
     cache_key, extract_code, prompt, synthesize, SynthOutcome, SynthRequest, EXAMPLES,
 };

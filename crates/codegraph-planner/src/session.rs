@@ -21,6 +21,30 @@ pub enum PlannerBackend {
     Worker(WorkerPlanner),
 }
 
+/// Anything that answers `policy(graph)`: an in-process planner, a worker, a backend.
+pub trait PolicyStep {
+    /// One `policy(graph)` call.
+    fn policy_step(&mut self, view: &GraphView) -> Result<PlanStep>;
+}
+
+impl PolicyStep for Planner {
+    fn policy_step(&mut self, view: &GraphView) -> Result<PlanStep> {
+        self.step(view)
+    }
+}
+
+impl PolicyStep for WorkerPlanner {
+    fn policy_step(&mut self, view: &GraphView) -> Result<PlanStep> {
+        self.step(view)
+    }
+}
+
+impl PolicyStep for PlannerBackend {
+    fn policy_step(&mut self, view: &GraphView) -> Result<PlanStep> {
+        self.step(view)
+    }
+}
+
 impl PlannerBackend {
     /// One `policy(graph)` call.
     pub fn step(&mut self, view: &GraphView) -> Result<PlanStep> {

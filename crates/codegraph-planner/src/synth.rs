@@ -42,6 +42,9 @@ pub struct SynthRequest {
     pub max_rounds: usize,
     /// Verification trials with injected failures.
     pub trials: usize,
+    /// Run candidate planners in this worker subprocess (recommended: LLM code is untrusted);
+    /// `None` runs them in process under the time and recursion limits only.
+    pub worker: Option<crate::worker::WorkerCommand>,
 }
 
 /// A synthesized planner.
@@ -125,6 +128,18 @@ fn problems(source: &str, request: &SynthRequest) -> (Option<String>, Option<Ver
         Ok(p) => p,
         Err(e) => return (Some(e.to_string()), None),
     };
+    let mut backend = match &request.worker {
+        None => crate::PlannerBackend::InProcess(Box::new(planner)),
+        Some(command) => match crate::WorkerPlanner::spawn(
+            command.clone(),
+            source,
+            "planner.py",
+            PlannerLimits::default(),
+        ) {
+            Ok(w) => crate::PlannerBackend::Worker(w),
+            Err(e) => return (Some(e.to_string()), None),
+        },
+    };
     let custom;
     let goal = match request.task {
         Some(task) => Goal::Known(task),
@@ -142,7 +157,7 @@ fn problems(source: &str, request: &SynthRequest) -> (Option<String>, Option<Ver
             Err(e) => return (Some(e.to_string()), None),
         },
     };
-    let report = verify(&planner, &request.g0, goal, request.trials, 40);
+    let report = verify(&mut backend, &request.g0, goal, request.trials, 40);
     let failed: Vec<String> = report
         .checks
         .iter()

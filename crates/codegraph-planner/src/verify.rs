@@ -3,7 +3,8 @@
 //! subtasks, reaches the task's goal, never repeats a completed subtask, recovers from injected
 //! executor failures, and is deterministic. No planner reaches a robot unchecked.
 
-use crate::runtime::{GoalCheck, PlanStep, Planner};
+use crate::runtime::{GoalCheck, PlanStep};
+use crate::session::PolicyStep;
 use crate::view::GraphView;
 use crate::world::SymbolicWorld;
 use serde::Serialize;
@@ -252,7 +253,7 @@ fn trace(steps: &[PlanStep]) -> Vec<String> {
         .collect()
 }
 
-fn run(planner: &Planner, g0: &GraphView, budget: usize, fault: Option<Fault>) -> Run {
+fn run(planner: &mut dyn PolicyStep, g0: &GraphView, budget: usize, fault: Option<Fault>) -> Run {
     let mut world = SymbolicWorld::from_view(g0);
     let mut out = Run {
         steps: Vec::new(),
@@ -267,7 +268,7 @@ fn run(planner: &Planner, g0: &GraphView, budget: usize, fault: Option<Fault>) -
         world.parents, world.holding, world.task_memory
     )];
     for i in 0..budget {
-        let step = match planner.step(&world.view()) {
+        let step = match planner.policy_step(&world.view()) {
             Ok(s) => s,
             Err(e) => {
                 out.error = Some(e.to_string());
@@ -320,7 +321,7 @@ fn run(planner: &Planner, g0: &GraphView, budget: usize, fault: Option<Fault>) -
 
 /// Verifies `planner` on `g0` for `task`, with `trials` injected-failure runs.
 pub fn verify(
-    planner: &Planner,
+    planner: &mut dyn PolicyStep,
     g0: &GraphView,
     goal: Goal<'_>,
     trials: usize,

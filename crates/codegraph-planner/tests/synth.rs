@@ -104,6 +104,7 @@ fn request() -> SynthRequest {
         task: Some(TaskGoal::SwapCups),
         max_rounds: 3,
         trials: 6,
+        worker: None,
     }
 }
 
@@ -168,7 +169,13 @@ fn loops_and_imports_are_stopped_by_the_sandbox_and_repaired() {
         )),
         completion(&fenced(&reference())),
     ]);
-    let out = synthesize(&client(&url, 5), &request(), None).unwrap();
+    // Candidates run in the sandbox worker subprocess, as `codegraph synth` does.
+    let mut req = request();
+    req.worker = Some(codegraph_planner::WorkerCommand {
+        program: env!("CARGO_BIN_EXE_codegraph-planner-worker").into(),
+        args: vec![],
+    });
+    let out = synthesize(&client(&url, 5), &req, None).unwrap();
     assert_eq!(out.rounds, 3);
     let seen = seen.lock().unwrap();
     assert!(seen[1].contains("time limit"), "{}", seen[1]);
@@ -274,6 +281,7 @@ fn a_new_instruction_gets_a_goal_written_and_checked() {
         task: None,
         max_rounds: 3,
         trials: 4,
+        worker: None,
     };
     let out = synthesize(&client(&url, 5), &request, None).unwrap();
     assert_eq!(out.rounds, 2);

@@ -17,8 +17,14 @@ fn source(file: &str) -> String {
 }
 
 fn check(src: &str, g0: &GraphView, task: TaskGoal) -> VerifyReport {
-    let planner = Planner::compile(src, "planner.py", PlannerLimits::default()).unwrap();
-    verify(&planner, g0, codegraph_planner::Goal::Known(task), 9, 30)
+    let mut planner = Planner::compile(src, "planner.py", PlannerLimits::default()).unwrap();
+    verify(
+        &mut planner,
+        g0,
+        codegraph_planner::Goal::Known(task),
+        9,
+        30,
+    )
 }
 
 fn failed(report: &VerifyReport) -> Vec<&'static str> {
@@ -223,11 +229,11 @@ def goal(g0, g):
 
 #[test]
 fn a_new_instruction_is_verified_against_its_own_goal() {
-    let planner = Planner::compile(NEW_TASK, "new.py", PlannerLimits::default()).unwrap();
+    let mut planner = Planner::compile(NEW_TASK, "new.py", PlannerLimits::default()).unwrap();
     let goal = codegraph_planner::GoalCheck::compile(NEW_TASK, "new.py", PlannerLimits::default())
         .unwrap();
     let report = verify(
-        &planner,
+        &mut planner,
         &pnp_g0(),
         codegraph_planner::Goal::Custom(&goal),
         6,
@@ -241,7 +247,7 @@ fn a_new_instruction_is_verified_against_its_own_goal() {
     let goal =
         codegraph_planner::GoalCheck::compile(&trivial, "t.py", PlannerLimits::default()).unwrap();
     let report = verify(
-        &planner,
+        &mut planner,
         &pnp_g0(),
         codegraph_planner::Goal::Custom(&goal),
         3,

@@ -33,6 +33,8 @@ pub(crate) fn run(args: &SynthArgs) -> anyhow::Result<()> {
         task,
         max_rounds: args.rounds,
         trials: 12,
+        // LLM-written code is untrusted: candidates run in the sandbox worker.
+        worker: Some(super::plan::worker_command()?),
     };
     let outcome = synthesize(&HttpChat::new(endpoint), &request, Some(&args.cache))?;
     std::fs::write(&args.out, &outcome.source)

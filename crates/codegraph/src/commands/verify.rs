@@ -3,7 +3,7 @@
 use crate::cli::VerifyArgs;
 use anyhow::{bail, Context};
 use codegraph_core::SemanticGraph;
-use codegraph_planner::{verify, GraphView, Planner, PlannerLimits, TaskGoal};
+use codegraph_planner::{verify, GraphView, PlannerLimits, TaskGoal, WorkerPlanner};
 use codegraph_sim::{SimConfig, TaskKind};
 
 pub(crate) fn run(args: &VerifyArgs) -> anyhow::Result<()> {
@@ -28,9 +28,15 @@ pub(crate) fn run(args: &VerifyArgs) -> anyhow::Result<()> {
         .planner
         .file_name()
         .map_or_else(|| "planner.py".into(), |n| n.to_string_lossy().into_owned());
-    let planner = Planner::compile(&source, &filename, PlannerLimits::default())?;
+    // Untrusted until verified: run it in the sandbox worker.
+    let mut planner = WorkerPlanner::spawn(
+        super::plan::worker_command()?,
+        &source,
+        &filename,
+        PlannerLimits::default(),
+    )?;
     let report = verify(
-        &planner,
+        &mut planner,
         &GraphView::of(&g0),
         codegraph_planner::Goal::Known(goal),
         args.trials,
