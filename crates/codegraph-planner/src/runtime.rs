@@ -154,21 +154,7 @@ impl Planner {
 
     /// Calls `policy(graph)` once and validates what it returns.
     pub fn step(&self, view: &GraphView) -> Result<PlanStep> {
-        let limits = ResourceLimits {
-            max_duration: Some(Duration::from_millis(self.limits.time_ms)),
-            max_memory: usize::try_from(self.limits.max_memory_bytes).ok(),
-            max_recursion_depth: self.limits.max_recursion_depth,
-            ..ResourceLimits::default()
-        };
-        let mut printed = String::new();
-        let started = Instant::now();
-        let result = self.run.run(
-            vec![view_to_monty(view)],
-            ResourceTracker::new(limits),
-            PrintWriter::CollectString(&mut printed, Some(self.limits.max_output_bytes)),
-        );
-        let elapsed_us = u64::try_from(started.elapsed().as_micros()).unwrap_or(u64::MAX);
-        let value = result.map_err(|e| self.runtime_error(&e))?;
+        let (value, printed, elapsed_us) = self.run_input(view_to_monty(view))?;
         let (subtask, relevant, task_memory) = self.check_output(value, view)?;
         let done = subtask == "done";
         Ok(PlanStep {
@@ -179,6 +165,27 @@ impl Planner {
             elapsed_us,
             printed,
         })
+    }
+
+    /// Runs the compiled module once on `input` under the limits; returns its value, what it
+    /// printed and the time spent.
+    fn run_input(&self, input: MontyObject) -> Result<(MontyObject, String, u64)> {
+        let limits = ResourceLimits {
+            max_duration: Some(Duration::from_millis(self.limits.time_ms)),
+            max_memory: usize::try_from(self.limits.max_memory_bytes).ok(),
+            max_recursion_depth: self.limits.max_recursion_depth,
+            ..ResourceLimits::default()
+        };
+        let mut printed = String::new();
+        let started = Instant::now();
+        let result = self.run.run(
+            vec![input],
+            ResourceTracker::new(limits),
+            PrintWriter::CollectString(&mut printed, Some(self.limits.max_output_bytes)),
+        );
+        let elapsed_us = u64::try_from(started.elapsed().as_micros()).unwrap_or(u64::MAX);
+        let value = result.map_err(|e| self.runtime_error(&e))?;
+        Ok((value, printed, elapsed_us))
     }
 
     fn runtime_error(&self, e: &MontyException) -> PlannerError {
@@ -350,23 +357,8 @@ impl GoalCheck {
 
     /// `goal(g0, g)`.
     pub fn holds(&self, g0: &GraphView, g: &GraphView) -> Result<bool> {
-        let p = &self.0;
-        let limits = ResourceLimits {
-            max_duration: Some(Duration::from_millis(p.limits.time_ms)),
-            max_memory: usize::try_from(p.limits.max_memory_bytes).ok(),
-            max_recursion_depth: p.limits.max_recursion_depth,
-            ..ResourceLimits::default()
-        };
         let input = MontyObject::Tuple(vec![view_to_monty(g0), view_to_monty(g)]);
-        let mut printed = String::new();
-        let value = p
-            .run
-            .run(
-                vec![input],
-                ResourceTracker::new(limits),
-                PrintWriter::CollectString(&mut printed, Some(p.limits.max_output_bytes)),
-            )
-            .map_err(|e| p.runtime_error(&e))?;
+        let (value, _, _) = self.0.run_input(input)?;
         match value {
             MontyObject::Bool(b) => Ok(b),
             other => Err(PlannerError::InvalidOutput {

@@ -114,9 +114,14 @@ impl Segmenter for GroundTruthSegmenter {
         step: u64,
     ) -> codegraph_core::Result<Segmented> {
         let masks = Mask::split_instance_ids(&frame.ids, frame.width, frame.height)?;
-        let mut rng = Rng::new(
-            self.seed ^ step.wrapping_mul(0x9E37) ^ u64::from(view.as_str().len() as u32) << 40,
-        );
+        // Independent noise per (episode seed, step, view).
+        let view_hash = view
+            .as_str()
+            .bytes()
+            .fold(0xcbf2_9ce4_8422_2325u64, |h, b| {
+                (h ^ u64::from(b)).wrapping_mul(0x0100_0000_01b3)
+            });
+        let mut rng = Rng::new(self.seed ^ step.wrapping_mul(0x9E37_79B9) ^ view_hash);
         let mut detections = Vec::new();
         let mut robot = Mask::new(frame.width, frame.height)?;
         let mut gripper = Mask::new(frame.width, frame.height)?;

@@ -14,11 +14,15 @@ use std::collections::{BTreeMap, BTreeSet};
 /// `(node, view index) -> detection index`.
 pub(super) type Matches = BTreeMap<(ObjectId, usize), usize>;
 
-/// A node's expected mask in a view at this step.
-pub(super) struct Predicted {
-    mask: Mask,
+/// A node's expected mask in a view at this step: its last grounding (borrowed, with the
+/// geometry the grounding already caches) or, when carried, that grounding moved.
+pub(super) struct Predicted<'a> {
+    mask: std::borrow::Cow<'a, Mask>,
     summary: MaskSummary,
 }
+
+/// Per view, per detection: area, box and centroid, computed once per update.
+pub(super) type Summaries = [Vec<MaskSummary>];
 
 /// The held object and everything resting in or on it, transitively.
 pub(super) fn carried(graph: &SemanticGraph) -> BTreeSet<ObjectId> {
@@ -56,35 +60,45 @@ pub(super) fn attributes_agree(a: &BTreeMap<String, String>, b: &BTreeMap<String
 }
 
 /// Expected masks: the last grounding, moved with the gripper for carried objects.
-pub(super) fn predict(
-    tracker: &GraphTracker,
+pub(super) fn predict<'a>(
+    tracker: &'a GraphTracker,
     observed: &[ViewDetections],
-) -> BTreeMap<(ObjectId, ViewId), Predicted> {
+) -> BTreeMap<(ObjectId, ViewId), Predicted<'a>> {
     let carried = carried(&tracker.graph);
+    // The gripper's displacement per view since the last step.
+    let shifts: BTreeMap<&ViewId, (f32, f32)> = observed
+        .iter()
+        .filter_map(|v| {
+            let now = v.gripper.as_ref()?.centroid()?;
+            let before = tracker.gripper_centroids.get(&v.view)?;
+            Some((&v.view, (now.x - before.x, now.y - before.y)))
+        })
+        .collect();
     let mut out = BTreeMap::new();
     for node in tracker.graph.nodes() {
         for (view, grounding) in &node.views {
-            let shift = carried
-                .contains(&node.id)
-                .then(|| {
-                    let now = observed
-                        .iter()
-                        .find(|v| &v.view == view)?
-                        .gripper
-                        .as_ref()?
-                        .centroid()?;
-                    let before = tracker.gripper_centroids.get(view)?;
-                    Some((now.x - before.x, now.y - before.y))
-                })
-                .flatten();
-            let mask = match shift {
-                Some((dx, dy)) => grounding
-                    .mask()
-                    .translated(dx.round() as i32, dy.round() as i32),
-                None => grounding.mask().clone(),
+            let shift = shifts.get(view).filter(|_| carried.contains(&node.id));
+            let predicted = match shift {
+                Some(&(dx, dy)) => {
+                    let mask = grounding
+                        .mask()
+                        .translated(dx.round() as i32, dy.round() as i32);
+                    mask.summary().map(|summary| Predicted {
+                        mask: std::borrow::Cow::Owned(mask),
+                        summary,
+                    })
+                }
+                None => Some(Predicted {
+                    mask: std::borrow::Cow::Borrowed(grounding.mask()),
+                    summary: MaskSummary {
+                        area: grounding.area(),
+                        bbox: grounding.bbox(),
+                        centroid: grounding.centroid(),
+                    },
+                }),
             };
-            if let Some(summary) = mask.summary() {
-                out.insert((node.id.clone(), view.clone()), Predicted { mask, summary });
+            if let Some(p) = predicted {
+                out.insert((node.id.clone(), view.clone()), p);
             }
         }
     }
@@ -103,7 +117,8 @@ fn iou(a: &Mask, sa: &MaskSummary, b: &Mask, sb: &MaskSummary) -> f64 {
 pub(super) fn match_views(
     tracker: &GraphTracker,
     observed: &[ViewDetections],
-    prediction: &BTreeMap<(ObjectId, ViewId), Predicted>,
+    summaries: &Summaries,
+    prediction: &BTreeMap<(ObjectId, ViewId), Predicted<'_>>,
 ) -> Matches {
     let config = &tracker.config;
     let tau = f64::from(config.association.tau_vis);
@@ -111,16 +126,13 @@ pub(super) fn match_views(
     let nodes = tracker.graph.nodes();
     let mut matches = Matches::new();
     for (v, view) in observed.iter().enumerate() {
-        let summaries: Vec<Option<MaskSummary>> =
-            view.detections.iter().map(|d| d.mask.summary()).collect();
         let costs: Vec<Vec<Option<f64>>> = nodes
             .iter()
             .map(|node| {
                 view.detections
                     .iter()
-                    .zip(&summaries)
+                    .zip(&summaries[v])
                     .map(|(d, s)| {
-                        let s = s.as_ref()?;
                         if node.class != d.label
                             || !attributes_agree(&node.attributes, &d.attributes)
                         {
@@ -179,10 +191,11 @@ pub(super) fn match_views(
 pub(super) fn complete_across_views(
     tracker: &GraphTracker,
     observed: &[ViewDetections],
+    summaries: &Summaries,
     matches: &mut Matches,
 ) {
     let config = &tracker.config.association;
-    let centroid = |v: usize, d: usize| observed[v].detections[d].mask.centroid();
+    let centroid = |v: usize, d: usize| Some(summaries[v][d].centroid);
     for v in 0..observed.len() {
         let taken: BTreeSet<usize> = matches
             .iter()

@@ -142,9 +142,10 @@ impl GraphTracker {
             .collect();
 
         // Match detections to nodes, per view and then across views.
+        let summaries = crate::association::summarize(&observed)?;
         let prediction = matching::predict(self, &observed);
-        let mut matches = matching::match_views(self, &observed, &prediction);
-        matching::complete_across_views(self, &observed, &mut matches);
+        let mut matches = matching::match_views(self, &observed, &summaries, &prediction);
+        matching::complete_across_views(self, &observed, &summaries, &mut matches);
 
         let mut report = UpdateReport {
             step,
@@ -202,17 +203,18 @@ impl GraphTracker {
         }
 
         self.graph.step = step;
-        for node in self.graph.nodes().to_vec() {
-            let visible = self.seen_now.iter().any(|(id, _)| id == &node.id);
-            if let Some(n) = self.graph.node_mut(node.id.as_str()) {
+        let ids: Vec<ObjectId> = self.graph.nodes().iter().map(|n| n.id.clone()).collect();
+        for id in ids {
+            let visible = self.seen_now.iter().any(|(seen, _)| seen == &id);
+            if let Some(n) = self.graph.node_mut(id.as_str()) {
                 n.visible = visible;
             }
-            if visible && !was_visible.contains(&node.id) && !report.added.contains(&node.id) {
-                if !report.reappeared.contains(&node.id) {
-                    report.reappeared.push(node.id.clone());
+            if visible && !was_visible.contains(&id) && !report.added.contains(&id) {
+                if !report.reappeared.contains(&id) {
+                    report.reappeared.push(id);
                 }
-            } else if !visible && was_visible.contains(&node.id) {
-                report.hidden.push(node.id.clone());
+            } else if !visible && was_visible.contains(&id) {
+                report.hidden.push(id);
             }
         }
         report.matched.sort();

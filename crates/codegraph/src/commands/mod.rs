@@ -8,6 +8,8 @@ mod synth;
 mod verify;
 
 use crate::cli::{Cli, Command, SimCommand};
+use anyhow::Context;
+use codegraph_planner::WorkerCommand;
 
 pub(crate) fn run(cli: Cli) -> anyhow::Result<()> {
     match cli.command {
@@ -23,4 +25,19 @@ pub(crate) fn run(cli: Cli) -> anyhow::Result<()> {
             Ok(())
         }
     }
+}
+
+/// How to start the sandbox worker: `CODEGRAPH_PLANNER_WORKER`, else this binary.
+pub(crate) fn worker_command() -> anyhow::Result<WorkerCommand> {
+    if let Some(program) = std::env::var_os(crate::env::PLANNER_WORKER) {
+        return Ok(WorkerCommand {
+            program: program.into(),
+            args: Vec::new(),
+        });
+    }
+    let program = std::env::current_exe().context("cannot locate the codegraph executable")?;
+    Ok(WorkerCommand {
+        program,
+        args: vec!["planner-worker".into()],
+    })
 }

@@ -1,24 +1,10 @@
 //! `codegraph plan`: one planner step on a graph file.
 
+use super::worker_command;
 use crate::cli::PlanArgs;
 use anyhow::{bail, Context};
 use codegraph_core::SemanticGraph;
-use codegraph_planner::{GraphView, Planner, PlannerLimits, WorkerCommand, WorkerPlanner};
-
-/// How to start the sandbox worker: `CODEGRAPH_PLANNER_WORKER`, else this binary.
-pub(crate) fn worker_command() -> anyhow::Result<WorkerCommand> {
-    if let Some(program) = std::env::var_os(crate::env::PLANNER_WORKER) {
-        return Ok(WorkerCommand {
-            program: program.into(),
-            args: Vec::new(),
-        });
-    }
-    let program = std::env::current_exe().context("cannot locate the codegraph executable")?;
-    Ok(WorkerCommand {
-        program,
-        args: vec!["planner-worker".into()],
-    })
-}
+use codegraph_planner::{GraphView, Planner, PlannerLimits, WorkerPlanner};
 
 pub(crate) fn run(args: &PlanArgs) -> anyhow::Result<()> {
     let source = std::fs::read_to_string(&args.planner)

@@ -34,7 +34,7 @@ pub(crate) fn run(args: &SynthArgs) -> anyhow::Result<()> {
         max_rounds: args.rounds,
         trials: 12,
         // LLM-written code is untrusted: candidates run in the sandbox worker.
-        worker: Some(super::plan::worker_command()?),
+        worker: Some(super::worker_command()?),
     };
     let outcome = synthesize(&HttpChat::new(endpoint), &request, Some(&args.cache))?;
     std::fs::write(&args.out, &outcome.source)

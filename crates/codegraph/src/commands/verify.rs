@@ -30,7 +30,7 @@ pub(crate) fn run(args: &VerifyArgs) -> anyhow::Result<()> {
         .map_or_else(|| "planner.py".into(), |n| n.to_string_lossy().into_owned());
     // Untrusted until verified: run it in the sandbox worker.
     let mut planner = WorkerPlanner::spawn(
-        super::plan::worker_command()?,
+        super::worker_command()?,
         &source,
         &filename,
         PlannerLimits::default(),
