@@ -83,14 +83,19 @@ impl std::fmt::Debug for PolicyClient {
     }
 }
 
-fn open(url: &str) -> Result<WebSocket<TcpStream>, String> {
+fn open(url: &str, limits: &CodecLimits) -> Result<WebSocket<TcpStream>, String> {
     let authority = url
         .strip_prefix("ws://")
         .ok_or("only ws:// URLs are supported (openpi servers are plain websocket)")?;
     let host = authority.split('/').next().unwrap_or(authority);
     let stream = TcpStream::connect(host).map_err(|e| e.to_string())?;
     stream.set_nodelay(true).map_err(|e| e.to_string())?;
-    let (socket, _) = tungstenite::client(url, stream).map_err(|e| e.to_string())?;
+    // openpi sets no message size limit; ours is the codec's byte limit.
+    let config = tungstenite::protocol::WebSocketConfig::default()
+        .max_message_size(Some(limits.max_bytes))
+        .max_frame_size(Some(limits.max_bytes));
+    let (socket, _) =
+        tungstenite::client::client_with_config(url, stream, Some(config)).map_err(|e| e.to_string())?;
     Ok(socket)
 }
 
@@ -104,7 +109,7 @@ impl PolicyClient {
                     config.backoff_ms << (attempt - 1).min(6),
                 ));
             }
-            match open(url) {
+            match open(url, &config.limits) {
                 Ok(socket) => {
                     let mut client = Self {
                         url: url.to_owned(),

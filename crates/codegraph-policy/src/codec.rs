@@ -143,6 +143,15 @@ impl NdArray {
         }
     }
 
+    /// A `|u1` array (e.g. an HWC image) from its bytes.
+    pub fn from_u8(shape: Vec<usize>, data: Vec<u8>) -> Self {
+        Self {
+            dtype: DType::U8,
+            shape,
+            data,
+        }
+    }
+
     /// An array from f64 values.
     pub fn from_f64(shape: Vec<usize>, values: &[f64]) -> Self {
         Self {
@@ -202,6 +211,70 @@ impl Value {
         match self {
             Value::Map(entries) => entries.iter().find(|(k, _)| k == key).map(|(_, v)| v),
             _ => None,
+        }
+    }
+
+    /// The entry `key` of a map, mutably.
+    pub fn get_mut(&mut self, key: &str) -> Option<&mut Value> {
+        match self {
+            Value::Map(entries) => entries.iter_mut().find(|(k, _)| k == key).map(|(_, v)| v),
+            _ => None,
+        }
+    }
+
+    /// Sets `key` of a map (replacing it in place, or appending); no-op on non-maps.
+    pub fn insert(&mut self, key: &str, value: Value) {
+        if let Value::Map(entries) = self {
+            match entries.iter_mut().find(|(k, _)| k == key) {
+                Some((_, v)) => *v = value,
+                None => entries.push((key.to_owned(), value)),
+            }
+        }
+    }
+
+    /// Removes and returns `key` of a map.
+    pub fn remove(&mut self, key: &str) -> Option<Value> {
+        match self {
+            Value::Map(entries) => {
+                let i = entries.iter().position(|(k, _)| k == key)?;
+                Some(entries.remove(i).1)
+            }
+            _ => None,
+        }
+    }
+
+    /// The string, if this is one.
+    pub fn as_str(&self) -> Option<&str> {
+        match self {
+            Value::Str(s) => Some(s),
+            _ => None,
+        }
+    }
+
+    /// A number as f64 (ints, floats and numpy scalars of either).
+    pub fn as_f64(&self) -> Option<f64> {
+        match self {
+            Value::Int(i) => Some(*i as f64),
+            Value::Float(f) => Some(*f),
+            Value::Bool(b) => Some(f64::from(u8::from(*b))),
+            Value::Scalar(_, v) => v.as_f64(),
+            _ => None,
+        }
+    }
+
+    /// A short name of the variant, for error messages.
+    pub fn kind(&self) -> &'static str {
+        match self {
+            Value::Nil => "None",
+            Value::Bool(_) => "bool",
+            Value::Int(_) => "int",
+            Value::Float(_) => "float",
+            Value::Str(_) => "str",
+            Value::Bin(_) => "bytes",
+            Value::Array(_) => "list",
+            Value::Map(_) => "dict",
+            Value::NdArray(_) => "ndarray",
+            Value::Scalar(..) => "numpy scalar",
         }
     }
 }

@@ -1,0 +1,161 @@
+//! A policy server that sits in front of another one: each request is rewritten by a
+//! [`Transform`] (CodeGraph: graph, planner, masking, subtask prompt), forwarded to the upstream
+//! policy server, and its response returned with the transform's report added under one key.
+//! Each client connection gets its own transform state and its own upstream connection.
+
+use crate::client::{ClientConfig, PolicyClient, PolicyError};
+use crate::codec::Value;
+use crate::server::{Handler, Service};
+use std::time::Instant;
+
+/// Rewrites requests before they are forwarded.
+pub trait Transform: Send {
+    /// Rewrites `request` in place; returns a str-keyed map to add to the response (no numpy
+    /// arrays in it: openpi's `ActionChunkBroker` slices every array of a response per tick).
+    fn request(&mut self, request: &mut Value) -> Result<Value, String>;
+}
+
+/// Makes one transform per client connection.
+pub type TransformFactory = Box<dyn Fn() -> Box<dyn Transform> + Send + Sync>;
+
+/// Where to forward and how.
+pub struct Proxy {
+    upstream: String,
+    client: ClientConfig,
+    entry_key: String,
+    make: TransformFactory,
+}
+
+impl std::fmt::Debug for Proxy {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.debug_struct("Proxy")
+            .field("upstream", &self.upstream)
+            .field("entry_key", &self.entry_key)
+            .finish_non_exhaustive()
+    }
+}
+
+impl Proxy {
+    /// Forwards to `upstream` (`ws://host:port`), adding each transform's report under
+    /// `entry_key` of the response.
+    pub fn new(
+        upstream: impl Into<String>,
+        client: ClientConfig,
+        entry_key: impl Into<String>,
+        make: TransformFactory,
+    ) -> Self {
+        Self {
+            upstream: upstream.into(),
+            client,
+            entry_key: entry_key.into(),
+            make,
+        }
+    }
+}
+
+impl Service for Proxy {
+    /// Connects upstream for the new client. When the upstream is down, the client still gets
+    /// metadata (so openpi_client starts) and the first request reports the failure clearly.
+    fn connect(&self) -> (Value, Box<dyn Handler>) {
+        let upstream = PolicyClient::connect(&self.upstream, self.client);
+        let mut metadata = match &upstream {
+            Ok(c) if matches!(c.metadata(), Value::Map(_)) => c.metadata().clone(),
+            _ => Value::Map(Vec::new()),
+        };
+        metadata.insert(
+            &self.entry_key,
+            Value::Map(vec![
+                ("proxy".into(), Value::Str("codegraph".into())),
+                ("upstream".into(), Value::Str(self.upstream.clone())),
+                ("upstream_connected".into(), Value::Bool(upstream.is_ok())),
+            ]),
+        );
+        let handler = ProxyHandler {
+            url: self.upstream.clone(),
+            config: self.client,
+            upstream: upstream.ok(),
+            entry_key: self.entry_key.clone(),
+            transform: (self.make)(),
+        };
+        (metadata, Box::new(handler))
+    }
+}
+
+struct ProxyHandler {
+    url: String,
+    config: ClientConfig,
+    upstream: Option<PolicyClient>,
+    entry_key: String,
+    transform: Box<dyn Transform>,
+}
+
+impl ProxyHandler {
+    /// Forwards one request; after a lost connection, reconnects once and resends.
+    fn forward(&mut self, request: &Value) -> Result<Value, String> {
+        let mut retried = false;
+        loop {
+            let client = match &mut self.upstream {
+                Some(c) => c,
+                None => self.upstream.insert(
+                    PolicyClient::connect(&self.url, self.config)
+                        .map_err(|e| format!("upstream policy server unavailable: {e}"))?,
+                ),
+            };
+            match client.infer(request) {
+                Ok(response) => return Ok(response),
+                Err(PolicyError::Disconnected(reason)) if !retried => {
+                    eprintln!(
+                        "codegraph serve: upstream {} dropped ({reason}); reconnecting",
+                        self.url
+                    );
+                    self.upstream = None;
+                    retried = true;
+                }
+                Err(e) => {
+                    self.upstream = None;
+                    return Err(match e {
+                        PolicyError::Server { traceback } => {
+                            format!("upstream policy server {} failed:\n{traceback}", self.url)
+                        }
+                        other => format!("upstream policy server {}: {other}", self.url),
+                    });
+                }
+            }
+        }
+    }
+}
+
+impl Handler for ProxyHandler {
+    fn infer(&mut self, mut request: Value) -> Result<Value, String> {
+        let mut entry = self.transform.request(&mut request)?;
+        let started = Instant::now();
+        let mut response = self.forward(&request)?;
+        if !matches!(response, Value::Map(_)) {
+            return Err(format!(
+                "upstream policy server {} answered a {}, not a dict",
+                self.url,
+                response.kind()
+            ));
+        }
+        let upstream_ms = started.elapsed().as_secs_f64() * 1e3;
+        match entry.get_mut("timing_ms") {
+            Some(timing) => timing.insert("upstream", Value::Float(upstream_ms)),
+            None => entry.insert(
+                "timing_ms",
+                Value::Map(vec![("upstream".into(), Value::Float(upstream_ms))]),
+            ),
+        }
+        response.insert(&self.entry_key, entry);
+        Ok(response)
+    }
+}
+
+/// A transform that changes nothing (a plain relay; useful for tests and latency baselines).
+#[derive(Clone, Copy, Debug, Default)]
+pub struct Passthrough;
+
+impl Transform for Passthrough {
+    fn request(&mut self, _request: &mut Value) -> Result<Value, String> {
+        Ok(Value::Map(Vec::new()))
+    }
+}

@@ -1,0 +1,413 @@
+//! An openpi-compatible policy server (BRIEF 3.4): `GET /healthz` answers `200 OK\n`; a
+//! websocket client first gets one binary metadata frame, then one binary response per binary
+//! request. A failed request gets a text frame with the error, then close code 1011, exactly as
+//! openpi's `WebsocketPolicyServer`. Pings are answered while a request is being handled (the
+//! handler runs on its own thread), frames are unbounded up to the codec's byte limit, and the
+//! number of concurrent clients is bounded (extra ones get HTTP 503 before the upgrade).
+
+use crate::codec::{decode, encode, CodecLimits, Value};
+use std::collections::VecDeque;
+use std::io::{Read, Write};
+use std::net::{SocketAddr, TcpListener, TcpStream, ToSocketAddrs};
+use std::sync::atomic::{AtomicBool, AtomicUsize, Ordering};
+use std::sync::{mpsc, Arc};
+use std::time::{Duration, Instant};
+use tungstenite::protocol::frame::coding::CloseCode;
+use tungstenite::protocol::{CloseFrame, WebSocketConfig};
+use tungstenite::{Message, WebSocket};
+
+/// Answers the requests of one connection, in order.
+pub trait Handler: Send {
+    /// One request (a str-keyed map) to one response. An `Err` is sent to the client as a text
+    /// frame (it should read like a traceback: what failed and why) and ends the connection.
+    fn infer(&mut self, request: Value) -> Result<Value, String>;
+}
+
+/// Makes a handler (and its metadata frame) for each new connection.
+pub trait Service: Send + Sync {
+    /// Called once per websocket connection, after the handshake.
+    fn connect(&self) -> (Value, Box<dyn Handler>);
+}
+
+/// Server settings.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct ServerConfig {
+    /// Most concurrent websocket clients. Default 8.
+    pub max_clients: usize,
+    /// Longest wait for a client's HTTP request head. Default 10 s.
+    pub handshake_timeout: Duration,
+    /// Decoder limits (also the websocket message size limit).
+    pub limits: CodecLimits,
+}
+
+impl Default for ServerConfig {
+    fn default() -> Self {
+        Self {
+            max_clients: 8,
+            handshake_timeout: Duration::from_secs(10),
+            limits: CodecLimits::default(),
+        }
+    }
+}
+
+/// A bound, not yet running server.
+pub struct Server {
+    listener: TcpListener,
+    service: Arc<dyn Service>,
+    config: ServerConfig,
+}
+
+impl std::fmt::Debug for Server {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.debug_struct("Server")
+            .field("addr", &self.listener.local_addr().ok())
+            .field("config", &self.config)
+            .finish_non_exhaustive()
+    }
+}
+
+/// A server running on a background thread; dropping it stops accepting connections.
+#[derive(Debug)]
+pub struct ServerHandle {
+    addr: SocketAddr,
+    stop: Arc<AtomicBool>,
+    thread: Option<std::thread::JoinHandle<()>>,
+}
+
+impl ServerHandle {
+    /// The listening address.
+    pub fn addr(&self) -> SocketAddr {
+        self.addr
+    }
+
+    /// `ws://` URL of the server.
+    pub fn url(&self) -> String {
+        format!("ws://{}", self.addr)
+    }
+}
+
+impl Drop for ServerHandle {
+    fn drop(&mut self) {
+        self.stop.store(true, Ordering::SeqCst);
+        // Wake the blocking accept.
+        let _ = TcpStream::connect_timeout(&self.addr, Duration::from_secs(1));
+        if let Some(t) = self.thread.take() {
+            let _ = t.join();
+        }
+    }
+}
+
+impl Server {
+    /// Binds `addr` (use port 0 for any free port).
+    pub fn bind(
+        addr: impl ToSocketAddrs,
+        service: Arc<dyn Service>,
+        config: ServerConfig,
+    ) -> std::io::Result<Self> {
+        Ok(Self {
+            listener: TcpListener::bind(addr)?,
+            service,
+            config,
+        })
+    }
+
+    /// The bound address.
+    pub fn local_addr(&self) -> std::io::Result<SocketAddr> {
+        self.listener.local_addr()
+    }
+
+    /// Serves forever on this thread (one thread per connection).
+    pub fn run(self) -> std::io::Result<()> {
+        self.serve(&AtomicBool::new(false))
+    }
+
+    /// Serves on a background thread.
+    pub fn spawn(self) -> std::io::Result<ServerHandle> {
+        let addr = self.listener.local_addr()?;
+        let stop = Arc::new(AtomicBool::new(false));
+        let flag = Arc::clone(&stop);
+        let thread = std::thread::Builder::new()
+            .name("openpi-server".into())
+            .spawn(move || {
+                let _ = self.serve(&flag);
+            })?;
+        Ok(ServerHandle {
+            addr,
+            stop,
+            thread: Some(thread),
+        })
+    }
+
+    fn serve(self, stop: &AtomicBool) -> std::io::Result<()> {
+        let active = Arc::new(AtomicUsize::new(0));
+        for stream in self.listener.incoming() {
+            if stop.load(Ordering::SeqCst) {
+                return Ok(());
+            }
+            let Ok(stream) = stream else { continue };
+            let (service, config, active) =
+                (Arc::clone(&self.service), self.config, Arc::clone(&active));
+            let spawned = std::thread::Builder::new()
+                .name("openpi-connection".into())
+                .spawn(move || connection(stream, service.as_ref(), config, &active));
+            if let Err(e) = spawned {
+                eprintln!("codegraph serve: cannot start a connection thread: {e}");
+            }
+        }
+        Ok(())
+    }
+}
+
+/// What the HTTP request head asks for.
+#[derive(Debug, PartialEq, Eq)]
+enum Route {
+    Health,
+    Websocket,
+    NotWebsocket,
+    Malformed,
+}
+
+/// Peeks (without consuming) the request head, so the websocket handshake can still read it;
+/// returns the route and the bytes peeked.
+fn route(stream: &TcpStream, timeout: Duration) -> (Route, usize) {
+    let deadline = Instant::now() + timeout;
+    let mut buf = vec![0u8; 16 * 1024];
+    loop {
+        let n = match stream.peek(&mut buf) {
+            Ok(0) | Err(_) => return (Route::Malformed, 0),
+            Ok(n) => n,
+        };
+        let head = &buf[..n];
+        if let Some(end) = head.windows(4).position(|w| w == b"\r\n\r\n") {
+            return (classify(&String::from_utf8_lossy(&head[..end])), n);
+        }
+        if n == buf.len() || Instant::now() > deadline {
+            return (Route::Malformed, n);
+        }
+        std::thread::sleep(Duration::from_millis(2));
+    }
+}
+
+fn classify(head: &str) -> Route {
+    let mut lines = head.lines();
+    let mut request = lines.next().unwrap_or_default().split_whitespace();
+    let (Some(_method), Some(target)) = (request.next(), request.next()) else {
+        return Route::Malformed;
+    };
+    let path = target.split('?').next().unwrap_or(target);
+    if path == "/healthz" {
+        return Route::Health;
+    }
+    let upgrade = lines.any(|l| {
+        l.split_once(':').is_some_and(|(k, v)| {
+            k.trim().eq_ignore_ascii_case("upgrade") && v.to_ascii_lowercase().contains("websocket")
+        })
+    });
+    if upgrade {
+        Route::Websocket
+    } else {
+        Route::NotWebsocket
+    }
+}
+
+/// Answers a plain HTTP request and closes. The peeked request bytes are consumed first: closing
+/// a socket with unread input would reset the connection before the client reads the reply.
+fn http_reply(mut stream: &TcpStream, peeked: usize, status: &str, body: &str) {
+    let mut sink = vec![0u8; peeked];
+    let _ = stream.read_exact(&mut sink);
+    let _ = write!(
+        stream,
+        "HTTP/1.1 {status}\r\nContent-Type: text/plain\r\nContent-Length: {}\r\nConnection: close\r\n\r\n{body}",
+        body.len()
+    );
+    let _ = stream.flush();
+    let _ = stream.shutdown(std::net::Shutdown::Write);
+}
+
+/// Releases a client slot when the connection ends, however it ends.
+struct Slot<'a>(&'a AtomicUsize);
+
+impl Drop for Slot<'_> {
+    fn drop(&mut self) {
+        self.0.fetch_sub(1, Ordering::SeqCst);
+    }
+}
+
+fn connection(stream: TcpStream, service: &dyn Service, config: ServerConfig, active: &AtomicUsize) {
+    let _ = stream.set_read_timeout(Some(config.handshake_timeout));
+    let _ = stream.set_nodelay(true);
+    let (route, peeked) = route(&stream, config.handshake_timeout);
+    match route {
+        Route::Health => return http_reply(&stream, peeked, "200 OK", "OK\n"),
+        Route::NotWebsocket => {
+            return http_reply(
+                &stream,
+                peeked,
+                "426 Upgrade Required",
+                "this is an openpi websocket policy server: connect with openpi_client, or GET /healthz\n",
+            )
+        }
+        Route::Malformed => {
+            return http_reply(&stream, peeked, "400 Bad Request", "malformed request\n")
+        }
+        Route::Websocket => {}
+    }
+    if active.fetch_add(1, Ordering::SeqCst) >= config.max_clients {
+        active.fetch_sub(1, Ordering::SeqCst);
+        return http_reply(
+            &stream,
+            peeked,
+            "503 Service Unavailable",
+            &format!("busy: already serving {} clients\n", config.max_clients),
+        );
+    }
+    let _slot = Slot(active);
+    let ws_config = WebSocketConfig::default()
+        .max_message_size(Some(config.limits.max_bytes))
+        .max_frame_size(Some(config.limits.max_bytes));
+    let Ok(mut ws) = tungstenite::accept_with_config(stream, Some(ws_config)) else {
+        return;
+    };
+    let (metadata, handler) = service.connect();
+    if ws.send(Message::binary(encode(&metadata))).is_err() {
+        return;
+    }
+    if let Err(reason) = session(&mut ws, handler, &config.limits) {
+        fail(&mut ws, &reason);
+    }
+}
+
+/// Requests a client may send ahead of their responses (openpi clients send one at a time).
+const MAX_PIPELINED: usize = 4;
+
+/// Runs the request loop; `Err` carries the message for the client's error frame.
+fn session(
+    ws: &mut WebSocket<TcpStream>,
+    mut handler: Box<dyn Handler>,
+    limits: &CodecLimits,
+) -> Result<(), String> {
+    let (requests, inbox) = mpsc::channel::<Value>();
+    let (outbox, responses) = mpsc::channel::<Result<Value, String>>();
+    // The handler runs on its own thread so this one keeps answering pings meanwhile. A
+    // panicking handler drops `outbox`, which ends the connection with an error frame.
+    std::thread::Builder::new()
+        .name("openpi-handler".into())
+        .spawn(move || {
+            for request in inbox {
+                if outbox.send(handler.infer(request)).is_err() {
+                    return;
+                }
+            }
+        })
+        .map_err(|e| format!("cannot start the request handler: {e}"))?;
+    let mut pending: VecDeque<Value> = VecDeque::new();
+    let mut busy = false;
+    loop {
+        if busy {
+            match responses.recv_timeout(Duration::from_millis(5)) {
+                Ok(Ok(response)) => {
+                    ws.send(Message::binary(encode(&response)))
+                        .map_err(|e| e.to_string())?;
+                    busy = false;
+                }
+                Ok(Err(reason)) => return Err(reason),
+                Err(mpsc::RecvTimeoutError::Timeout) => {}
+                Err(mpsc::RecvTimeoutError::Disconnected) => {
+                    return Err("internal error: the request handler crashed".into())
+                }
+            }
+        }
+        if !busy {
+            if let Some(next) = pending.pop_front() {
+                requests
+                    .send(next)
+                    .map_err(|_| "internal error: the request handler stopped".to_owned())?;
+                busy = true;
+            }
+        }
+        let tick = if busy { 1 } else { 200 };
+        let _ = ws
+            .get_ref()
+            .set_read_timeout(Some(Duration::from_millis(tick)));
+        match ws.read() {
+            Ok(Message::Binary(bytes)) => {
+                let request = decode(&bytes, limits).map_err(|e| format!("bad request: {e}"))?;
+                if !matches!(request, Value::Map(_)) {
+                    return Err(format!(
+                        "bad request: expected a dict of observations, got a {}",
+                        request.kind()
+                    ));
+                }
+                if pending.len() >= MAX_PIPELINED {
+                    return Err(format!(
+                        "bad request: more than {MAX_PIPELINED} requests sent without waiting for responses"
+                    ));
+                }
+                pending.push_back(request);
+            }
+            Ok(Message::Text(_)) => {
+                return Err(
+                    "bad request: requests must be binary msgpack frames, not text".to_owned(),
+                )
+            }
+            Ok(Message::Close(_)) | Err(tungstenite::Error::ConnectionClosed) => return Ok(()),
+            Ok(_) => {
+                // Pings are queued for a pong by tungstenite; push it out now.
+                let _ = ws.flush();
+            }
+            Err(tungstenite::Error::Io(e))
+                if matches!(
+                    e.kind(),
+                    std::io::ErrorKind::WouldBlock | std::io::ErrorKind::TimedOut
+                ) =>
+            {
+                let _ = ws.flush();
+            }
+            Err(tungstenite::Error::Capacity(e)) => return Err(format!("bad request: {e}")),
+            Err(tungstenite::Error::Protocol(e)) => return Err(format!("bad request: {e}")),
+            Err(_) => return Ok(()),
+        }
+    }
+}
+
+/// openpi's failure path: a text frame, then close 1011, then drain until the client closes.
+fn fail(ws: &mut WebSocket<TcpStream>, reason: &str) {
+    let _ = ws.send(Message::text(reason));
+    let _ = ws.close(Some(CloseFrame {
+        code: CloseCode::Error,
+        reason: "Internal server error. Traceback included in previous frame.".into(),
+    }));
+    let deadline = Instant::now() + Duration::from_secs(2);
+    let _ = ws
+        .get_ref()
+        .set_read_timeout(Some(Duration::from_millis(50)));
+    while Instant::now() < deadline {
+        match ws.read() {
+            Ok(_) => {}
+            Err(tungstenite::Error::Io(e))
+                if matches!(
+                    e.kind(),
+                    std::io::ErrorKind::WouldBlock | std::io::ErrorKind::TimedOut
+                ) => {}
+            Err(_) => return,
+        }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn routes_health_websocket_and_plain_http() {
+        assert_eq!(classify("GET /healthz HTTP/1.1\r\nHost: x"), Route::Health);
+        assert_eq!(classify("GET /healthz?probe=1 HTTP/1.1"), Route::Health);
+        assert_eq!(
+            classify("GET / HTTP/1.1\r\nHost: x\r\nConnection: Upgrade\r\nUpgrade: WebSocket"),
+            Route::Websocket
+        );
+        assert_eq!(classify("GET / HTTP/1.1\r\nHost: x"), Route::NotWebsocket);
+        assert_eq!(classify("garbage"), Route::Malformed);
+        assert_eq!(classify(""), Route::Malformed);
+    }
+}

@@ -1,0 +1,356 @@
+//! The policy server and the proxy, driven by our client and by raw websocket/TCP clients.
+
+#![allow(clippy::unwrap_used)]
+
+use codegraph_policy::{
+    decode, encode, ClientConfig, CodecLimits, Handler, NdArray, Passthrough, PolicyClient,
+    PolicyError, Proxy, Server, ServerConfig, ServerHandle, Service, Value,
+};
+use std::io::{Read, Write};
+use std::net::{TcpListener, TcpStream};
+use std::sync::Arc;
+use std::time::{Duration, Instant};
+use tungstenite::Message;
+
+/// Counts requests per connection; `fail` makes the handler fail, `sleep_ms` slows it.
+struct Counter {
+    n: i64,
+    sleep_ms: u64,
+}
+
+impl Handler for Counter {
+    fn infer(&mut self, request: Value) -> Result<Value, String> {
+        self.n += 1;
+        std::thread::sleep(Duration::from_millis(self.sleep_ms));
+        if request.get("fail").is_some() {
+            return Err("Traceback (most recent call last):\nValueError: asked to fail".into());
+        }
+        if request.get("panic").is_some() {
+            panic!("handler bug");
+        }
+        let echo = request.get("image").cloned().unwrap_or(Value::Nil);
+        Ok(Value::Map(vec![
+            (
+                "actions".into(),
+                Value::NdArray(NdArray::from_f64(vec![10, 7], &[self.n as f64; 70])),
+            ),
+            ("request".into(), Value::Int(self.n)),
+            ("echo_len".into(), Value::Int(image_len(&echo))),
+        ]))
+    }
+}
+
+fn image_len(v: &Value) -> i64 {
+    match v {
+        Value::NdArray(a) => a.data.len() as i64,
+        _ => 0,
+    }
+}
+
+struct Counting {
+    sleep_ms: u64,
+}
+
+impl Service for Counting {
+    fn connect(&self) -> (Value, Box<dyn Handler>) {
+        (
+            Value::Map(vec![("model".into(), Value::Str("counter".into()))]),
+            Box::new(Counter {
+                n: 0,
+                sleep_ms: self.sleep_ms,
+            }),
+        )
+    }
+}
+
+fn spawn(service: impl Service + 'static, config: ServerConfig) -> ServerHandle {
+    Server::bind("127.0.0.1:0", Arc::new(service), config)
+        .unwrap()
+        .spawn()
+        .unwrap()
+}
+
+fn fast() -> ClientConfig {
+    ClientConfig {
+        connect_attempts: 2,
+        backoff_ms: 20,
+        infer_timeout: Duration::from_secs(10),
+        ping_interval: Duration::from_millis(100),
+        ..ClientConfig::default()
+    }
+}
+
+fn request() -> Value {
+    Value::Map(vec![("prompt".into(), Value::Str("go".into()))])
+}
+
+fn http_get(addr: std::net::SocketAddr, path: &str) -> String {
+    let mut s = TcpStream::connect(addr).unwrap();
+    write!(s, "GET {path} HTTP/1.1\r\nHost: x\r\n\r\n").unwrap();
+    let mut out = String::new();
+    s.read_to_string(&mut out).unwrap();
+    out
+}
+
+fn raw_client(url: &str) -> tungstenite::WebSocket<tungstenite::stream::MaybeTlsStream<TcpStream>> {
+    let (mut ws, _) = tungstenite::connect(url).unwrap();
+    assert!(matches!(ws.read().unwrap(), Message::Binary(_)), "metadata first");
+    ws
+}
+
+/// Reads until the server's text frame and close code.
+fn read_failure(
+    ws: &mut tungstenite::WebSocket<tungstenite::stream::MaybeTlsStream<TcpStream>>,
+) -> (String, Option<u16>) {
+    let mut text = String::new();
+    loop {
+        match ws.read() {
+            Ok(Message::Text(t)) => text = t.to_string(),
+            Ok(Message::Close(frame)) => return (text, frame.map(|f| f.code.into())),
+            Ok(_) => {}
+            Err(_) => return (text, None),
+        }
+    }
+}
+
+#[test]
+fn healthz_and_plain_http() {
+    let server = spawn(Counting { sleep_ms: 0 }, ServerConfig::default());
+    let ok = http_get(server.addr(), "/healthz");
+    assert!(ok.starts_with("HTTP/1.1 200 OK"), "{ok}");
+    assert!(ok.ends_with("\r\n\r\nOK\n"), "{ok}");
+    let other = http_get(server.addr(), "/");
+    assert!(other.starts_with("HTTP/1.1 426"), "{other}");
+}
+
+#[test]
+fn metadata_first_then_one_response_per_request() {
+    let server = spawn(Counting { sleep_ms: 0 }, ServerConfig::default());
+    let mut client = PolicyClient::connect(&server.url(), fast()).unwrap();
+    assert_eq!(
+        client.metadata().get("model"),
+        Some(&Value::Str("counter".into()))
+    );
+    for n in 1..=3 {
+        let r = client.infer(&request()).unwrap();
+        assert_eq!(r.get("request"), Some(&Value::Int(n)));
+    }
+}
+
+#[test]
+fn handler_errors_are_a_text_frame_then_close_1011() {
+    let server = spawn(Counting { sleep_ms: 0 }, ServerConfig::default());
+    let mut ws = raw_client(&server.url());
+    let bad = Value::Map(vec![("fail".into(), Value::Bool(true))]);
+    ws.send(Message::binary(encode(&bad))).unwrap();
+    let (text, code) = read_failure(&mut ws);
+    assert!(text.contains("ValueError: asked to fail"), "{text}");
+    assert_eq!(code, Some(1011));
+    // Our client surfaces it as a server error.
+    let mut client = PolicyClient::connect(&server.url(), fast()).unwrap();
+    let err = client.infer(&bad).unwrap_err();
+    assert!(matches!(err, PolicyError::Server { .. }), "{err}");
+}
+
+#[test]
+fn a_panicking_handler_ends_only_its_connection() {
+    let server = spawn(Counting { sleep_ms: 0 }, ServerConfig::default());
+    let mut ws = raw_client(&server.url());
+    let boom = Value::Map(vec![("panic".into(), Value::Bool(true))]);
+    ws.send(Message::binary(encode(&boom))).unwrap();
+    let (text, code) = read_failure(&mut ws);
+    assert!(text.contains("handler crashed"), "{text}");
+    assert_eq!(code, Some(1011));
+    let mut client = PolicyClient::connect(&server.url(), fast()).unwrap();
+    assert!(client.infer(&request()).is_ok());
+}
+
+#[test]
+fn garbage_clients_get_an_error_and_the_server_keeps_serving() {
+    let server = spawn(Counting { sleep_ms: 0 }, ServerConfig::default());
+    let cases: Vec<(Message, &str)> = vec![
+        (Message::binary(vec![0x92, 0x01]), "malformed msgpack"),
+        (Message::binary(encode(&Value::Int(3))), "expected a dict"),
+        (Message::text("{\"prompt\": 1}"), "binary msgpack"),
+        (
+            Message::binary({
+                let mut b = encode(&request());
+                b.push(0);
+                b
+            }),
+            "trailing",
+        ),
+    ];
+    for (msg, expected) in cases {
+        let mut ws = raw_client(&server.url());
+        ws.send(msg).unwrap();
+        let (text, code) = read_failure(&mut ws);
+        assert!(text.contains(expected), "{expected}: {text}");
+        assert_eq!(code, Some(1011));
+    }
+    // Not even websocket: random bytes on the socket.
+    let mut s = TcpStream::connect(server.addr()).unwrap();
+    s.write_all(b"\x16\x03\x01 not http at all\r\n\r\n").unwrap();
+    let mut out = String::new();
+    let _ = s.read_to_string(&mut out);
+    assert!(out.starts_with("HTTP/1.1 4"), "{out}");
+    let mut client = PolicyClient::connect(&server.url(), fast()).unwrap();
+    assert!(client.infer(&request()).is_ok());
+}
+
+#[test]
+fn pings_are_answered_while_a_request_is_handled() {
+    let server = spawn(Counting { sleep_ms: 800 }, ServerConfig::default());
+    let mut ws = raw_client(&server.url());
+    ws.send(Message::binary(encode(&request()))).unwrap();
+    std::thread::sleep(Duration::from_millis(100));
+    let sent = Instant::now();
+    ws.send(Message::Ping(b"alive?".to_vec().into())).unwrap();
+    loop {
+        match ws.read().unwrap() {
+            Message::Pong(payload) => {
+                assert_eq!(&payload[..], b"alive?");
+                assert!(sent.elapsed() < Duration::from_millis(500), "pong came late");
+                break;
+            }
+            Message::Binary(_) => panic!("the response came before the pong"),
+            _ => {}
+        }
+    }
+    assert!(matches!(ws.read().unwrap(), Message::Binary(_)));
+}
+
+#[test]
+fn large_frames_pass() {
+    let server = spawn(Counting { sleep_ms: 0 }, ServerConfig::default());
+    let mut client = PolicyClient::connect(&server.url(), fast()).unwrap();
+    // 24 MiB: above tungstenite's default 16 MiB frame limit.
+    let big = NdArray::from_u8(vec![2048, 4096, 3], vec![7; 2048 * 4096 * 3]);
+    let r = client
+        .infer(&Value::Map(vec![("image".into(), Value::NdArray(big))]))
+        .unwrap();
+    assert_eq!(r.get("echo_len"), Some(&Value::Int(2048 * 4096 * 3)));
+}
+
+#[test]
+fn two_clients_at_once_have_their_own_state_and_extra_clients_are_refused() {
+    let server = spawn(
+        Counting { sleep_ms: 300 },
+        ServerConfig {
+            max_clients: 2,
+            ..ServerConfig::default()
+        },
+    );
+    let url = server.url();
+    let started = Instant::now();
+    let threads: Vec<_> = (0..2)
+        .map(|_| {
+            let url = url.clone();
+            std::thread::spawn(move || {
+                let mut c = PolicyClient::connect(&url, fast()).unwrap();
+                let a = c.infer(&request()).unwrap();
+                let b = c.infer(&request()).unwrap();
+                (a.get("request").cloned(), b.get("request").cloned(), c)
+            })
+        })
+        .collect();
+    std::thread::sleep(Duration::from_millis(150));
+    // A third client while two are connected: HTTP 503 before the upgrade.
+    let err = tungstenite::connect(&url).unwrap_err();
+    assert!(err.to_string().contains("503"), "{err}");
+    let mut held = Vec::new();
+    for t in threads {
+        let (a, b, c) = t.join().unwrap();
+        assert_eq!((a, b), (Some(Value::Int(1)), Some(Value::Int(2))));
+        held.push(c);
+    }
+    // Served concurrently: two clients x two 300 ms requests in well under 4 x 300 ms.
+    assert!(started.elapsed() < Duration::from_millis(1100));
+    drop(held);
+    std::thread::sleep(Duration::from_millis(300));
+    assert!(PolicyClient::connect(&url, fast()).is_ok(), "slots are freed");
+}
+
+#[test]
+fn the_proxy_relays_and_adds_its_entry() {
+    let upstream = spawn(Counting { sleep_ms: 0 }, ServerConfig::default());
+    let proxy = Proxy::new(
+        upstream.url(),
+        fast(),
+        "codegraph",
+        Box::new(|| Box::new(Passthrough)),
+    );
+    let proxy = spawn(proxy, ServerConfig::default());
+    let mut client = PolicyClient::connect(&proxy.url(), fast()).unwrap();
+    assert_eq!(
+        client.metadata().get("model"),
+        Some(&Value::Str("counter".into())),
+        "the upstream's metadata is forwarded"
+    );
+    let r = client.infer(&request()).unwrap();
+    assert_eq!(codegraph_policy::actions(&r).unwrap().len(), 10);
+    let entry = r.get("codegraph").unwrap();
+    assert!(entry.get("timing_ms").unwrap().get("upstream").is_some());
+}
+
+/// An upstream that accepts connections on `listener` and drops each after `die_after`
+/// requests; stops listening when `die_after` connections have been served.
+fn dying_upstream(listener: TcpListener, die_after: usize, connections: usize) {
+    std::thread::spawn(move || {
+        for stream in listener.incoming().take(connections) {
+            let Ok(stream) = stream else { return };
+            let Ok(mut ws) = tungstenite::accept(stream) else {
+                return;
+            };
+            let _ = ws.send(Message::binary(encode(&Value::Map(vec![]))));
+            for _ in 0..die_after {
+                let Ok(Message::Binary(bytes)) = ws.read() else {
+                    return;
+                };
+                decode(&bytes, &CodecLimits::default()).unwrap();
+                let reply = Value::Map(vec![(
+                    "actions".into(),
+                    Value::NdArray(NdArray::from_f64(vec![1, 2], &[0.0, 1.0])),
+                )]);
+                let _ = ws.send(Message::binary(encode(&reply)));
+            }
+        }
+    });
+}
+
+#[test]
+fn the_proxy_reports_an_upstream_that_is_down_or_dies() {
+    // Down at start: the client still gets metadata, then a clear error at the first request.
+    let port = TcpListener::bind("127.0.0.1:0")
+        .unwrap()
+        .local_addr()
+        .unwrap()
+        .port();
+    let dead = format!("ws://127.0.0.1:{port}");
+    let proxy = spawn(
+        Proxy::new(&dead, fast(), "codegraph", Box::new(|| Box::new(Passthrough))),
+        ServerConfig::default(),
+    );
+    let mut client = PolicyClient::connect(&proxy.url(), fast()).unwrap();
+    let meta = client.metadata().get("codegraph").unwrap();
+    assert_eq!(meta.get("upstream_connected"), Some(&Value::Bool(false)));
+    let err = client.infer(&request()).unwrap_err().to_string();
+    assert!(err.contains("unavailable") && err.contains(&dead), "{err}");
+
+    // Dies mid-run and comes back: one transparent reconnect.
+    let listener = TcpListener::bind("127.0.0.1:0").unwrap();
+    let url = format!("ws://{}", listener.local_addr().unwrap());
+    dying_upstream(listener, 1, 2);
+    let proxy = spawn(
+        Proxy::new(&url, fast(), "codegraph", Box::new(|| Box::new(Passthrough))),
+        ServerConfig::default(),
+    );
+    let mut client = PolicyClient::connect(&proxy.url(), fast()).unwrap();
+    assert!(client.infer(&request()).is_ok());
+    assert!(client.infer(&request()).is_ok(), "reconnected once");
+    // Then dies for good: the client gets the error, the proxy stays up.
+    let err = client.infer(&request()).unwrap_err().to_string();
+    assert!(err.contains("unavailable"), "{err}");
+    let health = http_get(proxy.addr(), "/healthz");
+    assert!(health.starts_with("HTTP/1.1 200"), "{health}");
+}
