@@ -117,8 +117,8 @@ impl Server {
     }
 
     /// Serves forever on this thread (one thread per connection).
-    pub fn run(self) -> std::io::Result<()> {
-        self.serve(&AtomicBool::new(false))
+    pub fn run(self) {
+        self.serve(&AtomicBool::new(false));
     }
 
     /// Serves on a background thread.
@@ -129,7 +129,7 @@ impl Server {
         let thread = std::thread::Builder::new()
             .name("openpi-server".into())
             .spawn(move || {
-                let _ = self.serve(&flag);
+                self.serve(&flag);
             })?;
         Ok(ServerHandle {
             addr,
@@ -138,11 +138,11 @@ impl Server {
         })
     }
 
-    fn serve(self, stop: &AtomicBool) -> std::io::Result<()> {
+    fn serve(self, stop: &AtomicBool) {
         let active = Arc::new(AtomicUsize::new(0));
         for stream in self.listener.incoming() {
             if stop.load(Ordering::SeqCst) {
-                return Ok(());
+                return;
             }
             let Ok(stream) = stream else { continue };
             let (service, config, active) =
@@ -154,7 +154,6 @@ impl Server {
                 eprintln!("codegraph serve: cannot start a connection thread: {e}");
             }
         }
-        Ok(())
     }
 }
 
