@@ -25,9 +25,7 @@ impl Handler for Counter {
         if request.get("fail").is_some() {
             return Err("Traceback (most recent call last):\nValueError: asked to fail".into());
         }
-        if request.get("panic").is_some() {
-            panic!("handler bug");
-        }
+        assert!(request.get("panic").is_none(), "handler bug");
         let echo = request.get("image").cloned().unwrap_or(Value::Nil);
         Ok(Value::Map(vec![
             (
