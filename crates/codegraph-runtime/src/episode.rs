@@ -252,33 +252,51 @@ impl Loop {
         keep_robot: bool,
     ) -> Result<Vec<u8>> {
         let frame = &self.frames[v];
-        let mut keep = Mask::new(frame.width, frame.height)?;
-        for id in relevant {
-            if let Some(g) = graph
-                .node(id.as_str())
-                .and_then(|n| n.views.get(&self.views[v]))
-            {
-                keep.union_in_place(g.mask())?;
-            }
-        }
-        if keep_robot {
-            keep.union_in_place(&self.robot_masks[v])?;
-        }
         let mut rgb = frame.rgb.clone();
-        for (i, px) in rgb.chunks_exact_mut(3).enumerate() {
-            let (x, y) = (
-                (i % frame.width as usize) as u32,
-                (i / frame.width as usize) as u32,
-            );
-            if !keep.get(x, y) {
-                px.fill(0);
-            }
-        }
+        let robot = keep_robot.then_some(&self.robot_masks[v]);
+        mask_rgb(
+            &mut rgb,
+            frame.width,
+            frame.height,
+            graph,
+            &self.views[v],
+            relevant,
+            robot,
+        )?;
         Ok(rgb)
     }
 }
 
-fn elapsed_us(t: Instant) -> u64 {
+/// The clutter-free visual cue: blacks out every pixel of a row-major RGB image of `view`
+/// outside the relevant objects' masks in `graph` (and outside `robot`, when given).
+pub(crate) fn mask_rgb(
+    rgb: &mut [u8],
+    width: u32,
+    height: u32,
+    graph: &SemanticGraph,
+    view: &ViewId,
+    relevant: &[ObjectId],
+    robot: Option<&Mask>,
+) -> Result<()> {
+    let mut keep = Mask::new(width, height)?;
+    for id in relevant {
+        if let Some(g) = graph.node(id.as_str()).and_then(|n| n.views.get(view)) {
+            keep.union_in_place(g.mask())?;
+        }
+    }
+    if let Some(robot) = robot {
+        keep.union_in_place(robot)?;
+    }
+    for (i, px) in rgb.chunks_exact_mut(3).enumerate() {
+        let (x, y) = ((i % width as usize) as u32, (i / width as usize) as u32);
+        if !keep.get(x, y) {
+            px.fill(0);
+        }
+    }
+    Ok(())
+}
+
+pub(crate) fn elapsed_us(t: Instant) -> u64 {
     u64::try_from(t.elapsed().as_micros()).unwrap_or(u64::MAX)
 }
 

@@ -15,6 +15,12 @@ pub enum RuntimeError {
     /// The simulator or executor failed.
     #[error(transparent)]
     Sim(#[from] codegraph_sim::SimError),
+    /// A request `codegraph serve` cannot use.
+    #[error("bad request: {0}")]
+    Request(String),
+    /// The openpi wire protocol or a remote policy failed.
+    #[error(transparent)]
+    Policy(#[from] codegraph_policy::PolicyError),
     /// A bad option.
     #[error("invalid option: {0}")]
     Invalid(String),

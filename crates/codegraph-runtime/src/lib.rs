@@ -9,6 +9,7 @@ mod eval;
 mod perception;
 mod replay;
 mod report;
+mod serve;
 
 pub use episode::{
     initial_graph, reference_planner, run_episode, EpisodeConfig, EpisodeResult, KeyFrame, Method,
@@ -23,3 +24,7 @@ pub use perception::{
 };
 pub use replay::{replay, ReplayReport};
 pub use report::{contact_sheet_svg, success_chart_svg};
+pub use serve::{
+    CodeGraphServe, CodeGraphTransform, PlannerSource, ServeConfig, ViewKeys, ENTRY_KEY,
+    GRIPPER_KEY, SEGMENTATION_KEY,
+};

@@ -82,14 +82,19 @@ impl GroundTruthSegmenter {
 
 /// Appearance embedding from the pixels under a mask: mean normalized RGB and brightness.
 fn embedding(frame: &Frame, mask: &Mask) -> Vec<f32> {
+    crop_embedding(&frame.rgb, frame.width, mask)
+}
+
+/// [`embedding`] of a row-major RGB image `width` pixels wide.
+pub(crate) fn crop_embedding(rgb: &[u8], width: u32, mask: &Mask) -> Vec<f32> {
     let (mut sum, mut n) = ([0f64; 3], 0f64);
     if let Some(b) = mask.bbox() {
         for y in b.y0..b.y1 {
             for x in b.x0..b.x1 {
                 if mask.get(x, y) {
-                    let i = 3 * (y as usize * frame.width as usize + x as usize);
+                    let i = 3 * (y as usize * width as usize + x as usize);
                     for (c, total) in sum.iter_mut().enumerate() {
-                        *total += f64::from(frame.rgb[i + c]);
+                        *total += f64::from(rgb.get(i + c).copied().unwrap_or(0));
                     }
                     n += 1.0;
                 }

@@ -24,12 +24,53 @@ pub(crate) enum Command {
     Verify(VerifyArgs),
     /// Run one planner step: policy(graph) on a graph JSON file.
     Plan(PlanArgs),
+    /// An openpi-compatible policy server in front of a real VLA server: graph, planner,
+    /// masked images and the subtask prompt, then the VLA's actions.
+    Serve(ServeArgs),
     /// The built-in simulator.
     #[command(subcommand)]
     Sim(SimCommand),
     /// Serve planner calls over stdin/stdout (internal: the sandbox worker process).
     #[command(hide = true)]
     PlannerWorker,
+}
+
+#[derive(Debug, clap::Args)]
+pub(crate) struct ServeArgs {
+    /// Address to listen on.
+    #[arg(long, default_value = "0.0.0.0:8000")]
+    pub(crate) listen: String,
+    /// The real VLA server (an openpi websocket server), e.g. ws://gpu-box:8000.
+    #[arg(long)]
+    pub(crate) upstream: String,
+    /// The planner (Python defining `policy(graph)`); without it, one is synthesized by the
+    /// LLM endpoint at the first request of each instruction.
+    #[arg(long)]
+    pub(crate) planner: Option<std::path::PathBuf>,
+    /// Request keys of the views: libero, droid, or view=key,view=key (default: detected).
+    #[arg(long)]
+    pub(crate) views: Option<String>,
+    /// OpenAI-compatible base URL for synthesis (default: $OPENAI_BASE_URL).
+    #[arg(long)]
+    pub(crate) base_url: Option<String>,
+    /// Model name for synthesis.
+    #[arg(long)]
+    pub(crate) model: Option<String>,
+    /// Cache directory for synthesized planners.
+    #[arg(long, default_value = ".codegraph-cache/planners")]
+    pub(crate) cache: std::path::PathBuf,
+    /// Black out the robot's own pixels too (ids listed under `robot`).
+    #[arg(long)]
+    pub(crate) hide_robot: bool,
+    /// Most concurrent robot clients.
+    #[arg(long, default_value_t = 8)]
+    pub(crate) max_clients: usize,
+    /// Longest wait for one upstream inference, in seconds.
+    #[arg(long, default_value_t = 60)]
+    pub(crate) upstream_timeout_secs: u64,
+    /// Run the planner in this process instead of the sandbox worker (trusted planners only).
+    #[arg(long)]
+    pub(crate) in_process: bool,
 }
 
 #[derive(Debug, clap::Args)]

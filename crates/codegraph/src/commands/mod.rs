@@ -3,6 +3,7 @@
 mod demo;
 mod eval;
 mod plan;
+mod serve;
 mod sim;
 mod synth;
 mod verify;
@@ -19,6 +20,7 @@ pub(crate) fn run(cli: Cli) -> anyhow::Result<()> {
         Command::Plan(args) => plan::run(&args),
         Command::Verify(args) => verify::run(&args),
         Command::Synth(args) => synth::run(&args),
+        Command::Serve(args) => serve::run(&args),
         Command::Sim(SimCommand::Render(args)) => sim::render(&args),
         Command::PlannerWorker => {
             codegraph_planner::serve_worker(std::io::stdin().lock(), std::io::stdout().lock())?;

@@ -1,0 +1,517 @@
+//! `codegraph serve`'s request transform: each openpi request updates this connection's
+//! semantic graph, runs the planner, masks the camera images to the relevant objects, and
+//! replaces the prompt with the subtask before the proxy forwards it to the real VLA.
+//!
+//! The request keeps its openpi keys. CodeGraph reads, and removes before forwarding:
+//! - [`SEGMENTATION_KEY`]: per image key, `{"ids": (H, W) int array (0 = nothing), "objects":
+//!   [{"id", "label", "color"?, "score"?, "embedding"?}], "robot": [ids]?, "gripper": [ids]?}`;
+//!   the instance segmentation of that image (from the robot's own segmenter, or a test).
+//! - [`GRIPPER_KEY`]: bool, the gripper is closed (else DROID's `observation/gripper_position`
+//!   > 0.5, else open).
+//!
+//! The instruction is the request's `prompt`; a different prompt starts a new task (new `G_0`,
+//! empty task memory).
+
+use crate::episode::{elapsed_us, mask_rgb};
+use crate::error::{Result, RuntimeError};
+use crate::perception::{crop_embedding, InstructionRelevance};
+use codegraph_core::{
+    Detection, GraphTracker, Mask, Observation, SemanticGraph, TrackerConfig,
+    ViewDetections, ViewId,
+};
+use codegraph_planner::{
+    synthesize, Endpoint, GraphView, HttpChat, Planner, PlannerBackend, PlannerLimits,
+    PlannerSession, SynthRequest, WorkerCommand, WorkerPlanner,
+};
+use codegraph_policy::{DType, Transform, Value};
+use std::collections::BTreeMap;
+use std::path::PathBuf;
+use std::sync::{Arc, Mutex};
+use std::time::Instant;
+
+/// Request key of the per-image instance segmentation (see the module docs).
+pub const SEGMENTATION_KEY: &str = "codegraph/segmentation";
+/// Request key of the gripper state (bool).
+pub const GRIPPER_KEY: &str = "codegraph/gripper_closed";
+/// Response key of CodeGraph's report (subtask, relevant ids, step timings).
+pub const ENTRY_KEY: &str = "codegraph";
+
+/// Which request keys hold which camera view, and the prompt.
+#[derive(Clone, Debug, PartialEq, Eq)]
+pub struct ViewKeys {
+    /// `(view, image key)`, the first view being the fixed over-shoulder camera.
+    pub views: Vec<(ViewId, String)>,
+    /// The language key.
+    pub prompt: String,
+}
+
+impl ViewKeys {
+    /// LIBERO / UR-style keys: `observation/image`, `observation/wrist_image`.
+    pub fn libero() -> Self {
+        Self::of(&[
+            ("shoulder", "observation/image"),
+            ("wrist", "observation/wrist_image"),
+        ])
+    }
+
+    /// DROID keys: `observation/exterior_image_1_left`, `observation/wrist_image_left`.
+    pub fn droid() -> Self {
+        Self::of(&[
+            ("shoulder", "observation/exterior_image_1_left"),
+            ("wrist", "observation/wrist_image_left"),
+        ])
+    }
+
+    fn of(pairs: &[(&str, &str)]) -> Self {
+        Self {
+            views: pairs
+                .iter()
+                .map(|(v, k)| (ViewId::new(*v), (*k).to_owned()))
+                .collect(),
+            prompt: "prompt".into(),
+        }
+    }
+
+    /// `libero`, `droid`, or `view=key,view=key,...`.
+    pub fn parse(spec: &str) -> Result<Self> {
+        match spec {
+            "libero" => Ok(Self::libero()),
+            "droid" => Ok(Self::droid()),
+            custom => {
+                let views = custom
+                    .split(',')
+                    .map(|pair| {
+                        pair.split_once('=')
+                            .filter(|(v, k)| !v.is_empty() && !k.is_empty())
+                            .map(|(v, k)| (ViewId::new(v.trim()), k.trim().to_owned()))
+                            .ok_or_else(|| {
+                                RuntimeError::Invalid(format!(
+                                    "view keys `{custom}`: expected libero, droid or view=key,view=key"
+                                ))
+                            })
+                    })
+                    .collect::<Result<Vec<_>>>()?;
+                Ok(Self {
+                    views,
+                    prompt: "prompt".into(),
+                })
+            }
+        }
+    }
+
+    /// The preset whose first image key the request has.
+    fn detect(request: &Value) -> Option<Self> {
+        [Self::libero(), Self::droid()]
+            .into_iter()
+            .find(|k| request.get(&k.views[0].1).is_some())
+    }
+}
+
+/// Where the planner comes from.
+#[derive(Clone, Debug)]
+pub enum PlannerSource {
+    /// A planner file: `(file name, source)`.
+    File(String, String),
+    /// Synthesized by an LLM at the first request of each new instruction (verified for goal
+    /// consistency), cached in memory and in `cache_dir`.
+    Synthesize {
+        /// The OpenAI-compatible endpoint.
+        endpoint: Endpoint,
+        /// Synthesis cache directory.
+        cache_dir: Option<PathBuf>,
+    },
+}
+
+/// Settings of the serve transform.
+#[derive(Clone, Debug)]
+pub struct ServeConfig {
+    /// View keys; `None` detects LIBERO or DROID keys from each connection's first request.
+    pub keys: Option<ViewKeys>,
+    /// The planner.
+    pub planner: PlannerSource,
+    /// Run planners in this sandbox worker (recommended); `None` runs them in process.
+    pub worker: Option<WorkerCommand>,
+    /// Planner limits.
+    pub limits: PlannerLimits,
+    /// Keep the robot's own pixels (ids listed under `robot`) in the masked images.
+    pub keep_robot_visible: bool,
+    /// Tracker settings.
+    pub tracker: TrackerConfig,
+}
+
+impl ServeConfig {
+    /// Defaults for a planner source: detected keys, sandboxed in `worker`, robot kept visible.
+    pub fn new(planner: PlannerSource, worker: Option<WorkerCommand>) -> Self {
+        Self {
+            keys: None,
+            planner,
+            worker,
+            limits: PlannerLimits::default(),
+            keep_robot_visible: true,
+            tracker: TrackerConfig::default(),
+        }
+    }
+}
+
+/// Makes one [`CodeGraphTransform`] per connection; synthesized planners are shared.
+#[derive(Clone, Debug)]
+pub struct CodeGraphServe {
+    config: Arc<ServeConfig>,
+    synthesized: Arc<Mutex<BTreeMap<String, String>>>,
+}
+
+impl CodeGraphServe {
+    /// From settings.
+    pub fn new(config: ServeConfig) -> Self {
+        Self {
+            config: Arc::new(config),
+            synthesized: Arc::default(),
+        }
+    }
+
+    /// A fresh transform for a new connection.
+    pub fn transform(&self) -> CodeGraphTransform {
+        CodeGraphTransform {
+            serve: self.clone(),
+            keys: self.config.keys.clone(),
+            episode: None,
+        }
+    }
+
+    fn planner_for(&self, instruction: &str, g0: &SemanticGraph) -> Result<(String, String)> {
+        match &self.config.planner {
+            PlannerSource::File(name, source) => Ok((name.clone(), source.clone())),
+            PlannerSource::Synthesize {
+                endpoint,
+                cache_dir,
+            } => {
+                let known = self
+                    .synthesized
+                    .lock()
+                    .ok()
+                    .and_then(|m| m.get(instruction).cloned());
+                if let Some(source) = known {
+                    return Ok(("synthesized.py".into(), source));
+                }
+                eprintln!("codegraph serve: synthesizing a planner for {instruction:?}");
+                let request = SynthRequest {
+                    instruction: instruction.to_owned(),
+                    g0: GraphView::of(g0),
+                    task: None,
+                    max_rounds: 4,
+                    trials: 8,
+                    worker: self.config.worker.clone(),
+                };
+                let outcome =
+                    synthesize(&HttpChat::new(endpoint.clone()), &request, cache_dir.as_deref())?;
+                if let Ok(mut m) = self.synthesized.lock() {
+                    m.insert(instruction.to_owned(), outcome.source.clone());
+                }
+                Ok(("synthesized.py".into(), outcome.source))
+            }
+        }
+    }
+}
+
+/// One task on one connection.
+struct Task {
+    instruction: String,
+    relevance: InstructionRelevance,
+    tracker: GraphTracker,
+    planner: PlannerSession,
+    last_subtask: String,
+}
+
+/// The per-connection state: keys, graph, planner session.
+pub struct CodeGraphTransform {
+    serve: CodeGraphServe,
+    keys: Option<ViewKeys>,
+    episode: Option<Task>,
+}
+
+impl std::fmt::Debug for CodeGraphTransform {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.debug_struct("CodeGraphTransform")
+            .field("keys", &self.keys)
+            .field("step", &self.graph().map(|g| g.step))
+            .finish_non_exhaustive()
+    }
+}
+
+impl Transform for CodeGraphTransform {
+    fn request(&mut self, request: &mut Value) -> std::result::Result<Value, String> {
+        self.rewrite(request).map_err(|e| format!("codegraph: {e}"))
+    }
+}
+
+fn bad(reason: impl Into<String>) -> RuntimeError {
+    RuntimeError::Request(reason.into())
+}
+
+impl CodeGraphTransform {
+    /// The graph of the current task.
+    pub fn graph(&self) -> Option<&SemanticGraph> {
+        self.episode.as_ref().map(|t| t.tracker.graph())
+    }
+
+    /// Rewrites one request in place; returns the `codegraph` response entry.
+    pub fn rewrite(&mut self, request: &mut Value) -> Result<Value> {
+        let keys = match &self.keys {
+            Some(k) => k.clone(),
+            None => {
+                let k = ViewKeys::detect(request).ok_or_else(|| {
+                    bad("found neither LIBERO (`observation/image`) nor DROID (`observation/exterior_image_1_left`) image keys; pass --views")
+                })?;
+                self.keys = Some(k.clone());
+                k
+            }
+        };
+        let instruction = request
+            .get(&keys.prompt)
+            .and_then(Value::as_str)
+            .ok_or_else(|| bad(format!("the request has no `{}` string", keys.prompt)))?
+            .to_owned();
+        let segmentation = request.remove(SEGMENTATION_KEY).ok_or_else(|| {
+            bad(format!("the request has no `{SEGMENTATION_KEY}`: send per-image instance-id images (no built-in segmenter is configured)"))
+        })?;
+        let gripper_closed = match request.remove(GRIPPER_KEY) {
+            Some(Value::Bool(b)) => b,
+            Some(other) => return Err(bad(format!("`{GRIPPER_KEY}` must be a bool, got a {}", other.kind()))),
+            None => droid_gripper_closed(request),
+        };
+
+        let started = Instant::now();
+        let mut views = Vec::new();
+        let mut robots = Vec::new();
+        for (view, key) in &keys.views {
+            let image = image_of(request, key)?;
+            let seg = segmentation.get(key).ok_or_else(|| {
+                bad(format!("`{SEGMENTATION_KEY}` has no entry for `{key}`"))
+            })?;
+            let (detections, robot) = segment(view, key, image, seg)?;
+            views.push(detections);
+            robots.push(robot);
+        }
+        let obs = Observation {
+            views,
+            gripper_closed,
+        };
+        let perception_us = elapsed_us(started);
+
+        let started = Instant::now();
+        let same_task = self
+            .episode
+            .as_ref()
+            .is_some_and(|t| t.instruction == instruction);
+        if same_task {
+            if let Some(task) = &mut self.episode {
+                task.tracker.update(&obs, &task.relevance)?;
+            }
+        } else {
+            self.episode = None;
+            let relevance = InstructionRelevance::new(&instruction);
+            let tracker = GraphTracker::init(
+                &instruction,
+                keys.views.iter().map(|(v, _)| v.clone()).collect(),
+                &obs,
+                &relevance,
+                self.serve.config.tracker.clone(),
+            )?;
+            let (name, source) = self.serve.planner_for(&instruction, tracker.graph())?;
+            let config = &self.serve.config;
+            let backend = match &config.worker {
+                Some(cmd) => PlannerBackend::Worker(WorkerPlanner::spawn(
+                    cmd.clone(),
+                    &source,
+                    &name,
+                    config.limits.clone(),
+                )?),
+                None => {
+                    PlannerBackend::InProcess(Box::new(Planner::compile(&source, &name, config.limits.clone())?))
+                }
+            };
+            self.episode = Some(Task {
+                planner: PlannerSession::new(backend, &source, None)?,
+                instruction: instruction.clone(),
+                relevance,
+                tracker,
+                last_subtask: String::new(),
+            });
+        }
+        let graph_us = elapsed_us(started);
+        let Some(task) = &mut self.episode else {
+            return Err(bad("internal: no task"));
+        };
+
+        let plan = task.planner.step(task.tracker.graph_mut())?;
+        if !plan.subtask.is_empty() {
+            task.last_subtask.clone_from(&plan.subtask);
+        }
+
+        let started = Instant::now();
+        for ((view, key), robot) in keys.views.iter().zip(&robots) {
+            let keep_robot = self.serve.config.keep_robot_visible.then_some(robot);
+            if let Some(Value::NdArray(image)) = request.get_mut(key) {
+                let (h, w) = (image.shape[0] as u32, image.shape[1] as u32);
+                mask_rgb(&mut image.data, w, h, task.tracker.graph(), view, &plan.relevant, keep_robot)?;
+            }
+        }
+        request.insert(&keys.prompt, Value::Str(task.last_subtask.clone()));
+        let prompt_us = elapsed_us(started);
+
+        let ms = |us: u64| Value::Float(us as f64 / 1e3);
+        Ok(Value::Map(vec![
+            ("step".into(), Value::Int(task.tracker.graph().step.0 as i64)),
+            ("instruction".into(), Value::Str(instruction)),
+            ("subtask".into(), Value::Str(plan.subtask.clone())),
+            (
+                "relevant".into(),
+                Value::Array(
+                    plan.relevant
+                        .iter()
+                        .map(|id| Value::Str(id.as_str().to_owned()))
+                        .collect(),
+                ),
+            ),
+            ("done".into(), Value::Bool(plan.done)),
+            (
+                "timing_ms".into(),
+                Value::Map(vec![
+                    ("perception".into(), ms(perception_us)),
+                    ("graph".into(), ms(graph_us)),
+                    ("planner".into(), ms(plan.elapsed_us)),
+                    ("prompt".into(), ms(prompt_us)),
+                ]),
+            ),
+        ]))
+    }
+}
+
+fn droid_gripper_closed(request: &Value) -> bool {
+    match request.get("observation/gripper_position") {
+        Some(Value::NdArray(a)) => a.to_f64().first().is_some_and(|g| *g > 0.5),
+        Some(v) => v.as_f64().is_some_and(|g| g > 0.5),
+        None => false,
+    }
+}
+
+/// The `(H, W, 3)` uint8 image under `key`, as `(width, height, rgb)`.
+fn image_of<'a>(request: &'a Value, key: &str) -> Result<(u32, u32, &'a [u8])> {
+    match request.get(key) {
+        Some(Value::NdArray(a)) if a.dtype == DType::U8 && a.shape.len() == 3 && a.shape[2] == 3 => {
+            let (h, w) = (
+                u32::try_from(a.shape[0]).map_err(|_| bad("image too tall"))?,
+                u32::try_from(a.shape[1]).map_err(|_| bad("image too wide"))?,
+            );
+            Ok((w, h, &a.data))
+        }
+        Some(Value::NdArray(a)) => Err(bad(format!(
+            "`{key}` must be a uint8 (H, W, 3) image, got dtype {} shape {:?}",
+            a.dtype.numpy_str(),
+            a.shape
+        ))),
+        Some(other) => Err(bad(format!("`{key}` must be a uint8 (H, W, 3) image, got a {}", other.kind()))),
+        None => Err(bad(format!("the request has no image `{key}`"))),
+    }
+}
+
+fn id_list(seg: &Value, field: &str) -> Result<Vec<u32>> {
+    match seg.get(field) {
+        None => Ok(Vec::new()),
+        Some(Value::Array(items)) => items
+            .iter()
+            .map(|v| match v {
+                Value::Int(i) => u32::try_from(*i).map_err(|_| bad(format!("bad id {i} in `{field}`"))),
+                other => Err(bad(format!("`{field}` must list int ids, found a {}", other.kind()))),
+            })
+            .collect(),
+        Some(Value::NdArray(a)) => Ok(a.to_f64().iter().map(|v| *v as u32).collect()),
+        Some(other) => Err(bad(format!("`{field}` must be a list of ids, got a {}", other.kind()))),
+    }
+}
+
+/// One view's detections and robot mask from its segmentation entry.
+fn segment(
+    view: &ViewId,
+    key: &str,
+    (width, height, rgb): (u32, u32, &[u8]),
+    seg: &Value,
+) -> Result<(ViewDetections, Mask)> {
+    let ids = match seg.get("ids") {
+        Some(Value::NdArray(a)) if a.shape == [height as usize, width as usize] => match a.dtype {
+            DType::U8 | DType::I32 | DType::I64 => a
+                .to_f64()
+                .into_iter()
+                .map(|v| {
+                    u32::try_from(v as i64).map_err(|_| bad(format!("negative instance id in `{key}` ids")))
+                })
+                .collect::<Result<Vec<u32>>>()?,
+            other => {
+                return Err(bad(format!(
+                    "`{key}` ids must be an integer array, got {}",
+                    other.numpy_str()
+                )))
+            }
+        },
+        Some(Value::NdArray(a)) => {
+            return Err(bad(format!(
+                "`{key}` ids have shape {:?} but the image is ({height}, {width})",
+                a.shape
+            )))
+        }
+        _ => return Err(bad(format!("`{key}` segmentation needs an `ids` (H, W) int array"))),
+    };
+    let masks = Mask::split_instance_ids(&ids, width, height)?;
+    let empty = Mask::new(width, height)?;
+    let union = |list: &[u32]| -> Result<Mask> {
+        let mut m = empty.clone();
+        for id in list {
+            if let Some(part) = masks.get(id) {
+                m.union_in_place(part)?;
+            }
+        }
+        Ok(m)
+    };
+    let robot = union(&id_list(seg, "robot")?)?;
+    let gripper = union(&id_list(seg, "gripper")?)?;
+    let mut detections = Vec::new();
+    let objects = match seg.get("objects") {
+        Some(Value::Array(items)) => items.as_slice(),
+        None => &[],
+        Some(other) => return Err(bad(format!("`{key}` objects must be a list, got a {}", other.kind()))),
+    };
+    for object in objects {
+        let id = object
+            .get("id")
+            .and_then(Value::as_f64)
+            .ok_or_else(|| bad(format!("an object of `{key}` has no int `id`")))? as u32;
+        let label = object
+            .get("label")
+            .and_then(Value::as_str)
+            .ok_or_else(|| bad(format!("object {id} of `{key}` has no `label`")))?;
+        let Some(mask) = masks.get(&id).filter(|m| !m.is_empty()) else {
+            continue; // listed but not visible in this image
+        };
+        let mut d = Detection::new(label, mask.clone());
+        if let Some(score) = object.get("score").and_then(Value::as_f64) {
+            d.score = score as f32;
+        }
+        if let Some(colour) = object.get("color").and_then(Value::as_str) {
+            d.attributes.insert("color".into(), colour.to_owned());
+        }
+        d.embedding = Some(match object.get("embedding") {
+            Some(Value::Array(xs)) => xs.iter().filter_map(Value::as_f64).map(|x| x as f32).collect(),
+            Some(Value::NdArray(a)) => a.to_f64().iter().map(|x| *x as f32).collect(),
+            _ => crop_embedding(rgb, width, mask),
+        });
+        detections.push(d);
+    }
+    Ok((
+        ViewDetections {
+            view: view.clone(),
+            detections,
+            gripper: (!gripper.is_empty()).then_some(gripper),
+        },
+        robot,
+    ))
+}

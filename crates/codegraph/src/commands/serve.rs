@@ -1,0 +1,73 @@
+//! `codegraph serve`: the CodeGraph proxy in front of a real VLA server.
+
+use crate::cli::ServeArgs;
+use anyhow::Context;
+use codegraph_planner::Endpoint;
+use codegraph_policy::{ClientConfig, Proxy, Server, ServerConfig, Transform};
+use codegraph_runtime::{CodeGraphServe, PlannerSource, ServeConfig, ViewKeys, ENTRY_KEY};
+use std::sync::Arc;
+use std::time::Duration;
+
+pub(crate) fn run(args: &ServeArgs) -> anyhow::Result<()> {
+    if !args.upstream.starts_with("ws://") {
+        anyhow::bail!(
+            "--upstream must be a ws:// URL of an openpi policy server, got `{}`",
+            args.upstream
+        );
+    }
+    let planner = match &args.planner {
+        Some(path) => {
+            let source = std::fs::read_to_string(path)
+                .with_context(|| format!("cannot read the planner {}", path.display()))?;
+            let name = path
+                .file_name()
+                .map_or_else(|| "planner.py".into(), |n| n.to_string_lossy().into_owned());
+            // Compile now, so a broken planner fails at startup rather than at the first request.
+            codegraph_planner::Planner::compile(&source, &name, Default::default())
+                .with_context(|| format!("the planner {} does not compile", path.display()))?;
+            PlannerSource::File(name, source)
+        }
+        None => PlannerSource::Synthesize {
+            endpoint: Endpoint::configure(args.base_url.clone(), args.model.clone())
+                .context("no --planner given, so planners are synthesized, which needs an LLM endpoint")?,
+            cache_dir: Some(args.cache.clone()),
+        },
+    };
+    let worker = if args.in_process {
+        None
+    } else {
+        Some(super::worker_command()?)
+    };
+    let mut config = ServeConfig::new(planner, worker);
+    config.keys = args.views.as_deref().map(ViewKeys::parse).transpose()?;
+    config.keep_robot_visible = !args.hide_robot;
+    let serve = CodeGraphServe::new(config);
+    let client = ClientConfig {
+        connect_attempts: 3,
+        backoff_ms: 250,
+        infer_timeout: Duration::from_secs(args.upstream_timeout_secs),
+        ..ClientConfig::default()
+    };
+    let proxy = Proxy::new(
+        &args.upstream,
+        client,
+        ENTRY_KEY,
+        Box::new(move || Box::new(serve.transform()) as Box<dyn Transform>),
+    );
+    let server = Server::bind(
+        &args.listen,
+        Arc::new(proxy),
+        ServerConfig {
+            max_clients: args.max_clients,
+            ..ServerConfig::default()
+        },
+    )
+    .with_context(|| format!("cannot listen on {}", args.listen))?;
+    eprintln!(
+        "codegraph serve: listening on ws://{} (GET /healthz), forwarding to {}",
+        server.local_addr()?,
+        args.upstream
+    );
+    server.run();
+    Ok(())
+}
