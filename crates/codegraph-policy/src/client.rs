@@ -94,8 +94,8 @@ fn open(url: &str, limits: &CodecLimits) -> Result<WebSocket<TcpStream>, String>
     let config = tungstenite::protocol::WebSocketConfig::default()
         .max_message_size(Some(limits.max_bytes))
         .max_frame_size(Some(limits.max_bytes));
-    let (socket, _) =
-        tungstenite::client::client_with_config(url, stream, Some(config)).map_err(|e| e.to_string())?;
+    let (socket, _) = tungstenite::client::client_with_config(url, stream, Some(config))
+        .map_err(|e| e.to_string())?;
     Ok(socket)
 }
 

@@ -232,7 +232,12 @@ impl Drop for Slot<'_> {
     }
 }
 
-fn connection(stream: TcpStream, service: &dyn Service, config: ServerConfig, active: &AtomicUsize) {
+fn connection(
+    stream: TcpStream,
+    service: &dyn Service,
+    config: ServerConfig,
+    active: &AtomicUsize,
+) {
     let _ = stream.set_read_timeout(Some(config.handshake_timeout));
     let _ = stream.set_nodelay(true);
     let (route, peeked) = route(&stream, config.handshake_timeout);

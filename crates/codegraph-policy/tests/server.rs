@@ -92,7 +92,10 @@ fn http_get(addr: std::net::SocketAddr, path: &str) -> String {
 
 fn raw_client(url: &str) -> tungstenite::WebSocket<tungstenite::stream::MaybeTlsStream<TcpStream>> {
     let (mut ws, _) = tungstenite::connect(url).unwrap();
-    assert!(matches!(ws.read().unwrap(), Message::Binary(_)), "metadata first");
+    assert!(
+        matches!(ws.read().unwrap(), Message::Binary(_)),
+        "metadata first"
+    );
     ws
 }
 
@@ -188,7 +191,8 @@ fn garbage_clients_get_an_error_and_the_server_keeps_serving() {
     }
     // Not even websocket: random bytes on the socket.
     let mut s = TcpStream::connect(server.addr()).unwrap();
-    s.write_all(b"\x16\x03\x01 not http at all\r\n\r\n").unwrap();
+    s.write_all(b"\x16\x03\x01 not http at all\r\n\r\n")
+        .unwrap();
     let mut out = String::new();
     let _ = s.read_to_string(&mut out);
     assert!(out.starts_with("HTTP/1.1 4"), "{out}");
@@ -208,7 +212,10 @@ fn pings_are_answered_while_a_request_is_handled() {
         match ws.read().unwrap() {
             Message::Pong(payload) => {
                 assert_eq!(&payload[..], b"alive?");
-                assert!(sent.elapsed() < Duration::from_millis(500), "pong came late");
+                assert!(
+                    sent.elapsed() < Duration::from_millis(500),
+                    "pong came late"
+                );
                 break;
             }
             Message::Binary(_) => panic!("the response came before the pong"),
@@ -266,7 +273,10 @@ fn two_clients_at_once_have_their_own_state_and_extra_clients_are_refused() {
     assert!(started.elapsed() < Duration::from_millis(1100));
     drop(held);
     std::thread::sleep(Duration::from_millis(300));
-    assert!(PolicyClient::connect(&url, fast()).is_ok(), "slots are freed");
+    assert!(
+        PolicyClient::connect(&url, fast()).is_ok(),
+        "slots are freed"
+    );
 }
 
 #[test]
@@ -326,7 +336,12 @@ fn the_proxy_reports_an_upstream_that_is_down_or_dies() {
         .port();
     let dead = format!("ws://127.0.0.1:{port}");
     let proxy = spawn(
-        Proxy::new(&dead, fast(), "codegraph", Box::new(|| Box::new(Passthrough))),
+        Proxy::new(
+            &dead,
+            fast(),
+            "codegraph",
+            Box::new(|| Box::new(Passthrough)),
+        ),
         ServerConfig::default(),
     );
     let mut client = PolicyClient::connect(&proxy.url(), fast()).unwrap();
@@ -340,7 +355,12 @@ fn the_proxy_reports_an_upstream_that_is_down_or_dies() {
     let url = format!("ws://{}", listener.local_addr().unwrap());
     dying_upstream(listener, 1, 2);
     let proxy = spawn(
-        Proxy::new(&url, fast(), "codegraph", Box::new(|| Box::new(Passthrough))),
+        Proxy::new(
+            &url,
+            fast(),
+            "codegraph",
+            Box::new(|| Box::new(Passthrough)),
+        ),
         ServerConfig::default(),
     );
     let mut client = PolicyClient::connect(&proxy.url(), fast()).unwrap();

@@ -2,6 +2,7 @@
 //! clutter-free prompt -> executor -> simulate, with per-stage timings and a JSON-lines log.
 
 use crate::error::{Result, RuntimeError};
+use crate::openpi::RemoteExecutor;
 use crate::perception::{
     GroundTruthSegmenter, InstructionRelevance, SegmentationNoise, Segmented, Segmenter,
 };
@@ -72,6 +73,22 @@ pub fn reference_planner(task: TaskKind) -> (&'static str, &'static str) {
     }
 }
 
+/// What turns the subtask and the (masked) images into actions.
+#[derive(Clone, Debug, Default, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "kebab-case", tag = "kind", deny_unknown_fields)]
+pub enum ExecutorSpec {
+    /// The built-in scripted executor, in process.
+    #[default]
+    Scripted,
+    /// A remote VLA over the openpi protocol (see [`crate::RemoteExecutor`]).
+    Openpi {
+        /// `ws://host:port` of the policy server.
+        upstream: String,
+        /// Rows of each returned chunk executed before the next query.
+        horizon: usize,
+    },
+}
+
 /// Everything that defines an episode (and its replay).
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
@@ -92,6 +109,9 @@ pub struct EpisodeConfig {
     pub keep_robot_visible: bool,
     /// Planner `(file name, source)`; `None` = the task's reference planner.
     pub planner: Option<(String, String)>,
+    /// The executor.
+    #[serde(default)]
+    pub executor: ExecutorSpec,
 }
 
 impl EpisodeConfig {
@@ -106,6 +126,7 @@ impl EpisodeConfig {
             max_steps: 40,
             keep_robot_visible: true,
             planner: None,
+            executor: ExecutorSpec::Scripted,
         }
     }
 }
@@ -332,7 +353,12 @@ pub fn run_episode(
         (f.to_owned(), s.to_owned())
     };
     let planner = Planner::compile(&source, &file, PlannerLimits::default())?;
-    let executor = ScriptedExecutor;
+    let mut remote = match &config.executor {
+        ExecutorSpec::Scripted => None,
+        ExecutorSpec::Openpi { upstream, horizon } => {
+            Some(RemoteExecutor::connect(upstream, *horizon)?)
+        }
+    };
     let (obs, perception_us, render_us) = lp.perceive(0)?;
     let started = Instant::now();
     let mut tracker = lp.fresh_graph(&obs)?;
@@ -425,7 +451,21 @@ pub fn run_episode(
             rgb: &given[1],
             camera: obs_now.1,
         };
-        let actions = match executor.act(&plan.subtask, &shoulder, Some(&wrist), &obs_now.2) {
+        let chunk = match remote.as_mut() {
+            None => ScriptedExecutor
+                .act(&plan.subtask, &shoulder, Some(&wrist), &obs_now.2)
+                .map_err(|e| e.to_string()),
+            Some(r) => r
+                .act(
+                    &plan.subtask,
+                    [&given[0], &given[1]],
+                    lp.frames[0].width,
+                    lp.frames[0].height,
+                    &obs_now.2,
+                )
+                .map_err(|e| e.to_string()),
+        };
+        let actions = match chunk {
             Ok(a) => a,
             Err(e) => {
                 failure = Some(format!("executor_error: {e}"));

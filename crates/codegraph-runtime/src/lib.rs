@@ -6,18 +6,23 @@
 mod episode;
 mod error;
 mod eval;
+mod openpi;
 mod perception;
 mod replay;
 mod report;
 mod serve;
 
 pub use episode::{
-    initial_graph, reference_planner, run_episode, EpisodeConfig, EpisodeResult, KeyFrame, Method,
-    StageTimings, StepRecord,
+    initial_graph, reference_planner, run_episode, EpisodeConfig, EpisodeResult, ExecutorSpec,
+    KeyFrame, Method, StageTimings, StepRecord,
 };
 pub use error::{Result, RuntimeError};
 pub use eval::{
     aggregate, log_name, markdown, run_many, table, task_label, Percentiles, Row, StageMs,
+};
+pub use openpi::{
+    action_rows, actions_from_rows, add_ground_truth_segmentation, proprio_from_state, sim_request,
+    RemoteExecutor, ScriptedVla, SIM_ACTION_DIM, SIM_STATE_DIM,
 };
 pub use perception::{
     GroundTruthSegmenter, InstructionRelevance, SegmentationNoise, Segmented, Segmenter,

@@ -16,8 +16,8 @@ use crate::episode::{elapsed_us, mask_rgb};
 use crate::error::{Result, RuntimeError};
 use crate::perception::{crop_embedding, InstructionRelevance};
 use codegraph_core::{
-    Detection, GraphTracker, Mask, Observation, SemanticGraph, TrackerConfig,
-    ViewDetections, ViewId,
+    Detection, GraphTracker, Mask, Observation, SemanticGraph, TrackerConfig, ViewDetections,
+    ViewId,
 };
 use codegraph_planner::{
     synthesize, Endpoint, GraphView, HttpChat, Planner, PlannerBackend, PlannerLimits,
@@ -202,8 +202,11 @@ impl CodeGraphServe {
                     trials: 8,
                     worker: self.config.worker.clone(),
                 };
-                let outcome =
-                    synthesize(&HttpChat::new(endpoint.clone()), &request, cache_dir.as_deref())?;
+                let outcome = synthesize(
+                    &HttpChat::new(endpoint.clone()),
+                    &request,
+                    cache_dir.as_deref(),
+                )?;
                 if let Ok(mut m) = self.synthesized.lock() {
                     m.insert(instruction.to_owned(), outcome.source.clone());
                 }
@@ -276,7 +279,12 @@ impl CodeGraphTransform {
         })?;
         let gripper_closed = match request.remove(GRIPPER_KEY) {
             Some(Value::Bool(b)) => b,
-            Some(other) => return Err(bad(format!("`{GRIPPER_KEY}` must be a bool, got a {}", other.kind()))),
+            Some(other) => {
+                return Err(bad(format!(
+                    "`{GRIPPER_KEY}` must be a bool, got a {}",
+                    other.kind()
+                )))
+            }
             None => droid_gripper_closed(request),
         };
 
@@ -285,9 +293,9 @@ impl CodeGraphTransform {
         let mut robots = Vec::new();
         for (view, key) in &keys.views {
             let image = image_of(request, key)?;
-            let seg = segmentation.get(key).ok_or_else(|| {
-                bad(format!("`{SEGMENTATION_KEY}` has no entry for `{key}`"))
-            })?;
+            let seg = segmentation
+                .get(key)
+                .ok_or_else(|| bad(format!("`{SEGMENTATION_KEY}` has no entry for `{key}`")))?;
             let (detections, robot) = segment(view, key, image, seg)?;
             views.push(detections);
             robots.push(robot);
@@ -326,9 +334,11 @@ impl CodeGraphTransform {
                     &name,
                     config.limits.clone(),
                 )?),
-                None => {
-                    PlannerBackend::InProcess(Box::new(Planner::compile(&source, &name, config.limits.clone())?))
-                }
+                None => PlannerBackend::InProcess(Box::new(Planner::compile(
+                    &source,
+                    &name,
+                    config.limits.clone(),
+                )?)),
             };
             self.episode = Some(Task {
                 planner: PlannerSession::new(backend, &source, None)?,
@@ -353,7 +363,15 @@ impl CodeGraphTransform {
             let keep_robot = self.serve.config.keep_robot_visible.then_some(robot);
             if let Some(Value::NdArray(image)) = request.get_mut(key) {
                 let (h, w) = (image.shape[0] as u32, image.shape[1] as u32);
-                mask_rgb(&mut image.data, w, h, task.tracker.graph(), view, &plan.relevant, keep_robot)?;
+                mask_rgb(
+                    &mut image.data,
+                    w,
+                    h,
+                    task.tracker.graph(),
+                    view,
+                    &plan.relevant,
+                    keep_robot,
+                )?;
             }
         }
         request.insert(&keys.prompt, Value::Str(task.last_subtask.clone()));
@@ -361,7 +379,10 @@ impl CodeGraphTransform {
 
         let ms = |us: u64| Value::Float(us as f64 / 1e3);
         Ok(Value::Map(vec![
-            ("step".into(), Value::Int(task.tracker.graph().step.0 as i64)),
+            (
+                "step".into(),
+                Value::Int(task.tracker.graph().step.0 as i64),
+            ),
             ("instruction".into(), Value::Str(instruction)),
             ("subtask".into(), Value::Str(plan.subtask.clone())),
             (
@@ -396,9 +417,11 @@ fn droid_gripper_closed(request: &Value) -> bool {
 }
 
 /// The `(H, W, 3)` uint8 image under `key`, as `(width, height, rgb)`.
-fn image_of<'a>(request: &'a Value, key: &str) -> Result<(u32, u32, &'a [u8])> {
+pub(crate) fn image_of<'a>(request: &'a Value, key: &str) -> Result<(u32, u32, &'a [u8])> {
     match request.get(key) {
-        Some(Value::NdArray(a)) if a.dtype == DType::U8 && a.shape.len() == 3 && a.shape[2] == 3 => {
+        Some(Value::NdArray(a))
+            if a.dtype == DType::U8 && a.shape.len() == 3 && a.shape[2] == 3 =>
+        {
             let (h, w) = (
                 u32::try_from(a.shape[0]).map_err(|_| bad("image too tall"))?,
                 u32::try_from(a.shape[1]).map_err(|_| bad("image too wide"))?,
@@ -410,7 +433,10 @@ fn image_of<'a>(request: &'a Value, key: &str) -> Result<(u32, u32, &'a [u8])> {
             a.dtype.numpy_str(),
             a.shape
         ))),
-        Some(other) => Err(bad(format!("`{key}` must be a uint8 (H, W, 3) image, got a {}", other.kind()))),
+        Some(other) => Err(bad(format!(
+            "`{key}` must be a uint8 (H, W, 3) image, got a {}",
+            other.kind()
+        ))),
         None => Err(bad(format!("the request has no image `{key}`"))),
     }
 }
@@ -421,12 +447,20 @@ fn id_list(seg: &Value, field: &str) -> Result<Vec<u32>> {
         Some(Value::Array(items)) => items
             .iter()
             .map(|v| match v {
-                Value::Int(i) => u32::try_from(*i).map_err(|_| bad(format!("bad id {i} in `{field}`"))),
-                other => Err(bad(format!("`{field}` must list int ids, found a {}", other.kind()))),
+                Value::Int(i) => {
+                    u32::try_from(*i).map_err(|_| bad(format!("bad id {i} in `{field}`")))
+                }
+                other => Err(bad(format!(
+                    "`{field}` must list int ids, found a {}",
+                    other.kind()
+                ))),
             })
             .collect(),
         Some(Value::NdArray(a)) => Ok(a.to_f64().iter().map(|v| *v as u32).collect()),
-        Some(other) => Err(bad(format!("`{field}` must be a list of ids, got a {}", other.kind()))),
+        Some(other) => Err(bad(format!(
+            "`{field}` must be a list of ids, got a {}",
+            other.kind()
+        ))),
     }
 }
 
@@ -443,7 +477,8 @@ fn segment(
                 .to_f64()
                 .into_iter()
                 .map(|v| {
-                    u32::try_from(v as i64).map_err(|_| bad(format!("negative instance id in `{key}` ids")))
+                    u32::try_from(v as i64)
+                        .map_err(|_| bad(format!("negative instance id in `{key}` ids")))
                 })
                 .collect::<Result<Vec<u32>>>()?,
             other => {
@@ -459,7 +494,11 @@ fn segment(
                 a.shape
             )))
         }
-        _ => return Err(bad(format!("`{key}` segmentation needs an `ids` (H, W) int array"))),
+        _ => {
+            return Err(bad(format!(
+                "`{key}` segmentation needs an `ids` (H, W) int array"
+            )))
+        }
     };
     let masks = Mask::split_instance_ids(&ids, width, height)?;
     let empty = Mask::new(width, height)?;
@@ -478,13 +517,19 @@ fn segment(
     let objects = match seg.get("objects") {
         Some(Value::Array(items)) => items.as_slice(),
         None => &[],
-        Some(other) => return Err(bad(format!("`{key}` objects must be a list, got a {}", other.kind()))),
+        Some(other) => {
+            return Err(bad(format!(
+                "`{key}` objects must be a list, got a {}",
+                other.kind()
+            )))
+        }
     };
     for object in objects {
         let id = object
             .get("id")
             .and_then(Value::as_f64)
-            .ok_or_else(|| bad(format!("an object of `{key}` has no int `id`")))? as u32;
+            .ok_or_else(|| bad(format!("an object of `{key}` has no int `id`")))?
+            as u32;
         let label = object
             .get("label")
             .and_then(Value::as_str)
@@ -500,7 +545,11 @@ fn segment(
             d.attributes.insert("color".into(), colour.to_owned());
         }
         d.embedding = Some(match object.get("embedding") {
-            Some(Value::Array(xs)) => xs.iter().filter_map(Value::as_f64).map(|x| x as f32).collect(),
+            Some(Value::Array(xs)) => xs
+                .iter()
+                .filter_map(Value::as_f64)
+                .map(|x| x as f32)
+                .collect(),
             Some(Value::NdArray(a)) => a.to_f64().iter().map(|x| *x as f32).collect(),
             _ => crop_embedding(rgb, width, mask),
         });

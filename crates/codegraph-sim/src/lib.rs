@@ -32,6 +32,7 @@ pub use scene::{
     TABLE_ID, WORKSPACE,
 };
 pub use sim::{
-    Action, GripperCommand, Observation, Placement, Proprio, Sim, SimConfig, CONTROL_HZ,
+    shoulder_camera, wrist_camera, Action, GripperCommand, Observation, Placement, Proprio, Sim,
+    SimConfig, CONTROL_HZ,
 };
 pub use tasks::{milestone_name, progress, Progress};

@@ -144,6 +144,34 @@ pub struct Sim {
     placements: Vec<Placement>,
 }
 
+fn intrinsics(width: u32, height: u32) -> Intrinsics {
+    Intrinsics::with_fov(width, height, 60.0)
+}
+
+/// The fixed over-shoulder camera for images `width` x `height`.
+pub fn shoulder_camera(width: u32, height: u32) -> Camera {
+    Camera::look_at(
+        intrinsics(width, height),
+        Vec3::new(-0.2, -0.8, 0.65),
+        Vec3::new(0.64, 0.0, 0.0),
+        Vec3::Z,
+    )
+}
+
+/// The wrist camera at joint angles `q`: beside the flange, looking past the fingertips.
+pub fn wrist_camera(width: u32, height: u32, q: &[f64; 6]) -> Camera {
+    let flange = joint_frames(q)[6].as_mat4();
+    let tcp = tcp_pose(q).as_mat4();
+    let (fx, fy, fz) = (
+        flange.x_axis.truncate(),
+        flange.y_axis.truncate(),
+        flange.z_axis.truncate(),
+    );
+    let eye = flange.w_axis.truncate() + fy * 0.1 - fz * 0.06;
+    let target = tcp.w_axis.truncate() + fz * 0.25 + fy * 0.07;
+    Camera::look_at(intrinsics(width, height), eye, target, fx)
+}
+
 impl Sim {
     /// A seeded episode of `task`.
     pub fn new(task: TaskKind, seed: u64, config: SimConfig) -> Result<Self> {
@@ -212,32 +240,14 @@ impl Sim {
         }
     }
 
-    fn intrinsics(&self) -> Intrinsics {
-        Intrinsics::with_fov(self.config.width, self.config.height, 60.0)
-    }
-
     /// The fixed over-shoulder camera.
     pub fn shoulder_camera(&self) -> Camera {
-        Camera::look_at(
-            self.intrinsics(),
-            Vec3::new(-0.2, -0.8, 0.65),
-            Vec3::new(0.64, 0.0, 0.0),
-            Vec3::Z,
-        )
+        shoulder_camera(self.config.width, self.config.height)
     }
 
     /// The wrist camera: beside the flange, looking past the fingertips.
     pub fn wrist_camera(&self) -> Camera {
-        let flange = joint_frames(&self.arm.q)[6].as_mat4();
-        let tcp = tcp_pose(&self.arm.q).as_mat4();
-        let (fx, fy, fz) = (
-            flange.x_axis.truncate(),
-            flange.y_axis.truncate(),
-            flange.z_axis.truncate(),
-        );
-        let eye = flange.w_axis.truncate() + fy * 0.1 - fz * 0.06;
-        let target = tcp.w_axis.truncate() + fz * 0.25 + fy * 0.07;
-        Camera::look_at(self.intrinsics(), eye, target, fx)
+        wrist_camera(self.config.width, self.config.height, &self.arm.q)
     }
 
     /// Every triangle of the scene (table, objects, arm).

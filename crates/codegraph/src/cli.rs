@@ -143,6 +143,15 @@ pub(crate) struct EvalArgs {
     /// Worker threads.
     #[arg(long, default_value_t = 2)]
     pub(crate) threads: usize,
+    /// scripted (built in) | openpi (a remote VLA at --upstream drives the simulated arm).
+    #[arg(long, default_value = "scripted")]
+    pub(crate) executor: String,
+    /// The openpi policy server for `--executor openpi`, e.g. ws://gpu-box:8000.
+    #[arg(long)]
+    pub(crate) upstream: Option<String>,
+    /// Rows of each action chunk executed before re-planning (`--executor openpi`).
+    #[arg(long, default_value_t = 10)]
+    pub(crate) horizon: usize,
     /// Directory for report.md, report.json and the episode logs.
     #[arg(long)]
     pub(crate) out: Option<std::path::PathBuf>,
@@ -161,6 +170,15 @@ pub(crate) struct ReplayArgs {
 pub(crate) enum SimCommand {
     /// Render both views of a task's initial scene (RGB and colourized instance ids) as PNG.
     Render(SimRenderArgs),
+    /// Serve the scripted executor as an openpi policy (a stand-in VLA, no GPU needed).
+    Vla(SimVlaArgs),
+}
+
+#[derive(Debug, clap::Args)]
+pub(crate) struct SimVlaArgs {
+    /// Address to listen on.
+    #[arg(long, default_value = "127.0.0.1:8001")]
+    pub(crate) listen: String,
 }
 
 #[derive(Debug, clap::Args)]

@@ -2,8 +2,10 @@
 
 use crate::cli::{EvalArgs, ReplayArgs};
 use anyhow::{bail, Context};
+use codegraph_policy::{ClientConfig, PolicyClient};
 use codegraph_runtime::{
-    markdown, run_many, table, EpisodeConfig, EpisodeResult, Method, Row, SegmentationNoise,
+    markdown, run_many, table, EpisodeConfig, EpisodeResult, ExecutorSpec, Method, Row,
+    SegmentationNoise,
 };
 use codegraph_sim::{SimConfig, TaskKind};
 use indicatif::{ProgressBar, ProgressStyle};
@@ -131,6 +133,7 @@ pub(crate) fn run(args: &EvalArgs) -> anyhow::Result<()> {
     base.noise = args.noisy.then(SegmentationNoise::default);
     base.max_steps = args.max_steps;
     base.keep_robot_visible = !args.hide_robot;
+    base.executor = executor(args)?;
     let configs = configs(&tasks, &methods, args.episodes, args.seed, &base);
     let log_dir = args.out.as_ref().map(|o| o.join("logs"));
     if let Some(dir) = &log_dir {
@@ -139,7 +142,7 @@ pub(crate) fn run(args: &EvalArgs) -> anyhow::Result<()> {
     let results = run_with_progress(&configs, args.threads, log_dir.as_deref())?;
     let rows = table(&results);
     eprintln!("{}", markdown(&rows));
-    let settings = serde_json::json!({"episodes": args.episodes, "seed": args.seed, "clutter": args.clutter, "noisy": args.noisy, "grasp_failure": args.grasp_failure, "max_steps": args.max_steps, "hide_robot": args.hide_robot});
+    let settings = serde_json::json!({"episodes": args.episodes, "seed": args.seed, "clutter": args.clutter, "noisy": args.noisy, "grasp_failure": args.grasp_failure, "max_steps": args.max_steps, "hide_robot": args.hide_robot, "executor": base.executor});
     if let Some(out) = &args.out {
         write_report(out, "CodeGraph evaluation", &rows, "", &settings)?;
         eprintln!("wrote {}/report.md, report.json and logs/", out.display());
@@ -151,6 +154,32 @@ pub(crate) fn run(args: &EvalArgs) -> anyhow::Result<()> {
         );
     }
     Ok(())
+}
+
+/// The executor an `eval` asks for; a remote one is checked to be reachable first.
+fn executor(args: &EvalArgs) -> anyhow::Result<ExecutorSpec> {
+    match (args.executor.as_str(), &args.upstream) {
+        ("scripted", None) => Ok(ExecutorSpec::Scripted),
+        ("scripted", Some(_)) => bail!("--upstream needs --executor openpi"),
+        ("openpi", None) => bail!("--executor openpi needs --upstream ws://HOST:PORT"),
+        ("openpi", Some(url)) => {
+            if args.horizon == 0 {
+                bail!("--horizon must be at least 1");
+            }
+            let client = PolicyClient::connect(url, ClientConfig::default())
+                .with_context(|| format!("the openpi server {url} is not reachable"))?;
+            eprintln!(
+                "executor: openpi server {url} (metadata {:?}), horizon {}",
+                client.metadata(),
+                args.horizon
+            );
+            Ok(ExecutorSpec::Openpi {
+                upstream: url.clone(),
+                horizon: args.horizon,
+            })
+        }
+        (other, _) => bail!("unknown executor `{other}` (scripted, openpi)"),
+    }
 }
 
 pub(crate) fn replay(args: &ReplayArgs) -> anyhow::Result<()> {

@@ -28,8 +28,9 @@ pub(crate) fn run(args: &ServeArgs) -> anyhow::Result<()> {
             PlannerSource::File(name, source)
         }
         None => PlannerSource::Synthesize {
-            endpoint: Endpoint::configure(args.base_url.clone(), args.model.clone())
-                .context("no --planner given, so planners are synthesized, which needs an LLM endpoint")?,
+            endpoint: Endpoint::configure(args.base_url.clone(), args.model.clone()).context(
+                "no --planner given, so planners are synthesized, which needs an LLM endpoint",
+            )?,
             cache_dir: Some(args.cache.clone()),
         },
     };

@@ -1,6 +1,6 @@
-//! `codegraph sim render`.
+//! `codegraph sim render` and `codegraph sim vla`.
 
-use crate::cli::SimRenderArgs;
+use crate::cli::{SimRenderArgs, SimVlaArgs};
 use anyhow::Context;
 use codegraph_sim::{Sim, SimConfig, TaskKind};
 
@@ -28,5 +28,21 @@ pub(crate) fn render(args: &SimRenderArgs) -> anyhow::Result<()> {
             eprintln!("wrote {}", path.display());
         }
     }
+    Ok(())
+}
+
+/// Serves the scripted executor over openpi until killed.
+pub(crate) fn vla(args: &SimVlaArgs) -> anyhow::Result<()> {
+    let server = codegraph_policy::Server::bind(
+        &args.listen,
+        std::sync::Arc::new(codegraph_runtime::ScriptedVla),
+        codegraph_policy::ServerConfig::default(),
+    )
+    .with_context(|| format!("cannot listen on {}", args.listen))?;
+    eprintln!(
+        "scripted VLA (openpi): listening on ws://{}; actions are rows of x, y, z, yaw, gripper",
+        server.local_addr()?
+    );
+    server.run();
     Ok(())
 }

@@ -1,0 +1,307 @@
+//! The simulator over the openpi protocol: simulator observations as openpi requests (LIBERO
+//! keys), action rows as simulator actions, the executor of `eval --executor openpi` (a remote
+//! VLA drives the simulated arm), and [`ScriptedVla`], the scripted executor served as an openpi
+//! policy (a stand-in VLA for trying `serve` and `eval --executor openpi` without a GPU).
+//!
+//! The simulator's spaces, which a remote VLA must speak:
+//! - `observation/state`: [`SIM_STATE_DIM`] floats: 6 joint angles (rad), finger gap (m),
+//!   gripper closed (0 or 1);
+//! - action rows: [`SIM_ACTION_DIM`] floats: TCP target x, y, z (world frame, metres), finger
+//!   yaw (rad), gripper (>= 0.5 closes). Extra columns are ignored.
+
+use crate::error::{Result, RuntimeError};
+use crate::serve::{image_of, ViewKeys, GRIPPER_KEY, SEGMENTATION_KEY};
+use codegraph_policy::{actions, ClientConfig, Handler, NdArray, PolicyClient, Service, Value};
+use codegraph_sim::{
+    shoulder_camera, tcp_pose, wrist_camera, Action, ExecutorView, Frame, GripperCommand, Proprio,
+    ScriptedExecutor, Sim, FINGER_IDS, OBJECT_ID_BASE, ROBOT_ID_BASE,
+};
+use glam::Vec3;
+use std::time::{Duration, Instant};
+
+/// Length of the simulator's `observation/state`.
+pub const SIM_STATE_DIM: usize = 8;
+/// Columns of the simulator's action rows.
+pub const SIM_ACTION_DIM: usize = 5;
+
+/// An openpi request (LIBERO keys) for row-major RGB images of both views.
+pub fn sim_request(
+    images: [&[u8]; 2],
+    width: u32,
+    height: u32,
+    proprio: &Proprio,
+    prompt: &str,
+) -> Value {
+    let keys = ViewKeys::libero();
+    let mut entries: Vec<(String, Value)> = keys
+        .views
+        .iter()
+        .zip(images)
+        .map(|((_, key), rgb)| {
+            (
+                key.clone(),
+                Value::NdArray(NdArray::from_u8(
+                    vec![height as usize, width as usize, 3],
+                    rgb.to_vec(),
+                )),
+            )
+        })
+        .collect();
+    let j = proprio.joints;
+    let state = [
+        j[0] as f32,
+        j[1] as f32,
+        j[2] as f32,
+        j[3] as f32,
+        j[4] as f32,
+        j[5] as f32,
+        proprio.gripper_width,
+        f32::from(u8::from(proprio.gripper_closed)),
+    ];
+    entries.push((
+        "observation/state".into(),
+        Value::NdArray(NdArray::from_f32(vec![SIM_STATE_DIM], &state)),
+    ));
+    entries.push((keys.prompt, Value::Str(prompt.to_owned())));
+    Value::Map(entries)
+}
+
+/// Adds the simulator's ground-truth segmentation to a [`sim_request`] (what a robot with its
+/// own segmenter would send to `codegraph serve`).
+pub fn add_ground_truth_segmentation(request: &mut Value, sim: &Sim, frames: [&Frame; 2]) {
+    let objects: Vec<Value> = sim
+        .objects()
+        .iter()
+        .enumerate()
+        .map(|(i, o)| {
+            Value::Map(vec![
+                (
+                    "id".into(),
+                    Value::Int(i64::from(OBJECT_ID_BASE) + i as i64),
+                ),
+                ("label".into(), Value::Str(o.shape.class().to_owned())),
+                ("color".into(), Value::Str(o.colour.word().to_owned())),
+            ])
+        })
+        .collect();
+    let entries = ViewKeys::libero()
+        .views
+        .iter()
+        .zip(frames)
+        .map(|((_, key), frame)| {
+            let ids: Vec<u8> = frame
+                .ids
+                .iter()
+                .flat_map(|id| (*id as i32).to_le_bytes())
+                .collect();
+            let mut robot: Vec<u32> = frame
+                .ids
+                .iter()
+                .copied()
+                .filter(|id| *id >= ROBOT_ID_BASE)
+                .collect();
+            robot.sort_unstable();
+            robot.dedup();
+            let int_list =
+                |xs: &[u32]| Value::Array(xs.iter().map(|x| Value::Int(i64::from(*x))).collect());
+            (
+                key.clone(),
+                Value::Map(vec![
+                    (
+                        "ids".into(),
+                        Value::NdArray(NdArray {
+                            dtype: codegraph_policy::DType::I32,
+                            shape: vec![frame.height as usize, frame.width as usize],
+                            data: ids,
+                        }),
+                    ),
+                    ("objects".into(), Value::Array(objects.clone())),
+                    ("robot".into(), int_list(&robot)),
+                    ("gripper".into(), int_list(&FINGER_IDS)),
+                ]),
+            )
+        })
+        .collect();
+    request.insert(SEGMENTATION_KEY, Value::Map(entries));
+    request.insert(GRIPPER_KEY, Value::Bool(sim.proprio().gripper_closed));
+}
+
+/// Action rows, `(N, SIM_ACTION_DIM)` float64.
+pub fn action_rows(actions: &[Action]) -> NdArray {
+    let values: Vec<f64> = actions
+        .iter()
+        .flat_map(|a| {
+            [
+                f64::from(a.tcp_target.x),
+                f64::from(a.tcp_target.y),
+                f64::from(a.tcp_target.z),
+                f64::from(a.yaw),
+                f64::from(u8::from(a.gripper == GripperCommand::Close)),
+            ]
+        })
+        .collect();
+    NdArray::from_f64(vec![actions.len(), SIM_ACTION_DIM], &values)
+}
+
+/// Simulator actions from action rows; rejects short or non-finite rows.
+pub fn actions_from_rows(rows: &[Vec<f64>]) -> Result<Vec<Action>> {
+    rows.iter()
+        .map(|r| {
+            if r.len() < SIM_ACTION_DIM {
+                return Err(RuntimeError::Request(format!(
+                    "action rows have {} columns; the simulator needs {SIM_ACTION_DIM}: x, y, z, yaw, gripper",
+                    r.len()
+                )));
+            }
+            if r[..SIM_ACTION_DIM].iter().any(|v| !v.is_finite()) {
+                return Err(RuntimeError::Request(format!("non-finite action row {r:?}")));
+            }
+            Ok(Action {
+                tcp_target: Vec3::new(r[0] as f32, r[1] as f32, r[2] as f32),
+                yaw: r[3] as f32,
+                gripper: if r[4] >= 0.5 {
+                    GripperCommand::Close
+                } else {
+                    GripperCommand::Open
+                },
+            })
+        })
+        .collect()
+}
+
+/// Proprioception from the simulator's `observation/state`.
+pub fn proprio_from_state(state: &[f64]) -> Result<Proprio> {
+    if state.len() < SIM_STATE_DIM || state.iter().any(|v| !v.is_finite()) {
+        return Err(RuntimeError::Request(format!(
+            "`observation/state` must hold {SIM_STATE_DIM} finite floats (6 joints, finger gap, gripper closed), got {state:?}"
+        )));
+    }
+    let joints = [state[0], state[1], state[2], state[3], state[4], state[5]];
+    let tcp = tcp_pose(&joints).w_axis.truncate().as_vec3();
+    Ok(Proprio {
+        joints,
+        tcp_position: tcp,
+        gripper_width: state[6] as f32,
+        gripper_closed: state[7] >= 0.5,
+    })
+}
+
+/// A remote VLA as the episode's executor: one inference per planner step, the first
+/// `horizon` rows of its chunk executed (openpi's `ActionChunkBroker` with `action_horizon`).
+#[derive(Debug)]
+pub struct RemoteExecutor {
+    client: PolicyClient,
+    horizon: usize,
+}
+
+impl RemoteExecutor {
+    /// Connects to an openpi server.
+    pub fn connect(url: &str, horizon: usize) -> Result<Self> {
+        let config = ClientConfig {
+            connect_attempts: 3,
+            backoff_ms: 250,
+            infer_timeout: Duration::from_mins(1),
+            ..ClientConfig::default()
+        };
+        Ok(Self {
+            client: PolicyClient::connect(url, config)?,
+            horizon: horizon.max(1),
+        })
+    }
+
+    /// The chunk for one subtask, given the (masked) images of both views.
+    pub fn act(
+        &mut self,
+        subtask: &str,
+        images: [&[u8]; 2],
+        width: u32,
+        height: u32,
+        proprio: &Proprio,
+    ) -> Result<Vec<Action>> {
+        let request = sim_request(images, width, height, proprio, subtask);
+        let response = match self.client.infer(&request) {
+            Ok(r) => r,
+            Err(codegraph_policy::PolicyError::Disconnected(_)) => {
+                self.client.reconnect()?;
+                self.client.infer(&request)?
+            }
+            Err(e) => return Err(e.into()),
+        };
+        let rows = actions(&response)?;
+        actions_from_rows(&rows[..rows.len().min(self.horizon)])
+    }
+}
+
+/// The scripted executor served as an openpi policy: reads the (masked) LIBERO images, the
+/// simulator state and the subtask prompt, answers a chunk of action rows. Cameras are the
+/// simulator's (the shoulder camera is fixed, the wrist camera follows the joints).
+#[derive(Clone, Copy, Debug, Default)]
+pub struct ScriptedVla;
+
+impl Service for ScriptedVla {
+    fn connect(&self) -> (Value, Box<dyn Handler>) {
+        let metadata = Value::Map(vec![
+            ("policy".into(), Value::Str("codegraph-scripted-vla".into())),
+            (
+                "action_space".into(),
+                Value::Str("tcp: x, y, z, yaw, gripper".into()),
+            ),
+            ("action_dim".into(), Value::Int(SIM_ACTION_DIM as i64)),
+        ]);
+        (metadata, Box::new(ScriptedVla))
+    }
+}
+
+impl Handler for ScriptedVla {
+    fn infer(&mut self, request: Value) -> std::result::Result<Value, String> {
+        let started = Instant::now();
+        let chunk = scripted_chunk(&request).map_err(|e| format!("scripted VLA: {e}"))?;
+        Ok(Value::Map(vec![
+            ("actions".into(), Value::NdArray(action_rows(&chunk))),
+            (
+                "policy_timing".into(),
+                Value::Map(vec![(
+                    "infer_ms".into(),
+                    Value::Float(started.elapsed().as_secs_f64() * 1e3),
+                )]),
+            ),
+        ]))
+    }
+}
+
+fn scripted_chunk(request: &Value) -> Result<Vec<Action>> {
+    let keys = ViewKeys::libero();
+    let prompt = request
+        .get(&keys.prompt)
+        .and_then(Value::as_str)
+        .ok_or_else(|| RuntimeError::Request("no `prompt` string".into()))?;
+    let state = match request.get("observation/state") {
+        Some(Value::NdArray(a)) => a.to_f64(),
+        _ => return Err(RuntimeError::Request("no `observation/state` array".into())),
+    };
+    let proprio = proprio_from_state(&state)?;
+    let (w, h, shoulder) = image_of(request, &keys.views[0].1)?;
+    let (ww, wh, wrist) = image_of(request, &keys.views[1].1)?;
+    let shoulder = ExecutorView {
+        rgb: shoulder,
+        camera: shoulder_camera(w, h),
+    };
+    let wrist = ExecutorView {
+        rgb: wrist,
+        camera: wrist_camera(ww, wh, &proprio.joints),
+    };
+    let mut chunk = ScriptedExecutor.act(prompt, &shoulder, Some(&wrist), &proprio)?;
+    if chunk.is_empty() {
+        // Hold still: openpi clients expect at least one row.
+        chunk.push(Action {
+            tcp_target: proprio.tcp_position,
+            yaw: 0.0,
+            gripper: if proprio.gripper_closed {
+                GripperCommand::Close
+            } else {
+                GripperCommand::Open
+            },
+        });
+    }
+    Ok(chunk)
+}

@@ -1,0 +1,430 @@
+//! `codegraph serve` end to end: a robot client -> `codegraph serve` (the real binary) -> a
+//! recording upstream VLA written in Rust. The client is our Rust client and, when
+//! `CODEGRAPH_OPENPI_PYTHON` names a Python with `openpi-client==0.1.2` (`.ci/run` makes one),
+//! the real openpi client too.
+
+#![allow(clippy::unwrap_used)]
+
+use codegraph_policy::{
+    decode, encode, ClientConfig, CodecLimits, Handler, NdArray, PolicyClient, Server,
+    ServerConfig, ServerHandle, Service, Value,
+};
+use codegraph_runtime::{add_ground_truth_segmentation, sim_request};
+use codegraph_sim::{Sim, SimConfig, TaskKind, OBJECT_ID_BASE, ROBOT_ID_BASE, TABLE_ID};
+use std::io::{BufRead, BufReader, Read, Write};
+use std::net::{TcpListener, TcpStream};
+use std::path::PathBuf;
+use std::process::{Child, Command, Stdio};
+use std::sync::{Arc, Mutex};
+use std::time::Duration;
+use tungstenite::Message;
+
+/// A Python interpreter with openpi-client 0.1.2 installed.
+const OPENPI_PYTHON: &str = "CODEGRAPH_OPENPI_PYTHON";
+
+type Seen = Arc<Mutex<Vec<Value>>>;
+
+/// The upstream VLA: records each request, answers `(10, 7)` actions.
+struct Recorder {
+    seen: Seen,
+}
+
+impl Service for Recorder {
+    fn connect(&self) -> (Value, Box<dyn Handler>) {
+        (
+            Value::Map(vec![("model".into(), Value::Str("recorder".into()))]),
+            Box::new(Recorder {
+                seen: Arc::clone(&self.seen),
+            }),
+        )
+    }
+}
+
+impl Handler for Recorder {
+    fn infer(&mut self, request: Value) -> Result<Value, String> {
+        let mut seen = self.seen.lock().unwrap();
+        seen.push(request);
+        let n = seen.len() as f64;
+        Ok(Value::Map(vec![
+            (
+                "actions".into(),
+                Value::NdArray(NdArray::from_f64(vec![10, 7], &[n; 70])),
+            ),
+            (
+                "policy_timing".into(),
+                Value::Map(vec![("infer_ms".into(), Value::Float(1.0))]),
+            ),
+        ]))
+    }
+}
+
+fn recorder() -> (ServerHandle, Seen) {
+    let seen = Seen::default();
+    let server = Server::bind(
+        "127.0.0.1:0",
+        Arc::new(Recorder {
+            seen: Arc::clone(&seen),
+        }),
+        ServerConfig::default(),
+    )
+    .unwrap()
+    .spawn()
+    .unwrap();
+    (server, seen)
+}
+
+/// An upstream that answers one request, then drops the connection and stops listening.
+fn dies_after_one() -> String {
+    let listener = TcpListener::bind("127.0.0.1:0").unwrap();
+    let url = format!("ws://{}", listener.local_addr().unwrap());
+    std::thread::spawn(move || {
+        let (stream, _) = listener.accept().unwrap();
+        drop(listener);
+        let mut ws = tungstenite::accept(stream).unwrap();
+        ws.send(Message::binary(encode(&Value::Map(vec![]))))
+            .unwrap();
+        if let Ok(Message::Binary(bytes)) = ws.read() {
+            decode(&bytes, &CodecLimits::default()).unwrap();
+            let reply = Value::Map(vec![(
+                "actions".into(),
+                Value::NdArray(NdArray::from_f64(vec![10, 7], &[0.0; 70])),
+            )]);
+            ws.send(Message::binary(encode(&reply))).unwrap();
+        }
+    });
+    url
+}
+
+/// A running `codegraph serve`; killed on drop.
+struct Serve {
+    child: Child,
+    url: String,
+    addr: String,
+}
+
+impl Drop for Serve {
+    fn drop(&mut self) {
+        let _ = self.child.kill();
+        let _ = self.child.wait();
+    }
+}
+
+fn repo() -> PathBuf {
+    PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("../..")
+}
+
+fn serve(upstream: &str) -> Serve {
+    let planner = repo().join("planners/pick_place_twice.py");
+    let mut child = Command::new(env!("CARGO_BIN_EXE_codegraph"))
+        .args(["serve", "--listen", "127.0.0.1:0", "--upstream", upstream])
+        .arg("--planner")
+        .arg(planner)
+        .stderr(Stdio::piped())
+        .spawn()
+        .unwrap();
+    let mut lines = BufReader::new(child.stderr.take().unwrap()).lines();
+    let addr = loop {
+        let line = lines.next().unwrap().unwrap();
+        if let Some(rest) = line.split("listening on ws://").nth(1) {
+            break rest.split_whitespace().next().unwrap().to_owned();
+        }
+    };
+    // Keep draining stderr so the server never blocks on a full pipe.
+    std::thread::spawn(move || for _ in lines {});
+    Serve {
+        child,
+        url: format!("ws://{addr}"),
+        addr,
+    }
+}
+
+/// The first frame of Pick-and-Place Twice with clutter, as a robot would send it.
+fn observation() -> (Value, codegraph_sim::Observation, Sim) {
+    let sim = Sim::new(
+        TaskKind::PickPlaceTwice,
+        0,
+        SimConfig {
+            clutter: 4,
+            ..SimConfig::default()
+        },
+    )
+    .unwrap();
+    let obs = sim.observe();
+    let (w, h) = (obs.shoulder.width, obs.shoulder.height);
+    let mut request = sim_request(
+        [&obs.shoulder.rgb, &obs.wrist.rgb],
+        w,
+        h,
+        &obs.proprio,
+        TaskKind::PickPlaceTwice.instruction(),
+    );
+    add_ground_truth_segmentation(&mut request, &sim, [&obs.shoulder, &obs.wrist]);
+    (request, obs, sim)
+}
+
+fn fast() -> ClientConfig {
+    ClientConfig {
+        connect_attempts: 3,
+        backoff_ms: 100,
+        infer_timeout: Duration::from_secs(20),
+        ..ClientConfig::default()
+    }
+}
+
+/// What the upstream must have seen: the subtask as prompt, no CodeGraph keys, and the
+/// shoulder image blacked out except the relevant objects (and the robot).
+fn assert_forwarded_clean(seen: &Value, obs: &codegraph_sim::Observation, sim: &Sim) {
+    let prompt = seen.get("prompt").and_then(Value::as_str).unwrap();
+    assert_eq!(prompt, "pick up the red cube");
+    let Value::Map(entries) = seen else {
+        panic!("not a map")
+    };
+    assert!(
+        entries.iter().all(|(k, _)| !k.starts_with("codegraph/")),
+        "CodeGraph keys leaked upstream: {:?}",
+        entries.iter().map(|(k, _)| k).collect::<Vec<_>>()
+    );
+    let Some(Value::NdArray(image)) = seen.get("observation/image") else {
+        panic!("no image upstream")
+    };
+    assert_eq!(image.shape, vec![240, 320, 3]);
+    let raw = &obs.shoulder;
+    let cube = sim
+        .objects()
+        .iter()
+        .position(|o| o.shape.class() == "cube" && o.colour.word() == "red")
+        .map(|i| OBJECT_ID_BASE + i as u32)
+        .unwrap();
+    let (mut cube_px, mut cube_kept, mut other_kept) = (0, 0, 0);
+    for (i, id) in raw.ids.iter().enumerate() {
+        let (got, was) = (&image.data[3 * i..3 * i + 3], &raw.rgb[3 * i..3 * i + 3]);
+        assert!(
+            got == was || got == [0, 0, 0],
+            "pixel {i} altered, not masked"
+        );
+        if *id == cube {
+            cube_px += 1;
+            cube_kept += usize::from(got == was);
+        } else if *id == TABLE_ID || (OBJECT_ID_BASE..ROBOT_ID_BASE).contains(id) {
+            other_kept += usize::from(got != [0, 0, 0]);
+        }
+    }
+    assert!(
+        cube_px > 50 && cube_kept == cube_px,
+        "{cube_kept}/{cube_px}"
+    );
+    assert_eq!(other_kept, 0, "table or other objects visible upstream");
+}
+
+#[test]
+fn the_upstream_sees_masked_images_and_the_subtask() {
+    let (upstream, seen) = recorder();
+    let server = serve(&upstream.url());
+    let (request, obs, sim) = observation();
+    let mut client = PolicyClient::connect(&server.url, fast()).unwrap();
+    assert_eq!(
+        client.metadata().get("model"),
+        Some(&Value::Str("recorder".into()))
+    );
+    for step in 0..3 {
+        let response = client.infer(&request).unwrap();
+        assert_eq!(codegraph_policy::actions(&response).unwrap().len(), 10);
+        let entry = response.get("codegraph").unwrap();
+        assert_eq!(entry.get("step"), Some(&Value::Int(step)));
+        assert_eq!(
+            entry.get("subtask").and_then(Value::as_str),
+            Some("pick up the red cube")
+        );
+        let timing = entry.get("timing_ms").unwrap();
+        for stage in ["perception", "graph", "planner", "prompt", "upstream"] {
+            assert!(
+                timing.get(stage).and_then(Value::as_f64).is_some(),
+                "{stage}"
+            );
+        }
+    }
+    let seen = seen.lock().unwrap();
+    assert_eq!(seen.len(), 3);
+    for s in seen.iter() {
+        assert_forwarded_clean(s, &obs, &sim);
+    }
+}
+
+#[test]
+fn failures_are_reported_to_the_client_and_the_server_stays_up() {
+    let (request, _, _) = observation();
+    // Upstream down at start.
+    let port = TcpListener::bind("127.0.0.1:0")
+        .unwrap()
+        .local_addr()
+        .unwrap()
+        .port();
+    let server = serve(&format!("ws://127.0.0.1:{port}"));
+    let mut client = PolicyClient::connect(&server.url, fast()).unwrap();
+    let err = client.infer(&request).unwrap_err().to_string();
+    assert!(err.contains("unavailable"), "{err}");
+
+    // Upstream dying mid-run.
+    let server = serve(&dies_after_one());
+    let mut client = PolicyClient::connect(&server.url, fast()).unwrap();
+    assert!(client.infer(&request).is_ok());
+    let err = client.infer(&request).unwrap_err().to_string();
+    assert!(err.contains("unavailable"), "{err}");
+
+    // A request without segmentation, and one with a wrong image.
+    let (upstream, _) = recorder();
+    let server = serve(&upstream.url());
+    let mut client = PolicyClient::connect(&server.url, fast()).unwrap();
+    let mut bare = request.clone();
+    bare.remove("codegraph/segmentation");
+    let err = client.infer(&bare).unwrap_err().to_string();
+    assert!(err.contains("codegraph/segmentation"), "{err}");
+    let mut client = PolicyClient::connect(&server.url, fast()).unwrap();
+    let mut wrong = request.clone();
+    wrong.insert(
+        "observation/image",
+        Value::NdArray(NdArray::from_f32(vec![2, 2], &[0.0; 4])),
+    );
+    let err = client.infer(&wrong).unwrap_err().to_string();
+    assert!(err.contains("uint8 (H, W, 3)"), "{err}");
+
+    // Garbage, then a health check and a good client on the same server.
+    let (mut ws, _) = tungstenite::connect(&server.url).unwrap();
+    ws.read().unwrap();
+    ws.send(Message::binary(vec![0x92, 0x01])).unwrap();
+    let mut text = String::new();
+    let mut code = None;
+    while let Ok(msg) = ws.read() {
+        match msg {
+            Message::Text(t) => text = t.to_string(),
+            Message::Close(f) => code = f.map(|f| u16::from(f.code)),
+            _ => {}
+        }
+    }
+    assert!(text.contains("malformed msgpack"), "{text}");
+    assert_eq!(code, Some(1011));
+    let mut s = TcpStream::connect(&server.addr).unwrap();
+    write!(s, "GET /healthz HTTP/1.1\r\nHost: x\r\n\r\n").unwrap();
+    let mut health = String::new();
+    s.read_to_string(&mut health).unwrap();
+    assert!(health.starts_with("HTTP/1.1 200 OK") && health.ends_with("OK\n"));
+    let mut client = PolicyClient::connect(&server.url, fast()).unwrap();
+    assert!(client.infer(&request).is_ok());
+}
+
+#[test]
+fn two_clients_have_their_own_graphs() {
+    let (upstream, seen) = recorder();
+    let server = serve(&upstream.url());
+    let (request, _, _) = observation();
+    let threads: Vec<_> = (0..2)
+        .map(|_| {
+            let (url, request) = (server.url.clone(), request.clone());
+            std::thread::spawn(move || {
+                let mut c = PolicyClient::connect(&url, fast()).unwrap();
+                (0..2)
+                    .map(|_| {
+                        let r = c.infer(&request).unwrap();
+                        r.get("codegraph").unwrap().get("step").cloned().unwrap()
+                    })
+                    .collect::<Vec<_>>()
+            })
+        })
+        .collect();
+    for t in threads {
+        assert_eq!(t.join().unwrap(), vec![Value::Int(0), Value::Int(1)]);
+    }
+    assert_eq!(seen.lock().unwrap().len(), 4);
+}
+
+/// Runs a scenario of `tests/openpi/client.py` with the real openpi client.
+fn python_client(python: &str, scenario: &str, url: &str) -> serde_json::Value {
+    let (request, _, _) = observation();
+    let obs = std::env::temp_dir().join(format!(
+        "codegraph-openpi-{}-{scenario}.msgpack",
+        std::process::id()
+    ));
+    std::fs::write(&obs, encode(&request)).unwrap();
+    let script = repo().join("crates/codegraph/tests/openpi/client.py");
+    let out = Command::new(python)
+        .arg(script)
+        .args([scenario, url])
+        .arg(&obs)
+        .output()
+        .unwrap();
+    let _ = std::fs::remove_file(&obs);
+    assert!(
+        out.status.success(),
+        "{scenario}: {}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    serde_json::from_slice(&out.stdout).unwrap()
+}
+
+#[test]
+fn the_real_openpi_client_drives_codegraph_serve() {
+    let Ok(python) = std::env::var(OPENPI_PYTHON) else {
+        eprintln!(
+            "skipped: set {OPENPI_PYTHON} to a Python with openpi-client==0.1.2 (.ci/run does)"
+        );
+        return;
+    };
+    let (request, obs, sim) = observation();
+    drop(request);
+
+    // The broker: 25 ticks at H = 10 are 3 inferences; each tick gets one (7,) row.
+    let (upstream, seen) = recorder();
+    let server = serve(&upstream.url());
+    let out = python_client(&python, "run", &server.url);
+    assert_eq!(out["metadata"]["model"], "recorder", "{out}");
+    assert_eq!(out["row_shapes"], serde_json::json!([[7]]), "{out}");
+    assert_eq!(out["steps"], serde_json::json!([0, 1, 2]), "{out}");
+    assert_eq!(out["last"]["subtask"], "pick up the red cube", "{out}");
+    {
+        let seen = seen.lock().unwrap();
+        assert_eq!(seen.len(), 3);
+        for s in seen.iter() {
+            assert_forwarded_clean(s, &obs, &sim);
+        }
+    }
+
+    // Two clients at once.
+    let out = python_client(&python, "two", &server.url);
+    assert_eq!(out["steps"], serde_json::json!([[0, 1], [0, 1]]), "{out}");
+
+    // Garbage: each bad frame gets a text error, then close 1011.
+    let out = python_client(&python, "garbage", &server.url);
+    let replies = out["replies"].as_array().unwrap();
+    assert_eq!(replies.len(), 3);
+    for (reply, expected) in
+        replies
+            .iter()
+            .zip(["malformed msgpack", "binary msgpack", "expected a dict"])
+    {
+        assert!(
+            reply["text"].as_str().unwrap().contains(expected),
+            "{reply}"
+        );
+        assert_eq!(reply["close_code"], 1011, "{reply}");
+    }
+
+    // Upstream down at start, and upstream dying mid-run.
+    let port = TcpListener::bind("127.0.0.1:0")
+        .unwrap()
+        .local_addr()
+        .unwrap()
+        .port();
+    let down = serve(&format!("ws://127.0.0.1:{port}"));
+    let out = python_client(&python, "expect-error", &down.url);
+    let err = out["error"].as_str().unwrap();
+    assert!(
+        err.starts_with("Error in inference server:") && err.contains("unavailable"),
+        "{err}"
+    );
+    let dying = serve(&dies_after_one());
+    let out = python_client(&python, "die", &dying.url);
+    assert!(
+        out["error"].as_str().unwrap().contains("unavailable"),
+        "{out}"
+    );
+}
