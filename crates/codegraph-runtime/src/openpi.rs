@@ -305,3 +305,87 @@ fn scripted_chunk(request: &Value) -> Result<Vec<Action>> {
     }
     Ok(chunk)
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use codegraph_sim::{SimConfig, TaskKind};
+    use proptest::prelude::*;
+
+    proptest! {
+        #[test]
+        fn action_rows_round_trip(
+            xs in proptest::collection::vec((-1.0f32..1.0, -1.0f32..1.0, 0.0f32..1.0, -3.0f32..3.0, any::<bool>()), 0..20)
+        ) {
+            let actions: Vec<Action> = xs
+                .iter()
+                .map(|&(x, y, z, yaw, close)| Action {
+                    tcp_target: Vec3::new(x, y, z),
+                    yaw,
+                    gripper: if close { GripperCommand::Close } else { GripperCommand::Open },
+                })
+                .collect();
+            let rows = action_rows(&actions);
+            prop_assert_eq!(&rows.shape, &vec![actions.len(), SIM_ACTION_DIM]);
+            let back = actions_from_rows(
+                &rows.to_f64().chunks(SIM_ACTION_DIM).map(<[f64]>::to_vec).collect::<Vec<_>>(),
+            )
+            .unwrap_or_else(|e| panic!("{e}"));
+            prop_assert_eq!(back, actions);
+        }
+    }
+
+    #[test]
+    fn bad_rows_and_states_are_rejected() {
+        assert!(actions_from_rows(&[vec![0.0; 4]]).is_err());
+        assert!(actions_from_rows(&[vec![0.0, f64::NAN, 0.0, 0.0, 0.0]]).is_err());
+        assert!(proprio_from_state(&[0.0; 7]).is_err());
+        assert!(proprio_from_state(&[f64::INFINITY; 8]).is_err());
+    }
+
+    #[test]
+    fn the_scripted_vla_over_the_wire_acts_as_in_process() {
+        let sim = Sim::new(TaskKind::PickPlaceTwice, 3, SimConfig::default())
+            .unwrap_or_else(|e| panic!("{e}"));
+        let obs = sim.observe();
+        let (w, h) = (obs.shoulder.width, obs.shoulder.height);
+        let request = sim_request(
+            [&obs.shoulder.rgb, &obs.wrist.rgb],
+            w,
+            h,
+            &obs.proprio,
+            "pick up the red cube",
+        );
+        // The state decodes to the simulator's proprioception (f32 on the wire).
+        let state = match request.get("observation/state") {
+            Some(Value::NdArray(a)) => a.to_f64(),
+            _ => panic!("no state"),
+        };
+        let proprio = proprio_from_state(&state).unwrap_or_else(|e| panic!("{e}"));
+        assert!((proprio.tcp_position - obs.proprio.tcp_position).length() < 1e-4);
+        let remote = ScriptedVla.infer(request).unwrap_or_else(|e| panic!("{e}"));
+        let Some(Value::NdArray(rows)) = remote.get("actions") else {
+            panic!("no actions")
+        };
+        let local = ScriptedExecutor
+            .act(
+                "pick up the red cube",
+                &ExecutorView {
+                    rgb: &obs.shoulder.rgb,
+                    camera: obs.shoulder_camera,
+                },
+                Some(&ExecutorView {
+                    rgb: &obs.wrist.rgb,
+                    camera: obs.wrist_camera,
+                }),
+                &obs.proprio,
+            )
+            .unwrap_or_else(|e| panic!("{e}"));
+        let rows = rows.to_f64();
+        let expected = action_rows(&local).to_f64();
+        assert_eq!(rows.len(), expected.len());
+        for (a, b) in rows.iter().zip(&expected) {
+            assert!((a - b).abs() < 1e-3, "{a} vs {b}");
+        }
+    }
+}

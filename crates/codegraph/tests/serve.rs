@@ -115,10 +115,21 @@ fn repo() -> PathBuf {
 
 fn serve(upstream: &str) -> Serve {
     let planner = repo().join("planners/pick_place_twice.py");
+    listening(&[
+        "serve",
+        "--listen",
+        "127.0.0.1:0",
+        "--upstream",
+        upstream,
+        "--planner",
+        &planner.to_string_lossy(),
+    ])
+}
+
+/// Starts `codegraph ARGS` and waits for its "listening on ws://ADDR" line.
+fn listening(args: &[&str]) -> Serve {
     let mut child = Command::new(env!("CARGO_BIN_EXE_codegraph"))
-        .args(["serve", "--listen", "127.0.0.1:0", "--upstream", upstream])
-        .arg("--planner")
-        .arg(planner)
+        .args(args)
         .stderr(Stdio::piped())
         .spawn()
         .unwrap();
@@ -427,4 +438,76 @@ fn the_real_openpi_client_drives_codegraph_serve() {
         out["error"].as_str().unwrap().contains("unavailable"),
         "{out}"
     );
+}
+
+fn eval_json(extra: &[&str]) -> serde_json::Value {
+    let out = Command::new(env!("CARGO_BIN_EXE_codegraph"))
+        .args([
+            "eval",
+            "--task",
+            "pick-place-twice,swap-cups",
+            "--method",
+            "codegraph,no-mask",
+            "--episodes",
+            "2",
+            "--clutter",
+            "4",
+            "--json",
+        ])
+        .args(extra)
+        .output()
+        .unwrap();
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    serde_json::from_slice(&out.stdout).unwrap()
+}
+
+#[test]
+fn eval_with_a_remote_vla_over_openpi_matches_the_in_process_executor() {
+    let vla = listening(&["sim", "vla", "--listen", "127.0.0.1:0"]);
+    let remote = eval_json(&["--executor", "openpi", "--upstream", &vla.url]);
+    let local = eval_json(&[]);
+    let summary = |doc: &serde_json::Value| -> Vec<(String, String, f64, f64, f64)> {
+        doc["rows"]
+            .as_array()
+            .unwrap()
+            .iter()
+            .map(|r| {
+                (
+                    r["task"].as_str().unwrap().to_owned(),
+                    r["method"].as_str().unwrap().to_owned(),
+                    r["success_rate"].as_f64().unwrap(),
+                    r["milestone_rate"].as_f64().unwrap(),
+                    r["mean_steps"].as_f64().unwrap(),
+                )
+            })
+            .collect()
+    };
+    assert_eq!(summary(&remote), summary(&local));
+    assert!(summary(&remote).iter().any(|r| r.2 > 0.0), "{remote}");
+    assert_eq!(remote["settings"]["executor"]["kind"], "openpi");
+
+    // Bad executor options fail loudly.
+    for (args, expected) in [
+        (vec!["--executor", "openpi"], "needs --upstream"),
+        (vec!["--executor", "vla"], "unknown executor"),
+        (
+            vec!["--executor", "openpi", "--upstream", "ws://127.0.0.1:1"],
+            "not reachable",
+        ),
+    ] {
+        let out = Command::new(env!("CARGO_BIN_EXE_codegraph"))
+            .args(["eval", "--episodes", "1"])
+            .args(&args)
+            .output()
+            .unwrap();
+        let stderr = String::from_utf8_lossy(&out.stderr);
+        assert!(
+            !out.status.success() && stderr.contains(expected),
+            "{args:?}: {stderr}"
+        );
+    }
 }

@@ -166,7 +166,12 @@ fn executor(args: &EvalArgs) -> anyhow::Result<ExecutorSpec> {
             if args.horizon == 0 {
                 bail!("--horizon must be at least 1");
             }
-            let client = PolicyClient::connect(url, ClientConfig::default())
+            let config = ClientConfig {
+                connect_attempts: 3,
+                backoff_ms: 250,
+                ..ClientConfig::default()
+            };
+            let client = PolicyClient::connect(url, config)
                 .with_context(|| format!("the openpi server {url} is not reachable"))?;
             eprintln!(
                 "executor: openpi server {url} (metadata {:?}), horizon {}",

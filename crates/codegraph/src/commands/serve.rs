@@ -23,8 +23,12 @@ pub(crate) fn run(args: &ServeArgs) -> anyhow::Result<()> {
                 .file_name()
                 .map_or_else(|| "planner.py".into(), |n| n.to_string_lossy().into_owned());
             // Compile now, so a broken planner fails at startup rather than at the first request.
-            codegraph_planner::Planner::compile(&source, &name, Default::default())
-                .with_context(|| format!("the planner {} does not compile", path.display()))?;
+            codegraph_planner::Planner::compile(
+                &source,
+                &name,
+                codegraph_planner::PlannerLimits::default(),
+            )
+            .with_context(|| format!("the planner {} does not compile", path.display()))?;
             PlannerSource::File(name, source)
         }
         None => PlannerSource::Synthesize {

@@ -40,7 +40,7 @@ pub(crate) fn vla(args: &SimVlaArgs) -> anyhow::Result<()> {
     )
     .with_context(|| format!("cannot listen on {}", args.listen))?;
     eprintln!(
-        "scripted VLA (openpi): listening on ws://{}; actions are rows of x, y, z, yaw, gripper",
+        "scripted VLA (openpi): listening on ws://{} (action rows: x, y, z, yaw, gripper)",
         server.local_addr()?
     );
     server.run();

@@ -12,22 +12,23 @@
 //! The instruction is the request's `prompt`; a different prompt starts a new task (new `G_0`,
 //! empty task memory).
 
+mod wire;
+
 use crate::episode::{elapsed_us, mask_rgb};
 use crate::error::{Result, RuntimeError};
-use crate::perception::{crop_embedding, InstructionRelevance};
-use codegraph_core::{
-    Detection, GraphTracker, Mask, Observation, SemanticGraph, TrackerConfig, ViewDetections,
-    ViewId,
-};
+use crate::perception::InstructionRelevance;
+use codegraph_core::{GraphTracker, Observation, SemanticGraph, TrackerConfig, ViewId};
 use codegraph_planner::{
     synthesize, Endpoint, GraphView, HttpChat, Planner, PlannerBackend, PlannerLimits,
     PlannerSession, SynthRequest, WorkerCommand, WorkerPlanner,
 };
-use codegraph_policy::{DType, Transform, Value};
+use codegraph_policy::{Transform, Value};
 use std::collections::BTreeMap;
 use std::path::PathBuf;
 use std::sync::{Arc, Mutex};
 use std::time::Instant;
+pub(crate) use wire::image_of;
+use wire::{droid_gripper_closed, segment};
 
 /// Request key of the per-image instance segmentation (see the module docs).
 pub const SEGMENTATION_KEY: &str = "codegraph/segmentation";
@@ -259,16 +260,12 @@ impl CodeGraphTransform {
 
     /// Rewrites one request in place; returns the `codegraph` response entry.
     pub fn rewrite(&mut self, request: &mut Value) -> Result<Value> {
-        let keys = match &self.keys {
-            Some(k) => k.clone(),
-            None => {
-                let k = ViewKeys::detect(request).ok_or_else(|| {
-                    bad("found neither LIBERO (`observation/image`) nor DROID (`observation/exterior_image_1_left`) image keys; pass --views")
-                })?;
-                self.keys = Some(k.clone());
-                k
-            }
-        };
+        if self.keys.is_none() {
+            self.keys = Some(ViewKeys::detect(request).ok_or_else(|| {
+                bad("found neither LIBERO (`observation/image`) nor DROID (`observation/exterior_image_1_left`) image keys; pass --views")
+            })?);
+        }
+        let keys = self.keys.clone().unwrap_or_else(ViewKeys::libero);
         let instruction = request
             .get(&keys.prompt)
             .and_then(Value::as_str)
@@ -408,159 +405,5 @@ impl CodeGraphTransform {
     }
 }
 
-fn droid_gripper_closed(request: &Value) -> bool {
-    match request.get("observation/gripper_position") {
-        Some(Value::NdArray(a)) => a.to_f64().first().is_some_and(|g| *g > 0.5),
-        Some(v) => v.as_f64().is_some_and(|g| g > 0.5),
-        None => false,
-    }
-}
-
-/// The `(H, W, 3)` uint8 image under `key`, as `(width, height, rgb)`.
-pub(crate) fn image_of<'a>(request: &'a Value, key: &str) -> Result<(u32, u32, &'a [u8])> {
-    match request.get(key) {
-        Some(Value::NdArray(a))
-            if a.dtype == DType::U8 && a.shape.len() == 3 && a.shape[2] == 3 =>
-        {
-            let (h, w) = (
-                u32::try_from(a.shape[0]).map_err(|_| bad("image too tall"))?,
-                u32::try_from(a.shape[1]).map_err(|_| bad("image too wide"))?,
-            );
-            Ok((w, h, &a.data))
-        }
-        Some(Value::NdArray(a)) => Err(bad(format!(
-            "`{key}` must be a uint8 (H, W, 3) image, got dtype {} shape {:?}",
-            a.dtype.numpy_str(),
-            a.shape
-        ))),
-        Some(other) => Err(bad(format!(
-            "`{key}` must be a uint8 (H, W, 3) image, got a {}",
-            other.kind()
-        ))),
-        None => Err(bad(format!("the request has no image `{key}`"))),
-    }
-}
-
-fn id_list(seg: &Value, field: &str) -> Result<Vec<u32>> {
-    match seg.get(field) {
-        None => Ok(Vec::new()),
-        Some(Value::Array(items)) => items
-            .iter()
-            .map(|v| match v {
-                Value::Int(i) => {
-                    u32::try_from(*i).map_err(|_| bad(format!("bad id {i} in `{field}`")))
-                }
-                other => Err(bad(format!(
-                    "`{field}` must list int ids, found a {}",
-                    other.kind()
-                ))),
-            })
-            .collect(),
-        Some(Value::NdArray(a)) => Ok(a.to_f64().iter().map(|v| *v as u32).collect()),
-        Some(other) => Err(bad(format!(
-            "`{field}` must be a list of ids, got a {}",
-            other.kind()
-        ))),
-    }
-}
-
-/// One view's detections and robot mask from its segmentation entry.
-fn segment(
-    view: &ViewId,
-    key: &str,
-    (width, height, rgb): (u32, u32, &[u8]),
-    seg: &Value,
-) -> Result<(ViewDetections, Mask)> {
-    let ids = match seg.get("ids") {
-        Some(Value::NdArray(a)) if a.shape == [height as usize, width as usize] => match a.dtype {
-            DType::U8 | DType::I32 | DType::I64 => a
-                .to_f64()
-                .into_iter()
-                .map(|v| {
-                    u32::try_from(v as i64)
-                        .map_err(|_| bad(format!("negative instance id in `{key}` ids")))
-                })
-                .collect::<Result<Vec<u32>>>()?,
-            other => {
-                return Err(bad(format!(
-                    "`{key}` ids must be an integer array, got {}",
-                    other.numpy_str()
-                )))
-            }
-        },
-        Some(Value::NdArray(a)) => {
-            return Err(bad(format!(
-                "`{key}` ids have shape {:?} but the image is ({height}, {width})",
-                a.shape
-            )))
-        }
-        _ => {
-            return Err(bad(format!(
-                "`{key}` segmentation needs an `ids` (H, W) int array"
-            )))
-        }
-    };
-    let masks = Mask::split_instance_ids(&ids, width, height)?;
-    let empty = Mask::new(width, height)?;
-    let union = |list: &[u32]| -> Result<Mask> {
-        let mut m = empty.clone();
-        for id in list {
-            if let Some(part) = masks.get(id) {
-                m.union_in_place(part)?;
-            }
-        }
-        Ok(m)
-    };
-    let robot = union(&id_list(seg, "robot")?)?;
-    let gripper = union(&id_list(seg, "gripper")?)?;
-    let mut detections = Vec::new();
-    let objects = match seg.get("objects") {
-        Some(Value::Array(items)) => items.as_slice(),
-        None => &[],
-        Some(other) => {
-            return Err(bad(format!(
-                "`{key}` objects must be a list, got a {}",
-                other.kind()
-            )))
-        }
-    };
-    for object in objects {
-        let id = object
-            .get("id")
-            .and_then(Value::as_f64)
-            .ok_or_else(|| bad(format!("an object of `{key}` has no int `id`")))?
-            as u32;
-        let label = object
-            .get("label")
-            .and_then(Value::as_str)
-            .ok_or_else(|| bad(format!("object {id} of `{key}` has no `label`")))?;
-        let Some(mask) = masks.get(&id).filter(|m| !m.is_empty()) else {
-            continue; // listed but not visible in this image
-        };
-        let mut d = Detection::new(label, mask.clone());
-        if let Some(score) = object.get("score").and_then(Value::as_f64) {
-            d.score = score as f32;
-        }
-        if let Some(colour) = object.get("color").and_then(Value::as_str) {
-            d.attributes.insert("color".into(), colour.to_owned());
-        }
-        d.embedding = Some(match object.get("embedding") {
-            Some(Value::Array(xs)) => xs
-                .iter()
-                .filter_map(Value::as_f64)
-                .map(|x| x as f32)
-                .collect(),
-            Some(Value::NdArray(a)) => a.to_f64().iter().map(|x| *x as f32).collect(),
-            _ => crop_embedding(rgb, width, mask),
-        });
-        detections.push(d);
-    }
-    Ok((
-        ViewDetections {
-            view: view.clone(),
-            detections,
-            gripper: (!gripper.is_empty()).then_some(gripper),
-        },
-        robot,
-    ))
-}
+#[cfg(test)]
+mod tests;
