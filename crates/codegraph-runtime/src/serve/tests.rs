@@ -135,3 +135,114 @@ fn bad_requests_say_what_is_wrong() {
     }
     assert!(error(&mut t, r).contains("has no `label`"));
 }
+
+/// An OpenAI-compatible endpoint on 127.0.0.1 that always answers `content`; counts requests.
+fn llm(content: &str) -> (String, std::sync::Arc<std::sync::atomic::AtomicUsize>) {
+    use std::io::{BufRead, BufReader, Read, Write};
+    let listener = std::net::TcpListener::bind("127.0.0.1:0").unwrap_or_else(|e| panic!("{e}"));
+    let url = format!(
+        "http://{}/v1",
+        listener.local_addr().unwrap_or_else(|e| panic!("{e}"))
+    );
+    let body =
+        serde_json::json!({"choices": [{"message": {"role": "assistant", "content": content}}]})
+            .to_string();
+    let calls = std::sync::Arc::new(std::sync::atomic::AtomicUsize::new(0));
+    let counter = std::sync::Arc::clone(&calls);
+    std::thread::spawn(move || {
+        for stream in listener.incoming() {
+            let Ok(mut stream) = stream else { return };
+            let Ok(clone) = stream.try_clone() else {
+                return;
+            };
+            let mut reader = BufReader::new(clone);
+            let mut length = 0usize;
+            loop {
+                let mut line = String::new();
+                if reader.read_line(&mut line).unwrap_or(0) == 0 || line == "\r\n" {
+                    break;
+                }
+                if let Some(v) = line.to_ascii_lowercase().strip_prefix("content-length:") {
+                    length = v.trim().parse().unwrap_or(0);
+                }
+            }
+            let mut request = vec![0u8; length];
+            let _ = reader.read_exact(&mut request);
+            counter.fetch_add(1, std::sync::atomic::Ordering::SeqCst);
+            let _ = write!(
+                stream,
+                "HTTP/1.1 200 OK\r\nContent-Type: application/json\r\nContent-Length: {}\r\nConnection: close\r\n\r\n{body}",
+                body.len()
+            );
+        }
+    });
+    (url, calls)
+}
+
+const MOVE_ONCE: &str = "```python
+def policy(graph):
+    cube = graph.find('cube')[0]
+    start = None
+    for e in graph.task_memory:
+        if 'start' in e:
+            start = e['start']
+    if start is None:
+        start = graph.parent(cube.id).id
+        graph.task_memory.append({'start': start})
+    other = [p for p in graph.find('plate') if p.id != start][0]
+    if graph.has(cube.id, 'on', other.id) and graph.holding is None:
+        return ('done', [])
+    if graph.holding is not None:
+        return ('put the ' + cube.name + ' on the ' + other.name, [cube.id, other.id])
+    return ('pick up the ' + cube.name, [cube.id])
+
+
+def goal(g0, g):
+    c = g0.find('cube')[0]
+    start = g0.parent(c.id)
+    if start is None or g.holding is not None:
+        return False
+    for p in g.find('plate'):
+        if p.id != start.id and g.has(c.id, 'on', p.id):
+            return True
+    return False
+```
+";
+
+#[test]
+fn without_a_planner_file_one_is_synthesized_at_the_first_request_and_shared() {
+    let (url, calls) = llm(MOVE_ONCE);
+    let endpoint = Endpoint {
+        base_url: url,
+        model: "test-model".into(),
+        api_key: None,
+        timeout_secs: 5,
+        max_retries: 1,
+        backoff_ms: 10,
+    };
+    let serve = CodeGraphServe::new(ServeConfig::new(
+        PlannerSource::Synthesize {
+            endpoint,
+            cache_dir: None,
+        },
+        None,
+    ));
+    for _connection in 0..2 {
+        let mut t = serve.transform();
+        let mut r = request(TaskKind::PickPlaceTwice);
+        r.insert(
+            "prompt",
+            Value::Str("put the red cube on the other plate".into()),
+        );
+        let entry = t.rewrite(&mut r).unwrap_or_else(|e| panic!("{e}"));
+        assert_eq!(
+            entry.get("subtask").and_then(Value::as_str),
+            Some("pick up the red cube")
+        );
+    }
+    assert_eq!(
+        calls.load(std::sync::atomic::Ordering::SeqCst),
+        1,
+        "synthesized once, then shared"
+    );
+}
