@@ -284,7 +284,71 @@ fn connection(
 /// Requests a client may send ahead of their responses (openpi clients send one at a time).
 const MAX_PIPELINED: usize = 4;
 
+/// How often the socket is checked for pings while a request is being handled.
+const PING_CHECK: Duration = Duration::from_millis(20);
+
+/// What one websocket read brought.
+enum Inbound {
+    /// A request was queued, or a control frame handled.
+    Progress,
+    /// Nothing to read right now (non-blocking mode).
+    Empty,
+    /// The client closed the connection.
+    Closed,
+}
+
+/// Reads one frame: queues requests, answers pings; `Err` is a client error.
+fn read_frame(
+    ws: &mut WebSocket<TcpStream>,
+    pending: &mut VecDeque<Value>,
+    limits: &CodecLimits,
+) -> Result<Inbound, String> {
+    match ws.read() {
+        Ok(Message::Binary(bytes)) => {
+            let request = decode(&bytes, limits).map_err(|e| format!("bad request: {e}"))?;
+            if !matches!(request, Value::Map(_)) {
+                return Err(format!(
+                    "bad request: expected a dict of observations, got a {}",
+                    request.kind()
+                ));
+            }
+            if pending.len() >= MAX_PIPELINED {
+                return Err(format!(
+                    "bad request: more than {MAX_PIPELINED} requests sent without waiting for responses"
+                ));
+            }
+            pending.push_back(request);
+            Ok(Inbound::Progress)
+        }
+        Ok(Message::Text(_)) => {
+            Err("bad request: requests must be binary msgpack frames, not text".to_owned())
+        }
+        Ok(Message::Close(_)) | Err(tungstenite::Error::ConnectionClosed) => Ok(Inbound::Closed),
+        Ok(_) => {
+            // A ping: tungstenite queued the pong; push it out now.
+            let _ = ws.flush();
+            Ok(Inbound::Progress)
+        }
+        Err(tungstenite::Error::Io(e))
+            if matches!(
+                e.kind(),
+                std::io::ErrorKind::WouldBlock | std::io::ErrorKind::TimedOut
+            ) =>
+        {
+            let _ = ws.flush();
+            Ok(Inbound::Empty)
+        }
+        Err(tungstenite::Error::Capacity(e)) => Err(format!("bad request: {e}")),
+        Err(tungstenite::Error::Protocol(e)) => Err(format!("bad request: {e}")),
+        Err(_) => Ok(Inbound::Closed),
+    }
+}
+
 /// Runs the request loop; `Err` carries the message for the client's error frame.
+///
+/// While idle it blocks on the socket. While a request is handled it waits on the handler's
+/// channel and, every [`PING_CHECK`], drains the socket without blocking (pongs, a close,
+/// pipelined requests), so responses leave as soon as they are ready: no polling delay.
 fn session(
     ws: &mut WebSocket<TcpStream>,
     mut handler: Box<dyn Handler>,
@@ -306,70 +370,44 @@ fn session(
         .map_err(|e| format!("cannot start the request handler: {e}"))?;
     let mut pending: VecDeque<Value> = VecDeque::new();
     let mut busy = false;
+    let _ = ws.get_ref().set_read_timeout(None);
     loop {
         if busy {
-            match responses.recv_timeout(Duration::from_millis(5)) {
+            match responses.recv_timeout(PING_CHECK) {
                 Ok(Ok(response)) => {
                     ws.send(Message::binary(encode(&response)))
                         .map_err(|e| e.to_string())?;
                     busy = false;
                 }
                 Ok(Err(reason)) => return Err(reason),
-                Err(mpsc::RecvTimeoutError::Timeout) => {}
                 Err(mpsc::RecvTimeoutError::Disconnected) => {
                     return Err("internal error: the request handler crashed".into())
                 }
-            }
-        }
-        if !busy {
-            if let Some(next) = pending.pop_front() {
-                requests
-                    .send(next)
-                    .map_err(|_| "internal error: the request handler stopped".to_owned())?;
-                busy = true;
-            }
-        }
-        let tick = if busy { 1 } else { 200 };
-        let _ = ws
-            .get_ref()
-            .set_read_timeout(Some(Duration::from_millis(tick)));
-        match ws.read() {
-            Ok(Message::Binary(bytes)) => {
-                let request = decode(&bytes, limits).map_err(|e| format!("bad request: {e}"))?;
-                if !matches!(request, Value::Map(_)) {
-                    return Err(format!(
-                        "bad request: expected a dict of observations, got a {}",
-                        request.kind()
-                    ));
+                Err(mpsc::RecvTimeoutError::Timeout) => {
+                    let _ = ws.get_ref().set_nonblocking(true);
+                    let drained = loop {
+                        match read_frame(ws, &mut pending, limits) {
+                            Ok(Inbound::Progress) => {}
+                            other => break other,
+                        }
+                    };
+                    let _ = ws.get_ref().set_nonblocking(false);
+                    if matches!(drained?, Inbound::Closed) {
+                        return Ok(());
+                    }
                 }
-                if pending.len() >= MAX_PIPELINED {
-                    return Err(format!(
-                        "bad request: more than {MAX_PIPELINED} requests sent without waiting for responses"
-                    ));
-                }
-                pending.push_back(request);
             }
-            Ok(Message::Text(_)) => {
-                return Err(
-                    "bad request: requests must be binary msgpack frames, not text".to_owned(),
-                )
-            }
-            Ok(Message::Close(_)) | Err(tungstenite::Error::ConnectionClosed) => return Ok(()),
-            Ok(_) => {
-                // Pings are queued for a pong by tungstenite; push it out now.
-                let _ = ws.flush();
-            }
-            Err(tungstenite::Error::Io(e))
-                if matches!(
-                    e.kind(),
-                    std::io::ErrorKind::WouldBlock | std::io::ErrorKind::TimedOut
-                ) =>
-            {
-                let _ = ws.flush();
-            }
-            Err(tungstenite::Error::Capacity(e)) => return Err(format!("bad request: {e}")),
-            Err(tungstenite::Error::Protocol(e)) => return Err(format!("bad request: {e}")),
-            Err(_) => return Ok(()),
+            continue;
+        }
+        if let Some(next) = pending.pop_front() {
+            requests
+                .send(next)
+                .map_err(|_| "internal error: the request handler stopped".to_owned())?;
+            busy = true;
+            continue;
+        }
+        if matches!(read_frame(ws, &mut pending, limits)?, Inbound::Closed) {
+            return Ok(());
         }
     }
 }

@@ -1,0 +1,138 @@
+//! `cargo bench -p codegraph-runtime --bench serve`: what `codegraph serve` adds per request.
+//! A LIBERO-style request of two 320x240 views with their segmentation (Pick-and-Place Twice,
+//! clutter 4): the CodeGraph rewrite alone (perception from the id images, graph update,
+//! in-process planner, masking), the msgpack codec, and a loopback round trip to a trivial
+//! upstream, direct and through the CodeGraph proxy (compare those two in one run).
+
+#![allow(missing_docs)]
+
+use codegraph_policy::{
+    decode, encode, ClientConfig, CodecLimits, Handler, NdArray, PolicyClient, Proxy, Server,
+    ServerConfig, ServerHandle, Service, Transform, Value,
+};
+use codegraph_runtime::{
+    add_ground_truth_segmentation, reference_planner, sim_request, CodeGraphServe, PlannerSource,
+    ServeConfig, ENTRY_KEY,
+};
+use codegraph_sim::{Sim, SimConfig, TaskKind};
+use std::sync::{Arc, OnceLock};
+
+fn main() {
+    divan::main();
+}
+
+fn request() -> Value {
+    let sim = Sim::new(
+        TaskKind::PickPlaceTwice,
+        0,
+        SimConfig {
+            clutter: 4,
+            ..SimConfig::default()
+        },
+    )
+    .unwrap_or_else(|e| panic!("{e}"));
+    let obs = sim.observe();
+    let mut r = sim_request(
+        [&obs.shoulder.rgb, &obs.wrist.rgb],
+        obs.shoulder.width,
+        obs.shoulder.height,
+        &obs.proprio,
+        TaskKind::PickPlaceTwice.instruction(),
+    );
+    add_ground_truth_segmentation(&mut r, &sim, [&obs.shoulder, &obs.wrist]);
+    r
+}
+
+fn serve() -> CodeGraphServe {
+    let (name, source) = reference_planner(TaskKind::PickPlaceTwice);
+    CodeGraphServe::new(ServeConfig::new(
+        PlannerSource::File(name.into(), source.into()),
+        None,
+    ))
+}
+
+#[divan::bench]
+fn rewrite(bencher: divan::Bencher) {
+    let request = request();
+    let mut t = serve().transform();
+    let mut warm = request.clone();
+    t.rewrite(&mut warm).unwrap_or_else(|e| panic!("{e}"));
+    bencher
+        .with_inputs(|| request.clone())
+        .bench_local_refs(|r| t.rewrite(r).unwrap_or_else(|e| panic!("{e}")));
+}
+
+#[divan::bench]
+fn encode_request(bencher: divan::Bencher) {
+    let request = request();
+    bencher.bench(|| encode(&request));
+}
+
+#[divan::bench]
+fn decode_request(bencher: divan::Bencher) {
+    let bytes = encode(&request());
+    bencher.bench(|| decode(&bytes, &CodecLimits::default()).unwrap_or_else(|e| panic!("{e}")));
+}
+
+struct Fixed;
+
+impl Service for Fixed {
+    fn connect(&self) -> (Value, Box<dyn Handler>) {
+        (Value::Map(Vec::new()), Box::new(Fixed))
+    }
+}
+
+impl Handler for Fixed {
+    fn infer(&mut self, _request: Value) -> Result<Value, String> {
+        Ok(Value::Map(vec![(
+            "actions".into(),
+            Value::NdArray(NdArray::from_f64(vec![10, 7], &[0.0; 70])),
+        )]))
+    }
+}
+
+fn spawn(service: impl Service + 'static) -> ServerHandle {
+    Server::bind("127.0.0.1:0", Arc::new(service), ServerConfig::default())
+        .and_then(Server::spawn)
+        .unwrap_or_else(|e| panic!("{e}"))
+}
+
+/// The upstream and the proxy in front of it, started once.
+fn servers() -> &'static (ServerHandle, ServerHandle) {
+    static SERVERS: OnceLock<(ServerHandle, ServerHandle)> = OnceLock::new();
+    SERVERS.get_or_init(|| {
+        let upstream = spawn(Fixed);
+        let serve = serve();
+        let proxy = spawn(Proxy::new(
+            upstream.url(),
+            ClientConfig::default(),
+            ENTRY_KEY,
+            Box::new(move || Box::new(serve.transform()) as Box<dyn Transform>),
+        ));
+        (upstream, proxy)
+    })
+}
+
+#[divan::bench]
+fn round_trip_direct(bencher: divan::Bencher) {
+    let request = request();
+    let mut client = PolicyClient::connect(&servers().0.url(), ClientConfig::default())
+        .unwrap_or_else(|e| panic!("{e}"));
+    bencher.bench_local(|| client.infer(&request).unwrap_or_else(|e| panic!("{e}")));
+}
+
+#[divan::bench]
+fn round_trip_through_codegraph_serve(bencher: divan::Bencher) {
+    let request = request();
+    let mut client = PolicyClient::connect(&servers().1.url(), ClientConfig::default())
+        .unwrap_or_else(|e| panic!("{e}"));
+    bencher.bench_local(|| client.infer(&request).unwrap_or_else(|e| panic!("{e}")));
+}
+
+#[divan::bench]
+fn round_trip_direct_tiny(bencher: divan::Bencher) {
+    let request = Value::Map(vec![("prompt".into(), Value::Str("x".into()))]);
+    let mut client = PolicyClient::connect(&servers().0.url(), ClientConfig::default())
+        .unwrap_or_else(|e| panic!("{e}"));
+    bencher.bench_local(|| client.infer(&request).unwrap_or_else(|e| panic!("{e}")));
+}
