@@ -277,6 +277,15 @@ fn connection(
         return;
     }
     if let Err(reason) = session(&mut ws, handler, &config.limits) {
+        // The operator sees what the client was told (its first line; the client gets it all).
+        let peer = ws
+            .get_ref()
+            .peer_addr()
+            .map_or_else(|_| "?".to_owned(), |a| a.to_string());
+        eprintln!(
+            "openpi server: client {peer}: {}",
+            reason.lines().next().unwrap_or_default()
+        );
         fail(&mut ws, &reason);
     }
 }

@@ -348,3 +348,47 @@ fn synth_writes_the_planner_and_its_report() {
         .all(|c| c["passed"] == true));
     let _ = std::fs::remove_dir_all(&dir);
 }
+
+#[test]
+fn serve_refuses_bad_options_before_listening() {
+    let broken = temp_file("broken.py", "def policy(graph)\n    return 1\n");
+    let cases: [&[&str]; 4] = [
+        &[
+            "serve",
+            "--upstream",
+            "http://gpu-box:8000",
+            "--planner",
+            &broken,
+        ],
+        &[
+            "serve",
+            "--upstream",
+            "ws://127.0.0.1:1",
+            "--planner",
+            &broken,
+        ],
+        &[
+            "serve",
+            "--upstream",
+            "ws://127.0.0.1:1",
+            "--planner",
+            "/nonexistent/planner.py",
+        ],
+        &["serve", "--upstream", "ws://127.0.0.1:1"],
+    ];
+    let mut report = String::new();
+    for args in cases {
+        let out = Command::new(env!("CARGO_BIN_EXE_codegraph"))
+            .args(args)
+            .env_remove("OPENAI_BASE_URL")
+            .output()
+            .unwrap();
+        assert_eq!(out.status.code(), Some(1), "{args:?}");
+        let stderr = String::from_utf8_lossy(&out.stderr).replace(&broken, "BROKEN.py");
+        report.push_str(&format!(
+            "$ codegraph {}\n{stderr}\n",
+            args.join(" ").replace(&broken, "BROKEN.py")
+        ));
+    }
+    insta::assert_snapshot!(report);
+}

@@ -322,6 +322,10 @@ impl CodeGraphTransform {
                 &relevance,
                 self.serve.config.tracker.clone(),
             )?;
+            eprintln!(
+                "codegraph serve: new task {instruction:?}: G_0 has {} relevant objects",
+                tracker.graph().nodes().len()
+            );
             let (name, source) = self.serve.planner_for(&instruction, tracker.graph())?;
             let config = &self.serve.config;
             let backend = match &config.worker {
