@@ -11,8 +11,7 @@ use codegraph_policy::{
     ServerConfig, ServerHandle, Service, Transform, Value,
 };
 use codegraph_runtime::{
-    add_ground_truth_segmentation, reference_planner, sim_request, CodeGraphServe, PlannerSource,
-    ServeConfig, ENTRY_KEY,
+    ground_truth_request, reference_planner, CodeGraphServe, PlannerSource, ServeConfig, ENTRY_KEY,
 };
 use codegraph_sim::{Sim, SimConfig, TaskKind};
 use std::sync::{Arc, OnceLock};
@@ -22,25 +21,12 @@ fn main() {
 }
 
 fn request() -> Value {
-    let sim = Sim::new(
-        TaskKind::PickPlaceTwice,
-        0,
-        SimConfig {
-            clutter: 4,
-            ..SimConfig::default()
-        },
-    )
-    .unwrap_or_else(|e| panic!("{e}"));
-    let obs = sim.observe();
-    let mut r = sim_request(
-        [&obs.shoulder.rgb, &obs.wrist.rgb],
-        obs.shoulder.width,
-        obs.shoulder.height,
-        &obs.proprio,
-        TaskKind::PickPlaceTwice.instruction(),
-    );
-    add_ground_truth_segmentation(&mut r, &sim, [&obs.shoulder, &obs.wrist]);
-    r
+    let config = SimConfig {
+        clutter: 4,
+        ..SimConfig::default()
+    };
+    let sim = Sim::new(TaskKind::PickPlaceTwice, 0, config).unwrap_or_else(|e| panic!("{e}"));
+    ground_truth_request(&sim, TaskKind::PickPlaceTwice.instruction())
 }
 
 fn serve() -> CodeGraphServe {

@@ -21,8 +21,8 @@ pub use eval::{
     aggregate, log_name, markdown, run_many, table, task_label, Percentiles, Row, StageMs,
 };
 pub use openpi::{
-    action_rows, actions_from_rows, add_ground_truth_segmentation, proprio_from_state, sim_request,
-    RemoteExecutor, ScriptedVla, SIM_ACTION_DIM, SIM_STATE_DIM,
+    action_rows, actions_from_rows, add_ground_truth_segmentation, ground_truth_request,
+    proprio_from_state, sim_request, RemoteExecutor, ScriptedVla, SIM_ACTION_DIM, SIM_STATE_DIM,
 };
 pub use perception::{
     GroundTruthSegmenter, InstructionRelevance, SegmentationNoise, Segmented, Segmenter,

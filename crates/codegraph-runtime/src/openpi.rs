@@ -126,6 +126,21 @@ pub fn add_ground_truth_segmentation(request: &mut Value, sim: &Sim, frames: [&F
     request.insert(GRIPPER_KEY, Value::Bool(sim.proprio().gripper_closed));
 }
 
+/// The request a robot with its own segmenter would send `codegraph serve` for the
+/// simulator's current frame: [`sim_request`] plus the ground-truth segmentation.
+pub fn ground_truth_request(sim: &Sim, prompt: &str) -> Value {
+    let obs = sim.observe();
+    let mut request = sim_request(
+        [&obs.shoulder.rgb, &obs.wrist.rgb],
+        obs.shoulder.width,
+        obs.shoulder.height,
+        &obs.proprio,
+        prompt,
+    );
+    add_ground_truth_segmentation(&mut request, sim, [&obs.shoulder, &obs.wrist]);
+    request
+}
+
 /// Action rows, `(N, SIM_ACTION_DIM)` float64.
 pub fn action_rows(actions: &[Action]) -> NdArray {
     let values: Vec<f64> = actions

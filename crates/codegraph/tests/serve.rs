@@ -9,7 +9,7 @@ use codegraph_policy::{
     decode, encode, ClientConfig, CodecLimits, Handler, NdArray, PolicyClient, Server,
     ServerConfig, ServerHandle, Service, Value,
 };
-use codegraph_runtime::{add_ground_truth_segmentation, sim_request};
+use codegraph_runtime::ground_truth_request;
 use codegraph_sim::{Sim, SimConfig, TaskKind, OBJECT_ID_BASE, ROBOT_ID_BASE, TABLE_ID};
 use std::io::{BufRead, BufReader, Read, Write};
 use std::net::{TcpListener, TcpStream};
@@ -151,26 +151,13 @@ fn listening(args: &[&str]) -> Serve {
 
 /// The first frame of Pick-and-Place Twice with clutter, as a robot would send it.
 fn observation() -> (Value, codegraph_sim::Observation, Sim) {
-    let sim = Sim::new(
-        TaskKind::PickPlaceTwice,
-        0,
-        SimConfig {
-            clutter: 4,
-            ..SimConfig::default()
-        },
-    )
-    .unwrap();
-    let obs = sim.observe();
-    let (w, h) = (obs.shoulder.width, obs.shoulder.height);
-    let mut request = sim_request(
-        [&obs.shoulder.rgb, &obs.wrist.rgb],
-        w,
-        h,
-        &obs.proprio,
-        TaskKind::PickPlaceTwice.instruction(),
-    );
-    add_ground_truth_segmentation(&mut request, &sim, [&obs.shoulder, &obs.wrist]);
-    (request, obs, sim)
+    let config = SimConfig {
+        clutter: 4,
+        ..SimConfig::default()
+    };
+    let sim = Sim::new(TaskKind::PickPlaceTwice, 0, config).unwrap();
+    let request = ground_truth_request(&sim, TaskKind::PickPlaceTwice.instruction());
+    (request, sim.observe(), sim)
 }
 
 fn fast() -> ClientConfig {
@@ -259,6 +246,18 @@ fn the_upstream_sees_masked_images_and_the_subtask() {
     for s in seen.iter() {
         assert_forwarded_clean(s, &obs, &sim);
     }
+    drop(seen);
+    // The wire contract of the response entry and the metadata (timings blanked).
+    let response = client.infer(&request).unwrap();
+    let mut entry = response.get("codegraph").unwrap().clone();
+    if let Some(Value::Map(timings)) = entry.get_mut("timing_ms") {
+        for (_, v) in timings.iter_mut() {
+            *v = Value::Float(0.0);
+        }
+    }
+    let contract = format!("metadata: {:?}\nentry: {entry:?}", client.metadata())
+        .replace(&upstream.url(), "ws://UPSTREAM");
+    insta::assert_snapshot!(contract);
 }
 
 #[test]

@@ -2,23 +2,13 @@
 
 use super::*;
 use crate::episode::reference_planner;
-use crate::openpi::{add_ground_truth_segmentation, sim_request};
+use crate::openpi::ground_truth_request;
 use codegraph_policy::NdArray;
 use codegraph_sim::{Sim, SimConfig, TaskKind};
 
 fn request(task: TaskKind) -> Value {
     let sim = Sim::new(task, 1, SimConfig::default()).unwrap_or_else(|e| panic!("{e}"));
-    let obs = sim.observe();
-    let (w, h) = (obs.shoulder.width, obs.shoulder.height);
-    let mut r = sim_request(
-        [&obs.shoulder.rgb, &obs.wrist.rgb],
-        w,
-        h,
-        &obs.proprio,
-        task.instruction(),
-    );
-    add_ground_truth_segmentation(&mut r, &sim, [&obs.shoulder, &obs.wrist]);
-    r
+    ground_truth_request(&sim, task.instruction())
 }
 
 fn transform() -> CodeGraphTransform {
