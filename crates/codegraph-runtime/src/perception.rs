@@ -285,7 +285,9 @@ mod tests {
         // Any label, plurals, and multi-word labels by their last word.
         let r = InstructionRelevance::new("put both purple mugs in the boxes, then wipe the table");
         assert!(r.is_relevant(&det("mug", "purple")) && !r.is_relevant(&det("mug", "red")));
-        assert!(r.is_relevant(&det("box", "brown")) && r.is_relevant(&det("Coffee Table", "white")));
+        assert!(
+            r.is_relevant(&det("box", "brown")) && r.is_relevant(&det("Coffee Table", "white"))
+        );
         assert!(!r.is_relevant(&det("cup", "purple")));
     }
 }

@@ -71,6 +71,10 @@ pub(crate) struct ServeArgs {
     /// Run the planner in this process instead of the sandbox worker (trusted planners only).
     #[arg(long)]
     pub(crate) in_process: bool,
+    /// Write per-connection logs here: JSON lines (graph, subtask, task memory, timings) and a
+    /// PNG of each masked view whenever the subtask changes.
+    #[arg(long)]
+    pub(crate) log_dir: Option<std::path::PathBuf>,
 }
 
 #[derive(Debug, clap::Args)]

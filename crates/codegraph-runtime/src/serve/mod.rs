@@ -12,6 +12,7 @@
 //! The instruction is the request's `prompt`; a different prompt starts a new task (new `G_0`,
 //! empty task memory).
 
+mod log;
 mod wire;
 
 use crate::episode::{elapsed_us, mask_rgb};
@@ -23,8 +24,10 @@ use codegraph_planner::{
     PlannerSession, SynthRequest, WorkerCommand, WorkerPlanner,
 };
 use codegraph_policy::{Transform, Value};
+use log::ConnectionLog;
 use std::collections::BTreeMap;
 use std::path::PathBuf;
+use std::sync::atomic::{AtomicU64, Ordering};
 use std::sync::{Arc, Mutex};
 use std::time::Instant;
 pub(crate) use wire::image_of;
@@ -138,6 +141,8 @@ pub struct ServeConfig {
     pub keep_robot_visible: bool,
     /// Tracker settings.
     pub tracker: TrackerConfig,
+    /// Per-connection JSON-lines logs and masked-view PNGs go here.
+    pub log_dir: Option<PathBuf>,
 }
 
 impl ServeConfig {
@@ -150,6 +155,7 @@ impl ServeConfig {
             limits: PlannerLimits::default(),
             keep_robot_visible: true,
             tracker: TrackerConfig::default(),
+            log_dir: None,
         }
     }
 }
@@ -159,6 +165,7 @@ impl ServeConfig {
 pub struct CodeGraphServe {
     config: Arc<ServeConfig>,
     synthesized: Arc<Mutex<BTreeMap<String, String>>>,
+    connections: Arc<AtomicU64>,
 }
 
 impl CodeGraphServe {
@@ -167,15 +174,22 @@ impl CodeGraphServe {
         Self {
             config: Arc::new(config),
             synthesized: Arc::default(),
+            connections: Arc::default(),
         }
     }
 
     /// A fresh transform for a new connection.
     pub fn transform(&self) -> CodeGraphTransform {
+        let connection = self.connections.fetch_add(1, Ordering::SeqCst);
         CodeGraphTransform {
             serve: self.clone(),
             keys: self.config.keys.clone(),
             episode: None,
+            log: self
+                .config
+                .log_dir
+                .as_deref()
+                .map(|dir| ConnectionLog::new(dir, connection)),
         }
     }
 
@@ -231,6 +245,7 @@ pub struct CodeGraphTransform {
     serve: CodeGraphServe,
     keys: Option<ViewKeys>,
     episode: Option<Task>,
+    log: Option<ConnectionLog>,
 }
 
 impl std::fmt::Debug for CodeGraphTransform {
@@ -355,7 +370,8 @@ impl CodeGraphTransform {
         };
 
         let plan = task.planner.step(task.tracker.graph_mut())?;
-        if !plan.subtask.is_empty() {
+        let subtask_changed = !plan.subtask.is_empty() && plan.subtask != task.last_subtask;
+        if subtask_changed {
             task.last_subtask.clone_from(&plan.subtask);
         }
 
@@ -377,6 +393,16 @@ impl CodeGraphTransform {
         }
         request.insert(&keys.prompt, Value::Str(task.last_subtask.clone()));
         let prompt_us = elapsed_us(started);
+        if let Some(log) = &mut self.log {
+            let entry = log::Entry {
+                instruction: &instruction,
+                plan: &plan,
+                graph: task.tracker.graph(),
+                timing_us: [perception_us, graph_us, plan.elapsed_us, prompt_us],
+                subtask_changed,
+            };
+            log.record(&entry, &keys, request);
+        }
 
         let ms = |us: u64| Value::Float(us as f64 / 1e3);
         Ok(Value::Map(vec![

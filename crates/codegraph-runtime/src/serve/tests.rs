@@ -236,3 +236,45 @@ fn without_a_planner_file_one_is_synthesized_at_the_first_request_and_shared() {
         "synthesized once, then shared"
     );
 }
+
+#[test]
+fn the_log_has_a_line_per_request_and_pictures_when_the_subtask_changes() {
+    let dir = std::env::temp_dir().join(format!("codegraph-serve-log-{}", std::process::id()));
+    let _ = std::fs::remove_dir_all(&dir);
+    let (name, source) = reference_planner(TaskKind::PickPlaceTwice);
+    let mut config = ServeConfig::new(PlannerSource::File(name.into(), source.into()), None);
+    config.log_dir = Some(dir.clone());
+    let mut t = CodeGraphServe::new(config).transform();
+    for _ in 0..2 {
+        let mut r = request(TaskKind::PickPlaceTwice);
+        t.rewrite(&mut r).unwrap_or_else(|e| panic!("{e}"));
+    }
+    let text = std::fs::read_to_string(dir.join("connection-0000.jsonl"))
+        .unwrap_or_else(|e| panic!("{e}"));
+    let lines: Vec<serde_json::Value> = text
+        .lines()
+        .map(|l| serde_json::from_str(l).unwrap_or_else(|e| panic!("{e}")))
+        .collect();
+    assert_eq!(lines.len(), 2);
+    assert_eq!(lines[1]["step"], 1);
+    assert_eq!(lines[0]["subtask"], "pick up the red cube");
+    assert_eq!(lines[0]["graph"]["schema"], "codegraph.graph/v1");
+    let mut pictures: Vec<String> = std::fs::read_dir(&dir)
+        .unwrap_or_else(|e| panic!("{e}"))
+        .filter_map(|e| e.ok())
+        .map(|e| e.file_name().to_string_lossy().into_owned())
+        .filter(|n| n.ends_with(".png"))
+        .collect();
+    pictures.sort();
+    assert_eq!(
+        pictures,
+        [
+            "connection-0000-step-0000-shoulder.png",
+            "connection-0000-step-0000-wrist.png"
+        ],
+        "one picture per view, only when the subtask changes"
+    );
+    let png = std::fs::read(dir.join(&pictures[0])).unwrap_or_else(|e| panic!("{e}"));
+    assert_eq!(&png[1..4], b"PNG");
+    let _ = std::fs::remove_dir_all(&dir);
+}

@@ -46,6 +46,7 @@ pub(crate) fn run(args: &ServeArgs) -> anyhow::Result<()> {
     let mut config = ServeConfig::new(planner, worker);
     config.keys = args.views.as_deref().map(ViewKeys::parse).transpose()?;
     config.keep_robot_visible = !args.hide_robot;
+    config.log_dir.clone_from(&args.log_dir);
     let serve = CodeGraphServe::new(config);
     let client = ClientConfig {
         connect_attempts: 3,
