@@ -261,9 +261,13 @@ fn the_log_has_a_line_per_request_and_pictures_when_the_subtask_changes() {
     assert_eq!(lines[0]["graph"]["schema"], "codegraph.graph/v1");
     let mut pictures: Vec<String> = std::fs::read_dir(&dir)
         .unwrap_or_else(|e| panic!("{e}"))
-        .filter_map(|e| e.ok())
+        .filter_map(Result::ok)
         .map(|e| e.file_name().to_string_lossy().into_owned())
-        .filter(|n| n.ends_with(".png"))
+        .filter(|n| {
+            std::path::Path::new(n)
+                .extension()
+                .is_some_and(|x| x == "png")
+        })
         .collect();
     pictures.sort();
     assert_eq!(
