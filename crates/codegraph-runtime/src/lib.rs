@@ -31,5 +31,5 @@ pub use replay::{replay, ReplayReport};
 pub use report::{contact_sheet_svg, success_chart_svg};
 pub use serve::{
     CodeGraphServe, CodeGraphTransform, PlannerSource, ServeConfig, ViewKeys, ENTRY_KEY,
-    GRIPPER_KEY, SEGMENTATION_KEY,
+    EPISODE_KEY, GRIPPER_KEY, RESET_KEY, SEGMENTATION_KEY,
 };

@@ -9,8 +9,10 @@
 //! - [`GRIPPER_KEY`]: bool, the gripper is closed (else DROID's `observation/gripper_position`
 //!   > 0.5, else open).
 //!
-//! The instruction is the request's `prompt`; a different prompt starts a new task (new `G_0`,
-//! empty task memory).
+//! - [`EPISODE_KEY`] (str or int) and [`RESET_KEY`] (bool), optional: task boundaries.
+//!
+//! The instruction is the request's `prompt`. A new task (new `G_0`, empty task memory) starts
+//! when the prompt or the episode id changes, on a reset, or after the planner said done.
 
 mod log;
 mod wire;
@@ -37,6 +39,11 @@ use wire::{droid_gripper_closed, segment};
 pub const SEGMENTATION_KEY: &str = "codegraph/segmentation";
 /// Request key of the gripper state (bool).
 pub const GRIPPER_KEY: &str = "codegraph/gripper_closed";
+/// Request key of an episode id (str or int): a new value starts a new task, and a connection
+/// whose first request repeats the id of an unfinished task whose connection dropped resumes it.
+pub const EPISODE_KEY: &str = "codegraph/episode";
+/// Request key (bool): `true` starts a new task from this frame.
+pub const RESET_KEY: &str = "codegraph/reset";
 /// Response key of CodeGraph's report (subtask, relevant ids, step timings).
 pub const ENTRY_KEY: &str = "codegraph";
 
@@ -166,6 +173,7 @@ pub struct CodeGraphServe {
     config: Arc<ServeConfig>,
     synthesized: Arc<Mutex<BTreeMap<String, String>>>,
     connections: Arc<AtomicU64>,
+    parked: Arc<Mutex<Vec<Parked>>>,
 }
 
 impl CodeGraphServe {
@@ -175,6 +183,7 @@ impl CodeGraphServe {
             config: Arc::new(config),
             synthesized: Arc::default(),
             connections: Arc::default(),
+            parked: Arc::default(),
         }
     }
 
@@ -191,6 +200,28 @@ impl CodeGraphServe {
                 .as_deref()
                 .map(|dir| ConnectionLog::new(dir, connection)),
         }
+    }
+
+    fn park(&self, task: Task) {
+        if let Ok(mut parked) = self.parked.lock() {
+            parked.retain(|p| p.since.elapsed().as_secs() < PARK_SECS);
+            if parked.len() >= MAX_PARKED {
+                parked.remove(0);
+            }
+            parked.push(Parked {
+                since: Instant::now(),
+                task,
+            });
+        }
+    }
+
+    fn unpark(&self, instruction: &str, episode: &Value) -> Option<Task> {
+        let mut parked = self.parked.lock().ok()?;
+        parked.retain(|p| p.since.elapsed().as_secs() < PARK_SECS);
+        let i = parked.iter().position(|p| {
+            p.task.instruction == instruction && p.task.episode.as_ref() == Some(episode)
+        })?;
+        Some(parked.remove(i).task)
     }
 
     fn planner_for(&self, instruction: &str, g0: &SemanticGraph) -> Result<(String, String)> {
@@ -232,13 +263,30 @@ impl CodeGraphServe {
 }
 
 /// One task on one connection.
+#[derive(Debug)]
 struct Task {
     instruction: String,
+    /// The request's episode id, if it sends one.
+    episode: Option<Value>,
     relevance: InstructionRelevance,
     tracker: GraphTracker,
     planner: PlannerSession,
     last_subtask: String,
+    /// The planner said done: the next request starts a new task.
+    done: bool,
 }
+
+/// An unfinished task whose connection dropped, kept for a reconnect with its episode id.
+#[derive(Debug)]
+struct Parked {
+    since: Instant,
+    task: Task,
+}
+
+/// Most parked tasks (each may hold a planner worker process); the oldest go first.
+const MAX_PARKED: usize = 16;
+/// How long a parked task waits for its robot to reconnect.
+const PARK_SECS: u64 = 600;
 
 /// The per-connection state: keys, graph, planner session.
 pub struct CodeGraphTransform {
@@ -254,6 +302,17 @@ impl std::fmt::Debug for CodeGraphTransform {
             .field("keys", &self.keys)
             .field("step", &self.graph().map(|g| g.step))
             .finish_non_exhaustive()
+    }
+}
+
+impl Drop for CodeGraphTransform {
+    /// An unfinished task with an episode id waits for its robot to reconnect.
+    fn drop(&mut self) {
+        if let Some(task) = self.episode.take() {
+            if !task.done && task.episode.is_some() {
+                self.serve.park(task);
+            }
+        }
     }
 }
 
@@ -300,6 +359,27 @@ impl CodeGraphTransform {
             None => droid_gripper_closed(request),
         };
 
+        let reset = match request.remove(RESET_KEY) {
+            None => false,
+            Some(Value::Bool(b)) => b,
+            Some(other) => {
+                return Err(bad(format!(
+                    "`{RESET_KEY}` must be a bool, got a {}",
+                    other.kind()
+                )))
+            }
+        };
+        let episode = match request.remove(EPISODE_KEY) {
+            None => None,
+            Some(v @ (Value::Str(_) | Value::Int(_))) => Some(v),
+            Some(other) => {
+                return Err(bad(format!(
+                    "`{EPISODE_KEY}` must be a str or an int, got a {}",
+                    other.kind()
+                )))
+            }
+        };
+
         let started = Instant::now();
         let mut views = Vec::new();
         let mut robots = Vec::new();
@@ -319,10 +399,20 @@ impl CodeGraphTransform {
         let perception_us = elapsed_us(started);
 
         let started = Instant::now();
-        let same_task = self
-            .episode
-            .as_ref()
-            .is_some_and(|t| t.instruction == instruction);
+        let mut resumed = false;
+        if let (None, Some(id), false) = (&self.episode, &episode, reset) {
+            self.episode = self.serve.unpark(&instruction, id);
+            resumed = self.episode.is_some();
+            if resumed {
+                eprintln!("codegraph serve: resumed task {instruction:?} (episode {id:?})");
+            }
+        }
+        let same_task = !reset
+            && self.episode.as_ref().is_some_and(|t| {
+                t.instruction == instruction
+                    && !t.done
+                    && (episode.is_none() || t.episode == episode)
+            });
         if same_task {
             if let Some(task) = &mut self.episode {
                 task.tracker.update(&obs, &task.relevance)?;
@@ -359,9 +449,11 @@ impl CodeGraphTransform {
             self.episode = Some(Task {
                 planner: PlannerSession::new(backend, &source, None)?,
                 instruction: instruction.clone(),
+                episode,
                 relevance,
                 tracker,
                 last_subtask: String::new(),
+                done: false,
             });
         }
         let graph_us = elapsed_us(started);
@@ -370,6 +462,7 @@ impl CodeGraphTransform {
         };
 
         let plan = task.planner.step(task.tracker.graph_mut())?;
+        task.done = plan.done;
         let subtask_changed = !plan.subtask.is_empty() && plan.subtask != task.last_subtask;
         if subtask_changed {
             task.last_subtask.clone_from(&plan.subtask);
@@ -422,6 +515,7 @@ impl CodeGraphTransform {
                 ),
             ),
             ("done".into(), Value::Bool(plan.done)),
+            ("resumed".into(), Value::Bool(resumed)),
             (
                 "timing_ms".into(),
                 Value::Map(vec![

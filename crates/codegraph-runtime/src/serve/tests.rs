@@ -282,3 +282,94 @@ fn the_log_has_a_line_per_request_and_pictures_when_the_subtask_changes() {
     assert_eq!(&png[1..4], b"PNG");
     let _ = std::fs::remove_dir_all(&dir);
 }
+
+fn step_of(t: &mut CodeGraphTransform, extra: &[(&str, Value)]) -> (Value, Value) {
+    let mut r = request(TaskKind::PickPlaceTwice);
+    for (k, v) in extra {
+        r.insert(k, v.clone());
+    }
+    let entry = t.rewrite(&mut r).unwrap_or_else(|e| panic!("{e}"));
+    (
+        entry.get("step").cloned().unwrap_or(Value::Nil),
+        entry.get("resumed").cloned().unwrap_or(Value::Nil),
+    )
+}
+
+#[test]
+fn reset_and_episode_ids_start_new_tasks() {
+    let mut t = transform();
+    let id = |s: &str| (EPISODE_KEY, Value::Str(s.into()));
+    assert_eq!(step_of(&mut t, &[id("a")]).0, Value::Int(0));
+    assert_eq!(step_of(&mut t, &[id("a")]).0, Value::Int(1));
+    assert_eq!(
+        step_of(&mut t, &[]).0,
+        Value::Int(2),
+        "no id: the same task"
+    );
+    assert_eq!(step_of(&mut t, &[id("b")]).0, Value::Int(0), "a new id");
+    assert_eq!(step_of(&mut t, &[id("b")]).0, Value::Int(1));
+    assert_eq!(
+        step_of(&mut t, &[(RESET_KEY, Value::Bool(true))]).0,
+        Value::Int(0)
+    );
+    let mut r = request(TaskKind::PickPlaceTwice);
+    r.insert(EPISODE_KEY, Value::Float(1.5));
+    assert!(error(&mut t, r).contains("must be a str or an int"));
+    let mut r = request(TaskKind::PickPlaceTwice);
+    r.insert(RESET_KEY, Value::Str("yes".into()));
+    assert!(error(&mut t, r).contains("must be a bool"));
+}
+
+#[test]
+fn after_done_the_next_request_is_a_new_task() {
+    let serve = CodeGraphServe::new(ServeConfig::new(
+        PlannerSource::File(
+            "done.py".into(),
+            "def policy(graph):\n    return ('done', [])\n".into(),
+        ),
+        None,
+    ));
+    let mut t = serve.transform();
+    for _ in 0..2 {
+        let mut r = request(TaskKind::PickPlaceTwice);
+        let entry = t.rewrite(&mut r).unwrap_or_else(|e| panic!("{e}"));
+        assert_eq!(entry.get("done"), Some(&Value::Bool(true)));
+        assert_eq!(entry.get("step"), Some(&Value::Int(0)));
+    }
+}
+
+#[test]
+fn a_reconnecting_robot_with_its_episode_id_resumes_the_task() {
+    let (name, source) = reference_planner(TaskKind::PickPlaceTwice);
+    let serve = CodeGraphServe::new(ServeConfig::new(
+        PlannerSource::File(name.into(), source.into()),
+        None,
+    ));
+    let id = (EPISODE_KEY, Value::Int(7));
+    let mut first = serve.transform();
+    step_of(&mut first, &[id.clone()]);
+    step_of(&mut first, &[id.clone()]);
+    drop(first); // the connection drops mid-task
+    let mut other = serve.transform();
+    assert_eq!(
+        step_of(&mut other, &[(EPISODE_KEY, Value::Int(8))]),
+        (Value::Int(0), Value::Bool(false)),
+        "another episode id does not take it"
+    );
+    let mut anonymous = serve.transform();
+    assert_eq!(
+        step_of(&mut anonymous, &[]),
+        (Value::Int(0), Value::Bool(false)),
+        "no episode id, no resume"
+    );
+    let mut again = serve.transform();
+    assert_eq!(
+        step_of(&mut again, &[id.clone()]),
+        (Value::Int(2), Value::Bool(true)),
+        "graph and task memory carried over"
+    );
+    assert_eq!(
+        step_of(&mut again, &[id]),
+        (Value::Int(3), Value::Bool(false))
+    );
+}
