@@ -347,8 +347,8 @@ fn a_reconnecting_robot_with_its_episode_id_resumes_the_task() {
     ));
     let id = (EPISODE_KEY, Value::Int(7));
     let mut first = serve.transform();
-    step_of(&mut first, &[id.clone()]);
-    step_of(&mut first, &[id.clone()]);
+    step_of(&mut first, std::slice::from_ref(&id));
+    step_of(&mut first, std::slice::from_ref(&id));
     drop(first); // the connection drops mid-task
     let mut other = serve.transform();
     assert_eq!(
@@ -364,7 +364,7 @@ fn a_reconnecting_robot_with_its_episode_id_resumes_the_task() {
     );
     let mut again = serve.transform();
     assert_eq!(
-        step_of(&mut again, &[id.clone()]),
+        step_of(&mut again, std::slice::from_ref(&id)),
         (Value::Int(2), Value::Bool(true)),
         "graph and task memory carried over"
     );
