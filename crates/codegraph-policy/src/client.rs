@@ -186,6 +186,14 @@ impl PolicyClient {
     }
 }
 
+impl Drop for PolicyClient {
+    /// Says goodbye with a close frame, so the server sees a normal close.
+    fn drop(&mut self) {
+        let _ = self.socket.close(None);
+        let _ = self.socket.flush();
+    }
+}
+
 /// Hands out one action row per control tick, re-querying the server every `horizon` ticks.
 #[derive(Debug)]
 pub struct ActionChunkBroker {

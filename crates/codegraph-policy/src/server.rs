@@ -332,7 +332,14 @@ fn read_frame(
         Ok(Message::Text(_)) => {
             Err("bad request: requests must be binary msgpack frames, not text".to_owned())
         }
-        Ok(Message::Close(_)) | Err(tungstenite::Error::ConnectionClosed) => Ok(Inbound::Closed),
+        // A client that just went away without a close frame is a normal end too.
+        Ok(Message::Close(_))
+        | Err(
+            tungstenite::Error::ConnectionClosed
+            | tungstenite::Error::Protocol(
+                tungstenite::error::ProtocolError::ResetWithoutClosingHandshake,
+            ),
+        ) => Ok(Inbound::Closed),
         Ok(_) => {
             // A ping: tungstenite queued the pong; push it out now.
             let _ = ws.flush();

@@ -87,6 +87,14 @@ pub enum ExecutorSpec {
         /// Rows of each returned chunk executed before the next query.
         horizon: usize,
     },
+    /// The simulator as the robot client of a `codegraph serve` (raw images, the instruction,
+    /// ground-truth segmentation): graph, planner and masking all run in the server.
+    Serve {
+        /// `ws://host:port` of the `codegraph serve`.
+        upstream: String,
+        /// Rows of each returned chunk executed before the next query.
+        horizon: usize,
+    },
 }
 
 /// Everything that defines an episode (and its replay).
@@ -328,18 +336,10 @@ pub fn run_episode(
     mut log: Option<&mut dyn Write>,
     mut key_frames: Option<&mut Vec<KeyFrame>>,
 ) -> Result<EpisodeResult> {
-    let io = |e: std::io::Error| RuntimeError::Io {
-        path: "episode log".into(),
-        source: e,
-    };
-    if let Some(w) = log.as_deref_mut() {
-        writeln!(
-            w,
-            "{}",
-            serde_json::json!({"codegraph_episode": 1, "config": config})
-        )
-        .map_err(io)?;
+    if let ExecutorSpec::Serve { upstream, horizon } = &config.executor {
+        return crate::served::run_served_episode(config, upstream, *horizon, log);
     }
+    write_header(&mut log, config)?;
     let mut lp = Loop::new(
         config.task,
         config.seed,
@@ -354,7 +354,7 @@ pub fn run_episode(
     };
     let planner = Planner::compile(&source, &file, PlannerLimits::default())?;
     let mut remote = match &config.executor {
-        ExecutorSpec::Scripted => None,
+        ExecutorSpec::Scripted | ExecutorSpec::Serve { .. } => None,
         ExecutorSpec::Openpi { upstream, horizon } => {
             Some(RemoteExecutor::connect(upstream, *horizon)?)
         }
@@ -408,7 +408,7 @@ pub fn run_episode(
         };
         if plan.done {
             done = true;
-            write_record(&mut log, &record).map_err(io)?;
+            write_record(&mut log, &record).map_err(log_io)?;
             records.push(record);
             break;
         }
@@ -474,7 +474,7 @@ pub fn run_episode(
         };
         timings.executor_us = elapsed_us(started);
         record.timings = timings;
-        write_record(&mut log, &record).map_err(io)?;
+        write_record(&mut log, &record).map_err(log_io)?;
         records.push(record);
         let started = Instant::now();
         for action in &actions {
@@ -496,7 +496,39 @@ pub fn run_episode(
         }
         graph_us = elapsed_us(started);
     }
-    let p = progress(&lp.sim);
+    finish(config, &lp.sim, records, failure, done, log)
+}
+
+fn log_io(e: std::io::Error) -> RuntimeError {
+    RuntimeError::Io {
+        path: "episode log".into(),
+        source: e,
+    }
+}
+
+/// The log's header line.
+pub(crate) fn write_header(log: &mut Option<&mut dyn Write>, config: &EpisodeConfig) -> Result<()> {
+    if let Some(w) = log.as_deref_mut() {
+        writeln!(
+            w,
+            "{}",
+            serde_json::json!({"codegraph_episode": 1, "config": config})
+        )
+        .map_err(log_io)?;
+    }
+    Ok(())
+}
+
+/// Scores the episode on the simulator and writes the log's end line.
+pub(crate) fn finish(
+    config: &EpisodeConfig,
+    sim: &Sim,
+    records: Vec<StepRecord>,
+    mut failure: Option<String>,
+    done: bool,
+    log: Option<&mut dyn Write>,
+) -> Result<EpisodeResult> {
+    let p = progress(sim);
     if failure.is_none() && !p.success {
         failure = Some(if done {
             "done_but_failed".into()
@@ -514,12 +546,15 @@ pub fn run_episode(
     };
     if let Some(w) = log {
         let summary = serde_json::json!({"end": {"success": result.success, "milestone": result.milestone, "steps": result.steps, "failure": result.failure}});
-        writeln!(w, "{summary}").map_err(io)?;
+        writeln!(w, "{summary}").map_err(log_io)?;
     }
     Ok(result)
 }
 
-fn write_record(log: &mut Option<&mut dyn Write>, record: &StepRecord) -> std::io::Result<()> {
+pub(crate) fn write_record(
+    log: &mut Option<&mut dyn Write>,
+    record: &StepRecord,
+) -> std::io::Result<()> {
     match log.as_deref_mut() {
         Some(w) => writeln!(w, "{}", serde_json::to_string(record).unwrap_or_default()),
         None => Ok(()),

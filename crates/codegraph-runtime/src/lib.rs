@@ -11,6 +11,7 @@ mod perception;
 mod replay;
 mod report;
 mod serve;
+mod served;
 
 pub use episode::{
     initial_graph, reference_planner, run_episode, EpisodeConfig, EpisodeResult, ExecutorSpec,

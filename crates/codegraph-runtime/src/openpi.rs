@@ -4,7 +4,7 @@
 //! policy (a stand-in VLA for trying `serve` and `eval --executor openpi` without a GPU).
 //!
 //! The simulator's spaces, which a remote VLA must speak:
-//! - `observation/state`: [`SIM_STATE_DIM`] floats: 6 joint angles (rad), finger gap (m),
+//! - `observation/state`: [`SIM_STATE_DIM`] float64s: 6 joint angles (rad), finger gap (m),
 //!   gripper closed (0 or 1);
 //! - action rows: [`SIM_ACTION_DIM`] floats: TCP target x, y, z (world frame, metres), finger
 //!   yaw (rad), gripper (>= 0.5 closes). Extra columns are ignored.
@@ -48,19 +48,20 @@ pub fn sim_request(
         })
         .collect();
     let j = proprio.joints;
+    // float64: the joints round-trip exactly, so a remote executor sees the same arm.
     let state = [
-        j[0] as f32,
-        j[1] as f32,
-        j[2] as f32,
-        j[3] as f32,
-        j[4] as f32,
-        j[5] as f32,
-        proprio.gripper_width,
-        f32::from(u8::from(proprio.gripper_closed)),
+        j[0],
+        j[1],
+        j[2],
+        j[3],
+        j[4],
+        j[5],
+        f64::from(proprio.gripper_width),
+        f64::from(u8::from(proprio.gripper_closed)),
     ];
     entries.push((
         "observation/state".into(),
-        Value::NdArray(NdArray::from_f32(vec![SIM_STATE_DIM], &state)),
+        Value::NdArray(NdArray::from_f64(vec![SIM_STATE_DIM], &state)),
     ));
     entries.push((keys.prompt, Value::Str(prompt.to_owned())));
     Value::Map(entries)
@@ -371,7 +372,7 @@ mod tests {
             &obs.proprio,
             "pick up the red cube",
         );
-        // The state decodes to the simulator's proprioception (f32 on the wire).
+        // The state decodes to the simulator's proprioception.
         let state = match request.get("observation/state") {
             Some(Value::NdArray(a)) => a.to_f64(),
             _ => panic!("no state"),

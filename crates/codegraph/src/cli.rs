@@ -147,13 +147,14 @@ pub(crate) struct EvalArgs {
     /// Worker threads.
     #[arg(long, default_value_t = 2)]
     pub(crate) threads: usize,
-    /// scripted (built in) | openpi (a remote VLA at --upstream drives the simulated arm).
+    /// scripted (built in) | openpi (a remote VLA at --upstream gets the masked views and the
+    /// subtask) | serve (the simulator is the robot client of a `codegraph serve` at --upstream).
     #[arg(long, default_value = "scripted")]
     pub(crate) executor: String,
-    /// The openpi policy server for `--executor openpi`, e.g. ws://gpu-box:8000.
+    /// The openpi policy server for `--executor openpi|serve`, e.g. ws://gpu-box:8000.
     #[arg(long)]
     pub(crate) upstream: Option<String>,
-    /// Rows of each action chunk executed before re-planning (`--executor openpi`).
+    /// Rows of each action chunk executed before re-planning (`--executor openpi|serve`).
     #[arg(long, default_value_t = 10)]
     pub(crate) horizon: usize,
     /// Directory for report.md, report.json and the episode logs.

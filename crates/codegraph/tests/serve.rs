@@ -439,14 +439,36 @@ fn the_real_openpi_client_drives_codegraph_serve() {
     );
 }
 
+/// Per row: task, method, success rate, milestone rate, mean steps.
+fn summary(doc: &serde_json::Value) -> Vec<(String, String, f64, f64, f64)> {
+    doc["rows"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .map(|r| {
+            (
+                r["task"].as_str().unwrap().to_owned(),
+                r["method"].as_str().unwrap().to_owned(),
+                r["success_rate"].as_f64().unwrap(),
+                r["milestone_rate"].as_f64().unwrap(),
+                r["mean_steps"].as_f64().unwrap(),
+            )
+        })
+        .collect()
+}
+
 fn eval_json(extra: &[&str]) -> serde_json::Value {
+    eval_json_of("pick-place-twice,swap-cups", "codegraph,no-mask", extra)
+}
+
+fn eval_json_of(tasks: &str, methods: &str, extra: &[&str]) -> serde_json::Value {
     let out = Command::new(env!("CARGO_BIN_EXE_codegraph"))
         .args([
             "eval",
             "--task",
-            "pick-place-twice,swap-cups",
+            tasks,
             "--method",
-            "codegraph,no-mask",
+            methods,
             "--episodes",
             "2",
             "--clutter",
@@ -469,22 +491,6 @@ fn eval_with_a_remote_vla_over_openpi_matches_the_in_process_executor() {
     let vla = listening(&["sim", "vla", "--listen", "127.0.0.1:0"]);
     let remote = eval_json(&["--executor", "openpi", "--upstream", &vla.url]);
     let local = eval_json(&[]);
-    let summary = |doc: &serde_json::Value| -> Vec<(String, String, f64, f64, f64)> {
-        doc["rows"]
-            .as_array()
-            .unwrap()
-            .iter()
-            .map(|r| {
-                (
-                    r["task"].as_str().unwrap().to_owned(),
-                    r["method"].as_str().unwrap().to_owned(),
-                    r["success_rate"].as_f64().unwrap(),
-                    r["milestone_rate"].as_f64().unwrap(),
-                    r["mean_steps"].as_f64().unwrap(),
-                )
-            })
-            .collect()
-    };
     assert_eq!(summary(&remote), summary(&local));
     assert!(summary(&remote).iter().any(|r| r.2 > 0.0), "{remote}");
     assert_eq!(remote["settings"]["executor"]["kind"], "openpi");
@@ -493,6 +499,10 @@ fn eval_with_a_remote_vla_over_openpi_matches_the_in_process_executor() {
     for (args, expected) in [
         (vec!["--executor", "openpi"], "needs --upstream"),
         (vec!["--executor", "vla"], "unknown executor"),
+        (
+            vec!["--executor", "serve", "--upstream", "ws://127.0.0.1:1"],
+            "use --method codegraph",
+        ),
         (
             vec!["--executor", "openpi", "--upstream", "ws://127.0.0.1:1"],
             "not reachable",
@@ -509,4 +519,20 @@ fn eval_with_a_remote_vla_over_openpi_matches_the_in_process_executor() {
             "{args:?}: {stderr}"
         );
     }
+}
+
+#[test]
+fn eval_as_the_robot_client_of_codegraph_serve_matches_in_process() {
+    // The deployed topology: simulator (robot) -> codegraph serve -> VLA (scripted, over openpi).
+    let vla = listening(&["sim", "vla", "--listen", "127.0.0.1:0"]);
+    let server = serve(&vla.url);
+    let served = eval_json_of(
+        "pick-place-twice",
+        "codegraph",
+        &["--executor", "serve", "--upstream", &server.url],
+    );
+    let local = eval_json_of("pick-place-twice", "codegraph", &[]);
+    assert_eq!(summary(&served), summary(&local));
+    assert_eq!(summary(&served)[0].2, 1.0, "{served}");
+    assert_eq!(served["settings"]["executor"]["kind"], "serve");
 }

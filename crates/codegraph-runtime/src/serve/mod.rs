@@ -272,6 +272,8 @@ struct Task {
     tracker: GraphTracker,
     planner: PlannerSession,
     last_subtask: String,
+    /// The relevant ids of `last_subtask`.
+    last_relevant: Vec<codegraph_core::ObjectId>,
     /// The planner said done: the next request starts a new task.
     done: bool,
 }
@@ -453,6 +455,7 @@ impl CodeGraphTransform {
                 relevance,
                 tracker,
                 last_subtask: String::new(),
+                last_relevant: Vec::new(),
                 done: false,
             });
         }
@@ -463,9 +466,12 @@ impl CodeGraphTransform {
 
         let plan = task.planner.step(task.tracker.graph_mut())?;
         task.done = plan.done;
-        let subtask_changed = !plan.subtask.is_empty() && plan.subtask != task.last_subtask;
-        if subtask_changed {
+        // When the planner says done, the VLA keeps the last working subtask and its objects
+        // (the client still needs actions; stopping is its call, told by `done`).
+        let subtask_changed = !plan.done && plan.subtask != task.last_subtask;
+        if !plan.done {
             task.last_subtask.clone_from(&plan.subtask);
+            task.last_relevant.clone_from(&plan.relevant);
         }
 
         let started = Instant::now();
@@ -479,7 +485,7 @@ impl CodeGraphTransform {
                     h,
                     task.tracker.graph(),
                     view,
-                    &plan.relevant,
+                    &task.last_relevant,
                     keep_robot,
                 )?;
             }

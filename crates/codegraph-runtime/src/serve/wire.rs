@@ -6,6 +6,9 @@ use crate::perception::crop_embedding;
 use codegraph_core::{Detection, Mask, ViewDetections, ViewId};
 use codegraph_policy::{DType, Value};
 
+/// Smallest mask kept as a detection, pixels.
+const MIN_AREA_PX: u64 = 4;
+
 pub(super) fn droid_gripper_closed(request: &Value) -> bool {
     match request.get("observation/gripper_position") {
         Some(Value::NdArray(a)) => a.to_f64().first().is_some_and(|g| *g > 0.5),
@@ -132,7 +135,8 @@ pub(super) fn segment(
             .get("label")
             .and_then(Value::as_str)
             .ok_or_else(|| bad(format!("object {id} of `{key}` has no `label`")))?;
-        let Some(mask) = masks.get(&id).filter(|m| !m.is_empty()) else {
+        // Slivers under 4 px are segmentation noise (the simulator's segmenter drops them too).
+        let Some(mask) = masks.get(&id).filter(|m| m.area() >= MIN_AREA_PX) else {
             continue; // listed but not visible in this image
         };
         let mut d = Detection::new(label, mask.clone());

@@ -160,9 +160,17 @@ pub(crate) fn run(args: &EvalArgs) -> anyhow::Result<()> {
 fn executor(args: &EvalArgs) -> anyhow::Result<ExecutorSpec> {
     match (args.executor.as_str(), &args.upstream) {
         ("scripted", None) => Ok(ExecutorSpec::Scripted),
-        ("scripted", Some(_)) => bail!("--upstream needs --executor openpi"),
-        ("openpi", None) => bail!("--executor openpi needs --upstream ws://HOST:PORT"),
-        ("openpi", Some(url)) => {
+        ("scripted", Some(_)) => bail!("--upstream needs --executor openpi or serve"),
+        ("openpi" | "serve", None) => {
+            bail!(
+                "--executor {} needs --upstream ws://HOST:PORT",
+                args.executor
+            )
+        }
+        (kind @ ("openpi" | "serve"), Some(url)) => {
+            if kind == "serve" && (args.method != "codegraph" || args.noisy) {
+                bail!("--executor serve runs CodeGraph in the server: use --method codegraph, without --noisy");
+            }
             if args.horizon == 0 {
                 bail!("--horizon must be at least 1");
             }
@@ -178,12 +186,13 @@ fn executor(args: &EvalArgs) -> anyhow::Result<ExecutorSpec> {
                 client.metadata(),
                 args.horizon
             );
-            Ok(ExecutorSpec::Openpi {
-                upstream: url.clone(),
-                horizon: args.horizon,
-            })
+            let (upstream, horizon) = (url.clone(), args.horizon);
+            if kind == "openpi" {
+                return Ok(ExecutorSpec::Openpi { upstream, horizon });
+            }
+            Ok(ExecutorSpec::Serve { upstream, horizon })
         }
-        (other, _) => bail!("unknown executor `{other}` (scripted, openpi)"),
+        (other, _) => bail!("unknown executor `{other}` (scripted, openpi, serve)"),
     }
 }
 
