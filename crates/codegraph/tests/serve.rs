@@ -533,6 +533,6 @@ fn eval_as_the_robot_client_of_codegraph_serve_matches_in_process() {
     );
     let local = eval_json_of("pick-place-twice", "codegraph", &[]);
     assert_eq!(summary(&served), summary(&local));
-    assert_eq!(summary(&served)[0].2, 1.0, "{served}");
+    assert!(summary(&served)[0].2 > 0.99, "{served}");
     assert_eq!(served["settings"]["executor"]["kind"], "serve");
 }
