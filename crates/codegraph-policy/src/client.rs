@@ -169,11 +169,7 @@ impl PolicyClient {
                     )))
                 }
                 Ok(_) => {}
-                Err(tungstenite::Error::Io(e))
-                    if matches!(
-                        e.kind(),
-                        std::io::ErrorKind::WouldBlock | std::io::ErrorKind::TimedOut
-                    ) => {}
+                Err(e) if crate::client::is_read_timeout(&e) => {}
                 Err(e) => return Err(PolicyError::Disconnected(e.to_string())),
             }
         }
@@ -192,6 +188,14 @@ impl Drop for PolicyClient {
         let _ = self.socket.close(None);
         let _ = self.socket.flush();
     }
+}
+
+/// A read that found no data in time (a read timeout or a non-blocking socket): try again.
+pub(crate) fn is_read_timeout(e: &tungstenite::Error) -> bool {
+    matches!(e, tungstenite::Error::Io(io) if matches!(
+        io.kind(),
+        std::io::ErrorKind::WouldBlock | std::io::ErrorKind::TimedOut
+    ))
 }
 
 /// Hands out one action row per control tick, re-querying the server every `horizon` ticks.

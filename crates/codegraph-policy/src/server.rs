@@ -345,12 +345,7 @@ fn read_frame(
             let _ = ws.flush();
             Ok(Inbound::Progress)
         }
-        Err(tungstenite::Error::Io(e))
-            if matches!(
-                e.kind(),
-                std::io::ErrorKind::WouldBlock | std::io::ErrorKind::TimedOut
-            ) =>
-        {
+        Err(e) if crate::client::is_read_timeout(&e) => {
             let _ = ws.flush();
             Ok(Inbound::Empty)
         }
@@ -442,11 +437,7 @@ fn fail(ws: &mut WebSocket<TcpStream>, reason: &str) {
     while Instant::now() < deadline {
         match ws.read() {
             Ok(_) => {}
-            Err(tungstenite::Error::Io(e))
-                if matches!(
-                    e.kind(),
-                    std::io::ErrorKind::WouldBlock | std::io::ErrorKind::TimedOut
-                ) => {}
+            Err(e) if crate::client::is_read_timeout(&e) => {}
             Err(_) => return,
         }
     }
