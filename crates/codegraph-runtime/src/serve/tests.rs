@@ -373,3 +373,43 @@ fn a_reconnecting_robot_with_its_episode_id_resumes_the_task() {
         (Value::Int(3), Value::Bool(false))
     );
 }
+
+#[test]
+fn only_listed_ids_are_segmented_and_their_number_is_bounded() {
+    // Every background pixel gets its own unlisted id: no mask is made for them.
+    let mut r = request(TaskKind::PickPlaceTwice);
+    if let Some(Value::NdArray(ids)) = r
+        .get_mut(SEGMENTATION_KEY)
+        .and_then(|s| s.get_mut("observation/image"))
+        .and_then(|v| v.get_mut("ids"))
+    {
+        for (i, px) in ids.data.chunks_exact_mut(4).enumerate() {
+            if px == [0, 0, 0, 0] || px == [1, 0, 0, 0] {
+                px.copy_from_slice(&(5000 + i as i32).to_le_bytes());
+            }
+        }
+    }
+    let entry = transform()
+        .rewrite(&mut r)
+        .unwrap_or_else(|e| panic!("{e}"));
+    assert_eq!(
+        entry.get("subtask").and_then(Value::as_str),
+        Some("pick up the red cube")
+    );
+    let mut r = request(TaskKind::PickPlaceTwice);
+    let many: Vec<Value> = (0..300)
+        .map(|i| {
+            Value::Map(vec![
+                ("id".into(), Value::Int(1000 + i)),
+                ("label".into(), Value::Str("cube".into())),
+            ])
+        })
+        .collect();
+    if let Some(seg) = r
+        .get_mut(SEGMENTATION_KEY)
+        .and_then(|s| s.get_mut("observation/image"))
+    {
+        seg.insert("objects", Value::Array(many));
+    }
+    assert!(error(&mut transform(), r).contains("at most 256"));
+}

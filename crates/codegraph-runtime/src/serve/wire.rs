@@ -8,6 +8,8 @@ use codegraph_policy::{DType, Value};
 
 /// Smallest mask kept as a detection, pixels.
 const MIN_AREA_PX: u64 = 4;
+/// Most instance ids one image's segmentation may list (objects, robot and gripper).
+const MAX_IDS: usize = 256;
 
 pub(super) fn droid_gripper_closed(request: &Value) -> bool {
     match request.get("observation/gripper_position") {
@@ -57,7 +59,11 @@ fn id_list(seg: &Value, field: &str) -> Result<Vec<u32>> {
                 ))),
             })
             .collect(),
-        Some(Value::NdArray(a)) => Ok(a.to_f64().iter().map(|v| *v as u32).collect()),
+        Some(Value::NdArray(a)) => a
+            .to_f64()
+            .iter()
+            .map(|v| u32::try_from(*v as i64).map_err(|_| bad(format!("bad id {v} in `{field}`"))))
+            .collect(),
         Some(other) => Err(bad(format!(
             "`{field}` must be a list of ids, got a {}",
             other.kind()
@@ -72,14 +78,50 @@ pub(super) fn segment(
     (width, height, rgb): (u32, u32, &[u8]),
     seg: &Value,
 ) -> Result<(ViewDetections, Mask)> {
+    let objects = match seg.get("objects") {
+        Some(Value::Array(items)) => items.as_slice(),
+        None => &[],
+        Some(other) => {
+            return Err(bad(format!(
+                "`{key}` objects must be a list, got a {}",
+                other.kind()
+            )))
+        }
+    };
+    let object_ids = objects
+        .iter()
+        .map(|o| match o.get("id") {
+            Some(Value::Int(i)) => {
+                u32::try_from(*i).map_err(|_| bad(format!("bad object id {i} in `{key}`")))
+            }
+            _ => Err(bad(format!("an object of `{key}` has no int `id`"))),
+        })
+        .collect::<Result<Vec<u32>>>()?;
+    let (robot_ids, gripper_ids) = (id_list(seg, "robot")?, id_list(seg, "gripper")?);
+    // Only listed ids get a mask: an id image with thousands of distinct values must not
+    // make thousands of full-size masks.
+    let mut wanted: Vec<u32> = [&object_ids[..], &robot_ids, &gripper_ids].concat();
+    wanted.sort_unstable();
+    wanted.dedup();
+    if wanted.len() > MAX_IDS {
+        return Err(bad(format!(
+            "`{key}` lists {} instance ids; at most {MAX_IDS} are accepted",
+            wanted.len()
+        )));
+    }
     let ids = match seg.get("ids") {
         Some(Value::NdArray(a)) if a.shape == [height as usize, width as usize] => match a.dtype {
             DType::U8 | DType::I32 | DType::I64 => a
                 .to_f64()
                 .into_iter()
                 .map(|v| {
-                    u32::try_from(v as i64)
-                        .map_err(|_| bad(format!("negative instance id in `{key}` ids")))
+                    let id = u32::try_from(v as i64)
+                        .map_err(|_| bad(format!("negative instance id in `{key}` ids")))?;
+                    Ok(if wanted.binary_search(&id).is_ok() {
+                        id
+                    } else {
+                        0
+                    })
                 })
                 .collect::<Result<Vec<u32>>>()?,
             other => {
@@ -112,25 +154,10 @@ pub(super) fn segment(
         }
         Ok(m)
     };
-    let robot = union(&id_list(seg, "robot")?)?;
-    let gripper = union(&id_list(seg, "gripper")?)?;
+    let robot = union(&robot_ids)?;
+    let gripper = union(&gripper_ids)?;
     let mut detections = Vec::new();
-    let objects = match seg.get("objects") {
-        Some(Value::Array(items)) => items.as_slice(),
-        None => &[],
-        Some(other) => {
-            return Err(bad(format!(
-                "`{key}` objects must be a list, got a {}",
-                other.kind()
-            )))
-        }
-    };
-    for object in objects {
-        let id = object
-            .get("id")
-            .and_then(Value::as_f64)
-            .ok_or_else(|| bad(format!("an object of `{key}` has no int `id`")))?
-            as u32;
+    for (object, &id) in objects.iter().zip(&object_ids) {
         let label = object
             .get("label")
             .and_then(Value::as_str)
