@@ -71,6 +71,44 @@ fn id_list(seg: &Value, field: &str) -> Result<Vec<u32>> {
     }
 }
 
+/// The id image with every id not in `wanted` (sorted) set to 0; `None` on a negative id.
+/// Runs of equal ids (most of an image) cost one lookup.
+fn listed_ids(a: &codegraph_policy::NdArray, wanted: &[u32]) -> Option<Vec<u32>> {
+    let values: Box<dyn Iterator<Item = i64> + '_> = match a.dtype {
+        DType::U8 => Box::new(a.data.iter().map(|b| i64::from(*b))),
+        DType::I32 => Box::new(
+            a.data
+                .chunks_exact(4)
+                .map(|c| i64::from(i32::from_le_bytes([c[0], c[1], c[2], c[3]]))),
+        ),
+        _ => Box::new(
+            a.data
+                .chunks_exact(8)
+                .map(|c| i64::from_le_bytes([c[0], c[1], c[2], c[3], c[4], c[5], c[6], c[7]])),
+        ),
+    };
+    let mut last: Option<(i64, u32)> = None;
+    let mut out = Vec::with_capacity(a.data.len() / a.dtype.itemsize());
+    for v in values {
+        let id = match last {
+            Some((prev, id)) if prev == v => id,
+            _ => {
+                if v < 0 {
+                    return None;
+                }
+                let id = u32::try_from(v)
+                    .ok()
+                    .filter(|id| wanted.binary_search(id).is_ok())
+                    .unwrap_or(0);
+                last = Some((v, id));
+                id
+            }
+        };
+        out.push(id);
+    }
+    Some(out)
+}
+
 /// One view's detections and robot mask from its segmentation entry.
 pub(super) fn segment(
     view: &ViewId,
@@ -111,19 +149,8 @@ pub(super) fn segment(
     }
     let ids = match seg.get("ids") {
         Some(Value::NdArray(a)) if a.shape == [height as usize, width as usize] => match a.dtype {
-            DType::U8 | DType::I32 | DType::I64 => a
-                .to_f64()
-                .into_iter()
-                .map(|v| {
-                    let id = u32::try_from(v as i64)
-                        .map_err(|_| bad(format!("negative instance id in `{key}` ids")))?;
-                    Ok(if wanted.binary_search(&id).is_ok() {
-                        id
-                    } else {
-                        0
-                    })
-                })
-                .collect::<Result<Vec<u32>>>()?,
+            DType::U8 | DType::I32 | DType::I64 => listed_ids(a, &wanted)
+                .ok_or_else(|| bad(format!("negative instance id in `{key}` ids")))?,
             other => {
                 return Err(bad(format!(
                     "`{key}` ids must be an integer array, got {}",
