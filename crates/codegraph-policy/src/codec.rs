@@ -417,7 +417,7 @@ fn dtype_of(dtype: Option<Raw>, what: &str) -> Result<DType, CodecError> {
             "{what} without a str `dtype`"
         )));
     };
-    let s = s.into_str().unwrap_or_default();
+    let s = String::from_utf8_lossy(s.as_bytes()).into_owned();
     DType::parse(&s).ok_or(CodecError::DType(s))
 }
 

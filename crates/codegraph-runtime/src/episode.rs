@@ -365,15 +365,14 @@ pub fn run_episode(
     let mut graph_us = elapsed_us(started);
     let mut perception_us = perception_us;
     let mut sim_us = render_us;
-    let mut memory: Vec<serde_json::Value> = Vec::new();
     let mut records = Vec::new();
     let mut failure = None;
     let mut done = false;
     let mut last_subtask = String::new();
     for step in 0..config.max_steps as u64 {
-        let mut view = GraphView::of(tracker.graph());
-        view.task_memory.clone_from(&memory);
-        let plan = match planner.step(&view) {
+        // Task memory lives in the graph: it persists with it, and the Markovian baseline's
+        // graph, rebuilt every step, starts with none.
+        let plan = match planner.step(&GraphView::of(tracker.graph())) {
             Ok(p) => p,
             Err(e) => {
                 failure = Some(format!(
@@ -383,9 +382,6 @@ pub fn run_episode(
                 break;
             }
         };
-        if config.method != Method::Markovian {
-            memory.clone_from(&plan.task_memory);
-        }
         tracker
             .graph_mut()
             .task_memory
@@ -408,7 +404,7 @@ pub fn run_episode(
         };
         if plan.done {
             done = true;
-            write_record(&mut log, &record).map_err(log_io)?;
+            write_record(&mut log, &record)?;
             records.push(record);
             break;
         }
@@ -474,7 +470,7 @@ pub fn run_episode(
         };
         timings.executor_us = elapsed_us(started);
         record.timings = timings;
-        write_record(&mut log, &record).map_err(log_io)?;
+        write_record(&mut log, &record)?;
         records.push(record);
         let started = Instant::now();
         for action in &actions {
@@ -551,14 +547,14 @@ pub(crate) fn finish(
     Ok(result)
 }
 
-pub(crate) fn write_record(
-    log: &mut Option<&mut dyn Write>,
-    record: &StepRecord,
-) -> std::io::Result<()> {
-    match log.as_deref_mut() {
-        Some(w) => writeln!(w, "{}", serde_json::to_string(record).unwrap_or_default()),
-        None => Ok(()),
-    }
+/// Appends one step to the log (a record that cannot be serialized is an error, never a blank
+/// line).
+pub(crate) fn write_record(log: &mut Option<&mut dyn Write>, record: &StepRecord) -> Result<()> {
+    let Some(w) = log.as_deref_mut() else {
+        return Ok(());
+    };
+    let line = serde_json::to_string(record).map_err(|e| log_io(std::io::Error::other(e)))?;
+    writeln!(w, "{line}").map_err(log_io)
 }
 
 /// `G_0` of a task as the loop would build it: the first frame of a seeded episode, segmented

@@ -7,7 +7,7 @@ use codegraph_sim::{milestone_name, TaskKind};
 use serde::Serialize;
 use std::collections::BTreeMap;
 use std::sync::atomic::{AtomicUsize, Ordering};
-use std::sync::Mutex;
+use std::sync::{Mutex, PoisonError};
 
 /// Mean time per step and stage, milliseconds.
 #[derive(Clone, Copy, Debug, Default, PartialEq, Serialize)]
@@ -154,13 +154,13 @@ pub fn run_many(
                 if let Ok(r) = &result {
                     on_done(r);
                 }
-                if let Ok(mut slots) = slots.lock() {
-                    slots[i] = Some(result);
-                }
+                // A panicking episode thread re-panics at the end of the scope; until then the
+                // other results must not be lost to a poisoned lock.
+                slots.lock().unwrap_or_else(PoisonError::into_inner)[i] = Some(result);
             });
         }
     });
-    let slots = slots.into_inner().unwrap_or_default();
+    let slots = slots.into_inner().unwrap_or_else(PoisonError::into_inner);
     slots
         .into_iter()
         .map(|s| {

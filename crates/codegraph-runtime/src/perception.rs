@@ -80,12 +80,27 @@ impl GroundTruthSegmenter {
     }
 }
 
-/// Appearance embedding from the pixels under a mask: mean normalized RGB and brightness.
-fn embedding(frame: &Frame, mask: &Mask) -> Vec<f32> {
-    crop_embedding(&frame.rgb, frame.width, mask)
+/// Masks smaller than this are segmentation noise and not detections, pixels.
+pub(crate) const MIN_AREA_PX: u64 = 4;
+
+/// A detection of one instance of an id image: its label, colour attribute and appearance
+/// embedding (`embedding`, else that of its pixels in the row-major RGB image `width` wide).
+pub(crate) fn instance_detection(
+    label: &str,
+    colour: Option<&str>,
+    embedding: Option<Vec<f32>>,
+    mask: Mask,
+    (rgb, width): (&[u8], u32),
+) -> Detection {
+    let mut d = Detection::new(label, mask);
+    d.embedding = Some(embedding.unwrap_or_else(|| crop_embedding(rgb, width, &d.mask)));
+    if let Some(colour) = colour {
+        d.attributes.insert("color".into(), colour.to_owned());
+    }
+    d
 }
 
-/// [`embedding`] of a row-major RGB image `width` pixels wide.
+/// Appearance embedding from the pixels under a mask: mean normalized RGB and brightness.
 pub(crate) fn crop_embedding(rgb: &[u8], width: u32, mask: &Mask) -> Vec<f32> {
     let (mut sum, mut n) = ([0f64; 3], 0f64);
     if let Some(b) = mask.bbox() {
@@ -154,20 +169,23 @@ impl Segmenter for GroundTruthSegmenter {
                     };
                 }
             }
-            if mask.area() < 4 {
+            if mask.area() < MIN_AREA_PX {
                 continue;
             }
-            let mut d = Detection::new(class.clone(), mask);
-            d.embedding = Some(embedding(frame, &d.mask));
-            d.attributes.insert("color".into(), colour.word().into());
-            detections.push(d);
+            detections.push(instance_detection(
+                class,
+                Some(colour.word()),
+                None,
+                mask,
+                (&frame.rgb, frame.width),
+            ));
         }
         if let Some(noise) = &self.noise {
             if rng.unit() < noise.false_positive {
                 let (w, h) = (frame.width, frame.height);
                 let (x, y) = (
-                    (rng.unit() * (w - 12) as f32) as u32,
-                    (rng.unit() * (h - 12) as f32) as u32,
+                    (rng.unit() * w.saturating_sub(12) as f32) as u32,
+                    (rng.unit() * h.saturating_sub(12) as f32) as u32,
                 );
                 let mut m = Mask::new(w, h)?;
                 m.fill_box(PixelBox::new(x, y, x + 8, y + 8));
@@ -177,9 +195,8 @@ impl Segmenter for GroundTruthSegmenter {
                     .nth(rng.below(self.objects.len()))
                     .cloned()
                     .unwrap_or_else(|| ("cube".to_owned(), Colour::Red));
-                let mut d = Detection::new(class, m);
-                d.embedding = Some(embedding(frame, &d.mask));
-                d.attributes.insert("color".into(), colour.word().into());
+                let image = (&frame.rgb[..], frame.width);
+                let mut d = instance_detection(&class, Some(colour.word()), None, m, image);
                 d.score = 0.6;
                 detections.push(d);
             }

@@ -101,10 +101,7 @@ pub(crate) fn run_served_episode(
             }
             record.timings.sim_us += elapsed_us(started);
         }
-        write_record(&mut log, &record).map_err(|e| RuntimeError::Io {
-            path: "episode log".into(),
-            source: e,
-        })?;
+        write_record(&mut log, &record)?;
         done = record.done;
         records.push(record);
         if done {

@@ -50,6 +50,25 @@ pub struct ViewDetections {
     pub gripper: Option<Mask>,
 }
 
+impl ViewDetections {
+    /// The same view with only the detections `keep(index, detection)` accepts (cloning only
+    /// those, not the whole view).
+    #[must_use]
+    pub fn filtered(&self, mut keep: impl FnMut(usize, &Detection) -> bool) -> Self {
+        Self {
+            view: self.view.clone(),
+            detections: self
+                .detections
+                .iter()
+                .enumerate()
+                .filter(|(i, d)| keep(*i, d))
+                .map(|(_, d)| d.clone())
+                .collect(),
+            gripper: self.gripper.clone(),
+        }
+    }
+}
+
 /// Thresholds of multi-view association.
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 #[serde(default, deny_unknown_fields)]

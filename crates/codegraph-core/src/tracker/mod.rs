@@ -87,15 +87,7 @@ impl GraphTracker {
         let observed = tracker.accept(observation)?;
         let relevant: Vec<ViewDetections> = observed
             .iter()
-            .map(|v| ViewDetections {
-                detections: v
-                    .detections
-                    .iter()
-                    .filter(|d| relevance.is_relevant(d))
-                    .cloned()
-                    .collect(),
-                ..v.clone()
-            })
+            .map(|v| v.filtered(|_, d| relevance.is_relevant(d)))
             .collect();
         for cluster in associate_views(&relevant, &tracker.config.association)? {
             tracker.add_node(&relevant, &cluster, StepIndex(0))?;
@@ -168,15 +160,8 @@ impl GraphTracker {
         let leftovers: Vec<ViewDetections> = observed
             .iter()
             .enumerate()
-            .map(|(v, view)| ViewDetections {
-                detections: view
-                    .detections
-                    .iter()
-                    .enumerate()
-                    .filter(|(d, det)| !taken.contains(&(v, *d)) && relevance.is_relevant(det))
-                    .map(|(_, det)| det.clone())
-                    .collect(),
-                ..view.clone()
+            .map(|(v, view)| {
+                view.filtered(|d, det| !taken.contains(&(v, d)) && relevance.is_relevant(det))
             })
             .collect();
         let clusters = associate_views(&leftovers, &self.config.association)?;
@@ -283,15 +268,7 @@ impl GraphTracker {
                     });
                 }
             }
-            out.push(ViewDetections {
-                detections: view
-                    .detections
-                    .iter()
-                    .filter(|d| d.score >= self.config.min_score)
-                    .cloned()
-                    .collect(),
-                ..view.clone()
-            });
+            out.push(view.filtered(|_, d| d.score >= self.config.min_score));
         }
         Ok(out)
     }

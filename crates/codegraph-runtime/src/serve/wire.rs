@@ -2,12 +2,10 @@
 
 use super::bad;
 use crate::error::Result;
-use crate::perception::crop_embedding;
-use codegraph_core::{Detection, Mask, ViewDetections, ViewId};
+use crate::perception::{instance_detection, MIN_AREA_PX};
+use codegraph_core::{Mask, ViewDetections, ViewId};
 use codegraph_policy::{DType, Value};
 
-/// Smallest mask kept as a detection, pixels.
-const MIN_AREA_PX: u64 = 4;
 /// Most instance ids one image's segmentation may list (objects, robot and gripper).
 const MAX_IDS: usize = 256;
 
@@ -170,7 +168,7 @@ pub(super) fn segment(
             )))
         }
     };
-    let masks = Mask::split_instance_ids(&ids, width, height)?;
+    let mut masks = Mask::split_instance_ids(&ids, width, height)?;
     let empty = Mask::new(width, height)?;
     let union = |list: &[u32]| -> Result<Mask> {
         let mut m = empty.clone();
@@ -189,26 +187,25 @@ pub(super) fn segment(
             .get("label")
             .and_then(Value::as_str)
             .ok_or_else(|| bad(format!("object {id} of `{key}` has no `label`")))?;
-        // Slivers under 4 px are segmentation noise (the simulator's segmenter drops them too).
-        let Some(mask) = masks.get(&id).filter(|m| m.area() >= MIN_AREA_PX) else {
-            continue; // listed but not visible in this image
+        // Listed but not visible here (or a sliver): no detection, as in the simulator.
+        let Some(mask) = masks.remove(&id).filter(|m| m.area() >= MIN_AREA_PX) else {
+            continue;
         };
-        let mut d = Detection::new(label, mask.clone());
+        let colour = object.get("color").and_then(Value::as_str);
+        let embedding = match object.get("embedding") {
+            Some(Value::Array(xs)) => Some(
+                xs.iter()
+                    .filter_map(Value::as_f64)
+                    .map(|x| x as f32)
+                    .collect(),
+            ),
+            Some(Value::NdArray(a)) => Some(a.to_f64().iter().map(|x| *x as f32).collect()),
+            _ => None,
+        };
+        let mut d = instance_detection(label, colour, embedding, mask, (rgb, width));
         if let Some(score) = object.get("score").and_then(Value::as_f64) {
             d.score = score as f32;
         }
-        if let Some(colour) = object.get("color").and_then(Value::as_str) {
-            d.attributes.insert("color".into(), colour.to_owned());
-        }
-        d.embedding = Some(match object.get("embedding") {
-            Some(Value::Array(xs)) => xs
-                .iter()
-                .filter_map(Value::as_f64)
-                .map(|x| x as f32)
-                .collect(),
-            Some(Value::NdArray(a)) => a.to_f64().iter().map(|x| *x as f32).collect(),
-            _ => crop_embedding(rgb, width, mask),
-        });
         detections.push(d);
     }
     Ok((

@@ -44,3 +44,21 @@ pub(crate) fn worker_command() -> anyhow::Result<WorkerCommand> {
         args: vec!["planner-worker".into()],
     })
 }
+
+/// A planner file: `(file name for tracebacks, source)`.
+pub(crate) fn read_planner(path: &std::path::Path) -> anyhow::Result<(String, String)> {
+    let source = std::fs::read_to_string(path)
+        .with_context(|| format!("cannot read the planner {}", path.display()))?;
+    let name = path
+        .file_name()
+        .map_or_else(|| "planner.py".into(), |n| n.to_string_lossy().into_owned());
+    Ok((name, source))
+}
+
+/// A `codegraph.graph/v1` file.
+pub(crate) fn read_graph(path: &std::path::Path) -> anyhow::Result<codegraph_core::SemanticGraph> {
+    let text = std::fs::read_to_string(path)
+        .with_context(|| format!("cannot read the graph {}", path.display()))?;
+    codegraph_core::SemanticGraph::from_json(&text)
+        .with_context(|| format!("{} is not a codegraph.graph/v1 document", path.display()))
+}

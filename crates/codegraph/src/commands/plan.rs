@@ -3,20 +3,11 @@
 use super::worker_command;
 use crate::cli::PlanArgs;
 use anyhow::{bail, Context};
-use codegraph_core::SemanticGraph;
 use codegraph_planner::{GraphView, Planner, PlannerLimits, WorkerPlanner};
 
 pub(crate) fn run(args: &PlanArgs) -> anyhow::Result<()> {
-    let source = std::fs::read_to_string(&args.planner)
-        .with_context(|| format!("cannot read the planner {}", args.planner.display()))?;
-    let text = std::fs::read_to_string(&args.graph)
-        .with_context(|| format!("cannot read the graph {}", args.graph.display()))?;
-    let graph = SemanticGraph::from_json(&text).with_context(|| {
-        format!(
-            "{} is not a codegraph.graph/v1 document",
-            args.graph.display()
-        )
-    })?;
+    let (filename, source) = super::read_planner(&args.planner)?;
+    let graph = super::read_graph(&args.graph)?;
     let mut view = GraphView::of(&graph);
     if let Some(path) = &args.memory {
         let text = std::fs::read_to_string(path)
@@ -28,10 +19,6 @@ pub(crate) fn run(args: &PlanArgs) -> anyhow::Result<()> {
         };
         view.task_memory = items;
     }
-    let filename = args
-        .planner
-        .file_name()
-        .map_or_else(|| "planner.py".into(), |n| n.to_string_lossy().into_owned());
     let limits = PlannerLimits {
         time_ms: args.time_limit_ms,
         ..PlannerLimits::default()

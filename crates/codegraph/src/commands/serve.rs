@@ -17,11 +17,7 @@ pub(crate) fn run(args: &ServeArgs) -> anyhow::Result<()> {
     }
     let planner = match &args.planner {
         Some(path) => {
-            let source = std::fs::read_to_string(path)
-                .with_context(|| format!("cannot read the planner {}", path.display()))?;
-            let name = path
-                .file_name()
-                .map_or_else(|| "planner.py".into(), |n| n.to_string_lossy().into_owned());
+            let (name, source) = super::read_planner(path)?;
             // Compile now, so a broken planner fails at startup rather than at the first request.
             codegraph_planner::Planner::compile(
                 &source,

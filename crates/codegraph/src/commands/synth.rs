@@ -2,18 +2,10 @@
 
 use crate::cli::SynthArgs;
 use anyhow::Context;
-use codegraph_core::SemanticGraph;
 use codegraph_planner::{synthesize, Endpoint, GraphView, HttpChat, SynthRequest, TaskGoal};
 
 pub(crate) fn run(args: &SynthArgs) -> anyhow::Result<()> {
-    let text = std::fs::read_to_string(&args.graph)
-        .with_context(|| format!("cannot read the graph {}", args.graph.display()))?;
-    let g0 = SemanticGraph::from_json(&text).with_context(|| {
-        format!(
-            "{} is not a codegraph.graph/v1 document",
-            args.graph.display()
-        )
-    })?;
+    let g0 = super::read_graph(&args.graph)?;
     let task = match &args.task {
         Some(t) => Some(TaskGoal::parse(t).with_context(|| {
             format!("unknown task `{t}` (pick-place-twice, place-and-stack, swap-cups)")

@@ -2,20 +2,15 @@
 
 use crate::cli::VerifyArgs;
 use anyhow::{bail, Context};
-use codegraph_core::SemanticGraph;
 use codegraph_planner::{verify, GraphView, PlannerLimits, TaskGoal, WorkerPlanner};
 use codegraph_sim::{SimConfig, TaskKind};
 
 pub(crate) fn run(args: &VerifyArgs) -> anyhow::Result<()> {
     let goal = TaskGoal::parse(&args.task)
         .with_context(|| format!("unknown task `{}` (pick-place-twice, place-and-stack, swap-cups-black, swap-cups-blue)", args.task))?;
-    let source = std::fs::read_to_string(&args.planner)
-        .with_context(|| format!("cannot read the planner {}", args.planner.display()))?;
+    let (filename, source) = super::read_planner(&args.planner)?;
     let g0 = if let Some(path) = &args.graph {
-        let text = std::fs::read_to_string(path)
-            .with_context(|| format!("cannot read the graph {}", path.display()))?;
-        SemanticGraph::from_json(&text)
-            .with_context(|| format!("{} is not a codegraph.graph/v1 document", path.display()))?
+        super::read_graph(path)?
     } else {
         let task = if args.task == "swap-cups" {
             TaskKind::SwapCupsBlackFirst
@@ -24,10 +19,6 @@ pub(crate) fn run(args: &VerifyArgs) -> anyhow::Result<()> {
         };
         codegraph_runtime::initial_graph(task, 0, SimConfig::default())?
     };
-    let filename = args
-        .planner
-        .file_name()
-        .map_or_else(|| "planner.py".into(), |n| n.to_string_lossy().into_owned());
     // Untrusted until verified: run it in the sandbox worker.
     let mut planner = WorkerPlanner::spawn(
         super::worker_command()?,
