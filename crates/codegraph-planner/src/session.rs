@@ -2,9 +2,9 @@
 //! every step, so a runtime that crashed resumes without repeating completed subtasks.
 
 use crate::error::{PlannerError, Result};
-use crate::runtime::{PlanStep, Planner};
+use crate::runtime::{PlanStep, Planner, PlannerLimits};
 use crate::view::GraphView;
-use crate::worker::WorkerPlanner;
+use crate::worker::{WorkerCommand, WorkerPlanner};
 use codegraph_core::SemanticGraph;
 use serde::{Deserialize, Serialize};
 use std::path::{Path, PathBuf};
@@ -46,6 +46,20 @@ impl PolicyStep for PlannerBackend {
 }
 
 impl PlannerBackend {
+    /// Compiles `source` in the sandbox `worker` subprocess when one is given (recommended for
+    /// untrusted code), else in this process; compile errors surface here either way.
+    pub fn start(
+        worker: Option<WorkerCommand>,
+        source: &str,
+        filename: &str,
+        limits: PlannerLimits,
+    ) -> Result<Self> {
+        Ok(match worker {
+            Some(command) => Self::Worker(WorkerPlanner::spawn(command, source, filename, limits)?),
+            None => Self::InProcess(Box::new(Planner::compile(source, filename, limits)?)),
+        })
+    }
+
     /// One `policy(graph)` call.
     pub fn step(&mut self, view: &GraphView) -> Result<PlanStep> {
         match self {

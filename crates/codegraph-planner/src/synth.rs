@@ -6,7 +6,7 @@
 
 use crate::error::{PlannerError, Result};
 use crate::llm::{Chat, Message};
-use crate::runtime::{graph_api_doc, GoalCheck, Planner, PlannerLimits};
+use crate::runtime::{graph_api_doc, GoalCheck, PlannerLimits};
 use crate::session::fingerprint;
 use crate::verify::{verify, Goal, TaskGoal, VerifyReport};
 use crate::view::GraphView;
@@ -124,21 +124,14 @@ pub fn cache_key(request: &SynthRequest, model: &str) -> String {
 
 /// What is wrong with `source`, in words to send back to the model; `None` when it passes.
 fn problems(source: &str, request: &SynthRequest) -> (Option<String>, Option<VerifyReport>) {
-    let planner = match Planner::compile(source, "planner.py", PlannerLimits::default()) {
-        Ok(p) => p,
+    let mut backend = match crate::PlannerBackend::start(
+        request.worker.clone(),
+        source,
+        "planner.py",
+        PlannerLimits::default(),
+    ) {
+        Ok(b) => b,
         Err(e) => return (Some(e.to_string()), None),
-    };
-    let mut backend = match &request.worker {
-        None => crate::PlannerBackend::InProcess(Box::new(planner)),
-        Some(command) => match crate::WorkerPlanner::spawn(
-            command.clone(),
-            source,
-            "planner.py",
-            PlannerLimits::default(),
-        ) {
-            Ok(w) => crate::PlannerBackend::Worker(w),
-            Err(e) => return (Some(e.to_string()), None),
-        },
     };
     let custom;
     let goal = match request.task {

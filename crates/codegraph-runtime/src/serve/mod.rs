@@ -22,8 +22,8 @@ use crate::error::{Result, RuntimeError};
 use crate::perception::InstructionRelevance;
 use codegraph_core::{GraphTracker, Observation, SemanticGraph, TrackerConfig, ViewId};
 use codegraph_planner::{
-    synthesize, Endpoint, GraphView, HttpChat, Planner, PlannerBackend, PlannerLimits,
-    PlannerSession, SynthRequest, WorkerCommand, WorkerPlanner,
+    synthesize, Endpoint, GraphView, HttpChat, PlannerBackend, PlannerLimits, PlannerSession,
+    SynthRequest, WorkerCommand,
 };
 use codegraph_policy::{Transform, Value};
 use log::ConnectionLog;
@@ -219,7 +219,7 @@ impl CodeGraphServe {
         let mut parked = self.parked.lock().ok()?;
         parked.retain(|p| p.since.elapsed().as_secs() < PARK_SECS);
         let i = parked.iter().position(|p| {
-            p.task.instruction == instruction && p.task.episode.as_ref() == Some(episode)
+            p.task.instruction() == instruction && p.task.episode.as_ref() == Some(episode)
         })?;
         Some(parked.remove(i).task)
     }
@@ -265,7 +265,6 @@ impl CodeGraphServe {
 /// One task on one connection.
 #[derive(Debug)]
 struct Task {
-    instruction: String,
     /// The request's episode id, if it sends one.
     episode: Option<Value>,
     relevance: InstructionRelevance,
@@ -274,8 +273,21 @@ struct Task {
     last_subtask: String,
     /// The relevant ids of `last_subtask`.
     last_relevant: Vec<codegraph_core::ObjectId>,
+}
+
+impl Task {
+    fn instruction(&self) -> &str {
+        &self.tracker.graph().instruction
+    }
+
     /// The planner said done: the next request starts a new task.
-    done: bool,
+    fn done(&self) -> bool {
+        self.planner
+            .snapshot()
+            .last
+            .as_ref()
+            .is_some_and(|p| p.done)
+    }
 }
 
 /// An unfinished task whose connection dropped, kept for a reconnect with its episode id.
@@ -311,7 +323,7 @@ impl Drop for CodeGraphTransform {
     /// An unfinished task with an episode id waits for its robot to reconnect.
     fn drop(&mut self) {
         if let Some(task) = self.episode.take() {
-            if !task.done && task.episode.is_some() {
+            if !task.done() && task.episode.is_some() {
                 self.serve.park(task);
             }
         }
@@ -326,6 +338,18 @@ impl Transform for CodeGraphTransform {
 
 fn bad(reason: impl Into<String>) -> RuntimeError {
     RuntimeError::Request(reason.into())
+}
+
+/// Removes the optional bool `key` from the request.
+fn take_bool(request: &mut Value, key: &str) -> Result<Option<bool>> {
+    match request.remove(key) {
+        None => Ok(None),
+        Some(Value::Bool(b)) => Ok(Some(b)),
+        Some(other) => Err(bad(format!(
+            "`{key}` must be a bool, got a {}",
+            other.kind()
+        ))),
+    }
 }
 
 impl CodeGraphTransform {
@@ -350,27 +374,11 @@ impl CodeGraphTransform {
         let segmentation = request.remove(SEGMENTATION_KEY).ok_or_else(|| {
             bad(format!("the request has no `{SEGMENTATION_KEY}`: send per-image instance-id images (no built-in segmenter is configured)"))
         })?;
-        let gripper_closed = match request.remove(GRIPPER_KEY) {
-            Some(Value::Bool(b)) => b,
-            Some(other) => {
-                return Err(bad(format!(
-                    "`{GRIPPER_KEY}` must be a bool, got a {}",
-                    other.kind()
-                )))
-            }
+        let gripper_closed = match take_bool(request, GRIPPER_KEY)? {
+            Some(closed) => closed,
             None => droid_gripper_closed(request),
         };
-
-        let reset = match request.remove(RESET_KEY) {
-            None => false,
-            Some(Value::Bool(b)) => b,
-            Some(other) => {
-                return Err(bad(format!(
-                    "`{RESET_KEY}` must be a bool, got a {}",
-                    other.kind()
-                )))
-            }
-        };
+        let reset = take_bool(request, RESET_KEY)?.unwrap_or(false);
         let episode = match request.remove(EPISODE_KEY) {
             None => None,
             Some(v @ (Value::Str(_) | Value::Int(_))) => Some(v),
@@ -411,8 +419,8 @@ impl CodeGraphTransform {
         }
         let same_task = !reset
             && self.episode.as_ref().is_some_and(|t| {
-                t.instruction == instruction
-                    && !t.done
+                t.instruction() == instruction
+                    && !t.done()
                     && (episode.is_none() || t.episode == episode)
             });
         if same_task {
@@ -435,28 +443,19 @@ impl CodeGraphTransform {
             );
             let (name, source) = self.serve.planner_for(&instruction, tracker.graph())?;
             let config = &self.serve.config;
-            let backend = match &config.worker {
-                Some(cmd) => PlannerBackend::Worker(WorkerPlanner::spawn(
-                    cmd.clone(),
-                    &source,
-                    &name,
-                    config.limits.clone(),
-                )?),
-                None => PlannerBackend::InProcess(Box::new(Planner::compile(
-                    &source,
-                    &name,
-                    config.limits.clone(),
-                )?)),
-            };
+            let backend = PlannerBackend::start(
+                config.worker.clone(),
+                &source,
+                &name,
+                config.limits.clone(),
+            )?;
             self.episode = Some(Task {
                 planner: PlannerSession::new(backend, &source, None)?,
-                instruction: instruction.clone(),
                 episode,
                 relevance,
                 tracker,
                 last_subtask: String::new(),
                 last_relevant: Vec::new(),
-                done: false,
             });
         }
         let graph_us = elapsed_us(started);
@@ -465,7 +464,6 @@ impl CodeGraphTransform {
         };
 
         let plan = task.planner.step(task.tracker.graph_mut())?;
-        task.done = plan.done;
         // When the planner says done, the VLA keeps the last working subtask and its objects
         // (the client still needs actions; stopping is its call, told by `done`).
         let subtask_changed = !plan.done && plan.subtask != task.last_subtask;

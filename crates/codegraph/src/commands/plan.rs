@@ -3,7 +3,7 @@
 use super::worker_command;
 use crate::cli::PlanArgs;
 use anyhow::{bail, Context};
-use codegraph_planner::{GraphView, Planner, PlannerLimits, WorkerPlanner};
+use codegraph_planner::{GraphView, PlannerBackend, PlannerLimits};
 
 pub(crate) fn run(args: &PlanArgs) -> anyhow::Result<()> {
     let (filename, source) = super::read_planner(&args.planner)?;
@@ -23,11 +23,12 @@ pub(crate) fn run(args: &PlanArgs) -> anyhow::Result<()> {
         time_ms: args.time_limit_ms,
         ..PlannerLimits::default()
     };
-    let step = if args.in_process {
-        Planner::compile(&source, &filename, limits)?.step(&view)?
+    let worker = if args.in_process {
+        None
     } else {
-        WorkerPlanner::spawn(worker_command()?, &source, &filename, limits)?.step(&view)?
+        Some(worker_command()?)
     };
+    let step = PlannerBackend::start(worker, &source, &filename, limits)?.step(&view)?;
     if !step.printed.is_empty() {
         eprint!("{}", step.printed);
     }
