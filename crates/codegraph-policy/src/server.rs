@@ -140,17 +140,33 @@ impl Server {
 
     fn serve(self, stop: &AtomicBool) {
         let active = Arc::new(AtomicUsize::new(0));
+        // Every open TCP connection holds a thread, websocket or not (a client may idle in its
+        // HTTP head for the handshake timeout), so their number is bounded too.
+        let open = Arc::new(AtomicUsize::new(0));
+        let max_open = self.config.max_clients + MAX_HANDSHAKES;
         for stream in self.listener.incoming() {
             if stop.load(Ordering::SeqCst) {
                 return;
             }
             let Ok(stream) = stream else { continue };
-            let (service, config, active) =
-                (Arc::clone(&self.service), self.config, Arc::clone(&active));
+            if open.fetch_add(1, Ordering::SeqCst) >= max_open {
+                open.fetch_sub(1, Ordering::SeqCst);
+                continue; // dropped: the client sees the connection close
+            }
+            let (service, config, active, slot) = (
+                Arc::clone(&self.service),
+                self.config,
+                Arc::clone(&active),
+                Arc::clone(&open),
+            );
             let spawned = std::thread::Builder::new()
                 .name("openpi-connection".into())
-                .spawn(move || connection(stream, service.as_ref(), config, &active));
+                .spawn(move || {
+                    let _open = Slot(&slot);
+                    connection(stream, service.as_ref(), config, &active);
+                });
             if let Err(e) = spawned {
+                open.fetch_sub(1, Ordering::SeqCst);
                 eprintln!("codegraph serve: cannot start a connection thread: {e}");
             }
         }
@@ -289,6 +305,9 @@ fn connection(
         fail(&mut ws, &reason);
     }
 }
+
+/// Connections allowed beyond `max_clients` while their HTTP head is read or answered.
+const MAX_HANDSHAKES: usize = 32;
 
 /// Requests a client may send ahead of their responses (openpi clients send one at a time).
 const MAX_PIPELINED: usize = 4;

@@ -372,3 +372,35 @@ fn the_proxy_reports_an_upstream_that_is_down_or_dies() {
     let health = http_get(proxy.addr(), "/healthz");
     assert!(health.starts_with("HTTP/1.1 200"), "{health}");
 }
+
+#[test]
+fn idle_connections_are_bounded_too() {
+    let server = spawn(
+        Counting { sleep_ms: 0 },
+        ServerConfig {
+            max_clients: 1,
+            handshake_timeout: Duration::from_secs(5),
+            ..ServerConfig::default()
+        },
+    );
+    // 1 + 32 connections that never send their HTTP head hold every slot...
+    let idle: Vec<TcpStream> = (0..33)
+        .map(|_| TcpStream::connect(server.addr()).unwrap())
+        .collect();
+    std::thread::sleep(Duration::from_millis(200));
+    // ...so the next one is closed at once instead of getting a thread.
+    let mut extra = TcpStream::connect(server.addr()).unwrap();
+    extra
+        .set_read_timeout(Some(Duration::from_secs(2)))
+        .unwrap();
+    let mut buf = [0u8; 16];
+    let read = extra.read(&mut buf);
+    assert!(
+        matches!(read, Ok(0)),
+        "closed at once, without a reply: {read:?}"
+    );
+    drop(idle);
+    std::thread::sleep(Duration::from_millis(300));
+    let ok = http_get(server.addr(), "/healthz");
+    assert!(ok.starts_with("HTTP/1.1 200 OK"), "{ok}");
+}
