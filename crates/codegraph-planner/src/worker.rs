@@ -14,6 +14,7 @@ use crate::error::{PlannerError, Result};
 use crate::runtime::{PlanStep, Planner, PlannerLimits};
 use crate::view::GraphView;
 use serde::{Deserialize, Serialize};
+use std::borrow::Cow;
 use std::io::{BufRead, BufReader, Read, Write};
 use std::path::PathBuf;
 use std::process::{Child, ChildStdin, Command, Stdio};
@@ -25,15 +26,16 @@ const MAX_LINE_BYTES: usize = 16 << 20;
 /// Extra time the host waits beyond the planner's own time limit before killing the worker.
 const HOST_GRACE: Duration = Duration::from_secs(2);
 
+/// Borrowed when sent (the host serializes the caller's view, no copy), owned when received.
 #[derive(Serialize, Deserialize)]
 #[serde(rename_all = "snake_case")]
-enum Request {
+enum Request<'a> {
     Load {
-        source: String,
-        filename: String,
+        source: Cow<'a, str>,
+        filename: Cow<'a, str>,
         limits: PlannerLimits,
     },
-    Step(GraphView),
+    Step(Cow<'a, GraphView>),
 }
 
 #[derive(Serialize, Deserialize)]
@@ -177,7 +179,7 @@ impl WorkerPlanner {
     /// Calls `policy(graph)` in the worker.
     pub fn step(&mut self, view: &GraphView) -> Result<PlanStep> {
         self.ensure_running()?;
-        match self.request(&Request::Step(view.clone()))? {
+        match self.request(&Request::Step(Cow::Borrowed(view)))? {
             Response::Ok(Some(step)) => Ok(step),
             Response::Ok(None) => Err(PlannerError::Worker {
                 reason: "empty step response".into(),
@@ -234,9 +236,10 @@ impl WorkerPlanner {
             stdin,
             lines: rx,
         });
+        let (source, filename) = (self.source.clone(), self.filename.clone());
         let load = Request::Load {
-            source: self.source.clone(),
-            filename: self.filename.clone(),
+            source: Cow::Borrowed(&source),
+            filename: Cow::Borrowed(&filename),
             limits: self.limits.clone(),
         };
         match self.request(&load)? {
@@ -249,7 +252,7 @@ impl WorkerPlanner {
     }
 
     /// Sends one request and waits for its response; kills and forgets the worker on failure.
-    fn request(&mut self, request: &Request) -> Result<Response> {
+    fn request(&mut self, request: &Request<'_>) -> Result<Response> {
         let budget = Duration::from_millis(self.limits.time_ms) + HOST_GRACE;
         let Some(running) = self.running.as_mut() else {
             return Err(PlannerError::Worker {
