@@ -316,10 +316,14 @@ pub(crate) fn mask_rgb(
     if let Some(robot) = robot {
         keep.union_in_place(robot)?;
     }
-    for (i, px) in rgb.chunks_exact_mut(3).enumerate() {
-        let (x, y) = ((i % width as usize) as u32, (i / width as usize) as u32);
-        if !keep.get(x, y) {
-            px.fill(0);
+    for (y, row) in rgb
+        .chunks_exact_mut(3 * (width as usize).max(1))
+        .enumerate()
+    {
+        for (x, px) in row.chunks_exact_mut(3).enumerate() {
+            if !keep.get(x as u32, y as u32) {
+                px.fill(0);
+            }
         }
     }
     Ok(())

@@ -95,14 +95,14 @@ pub fn add_ground_truth_segmentation(request: &mut Value, sim: &Sim, frames: [&F
                 .iter()
                 .flat_map(|id| (*id as i32).to_le_bytes())
                 .collect();
-            let mut robot: Vec<u32> = frame
+            let robot: Vec<u32> = frame
                 .ids
                 .iter()
                 .copied()
                 .filter(|id| *id >= ROBOT_ID_BASE)
+                .collect::<std::collections::BTreeSet<u32>>()
+                .into_iter()
                 .collect();
-            robot.sort_unstable();
-            robot.dedup();
             let int_list =
                 |xs: &[u32]| Value::Array(xs.iter().map(|x| Value::Int(i64::from(*x))).collect());
             (

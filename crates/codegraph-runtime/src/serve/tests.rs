@@ -124,6 +124,13 @@ fn bad_requests_say_what_is_wrong() {
         );
     }
     assert!(error(&mut t, r).contains("has no `label`"));
+    // An empty image is refused, not a panic in the masking.
+    let mut r = request(TaskKind::PickPlaceTwice);
+    r.insert(
+        "observation/image",
+        Value::NdArray(NdArray::from_u8(vec![0, 0, 3], Vec::new())),
+    );
+    assert!(error(&mut t, r).contains("uint8 (H, W, 3)"));
 }
 
 /// An OpenAI-compatible endpoint on 127.0.0.1 that always answers `content`; counts requests.

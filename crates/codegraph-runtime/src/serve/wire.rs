@@ -21,7 +21,11 @@ pub(super) fn droid_gripper_closed(request: &Value) -> bool {
 pub(crate) fn image_of<'a>(request: &'a Value, key: &str) -> Result<(u32, u32, &'a [u8])> {
     match request.get(key) {
         Some(Value::NdArray(a))
-            if a.dtype == DType::U8 && a.shape.len() == 3 && a.shape[2] == 3 =>
+            if a.dtype == DType::U8
+                && a.shape.len() == 3
+                && a.shape[2] == 3
+                && a.shape[0] > 0
+                && a.shape[1] > 0 =>
         {
             let (h, w) = (
                 u32::try_from(a.shape[0]).map_err(|_| bad("image too tall"))?,
