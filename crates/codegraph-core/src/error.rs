@@ -101,6 +101,27 @@ pub enum CoreError {
     /// A graph whose contents contradict themselves (derived fields that disagree with the mask...).
     #[error("invalid graph: {0}")]
     InvalidGraph(String),
+    /// A subtask that cannot be a VLA prompt (empty, too long, control characters) or, where
+    /// the grammar is required, is not in it.
+    #[error("bad subtask {text:?}: {reason}")]
+    BadSubtask {
+        /// The text (truncated to 80 characters).
+        text: String,
+        /// What is wrong.
+        reason: String,
+    },
+    /// An image whose buffer does not match its declared size.
+    #[error("image of {width}x{height} needs {expected} bytes, got {actual}")]
+    ImageSize {
+        /// Width.
+        width: u32,
+        /// Height.
+        height: u32,
+        /// `width * height * 3`.
+        expected: usize,
+        /// The buffer's length.
+        actual: usize,
+    },
     /// Malformed JSON.
     #[error("malformed JSON: {0}")]
     Json(#[from] serde_json::Error),

@@ -8,17 +8,23 @@ mod association;
 mod error;
 mod graph;
 mod ids;
+mod image;
 mod mask;
 mod relations;
+mod subtask;
 mod tracker;
 
 pub use association::{associate_views, AssociationConfig, Cluster, Detection, ViewDetections};
 pub use error::{CoreError, Result};
 pub use graph::{Edge, Grounding, Node, Relation, RobotState, SemanticGraph, GRAPH_SCHEMA};
+pub use image::{black_out, encode_png, fnv1a64, relevant_mask, ImageRef, PngColour};
 pub use ids::{ObjectId, StepIndex, ViewId};
 pub use mask::{CocoRle, Mask, MaskSummary, PixelBox, PixelPoint, MAX_MASK_SIDE_PX};
 pub use relations::{
     induce_relations, RelationConfig, RelationEvidence, SceneObject, SceneRelations, ViewScene,
+};
+pub use subtask::{
+    ObjectPhrase, Placement, Subtask, SubtaskAction, DONE as SUBTASK_DONE, MAX_SUBTASK_CHARS,
 };
 pub use tracker::{
     AllRelevant, GraphTracker, Observation, RelevanceFilter, TrackerConfig, UpdateReport,

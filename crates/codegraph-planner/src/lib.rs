@@ -21,10 +21,9 @@ pub use runtime::{graph_api_doc, GoalCheck, PlanStep, Planner, PlannerLimits, PR
 pub use session::{
     fingerprint, PlannerBackend, PlannerSession, PlannerSnapshot, PolicyStep, SNAPSHOT_SCHEMA,
 };
-pub use synth::{
-    cache_key, extract_code, prompt, synthesize, SynthOutcome, SynthRequest, EXAMPLES,
-};
-pub use verify::{verify, Check, Goal, TaskGoal, VerifyReport};
+pub use codegraph_tasks::{TaskFamily, TaskKind, REFERENCE_PLANNERS};
+pub use synth::{cache_key, extract_code, prompt, synthesize, SynthOutcome, SynthRequest};
+pub use verify::{verify, Check, Goal, VerifyReport};
 pub use view::{EdgeView, GraphView, ObjView};
 pub use worker::{serve_worker, WorkerCommand, WorkerPlanner};
 pub use world::{Infeasible, SymbolicWorld};

@@ -286,6 +286,11 @@ impl Planner {
                 self.limits.max_subtask_chars
             )));
         }
+        // The one prompt check (no control characters or newlines, bounded): a subtask that
+        // fails it never reaches a VLA.
+        if let Err(e) = codegraph_core::Subtask::parse(&subtask) {
+            return Err(invalid(e.to_string()));
+        }
         let ids = match relevant {
             MontyObject::List(v) | MontyObject::Tuple(v) => v,
             other => {

@@ -85,15 +85,9 @@ pub struct PlannerSnapshot {
     pub last: Option<PlanStep>,
 }
 
-/// FNV-1a (64-bit) of the source: identifies a planner version, not a security digest; hand
-/// written to avoid a hashing dependency for eight lines.
+/// FNV-1a (64-bit) of the source: identifies a planner version, not a security digest.
 pub fn fingerprint(source: &str) -> String {
-    let mut hash: u64 = 0xcbf2_9ce4_8422_2325;
-    for byte in source.bytes() {
-        hash ^= u64::from(byte);
-        hash = hash.wrapping_mul(0x0100_0000_01b3);
-    }
-    format!("fnv1a64:{hash:016x}")
+    format!("fnv1a64:{:016x}", codegraph_core::fnv1a64(source.as_bytes()))
 }
 
 impl PlannerSnapshot {

@@ -8,25 +8,10 @@ use crate::error::{PlannerError, Result};
 use crate::llm::{Chat, Message};
 use crate::runtime::{graph_api_doc, GoalCheck, PlannerLimits};
 use crate::session::fingerprint;
-use crate::verify::{verify, Goal, TaskGoal, VerifyReport};
+use crate::verify::{verify, Goal, VerifyReport};
+use codegraph_tasks::{TaskFamily, REFERENCE_PLANNERS};
 use crate::view::GraphView;
 use std::path::{Path, PathBuf};
-
-/// The reference planners shown as examples: `(file, source)`.
-pub const EXAMPLES: [(&str, &str); 3] = [
-    (
-        "pick_place_twice.py",
-        include_str!("../../../planners/pick_place_twice.py"),
-    ),
-    (
-        "place_and_stack.py",
-        include_str!("../../../planners/place_and_stack.py"),
-    ),
-    (
-        "swap_cups.py",
-        include_str!("../../../planners/swap_cups.py"),
-    ),
-];
 
 /// What to synthesize.
 #[derive(Clone, Debug)]
@@ -37,7 +22,7 @@ pub struct SynthRequest {
     pub g0: GraphView,
     /// The goal to verify against, for the known tasks; otherwise the model also writes
     /// `goal(g0, g)`, which is checked for consistency and used instead.
-    pub task: Option<TaskGoal>,
+    pub task: Option<TaskFamily>,
     /// Most rounds (the first attempt plus repairs).
     pub max_rounds: usize,
     /// Verification trials with injected failures.
@@ -65,7 +50,7 @@ pub struct SynthOutcome {
 /// The first prompt.
 pub fn prompt(request: &SynthRequest) -> Vec<Message> {
     let mut examples = String::new();
-    for (file, source) in EXAMPLES {
+    for codegraph_tasks::ReferencePlanner { file, source } in REFERENCE_PLANNERS {
         examples.push_str(&format!("### {file}\n```python\n{source}```\n\n"));
     }
     let g0 = serde_json::to_string_pretty(&request.g0).unwrap_or_default();

@@ -7,40 +7,22 @@ use crate::runtime::{GoalCheck, PlanStep};
 use crate::session::PolicyStep;
 use crate::view::GraphView;
 use crate::world::SymbolicWorld;
+use codegraph_core::Subtask;
+use codegraph_tasks::TaskFamily;
 use serde::Serialize;
 
-/// The known tasks' goals.
-#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize)]
-#[serde(rename_all = "kebab-case")]
-pub enum TaskGoal {
-    /// The cube goes to the other plate and back.
-    PickPlaceTwice,
-    /// The cube in the cup it starts near, the other cup stacked on that cup.
-    PlaceAndStack,
-    /// The two cups swap plates, the instructed one moved first.
-    SwapCups,
+/// The symbolic goal of a known task family (the registry's [`TaskFamily`]).
+trait FamilyGoal {
+    /// Whether `world` (reached from `g0` through `history` of effective subtasks) is solved.
+    fn reached(
+        self,
+        g0: &SymbolicWorld,
+        world: &SymbolicWorld,
+        history: &[String],
+    ) -> Result<(), String>;
 }
 
-impl TaskGoal {
-    /// Parses `pick-place-twice`, `place-and-stack`, `swap-cups` (or a swap variant).
-    pub fn parse(name: &str) -> Option<TaskGoal> {
-        match name {
-            "pick-place-twice" => Some(TaskGoal::PickPlaceTwice),
-            "place-and-stack" => Some(TaskGoal::PlaceAndStack),
-            "swap-cups" | "swap-cups-black" | "swap-cups-blue" => Some(TaskGoal::SwapCups),
-            _ => None,
-        }
-    }
-
-    /// Fewest effective subtasks that solve the task.
-    fn minimal_subtasks(self) -> usize {
-        match self {
-            TaskGoal::PickPlaceTwice | TaskGoal::PlaceAndStack => 4,
-            TaskGoal::SwapCups => 6,
-        }
-    }
-
-    /// Whether `world` (reached from `g0` through `history` of effective subtasks) is solved.
+impl FamilyGoal for TaskFamily {
     fn reached(
         self,
         g0: &SymbolicWorld,
@@ -58,7 +40,7 @@ impl TaskGoal {
             return Err("the gripper still holds something".into());
         }
         match self {
-            TaskGoal::PickPlaceTwice => {
+            TaskFamily::PickPlaceTwice => {
                 let cube = class("cube").into_iter().next().ok_or("no cube in G0")?;
                 let (_, start) = g0
                     .parents
@@ -75,7 +57,7 @@ impl TaskGoal {
                 }
                 Ok(())
             }
-            TaskGoal::PlaceAndStack => {
+            TaskFamily::PlaceAndStack => {
                 let cube = class("cube").into_iter().next().ok_or("no cube in G0")?;
                 let cups = class("cup");
                 let near = cups.iter().find(|c| {
@@ -98,7 +80,7 @@ impl TaskGoal {
                 }
                 Ok(())
             }
-            TaskGoal::SwapCups => {
+            TaskFamily::SwapCups => {
                 let cups = class("cup");
                 let (Some(a), Some(b)) = (cups.first(), cups.get(1)) else {
                     return Err("G0 needs two cups".into());
@@ -152,7 +134,7 @@ impl TaskGoal {
 #[derive(Clone, Copy, Debug)]
 pub enum Goal<'a> {
     /// A known task.
-    Known(TaskGoal),
+    Known(TaskFamily),
     /// A goal function written with the planner (new instructions).
     Custom(&'a GoalCheck),
 }
@@ -160,10 +142,7 @@ pub enum Goal<'a> {
 impl Goal<'_> {
     fn name(&self) -> String {
         match self {
-            Goal::Known(t) => serde_json::to_value(t)
-                .ok()
-                .and_then(|v| v.as_str().map(str::to_owned))
-                .unwrap_or_default(),
+            Goal::Known(t) => t.name().to_owned(),
             Goal::Custom(_) => "custom goal(g0, g)".into(),
         }
     }
@@ -224,6 +203,29 @@ enum Fault {
     DropBack { at: usize },
 }
 
+/// Why a run of the planner stopped early.
+#[derive(Debug)]
+enum RunError {
+    /// The planner itself failed (exception, timeout, bad output, unknown id...).
+    Planner(crate::error::PlannerError),
+    /// A subtask could not take effect in the symbolic world.
+    Infeasible {
+        /// The step.
+        step: usize,
+        /// Why.
+        why: crate::world::Infeasible,
+    },
+}
+
+impl std::fmt::Display for RunError {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        match self {
+            RunError::Planner(e) => write!(f, "{e}"),
+            RunError::Infeasible { step, why } => write!(f, "step {step}: {why}"),
+        }
+    }
+}
+
 /// A run of the planner in the symbolic world.
 struct Run {
     steps: Vec<PlanStep>,
@@ -231,7 +233,7 @@ struct Run {
     effective: Vec<String>,
     world: SymbolicWorld,
     done: bool,
-    error: Option<String>,
+    error: Option<RunError>,
     /// Whether a world state (with task memory) recurred after an effective subtask: a cycle.
     cycled: bool,
 }
@@ -271,7 +273,7 @@ fn run(planner: &mut dyn PolicyStep, g0: &GraphView, budget: usize, fault: Optio
         let step = match planner.policy_step(&world.view()) {
             Ok(s) => s,
             Err(e) => {
-                out.error = Some(e.to_string());
+                out.error = Some(RunError::Planner(e));
                 break;
             }
         };
@@ -280,7 +282,7 @@ fn run(planner: &mut dyn PolicyStep, g0: &GraphView, budget: usize, fault: Optio
         match world.apply(&step, fail) {
             Ok(true) => {
                 let ids: Vec<String> = step.relevant.iter().map(ToString::to_string).collect();
-                let kind = if step.subtask.starts_with("pick up") {
+                let kind = if Subtask::parse(&step.subtask).is_ok_and(|s| s.is_pick()) {
                     "pick up"
                 } else {
                     "put"
@@ -303,7 +305,7 @@ fn run(planner: &mut dyn PolicyStep, g0: &GraphView, budget: usize, fault: Optio
             }
             Ok(false) => {}
             Err(e) => {
-                out.error = Some(format!("step {i}: {e}"));
+                out.error = Some(RunError::Infeasible { step: i, why: e });
                 out.steps.push(step);
                 break;
             }
@@ -338,10 +340,11 @@ pub fn verify(
         trace: if passed { Vec::new() } else { trace.to_vec() },
     };
 
-    let error = nominal.error.clone();
-    let ids_ok = !error
-        .as_deref()
-        .is_some_and(|e| e.contains("unknown object id"));
+    let error = nominal.error.as_ref().map(ToString::to_string);
+    let ids_ok = !matches!(
+        nominal.error,
+        Some(RunError::Planner(crate::error::PlannerError::UnknownId { .. }))
+    );
     checks.push(check(
         "relevant_ids_exist",
         ids_ok,
@@ -351,7 +354,7 @@ pub fn verify(
             .unwrap_or_else(|| "every relevant id names a G0 object".into()),
         &t,
     ));
-    let executable = !error.as_deref().is_some_and(|e| e.starts_with("step "));
+    let executable = !matches!(nominal.error, Some(RunError::Infeasible { .. }));
     checks.push(check(
         "subtasks_executable",
         executable,
@@ -446,7 +449,8 @@ pub fn verify(
             false,
             format!(
                 "{fault:?}: {}",
-                r.error.unwrap_or_else(|| "did not reach the goal".into())
+                r.error
+                    .map_or_else(|| "did not reach the goal".into(), |e| e.to_string())
             ),
             &trace(&r.steps),
         )),

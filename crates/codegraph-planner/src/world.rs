@@ -4,6 +4,7 @@
 
 use crate::runtime::PlanStep;
 use crate::view::{EdgeView, GraphView, ObjView};
+use codegraph_core::{Placement, Subtask, SubtaskAction};
 use std::collections::BTreeMap;
 
 /// The symbolic state.
@@ -142,36 +143,44 @@ impl SymbolicWorld {
             .first()
             .cloned()
             .ok_or_else(|| Infeasible::Malformed(step.subtask.clone()))?;
-        if step.subtask.starts_with("pick up") {
-            if let Some(h) = &self.holding {
-                if *h == first {
-                    return Ok(false);
+        let action = Subtask::parse_action(&step.subtask)
+            .ok()
+            .and_then(|s| s.action().cloned())
+            .ok_or_else(|| Infeasible::Malformed(step.subtask.clone()))?;
+        let (placement, stack) = match action {
+            SubtaskAction::Pick(_) => {
+                if let Some(h) = &self.holding {
+                    if *h == first {
+                        return Ok(false);
+                    }
+                    return Err(Infeasible::HandFull(format!(
+                        "`{}` while holding {h}",
+                        step.subtask
+                    )));
                 }
-                return Err(Infeasible::HandFull(format!(
-                    "`{}` while holding {h}",
-                    step.subtask
-                )));
+                self.parents.remove(&first);
+                self.holding = Some(first);
+                return Ok(true);
             }
-            self.parents.remove(&first);
-            self.holding = Some(first);
-            return Ok(true);
-        }
+            SubtaskAction::Place {
+                placement, stack, ..
+            } => (placement, stack),
+        };
         let Some(dst) = ids.get(1).cloned() else {
             return Err(Infeasible::Malformed(step.subtask.clone()));
         };
         if self.holding.as_deref() != Some(first.as_str()) {
             return Err(Infeasible::NotHeld(step.subtask.clone()));
         }
-        let rel = if step.subtask.contains(" inside ") {
-            "in"
-        } else {
-            "on"
+        let rel = match placement {
+            Placement::Inside => "in",
+            Placement::On => "on",
         };
         let occupied = self
             .parents
             .iter()
             .any(|(o, (r, d))| *d == dst && o != &first && r == rel);
-        let stacking_on_cup = step.subtask.starts_with("stack") && self.class_of(&dst) == "cup";
+        let stacking_on_cup = stack && self.class_of(&dst) == "cup";
         if occupied && !(stacking_on_cup && rel == "on") {
             return Err(Infeasible::Occupied(step.subtask.clone()));
         }

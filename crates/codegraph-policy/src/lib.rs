@@ -14,5 +14,5 @@ mod server;
 
 pub use client::{actions, ActionChunkBroker, ClientConfig, PolicyClient, PolicyError};
 pub use codec::{decode, encode, CodecError, CodecLimits, DType, NdArray, Value};
-pub use proxy::{Passthrough, Proxy, Transform, TransformFactory};
-pub use server::{Handler, Server, ServerConfig, ServerHandle, Service};
+pub use proxy::{Passthrough, Proxy, ProxyError, Transform, TransformFactory};
+pub use server::{Handler, HandlerError, Server, ServerConfig, ServerHandle, Service};

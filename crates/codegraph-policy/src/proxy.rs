@@ -5,14 +5,47 @@
 
 use crate::client::{ClientConfig, PolicyClient, PolicyError};
 use crate::codec::Value;
-use crate::server::{Handler, Service};
+use crate::server::{Handler, HandlerError, Service};
 use std::time::Instant;
+
+/// Why the proxy could not forward a request.
+#[derive(Debug, thiserror::Error)]
+#[non_exhaustive]
+pub enum ProxyError {
+    /// No connection to the upstream.
+    #[error("upstream policy server unavailable: {0}")]
+    Unavailable(#[source] PolicyError),
+    /// The upstream answered with an error (openpi's text frame).
+    #[error("upstream policy server {url} failed:\n{traceback}")]
+    Failed {
+        /// The upstream.
+        url: String,
+        /// Its error text.
+        traceback: String,
+    },
+    /// Another upstream failure (timeout, garbage).
+    #[error("upstream policy server {url}: {source}")]
+    Upstream {
+        /// The upstream.
+        url: String,
+        /// The cause.
+        source: PolicyError,
+    },
+    /// The upstream's response is not a dict.
+    #[error("upstream policy server {url} answered a {kind}, not a dict")]
+    NotADict {
+        /// The upstream.
+        url: String,
+        /// What it sent.
+        kind: &'static str,
+    },
+}
 
 /// Rewrites requests before they are forwarded.
 pub trait Transform: Send {
     /// Rewrites `request` in place; returns a str-keyed map to add to the response (no numpy
     /// arrays in it: openpi's `ActionChunkBroker` slices every array of a response per tick).
-    fn request(&mut self, request: &mut Value) -> Result<Value, String>;
+    fn request(&mut self, request: &mut Value) -> Result<Value, HandlerError>;
 }
 
 /// Makes one transform per client connection.
@@ -91,33 +124,34 @@ struct ProxyHandler {
 
 impl ProxyHandler {
     /// Forwards one request; after a lost connection, reconnects once and resends.
-    fn forward(&mut self, request: &Value) -> Result<Value, String> {
+    fn forward(&mut self, request: &Value) -> Result<Value, ProxyError> {
         let mut retried = false;
         loop {
             let client = match &mut self.upstream {
                 Some(c) => c,
                 None => self.upstream.insert(
                     PolicyClient::connect(&self.url, self.config)
-                        .map_err(|e| format!("upstream policy server unavailable: {e}"))?,
+                        .map_err(ProxyError::Unavailable)?,
                 ),
             };
             match client.infer(request) {
                 Ok(response) => return Ok(response),
                 Err(PolicyError::Disconnected(reason)) if !retried => {
-                    eprintln!(
-                        "codegraph serve: upstream {} dropped ({reason}); reconnecting",
-                        self.url
-                    );
+                    tracing::warn!(upstream = %self.url, "upstream dropped ({reason}); reconnecting");
                     self.upstream = None;
                     retried = true;
                 }
                 Err(e) => {
                     self.upstream = None;
                     return Err(match e {
-                        PolicyError::Server { traceback } => {
-                            format!("upstream policy server {} failed:\n{traceback}", self.url)
-                        }
-                        other => format!("upstream policy server {}: {other}", self.url),
+                        PolicyError::Server { traceback } => ProxyError::Failed {
+                            url: self.url.clone(),
+                            traceback,
+                        },
+                        other => ProxyError::Upstream {
+                            url: self.url.clone(),
+                            source: other,
+                        },
                     });
                 }
             }
@@ -126,16 +160,16 @@ impl ProxyHandler {
 }
 
 impl Handler for ProxyHandler {
-    fn infer(&mut self, mut request: Value) -> Result<Value, String> {
+    fn infer(&mut self, mut request: Value) -> Result<Value, HandlerError> {
         let mut entry = self.transform.request(&mut request)?;
         let started = Instant::now();
         let mut response = self.forward(&request)?;
         if !matches!(response, Value::Map(_)) {
-            return Err(format!(
-                "upstream policy server {} answered a {}, not a dict",
-                self.url,
-                response.kind()
-            ));
+            return Err(ProxyError::NotADict {
+                url: self.url.clone(),
+                kind: response.kind(),
+            }
+            .into());
         }
         let upstream_ms = started.elapsed().as_secs_f64() * 1e3;
         match entry.get_mut("timing_ms") {
@@ -155,7 +189,7 @@ impl Handler for ProxyHandler {
 pub struct Passthrough;
 
 impl Transform for Passthrough {
-    fn request(&mut self, _request: &mut Value) -> Result<Value, String> {
+    fn request(&mut self, _request: &mut Value) -> Result<Value, HandlerError> {
         Ok(Value::Map(Vec::new()))
     }
 }

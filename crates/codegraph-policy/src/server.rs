@@ -16,11 +16,16 @@ use tungstenite::protocol::frame::coding::CloseCode;
 use tungstenite::protocol::{CloseFrame, WebSocketConfig};
 use tungstenite::{Message, WebSocket};
 
+/// The error of a [`Handler`] or a proxy `Transform`: any error type; its display text is sent
+/// to the client as openpi's error text frame (it should read like a traceback: what failed and
+/// why), then the connection closes.
+pub type HandlerError = Box<dyn std::error::Error + Send + Sync>;
+
 /// Answers the requests of one connection, in order.
 pub trait Handler: Send {
     /// One request (a str-keyed map) to one response. An `Err` is sent to the client as a text
-    /// frame (it should read like a traceback: what failed and why) and ends the connection.
-    fn infer(&mut self, request: Value) -> Result<Value, String>;
+    /// frame and ends the connection.
+    fn infer(&mut self, request: Value) -> Result<Value, HandlerError>;
 }
 
 /// Makes a handler (and its metadata frame) for each new connection.
@@ -167,7 +172,7 @@ impl Server {
                 });
             if let Err(e) = spawned {
                 open.fetch_sub(1, Ordering::SeqCst);
-                eprintln!("codegraph serve: cannot start a connection thread: {e}");
+                tracing::error!("cannot start a connection thread: {e}");
             }
         }
     }
@@ -298,8 +303,8 @@ fn connection(
             .get_ref()
             .peer_addr()
             .map_or_else(|_| "?".to_owned(), |a| a.to_string());
-        eprintln!(
-            "openpi server: client {peer}: {}",
+        tracing::warn!(
+            "client {peer}: {}",
             reason.lines().next().unwrap_or_default()
         );
         fail(&mut ws, &reason);
@@ -392,7 +397,10 @@ fn session(
         .name("openpi-handler".into())
         .spawn(move || {
             for request in inbox {
-                if outbox.send(handler.infer(request)).is_err() {
+                if outbox
+                    .send(handler.infer(request).map_err(|e| e.to_string()))
+                    .is_err()
+                {
                     return;
                 }
             }

@@ -9,9 +9,6 @@ pub enum SimError {
     /// A configuration value out of range.
     #[error("invalid simulator config: {0}")]
     InvalidConfig(String),
-    /// An unknown task name.
-    #[error("unknown task `{0}` (expected pick-place-twice, place-and-stack, swap-cups-black or swap-cups-blue)")]
-    UnknownTask(String),
     /// A subtask outside the executor's grammar.
     #[error("cannot parse subtask `{0}` (grammar: pick up the X | put the X on the Y | put the X inside the Y | stack the X on the Y)")]
     BadSubtask(String),
@@ -27,9 +24,12 @@ pub enum SimError {
         /// Height.
         height: u32,
     },
-    /// PNG encoding failed.
-    #[error("PNG encoding: {0}")]
-    Png(String),
+    /// The core rejected something (PNG encoding, image sizes, masks).
+    #[error(transparent)]
+    Core(#[from] codegraph_core::CoreError),
+    /// Segmentation failed.
+    #[error(transparent)]
+    Perception(#[from] codegraph_perception::PerceptionError),
 }
 
 /// Result alias for the simulator crate.

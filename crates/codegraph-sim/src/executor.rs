@@ -8,6 +8,7 @@ use crate::camera::Camera;
 use crate::error::{Result, SimError};
 use crate::scene::Colour;
 use crate::sim::{Action, GripperCommand, Proprio};
+use codegraph_core::{ObjectPhrase, Placement, Subtask, SubtaskAction};
 use glam::Vec3;
 
 /// Actions per chunk (the paper's H = 10).
@@ -22,9 +23,9 @@ pub struct ObjectRef {
     pub class: String,
 }
 
-/// A parsed subtask.
+/// A subtask's targets, as the executor acts on them.
 #[derive(Clone, Debug, PartialEq, Eq)]
-pub enum Subtask {
+pub enum Targets {
     /// `pick up the X`.
     Pick(ObjectRef),
     /// `put the X on the Y`, `put the X inside the Y`, `stack the X on the Y`.
@@ -38,41 +39,36 @@ pub enum Subtask {
     },
 }
 
-fn object_ref(words: &str) -> Option<ObjectRef> {
-    let words: Vec<&str> = words.split_whitespace().filter(|w| *w != "the").collect();
-    let class = words
+fn object_ref(p: &ObjectPhrase) -> ObjectRef {
+    let colour = p
+        .modifiers
         .iter()
-        .rev()
-        .find(|w| w.parse::<u32>().is_err())?
-        .to_string();
-    let colour = words.iter().find_map(|w| Colour::from_word(w));
-    Some(ObjectRef { colour, class })
+        .chain(std::iter::once(&p.class))
+        .find_map(|w| Colour::from_word(w));
+    ObjectRef {
+        colour,
+        class: p.class.clone(),
+    }
 }
 
-/// Parses a subtask of the grammar.
-pub fn parse_subtask(text: &str) -> Result<Subtask> {
-    let t = text.trim().to_lowercase();
-    let bad = || SimError::BadSubtask(text.to_owned());
-    if let Some(rest) = t.strip_prefix("pick up ") {
-        return object_ref(rest).map(Subtask::Pick).ok_or_else(bad);
+/// The targets of a subtask of the executor grammar (parsed by the core's one parser,
+/// [`Subtask::parse_action`]).
+pub fn targets(text: &str) -> Result<Targets> {
+    let subtask = Subtask::parse_action(text)?;
+    match subtask.action() {
+        Some(SubtaskAction::Pick(p)) => Ok(Targets::Pick(object_ref(p))),
+        Some(SubtaskAction::Place {
+            object,
+            destination,
+            placement,
+            ..
+        }) => Ok(Targets::Place {
+            object: object_ref(object),
+            destination: object_ref(destination),
+            inside: *placement == Placement::Inside,
+        }),
+        None => Err(SimError::BadSubtask(text.to_owned())),
     }
-    let (rest, inside) = if let Some(r) = t.strip_prefix("stack ") {
-        (r, false)
-    } else if let Some(r) = t.strip_prefix("put ") {
-        (r, r.contains(" inside ") || r.contains(" into "))
-    } else {
-        return Err(bad());
-    };
-    let sep = [" inside ", " into ", " on "]
-        .into_iter()
-        .find(|s| rest.contains(s))
-        .ok_or_else(bad)?;
-    let (a, b) = rest.split_once(sep).ok_or_else(bad)?;
-    Ok(Subtask::Place {
-        object: object_ref(a).ok_or_else(bad)?,
-        destination: object_ref(b).ok_or_else(bad)?,
-        inside,
-    })
 }
 
 /// One image the executor may look at.
@@ -289,12 +285,12 @@ impl ScriptedExecutor {
         wrist: Option<&ExecutorView<'_>>,
         proprio: &Proprio,
     ) -> Result<Vec<Action>> {
-        let task = parse_subtask(subtask)?;
+        let task = targets(subtask)?;
         let tcp = proprio.tcp_position;
         let holding = proprio.gripper_closed && proprio.gripper_width > 0.005;
         let mut plan = Plan::new(tcp, proprio.gripper_closed);
         match task {
-            Subtask::Pick(target) => {
+            Targets::Pick(target) => {
                 if holding {
                     plan.go(Vec3::new(tcp.x, tcp.y, 0.32), GripperCommand::Close);
                 } else if proprio.gripper_closed {
@@ -316,7 +312,7 @@ impl ScriptedExecutor {
                     plan.go(search_pose(tcp), GripperCommand::Open);
                 }
             }
-            Subtask::Place {
+            Targets::Place {
                 object,
                 destination,
                 inside,
@@ -441,17 +437,17 @@ mod tests {
     #[test]
     fn grammar() {
         assert_eq!(
-            parse_subtask("pick up the blue cup").ok(),
-            Some(Subtask::Pick(ObjectRef {
+            targets("pick up the blue cup").ok(),
+            Some(Targets::Pick(ObjectRef {
                 colour: Some(Colour::Blue),
                 class: "cup".into()
             }))
         );
-        let Ok(Subtask::Place {
+        let Ok(Targets::Place {
             object,
             destination,
             inside,
-        }) = parse_subtask("put the red cube inside the green cup")
+        }) = targets("put the red cube inside the green cup")
         else {
             panic!()
         };
@@ -459,14 +455,14 @@ mod tests {
             (object.class.as_str(), destination.colour, inside),
             ("cube", Some(Colour::Green), true)
         );
-        let Ok(Subtask::Place { inside, .. }) =
-            parse_subtask("stack the blue cup on the green cup")
+        let Ok(Targets::Place { inside, .. }) =
+            targets("stack the blue cup on the green cup")
         else {
             panic!()
         };
         assert!(!inside);
-        assert!(parse_subtask("dance").is_err());
-        assert!(parse_subtask("put the cube").is_err());
+        assert!(targets("dance").is_err());
+        assert!(targets("put the cube").is_err());
     }
 
     #[test]

@@ -1,22 +1,16 @@
 //! PNG encoding of frames: RGB as is, instance ids colourized (a stable colour per id).
 
-use crate::error::{Result, SimError};
+use crate::error::Result;
 use crate::raster::Frame;
 
-/// Encodes 8-bit RGB pixels as PNG.
+/// Encodes 8-bit RGB pixels as PNG (the core's one PNG writer).
 pub fn rgb_png(width: u32, height: u32, rgb: &[u8]) -> Result<Vec<u8>> {
-    let mut out = Vec::new();
-    let mut encoder = png::Encoder::new(&mut out, width, height);
-    encoder.set_color(png::ColorType::Rgb);
-    encoder.set_depth(png::BitDepth::Eight);
-    let mut writer = encoder
-        .write_header()
-        .map_err(|e| SimError::Png(e.to_string()))?;
-    writer
-        .write_image_data(rgb)
-        .map_err(|e| SimError::Png(e.to_string()))?;
-    writer.finish().map_err(|e| SimError::Png(e.to_string()))?;
-    Ok(out)
+    Ok(codegraph_core::encode_png(
+        width,
+        height,
+        codegraph_core::PngColour::Rgb,
+        rgb,
+    )?)
 }
 
 /// A stable, well-spread colour for an instance id (0 stays black).
@@ -42,6 +36,16 @@ impl Frame {
     pub fn ids_png(&self) -> Result<Vec<u8>> {
         let rgb: Vec<u8> = self.ids.iter().flat_map(|&id| id_colour(id)).collect();
         rgb_png(self.width, self.height, &rgb)
+    }
+
+    /// The RGB image as a plain core image (an error only for a hand-built frame whose buffer
+    /// does not match its size).
+    pub fn image(&self) -> Result<codegraph_core::ImageRef<'_>> {
+        Ok(codegraph_core::ImageRef::new(
+            self.width,
+            self.height,
+            &self.rgb,
+        )?)
     }
 
     /// Number of pixels showing instance `id`.

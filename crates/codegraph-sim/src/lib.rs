@@ -13,12 +13,13 @@ mod raster;
 mod rng;
 mod robot;
 mod scene;
+mod segmenter;
 mod sim;
 mod tasks;
 
 pub use camera::{Camera, Intrinsics};
 pub use error::{Result, SimError};
-pub use executor::{parse_subtask, ExecutorView, ObjectRef, ScriptedExecutor, Subtask, CHUNK};
+pub use executor::{targets, ExecutorView, ObjectRef, ScriptedExecutor, Targets, CHUNK};
 pub use image::{id_colour, rgb_png};
 pub use mesh::{MeshBuilder, Triangle};
 pub use raster::{render, Frame};
@@ -31,8 +32,10 @@ pub use scene::{
     layout, Colour, Shape, SimObject, Support, TaskKind, FINGER_IDS, OBJECT_ID_BASE, ROBOT_ID_BASE,
     TABLE_ID, WORKSPACE,
 };
+pub use segmenter::{GroundTruthSegmenter, SegmentationNoise};
 pub use sim::{
     shoulder_camera, wrist_camera, Action, GripperCommand, Observation, Placement, Proprio, Sim,
     SimConfig, CONTROL_HZ,
 };
-pub use tasks::{milestone_name, progress, Progress};
+pub use codegraph_tasks::{TaskFamily, TaskSelection};
+pub use tasks::{progress, Progress};

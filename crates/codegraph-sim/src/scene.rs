@@ -1,6 +1,7 @@
 //! Scene contents: objects, colours, supports, and the seeded layouts of the three tasks.
 
 use crate::rng::Rng;
+pub use codegraph_tasks::TaskKind;
 use glam::Vec3;
 use serde::{Deserialize, Serialize};
 
@@ -256,57 +257,6 @@ impl SimObject {
     /// Height of its top surface.
     pub fn top_z(&self) -> f32 {
         self.position.z + self.shape.height()
-    }
-}
-
-/// The tasks of the paper's section 4.1.
-#[derive(Clone, Copy, Debug, PartialEq, Eq, Hash, Serialize, Deserialize)]
-pub enum TaskKind {
-    /// Cube to the other plate and back.
-    PickPlaceTwice,
-    /// Cube into the nearest cup, then the other cup stacked on it.
-    PlaceAndStack,
-    /// Swap the cups, starting with the black one.
-    SwapCupsBlackFirst,
-    /// Swap the cups, starting with the blue one.
-    SwapCupsBlueFirst,
-}
-
-impl TaskKind {
-    /// All tasks (both swap variants).
-    pub const ALL: [TaskKind; 4] = [
-        TaskKind::PickPlaceTwice,
-        TaskKind::PlaceAndStack,
-        TaskKind::SwapCupsBlackFirst,
-        TaskKind::SwapCupsBlueFirst,
-    ];
-
-    /// The CLI name.
-    pub fn name(self) -> &'static str {
-        match self {
-            TaskKind::PickPlaceTwice => "pick-place-twice",
-            TaskKind::PlaceAndStack => "place-and-stack",
-            TaskKind::SwapCupsBlackFirst => "swap-cups-black",
-            TaskKind::SwapCupsBlueFirst => "swap-cups-blue",
-        }
-    }
-
-    /// Parses a CLI name.
-    pub fn parse(name: &str) -> crate::Result<TaskKind> {
-        TaskKind::ALL
-            .into_iter()
-            .find(|t| t.name() == name)
-            .ok_or_else(|| crate::SimError::UnknownTask(name.to_owned()))
-    }
-
-    /// The long-horizon instruction.
-    pub fn instruction(self) -> &'static str {
-        match self {
-            TaskKind::PickPlaceTwice => "pick up the red cube, place it on the other plate, then put it back on its original plate",
-            TaskKind::PlaceAndStack => "put the red cube into the cup nearest to it, then stack the other cup on that cup",
-            TaskKind::SwapCupsBlackFirst => "swap the plates of the black cup and the blue cup, start with the black cup",
-            TaskKind::SwapCupsBlueFirst => "swap the plates of the black cup and the blue cup, start with the blue cup",
-        }
     }
 }
 

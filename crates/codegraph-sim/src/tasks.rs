@@ -13,15 +13,6 @@ pub struct Progress {
     pub success: bool,
 }
 
-/// The milestone's name in the paper's Table 1.
-pub fn milestone_name(task: TaskKind) -> &'static str {
-    match task {
-        TaskKind::PickPlaceTwice => "PnP Once",
-        TaskKind::PlaceAndStack => "Drop Cube",
-        TaskKind::SwapCupsBlackFirst | TaskKind::SwapCupsBlueFirst => "Stage Cup",
-    }
-}
-
 fn find(objects: &[SimObject], f: impl Fn(&SimObject) -> bool) -> Option<usize> {
     objects.iter().position(|o| o.task_object && f(o))
 }

@@ -1,6 +1,7 @@
 //! Clap definitions only; the command code lives in `commands/`.
 
 use clap::{Parser, Subcommand};
+use codegraph_tasks::TaskSelection;
 
 /// CodeGraph: semantic-graph state and code-as-planner for long-horizon VLA manipulation.
 #[derive(Debug, Parser)]
@@ -105,26 +106,26 @@ pub(crate) struct DemoArgs {
     #[arg(long, default_value = "codegraph-out")]
     pub(crate) out: std::path::PathBuf,
     /// Episodes per task and method.
-    #[arg(long, default_value_t = 20)]
+    #[arg(long, default_value_t = 20, value_parser = at_least_one)]
     pub(crate) episodes: usize,
     /// Clutter distractors per scene.
     #[arg(long, default_value_t = 4)]
     pub(crate) clutter: usize,
     /// Worker threads.
-    #[arg(long, default_value_t = 2)]
+    #[arg(long, default_value_t = 2, value_parser = at_least_one)]
     pub(crate) threads: usize,
 }
 
 #[derive(Debug, clap::Args)]
 pub(crate) struct EvalArgs {
-    /// pick-place-twice | place-and-stack | swap-cups | all
-    #[arg(long, default_value = "all")]
-    pub(crate) task: String,
+    /// A task, a task group (swap-cups = both variants) or all.
+    #[arg(long, value_enum, default_value = "all")]
+    pub(crate) task: TaskSelection,
     /// codegraph | markovian | no-mask | all (comma-separated lists work too)
     #[arg(long, default_value = "all")]
     pub(crate) method: String,
     /// Episodes per task and method (swap-cups alternates its two variants).
-    #[arg(long, default_value_t = 20)]
+    #[arg(long, default_value_t = 20, value_parser = at_least_one)]
     pub(crate) episodes: usize,
     /// First seed.
     #[arg(long, default_value_t = 0)]
@@ -145,7 +146,7 @@ pub(crate) struct EvalArgs {
     #[arg(long, default_value_t = 40)]
     pub(crate) max_steps: usize,
     /// Worker threads.
-    #[arg(long, default_value_t = 2)]
+    #[arg(long, default_value_t = 2, value_parser = at_least_one)]
     pub(crate) threads: usize,
     /// scripted (built in) | openpi (a remote VLA at --upstream gets the masked views and the
     /// subtask) | serve (the simulator is the robot client of a `codegraph serve` at --upstream).
@@ -155,7 +156,7 @@ pub(crate) struct EvalArgs {
     #[arg(long)]
     pub(crate) upstream: Option<String>,
     /// Rows of each action chunk executed before re-planning (`--executor openpi|serve`).
-    #[arg(long, default_value_t = 10)]
+    #[arg(long, default_value_t = 10, value_parser = at_least_one)]
     pub(crate) horizon: usize,
     /// Directory for report.md, report.json and the episode logs.
     #[arg(long)]
@@ -188,9 +189,9 @@ pub(crate) struct SimVlaArgs {
 
 #[derive(Debug, clap::Args)]
 pub(crate) struct SimRenderArgs {
-    /// pick-place-twice | place-and-stack | swap-cups-black | swap-cups-blue
-    #[arg(long)]
-    pub(crate) task: String,
+    /// A task or a group (every variant is rendered).
+    #[arg(long, value_enum)]
+    pub(crate) task: TaskSelection,
     /// Layout seed.
     #[arg(long, default_value_t = 0)]
     pub(crate) seed: u64,
@@ -213,9 +214,10 @@ pub(crate) struct VerifyArgs {
     /// The planner (Python defining `policy(graph)`).
     #[arg(long)]
     pub(crate) planner: std::path::PathBuf,
-    /// pick-place-twice | place-and-stack | swap-cups-black | swap-cups-blue
-    #[arg(long)]
-    pub(crate) task: String,
+    /// The task whose goal is checked (a group checks its family's goal; `G_0` then comes from
+    /// its first variant).
+    #[arg(long, value_enum)]
+    pub(crate) task: TaskSelection,
     /// `G_0` (`codegraph.graph/v1`); default: the task's first simulator frame (seed 0).
     #[arg(long)]
     pub(crate) graph: Option<std::path::PathBuf>,
@@ -247,13 +249,22 @@ pub(crate) struct SynthArgs {
     /// Model name.
     #[arg(long)]
     pub(crate) model: Option<String>,
-    /// Verify against a known task's goal (pick-place-twice, place-and-stack, swap-cups).
-    #[arg(long)]
-    pub(crate) task: Option<String>,
+    /// Verify against a known task's goal.
+    #[arg(long, value_enum)]
+    pub(crate) task: Option<TaskSelection>,
     /// Most rounds (first attempt plus repairs).
     #[arg(long, default_value_t = 4)]
     pub(crate) rounds: usize,
     /// Cache directory for synthesized planners.
     #[arg(long, default_value = ".codegraph-cache/planners")]
     pub(crate) cache: std::path::PathBuf,
+}
+
+/// A count that must be at least 1.
+fn at_least_one(text: &str) -> Result<usize, String> {
+    match text.parse::<usize>() {
+        Ok(0) => Err("must be at least 1".into()),
+        Ok(n) => Ok(n),
+        Err(e) => Err(e.to_string()),
+    }
 }

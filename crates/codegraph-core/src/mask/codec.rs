@@ -127,6 +127,49 @@ impl Mask {
         Ok(masks)
     }
 
+    /// Like [`Mask::split_instance_ids`], but only for the ids in `wanted` (sorted, deduplicated):
+    /// a buffer with many distinct ids makes no more masks than were asked for. Runs of equal
+    /// ids cost one lookup.
+    pub fn split_listed_ids(
+        ids: &[u32],
+        width: u32,
+        height: u32,
+        wanted: &[u32],
+    ) -> Result<BTreeMap<u32, Mask>> {
+        check_buffer(ids.len(), width, height)?;
+        let empty = Mask::new(width, height)?;
+        let mut masks: Vec<Option<Mask>> = vec![None; wanted.len()];
+        let mut last: Option<(u32, Option<usize>)> = None;
+        for (y, row) in ids
+            .chunks_exact(width.max(1) as usize)
+            .enumerate()
+            .take(height as usize)
+        {
+            for (x, &value) in row.iter().enumerate() {
+                let slot = match last {
+                    Some((prev, slot)) if prev == value => slot,
+                    _ => {
+                        let slot = (value != 0)
+                            .then(|| wanted.binary_search(&value).ok())
+                            .flatten();
+                        last = Some((value, slot));
+                        slot
+                    }
+                };
+                if let Some(i) = slot {
+                    masks[i]
+                        .get_or_insert_with(|| empty.clone())
+                        .set_unchecked(x as u32, y as u32);
+                }
+            }
+        }
+        Ok(wanted
+            .iter()
+            .zip(masks)
+            .filter_map(|(id, m)| m.map(|m| (*id, m)))
+            .collect())
+    }
+
     /// Writes `id` into a row-major instance-id buffer wherever the mask is set.
     pub fn paint_instance_id(&self, ids: &mut [u32], id: u32) -> Result<()> {
         check_buffer(ids.len(), self.width, self.height)?;
@@ -153,18 +196,7 @@ impl Mask {
                 }
             }
         }
-        let mut out = Vec::new();
-        let mut encoder = png::Encoder::new(&mut out, self.width, self.height);
-        encoder.set_color(png::ColorType::Grayscale);
-        encoder.set_depth(png::BitDepth::Eight);
-        let mut writer = encoder
-            .write_header()
-            .map_err(|e| CoreError::Png(e.to_string()))?;
-        writer
-            .write_image_data(&pixels)
-            .map_err(|e| CoreError::Png(e.to_string()))?;
-        writer.finish().map_err(|e| CoreError::Png(e.to_string()))?;
-        Ok(out)
+        crate::image::encode_png(self.width, self.height, crate::image::PngColour::Grey, &pixels)
     }
 
     /// Decodes a PNG of any colour type and depth: a pixel is set when any colour channel is

@@ -115,6 +115,11 @@ proptest! {
             m.paint_instance_id(&mut rebuilt, *id).unwrap_or_else(|e| panic!("{e}"));
         }
         prop_assert_eq!(rebuilt.as_slice(), ids);
+        // Listed ids only: the same masks for the wanted ids, none for the rest.
+        let listed = Mask::split_listed_ids(ids, width, height, &[1, 3]).unwrap_or_else(|e| panic!("{e}"));
+        let expected: std::collections::BTreeMap<u32, Mask> =
+            masks.into_iter().filter(|(id, _)| *id == 1 || *id == 3).collect();
+        prop_assert_eq!(listed, expected);
     }
 }
 

@@ -1,13 +1,13 @@
 //! `codegraph demo`: the paper's three tasks x three methods on the built-in simulator, with a
 //! Table-1-style report and pictures under `codegraph-out/`.
 
-use super::eval::{configs, run_with_progress, write_report};
+use super::eval::{run_with_progress, write_report};
 use crate::cli::DemoArgs;
 use anyhow::Context;
-use codegraph_runtime::{
-    contact_sheet_svg, run_episode, success_chart_svg, table, EpisodeConfig, Method,
+use codegraph_eval::{
+    configs, contact_sheet_svg, run_episode, success_chart_svg, table, EpisodeConfig, Method,
 };
-use codegraph_sim::{SimConfig, TaskKind};
+use codegraph_sim::{SimConfig, TaskFamily, TaskKind, TaskSelection};
 use std::fmt::Write as _;
 
 pub(crate) fn run(args: &DemoArgs) -> anyhow::Result<()> {
@@ -19,14 +19,13 @@ pub(crate) fn run(args: &DemoArgs) -> anyhow::Result<()> {
         clutter: args.clutter,
         ..SimConfig::default()
     };
-    let tasks = ["pick-place-twice", "place-and-stack", "swap-cups"];
-    let configs = configs(&tasks, &Method::ALL, args.episodes.max(1), 0, &base);
+    let configs = configs(TaskSelection::All, &Method::ALL, args.episodes, 0, &base);
     eprintln!(
         "codegraph demo: {} episodes ({} tasks x {} methods x {}), clutter {}, {} threads",
         configs.len(),
-        tasks.len(),
+        TaskFamily::ALL.len(),
         Method::ALL.len(),
-        args.episodes.max(1),
+        args.episodes,
         args.clutter,
         args.threads
     );
@@ -47,11 +46,11 @@ pub(crate) fn run(args: &DemoArgs) -> anyhow::Result<()> {
         let r = run_episode(&config, None, Some(&mut frames))?;
         let title = format!(
             "{} (codegraph, seed {}): {}",
-            task.name(),
+            task.family().name(),
             config.seed,
             if r.success { "success" } else { "failed" }
         );
-        let file = format!("contact_sheet_{}.svg", task.name());
+        let file = format!("contact_sheet_{}.svg", task.family().name());
         std::fs::write(out.join(&file), contact_sheet_svg(&title, &frames)?)?;
         let _ = write!(
             pictures,
@@ -62,9 +61,9 @@ pub(crate) fn run(args: &DemoArgs) -> anyhow::Result<()> {
 ![{}]({file})
 
 ",
-            task.name(),
+            task.family().name(),
             task.instruction(),
-            task.name()
+            task.family().name()
         );
     }
     let notes = format!(
@@ -78,7 +77,7 @@ pub(crate) fn run(args: &DemoArgs) -> anyhow::Result<()> {
         &notes,
         &settings,
     )?;
-    eprintln!("{}", codegraph_runtime::markdown(&rows));
+    print!("{}", codegraph_eval::markdown(&rows));
     eprintln!(
         "wrote {}/report.md, report.json, success_by_method.svg, contact sheets and logs/",
         out.display()

@@ -3,33 +3,12 @@
 use crate::cli::{EvalArgs, ReplayArgs};
 use anyhow::{bail, Context};
 use codegraph_policy::{ClientConfig, PolicyClient};
-use codegraph_runtime::{
-    markdown, run_many, table, EpisodeConfig, EpisodeResult, ExecutorSpec, Method, Row,
-    SegmentationNoise,
+use codegraph_eval::{
+    configs, markdown, run_many, table, EpisodeConfig, EpisodeResult, ExecutorSpec, Method, Row,
 };
-use codegraph_sim::{SimConfig, TaskKind};
+use codegraph_sim::{SegmentationNoise, SimConfig, TaskKind};
 use indicatif::{ProgressBar, ProgressStyle};
 use std::path::Path;
-
-/// The tasks a `--task` value names (swap-cups covers both variants).
-pub(crate) fn tasks(name: &str) -> anyhow::Result<Vec<&'static str>> {
-    let all = ["pick-place-twice", "place-and-stack", "swap-cups"];
-    if name == "all" {
-        return Ok(all.to_vec());
-    }
-    name.split(',')
-        .map(|t| {
-            all.iter()
-                .copied()
-                .find(|a| *a == t.trim())
-                .with_context(|| {
-                    format!(
-                        "unknown task `{t}` (pick-place-twice, place-and-stack, swap-cups, all)"
-                    )
-                })
-        })
-        .collect()
-}
 
 pub(crate) fn methods(name: &str) -> anyhow::Result<Vec<Method>> {
     if name == "all" {
@@ -38,36 +17,6 @@ pub(crate) fn methods(name: &str) -> anyhow::Result<Vec<Method>> {
     name.split(',')
         .map(|m| Method::parse(m.trim()).map_err(Into::into))
         .collect()
-}
-
-/// Episode configs: per task and method, `episodes` seeds; swap-cups alternates its variants.
-pub(crate) fn configs(
-    tasks: &[&str],
-    methods: &[Method],
-    episodes: usize,
-    seed: u64,
-    base: &EpisodeConfig,
-) -> Vec<EpisodeConfig> {
-    let mut out = Vec::new();
-    for task in tasks {
-        for &method in methods {
-            for k in 0..episodes {
-                let kind = match *task {
-                    "pick-place-twice" => TaskKind::PickPlaceTwice,
-                    "place-and-stack" => TaskKind::PlaceAndStack,
-                    _ if k % 2 == 0 => TaskKind::SwapCupsBlackFirst,
-                    _ => TaskKind::SwapCupsBlueFirst,
-                };
-                out.push(EpisodeConfig {
-                    task: kind,
-                    seed: seed + k as u64,
-                    method,
-                    ..base.clone()
-                });
-            }
-        }
-    }
-    out
 }
 
 /// Runs episodes with a progress bar on stderr.
@@ -86,7 +35,7 @@ pub(crate) fn run_with_progress(
     let results = run_many(configs, threads, log_dir, &|r| {
         bar.set_message(format!(
             "last: {} {} {}",
-            r.config.task.name(),
+            r.config.task.family().name(),
             r.config.method.name(),
             if r.success { "ok" } else { "failed" }
         ));
@@ -118,10 +67,6 @@ pub(crate) fn write_report(
 }
 
 pub(crate) fn run(args: &EvalArgs) -> anyhow::Result<()> {
-    if args.episodes == 0 {
-        bail!("--episodes must be at least 1");
-    }
-    let tasks = tasks(&args.task)?;
     let methods = methods(&args.method)?;
     let mut base = EpisodeConfig::new(TaskKind::PickPlaceTwice, 0, Method::CodeGraph);
     base.sim = SimConfig {
@@ -134,24 +79,26 @@ pub(crate) fn run(args: &EvalArgs) -> anyhow::Result<()> {
     base.max_steps = args.max_steps;
     base.keep_robot_visible = !args.hide_robot;
     base.executor = executor(args)?;
-    let configs = configs(&tasks, &methods, args.episodes, args.seed, &base);
+    let configs = configs(args.task, &methods, args.episodes, args.seed, &base);
     let log_dir = args.out.as_ref().map(|o| o.join("logs"));
     if let Some(dir) = &log_dir {
         std::fs::create_dir_all(dir).with_context(|| format!("cannot create {}", dir.display()))?;
     }
     let results = run_with_progress(&configs, args.threads, log_dir.as_deref())?;
     let rows = table(&results);
-    eprintln!("{}", markdown(&rows));
     let settings = serde_json::json!({"episodes": args.episodes, "seed": args.seed, "clutter": args.clutter, "noisy": args.noisy, "grasp_failure": args.grasp_failure, "max_steps": args.max_steps, "hide_robot": args.hide_robot, "executor": base.executor});
     if let Some(out) = &args.out {
         write_report(out, "CodeGraph evaluation", &rows, "", &settings)?;
         eprintln!("wrote {}/report.md, report.json and logs/", out.display());
     }
+    // Results on stdout (the table, or one JSON document with --json); progress on stderr.
     if args.json {
         println!(
             "{}",
             serde_json::json!({"settings": settings, "rows": rows})
         );
+    } else {
+        print!("{}", markdown(&rows));
     }
     Ok(())
 }
@@ -170,9 +117,6 @@ fn executor(args: &EvalArgs) -> anyhow::Result<ExecutorSpec> {
         (kind @ ("openpi" | "serve"), Some(url)) => {
             if kind == "serve" && (args.method != "codegraph" || args.noisy) {
                 bail!("--executor serve runs CodeGraph in the server: use --method codegraph, without --noisy");
-            }
-            if args.horizon == 0 {
-                bail!("--horizon must be at least 1");
             }
             let config = ClientConfig {
                 connect_attempts: 3,
@@ -199,7 +143,12 @@ fn executor(args: &EvalArgs) -> anyhow::Result<ExecutorSpec> {
 pub(crate) fn replay(args: &ReplayArgs) -> anyhow::Result<()> {
     let text = std::fs::read_to_string(&args.log)
         .with_context(|| format!("cannot read {}", args.log.display()))?;
-    let report = codegraph_runtime::replay(&text, &args.log.display().to_string())?;
+    // A log's planner is as untrusted as any file: it runs in the sandbox worker.
+    let report = codegraph_eval::replay(
+        &text,
+        &args.log.display().to_string(),
+        Some(super::worker_command()?),
+    )?;
     match report.divergence {
         None => {
             println!(

@@ -4,7 +4,7 @@ use crate::cli::ServeArgs;
 use anyhow::Context;
 use codegraph_planner::Endpoint;
 use codegraph_policy::{ClientConfig, Proxy, Server, ServerConfig, Transform};
-use codegraph_runtime::{CodeGraphServe, PlannerSource, ServeConfig, ViewKeys, ENTRY_KEY};
+use codegraph_serve::{CodeGraphServe, PlannerSource, ServeConfig, ViewKeys, ENTRY_KEY};
 use std::sync::Arc;
 use std::time::Duration;
 

@@ -2,10 +2,16 @@
 
 use crate::cli::{SimRenderArgs, SimVlaArgs};
 use anyhow::Context;
-use codegraph_sim::{Sim, SimConfig, TaskKind};
+use codegraph_sim::{Sim, SimConfig};
 
 pub(crate) fn render(args: &SimRenderArgs) -> anyhow::Result<()> {
-    let task = TaskKind::parse(&args.task)?;
+    for task in args.task.kinds() {
+        render_task(args, task)?;
+    }
+    Ok(())
+}
+
+fn render_task(args: &SimRenderArgs, task: codegraph_sim::TaskKind) -> anyhow::Result<()> {
     let config = SimConfig {
         width: args.width,
         height: args.height,
@@ -35,7 +41,7 @@ pub(crate) fn render(args: &SimRenderArgs) -> anyhow::Result<()> {
 pub(crate) fn vla(args: &SimVlaArgs) -> anyhow::Result<()> {
     let server = codegraph_policy::Server::bind(
         &args.listen,
-        std::sync::Arc::new(codegraph_runtime::ScriptedVla),
+        std::sync::Arc::new(codegraph_eval::ScriptedVla),
         codegraph_policy::ServerConfig::default(),
     )
     .with_context(|| format!("cannot listen on {}", args.listen))?;

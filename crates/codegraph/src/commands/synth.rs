@@ -2,14 +2,16 @@
 
 use crate::cli::SynthArgs;
 use anyhow::Context;
-use codegraph_planner::{synthesize, Endpoint, GraphView, HttpChat, SynthRequest, TaskGoal};
+use codegraph_planner::{synthesize, Endpoint, GraphView, HttpChat, SynthRequest};
+use codegraph_sim::TaskSelection;
 
 pub(crate) fn run(args: &SynthArgs) -> anyhow::Result<()> {
     let g0 = super::read_graph(&args.graph)?;
-    let task = match &args.task {
-        Some(t) => Some(TaskGoal::parse(t).with_context(|| {
-            format!("unknown task `{t}` (pick-place-twice, place-and-stack, swap-cups)")
-        })?),
+    let task = match args.task {
+        Some(TaskSelection::All) => {
+            anyhow::bail!("--task all: synthesis verifies against one task's goal; name one")
+        }
+        Some(t) => t.families().first().copied(),
         None => None,
     };
     let endpoint = Endpoint::configure(args.base_url.clone(), args.model.clone())?;

@@ -1,23 +1,20 @@
 //! `codegraph verify`.
 
 use crate::cli::VerifyArgs;
-use anyhow::{bail, Context};
-use codegraph_planner::{verify, GraphView, PlannerLimits, TaskGoal, WorkerPlanner};
-use codegraph_sim::{SimConfig, TaskKind};
+use anyhow::bail;
+use codegraph_planner::{verify, GraphView, PlannerLimits, WorkerPlanner};
+use codegraph_sim::{SimConfig, TaskSelection};
 
 pub(crate) fn run(args: &VerifyArgs) -> anyhow::Result<()> {
-    let goal = TaskGoal::parse(&args.task)
-        .with_context(|| format!("unknown task `{}` (pick-place-twice, place-and-stack, swap-cups-black, swap-cups-blue)", args.task))?;
+    let Some(&family) = args.task.families().first().filter(|_| args.task != TaskSelection::All)
+    else {
+        bail!("--task all: verify checks one task's goal; name one");
+    };
     let (filename, source) = super::read_planner(&args.planner)?;
     let g0 = if let Some(path) = &args.graph {
         super::read_graph(path)?
     } else {
-        let task = if args.task == "swap-cups" {
-            TaskKind::SwapCupsBlackFirst
-        } else {
-            TaskKind::parse(&args.task)?
-        };
-        codegraph_runtime::initial_graph(task, 0, SimConfig::default())?
+        codegraph_eval::initial_graph(args.task.kind_for(family, 0), 0, SimConfig::default())?
     };
     // Untrusted until verified: run it in the sandbox worker.
     let mut planner = WorkerPlanner::spawn(
@@ -29,7 +26,7 @@ pub(crate) fn run(args: &VerifyArgs) -> anyhow::Result<()> {
     let report = verify(
         &mut planner,
         &GraphView::of(&g0),
-        codegraph_planner::Goal::Known(goal),
+        codegraph_planner::Goal::Known(family),
         args.trials,
         args.budget,
     );

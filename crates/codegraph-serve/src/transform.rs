@@ -1,121 +1,29 @@
 //! `codegraph serve`'s request transform: each openpi request updates this connection's
 //! semantic graph, runs the planner, masks the camera images to the relevant objects, and
 //! replaces the prompt with the subtask before the proxy forwards it to the real VLA.
-//!
-//! The request keeps its openpi keys. CodeGraph reads, and removes before forwarding:
-//! - [`SEGMENTATION_KEY`]: per image key, `{"ids": (H, W) int array (0 = nothing), "objects":
-//!   [{"id", "label", "color"?, "score"?, "embedding"?}], "robot": [ids]?, "gripper": [ids]?}`;
-//!   the instance segmentation of that image (from the robot's own segmenter, or a test).
-//! - [`GRIPPER_KEY`]: bool, the gripper is closed (else DROID's `observation/gripper_position`
-//!   > 0.5, else open).
-//!
-//! - [`EPISODE_KEY`] (str or int) and [`RESET_KEY`] (bool), optional: task boundaries.
-//!
-//! The instruction is the request's `prompt`. A new task (new `G_0`, empty task memory) starts
-//! when the prompt or the episode id changes, on a reset, or after the planner said done.
 
-mod log;
-mod wire;
-
-use crate::episode::{elapsed_us, mask_rgb};
-use crate::error::{Result, RuntimeError};
-use crate::perception::InstructionRelevance;
-use codegraph_core::{GraphTracker, Observation, SemanticGraph, TrackerConfig, ViewId};
+use crate::contract::{encode, ServeEntry, ServeTimings};
+use crate::error::{RequestError, Result, ServeError};
+use crate::keys::{ViewKeys, EPISODE_KEY, GRIPPER_KEY, RESET_KEY, SEGMENTATION_KEY};
+use crate::log::{ConnectionLog, Entry};
+use crate::request::{droid_gripper_closed, image_of, segment_view, take_bool};
+use codegraph_core::{
+    black_out, relevant_mask, GraphTracker, Observation, SemanticGraph, TrackerConfig,
+};
+use codegraph_perception::InstructionRelevance;
 use codegraph_planner::{
     synthesize, Endpoint, GraphView, HttpChat, PlannerBackend, PlannerLimits, PlannerSession,
     SynthRequest, WorkerCommand,
 };
-use codegraph_policy::{Transform, Value};
-use log::ConnectionLog;
+use codegraph_policy::{HandlerError, Transform, Value};
 use std::collections::BTreeMap;
 use std::path::PathBuf;
 use std::sync::atomic::{AtomicU64, Ordering};
 use std::sync::{Arc, Mutex};
 use std::time::Instant;
-pub(crate) use wire::image_of;
-use wire::{droid_gripper_closed, segment};
 
-/// Request key of the per-image instance segmentation (see the module docs).
-pub const SEGMENTATION_KEY: &str = "codegraph/segmentation";
-/// Request key of the gripper state (bool).
-pub const GRIPPER_KEY: &str = "codegraph/gripper_closed";
-/// Request key of an episode id (str or int): a new value starts a new task, and a connection
-/// whose first request repeats the id of an unfinished task whose connection dropped resumes it.
-pub const EPISODE_KEY: &str = "codegraph/episode";
-/// Request key (bool): `true` starts a new task from this frame.
-pub const RESET_KEY: &str = "codegraph/reset";
-/// Response key of CodeGraph's report (subtask, relevant ids, step timings).
-pub const ENTRY_KEY: &str = "codegraph";
-
-/// Which request keys hold which camera view, and the prompt.
-#[derive(Clone, Debug, PartialEq, Eq)]
-pub struct ViewKeys {
-    /// `(view, image key)`, the first view being the fixed over-shoulder camera.
-    pub views: Vec<(ViewId, String)>,
-    /// The language key.
-    pub prompt: String,
-}
-
-impl ViewKeys {
-    /// LIBERO / UR-style keys: `observation/image`, `observation/wrist_image`.
-    pub fn libero() -> Self {
-        Self::of(&[
-            ("shoulder", "observation/image"),
-            ("wrist", "observation/wrist_image"),
-        ])
-    }
-
-    /// DROID keys: `observation/exterior_image_1_left`, `observation/wrist_image_left`.
-    pub fn droid() -> Self {
-        Self::of(&[
-            ("shoulder", "observation/exterior_image_1_left"),
-            ("wrist", "observation/wrist_image_left"),
-        ])
-    }
-
-    fn of(pairs: &[(&str, &str)]) -> Self {
-        Self {
-            views: pairs
-                .iter()
-                .map(|(v, k)| (ViewId::new(*v), (*k).to_owned()))
-                .collect(),
-            prompt: "prompt".into(),
-        }
-    }
-
-    /// `libero`, `droid`, or `view=key,view=key,...`.
-    pub fn parse(spec: &str) -> Result<Self> {
-        match spec {
-            "libero" => Ok(Self::libero()),
-            "droid" => Ok(Self::droid()),
-            custom => {
-                let views = custom
-                    .split(',')
-                    .map(|pair| {
-                        pair.split_once('=')
-                            .filter(|(v, k)| !v.is_empty() && !k.is_empty())
-                            .map(|(v, k)| (ViewId::new(v.trim()), k.trim().to_owned()))
-                            .ok_or_else(|| {
-                                RuntimeError::Invalid(format!(
-                                    "view keys `{custom}`: expected libero, droid or view=key,view=key"
-                                ))
-                            })
-                    })
-                    .collect::<Result<Vec<_>>>()?;
-                Ok(Self {
-                    views,
-                    prompt: "prompt".into(),
-                })
-            }
-        }
-    }
-
-    /// The preset whose first image key the request has.
-    fn detect(request: &Value) -> Option<Self> {
-        [Self::libero(), Self::droid()]
-            .into_iter()
-            .find(|k| request.get(&k.views[0].1).is_some())
-    }
+fn elapsed_us(t: Instant) -> u64 {
+    u64::try_from(t.elapsed().as_micros()).unwrap_or(u64::MAX)
 }
 
 /// Where the planner comes from.
@@ -239,7 +147,7 @@ impl CodeGraphServe {
                 if let Some(source) = known {
                     return Ok(("synthesized.py".into(), source));
                 }
-                eprintln!("codegraph serve: synthesizing a planner for {instruction:?}");
+                tracing::info!("synthesizing a planner for {instruction:?}");
                 let request = SynthRequest {
                     instruction: instruction.to_owned(),
                     g0: GraphView::of(g0),
@@ -331,24 +239,10 @@ impl Drop for CodeGraphTransform {
 }
 
 impl Transform for CodeGraphTransform {
-    fn request(&mut self, request: &mut Value) -> std::result::Result<Value, String> {
-        self.rewrite(request).map_err(|e| format!("codegraph: {e}"))
-    }
-}
-
-fn bad(reason: impl Into<String>) -> RuntimeError {
-    RuntimeError::Request(reason.into())
-}
-
-/// Removes the optional bool `key` from the request.
-fn take_bool(request: &mut Value, key: &str) -> Result<Option<bool>> {
-    match request.remove(key) {
-        None => Ok(None),
-        Some(Value::Bool(b)) => Ok(Some(b)),
-        Some(other) => Err(bad(format!(
-            "`{key}` must be a bool, got a {}",
-            other.kind()
-        ))),
+    fn request(&mut self, request: &mut Value) -> std::result::Result<Value, HandlerError> {
+        self.rewrite(request)
+            .map(|entry| encode(&entry))
+            .map_err(|e| HandlerError::from(format!("codegraph: {e}")))
     }
 }
 
@@ -359,21 +253,26 @@ impl CodeGraphTransform {
     }
 
     /// Rewrites one request in place; returns the `codegraph` response entry.
-    pub fn rewrite(&mut self, request: &mut Value) -> Result<Value> {
+    pub fn rewrite(&mut self, request: &mut Value) -> Result<ServeEntry> {
         if self.keys.is_none() {
-            self.keys = Some(ViewKeys::detect(request).ok_or_else(|| {
-                bad("found neither LIBERO (`observation/image`) nor DROID (`observation/exterior_image_1_left`) image keys; pass --views")
-            })?);
+            self.keys = Some(ViewKeys::detect(request).ok_or(RequestError::UnknownViewKeys)?);
         }
         let keys = self.keys.clone().unwrap_or_else(ViewKeys::libero);
         let instruction = request
             .get(&keys.prompt)
             .and_then(Value::as_str)
-            .ok_or_else(|| bad(format!("the request has no `{}` string", keys.prompt)))?
+            .ok_or_else(|| RequestError::Missing {
+                key: keys.prompt.clone(),
+                hint: "the instruction, a str".into(),
+            })?
             .to_owned();
-        let segmentation = request.remove(SEGMENTATION_KEY).ok_or_else(|| {
-            bad(format!("the request has no `{SEGMENTATION_KEY}`: send per-image instance-id images (no built-in segmenter is configured)"))
-        })?;
+        let segmentation = request
+            .remove(SEGMENTATION_KEY)
+            .ok_or_else(|| RequestError::Missing {
+                key: SEGMENTATION_KEY.into(),
+                hint: "send per-image instance-id images (no built-in segmenter is configured)"
+                    .into(),
+            })?;
         let gripper_closed = match take_bool(request, GRIPPER_KEY)? {
             Some(closed) => closed,
             None => droid_gripper_closed(request),
@@ -383,10 +282,12 @@ impl CodeGraphTransform {
             None => None,
             Some(v @ (Value::Str(_) | Value::Int(_))) => Some(v),
             Some(other) => {
-                return Err(bad(format!(
-                    "`{EPISODE_KEY}` must be a str or an int, got a {}",
-                    other.kind()
-                )))
+                return Err(RequestError::WrongType {
+                    key: EPISODE_KEY.into(),
+                    expected: "a str or an int",
+                    got: format!("a {}", other.kind()),
+                }
+                .into())
             }
         };
 
@@ -397,10 +298,13 @@ impl CodeGraphTransform {
             let image = image_of(request, key)?;
             let seg = segmentation
                 .get(key)
-                .ok_or_else(|| bad(format!("`{SEGMENTATION_KEY}` has no entry for `{key}`")))?;
-            let (detections, robot) = segment(view, key, image, seg)?;
-            views.push(detections);
-            robots.push(robot);
+                .ok_or_else(|| RequestError::Missing {
+                    key: format!("{SEGMENTATION_KEY}.{key}"),
+                    hint: "the segmentation of that image".into(),
+                })?;
+            let segmented = segment_view(view, key, image, seg)?;
+            views.push(segmented.detections);
+            robots.push(segmented.robot);
         }
         let obs = Observation {
             views,
@@ -414,7 +318,7 @@ impl CodeGraphTransform {
             self.episode = self.serve.unpark(&instruction, id);
             resumed = self.episode.is_some();
             if resumed {
-                eprintln!("codegraph serve: resumed task {instruction:?} (episode {id:?})");
+                tracing::info!("resumed task {instruction:?} (episode {id:?})");
             }
         }
         let same_task = !reset
@@ -437,8 +341,8 @@ impl CodeGraphTransform {
                 &relevance,
                 self.serve.config.tracker.clone(),
             )?;
-            eprintln!(
-                "codegraph serve: new task {instruction:?}: G_0 has {} relevant objects",
+            tracing::info!(
+                "new task {instruction:?}: G_0 has {} relevant objects",
                 tracker.graph().nodes().len()
             );
             let (name, source) = self.serve.planner_for(&instruction, tracker.graph())?;
@@ -460,7 +364,7 @@ impl CodeGraphTransform {
         }
         let graph_us = elapsed_us(started);
         let Some(task) = &mut self.episode else {
-            return Err(bad("internal: no task"));
+            return Err(ServeError::Invalid("internal: no task".into()));
         };
 
         let plan = task.planner.step(task.tracker.graph_mut())?;
@@ -477,21 +381,21 @@ impl CodeGraphTransform {
             let keep_robot = self.serve.config.keep_robot_visible.then_some(robot);
             if let Some(Value::NdArray(image)) = request.get_mut(key) {
                 let (h, w) = (image.shape[0] as u32, image.shape[1] as u32);
-                mask_rgb(
-                    &mut image.data,
-                    w,
-                    h,
+                let keep = relevant_mask(
                     task.tracker.graph(),
                     view,
                     &task.last_relevant,
                     keep_robot,
+                    w,
+                    h,
                 )?;
+                black_out(&mut image.data, w, h, &keep)?;
             }
         }
         request.insert(&keys.prompt, Value::Str(task.last_subtask.clone()));
         let prompt_us = elapsed_us(started);
         if let Some(log) = &mut self.log {
-            let entry = log::Entry {
+            let entry = Entry {
                 instruction: &instruction,
                 plan: &plan,
                 graph: task.tracker.graph(),
@@ -501,37 +405,22 @@ impl CodeGraphTransform {
             log.record(&entry, &keys, request);
         }
 
-        let ms = |us: u64| Value::Float(us as f64 / 1e3);
-        Ok(Value::Map(vec![
-            (
-                "step".into(),
-                Value::Int(task.tracker.graph().step.0 as i64),
-            ),
-            ("instruction".into(), Value::Str(instruction)),
-            ("subtask".into(), Value::Str(plan.subtask.clone())),
-            (
-                "relevant".into(),
-                Value::Array(
-                    plan.relevant
-                        .iter()
-                        .map(|id| Value::Str(id.as_str().to_owned()))
-                        .collect(),
-                ),
-            ),
-            ("done".into(), Value::Bool(plan.done)),
-            ("resumed".into(), Value::Bool(resumed)),
-            (
-                "timing_ms".into(),
-                Value::Map(vec![
-                    ("perception".into(), ms(perception_us)),
-                    ("graph".into(), ms(graph_us)),
-                    ("planner".into(), ms(plan.elapsed_us)),
-                    ("prompt".into(), ms(prompt_us)),
-                ]),
-            ),
-        ]))
+        let ms = |us: u64| us as f64 / 1e3;
+        Ok(ServeEntry {
+            step: task.tracker.graph().step.0,
+            instruction,
+            subtask: plan.subtask.clone(),
+            relevant: plan.relevant.clone(),
+            done: plan.done,
+            resumed,
+            timing_ms: ServeTimings {
+                perception: ms(perception_us),
+                graph: ms(graph_us),
+                planner: ms(plan.elapsed_us),
+                prompt: ms(prompt_us),
+                upstream: None,
+            },
+        })
     }
 }
 
-#[cfg(test)]
-mod tests;

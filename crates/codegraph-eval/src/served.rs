@@ -4,21 +4,19 @@
 //! graph, the planner and the masking run in the server, so this measures the deployed
 //! topology (robot -> serve -> VLA) end to end.
 
-use crate::episode::{
-    elapsed_us, finish, write_header, write_record, EpisodeConfig, EpisodeResult,
-};
-use crate::episode::{StageTimings, StepRecord};
-use crate::error::{Result, RuntimeError};
+use crate::config::EpisodeConfig;
+use crate::error::Result;
 use crate::openpi::{actions_from_rows, ground_truth_request};
-use crate::serve::{ENTRY_KEY, EPISODE_KEY, RESET_KEY};
-use codegraph_core::ObjectId;
+use crate::record::{finish, write_header, write_record, EpisodeResult, StageTimings, StepRecord};
 use codegraph_policy::{actions, ClientConfig, PolicyClient, Value};
+use codegraph_serve::{ServeEntry, EPISODE_KEY, RESET_KEY};
 use codegraph_sim::Sim;
 use std::io::Write;
 use std::time::{Duration, Instant};
 
-/// Runs one episode against the `codegraph serve` at `url`.
-pub(crate) fn run_served_episode(
+/// Runs one episode against the `codegraph serve` at `url`, executing the first `horizon` rows
+/// of each returned chunk.
+pub fn run_served_episode(
     config: &EpisodeConfig,
     url: &str,
     horizon: usize,
@@ -51,45 +49,25 @@ pub(crate) fn run_served_episode(
             }
         };
         let round_trip_us = elapsed_us(started);
-        let entry = response.get(ENTRY_KEY).ok_or_else(|| {
-            RuntimeError::Request(format!(
-                "{url} is not a codegraph serve: no `{ENTRY_KEY}` in its response"
-            ))
-        })?;
-        let ms = |k: &str| {
-            entry
-                .get("timing_ms")
-                .and_then(|t| t.get(k))
-                .and_then(Value::as_f64)
-                .map_or(0, |v| (v * 1e3) as u64)
-        };
+        let entry = ServeEntry::from_response(&response)?;
+        let t = entry.timing_ms;
+        let us = |ms: f64| (ms * 1e3) as u64;
+        let served_us = us(t.perception) + us(t.graph) + us(t.planner) + us(t.prompt);
         let mut record = StepRecord {
             step,
-            subtask: entry
-                .get("subtask")
-                .and_then(Value::as_str)
-                .unwrap_or_default()
-                .to_owned(),
-            relevant: match entry.get("relevant") {
-                Some(Value::Array(ids)) => ids
-                    .iter()
-                    .filter_map(Value::as_str)
-                    .map(ObjectId::new)
-                    .collect(),
-                _ => Vec::new(),
-            },
-            done: entry.get("done") == Some(&Value::Bool(true)),
+            subtask: entry.subtask,
+            relevant: entry.relevant,
+            done: entry.done,
             // The task memory and the graph live in the server (see its --log-dir).
             task_memory: Vec::new(),
             graph: serde_json::Value::Null,
             timings: StageTimings {
-                perception_us: ms("perception"),
-                graph_us: ms("graph"),
-                planner_us: ms("planner"),
-                prompt_us: ms("prompt"),
+                perception_us: us(t.perception),
+                graph_us: us(t.graph),
+                planner_us: us(t.planner),
+                prompt_us: us(t.prompt),
                 // The VLA's share plus both network hops.
-                executor_us: round_trip_us
-                    .saturating_sub(ms("perception") + ms("graph") + ms("planner") + ms("prompt")),
+                executor_us: round_trip_us.saturating_sub(served_us),
                 sim_us,
             },
         };
@@ -109,4 +87,8 @@ pub(crate) fn run_served_episode(
         }
     }
     finish(config, &sim, records, failure, done, log)
+}
+
+fn elapsed_us(t: Instant) -> u64 {
+    u64::try_from(t.elapsed().as_micros()).unwrap_or(u64::MAX)
 }

@@ -2,7 +2,7 @@
 //! view, what the executor was given, the subtask, the graph as a diagram) and a bar chart of
 //! success and milestone rates by method.
 
-use crate::episode::KeyFrame;
+use crate::record::KeyFrame;
 use crate::error::Result;
 use crate::eval::Row;
 use base64::Engine;
@@ -16,7 +16,7 @@ fn escape(text: &str) -> String {
 }
 
 fn png_href(width: u32, height: u32, rgb: &[u8]) -> Result<String> {
-    let png = codegraph_sim::rgb_png(width, height, rgb)?;
+    let png = codegraph_core::encode_png(width, height, codegraph_core::PngColour::Rgb, rgb)?;
     Ok(format!(
         "data:image/png;base64,{}",
         base64::engine::general_purpose::STANDARD.encode(png)

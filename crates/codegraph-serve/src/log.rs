@@ -1,9 +1,10 @@
 //! `codegraph serve --log-dir`: per connection, a JSON-lines log (one line per request: the
 //! graph, the planner's output, task memory, timings) and, whenever the subtask changes, a PNG
-//! of each masked view: what the VLA was shown. A failing disk is reported once on stderr and
-//! never stops the robot.
+//! of each masked view: what the VLA was shown. A failing disk is reported once (a `tracing`
+//! warning) and never stops the robot.
 
-use super::ViewKeys;
+use crate::contract::{LogTimings, ServeLogLine};
+use crate::keys::ViewKeys;
 use codegraph_core::SemanticGraph;
 use codegraph_planner::PlanStep;
 use codegraph_policy::Value;
@@ -12,7 +13,7 @@ use std::path::{Path, PathBuf};
 
 /// The log of one connection.
 #[derive(Debug)]
-pub(super) struct ConnectionLog {
+pub(crate) struct ConnectionLog {
     dir: PathBuf,
     connection: u64,
     file: Option<std::io::BufWriter<std::fs::File>>,
@@ -20,17 +21,17 @@ pub(super) struct ConnectionLog {
 }
 
 /// What one request did, for the log.
-pub(super) struct Entry<'a> {
-    pub(super) instruction: &'a str,
-    pub(super) plan: &'a PlanStep,
-    pub(super) graph: &'a SemanticGraph,
-    pub(super) timing_us: [u64; 4],
-    pub(super) subtask_changed: bool,
+pub(crate) struct Entry<'a> {
+    pub(crate) instruction: &'a str,
+    pub(crate) plan: &'a PlanStep,
+    pub(crate) graph: &'a SemanticGraph,
+    pub(crate) timing_us: [u64; 4],
+    pub(crate) subtask_changed: bool,
 }
 
 impl ConnectionLog {
     /// The log of connection number `connection` under `dir`.
-    pub(super) fn new(dir: &Path, connection: u64) -> Self {
+    pub(crate) fn new(dir: &Path, connection: u64) -> Self {
         Self {
             dir: dir.to_owned(),
             connection,
@@ -40,16 +41,16 @@ impl ConnectionLog {
     }
 
     /// Appends a request; writes the masked views when the subtask changed.
-    pub(super) fn record(&mut self, entry: &Entry<'_>, keys: &ViewKeys, request: &Value) {
+    pub(crate) fn record(&mut self, entry: &Entry<'_>, keys: &ViewKeys, request: &Value) {
         if self.failed {
             return;
         }
         if let Err(e) = self.write(entry, keys, request) {
             self.failed = true;
-            eprintln!(
-                "codegraph serve: cannot write the log of connection {} under {}: {e}; logging stops for it",
-                self.connection,
-                self.dir.display()
+            tracing::warn!(
+                connection = self.connection,
+                dir = %self.dir.display(),
+                "cannot write the connection log: {e}; logging stops for it"
             );
         }
     }
@@ -66,16 +67,22 @@ impl ConnectionLog {
             .to_json_value()
             .map_err(|e| std::io::Error::other(e.to_string()))?;
         let [perception, graph_us, planner, prompt] = entry.timing_us;
-        let line = serde_json::json!({
-            "step": step,
-            "instruction": entry.instruction,
-            "subtask": entry.plan.subtask,
-            "relevant": entry.plan.relevant,
-            "done": entry.plan.done,
-            "task_memory": entry.plan.task_memory,
-            "timing_us": {"perception": perception, "graph": graph_us, "planner": planner, "prompt": prompt},
-            "graph": graph,
-        });
+        let line = ServeLogLine {
+            step,
+            instruction: entry.instruction.to_owned(),
+            subtask: entry.plan.subtask.clone(),
+            relevant: entry.plan.relevant.clone(),
+            done: entry.plan.done,
+            task_memory: entry.plan.task_memory.clone(),
+            timing_us: LogTimings {
+                perception,
+                graph: graph_us,
+                planner,
+                prompt,
+            },
+            graph,
+        };
+        let line = serde_json::to_string(&line).map_err(std::io::Error::other)?;
         if self.file.is_none() {
             std::fs::create_dir_all(&self.dir)?;
             let path = self
@@ -91,8 +98,13 @@ impl ConnectionLog {
             for (view, key) in &keys.views {
                 if let Some(Value::NdArray(image)) = request.get(key) {
                     let (h, w) = (image.shape[0] as u32, image.shape[1] as u32);
-                    let png = codegraph_sim::rgb_png(w, h, &image.data)
-                        .map_err(|e| std::io::Error::other(e.to_string()))?;
+                    let png = codegraph_core::encode_png(
+                        w,
+                        h,
+                        codegraph_core::PngColour::Rgb,
+                        &image.data,
+                    )
+                    .map_err(|e| std::io::Error::other(e.to_string()))?;
                     let name = format!(
                         "connection-{:04}-step-{step:04}-{}.png",
                         self.connection,

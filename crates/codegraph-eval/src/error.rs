@@ -1,11 +1,11 @@
-//! The one error type of `codegraph-runtime`.
+//! The one error type of `codegraph-eval`.
 
 use thiserror::Error;
 
 /// What can stop an episode or an evaluation.
 #[derive(Debug, Error)]
 #[non_exhaustive]
-pub enum RuntimeError {
+pub enum EvalError {
     /// The graph core rejected something.
     #[error(transparent)]
     Core(#[from] codegraph_core::CoreError),
@@ -15,9 +15,18 @@ pub enum RuntimeError {
     /// The simulator or executor failed.
     #[error(transparent)]
     Sim(#[from] codegraph_sim::SimError),
-    /// A request `codegraph serve` cannot use.
-    #[error("bad request: {0}")]
-    Request(String),
+    /// Perception failed.
+    #[error(transparent)]
+    Perception(#[from] codegraph_perception::PerceptionError),
+    /// `codegraph serve` failed or its request or response broke the contract.
+    #[error(transparent)]
+    Serve(#[from] codegraph_serve::ServeError),
+    /// A request or response that breaks the openpi contract (action rows, state, entry).
+    #[error("bad message: {0}")]
+    Wire(#[from] codegraph_serve::RequestError),
+    /// The simulator's openpi spaces: a malformed action row or state.
+    #[error("{0}")]
+    Space(String),
     /// The openpi wire protocol or a remote policy failed.
     #[error(transparent)]
     Policy(#[from] codegraph_policy::PolicyError),
@@ -42,5 +51,5 @@ pub enum RuntimeError {
     },
 }
 
-/// Result alias for the runtime crate.
-pub type Result<T, E = RuntimeError> = std::result::Result<T, E>;
+/// Result alias for the eval crate.
+pub type Result<T, E = EvalError> = std::result::Result<T, E>;

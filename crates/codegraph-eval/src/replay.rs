@@ -1,7 +1,10 @@
 //! Replaying an episode log: re-run the episode from its header and check every step matches.
 
-use crate::episode::{run_episode, EpisodeConfig, StepRecord};
-use crate::error::{Result, RuntimeError};
+use crate::config::EpisodeConfig;
+use crate::error::{EvalError, Result};
+use crate::record::{EndRecord, EpisodeLogLine, StepRecord};
+use crate::run::run_episode_with;
+use codegraph_planner::WorkerCommand;
 
 /// What a replay found.
 #[derive(Clone, Debug, PartialEq)]
@@ -16,38 +19,37 @@ pub struct ReplayReport {
     pub divergence: Option<String>,
 }
 
-/// Parses a JSON-lines episode log and re-runs it.
-pub fn replay(log: &str, path: &str) -> Result<ReplayReport> {
-    let bad = |reason: String| RuntimeError::Log {
+/// Parses a JSON-lines episode log and re-runs it, its planner in the sandbox `worker` when
+/// given (a log's planner source is as untrusted as any file). Reproduced means every step and
+/// the end record (outcome, steps, failure) match; a log without an end record diverges.
+pub fn replay(log: &str, path: &str, worker: Option<WorkerCommand>) -> Result<ReplayReport> {
+    let bad = |reason: String| EvalError::Log {
         path: path.to_owned(),
         reason,
     };
     let mut lines = log.lines().filter(|l| !l.trim().is_empty());
-    let header: serde_json::Value =
-        serde_json::from_str(lines.next().ok_or_else(|| bad("empty log".into()))?)
-            .map_err(|e| bad(format!("header: {e}")))?;
-    if header
-        .get("codegraph_episode")
-        .and_then(serde_json::Value::as_u64)
-        != Some(1)
-    {
-        return Err(bad(
-            "not a codegraph episode log (missing `codegraph_episode: 1` header)".into(),
-        ));
-    }
-    let config: EpisodeConfig = serde_json::from_value(header["config"].clone())
-        .map_err(|e| bad(format!("config: {e}")))?;
-    let mut logged: Vec<StepRecord> = Vec::new();
-    for (i, line) in lines.enumerate() {
-        let value: serde_json::Value =
-            serde_json::from_str(line).map_err(|e| bad(format!("line {}: {e}", i + 2)))?;
-        if value.get("end").is_some() {
-            break;
+    let line = |i: usize, text: &str| {
+        serde_json::from_str::<EpisodeLogLine>(text).map_err(|e| bad(format!("line {}: {e}", i + 1)))
+    };
+    let config: EpisodeConfig = match line(0, lines.next().ok_or_else(|| bad("empty log".into()))?) {
+        Ok(EpisodeLogLine::Header(h)) if h.codegraph_episode == 1 => h.config,
+        _ => {
+            return Err(bad(
+                "not a codegraph episode log (its first line is no `codegraph_episode: 1` header)"
+                    .into(),
+            ))
         }
-        logged
-            .push(serde_json::from_value(value).map_err(|e| bad(format!("line {}: {e}", i + 2)))?);
+    };
+    let mut logged: Vec<StepRecord> = Vec::new();
+    let mut logged_end: Option<EndRecord> = None;
+    for (i, text) in lines.enumerate() {
+        match line(i + 1, text)? {
+            EpisodeLogLine::Step(record) if logged_end.is_none() => logged.push(*record),
+            EpisodeLogLine::End { end } if logged_end.is_none() => logged_end = Some(end),
+            _ => return Err(bad(format!("line {}: nothing may follow the end record or repeat the header", i + 2))),
+        }
     }
-    let rerun = run_episode(&config, None, None)?;
+    let rerun = run_episode_with(&config, worker, None, None)?;
     let mut matching = 0;
     let mut divergence = None;
     for (i, old) in logged.iter().enumerate() {
@@ -81,6 +83,16 @@ pub fn replay(log: &str, path: &str) -> Result<ReplayReport> {
             rerun.records.len(),
             logged.len()
         ));
+    }
+    if divergence.is_none() {
+        divergence = match &logged_end {
+            None => Some("the log has no end record (the episode did not finish)".into()),
+            Some(end) if *end != rerun.end_record() => Some(format!(
+                "the end differs: logged {end:?}, replayed {:?}",
+                rerun.end_record()
+            )),
+            Some(_) => None,
+        };
     }
     Ok(ReplayReport {
         config,

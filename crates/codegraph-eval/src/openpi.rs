@@ -9,9 +9,12 @@
 //! - action rows: [`SIM_ACTION_DIM`] floats: TCP target x, y, z (world frame, metres), finger
 //!   yaw (rad), gripper (>= 0.5 closes). Extra columns are ignored.
 
-use crate::error::{Result, RuntimeError};
-use crate::serve::{image_of, ViewKeys, GRIPPER_KEY, SEGMENTATION_KEY};
-use codegraph_policy::{actions, ClientConfig, Handler, NdArray, PolicyClient, Service, Value};
+use crate::error::{EvalError, Result};
+use crate::executor::{Executor, ExecutorInput};
+use codegraph_policy::{
+    actions, ClientConfig, Handler, HandlerError, NdArray, PolicyClient, Service, Value,
+};
+use codegraph_serve::{image_of, SegmentationObject, ViewKeys, GRIPPER_KEY, SEGMENTATION_KEY};
 use codegraph_sim::{
     shoulder_camera, tcp_pose, wrist_camera, Action, ExecutorView, Frame, GripperCommand, Proprio,
     ScriptedExecutor, Sim, FINGER_IDS, OBJECT_ID_BASE, ROBOT_ID_BASE,
@@ -75,14 +78,13 @@ pub fn add_ground_truth_segmentation(request: &mut Value, sim: &Sim, frames: [&F
         .iter()
         .enumerate()
         .map(|(i, o)| {
-            Value::Map(vec![
-                (
-                    "id".into(),
-                    Value::Int(i64::from(OBJECT_ID_BASE) + i as i64),
-                ),
-                ("label".into(), Value::Str(o.shape.class().to_owned())),
-                ("color".into(), Value::Str(o.colour.word().to_owned())),
-            ])
+            codegraph_serve::encode(&SegmentationObject {
+                id: OBJECT_ID_BASE + i as u32,
+                label: o.shape.class().to_owned(),
+                color: Some(o.colour.word().to_owned()),
+                score: None,
+                embedding: None,
+            })
         })
         .collect();
     let entries = ViewKeys::libero()
@@ -164,13 +166,13 @@ pub fn actions_from_rows(rows: &[Vec<f64>]) -> Result<Vec<Action>> {
     rows.iter()
         .map(|r| {
             if r.len() < SIM_ACTION_DIM {
-                return Err(RuntimeError::Request(format!(
+                return Err(EvalError::Space(format!(
                     "action rows have {} columns; the simulator needs {SIM_ACTION_DIM}: x, y, z, yaw, gripper",
                     r.len()
                 )));
             }
             if r[..SIM_ACTION_DIM].iter().any(|v| !v.is_finite()) {
-                return Err(RuntimeError::Request(format!("non-finite action row {r:?}")));
+                return Err(EvalError::Space(format!("non-finite action row {r:?}")));
             }
             Ok(Action {
                 tcp_target: Vec3::new(r[0] as f32, r[1] as f32, r[2] as f32),
@@ -188,7 +190,7 @@ pub fn actions_from_rows(rows: &[Vec<f64>]) -> Result<Vec<Action>> {
 /// Proprioception from the simulator's `observation/state`.
 pub fn proprio_from_state(state: &[f64]) -> Result<Proprio> {
     if state.len() < SIM_STATE_DIM || state.iter().any(|v| !v.is_finite()) {
-        return Err(RuntimeError::Request(format!(
+        return Err(EvalError::Space(format!(
             "`observation/state` must hold {SIM_STATE_DIM} finite floats (6 joints, finger gap, gripper closed), got {state:?}"
         )));
     }
@@ -204,6 +206,7 @@ pub fn proprio_from_state(state: &[f64]) -> Result<Proprio> {
 
 /// A remote VLA as the episode's executor: one inference per planner step, the first
 /// `horizon` rows of its chunk executed (openpi's `ActionChunkBroker` with `action_horizon`).
+/// Both views must have one size.
 #[derive(Debug)]
 pub struct RemoteExecutor {
     client: PolicyClient,
@@ -225,16 +228,28 @@ impl RemoteExecutor {
         })
     }
 
-    /// The chunk for one subtask, given the (masked) images of both views.
-    pub fn act(
+}
+
+impl Executor for RemoteExecutor {
+    fn act(
         &mut self,
         subtask: &str,
-        images: [&[u8]; 2],
-        width: u32,
-        height: u32,
+        views: &[ExecutorInput<'_>],
         proprio: &Proprio,
     ) -> Result<Vec<Action>> {
-        let request = sim_request(images, width, height, proprio, subtask);
+        let [shoulder, wrist] = views else {
+            return Err(EvalError::Space(format!(
+                "the simulator over openpi sends 2 views, got {}",
+                views.len()
+            )));
+        };
+        let request = sim_request(
+            [shoulder.image.rgb(), wrist.image.rgb()],
+            shoulder.image.width(),
+            shoulder.image.height(),
+            proprio,
+            subtask,
+        );
         let response = match self.client.infer(&request) {
             Ok(r) => r,
             Err(codegraph_policy::PolicyError::Disconnected(_)) => {
@@ -269,7 +284,7 @@ impl Service for ScriptedVla {
 }
 
 impl Handler for ScriptedVla {
-    fn infer(&mut self, request: Value) -> std::result::Result<Value, String> {
+    fn infer(&mut self, request: Value) -> std::result::Result<Value, HandlerError> {
         let started = Instant::now();
         let chunk = scripted_chunk(&request).map_err(|e| format!("scripted VLA: {e}"))?;
         Ok(Value::Map(vec![
@@ -290,21 +305,21 @@ fn scripted_chunk(request: &Value) -> Result<Vec<Action>> {
     let prompt = request
         .get(&keys.prompt)
         .and_then(Value::as_str)
-        .ok_or_else(|| RuntimeError::Request("no `prompt` string".into()))?;
+        .ok_or_else(|| EvalError::Space("no `prompt` string".into()))?;
     let state = match request.get("observation/state") {
         Some(Value::NdArray(a)) => a.to_f64(),
-        _ => return Err(RuntimeError::Request("no `observation/state` array".into())),
+        _ => return Err(EvalError::Space("no `observation/state` array".into())),
     };
     let proprio = proprio_from_state(&state)?;
-    let (w, h, shoulder) = image_of(request, &keys.views[0].1)?;
-    let (ww, wh, wrist) = image_of(request, &keys.views[1].1)?;
+    let shoulder = image_of(request, &keys.views[0].1)?;
+    let wrist = image_of(request, &keys.views[1].1)?;
     let shoulder = ExecutorView {
-        rgb: shoulder,
-        camera: shoulder_camera(w, h),
+        rgb: shoulder.rgb(),
+        camera: shoulder_camera(shoulder.width(), shoulder.height()),
     };
     let wrist = ExecutorView {
-        rgb: wrist,
-        camera: wrist_camera(ww, wh, &proprio.joints),
+        rgb: wrist.rgb(),
+        camera: wrist_camera(wrist.width(), wrist.height(), &proprio.joints),
     };
     let mut chunk = ScriptedExecutor.act(prompt, &shoulder, Some(&wrist), &proprio)?;
     if chunk.is_empty() {

@@ -1,9 +1,11 @@
 //! Evaluation: many episodes (in parallel), aggregated per task x method as in the paper's
 //! Tables 1 and 3, rendered as Markdown and JSON.
 
-use crate::episode::{run_episode, EpisodeConfig, EpisodeResult, Method};
+use crate::config::{EpisodeConfig, Method};
 use crate::error::Result;
-use codegraph_sim::{milestone_name, TaskKind};
+use crate::record::{EpisodeResult, StageTimings};
+use crate::run::run_episode;
+use codegraph_sim::{TaskFamily, TaskSelection};
 use serde::Serialize;
 use std::collections::BTreeMap;
 use std::sync::atomic::{AtomicUsize, Ordering};
@@ -72,12 +74,12 @@ fn percentiles(mut v: Vec<f64>) -> Percentiles {
     }
 }
 
-/// Aggregates results of one task and method.
-pub fn aggregate(task: TaskKind, method: Method, results: &[&EpisodeResult]) -> Row {
+/// Aggregates results of one task family and method.
+pub fn aggregate(task: TaskFamily, method: Method, results: &[&EpisodeResult]) -> Row {
     let n = results.len().max(1) as f64;
     let steps: Vec<_> = results.iter().flat_map(|r| &r.records).collect();
     let s = steps.len().max(1) as f64;
-    let mean = |f: &dyn Fn(&crate::StageTimings) -> u64| {
+    let mean = |f: &dyn Fn(&StageTimings) -> u64| {
         steps.iter().map(|r| f(&r.timings) as f64).sum::<f64>() / s / 1000.0
     };
     let mut failures = BTreeMap::new();
@@ -92,7 +94,7 @@ pub fn aggregate(task: TaskKind, method: Method, results: &[&EpisodeResult]) -> 
         method: method.name().to_owned(),
         episodes: results.len(),
         success_rate: results.iter().filter(|r| r.success).count() as f64 / n,
-        milestone: milestone_name(task).to_owned(),
+        milestone: task.milestone_name().to_owned(),
         milestone_rate: results.iter().filter(|r| r.milestone).count() as f64 / n,
         mean_steps: results.iter().map(|r| r.steps as f64).sum::<f64>() / n,
         planner_us: percentiles(steps.iter().map(|r| r.timings.planner_us as f64).collect()),
@@ -108,14 +110,40 @@ pub fn aggregate(task: TaskKind, method: Method, results: &[&EpisodeResult]) -> 
     }
 }
 
-/// The log file name of an episode.
+/// The log file name of an episode: `{task}_{method}_seed{seed}.jsonl` with the task as the
+/// table names it (`swap-cups`, whichever variant the seed ran).
 pub fn log_name(config: &EpisodeConfig) -> String {
     format!(
         "{}_{}_seed{}.jsonl",
-        config.task.name(),
+        config.task.family().name(),
         config.method.name(),
         config.seed
     )
+}
+
+/// Episode configs: per family of `tasks` and per method, `episodes` seeds from `seed`; a family
+/// with variants (swap-cups) alternates them by episode, a named variant always runs itself.
+pub fn configs(
+    tasks: TaskSelection,
+    methods: &[Method],
+    episodes: usize,
+    seed: u64,
+    base: &EpisodeConfig,
+) -> Vec<EpisodeConfig> {
+    let mut out = Vec::new();
+    for family in tasks.families() {
+        for &method in methods {
+            for k in 0..episodes {
+                out.push(EpisodeConfig {
+                    task: tasks.kind_for(family, k),
+                    seed: seed + k as u64,
+                    method,
+                    ..base.clone()
+                });
+            }
+        }
+    }
+    out
 }
 
 /// Runs `configs` on `threads` worker threads, writing each episode's log into `log_dir` when
@@ -144,7 +172,7 @@ pub fn run_many(
                                 let mut w = std::io::BufWriter::new(file);
                                 run_episode(config, Some(&mut w), None)
                             }
-                            Err(source) => Err(crate::RuntimeError::Io {
+                            Err(source) => Err(crate::EvalError::Io {
                                 path: path.display().to_string(),
                                 source,
                             }),
@@ -164,51 +192,25 @@ pub fn run_many(
     slots
         .into_iter()
         .map(|s| {
-            s.unwrap_or_else(|| Err(crate::RuntimeError::Invalid("episode did not run".into())))
+            s.unwrap_or_else(|| Err(crate::EvalError::Invalid("episode did not run".into())))
         })
         .collect()
 }
 
-/// Rows for every (task, method) present in `results`, in a stable order.
+/// Rows for every (task family, method) present in `results`, in a stable order.
 pub fn table(results: &[EpisodeResult]) -> Vec<Row> {
-    let mut groups: BTreeMap<(String, Method), (TaskKind, Vec<&EpisodeResult>)> = BTreeMap::new();
+    // Both swap variants report as one task, as in the paper.
+    let mut groups: BTreeMap<(TaskFamily, Method), Vec<&EpisodeResult>> = BTreeMap::new();
     for r in results {
-        // Both swap variants report as one task, as in the paper.
-        let task = match r.config.task {
-            TaskKind::SwapCupsBlueFirst => TaskKind::SwapCupsBlackFirst,
-            t => t,
-        };
-        let key = (task_label(task).to_owned(), r.config.method);
         groups
-            .entry(key)
-            .or_insert_with(|| (task, Vec::new()))
-            .1
+            .entry((r.config.task.family(), r.config.method))
+            .or_default()
             .push(r);
     }
-    let order = |t: &str| {
-        ["pick-place-twice", "place-and-stack", "swap-cups"]
-            .iter()
-            .position(|x| *x == t)
-            .unwrap_or(9)
-    };
-    let mut rows: Vec<Row> = groups
+    groups
         .into_iter()
-        .map(|((label, method), (task, rs))| {
-            let mut row = aggregate(task, method, &rs);
-            row.task = label;
-            row
-        })
-        .collect();
-    rows.sort_by_key(|r| (order(&r.task), Method::parse(&r.method).ok()));
-    rows
-}
-
-/// The task name used in reports (swap variants merged).
-pub fn task_label(task: TaskKind) -> &'static str {
-    match task {
-        TaskKind::SwapCupsBlackFirst | TaskKind::SwapCupsBlueFirst => "swap-cups",
-        t => t.name(),
-    }
+        .map(|((family, method), rs)| aggregate(family, method, &rs))
+        .collect()
 }
 
 /// The Table-1-style Markdown table.

@@ -1,0 +1,197 @@
+//! A plain RGB image type (what perception, masking and the executors exchange; no simulator or
+//! wire types) and the one PNG writer of the workspace.
+
+use crate::error::{CoreError, Result};
+use crate::graph::SemanticGraph;
+use crate::ids::{ObjectId, ViewId};
+use crate::mask::Mask;
+
+/// A borrowed row-major 8-bit RGB image whose buffer is `width * height * 3` bytes.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub struct ImageRef<'a> {
+    width: u32,
+    height: u32,
+    rgb: &'a [u8],
+}
+
+impl<'a> ImageRef<'a> {
+    /// Checks the buffer length against the size.
+    pub fn new(width: u32, height: u32, rgb: &'a [u8]) -> Result<Self> {
+        let expected = width as usize * height as usize * 3;
+        if rgb.len() != expected {
+            return Err(CoreError::ImageSize {
+                width,
+                height,
+                expected,
+                actual: rgb.len(),
+            });
+        }
+        Ok(Self { width, height, rgb })
+    }
+
+    /// Width, pixels.
+    pub fn width(&self) -> u32 {
+        self.width
+    }
+
+    /// Height, pixels.
+    pub fn height(&self) -> u32 {
+        self.height
+    }
+
+    /// The row-major RGB bytes.
+    pub fn rgb(&self) -> &'a [u8] {
+        self.rgb
+    }
+
+    /// The pixel at `(x, y)`; `None` outside the image.
+    pub fn pixel(&self, x: u32, y: u32) -> Option<[u8; 3]> {
+        if x >= self.width || y >= self.height {
+            return None;
+        }
+        let i = 3 * (y as usize * self.width as usize + x as usize);
+        Some([self.rgb[i], self.rgb[i + 1], self.rgb[i + 2]])
+    }
+
+    /// A copy with every pixel outside `keep` black (the clutter-free visual cue).
+    pub fn masked(&self, keep: &Mask) -> Result<Vec<u8>> {
+        let mut out = self.rgb.to_vec();
+        black_out(&mut out, self.width, self.height, keep)?;
+        Ok(out)
+    }
+
+    /// Encodes as PNG.
+    pub fn to_png(&self) -> Result<Vec<u8>> {
+        encode_png(self.width, self.height, PngColour::Rgb, self.rgb)
+    }
+}
+
+/// What the executor may see of `view`: the union of the relevant nodes' masks there (and of
+/// `robot`, when given), `width` x `height`. Ids the graph does not ground in that view add
+/// nothing.
+pub fn relevant_mask(
+    graph: &SemanticGraph,
+    view: &ViewId,
+    relevant: &[ObjectId],
+    robot: Option<&Mask>,
+    width: u32,
+    height: u32,
+) -> Result<Mask> {
+    let mut keep = Mask::new(width, height)?;
+    for id in relevant {
+        if let Some(g) = graph.node(id.as_str()).and_then(|n| n.views.get(view)) {
+            keep.union_in_place(g.mask())?;
+        }
+    }
+    if let Some(robot) = robot {
+        keep.union_in_place(robot)?;
+    }
+    Ok(keep)
+}
+
+/// Blacks out every pixel of a row-major RGB buffer outside `keep` (same size).
+pub fn black_out(rgb: &mut [u8], width: u32, height: u32, keep: &Mask) -> Result<()> {
+    if keep.width() != width || keep.height() != height {
+        return Err(CoreError::MaskSizeMismatch {
+            left_width: keep.width(),
+            left_height: keep.height(),
+            right_width: width,
+            right_height: height,
+        });
+    }
+    let expected = width as usize * height as usize * 3;
+    if rgb.len() != expected {
+        return Err(CoreError::ImageSize {
+            width,
+            height,
+            expected,
+            actual: rgb.len(),
+        });
+    }
+    for (y, row) in rgb
+        .chunks_exact_mut(3 * (width as usize).max(1))
+        .enumerate()
+    {
+        for (x, px) in row.chunks_exact_mut(3).enumerate() {
+            if !keep.get(x as u32, y as u32) {
+                px.fill(0);
+            }
+        }
+    }
+    Ok(())
+}
+
+/// Channels of an 8-bit PNG.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum PngColour {
+    /// One byte per pixel.
+    Grey,
+    /// Three bytes per pixel.
+    Rgb,
+}
+
+/// Encodes 8-bit pixels as PNG: the workspace's one PNG writer.
+pub fn encode_png(width: u32, height: u32, colour: PngColour, pixels: &[u8]) -> Result<Vec<u8>> {
+    let channels = match colour {
+        PngColour::Grey => 1,
+        PngColour::Rgb => 3,
+    };
+    let expected = width as usize * height as usize * channels;
+    if pixels.len() != expected {
+        return Err(CoreError::Png(format!(
+            "{width}x{height} needs {expected} bytes, got {}",
+            pixels.len()
+        )));
+    }
+    let mut out = Vec::new();
+    let mut encoder = png::Encoder::new(&mut out, width, height);
+    encoder.set_color(match colour {
+        PngColour::Grey => png::ColorType::Grayscale,
+        PngColour::Rgb => png::ColorType::Rgb,
+    });
+    encoder.set_depth(png::BitDepth::Eight);
+    let png_err = |e: png::EncodingError| CoreError::Png(e.to_string());
+    let mut writer = encoder.write_header().map_err(png_err)?;
+    writer.write_image_data(pixels).map_err(png_err)?;
+    writer.finish().map_err(png_err)?;
+    Ok(out)
+}
+
+/// FNV-1a 64 over bytes: the workspace's one stable, dependency-free hash (seeds, cache keys,
+/// fingerprints). Not cryptographic.
+pub fn fnv1a64(bytes: &[u8]) -> u64 {
+    bytes.iter().fold(0xcbf2_9ce4_8422_2325u64, |h, b| {
+        (h ^ u64::from(*b)).wrapping_mul(0x0100_0000_01b3)
+    })
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn sizes_are_checked_and_masking_keeps_only_the_mask() {
+        assert!(ImageRef::new(2, 2, &[0; 11]).is_err());
+        let rgb: Vec<u8> = (0..12).collect();
+        let img = ImageRef::new(2, 2, &rgb).unwrap_or_else(|e| panic!("{e}"));
+        assert_eq!(img.pixel(1, 1), Some([9, 10, 11]));
+        assert_eq!(img.pixel(2, 0), None);
+        let keep = Mask::from_fn(2, 2, |x, y| x == 1 && y == 0).unwrap_or_else(|e| panic!("{e}"));
+        let out = img.masked(&keep).unwrap_or_else(|e| panic!("{e}"));
+        assert_eq!(out, vec![0, 0, 0, 3, 4, 5, 0, 0, 0, 0, 0, 0]);
+        let wrong = Mask::new(3, 2).unwrap_or_else(|e| panic!("{e}"));
+        assert!(img.masked(&wrong).is_err());
+        let mut empty: Vec<u8> = Vec::new();
+        let none = Mask::new(0, 0).unwrap_or_else(|e| panic!("{e}"));
+        assert!(black_out(&mut empty, 0, 0, &none).is_ok());
+    }
+
+    #[test]
+    fn png_and_fnv() {
+        let png = encode_png(2, 1, PngColour::Rgb, &[1, 2, 3, 4, 5, 6]).unwrap_or_default();
+        assert_eq!(&png[1..4], b"PNG");
+        assert!(encode_png(2, 1, PngColour::Rgb, &[1, 2, 3]).is_err());
+        assert_eq!(fnv1a64(b""), 0xcbf2_9ce4_8422_2325);
+        assert_eq!(fnv1a64(b"a"), 0xaf63_dc4c_8601_ec8c);
+    }
+}

@@ -1,0 +1,114 @@
+//! What defines an episode: the method under test, the executor, the task, seed and settings.
+
+use crate::error::{EvalError, Result};
+use codegraph_sim::{SegmentationNoise, SimConfig, TaskKind};
+use serde::{Deserialize, Serialize};
+
+/// What the robot is given, i.e. which system is evaluated.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Hash, PartialOrd, Ord, Serialize, Deserialize)]
+#[cfg_attr(feature = "clap", derive(clap::ValueEnum))]
+#[serde(rename_all = "kebab-case")]
+pub enum Method {
+    /// The full system: persistent graph, task memory, masked images, subtask language.
+    #[serde(rename = "codegraph")]
+    #[cfg_attr(feature = "clap", value(name = "codegraph"))]
+    CodeGraph,
+    /// Same perception, planner code and executor, but no persistence: the graph is rebuilt from
+    /// the latest observation every step and task memory is discarded (the present only).
+    Markovian,
+    /// The full system, except the executor gets the raw images (no clutter-free visual cue).
+    NoMask,
+}
+
+impl Method {
+    /// All methods.
+    pub const ALL: [Method; 3] = [Method::CodeGraph, Method::Markovian, Method::NoMask];
+
+    /// The CLI name.
+    pub fn name(self) -> &'static str {
+        match self {
+            Method::CodeGraph => "codegraph",
+            Method::Markovian => "markovian",
+            Method::NoMask => "no-mask",
+        }
+    }
+
+    /// Parses a CLI name.
+    pub fn parse(name: &str) -> Result<Method> {
+        Method::ALL
+            .into_iter()
+            .find(|m| m.name() == name)
+            .ok_or_else(|| {
+                EvalError::Invalid(format!(
+                    "unknown method `{name}` (codegraph, markovian, no-mask)"
+                ))
+            })
+    }
+}
+
+/// What turns the subtask and the (masked) images into actions.
+#[derive(Clone, Debug, Default, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "kebab-case", tag = "kind", deny_unknown_fields)]
+pub enum ExecutorSpec {
+    /// The built-in scripted executor, in process.
+    #[default]
+    Scripted,
+    /// A remote VLA over the openpi protocol (see [`crate::RemoteExecutor`]).
+    Openpi {
+        /// `ws://host:port` of the policy server.
+        upstream: String,
+        /// Rows of each returned chunk executed before the next query.
+        horizon: usize,
+    },
+    /// The simulator as the robot client of a `codegraph serve` (raw images, the instruction,
+    /// ground-truth segmentation): graph, planner and masking all run in the server.
+    Serve {
+        /// `ws://host:port` of the `codegraph serve`.
+        upstream: String,
+        /// Rows of each returned chunk executed before the next query.
+        horizon: usize,
+    },
+}
+
+/// Everything that defines an episode (and its replay).
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct EpisodeConfig {
+    /// Task.
+    pub task: TaskKind,
+    /// Seed (layout, noise).
+    pub seed: u64,
+    /// Method.
+    pub method: Method,
+    /// Simulator settings (clutter, noise).
+    pub sim: SimConfig,
+    /// Segmentation noise; `None` is exact ground truth.
+    pub noise: Option<SegmentationNoise>,
+    /// Step cap.
+    pub max_steps: usize,
+    /// Keep the robot's own pixels in the masked images.
+    pub keep_robot_visible: bool,
+    /// Planner `(file name, source)`; `None` = the task's reference planner.
+    pub planner: Option<(String, String)>,
+    /// The executor.
+    #[serde(default)]
+    pub executor: ExecutorSpec,
+}
+
+impl EpisodeConfig {
+    /// Defaults for a task, seed and method.
+    pub fn new(task: TaskKind, seed: u64, method: Method) -> Self {
+        Self {
+            task,
+            seed,
+            method,
+            sim: SimConfig::default(),
+            noise: None,
+            max_steps: 40,
+            keep_robot_visible: true,
+            planner: None,
+            executor: ExecutorSpec::Scripted,
+        }
+    }
+}
+

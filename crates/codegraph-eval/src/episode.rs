@@ -1,0 +1,281 @@
+//! One episode of the closed loop (BRIEF section 2): observe -> perceive -> graph -> planner ->
+//! clutter-free prompt -> executor -> simulate, with per-stage timings and a JSON-lines log.
+
+use crate::config::{EpisodeConfig, Method};
+use crate::error::Result;
+use crate::executor::{Executor, ExecutorInput};
+use crate::record::{
+    finish, write_header, write_record, EpisodeResult, KeyFrame, StageTimings, StepRecord,
+};
+use codegraph_core::{
+    relevant_mask, GraphTracker, ImageRef, Mask, ObjectId, Observation, SemanticGraph,
+    TrackerConfig, ViewDetections, ViewId,
+};
+use codegraph_perception::{InstructionRelevance, Segmented, Segmenter};
+use codegraph_planner::{GraphView, PlannerBackend, PlannerLimits, WorkerCommand};
+use codegraph_sim::{Frame, GroundTruthSegmenter, SegmentationNoise, Sim, SimConfig, TaskKind};
+use std::io::Write;
+use std::time::Instant;
+
+const VIEWS: [&str; 2] = ["shoulder", "wrist"];
+
+struct Loop {
+    sim: Sim,
+    segmenter: GroundTruthSegmenter,
+    relevance: InstructionRelevance,
+    views: Vec<ViewId>,
+    robot_masks: Vec<Mask>,
+    frames: Vec<Frame>,
+}
+
+impl Loop {
+    /// A simulator episode with its segmenter and relevance rule.
+    fn new(
+        task: TaskKind,
+        seed: u64,
+        sim: SimConfig,
+        noise: Option<SegmentationNoise>,
+    ) -> Result<Self> {
+        let sim = Sim::new(task, seed, sim)?;
+        Ok(Self {
+            segmenter: GroundTruthSegmenter::new(&sim, noise, seed),
+            relevance: InstructionRelevance::new(task.instruction()),
+            views: VIEWS.iter().map(|v| ViewId::new(*v)).collect(),
+            robot_masks: Vec::new(),
+            frames: Vec::new(),
+            sim,
+        })
+    }
+
+    /// A graph built from `obs` alone (`G_0`, or the Markovian baseline's every step).
+    fn fresh_graph(&self, obs: &Observation) -> Result<GraphTracker> {
+        Ok(GraphTracker::init(
+            self.sim.task().instruction(),
+            self.views.clone(),
+            obs,
+            &self.relevance,
+            TrackerConfig::default(),
+        )?)
+    }
+    /// Renders and segments both views; returns the observation, perception and render time.
+    fn perceive(&mut self, step: u64) -> Result<(Observation, u64, u64)> {
+        let started = Instant::now();
+        let obs = self.sim.observe();
+        let sim_us = elapsed_us(started);
+        let started = Instant::now();
+        let mut views: Vec<ViewDetections> = Vec::new();
+        self.robot_masks.clear();
+        self.frames = vec![obs.shoulder, obs.wrist];
+        for (view, frame) in self.views.iter().zip(&self.frames) {
+            let input = GroundTruthSegmenter::input(view, frame, step)?;
+            let Segmented { detections, robot } = self.segmenter.segment(&input)?;
+            views.push(detections);
+            self.robot_masks.push(robot);
+        }
+        Ok((
+            Observation {
+                views,
+                gripper_closed: obs.proprio.gripper_closed,
+            },
+            elapsed_us(started),
+            sim_us,
+        ))
+    }
+
+    /// The executor's view of `frame`: masked to the relevant objects' masks in `G_t`.
+    fn prompt(
+        &self,
+        graph: &SemanticGraph,
+        relevant: &[ObjectId],
+        v: usize,
+        keep_robot: bool,
+    ) -> Result<Vec<u8>> {
+        let frame = &self.frames[v];
+        let robot = keep_robot.then_some(&self.robot_masks[v]);
+        let keep = relevant_mask(
+            graph,
+            &self.views[v],
+            relevant,
+            robot,
+            frame.width,
+            frame.height,
+        )?;
+        Ok(frame.image()?.masked(&keep)?)
+    }
+}
+
+pub(crate) fn elapsed_us(t: Instant) -> u64 {
+    u64::try_from(t.elapsed().as_micros()).unwrap_or(u64::MAX)
+}
+
+/// Runs one episode in process with `executor`; writes a JSON-lines log (header line, then one
+/// line per step, then the end) when `log` is given, and collects key frames (every subtask
+/// change, and the final state) when `key_frames` is.
+///
+/// The planner runs in process, or in the sandbox `worker` when given (untrusted planners:
+/// replayed logs, LLM-written files).
+pub fn run_loop(
+    config: &EpisodeConfig,
+    worker: Option<WorkerCommand>,
+    executor: &mut dyn Executor,
+    mut log: Option<&mut dyn Write>,
+    mut key_frames: Option<&mut Vec<KeyFrame>>,
+) -> Result<EpisodeResult> {
+    write_header(&mut log, config)?;
+    let mut lp = Loop::new(
+        config.task,
+        config.seed,
+        config.sim.clone(),
+        config.noise.clone(),
+    )?;
+    let (file, source) = if let Some((f, s)) = &config.planner {
+        (f.clone(), s.clone())
+    } else {
+        let p = config.task.reference_planner();
+        (p.file.to_owned(), p.source.to_owned())
+    };
+    let mut planner = PlannerBackend::start(worker, &source, &file, PlannerLimits::default())?;
+    let (obs, perception_us, render_us) = lp.perceive(0)?;
+    let started = Instant::now();
+    let mut tracker = lp.fresh_graph(&obs)?;
+    let mut graph_us = elapsed_us(started);
+    let mut perception_us = perception_us;
+    let mut sim_us = render_us;
+    let mut records = Vec::new();
+    let mut failure = None;
+    let mut done = false;
+    let mut last_subtask = String::new();
+    for step in 0..config.max_steps as u64 {
+        // Task memory lives in the graph: it persists with it, and the Markovian baseline's
+        // graph, rebuilt every step, starts with none.
+        let plan = match planner.step(&GraphView::of(tracker.graph())) {
+            Ok(p) => p,
+            Err(e) => {
+                failure = Some(format!(
+                    "planner_error: {}",
+                    e.to_string().lines().next().unwrap_or_default()
+                ));
+                break;
+            }
+        };
+        tracker
+            .graph_mut()
+            .task_memory
+            .clone_from(&plan.task_memory);
+        let mut timings = StageTimings {
+            perception_us,
+            graph_us,
+            planner_us: plan.elapsed_us,
+            sim_us,
+            ..StageTimings::default()
+        };
+        let mut record = StepRecord {
+            step,
+            subtask: plan.subtask.clone(),
+            relevant: plan.relevant.clone(),
+            done: plan.done,
+            task_memory: plan.task_memory.clone(),
+            graph: tracker.graph().to_json_value()?,
+            timings,
+        };
+        if plan.done {
+            done = true;
+            write_record(&mut log, &record)?;
+            records.push(record);
+            break;
+        }
+        let started = Instant::now();
+        let given: Vec<Vec<u8>> = (0..lp.views.len())
+            .map(|v| match config.method {
+                Method::NoMask => Ok(lp.frames[v].rgb.clone()),
+                _ => lp.prompt(
+                    tracker.graph(),
+                    &plan.relevant,
+                    v,
+                    config.keep_robot_visible,
+                ),
+            })
+            .collect::<Result<_>>()?;
+        timings.prompt_us = elapsed_us(started);
+        if let Some(frames) = key_frames.as_deref_mut() {
+            if plan.subtask != last_subtask {
+                frames.push(KeyFrame {
+                    step,
+                    subtask: plan.subtask.clone(),
+                    raw: lp.frames[0].clone(),
+                    given: given[0].clone(),
+                    graph: tracker.graph().clone(),
+                });
+            }
+        }
+        last_subtask.clone_from(&plan.subtask);
+        let started = Instant::now();
+        let (shoulder, wrist, proprio) = (
+            lp.sim.shoulder_camera(),
+            lp.sim.wrist_camera(),
+            lp.sim.proprio(),
+        );
+        let (w, h) = (lp.frames[0].width, lp.frames[0].height);
+        let (ww, wh) = (lp.frames[1].width, lp.frames[1].height);
+        let views = [
+            ExecutorInput {
+                image: ImageRef::new(w, h, &given[0])?,
+                camera: shoulder,
+            },
+            ExecutorInput {
+                image: ImageRef::new(ww, wh, &given[1])?,
+                camera: wrist,
+            },
+        ];
+        let chunk = executor.act(&plan.subtask, &views, &proprio);
+        let actions = match chunk {
+            Ok(a) => a,
+            Err(e) => {
+                failure = Some(format!("executor_error: {e}"));
+                break;
+            }
+        };
+        timings.executor_us = elapsed_us(started);
+        record.timings = timings;
+        write_record(&mut log, &record)?;
+        records.push(record);
+        let started = Instant::now();
+        for action in &actions {
+            lp.sim.step(action);
+        }
+        let chunk_us = elapsed_us(started);
+        let (obs, p_us, render_us) = lp.perceive(step + 1)?;
+        perception_us = p_us;
+        sim_us = chunk_us + render_us;
+        let started = Instant::now();
+        match config.method {
+            Method::Markovian => {
+                tracker = lp.fresh_graph(&obs)?;
+                tracker.graph_mut().step = codegraph_core::StepIndex(step + 1);
+            }
+            _ => {
+                tracker.update(&obs, &lp.relevance)?;
+            }
+        }
+        graph_us = elapsed_us(started);
+    }
+    if let Some(frames) = key_frames {
+        // The final state, so a contact sheet ends where the episode ended.
+        frames.push(KeyFrame {
+            step: records.len() as u64,
+            subtask: if done { "done" } else { "(episode ended)" }.into(),
+            raw: lp.frames[0].clone(),
+            given: lp.frames[0].rgb.clone(),
+            graph: tracker.graph().clone(),
+        });
+    }
+    finish(config, &lp.sim, records, failure, done, log)
+}
+
+/// `G_0` of a task as the loop would build it: the first frame of a seeded episode, segmented
+/// (exactly), filtered by the instruction and associated across views.
+pub fn initial_graph(task: TaskKind, seed: u64, sim: SimConfig) -> Result<SemanticGraph> {
+    let mut lp = Loop::new(task, seed, sim, None)?;
+    let (obs, _, _) = lp.perceive(0)?;
+    Ok(lp.fresh_graph(&obs)?.graph().clone())
+}

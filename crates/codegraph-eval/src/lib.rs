@@ -1,0 +1,38 @@
+//! The CodeGraph closed loop on the built-in simulator, and its evaluation: per episode,
+//! perception (the simulator's ground-truth segmenter behind perception's `Segmenter`) -> the
+//! online graph -> the sandboxed planner -> clutter-free prompts -> an [`Executor`] (scripted,
+//! or a remote VLA over openpi) -> simulate; or the simulator as the robot client of a
+//! `codegraph serve`. Per-stage timings, JSON-lines episode logs, replay, and the evaluation
+//! that reproduces the paper's Tables 1 and 3.
+//!
+//! Modules depend one way: `config` <- `record` <- `executor` <- `openpi` <- `episode`,
+//! `served` <- `run` <- `eval`, `replay`, `report`.
+
+mod config;
+mod episode;
+mod error;
+mod eval;
+mod executor;
+mod openpi;
+mod record;
+mod replay;
+mod report;
+mod run;
+mod served;
+
+pub use config::{EpisodeConfig, ExecutorSpec, Method};
+pub use episode::{initial_graph, run_loop};
+pub use error::{EvalError, Result};
+pub use eval::{aggregate, configs, log_name, markdown, run_many, table, Percentiles, Row, StageMs};
+pub use executor::{Executor, ExecutorInput, Scripted};
+pub use openpi::{
+    action_rows, actions_from_rows, add_ground_truth_segmentation, ground_truth_request,
+    proprio_from_state, sim_request, RemoteExecutor, ScriptedVla, SIM_ACTION_DIM, SIM_STATE_DIM,
+};
+pub use record::{
+    EndRecord, EpisodeLogLine, EpisodeResult, KeyFrame, LogHeader, StageTimings, StepRecord,
+};
+pub use replay::{replay, ReplayReport};
+pub use report::{contact_sheet_svg, success_chart_svg};
+pub use run::{run_episode, run_episode_with};
+pub use served::run_served_episode;

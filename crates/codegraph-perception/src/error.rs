@@ -1,0 +1,43 @@
+//! The one error type of `codegraph-perception`.
+
+use thiserror::Error;
+
+/// What can go wrong turning a frame into detections.
+#[derive(Debug, Error)]
+#[non_exhaustive]
+pub enum PerceptionError {
+    /// A mask or image the core rejected (sizes, empty masks...).
+    #[error(transparent)]
+    Core(#[from] codegraph_core::CoreError),
+    /// The segmenter needs an instance segmentation with the frame and none came.
+    #[error("{segmenter} needs an instance segmentation with each frame of view `{view}`")]
+    NoSegmentation {
+        /// Which segmenter.
+        segmenter: &'static str,
+        /// The view.
+        view: String,
+    },
+    /// A given segmentation lists more instance ids than are accepted.
+    #[error("view `{view}` lists {count} instance ids; at most {max} are accepted")]
+    TooManyIds {
+        /// The view.
+        view: String,
+        /// Ids listed.
+        count: usize,
+        /// The bound.
+        max: usize,
+    },
+    /// A given object entry that cannot be used.
+    #[error("view `{view}`, object {id}: {reason}")]
+    BadObject {
+        /// The view.
+        view: String,
+        /// The instance id.
+        id: u32,
+        /// What is wrong.
+        reason: String,
+    },
+}
+
+/// Result alias for the perception crate.
+pub type Result<T, E = PerceptionError> = std::result::Result<T, E>;

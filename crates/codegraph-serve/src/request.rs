@@ -1,0 +1,198 @@
+//! Reading `codegraph serve` requests: images, the per-image segmentation (into perception's
+//! [`GivenSegmentation`]), the gripper state and the optional task-boundary keys.
+
+use crate::contract::{decode, SegmentationObject};
+use crate::error::{RequestError, Result};
+use crate::keys::SEGMENTATION_KEY;
+use codegraph_core::{ImageRef, ViewId};
+use codegraph_perception::{
+    GivenInstances, GivenSegmentation, InstanceInfo, SegmentInput, Segmented, Segmenter,
+    MAX_LISTED_IDS,
+};
+use codegraph_policy::{DType, NdArray, Value};
+
+fn wrong(key: &str, expected: &'static str, got: impl Into<String>) -> RequestError {
+    RequestError::WrongType {
+        key: key.to_owned(),
+        expected,
+        got: got.into(),
+    }
+}
+
+fn invalid(key: impl Into<String>, reason: impl Into<String>) -> RequestError {
+    RequestError::Invalid {
+        key: key.into(),
+        reason: reason.into(),
+    }
+}
+
+/// DROID's gripper state: `observation/gripper_position` > 0.5 is closed.
+pub(crate) fn droid_gripper_closed(request: &Value) -> bool {
+    match request.get("observation/gripper_position") {
+        Some(Value::NdArray(a)) => a.to_f64().first().is_some_and(|g| *g > 0.5),
+        Some(v) => v.as_f64().is_some_and(|g| g > 0.5),
+        None => false,
+    }
+}
+
+/// Removes the optional bool `key` from the request.
+pub(crate) fn take_bool(request: &mut Value, key: &str) -> Result<Option<bool>, RequestError> {
+    match request.remove(key) {
+        None => Ok(None),
+        Some(Value::Bool(b)) => Ok(Some(b)),
+        Some(other) => Err(wrong(key, "a bool", format!("a {}", other.kind()))),
+    }
+}
+
+/// The `(H, W, 3)` uint8 image under `key`.
+pub fn image_of<'a>(request: &'a Value, key: &str) -> Result<ImageRef<'a>, RequestError> {
+    match request.get(key) {
+        Some(Value::NdArray(a))
+            if a.dtype == DType::U8
+                && a.shape.len() == 3
+                && a.shape[2] == 3
+                && a.shape[0] > 0
+                && a.shape[1] > 0 =>
+        {
+            let (h, w) = (
+                u32::try_from(a.shape[0]).map_err(|_| invalid(key, "image too tall"))?,
+                u32::try_from(a.shape[1]).map_err(|_| invalid(key, "image too wide"))?,
+            );
+            ImageRef::new(w, h, &a.data).map_err(|e| invalid(key, e.to_string()))
+        }
+        Some(Value::NdArray(a)) => Err(wrong(
+            key,
+            "a uint8 (H, W, 3) image",
+            format!("dtype {} shape {:?}", a.dtype.numpy_str(), a.shape),
+        )),
+        Some(other) => Err(wrong(key, "a uint8 (H, W, 3) image", format!("a {}", other.kind()))),
+        None => Err(RequestError::Missing {
+            key: key.to_owned(),
+            hint: "a uint8 (H, W, 3) image".into(),
+        }),
+    }
+}
+
+fn id_list(seg: &Value, key: &str, field: &str) -> Result<Vec<u32>, RequestError> {
+    let path = format!("{key}.{field}");
+    let id = |v: f64| {
+        if v.is_finite() && v >= 0.0 && v.fract() == 0.0 && v <= f64::from(u32::MAX) {
+            Ok(v as u32)
+        } else {
+            Err(invalid(&path, format!("bad id {v} (ids are non-negative ints)")))
+        }
+    };
+    match seg.get(field) {
+        None => Ok(Vec::new()),
+        Some(Value::Array(items)) => items
+            .iter()
+            .map(|v| match v {
+                Value::Int(i) => u32::try_from(*i).map_err(|_| invalid(&path, format!("bad id {i}"))),
+                other => Err(wrong(&path, "a list of int ids", format!("a {} in it", other.kind()))),
+            })
+            .collect(),
+        Some(Value::NdArray(a)) if matches!(a.dtype, DType::U8 | DType::I32 | DType::I64) => {
+            a.to_f64().into_iter().map(id).collect()
+        }
+        Some(Value::NdArray(a)) => Err(wrong(
+            &path,
+            "a list or integer array of ids",
+            format!("a {} array", a.dtype.numpy_str()),
+        )),
+        Some(other) => Err(wrong(&path, "a list of ids", format!("a {}", other.kind()))),
+    }
+}
+
+/// The id image as u32; `None` on a negative id.
+fn id_image(a: &NdArray) -> Option<Vec<u32>> {
+    let convert = |v: i64| u32::try_from(v).ok();
+    match a.dtype {
+        DType::U8 => Some(a.data.iter().map(|b| u32::from(*b)).collect()),
+        DType::I32 => a
+            .data
+            .chunks_exact(4)
+            .map(|c| convert(i64::from(i32::from_le_bytes([c[0], c[1], c[2], c[3]]))))
+            .collect(),
+        _ => a
+            .data
+            .chunks_exact(8)
+            .map(|c| convert(i64::from_le_bytes([c[0], c[1], c[2], c[3], c[4], c[5], c[6], c[7]])))
+            .collect(),
+    }
+}
+
+/// One view's detections and robot mask from its `codegraph/segmentation` entry.
+pub fn segment_view(view: &ViewId, key: &str, image: ImageRef<'_>, seg: &Value) -> Result<Segmented> {
+    let path = format!("{SEGMENTATION_KEY}.{key}");
+    if !matches!(seg, Value::Map(_)) {
+        return Err(wrong(&path, "a dict", format!("a {}", seg.kind())).into());
+    }
+    let objects: Vec<SegmentationObject> = match seg.get("objects") {
+        None => Vec::new(),
+        Some(v @ Value::Array(_)) => decode(&format!("{path}.objects"), v)?,
+        Some(other) => {
+            return Err(wrong(&format!("{path}.objects"), "a list", format!("a {}", other.kind())).into())
+        }
+    };
+    let (robot, gripper) = (id_list(seg, &path, "robot")?, id_list(seg, &path, "gripper")?);
+    let listed = objects.len() + robot.len() + gripper.len();
+    if listed > 4 * MAX_LISTED_IDS {
+        return Err(invalid(&path, format!("lists {listed} ids; at most {MAX_LISTED_IDS} distinct are accepted")).into());
+    }
+    let (width, height) = (image.width(), image.height());
+    let ids = match seg.get("ids") {
+        Some(Value::NdArray(a)) if a.shape == [height as usize, width as usize] => match a.dtype {
+            DType::U8 | DType::I32 | DType::I64 => {
+                id_image(a).ok_or_else(|| invalid(format!("{path}.ids"), "negative instance id"))?
+            }
+            other => {
+                return Err(wrong(&format!("{path}.ids"), "an integer array", other.numpy_str()).into())
+            }
+        },
+        Some(Value::NdArray(a)) => {
+            return Err(invalid(
+                format!("{path}.ids"),
+                format!("shape {:?} but the image is ({height}, {width})", a.shape),
+            )
+            .into())
+        }
+        _ => {
+            return Err(RequestError::Missing {
+                key: format!("{path}.ids"),
+                hint: "an (H, W) int array of instance ids, 0 = nothing".into(),
+            }
+            .into())
+        }
+    };
+    let mut infos = Vec::with_capacity(objects.len());
+    for o in objects {
+        if o.label.trim().is_empty() {
+            return Err(invalid(format!("{path}.objects"), format!("object {} has an empty label", o.id)).into());
+        }
+        if o.score.is_some_and(|s| !(0.0..=1.0).contains(&s)) {
+            return Err(invalid(format!("{path}.objects"), format!("object {} score must be in [0, 1]", o.id)).into());
+        }
+        if o.embedding.as_ref().is_some_and(|e| e.iter().any(|x| !x.is_finite())) {
+            return Err(invalid(format!("{path}.objects"), format!("object {} embedding has a NaN or infinity", o.id)).into());
+        }
+        infos.push(InstanceInfo {
+            id: o.id,
+            label: o.label,
+            color: o.color,
+            score: o.score,
+            embedding: o.embedding,
+        });
+    }
+    let input = SegmentInput {
+        view,
+        image,
+        step: 0,
+        given: Some(GivenInstances {
+            ids: &ids,
+            objects: &infos,
+            robot: &robot,
+            gripper: &gripper,
+        }),
+    };
+    Ok(GivenSegmentation.segment(&input)?)
+}
