@@ -17,8 +17,8 @@ mod tracker;
 pub use association::{associate_views, AssociationConfig, Cluster, Detection, ViewDetections};
 pub use error::{CoreError, Result};
 pub use graph::{Edge, Grounding, Node, Relation, RobotState, SemanticGraph, GRAPH_SCHEMA};
-pub use image::{black_out, encode_png, fnv1a64, relevant_mask, ImageRef, PngColour};
 pub use ids::{ObjectId, StepIndex, ViewId};
+pub use image::{black_out, encode_png, fnv1a64, relevant_mask, ImageRef, PngColour};
 pub use mask::{CocoRle, Mask, MaskSummary, PixelBox, PixelPoint, MAX_MASK_SIDE_PX};
 pub use relations::{
     induce_relations, RelationConfig, RelationEvidence, SceneObject, SceneRelations, ViewScene,

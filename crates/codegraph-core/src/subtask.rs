@@ -208,7 +208,10 @@ mod tests {
         );
         assert!(pick.is_pick());
         let (o, d, p, stack) = place("put the red cube inside the green cup");
-        assert_eq!((o.class.as_str(), d.modifiers[0].as_str(), p, stack), ("cube", "green", Placement::Inside, false));
+        assert_eq!(
+            (o.class.as_str(), d.modifiers[0].as_str(), p, stack),
+            ("cube", "green", Placement::Inside, false)
+        );
         assert_eq!(place("put the cube into the cup").2, Placement::Inside);
         let (_, d, p, stack) = place("stack the blue cup on the green cup 2");
         assert_eq!((d.class.as_str(), p, stack), ("cup", Placement::On, true));
@@ -222,13 +225,27 @@ mod tests {
 
     #[test]
     fn prompts_are_one_short_line() {
-        for bad in ["", "   ", "pick up\nthe cup", "pick up the cup\u{7}", "put\tthe cube on the plate"] {
+        for bad in [
+            "",
+            "   ",
+            "pick up\nthe cup",
+            "pick up the cup\u{7}",
+            "put\tthe cube on the plate",
+        ] {
             assert!(Subtask::parse(bad).is_err(), "{bad:?}");
         }
         let long = "pick up the ".to_owned() + &"very ".repeat(50) + "red cube";
-        let err = Subtask::parse(&long).err().map(|e| e.to_string()).unwrap_or_default();
+        let err = Subtask::parse(&long)
+            .err()
+            .map(|e| e.to_string())
+            .unwrap_or_default();
         assert!(err.contains("at most 200"), "{err}");
-        assert_eq!(Subtask::parse("  pick up the cup  ").map(|s| s.to_string()).ok(), Some("pick up the cup".into()));
+        assert_eq!(
+            Subtask::parse("  pick up the cup  ")
+                .map(|s| s.to_string())
+                .ok(),
+            Some("pick up the cup".into())
+        );
     }
 
     proptest! {

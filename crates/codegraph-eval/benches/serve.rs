@@ -69,7 +69,7 @@ impl Service for Fixed {
 }
 
 impl Handler for Fixed {
-    fn infer(&mut self, _request: Value) -> Result<Value, String> {
+    fn infer(&mut self, _request: Value) -> Result<Value, codegraph_policy::HandlerError> {
         Ok(Value::Map(vec![(
             "actions".into(),
             Value::NdArray(NdArray::from_f64(vec![10, 7], &[0.0; 70])),

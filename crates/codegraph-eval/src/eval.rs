@@ -121,21 +121,30 @@ pub fn log_name(config: &EpisodeConfig) -> String {
     )
 }
 
-/// Episode configs: per family of `tasks` and per method, `episodes` seeds from `seed`; a family
-/// with variants (swap-cups) alternates them by episode, a named variant always runs itself.
+/// Episode configs: per family the `tasks` name (each once, in the order named) and per method,
+/// `episodes` seeds from `seed`; a family with variants (swap-cups) alternates them by
+/// episode, a named variant always runs itself.
 pub fn configs(
-    tasks: TaskSelection,
+    tasks: &[TaskSelection],
     methods: &[Method],
     episodes: usize,
     seed: u64,
     base: &EpisodeConfig,
 ) -> Vec<EpisodeConfig> {
+    let mut families: Vec<(TaskFamily, TaskSelection)> = Vec::new();
+    for &selection in tasks {
+        for family in selection.families() {
+            if !families.iter().any(|(f, _)| *f == family) {
+                families.push((family, selection));
+            }
+        }
+    }
     let mut out = Vec::new();
-    for family in tasks.families() {
+    for (family, selection) in families {
         for &method in methods {
             for k in 0..episodes {
                 out.push(EpisodeConfig {
-                    task: tasks.kind_for(family, k),
+                    task: selection.kind_for(family, k),
                     seed: seed + k as u64,
                     method,
                     ..base.clone()
@@ -191,9 +200,7 @@ pub fn run_many(
     let slots = slots.into_inner().unwrap_or_else(PoisonError::into_inner);
     slots
         .into_iter()
-        .map(|s| {
-            s.unwrap_or_else(|| Err(crate::EvalError::Invalid("episode did not run".into())))
-        })
+        .map(|s| s.unwrap_or_else(|| Err(crate::EvalError::Invalid("episode did not run".into()))))
         .collect()
 }
 

@@ -23,7 +23,9 @@ mod served;
 pub use config::{EpisodeConfig, ExecutorSpec, Method};
 pub use episode::{initial_graph, run_loop};
 pub use error::{EvalError, Result};
-pub use eval::{aggregate, configs, log_name, markdown, run_many, table, Percentiles, Row, StageMs};
+pub use eval::{
+    aggregate, configs, log_name, markdown, run_many, table, Percentiles, Row, StageMs,
+};
 pub use executor::{Executor, ExecutorInput, Scripted};
 pub use openpi::{
     action_rows, actions_from_rows, add_ground_truth_segmentation, ground_truth_request,

@@ -227,7 +227,6 @@ impl RemoteExecutor {
             horizon: horizon.max(1),
         })
     }
-
 }
 
 impl Executor for RemoteExecutor {

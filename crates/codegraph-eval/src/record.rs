@@ -194,4 +194,3 @@ pub(crate) fn write_record(log: &mut Option<&mut dyn Write>, record: &StepRecord
     let line = serde_json::to_string(record).map_err(|e| log_io(std::io::Error::other(e)))?;
     writeln!(w, "{line}").map_err(log_io)
 }
-

@@ -29,24 +29,29 @@ pub fn replay(log: &str, path: &str, worker: Option<WorkerCommand>) -> Result<Re
     };
     let mut lines = log.lines().filter(|l| !l.trim().is_empty());
     let line = |i: usize, text: &str| {
-        serde_json::from_str::<EpisodeLogLine>(text).map_err(|e| bad(format!("line {}: {e}", i + 1)))
+        serde_json::from_str::<EpisodeLogLine>(text)
+            .map_err(|e| bad(format!("line {}: {e}", i + 1)))
     };
-    let config: EpisodeConfig = match line(0, lines.next().ok_or_else(|| bad("empty log".into()))?) {
-        Ok(EpisodeLogLine::Header(h)) if h.codegraph_episode == 1 => h.config,
-        _ => {
-            return Err(bad(
+    let config: EpisodeConfig =
+        match line(0, lines.next().ok_or_else(|| bad("empty log".into()))?) {
+            Ok(EpisodeLogLine::Header(h)) if h.codegraph_episode == 1 => h.config,
+            _ => return Err(bad(
                 "not a codegraph episode log (its first line is no `codegraph_episode: 1` header)"
                     .into(),
-            ))
-        }
-    };
+            )),
+        };
     let mut logged: Vec<StepRecord> = Vec::new();
     let mut logged_end: Option<EndRecord> = None;
     for (i, text) in lines.enumerate() {
         match line(i + 1, text)? {
             EpisodeLogLine::Step(record) if logged_end.is_none() => logged.push(*record),
             EpisodeLogLine::End { end } if logged_end.is_none() => logged_end = Some(end),
-            _ => return Err(bad(format!("line {}: nothing may follow the end record or repeat the header", i + 2))),
+            _ => {
+                return Err(bad(format!(
+                    "line {}: nothing may follow the end record or repeat the header",
+                    i + 2
+                )))
+            }
         }
     }
     let rerun = run_episode_with(&config, worker, None, None)?;

@@ -2,9 +2,9 @@
 //! view, what the executor was given, the subtask, the graph as a diagram) and a bar chart of
 //! success and milestone rates by method.
 
-use crate::record::KeyFrame;
 use crate::error::Result;
 use crate::eval::Row;
+use crate::record::KeyFrame;
 use base64::Engine;
 use codegraph_core::{Relation, SemanticGraph};
 

@@ -4,7 +4,7 @@
 
 #![allow(clippy::unwrap_used)]
 
-use codegraph_runtime::{run_episode, EpisodeConfig, Method};
+use codegraph_eval::{run_episode, EpisodeConfig, Method};
 use codegraph_sim::{SimConfig, TaskKind};
 
 #[test]
@@ -72,7 +72,7 @@ fn without_the_clutter_free_cue_clutter_hurts() {
             c
         })
         .collect();
-        let results = codegraph_runtime::run_many(&configs, 2, None, &|_| {}).unwrap();
+        let results = codegraph_eval::run_many(&configs, 2, None, &|_| {}).unwrap();
         results.iter().filter(|r| r.success).count() as f64 / results.len() as f64
     };
     let (masked, raw) = (rate(Method::CodeGraph), rate(Method::NoMask));
@@ -104,7 +104,7 @@ fn episodes_are_deterministic_and_logged() {
     let mut b = Vec::new();
     let ra = run_episode(&config, Some(&mut a), None).unwrap();
     let rb = run_episode(&config, Some(&mut b), None).unwrap();
-    let strip = |r: &codegraph_runtime::EpisodeResult| {
+    let strip = |r: &codegraph_eval::EpisodeResult| {
         r.records
             .iter()
             .map(|s| {
@@ -126,7 +126,7 @@ fn episodes_are_deterministic_and_logged() {
         "header, one line per step, end"
     );
     let header: serde_json::Value = serde_json::from_str(lines[0]).unwrap();
-    assert_eq!(header["config"]["task"], "SwapCupsBlueFirst");
+    assert_eq!(header["config"]["task"], "swap-cups-blue");
     let step: serde_json::Value = serde_json::from_str(lines[1]).unwrap();
     assert_eq!(step["graph"]["schema"], "codegraph.graph/v1");
     assert!(step["timings"]["planner_us"].as_u64().is_some());
@@ -138,7 +138,7 @@ fn replay_reproduces_a_logged_episode_and_spots_tampering() {
     let mut log = Vec::new();
     let r = run_episode(&config, Some(&mut log), None).unwrap();
     let text = String::from_utf8(log).unwrap();
-    let report = codegraph_runtime::replay(&text, "ep.jsonl").unwrap();
+    let report = codegraph_eval::replay(&text, "ep.jsonl", None).unwrap();
     assert_eq!(
         (
             report.logged_steps,
@@ -148,8 +148,21 @@ fn replay_reproduces_a_logged_episode_and_spots_tampering() {
         (r.steps, r.steps, None)
     );
     let tampered = text.replacen("pick up the red cube", "pick up the blue cup", 1);
-    let report = codegraph_runtime::replay(&tampered, "ep.jsonl").unwrap();
+    let report = codegraph_eval::replay(&tampered, "ep.jsonl", None).unwrap();
     assert!(report.divergence.unwrap().starts_with("step 0"));
-    assert!(codegraph_runtime::replay("{}", "x.jsonl").is_err());
-    assert!(codegraph_runtime::replay("", "x.jsonl").is_err());
+    // The end record is part of what must be reproduced: a log without one, or with another
+    // outcome, is not reproduced.
+    let unfinished: String = text
+        .lines()
+        .filter(|l| !l.starts_with("{\"end\""))
+        .map(|l| format!("{l}\n"))
+        .collect();
+    let report = codegraph_eval::replay(&unfinished, "ep.jsonl", None).unwrap();
+    assert!(report.divergence.unwrap().contains("no end record"));
+    let flipped = text.replace("\"success\":true", "\"success\":false");
+    assert_ne!(flipped, text);
+    let report = codegraph_eval::replay(&flipped, "ep.jsonl", None).unwrap();
+    assert!(report.divergence.unwrap().contains("the end differs"));
+    assert!(codegraph_eval::replay("{}", "x.jsonl", None).is_err());
+    assert!(codegraph_eval::replay("", "x.jsonl", None).is_err());
 }

@@ -1,10 +1,21 @@
-//! The serve transform on simulator requests, without a network.
+//! The serve transform (`codegraph-serve`) on simulator requests, without a network. It lives
+//! here because `codegraph-serve` does not depend on the simulator, not even for its tests.
 
-use super::*;
-use crate::episode::reference_planner;
-use crate::openpi::ground_truth_request;
-use codegraph_policy::NdArray;
+use codegraph_core::ViewId;
+use codegraph_eval::ground_truth_request;
+use codegraph_planner::Endpoint;
+use codegraph_policy::{NdArray, Value};
+use codegraph_serve::{
+    CodeGraphServe, CodeGraphTransform, PlannerSource, ServeConfig, ViewKeys, EPISODE_KEY,
+    GRIPPER_KEY, RESET_KEY, SEGMENTATION_KEY,
+};
 use codegraph_sim::{Sim, SimConfig, TaskKind};
+use codegraph_test_support::{FakeChat, TempDir};
+
+fn reference_planner(task: TaskKind) -> (&'static str, &'static str) {
+    let p = task.reference_planner();
+    (p.file, p.source)
+}
 
 fn request(task: TaskKind) -> Value {
     let sim = Sim::new(task, 1, SimConfig::default()).unwrap_or_else(|e| panic!("{e}"));
@@ -45,7 +56,7 @@ fn rewrites_prompt_and_steps_the_graph_and_a_new_prompt_starts_over() {
     for step in 0..2 {
         let mut r = request(TaskKind::PickPlaceTwice);
         let entry = t.rewrite(&mut r).unwrap_or_else(|e| panic!("{e}"));
-        assert_eq!(entry.get("step"), Some(&Value::Int(step)));
+        assert_eq!(entry.step, step);
         assert_eq!(
             r.get("prompt").and_then(Value::as_str),
             Some("pick up the red cube")
@@ -58,11 +69,7 @@ fn rewrites_prompt_and_steps_the_graph_and_a_new_prompt_starts_over() {
         Value::Str("pick up the red cube, place it on the other plate, then put it back".into()),
     );
     let entry = t.rewrite(&mut r).unwrap_or_else(|e| panic!("{e}"));
-    assert_eq!(
-        entry.get("step"),
-        Some(&Value::Int(0)),
-        "a new instruction is a new task"
-    );
+    assert_eq!(entry.step, 0, "a new instruction is a new task");
 }
 
 #[test]
@@ -81,7 +88,7 @@ fn droid_keys_are_detected() {
     }
     let mut t = transform();
     assert!(t.rewrite(&mut r).is_ok());
-    assert_eq!(t.keys, Some(ViewKeys::droid()));
+    assert_eq!(t.keys(), Some(&ViewKeys::droid()));
 }
 
 #[test]
@@ -112,7 +119,7 @@ fn bad_requests_say_what_is_wrong() {
     if let Some(seg) = r.get_mut(SEGMENTATION_KEY) {
         seg.remove("observation/wrist_image");
     }
-    assert!(error(&mut t, r).contains("no entry for `observation/wrist_image`"));
+    assert!(error(&mut t, r).contains("no `codegraph/segmentation.observation/wrist_image`"));
     let mut r = request(TaskKind::PickPlaceTwice);
     if let Some(seg) = r
         .get_mut(SEGMENTATION_KEY)
@@ -123,7 +130,11 @@ fn bad_requests_say_what_is_wrong() {
             Value::Array(vec![Value::Map(vec![("id".into(), Value::Int(10))])]),
         );
     }
-    assert!(error(&mut t, r).contains("has no `label`"));
+    let e = error(&mut t, r);
+    assert!(
+        e.contains("missing field `label`") && e.contains("observation/image.objects"),
+        "{e}"
+    );
     // An empty image is refused, not a panic in the masking.
     let mut r = request(TaskKind::PickPlaceTwice);
     r.insert(
@@ -131,49 +142,6 @@ fn bad_requests_say_what_is_wrong() {
         Value::NdArray(NdArray::from_u8(vec![0, 0, 3], Vec::new())),
     );
     assert!(error(&mut t, r).contains("uint8 (H, W, 3)"));
-}
-
-/// An OpenAI-compatible endpoint on 127.0.0.1 that always answers `content`; counts requests.
-fn llm(content: &str) -> (String, std::sync::Arc<std::sync::atomic::AtomicUsize>) {
-    use std::io::{BufRead, BufReader, Read, Write};
-    let listener = std::net::TcpListener::bind("127.0.0.1:0").unwrap_or_else(|e| panic!("{e}"));
-    let url = format!(
-        "http://{}/v1",
-        listener.local_addr().unwrap_or_else(|e| panic!("{e}"))
-    );
-    let body =
-        serde_json::json!({"choices": [{"message": {"role": "assistant", "content": content}}]})
-            .to_string();
-    let calls = std::sync::Arc::new(std::sync::atomic::AtomicUsize::new(0));
-    let counter = std::sync::Arc::clone(&calls);
-    std::thread::spawn(move || {
-        for stream in listener.incoming() {
-            let Ok(mut stream) = stream else { return };
-            let Ok(clone) = stream.try_clone() else {
-                return;
-            };
-            let mut reader = BufReader::new(clone);
-            let mut length = 0usize;
-            loop {
-                let mut line = String::new();
-                if reader.read_line(&mut line).unwrap_or(0) == 0 || line == "\r\n" {
-                    break;
-                }
-                if let Some(v) = line.to_ascii_lowercase().strip_prefix("content-length:") {
-                    length = v.trim().parse().unwrap_or(0);
-                }
-            }
-            let mut request = vec![0u8; length];
-            let _ = reader.read_exact(&mut request);
-            counter.fetch_add(1, std::sync::atomic::Ordering::SeqCst);
-            let _ = write!(
-                stream,
-                "HTTP/1.1 200 OK\r\nContent-Type: application/json\r\nContent-Length: {}\r\nConnection: close\r\n\r\n{body}",
-                body.len()
-            );
-        }
-    });
-    (url, calls)
 }
 
 const MOVE_ONCE: &str = "```python
@@ -208,9 +176,9 @@ def goal(g0, g):
 
 #[test]
 fn without_a_planner_file_one_is_synthesized_at_the_first_request_and_shared() {
-    let (url, calls) = llm(MOVE_ONCE);
+    let chat = FakeChat::answering(MOVE_ONCE);
     let endpoint = Endpoint {
-        base_url: url,
+        base_url: chat.url.clone(),
         model: "test-model".into(),
         api_key: None,
         timeout_secs: 5,
@@ -232,22 +200,15 @@ fn without_a_planner_file_one_is_synthesized_at_the_first_request_and_shared() {
             Value::Str("put the red cube on the other plate".into()),
         );
         let entry = t.rewrite(&mut r).unwrap_or_else(|e| panic!("{e}"));
-        assert_eq!(
-            entry.get("subtask").and_then(Value::as_str),
-            Some("pick up the red cube")
-        );
+        assert_eq!(entry.subtask, "pick up the red cube");
     }
-    assert_eq!(
-        calls.load(std::sync::atomic::Ordering::SeqCst),
-        1,
-        "synthesized once, then shared"
-    );
+    assert_eq!(chat.calls(), 1, "synthesized once, then shared");
 }
 
 #[test]
 fn the_log_has_a_line_per_request_and_pictures_when_the_subtask_changes() {
-    let dir = std::env::temp_dir().join(format!("codegraph-serve-log-{}", std::process::id()));
-    let _ = std::fs::remove_dir_all(&dir);
+    let tmp = TempDir::new("serve-log");
+    let dir = tmp.path().to_owned();
     let (name, source) = reference_planner(TaskKind::PickPlaceTwice);
     let mut config = ServeConfig::new(PlannerSource::File(name.into(), source.into()), None);
     config.log_dir = Some(dir.clone());
@@ -287,38 +248,27 @@ fn the_log_has_a_line_per_request_and_pictures_when_the_subtask_changes() {
     );
     let png = std::fs::read(dir.join(&pictures[0])).unwrap_or_else(|e| panic!("{e}"));
     assert_eq!(&png[1..4], b"PNG");
-    let _ = std::fs::remove_dir_all(&dir);
 }
 
-fn step_of(t: &mut CodeGraphTransform, extra: &[(&str, Value)]) -> (Value, Value) {
+fn step_of(t: &mut CodeGraphTransform, extra: &[(&str, Value)]) -> (u64, bool) {
     let mut r = request(TaskKind::PickPlaceTwice);
     for (k, v) in extra {
         r.insert(k, v.clone());
     }
     let entry = t.rewrite(&mut r).unwrap_or_else(|e| panic!("{e}"));
-    (
-        entry.get("step").cloned().unwrap_or(Value::Nil),
-        entry.get("resumed").cloned().unwrap_or(Value::Nil),
-    )
+    (entry.step, entry.resumed)
 }
 
 #[test]
 fn reset_and_episode_ids_start_new_tasks() {
     let mut t = transform();
     let id = |s: &str| (EPISODE_KEY, Value::Str(s.into()));
-    assert_eq!(step_of(&mut t, &[id("a")]).0, Value::Int(0));
-    assert_eq!(step_of(&mut t, &[id("a")]).0, Value::Int(1));
-    assert_eq!(
-        step_of(&mut t, &[]).0,
-        Value::Int(2),
-        "no id: the same task"
-    );
-    assert_eq!(step_of(&mut t, &[id("b")]).0, Value::Int(0), "a new id");
-    assert_eq!(step_of(&mut t, &[id("b")]).0, Value::Int(1));
-    assert_eq!(
-        step_of(&mut t, &[(RESET_KEY, Value::Bool(true))]).0,
-        Value::Int(0)
-    );
+    assert_eq!(step_of(&mut t, &[id("a")]).0, 0);
+    assert_eq!(step_of(&mut t, &[id("a")]).0, 1);
+    assert_eq!(step_of(&mut t, &[]).0, 2, "no id: the same task");
+    assert_eq!(step_of(&mut t, &[id("b")]).0, 0, "a new id");
+    assert_eq!(step_of(&mut t, &[id("b")]).0, 1);
+    assert_eq!(step_of(&mut t, &[(RESET_KEY, Value::Bool(true))]).0, 0);
     let mut r = request(TaskKind::PickPlaceTwice);
     r.insert(EPISODE_KEY, Value::Float(1.5));
     assert!(error(&mut t, r).contains("must be a str or an int"));
@@ -340,8 +290,8 @@ fn after_done_the_next_request_is_a_new_task() {
     for _ in 0..2 {
         let mut r = request(TaskKind::PickPlaceTwice);
         let entry = t.rewrite(&mut r).unwrap_or_else(|e| panic!("{e}"));
-        assert_eq!(entry.get("done"), Some(&Value::Bool(true)));
-        assert_eq!(entry.get("step"), Some(&Value::Int(0)));
+        assert!(entry.done);
+        assert_eq!(entry.step, 0);
     }
 }
 
@@ -360,25 +310,22 @@ fn a_reconnecting_robot_with_its_episode_id_resumes_the_task() {
     let mut other = serve.transform();
     assert_eq!(
         step_of(&mut other, &[(EPISODE_KEY, Value::Int(8))]),
-        (Value::Int(0), Value::Bool(false)),
+        (0, false),
         "another episode id does not take it"
     );
     let mut anonymous = serve.transform();
     assert_eq!(
         step_of(&mut anonymous, &[]),
-        (Value::Int(0), Value::Bool(false)),
+        (0, false),
         "no episode id, no resume"
     );
     let mut again = serve.transform();
     assert_eq!(
         step_of(&mut again, std::slice::from_ref(&id)),
-        (Value::Int(2), Value::Bool(true)),
+        (2, true),
         "graph and task memory carried over"
     );
-    assert_eq!(
-        step_of(&mut again, &[id]),
-        (Value::Int(3), Value::Bool(false))
-    );
+    assert_eq!(step_of(&mut again, &[id]), (3, false));
 }
 
 #[test]
@@ -399,10 +346,7 @@ fn only_listed_ids_are_segmented_and_their_number_is_bounded() {
     let entry = transform()
         .rewrite(&mut r)
         .unwrap_or_else(|e| panic!("{e}"));
-    assert_eq!(
-        entry.get("subtask").and_then(Value::as_str),
-        Some("pick up the red cube")
-    );
+    assert_eq!(entry.subtask, "pick up the red cube");
     let mut r = request(TaskKind::PickPlaceTwice);
     let many: Vec<Value> = (0..300)
         .map(|i| {

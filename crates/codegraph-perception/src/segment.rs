@@ -190,33 +190,86 @@ mod tests {
         ids[16..20].fill(7);
         ids[24..32].fill(9);
         let objects = [
-            InstanceInfo { id: 3, label: "cup".into(), color: Some("blue".into()), ..InstanceInfo::default() },
-            InstanceInfo { id: 4, label: "cube".into(), ..InstanceInfo::default() },
-            InstanceInfo { id: 5, label: "plate".into(), ..InstanceInfo::default() },
+            InstanceInfo {
+                id: 3,
+                label: "cup".into(),
+                color: Some("blue".into()),
+                ..InstanceInfo::default()
+            },
+            InstanceInfo {
+                id: 4,
+                label: "cube".into(),
+                ..InstanceInfo::default()
+            },
+            InstanceInfo {
+                id: 5,
+                label: "plate".into(),
+                ..InstanceInfo::default()
+            },
         ];
         let view = ViewId::new("shoulder");
         let input = SegmentInput {
             view: &view,
             image,
             step: 0,
-            given: Some(GivenInstances { ids: &ids, objects: &objects, robot: &[7], gripper: &[7] }),
+            given: Some(GivenInstances {
+                ids: &ids,
+                objects: &objects,
+                robot: &[7],
+                gripper: &[7],
+            }),
         };
-        let out = GivenSegmentation.segment(&input).unwrap_or_else(|e| panic!("{e}"));
+        let out = GivenSegmentation
+            .segment(&input)
+            .unwrap_or_else(|e| panic!("{e}"));
         assert_eq!(out.detections.detections.len(), 1);
         let cup = &out.detections.detections[0];
         assert_eq!((cup.label.as_str(), cup.mask.area()), ("cup", 8));
-        assert_eq!(cup.attributes.get("color").map(String::as_str), Some("blue"));
+        assert_eq!(
+            cup.attributes.get("color").map(String::as_str),
+            Some("blue")
+        );
         assert_eq!(out.robot.area(), 4);
         assert!(out.detections.gripper.is_some());
         // No segmentation, NaN embeddings and empty labels are errors.
-        assert!(GivenSegmentation.segment(&SegmentInput { given: None, ..input }).is_err());
-        let nan = [InstanceInfo { id: 3, label: "cup".into(), embedding: Some(vec![f32::NAN]), ..InstanceInfo::default() }];
-        let given = GivenInstances { objects: &nan, ..input.given.unwrap_or_else(|| unreachable!()) };
-        assert!(GivenSegmentation.segment(&SegmentInput { given: Some(given), ..input }).is_err());
-        let many: Vec<InstanceInfo> = (1..=300).map(|id| InstanceInfo { id, label: "x".into(), ..InstanceInfo::default() }).collect();
-        let given = GivenInstances { objects: &many, ..given };
+        assert!(GivenSegmentation
+            .segment(&SegmentInput {
+                given: None,
+                ..input
+            })
+            .is_err());
+        let nan = [InstanceInfo {
+            id: 3,
+            label: "cup".into(),
+            embedding: Some(vec![f32::NAN]),
+            ..InstanceInfo::default()
+        }];
+        let given = GivenInstances {
+            objects: &nan,
+            ..input.given.unwrap_or_else(|| unreachable!())
+        };
+        assert!(GivenSegmentation
+            .segment(&SegmentInput {
+                given: Some(given),
+                ..input
+            })
+            .is_err());
+        let many: Vec<InstanceInfo> = (1..=300)
+            .map(|id| InstanceInfo {
+                id,
+                label: "x".into(),
+                ..InstanceInfo::default()
+            })
+            .collect();
+        let given = GivenInstances {
+            objects: &many,
+            ..given
+        };
         assert!(matches!(
-            GivenSegmentation.segment(&SegmentInput { given: Some(given), ..input }),
+            GivenSegmentation.segment(&SegmentInput {
+                given: Some(given),
+                ..input
+            }),
             Err(PerceptionError::TooManyIds { count: 300, .. })
         ));
     }

@@ -87,7 +87,10 @@ pub struct PlannerSnapshot {
 
 /// FNV-1a (64-bit) of the source: identifies a planner version, not a security digest.
 pub fn fingerprint(source: &str) -> String {
-    format!("fnv1a64:{:016x}", codegraph_core::fnv1a64(source.as_bytes()))
+    format!(
+        "fnv1a64:{:016x}",
+        codegraph_core::fnv1a64(source.as_bytes())
+    )
 }
 
 impl PlannerSnapshot {

@@ -9,8 +9,8 @@ use crate::llm::{Chat, Message};
 use crate::runtime::{graph_api_doc, GoalCheck, PlannerLimits};
 use crate::session::fingerprint;
 use crate::verify::{verify, Goal, VerifyReport};
-use codegraph_tasks::{TaskFamily, REFERENCE_PLANNERS};
 use crate::view::GraphView;
+use codegraph_tasks::{TaskFamily, REFERENCE_PLANNERS};
 use std::path::{Path, PathBuf};
 
 /// What to synthesize.

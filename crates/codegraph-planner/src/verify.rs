@@ -343,7 +343,9 @@ pub fn verify(
     let error = nominal.error.as_ref().map(ToString::to_string);
     let ids_ok = !matches!(
         nominal.error,
-        Some(RunError::Planner(crate::error::PlannerError::UnknownId { .. }))
+        Some(RunError::Planner(
+            crate::error::PlannerError::UnknownId { .. }
+        ))
     );
     checks.push(check(
         "relevant_ids_exist",

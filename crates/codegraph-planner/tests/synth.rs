@@ -4,65 +4,19 @@
 
 mod world;
 
-use codegraph_planner::{synthesize, Endpoint, HttpChat, PlannerError, SynthRequest, TaskGoal};
-use std::io::{BufRead, BufReader, Read, Write};
-use std::net::TcpListener;
-use std::sync::{Arc, Mutex};
-use std::time::Duration;
+use codegraph_planner::{synthesize, Endpoint, HttpChat, PlannerError, SynthRequest, TaskFamily};
+use codegraph_test_support::{fenced, FakeChat, Reply};
 use world::{obj, World, WorldExt};
 
-/// One scripted answer: status, body, delay before answering.
-#[derive(Clone)]
-struct Reply(u16, String, u64);
+/// Serves `replies` in order (the last one repeats); the base URL and the chat server, whose
+/// `requests()` are the bodies seen.
+fn serve(replies: Vec<Reply>) -> (String, FakeChat) {
+    let chat = FakeChat::start(replies);
+    (chat.url.clone(), chat)
+}
 
 fn completion(content: &str) -> Reply {
-    Reply(
-        200,
-        serde_json::json!({"choices": [{"message": {"role": "assistant", "content": content}}]})
-            .to_string(),
-        0,
-    )
-}
-
-fn fenced(code: &str) -> String {
-    format!("Here is the planner.\n```python\n{code}```\n")
-}
-
-/// Serves `replies` in order (the last one repeats); returns the base URL and the request bodies.
-fn serve(replies: Vec<Reply>) -> (String, Arc<Mutex<Vec<String>>>) {
-    let listener = TcpListener::bind("127.0.0.1:0").unwrap();
-    let url = format!("http://{}/v1", listener.local_addr().unwrap());
-    let seen = Arc::new(Mutex::new(Vec::new()));
-    let log = Arc::clone(&seen);
-    std::thread::spawn(move || {
-        for (i, stream) in listener.incoming().enumerate() {
-            let Ok(mut stream) = stream else { return };
-            let (log, replies) = (Arc::clone(&log), replies.clone());
-            // One thread a connection: a slow reply must not hold up the next request.
-            std::thread::spawn(move || {
-                let mut reader = BufReader::new(stream.try_clone().unwrap());
-                let mut length = 0usize;
-                loop {
-                    let mut line = String::new();
-                    if reader.read_line(&mut line).unwrap_or(0) == 0 || line == "\r\n" {
-                        break;
-                    }
-                    if let Some(v) = line.to_ascii_lowercase().strip_prefix("content-length:") {
-                        length = v.trim().parse().unwrap_or(0);
-                    }
-                }
-                let mut body = vec![0u8; length];
-                let _ = reader.read_exact(&mut body);
-                log.lock()
-                    .unwrap()
-                    .push(String::from_utf8_lossy(&body).into_owned());
-                let Reply(status, text, delay) = replies[i.min(replies.len() - 1)].clone();
-                std::thread::sleep(Duration::from_millis(delay));
-                let _ = write!(stream, "HTTP/1.1 {status} X\r\nContent-Type: application/json\r\nContent-Length: {}\r\nConnection: close\r\n\r\n{text}", text.len());
-            });
-        }
-    });
-    (url, seen)
+    Reply::completion(content)
 }
 
 fn client(url: &str, timeout_secs: u64) -> HttpChat {
@@ -101,7 +55,7 @@ fn request() -> SynthRequest {
     SynthRequest {
         instruction: g0.instruction.clone(),
         g0,
-        task: Some(TaskGoal::SwapCups),
+        task: Some(TaskFamily::SwapCups),
         max_rounds: 3,
         trials: 6,
         worker: None,
@@ -114,7 +68,7 @@ fn a_correct_planner_in_one_round() {
     let out = synthesize(&client(&url, 5), &request(), None).unwrap();
     assert_eq!(out.rounds, 1);
     assert!(out.report.unwrap().passed());
-    let first: serde_json::Value = serde_json::from_str(&seen.lock().unwrap()[0]).unwrap();
+    let first: serde_json::Value = serde_json::from_str(&seen.requests()[0]).unwrap();
     assert_eq!(first["model"], "test-model");
     let user = first["messages"][1]["content"].as_str().unwrap();
     assert!(
@@ -136,7 +90,7 @@ fn a_syntax_error_is_repaired_with_its_traceback() {
     ]);
     let out = synthesize(&client(&url, 5), &request(), None).unwrap();
     assert_eq!(out.rounds, 2);
-    let second = &seen.lock().unwrap()[1];
+    let second = &seen.requests()[1];
     assert!(
         second.contains("does not compile") && second.contains("SyntaxError"),
         "{second}"
@@ -155,7 +109,7 @@ fn a_planner_that_never_passes_fails_after_k_rounds() {
         matches!(&err, PlannerError::NoConvergence { rounds: 3, last } if last.contains("goal_reached")),
         "{err}"
     );
-    assert_eq!(seen.lock().unwrap().len(), 3);
+    assert_eq!(seen.requests().len(), 3);
 }
 
 #[test]
@@ -177,7 +131,7 @@ fn loops_and_imports_are_stopped_by_the_sandbox_and_repaired() {
     });
     let out = synthesize(&client(&url, 5), &req, None).unwrap();
     assert_eq!(out.rounds, 3);
-    let seen = seen.lock().unwrap();
+    let seen = seen.requests();
     assert!(seen[1].contains("time limit"), "{}", seen[1]);
     assert!(seen[2].contains("no filesystem"), "{}", seen[2]);
 }
@@ -188,14 +142,14 @@ fn malformed_responses_are_clear_errors() {
         ("not json", "not JSON"),
         (r#"{"object": "error"}"#, "no choices[0].message.content"),
     ] {
-        let (url, _) = serve(vec![Reply(200, body.into(), 0)]);
+        let (url, _) = serve(vec![Reply::raw(200, body)]);
         let err = synthesize(&client(&url, 5), &request(), None).unwrap_err();
         assert!(
             matches!(&err, PlannerError::Llm { reason } if reason.contains(expected)),
             "{err}"
         );
     }
-    let (url, _) = serve(vec![Reply(401, r#"{"error": "bad key"}"#.into(), 0)]);
+    let (url, _) = serve(vec![Reply::raw(401, r#"{"error": "bad key"}"#)]);
     let err = synthesize(&client(&url, 5), &request(), None).unwrap_err();
     assert!(err.to_string().contains("401"), "{err}");
     let (url, _) = serve(vec![completion("I cannot help with that.")]);
@@ -205,22 +159,22 @@ fn malformed_responses_are_clear_errors() {
 
 #[test]
 fn rate_limits_back_off_then_succeed() {
-    let busy = Reply(429, r#"{"error": "rate limited"}"#.into(), 0);
+    let busy = Reply::raw(429, r#"{"error": "rate limited"}"#);
     let (url, seen) = serve(vec![busy.clone(), busy, completion(&fenced(&reference()))]);
     let out = synthesize(&client(&url, 5), &request(), None).unwrap();
     assert_eq!(out.rounds, 1);
-    assert_eq!(seen.lock().unwrap().len(), 3);
+    assert_eq!(seen.requests().len(), 3);
 }
 
 #[test]
 fn timeouts_are_retried_then_reported() {
-    let (url, seen) = serve(vec![Reply(200, "{}".into(), 2_500)]);
+    let (url, seen) = serve(vec![Reply::raw(200, "{}").delayed(2_500)]);
     let err = synthesize(&client(&url, 1), &request(), None).unwrap_err();
     assert!(
         matches!(&err, PlannerError::Llm { reason } if reason.contains("gave up after 3 retries")),
         "{err}"
     );
-    assert_eq!(seen.lock().unwrap().len(), 4);
+    assert_eq!(seen.requests().len(), 4);
 }
 
 #[test]
@@ -244,7 +198,7 @@ fn results_are_cached_by_instruction_graph_and_model() {
     assert_eq!((first.rounds, again.rounds), (1, 0));
     assert_eq!(first.source, again.source);
     assert_eq!(
-        seen.lock().unwrap().len(),
+        seen.requests().len(),
         1,
         "the second call came from the cache"
     );
@@ -252,7 +206,7 @@ fn results_are_cached_by_instruction_graph_and_model() {
     other.instruction.push_str(" carefully");
     let _ = synthesize(&chat, &other, Some(&dir)).unwrap();
     assert_eq!(
-        seen.lock().unwrap().len(),
+        seen.requests().len(),
         2,
         "another instruction is another key"
     );
@@ -290,7 +244,7 @@ fn a_new_instruction_gets_a_goal_written_and_checked() {
         report.passed() && report.checks.iter().any(|c| c.name == "goal_consistent"),
         "{report:#?}"
     );
-    let seen = seen.lock().unwrap();
+    let seen = seen.requests();
     assert!(
         seen[0].contains("Also define `goal(g0, g)`"),
         "the prompt asks for a goal"

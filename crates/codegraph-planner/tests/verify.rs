@@ -5,7 +5,7 @@
 
 mod world;
 
-use codegraph_planner::{verify, GraphView, Planner, PlannerLimits, TaskGoal, VerifyReport};
+use codegraph_planner::{verify, GraphView, Planner, PlannerLimits, TaskFamily, VerifyReport};
 use world::{obj, World, WorldExt};
 
 fn source(file: &str) -> String {
@@ -16,7 +16,7 @@ fn source(file: &str) -> String {
     .unwrap()
 }
 
-fn check(src: &str, g0: &GraphView, task: TaskGoal) -> VerifyReport {
+fn check(src: &str, g0: &GraphView, task: TaskFamily) -> VerifyReport {
     let mut planner = Planner::compile(src, "planner.py", PlannerLimits::default()).unwrap();
     verify(
         &mut planner,
@@ -81,17 +81,17 @@ fn stack_g0() -> GraphView {
 #[test]
 fn reference_planners_pass_every_check() {
     for (file, g0, task) in [
-        ("pick_place_twice.py", pnp_g0(), TaskGoal::PickPlaceTwice),
-        ("place_and_stack.py", stack_g0(), TaskGoal::PlaceAndStack),
+        ("pick_place_twice.py", pnp_g0(), TaskFamily::PickPlaceTwice),
+        ("place_and_stack.py", stack_g0(), TaskFamily::PlaceAndStack),
         (
             "swap_cups.py",
             swap_g0("swap the plates of the black cup and the blue cup, start with the black cup"),
-            TaskGoal::SwapCups,
+            TaskFamily::SwapCups,
         ),
         (
             "swap_cups.py",
             swap_g0("swap the plates of the black cup and the blue cup, start with the blue cup"),
-            TaskGoal::SwapCups,
+            TaskFamily::SwapCups,
         ),
     ] {
         let report = check(&source(file), &g0, task);
@@ -118,7 +118,7 @@ fn an_off_by_one_in_the_swap_plan_misses_the_goal() {
     let report = check(
         &broken,
         &swap_g0("swap the cups, start with the black cup"),
-        TaskGoal::SwapCups,
+        TaskFamily::SwapCups,
     );
     assert_eq!(
         failed(&report),
@@ -144,7 +144,7 @@ fn a_planner_without_task_memory_repeats_itself() {
     let report = check(
         &broken,
         &swap_g0("swap the cups, start with the black cup"),
-        TaskGoal::SwapCups,
+        TaskFamily::SwapCups,
     );
     let f = failed(&report);
     assert!(
@@ -164,7 +164,7 @@ fn a_wrong_buffer_plate_is_not_executable() {
     let report = check(
         &broken,
         &swap_g0("swap the cups, start with the black cup"),
-        TaskGoal::SwapCups,
+        TaskFamily::SwapCups,
     );
     let f = failed(&report);
     assert!(f.contains(&"subtasks_executable"), "{f:?}");
@@ -186,7 +186,7 @@ fn the_wrong_first_cup_and_unknown_ids_are_caught() {
     let report = check(
         &broken,
         &swap_g0("swap the cups, start with the black cup"),
-        TaskGoal::SwapCups,
+        TaskFamily::SwapCups,
     );
     let goal = report
         .checks
@@ -199,7 +199,7 @@ fn the_wrong_first_cup_and_unknown_ids_are_caught() {
     );
 
     let ghost = "def policy(graph):\n    return ('pick up the ghost', ['ghost_1'])\n";
-    let report = check(ghost, &pnp_g0(), TaskGoal::PickPlaceTwice);
+    let report = check(ghost, &pnp_g0(), TaskFamily::PickPlaceTwice);
     assert!(
         failed(&report).contains(&"relevant_ids_exist"),
         "{report:#?}"

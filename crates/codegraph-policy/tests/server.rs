@@ -19,7 +19,7 @@ struct Counter {
 }
 
 impl Handler for Counter {
-    fn infer(&mut self, request: Value) -> Result<Value, String> {
+    fn infer(&mut self, request: Value) -> Result<Value, codegraph_policy::HandlerError> {
         self.n += 1;
         std::thread::sleep(Duration::from_millis(self.sleep_ms));
         if request.get("fail").is_some() {

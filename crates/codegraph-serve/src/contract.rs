@@ -146,11 +146,7 @@ pub fn from_json(json: &serde_json::Value) -> Value {
             .map_or_else(|| Value::Float(n.as_f64().unwrap_or(f64::NAN)), Value::Int),
         J::String(s) => Value::Str(s.clone()),
         J::Array(items) => Value::Array(items.iter().map(from_json).collect()),
-        J::Object(map) => Value::Map(
-            map.iter()
-                .map(|(k, v)| (k.clone(), from_json(v)))
-                .collect(),
-        ),
+        J::Object(map) => Value::Map(map.iter().map(|(k, v)| (k.clone(), from_json(v))).collect()),
     }
 }
 

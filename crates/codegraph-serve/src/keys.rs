@@ -86,4 +86,3 @@ impl ViewKeys {
             .find(|k| request.get(&k.views[0].1).is_some())
     }
 }
-

@@ -65,7 +65,11 @@ pub fn image_of<'a>(request: &'a Value, key: &str) -> Result<ImageRef<'a>, Reque
             "a uint8 (H, W, 3) image",
             format!("dtype {} shape {:?}", a.dtype.numpy_str(), a.shape),
         )),
-        Some(other) => Err(wrong(key, "a uint8 (H, W, 3) image", format!("a {}", other.kind()))),
+        Some(other) => Err(wrong(
+            key,
+            "a uint8 (H, W, 3) image",
+            format!("a {}", other.kind()),
+        )),
         None => Err(RequestError::Missing {
             key: key.to_owned(),
             hint: "a uint8 (H, W, 3) image".into(),
@@ -79,7 +83,10 @@ fn id_list(seg: &Value, key: &str, field: &str) -> Result<Vec<u32>, RequestError
         if v.is_finite() && v >= 0.0 && v.fract() == 0.0 && v <= f64::from(u32::MAX) {
             Ok(v as u32)
         } else {
-            Err(invalid(&path, format!("bad id {v} (ids are non-negative ints)")))
+            Err(invalid(
+                &path,
+                format!("bad id {v} (ids are non-negative ints)"),
+            ))
         }
     };
     match seg.get(field) {
@@ -87,8 +94,14 @@ fn id_list(seg: &Value, key: &str, field: &str) -> Result<Vec<u32>, RequestError
         Some(Value::Array(items)) => items
             .iter()
             .map(|v| match v {
-                Value::Int(i) => u32::try_from(*i).map_err(|_| invalid(&path, format!("bad id {i}"))),
-                other => Err(wrong(&path, "a list of int ids", format!("a {} in it", other.kind()))),
+                Value::Int(i) => {
+                    u32::try_from(*i).map_err(|_| invalid(&path, format!("bad id {i}")))
+                }
+                other => Err(wrong(
+                    &path,
+                    "a list of int ids",
+                    format!("a {} in it", other.kind()),
+                )),
             })
             .collect(),
         Some(Value::NdArray(a)) if matches!(a.dtype, DType::U8 | DType::I32 | DType::I64) => {
@@ -116,13 +129,22 @@ fn id_image(a: &NdArray) -> Option<Vec<u32>> {
         _ => a
             .data
             .chunks_exact(8)
-            .map(|c| convert(i64::from_le_bytes([c[0], c[1], c[2], c[3], c[4], c[5], c[6], c[7]])))
+            .map(|c| {
+                convert(i64::from_le_bytes([
+                    c[0], c[1], c[2], c[3], c[4], c[5], c[6], c[7],
+                ]))
+            })
             .collect(),
     }
 }
 
 /// One view's detections and robot mask from its `codegraph/segmentation` entry.
-pub fn segment_view(view: &ViewId, key: &str, image: ImageRef<'_>, seg: &Value) -> Result<Segmented> {
+pub fn segment_view(
+    view: &ViewId,
+    key: &str,
+    image: ImageRef<'_>,
+    seg: &Value,
+) -> Result<Segmented> {
     let path = format!("{SEGMENTATION_KEY}.{key}");
     if !matches!(seg, Value::Map(_)) {
         return Err(wrong(&path, "a dict", format!("a {}", seg.kind())).into());
@@ -131,13 +153,25 @@ pub fn segment_view(view: &ViewId, key: &str, image: ImageRef<'_>, seg: &Value) 
         None => Vec::new(),
         Some(v @ Value::Array(_)) => decode(&format!("{path}.objects"), v)?,
         Some(other) => {
-            return Err(wrong(&format!("{path}.objects"), "a list", format!("a {}", other.kind())).into())
+            return Err(wrong(
+                &format!("{path}.objects"),
+                "a list",
+                format!("a {}", other.kind()),
+            )
+            .into())
         }
     };
-    let (robot, gripper) = (id_list(seg, &path, "robot")?, id_list(seg, &path, "gripper")?);
+    let (robot, gripper) = (
+        id_list(seg, &path, "robot")?,
+        id_list(seg, &path, "gripper")?,
+    );
     let listed = objects.len() + robot.len() + gripper.len();
     if listed > 4 * MAX_LISTED_IDS {
-        return Err(invalid(&path, format!("lists {listed} ids; at most {MAX_LISTED_IDS} distinct are accepted")).into());
+        return Err(invalid(
+            &path,
+            format!("lists {listed} ids; at most {MAX_LISTED_IDS} distinct are accepted"),
+        )
+        .into());
     }
     let (width, height) = (image.width(), image.height());
     let ids = match seg.get("ids") {
@@ -146,7 +180,12 @@ pub fn segment_view(view: &ViewId, key: &str, image: ImageRef<'_>, seg: &Value) 
                 id_image(a).ok_or_else(|| invalid(format!("{path}.ids"), "negative instance id"))?
             }
             other => {
-                return Err(wrong(&format!("{path}.ids"), "an integer array", other.numpy_str()).into())
+                return Err(wrong(
+                    &format!("{path}.ids"),
+                    "an integer array",
+                    other.numpy_str(),
+                )
+                .into())
             }
         },
         Some(Value::NdArray(a)) => {
@@ -167,13 +206,28 @@ pub fn segment_view(view: &ViewId, key: &str, image: ImageRef<'_>, seg: &Value) 
     let mut infos = Vec::with_capacity(objects.len());
     for o in objects {
         if o.label.trim().is_empty() {
-            return Err(invalid(format!("{path}.objects"), format!("object {} has an empty label", o.id)).into());
+            return Err(invalid(
+                format!("{path}.objects"),
+                format!("object {} has an empty label", o.id),
+            )
+            .into());
         }
         if o.score.is_some_and(|s| !(0.0..=1.0).contains(&s)) {
-            return Err(invalid(format!("{path}.objects"), format!("object {} score must be in [0, 1]", o.id)).into());
+            return Err(invalid(
+                format!("{path}.objects"),
+                format!("object {} score must be in [0, 1]", o.id),
+            )
+            .into());
         }
-        if o.embedding.as_ref().is_some_and(|e| e.iter().any(|x| !x.is_finite())) {
-            return Err(invalid(format!("{path}.objects"), format!("object {} embedding has a NaN or infinity", o.id)).into());
+        if o.embedding
+            .as_ref()
+            .is_some_and(|e| e.iter().any(|x| !x.is_finite()))
+        {
+            return Err(invalid(
+                format!("{path}.objects"),
+                format!("object {} embedding has a NaN or infinity", o.id),
+            )
+            .into());
         }
         infos.push(InstanceInfo {
             id: o.id,

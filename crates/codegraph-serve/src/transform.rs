@@ -247,6 +247,11 @@ impl Transform for CodeGraphTransform {
 }
 
 impl CodeGraphTransform {
+    /// The view keys in use (`None` until detected from the first request).
+    pub fn keys(&self) -> Option<&ViewKeys> {
+        self.keys.as_ref()
+    }
+
     /// The graph of the current task.
     pub fn graph(&self) -> Option<&SemanticGraph> {
         self.episode.as_ref().map(|t| t.tracker.graph())
@@ -266,13 +271,14 @@ impl CodeGraphTransform {
                 hint: "the instruction, a str".into(),
             })?
             .to_owned();
-        let segmentation = request
-            .remove(SEGMENTATION_KEY)
-            .ok_or_else(|| RequestError::Missing {
-                key: SEGMENTATION_KEY.into(),
-                hint: "send per-image instance-id images (no built-in segmenter is configured)"
-                    .into(),
-            })?;
+        let segmentation =
+            request
+                .remove(SEGMENTATION_KEY)
+                .ok_or_else(|| RequestError::Missing {
+                    key: SEGMENTATION_KEY.into(),
+                    hint: "send per-image instance-id images (no built-in segmenter is configured)"
+                        .into(),
+                })?;
         let gripper_closed = match take_bool(request, GRIPPER_KEY)? {
             Some(closed) => closed,
             None => droid_gripper_closed(request),
@@ -296,12 +302,10 @@ impl CodeGraphTransform {
         let mut robots = Vec::new();
         for (view, key) in &keys.views {
             let image = image_of(request, key)?;
-            let seg = segmentation
-                .get(key)
-                .ok_or_else(|| RequestError::Missing {
-                    key: format!("{SEGMENTATION_KEY}.{key}"),
-                    hint: "the segmentation of that image".into(),
-                })?;
+            let seg = segmentation.get(key).ok_or_else(|| RequestError::Missing {
+                key: format!("{SEGMENTATION_KEY}.{key}"),
+                hint: "the segmentation of that image".into(),
+            })?;
             let segmented = segment_view(view, key, image, seg)?;
             views.push(segmented.detections);
             robots.push(segmented.robot);
@@ -423,4 +427,3 @@ impl CodeGraphTransform {
         })
     }
 }
-

@@ -44,6 +44,9 @@ fn control_tick_ik(bencher: divan::Bencher<'_, '_>) {
 
 #[divan::bench(args = ["pick-place-twice", "place-and-stack", "swap-cups-black"])]
 fn scripted_episode(bencher: divan::Bencher<'_, '_>, task: &str) {
-    let task = TaskKind::ALL.into_iter().find(|t| t.name() == task).unwrap();
+    let task = TaskKind::ALL
+        .into_iter()
+        .find(|t| t.name() == task)
+        .unwrap();
     bencher.bench_local(|| common::solve(task, 0, SimConfig::default()).unwrap());
 }

@@ -455,8 +455,7 @@ mod tests {
             (object.class.as_str(), destination.colour, inside),
             ("cube", Some(Colour::Green), true)
         );
-        let Ok(Targets::Place { inside, .. }) =
-            targets("stack the blue cup on the green cup")
+        let Ok(Targets::Place { inside, .. }) = targets("stack the blue cup on the green cup")
         else {
             panic!()
         };

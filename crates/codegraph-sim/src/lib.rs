@@ -18,6 +18,7 @@ mod sim;
 mod tasks;
 
 pub use camera::{Camera, Intrinsics};
+pub use codegraph_tasks::{TaskFamily, TaskSelection};
 pub use error::{Result, SimError};
 pub use executor::{targets, ExecutorView, ObjectRef, ScriptedExecutor, Targets, CHUNK};
 pub use image::{id_colour, rgb_png};
@@ -37,5 +38,4 @@ pub use sim::{
     shoulder_camera, wrist_camera, Action, GripperCommand, Observation, Placement, Proprio, Sim,
     SimConfig, CONTROL_HZ,
 };
-pub use codegraph_tasks::{TaskFamily, TaskSelection};
 pub use tasks::{progress, Progress};

@@ -303,10 +303,14 @@ mod tests {
             let json = serde_json::to_string(&k).unwrap_or_default();
             assert_eq!(json, format!("\"{}\"", k.name()));
             assert_eq!(serde_json::from_str::<TaskKind>(&json).ok(), Some(k));
-            assert_eq!(TaskSelection::parse(k.name()).map(TaskSelection::kinds), Ok(match k.family() {
-                TaskFamily::SwapCups if k.name() == "swap-cups" => k.family().variants().to_vec(),
-                _ => vec![k],
-            }));
+            assert_eq!(
+                TaskSelection::parse(k.name()).map(TaskSelection::kinds),
+                Ok(match k.family() {
+                    TaskFamily::SwapCups if k.name() == "swap-cups" =>
+                        k.family().variants().to_vec(),
+                    _ => vec![k],
+                })
+            );
         }
         // Logs written before the registry used the Rust variant names.
         assert_eq!(
@@ -314,7 +318,10 @@ mod tests {
             Some(TaskKind::SwapCupsBlueFirst)
         );
         for name in TaskSelection::NAMES {
-            assert_eq!(TaskSelection::parse(name).map(TaskSelection::name), Ok(name));
+            assert_eq!(
+                TaskSelection::parse(name).map(TaskSelection::name),
+                Ok(name)
+            );
         }
         assert!(TaskSelection::parse("swap").is_err());
     }
@@ -324,10 +331,19 @@ mod tests {
         let swap = TaskSelection::parse("swap-cups").unwrap_or(TaskSelection::All);
         assert_eq!(swap.kinds(), TaskFamily::SwapCups.variants());
         assert_eq!(TaskSelection::All.kinds(), TaskKind::ALL);
-        assert_eq!(swap.kind_for(TaskFamily::SwapCups, 0), TaskKind::SwapCupsBlackFirst);
-        assert_eq!(swap.kind_for(TaskFamily::SwapCups, 1), TaskKind::SwapCupsBlueFirst);
+        assert_eq!(
+            swap.kind_for(TaskFamily::SwapCups, 0),
+            TaskKind::SwapCupsBlackFirst
+        );
+        assert_eq!(
+            swap.kind_for(TaskFamily::SwapCups, 1),
+            TaskKind::SwapCupsBlueFirst
+        );
         let blue = TaskSelection::Kind(TaskKind::SwapCupsBlueFirst);
-        assert_eq!(blue.kind_for(TaskFamily::SwapCups, 0), TaskKind::SwapCupsBlueFirst);
+        assert_eq!(
+            blue.kind_for(TaskFamily::SwapCups, 0),
+            TaskKind::SwapCupsBlueFirst
+        );
         for k in TaskKind::ALL {
             assert!(k.family().variants().contains(&k));
             assert!(k.reference_planner().source.contains("def policy"));

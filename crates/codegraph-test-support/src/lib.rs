@@ -1,1 +1,280 @@
-//! Dev-only helpers for the tests.
+//! Dev-only helpers shared by CodeGraph's test suites (never a dependency of a library):
+//! - [`FakeChat`]: an OpenAI-compatible chat endpoint on 127.0.0.1 that answers scripted
+//!   replies and records the request bodies;
+//! - [`Recorder`] / [`recorder`] and [`dies_after_one`]: fake openpi upstreams;
+//! - [`TempDir`]: a fresh directory, removed on drop;
+//! - [`repo`] and [`shared`]: the repository root and `../shared` (fixtures, models), with
+//!   [`shared_or_skip`] printing why a test that needs them does nothing.
+
+#![allow(clippy::unwrap_used, clippy::expect_used, missing_docs)]
+
+use codegraph_policy::{
+    decode, encode, CodecLimits, Handler, HandlerError, NdArray, Server, ServerConfig,
+    ServerHandle, Service, Value,
+};
+use std::io::{BufRead, BufReader, Read, Write};
+use std::net::TcpListener;
+use std::path::{Path, PathBuf};
+use std::sync::atomic::{AtomicUsize, Ordering};
+use std::sync::{Arc, Mutex};
+use std::time::Duration;
+
+/// One scripted HTTP answer.
+#[derive(Clone, Debug)]
+pub struct Reply {
+    /// HTTP status.
+    pub status: u16,
+    /// JSON body.
+    pub body: String,
+    /// Delay before answering, milliseconds.
+    pub delay_ms: u64,
+}
+
+impl Reply {
+    /// A 200 chat completion whose message is `content`.
+    pub fn completion(content: &str) -> Self {
+        Self {
+            status: 200,
+            body: serde_json::json!({"choices": [{"message": {"role": "assistant", "content": content}}]})
+                .to_string(),
+            delay_ms: 0,
+        }
+    }
+
+    /// Any status and body.
+    pub fn raw(status: u16, body: impl Into<String>) -> Self {
+        Self {
+            status,
+            body: body.into(),
+            delay_ms: 0,
+        }
+    }
+
+    /// The same reply after `ms` milliseconds.
+    #[must_use]
+    pub fn delayed(mut self, ms: u64) -> Self {
+        self.delay_ms = ms;
+        self
+    }
+}
+
+/// A fenced Python block, as an LLM would answer.
+pub fn fenced(code: &str) -> String {
+    format!("Here is the planner.\n```python\n{code}```\n")
+}
+
+/// An OpenAI-compatible endpoint on 127.0.0.1 answering scripted replies in order (the last
+/// repeats), one thread per connection so a slow reply holds nothing else up.
+#[derive(Debug)]
+pub struct FakeChat {
+    /// `http://127.0.0.1:PORT/v1`.
+    pub url: String,
+    requests: Arc<Mutex<Vec<String>>>,
+}
+
+impl FakeChat {
+    /// Starts serving `replies` (at least one).
+    pub fn start(replies: Vec<Reply>) -> Self {
+        assert!(!replies.is_empty(), "FakeChat needs a reply");
+        let listener = TcpListener::bind("127.0.0.1:0").unwrap();
+        let url = format!("http://{}/v1", listener.local_addr().unwrap());
+        let requests = Arc::new(Mutex::new(Vec::new()));
+        let log = Arc::clone(&requests);
+        let next = Arc::new(AtomicUsize::new(0));
+        std::thread::spawn(move || {
+            for stream in listener.incoming() {
+                let Ok(mut stream) = stream else { return };
+                let (log, replies, next) = (Arc::clone(&log), replies.clone(), Arc::clone(&next));
+                std::thread::spawn(move || {
+                    let Ok(clone) = stream.try_clone() else {
+                        return;
+                    };
+                    let mut reader = BufReader::new(clone);
+                    let mut length = 0usize;
+                    loop {
+                        let mut line = String::new();
+                        if reader.read_line(&mut line).unwrap_or(0) == 0 || line == "\r\n" {
+                            break;
+                        }
+                        if let Some(v) = line.to_ascii_lowercase().strip_prefix("content-length:") {
+                            length = v.trim().parse().unwrap_or(0);
+                        }
+                    }
+                    let mut body = vec![0u8; length];
+                    let _ = reader.read_exact(&mut body);
+                    log.lock()
+                        .unwrap()
+                        .push(String::from_utf8_lossy(&body).into_owned());
+                    let i = next.fetch_add(1, Ordering::SeqCst);
+                    let reply = replies[i.min(replies.len() - 1)].clone();
+                    std::thread::sleep(Duration::from_millis(reply.delay_ms));
+                    let _ = write!(
+                        stream,
+                        "HTTP/1.1 {} X\r\nContent-Type: application/json\r\nContent-Length: {}\r\nConnection: close\r\n\r\n{}",
+                        reply.status,
+                        reply.body.len(),
+                        reply.body
+                    );
+                });
+            }
+        });
+        Self { url, requests }
+    }
+
+    /// Always answers `content` as a completion.
+    pub fn answering(content: &str) -> Self {
+        Self::start(vec![Reply::completion(content)])
+    }
+
+    /// The request bodies so far.
+    pub fn requests(&self) -> Vec<String> {
+        self.requests.lock().unwrap().clone()
+    }
+
+    /// How many requests it has answered (or is answering).
+    pub fn calls(&self) -> usize {
+        self.requests.lock().unwrap().len()
+    }
+}
+
+/// Requests seen by a [`Recorder`].
+pub type Seen = Arc<Mutex<Vec<Value>>>;
+
+/// A fake VLA upstream: records each request, answers `(10, 7)` actions filled with the
+/// request's number (1, 2, ...) and a `policy_timing`.
+#[derive(Debug, Default)]
+pub struct Recorder {
+    seen: Seen,
+}
+
+impl Service for Recorder {
+    fn connect(&self) -> (Value, Box<dyn Handler>) {
+        (
+            Value::Map(vec![("model".into(), Value::Str("recorder".into()))]),
+            Box::new(Recorder {
+                seen: Arc::clone(&self.seen),
+            }),
+        )
+    }
+}
+
+impl Handler for Recorder {
+    fn infer(&mut self, request: Value) -> Result<Value, HandlerError> {
+        let mut seen = self.seen.lock().unwrap();
+        seen.push(request);
+        let n = seen.len() as f64;
+        Ok(Value::Map(vec![
+            (
+                "actions".into(),
+                Value::NdArray(NdArray::from_f64(vec![10, 7], &[n; 70])),
+            ),
+            (
+                "policy_timing".into(),
+                Value::Map(vec![("infer_ms".into(), Value::Float(1.0))]),
+            ),
+        ]))
+    }
+}
+
+/// Starts a [`Recorder`] on 127.0.0.1.
+pub fn recorder() -> (ServerHandle, Seen) {
+    let seen = Seen::default();
+    let server = spawn(Recorder {
+        seen: Arc::clone(&seen),
+    });
+    (server, seen)
+}
+
+/// Serves `service` on 127.0.0.1 (an ephemeral port) with default settings.
+pub fn spawn(service: impl Service + 'static) -> ServerHandle {
+    Server::bind("127.0.0.1:0", Arc::new(service), ServerConfig::default())
+        .and_then(Server::spawn)
+        .unwrap()
+}
+
+/// An upstream that answers one request, then drops the connection and stops listening.
+pub fn dies_after_one() -> String {
+    let listener = TcpListener::bind("127.0.0.1:0").unwrap();
+    let url = format!("ws://{}", listener.local_addr().unwrap());
+    std::thread::spawn(move || {
+        let (stream, _) = listener.accept().unwrap();
+        drop(listener);
+        let mut ws = tungstenite::accept(stream).unwrap();
+        ws.send(tungstenite::Message::binary(encode(&Value::Map(vec![]))))
+            .unwrap();
+        if let Ok(tungstenite::Message::Binary(bytes)) = ws.read() {
+            decode(&bytes, &CodecLimits::default()).unwrap();
+            let reply = Value::Map(vec![(
+                "actions".into(),
+                Value::NdArray(NdArray::from_f64(vec![10, 7], &[0.0; 70])),
+            )]);
+            ws.send(tungstenite::Message::binary(encode(&reply)))
+                .unwrap();
+        }
+    });
+    url
+}
+
+/// A fresh directory under the system temp dir, removed (with its contents) on drop.
+#[derive(Debug)]
+pub struct TempDir(PathBuf);
+
+impl TempDir {
+    /// `codegraph-{name}-{pid}-{n}`, empty.
+    pub fn new(name: &str) -> Self {
+        static N: AtomicUsize = AtomicUsize::new(0);
+        let path = std::env::temp_dir().join(format!(
+            "codegraph-{name}-{}-{}",
+            std::process::id(),
+            N.fetch_add(1, Ordering::SeqCst)
+        ));
+        let _ = std::fs::remove_dir_all(&path);
+        std::fs::create_dir_all(&path).unwrap();
+        Self(path)
+    }
+
+    /// Its path.
+    pub fn path(&self) -> &Path {
+        &self.0
+    }
+
+    /// A path inside it.
+    pub fn join(&self, name: &str) -> PathBuf {
+        self.0.join(name)
+    }
+
+    /// Writes a file inside it; returns its path.
+    pub fn write(&self, name: &str, text: &str) -> PathBuf {
+        let path = self.join(name);
+        std::fs::write(&path, text).unwrap();
+        path
+    }
+}
+
+impl Drop for TempDir {
+    fn drop(&mut self) {
+        let _ = std::fs::remove_dir_all(&self.0);
+    }
+}
+
+/// The repository root.
+pub fn repo() -> PathBuf {
+    PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("../..")
+}
+
+/// `../shared` beside the repository (fixtures, models, images).
+pub fn shared() -> PathBuf {
+    repo().join("../shared")
+}
+
+/// `shared()/rel` if it exists; otherwise prints why the calling test does nothing and returns
+/// `None`.
+pub fn shared_or_skip(rel: &str) -> Option<PathBuf> {
+    let path = shared().join(rel);
+    if path.exists() {
+        Some(path)
+    } else {
+        println!("skipped: {} is absent", path.display());
+        None
+    }
+}

@@ -118,9 +118,9 @@ pub(crate) struct DemoArgs {
 
 #[derive(Debug, clap::Args)]
 pub(crate) struct EvalArgs {
-    /// A task, a task group (swap-cups = both variants) or all.
-    #[arg(long, value_enum, default_value = "all")]
-    pub(crate) task: TaskSelection,
+    /// Tasks, task groups (swap-cups = both variants) or all; comma-separated lists work too.
+    #[arg(long, value_enum, value_delimiter = ',', default_value = "all")]
+    pub(crate) task: Vec<TaskSelection>,
     /// codegraph | markovian | no-mask | all (comma-separated lists work too)
     #[arg(long, default_value = "all")]
     pub(crate) method: String,

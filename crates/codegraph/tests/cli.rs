@@ -19,9 +19,12 @@ fn codegraph(args: &[&str]) -> (String, String, i32) {
 #[test]
 fn demo_writes_the_report_and_pictures() {
     let dir = std::env::temp_dir().join(format!("codegraph-demo-{}", std::process::id()));
-    let (_, stderr, code) =
+    let (stdout, stderr, code) =
         codegraph(&["demo", "--episodes", "1", "--out", &dir.to_string_lossy()]);
     assert_eq!(code, 0, "{stderr}");
+    // The table is the result: on stdout (so `codegraph demo > table.md` keeps it).
+    assert!(stdout.contains("| swap-cups | codegraph | 1 |"), "{stdout}");
+    assert!(!stderr.contains("| swap-cups |"), "{stderr}");
     let mut names: Vec<String> = std::fs::read_dir(&dir)
         .unwrap()
         .map(|e| e.unwrap().file_name().to_string_lossy().into_owned())
@@ -59,10 +62,7 @@ fn eval_json_reports_each_task_and_method() {
         "--json",
     ]);
     assert_eq!(code, 0, "{stderr}");
-    assert!(
-        stderr.contains("| pick-place-twice | codegraph |"),
-        "markdown table on stderr: {stderr}"
-    );
+    // --json: stdout is one JSON document, nothing else.
     let doc: serde_json::Value = serde_json::from_str(&stdout).unwrap();
     let rows = doc["rows"].as_array().unwrap();
     assert_eq!(rows.len(), 2);
@@ -79,9 +79,28 @@ fn eval_json_reports_each_task_and_method() {
     }
     assert_eq!(rows[0]["success_rate"], 1.0);
     assert_eq!(rows[1]["method"], "markovian");
+    let (stdout, stderr, code) = codegraph(&[
+        "eval",
+        "--task",
+        "place-and-stack",
+        "--method",
+        "codegraph",
+        "--episodes",
+        "1",
+    ]);
+    assert_eq!(code, 0, "{stderr}");
+    assert!(
+        stdout.starts_with("| task | method |"),
+        "table on stdout: {stdout}"
+    );
     let (_, stderr, code) = codegraph(&["eval", "--method", "oracle"]);
     assert_eq!(code, 1);
     assert!(stderr.contains("unknown method `oracle`"), "{stderr}");
+    for zero in ["--episodes", "--threads"] {
+        let (_, stderr, code) = codegraph(&["eval", zero, "0"]);
+        assert_eq!(code, 2, "{zero} 0");
+        assert!(stderr.contains("must be at least 1"), "{stderr}");
+    }
 }
 
 #[test]
@@ -137,15 +156,9 @@ fn plan_human_output_with_memory() {
         "--in-process",
     ]);
     assert_eq!(code, 0, "{stderr}");
-    let stable = stdout
-        .lines()
-        .filter(|l| !l.starts_with("elapsed:"))
-        .collect::<Vec<_>>()
-        .join(
-            "
-",
-        );
-    insta::assert_snapshot!(stable);
+    insta::with_settings!({filters => vec![(r"elapsed: .*", "elapsed: [time]")]}, {
+        insta::assert_snapshot!(stdout);
+    });
 }
 
 #[test]
@@ -223,8 +236,22 @@ fn sim_render_writes_both_views() {
         "--out",
         &dir.to_string_lossy(),
     ]);
-    assert_eq!(code, 1);
-    assert!(stderr.contains("unknown task `juggle`"), "{stderr}");
+    assert_eq!(code, 2);
+    assert!(
+        stderr.contains("invalid value 'juggle'") && stderr.contains("swap-cups"),
+        "{stderr}"
+    );
+    // A group renders every variant.
+    let (_, stderr, code) = codegraph(&[
+        "sim",
+        "render",
+        "--task",
+        "swap-cups",
+        "--out",
+        &dir.join("group").to_string_lossy(),
+    ]);
+    assert_eq!(code, 0, "{stderr}");
+    assert_eq!(std::fs::read_dir(dir.join("group")).unwrap().count(), 8);
     let _ = std::fs::remove_dir_all(&dir);
 }
 

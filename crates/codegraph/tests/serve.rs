@@ -5,95 +5,18 @@
 
 #![allow(clippy::unwrap_used)]
 
-use codegraph_policy::{
-    decode, encode, ClientConfig, CodecLimits, Handler, NdArray, PolicyClient, Server,
-    ServerConfig, ServerHandle, Service, Value,
-};
-use codegraph_runtime::ground_truth_request;
+use codegraph_eval::ground_truth_request;
+use codegraph_policy::{encode, ClientConfig, NdArray, PolicyClient, Value};
 use codegraph_sim::{Sim, SimConfig, TaskKind, OBJECT_ID_BASE, ROBOT_ID_BASE, TABLE_ID};
+use codegraph_test_support::{dies_after_one, recorder, repo};
 use std::io::{BufRead, BufReader, Read, Write};
 use std::net::{TcpListener, TcpStream};
-use std::path::PathBuf;
 use std::process::{Child, Command, Stdio};
-use std::sync::{Arc, Mutex};
 use std::time::Duration;
 use tungstenite::Message;
 
 /// A Python interpreter with openpi-client 0.1.2 installed.
 const OPENPI_PYTHON: &str = "CODEGRAPH_OPENPI_PYTHON";
-
-type Seen = Arc<Mutex<Vec<Value>>>;
-
-/// The upstream VLA: records each request, answers `(10, 7)` actions.
-struct Recorder {
-    seen: Seen,
-}
-
-impl Service for Recorder {
-    fn connect(&self) -> (Value, Box<dyn Handler>) {
-        (
-            Value::Map(vec![("model".into(), Value::Str("recorder".into()))]),
-            Box::new(Recorder {
-                seen: Arc::clone(&self.seen),
-            }),
-        )
-    }
-}
-
-impl Handler for Recorder {
-    fn infer(&mut self, request: Value) -> Result<Value, String> {
-        let mut seen = self.seen.lock().unwrap();
-        seen.push(request);
-        let n = seen.len() as f64;
-        Ok(Value::Map(vec![
-            (
-                "actions".into(),
-                Value::NdArray(NdArray::from_f64(vec![10, 7], &[n; 70])),
-            ),
-            (
-                "policy_timing".into(),
-                Value::Map(vec![("infer_ms".into(), Value::Float(1.0))]),
-            ),
-        ]))
-    }
-}
-
-fn recorder() -> (ServerHandle, Seen) {
-    let seen = Seen::default();
-    let server = Server::bind(
-        "127.0.0.1:0",
-        Arc::new(Recorder {
-            seen: Arc::clone(&seen),
-        }),
-        ServerConfig::default(),
-    )
-    .unwrap()
-    .spawn()
-    .unwrap();
-    (server, seen)
-}
-
-/// An upstream that answers one request, then drops the connection and stops listening.
-fn dies_after_one() -> String {
-    let listener = TcpListener::bind("127.0.0.1:0").unwrap();
-    let url = format!("ws://{}", listener.local_addr().unwrap());
-    std::thread::spawn(move || {
-        let (stream, _) = listener.accept().unwrap();
-        drop(listener);
-        let mut ws = tungstenite::accept(stream).unwrap();
-        ws.send(Message::binary(encode(&Value::Map(vec![]))))
-            .unwrap();
-        if let Ok(Message::Binary(bytes)) = ws.read() {
-            decode(&bytes, &CodecLimits::default()).unwrap();
-            let reply = Value::Map(vec![(
-                "actions".into(),
-                Value::NdArray(NdArray::from_f64(vec![10, 7], &[0.0; 70])),
-            )]);
-            ws.send(Message::binary(encode(&reply))).unwrap();
-        }
-    });
-    url
-}
 
 /// A running `codegraph serve`; killed on drop.
 struct Serve {
@@ -107,10 +30,6 @@ impl Drop for Serve {
         let _ = self.child.kill();
         let _ = self.child.wait();
     }
-}
-
-fn repo() -> PathBuf {
-    PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("../..")
 }
 
 fn serve(upstream: &str) -> Serve {
@@ -247,17 +166,16 @@ fn the_upstream_sees_masked_images_and_the_subtask() {
         assert_forwarded_clean(s, &obs, &sim);
     }
     drop(seen);
-    // The wire contract of the response entry and the metadata (timings blanked).
+    // The wire contract of the response entry and the metadata (what varies filtered).
     let response = client.infer(&request).unwrap();
-    let mut entry = response.get("codegraph").unwrap().clone();
-    if let Some(Value::Map(timings)) = entry.get_mut("timing_ms") {
-        for (_, v) in timings.iter_mut() {
-            *v = Value::Float(0.0);
-        }
-    }
-    let contract = format!("metadata: {:?}\nentry: {entry:?}", client.metadata())
-        .replace(&upstream.url(), "ws://UPSTREAM");
-    insta::assert_snapshot!(contract);
+    let entry = response.get("codegraph").unwrap();
+    let contract = format!("metadata: {:?}\nentry: {entry:?}", client.metadata());
+    insta::with_settings!({filters => vec![
+        (r"Float\([0-9.e+-]+\)", "Float([ms])"),
+        (r"ws://127\.0\.0\.1:\d+", "ws://UPSTREAM"),
+    ]}, {
+        insta::assert_snapshot!(contract);
+    });
 }
 
 #[test]

@@ -196,7 +196,12 @@ impl Mask {
                 }
             }
         }
-        crate::image::encode_png(self.width, self.height, crate::image::PngColour::Grey, &pixels)
+        crate::image::encode_png(
+            self.width,
+            self.height,
+            crate::image::PngColour::Grey,
+            &pixels,
+        )
     }
 
     /// Decodes a PNG of any colour type and depth: a pixel is set when any colour channel is

@@ -19,7 +19,7 @@ pub(crate) fn run(args: &DemoArgs) -> anyhow::Result<()> {
         clutter: args.clutter,
         ..SimConfig::default()
     };
-    let configs = configs(TaskSelection::All, &Method::ALL, args.episodes, 0, &base);
+    let configs = configs(&[TaskSelection::All], &Method::ALL, args.episodes, 0, &base);
     eprintln!(
         "codegraph demo: {} episodes ({} tasks x {} methods x {}), clutter {}, {} threads",
         configs.len(),

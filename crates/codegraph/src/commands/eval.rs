@@ -2,10 +2,10 @@
 
 use crate::cli::{EvalArgs, ReplayArgs};
 use anyhow::{bail, Context};
-use codegraph_policy::{ClientConfig, PolicyClient};
 use codegraph_eval::{
     configs, markdown, run_many, table, EpisodeConfig, EpisodeResult, ExecutorSpec, Method, Row,
 };
+use codegraph_policy::{ClientConfig, PolicyClient};
 use codegraph_sim::{SegmentationNoise, SimConfig, TaskKind};
 use indicatif::{ProgressBar, ProgressStyle};
 use std::path::Path;
@@ -79,7 +79,7 @@ pub(crate) fn run(args: &EvalArgs) -> anyhow::Result<()> {
     base.max_steps = args.max_steps;
     base.keep_robot_visible = !args.hide_robot;
     base.executor = executor(args)?;
-    let configs = configs(args.task, &methods, args.episodes, args.seed, &base);
+    let configs = configs(&args.task, &methods, args.episodes, args.seed, &base);
     let log_dir = args.out.as_ref().map(|o| o.join("logs"));
     if let Some(dir) = &log_dir {
         std::fs::create_dir_all(dir).with_context(|| format!("cannot create {}", dir.display()))?;

@@ -6,7 +6,11 @@ use codegraph_planner::{verify, GraphView, PlannerLimits, WorkerPlanner};
 use codegraph_sim::{SimConfig, TaskSelection};
 
 pub(crate) fn run(args: &VerifyArgs) -> anyhow::Result<()> {
-    let Some(&family) = args.task.families().first().filter(|_| args.task != TaskSelection::All)
+    let Some(&family) = args
+        .task
+        .families()
+        .first()
+        .filter(|_| args.task != TaskSelection::All)
     else {
         bail!("--task all: verify checks one task's goal; name one");
     };
