@@ -1,4 +1,4 @@
-//! `cargo bench -p codegraph-runtime --bench serve`: what `codegraph serve` adds per request.
+//! `cargo bench -p codegraph-eval --bench serve`: what `codegraph serve` adds per request.
 //! A LIBERO-style request of two 320x240 views with their segmentation (Pick-and-Place Twice,
 //! clutter 4): the CodeGraph rewrite alone (perception from the id images, graph update,
 //! in-process planner, masking), the msgpack codec, and a loopback round trip to a trivial
@@ -10,9 +10,8 @@ use codegraph_policy::{
     decode, encode, ClientConfig, CodecLimits, Handler, NdArray, PolicyClient, Proxy, Server,
     ServerConfig, ServerHandle, Service, Transform, Value,
 };
-use codegraph_runtime::{
-    ground_truth_request, reference_planner, CodeGraphServe, PlannerSource, ServeConfig, ENTRY_KEY,
-};
+use codegraph_eval::ground_truth_request;
+use codegraph_serve::{CodeGraphServe, PlannerSource, ServeConfig, ENTRY_KEY};
 use codegraph_sim::{Sim, SimConfig, TaskKind};
 use std::sync::{Arc, OnceLock};
 
@@ -30,9 +29,9 @@ fn request() -> Value {
 }
 
 fn serve() -> CodeGraphServe {
-    let (name, source) = reference_planner(TaskKind::PickPlaceTwice);
+    let planner = TaskKind::PickPlaceTwice.reference_planner();
     CodeGraphServe::new(ServeConfig::new(
-        PlannerSource::File(name.into(), source.into()),
+        PlannerSource::File(planner.file.into(), planner.source.into()),
         None,
     ))
 }

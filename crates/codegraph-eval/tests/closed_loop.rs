@@ -152,11 +152,11 @@ fn replay_reproduces_a_logged_episode_and_spots_tampering() {
     assert!(report.divergence.unwrap().starts_with("step 0"));
     // The end record is part of what must be reproduced: a log without one, or with another
     // outcome, is not reproduced.
-    let unfinished: String = text
+    let unfinished = text
         .lines()
         .filter(|l| !l.starts_with("{\"end\""))
-        .map(|l| format!("{l}\n"))
-        .collect();
+        .collect::<Vec<_>>()
+        .join("\n");
     let report = codegraph_eval::replay(&unfinished, "ep.jsonl", None).unwrap();
     assert!(report.divergence.unwrap().contains("no end record"));
     let flipped = text.replace("\"success\":true", "\"success\":false");
