@@ -65,15 +65,17 @@ fn bench_scene_relations_are_the_intended_ones() {
 }
 
 #[test]
+#[ignore = "needs CODEGRAPH_PYTHON, a Python with numpy (.ci/run makes one and runs it)"]
 fn numpy_port_agrees() {
     let python = std::env::var("CODEGRAPH_PYTHON").unwrap_or_else(|_| "python3".into());
     let probe = std::process::Command::new(&python)
         .args(["-c", "import numpy"])
         .output();
-    if !probe.is_ok_and(|o| o.status.success()) {
-        println!("skipped: no numpy in `{python}` (set CODEGRAPH_PYTHON to a Python with numpy)");
-        return;
-    }
+    assert!(
+        probe.is_ok_and(|o| o.status.success()),
+        "no numpy in `{python}`: set CODEGRAPH_PYTHON to a Python with numpy \
+         (python3 -m venv .venv && .venv/bin/pip install -r bench/requirements.txt)"
+    );
     let dir = std::env::temp_dir().join(format!("codegraph-parity-{}", std::process::id()));
     scene::write(&dir).unwrap_or_else(|e| panic!("{e}"));
     let script = concat!(

@@ -6,11 +6,11 @@
 
 #![allow(missing_docs)]
 
+use codegraph_eval::ground_truth_request;
 use codegraph_policy::{
     decode, encode, ClientConfig, CodecLimits, Handler, NdArray, PolicyClient, Proxy, Server,
     ServerConfig, ServerHandle, Service, Transform, Value,
 };
-use codegraph_eval::ground_truth_request;
 use codegraph_serve::{CodeGraphServe, PlannerSource, ServeConfig, ENTRY_KEY};
 use codegraph_sim::{Sim, SimConfig, TaskKind};
 use std::sync::{Arc, OnceLock};

@@ -166,3 +166,29 @@ fn replay_reproduces_a_logged_episode_and_spots_tampering() {
     assert!(codegraph_eval::replay("{}", "x.jsonl", None).is_err());
     assert!(codegraph_eval::replay("", "x.jsonl", None).is_err());
 }
+
+#[test]
+fn every_log_line_validates_against_the_episode_log_schema() {
+    let validator = codegraph_test_support::schema("episode-log.v1.schema.json");
+    for (task, method) in [
+        (TaskKind::SwapCupsBlackFirst, Method::CodeGraph),
+        (TaskKind::PickPlaceTwice, Method::Markovian),
+    ] {
+        let mut log = Vec::new();
+        let mut config = EpisodeConfig::new(task, 3, method);
+        config.noise = Some(codegraph_sim::SegmentationNoise::default());
+        config.max_steps = 6;
+        run_episode(&config, Some(&mut log), None).unwrap();
+        let text = String::from_utf8(log).unwrap();
+        for line in text.lines() {
+            let value: serde_json::Value = serde_json::from_str(line).unwrap();
+            let errors = codegraph_test_support::schema_errors(&validator, &value);
+            assert!(errors.is_empty(), "{errors:?}\n{line:.300}");
+            // And the typed reader takes it.
+            serde_json::from_str::<codegraph_eval::EpisodeLogLine>(line).unwrap();
+        }
+    }
+    // The schema is not vacuous: a step without timings fails it.
+    let bad = serde_json::json!({"step": 0, "subtask": "pick up the cube", "relevant": [], "done": false, "task_memory": [], "graph": null});
+    assert!(!codegraph_test_support::schema_errors(&validator, &bad).is_empty());
+}

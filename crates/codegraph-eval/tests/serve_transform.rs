@@ -364,3 +364,44 @@ fn only_listed_ids_are_segmented_and_their_number_is_bounded() {
     }
     assert!(error(&mut transform(), r).contains("at most 256"));
 }
+
+#[test]
+fn the_wire_contracts_validate_against_their_schemas() {
+    use codegraph_serve::{to_json, ServeLogLine};
+    use codegraph_test_support::{schema, schema_errors};
+    // The segmentation a robot sends, for each image.
+    let r = request(TaskKind::SwapCupsBlueFirst);
+    let seg = schema("serve-segmentation.v1.schema.json");
+    let Some(Value::Map(per_image)) = r.get(SEGMENTATION_KEY) else {
+        panic!("no segmentation")
+    };
+    for (key, entry) in per_image {
+        let errors = schema_errors(&seg, &to_json(entry));
+        assert!(errors.is_empty(), "{key}: {errors:?}");
+    }
+    let bad = serde_json::json!({"ids": [0, 1], "objects": [{"id": 1}]});
+    assert!(!schema_errors(&seg, &bad).is_empty(), "a label is required");
+    // The response entry and the log line, as written.
+    let tmp = TempDir::new("serve-schema");
+    let (name, source) = reference_planner(TaskKind::SwapCupsBlueFirst);
+    let mut config = ServeConfig::new(PlannerSource::File(name.into(), source.into()), None);
+    config.log_dir = Some(tmp.path().to_owned());
+    let mut t = CodeGraphServe::new(config).transform();
+    let entry_schema = schema("serve-entry.v1.schema.json");
+    for _ in 0..2 {
+        let mut r = request(TaskKind::SwapCupsBlueFirst);
+        let entry = t.rewrite(&mut r).unwrap_or_else(|e| panic!("{e}"));
+        let json = serde_json::to_value(&entry).unwrap_or_else(|e| panic!("{e}"));
+        let errors = schema_errors(&entry_schema, &json);
+        assert!(errors.is_empty(), "{errors:?}");
+    }
+    let log_schema = schema("serve-log.v1.schema.json");
+    let text = std::fs::read_to_string(tmp.join("connection-0000.jsonl")).unwrap_or_default();
+    assert_eq!(text.lines().count(), 2);
+    for line in text.lines() {
+        let value: serde_json::Value = serde_json::from_str(line).unwrap_or_else(|e| panic!("{e}"));
+        let errors = schema_errors(&log_schema, &value);
+        assert!(errors.is_empty(), "{errors:?}");
+        serde_json::from_str::<ServeLogLine>(line).unwrap_or_else(|e| panic!("{e}"));
+    }
+}

@@ -278,3 +278,36 @@ pub fn shared_or_skip(rel: &str) -> Option<PathBuf> {
         None
     }
 }
+
+/// A validator for `schemas/{name}`, with every other schema of `schemas/` registered under its
+/// `$id` (so `$ref`s between them resolve offline).
+pub fn schema(name: &str) -> jsonschema::Validator {
+    let dir = repo().join("schemas");
+    let read = |path: &Path| -> serde_json::Value {
+        let text =
+            std::fs::read_to_string(path).unwrap_or_else(|e| panic!("{}: {e}", path.display()));
+        serde_json::from_str(&text).unwrap_or_else(|e| panic!("{}: {e}", path.display()))
+    };
+    let mut options = jsonschema::options();
+    for entry in std::fs::read_dir(&dir).unwrap() {
+        let path = entry.unwrap().path();
+        let doc = read(&path);
+        if let Some(id) = doc.get("$id").and_then(serde_json::Value::as_str) {
+            options = options.with_resource(
+                id.to_owned(),
+                jsonschema::Resource::from_contents(doc.clone()),
+            );
+        }
+    }
+    options
+        .build(&read(&dir.join(name)))
+        .unwrap_or_else(|e| panic!("{name}: {e}"))
+}
+
+/// Every error of `value` against `validator`, as text.
+pub fn schema_errors(validator: &jsonschema::Validator, value: &serde_json::Value) -> Vec<String> {
+    validator
+        .iter_errors(value)
+        .map(|e| format!("{} at {}", e, e.instance_path()))
+        .collect()
+}

@@ -1,7 +1,7 @@
 //! `codegraph serve` end to end: a robot client -> `codegraph serve` (the real binary) -> a
-//! recording upstream VLA written in Rust. The client is our Rust client and, when
-//! `CODEGRAPH_OPENPI_PYTHON` names a Python with `openpi-client==0.1.2` (`.ci/run` makes one),
-//! the real openpi client too.
+//! recording upstream VLA written in Rust. The client is our Rust client and, in an ignored
+//! test that `.ci/run` runs, the real openpi client (`CODEGRAPH_OPENPI_PYTHON` names a Python
+//! with `openpi-client==0.1.2`).
 
 #![allow(clippy::unwrap_used)]
 
@@ -290,13 +290,14 @@ fn python_client(python: &str, scenario: &str, url: &str) -> serde_json::Value {
 }
 
 #[test]
+#[ignore = "needs CODEGRAPH_OPENPI_PYTHON, a Python with openpi-client==0.1.2 (.ci/run makes one and runs it)"]
 fn the_real_openpi_client_drives_codegraph_serve() {
-    let Ok(python) = std::env::var(OPENPI_PYTHON) else {
-        eprintln!(
-            "skipped: set {OPENPI_PYTHON} to a Python with openpi-client==0.1.2 (.ci/run does)"
-        );
-        return;
-    };
+    let python = std::env::var(OPENPI_PYTHON).unwrap_or_else(|_| {
+        panic!(
+            "set {OPENPI_PYTHON} to a Python with openpi-client==0.1.2 \
+             (crates/codegraph/tests/openpi/requirements.txt)"
+        )
+    });
     let (request, obs, sim) = observation();
     drop(request);
 
