@@ -83,14 +83,17 @@ pub fn serve_worker(input: impl Read, mut output: impl Write) -> std::io::Result
                     .max_memory_bytes
                     .saturating_mul(4)
                     .saturating_add(1 << 30);
-                let _ = rlimit::setrlimit(rlimit::Resource::AS, cap, cap);
                 let _ = rlimit::setrlimit(rlimit::Resource::CORE, 0, 0);
-                match Planner::compile(&source, &filename, limits) {
-                    Ok(p) => {
-                        planner = Some(p);
-                        Response::Ok(None)
-                    }
-                    Err(e) => Response::Err(e),
+                // A worker that cannot bound a planner's memory refuses to run one.
+                match memory_limits_armed(cap) {
+                    Err(reason) => Response::Err(PlannerError::Worker { reason }),
+                    Ok(()) => match Planner::compile(&source, &filename, limits) {
+                        Ok(p) => {
+                            planner = Some(p);
+                            Response::Ok(None)
+                        }
+                        Err(e) => Response::Err(e),
+                    },
                 }
             }
             Ok(Request::Step(view)) => match &planner {
@@ -117,6 +120,19 @@ pub fn serve_worker(input: impl Read, mut output: impl Write) -> std::io::Result
         writeln!(output, "{text}")?;
         output.flush()?;
     }
+}
+
+/// Sets the address-space ceiling and checks that monty's counting allocator is this process's
+/// global allocator; either failing means planner memory cannot be bounded here.
+fn memory_limits_armed(address_space_bytes: u64) -> std::result::Result<(), String> {
+    // The allocator first: a process without it (a test harness) must not get its address
+    // space capped either.
+    monty_alloc::set_limit(None, false).map_err(|e| {
+        format!("refusing to run planners: {e}, so the planner memory limit cannot be enforced (use `codegraph planner-worker` or `codegraph-planner-worker`)")
+    })?;
+    rlimit::setrlimit(rlimit::Resource::AS, address_space_bytes, address_space_bytes).map_err(
+        |e| format!("refusing to run planners: cannot set the address-space limit (RLIMIT_AS) to {address_space_bytes} bytes: {e}"),
+    )
 }
 
 struct Running {
@@ -303,5 +319,21 @@ impl WorkerPlanner {
                 ),
             },
         }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn a_worker_without_the_counting_allocator_refuses_to_load() {
+        // This test binary uses the system allocator, as a misbuilt worker would.
+        let load = serde_json::json!({"load": {"source": "def policy(graph):\n    return ('done', [])\n", "filename": "p.py", "limits": PlannerLimits::default()}});
+        let mut out = Vec::new();
+        serve_worker(format!("{load}\n").as_bytes(), &mut out).unwrap_or_else(|e| panic!("{e}"));
+        let text = String::from_utf8_lossy(&out);
+        assert!(text.contains("refusing to run planners"), "{text}");
+        assert!(text.contains("not installed as the global allocator"), "{text}");
     }
 }
