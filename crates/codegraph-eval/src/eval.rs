@@ -79,8 +79,9 @@ pub fn aggregate(task: TaskFamily, method: Method, results: &[&EpisodeResult]) -
     let n = results.len().max(1) as f64;
     let steps: Vec<_> = results.iter().flat_map(|r| &r.records).collect();
     let s = steps.len().max(1) as f64;
+    // An empty float sum is -0.0 in Rust; with no steps every mean is 0.
     let mean = |f: &dyn Fn(&StageTimings) -> u64| {
-        steps.iter().map(|r| f(&r.timings) as f64).sum::<f64>() / s / 1000.0
+        steps.iter().map(|r| f(&r.timings) as f64).sum::<f64>() / s / 1000.0 + 0.0
     };
     let mut failures = BTreeMap::new();
     for r in results {
@@ -96,7 +97,7 @@ pub fn aggregate(task: TaskFamily, method: Method, results: &[&EpisodeResult]) -
         success_rate: results.iter().filter(|r| r.success).count() as f64 / n,
         milestone: task.milestone_name().to_owned(),
         milestone_rate: results.iter().filter(|r| r.milestone).count() as f64 / n,
-        mean_steps: results.iter().map(|r| r.steps as f64).sum::<f64>() / n,
+        mean_steps: results.iter().map(|r| r.steps as f64).sum::<f64>() / n + 0.0,
         planner_us: percentiles(steps.iter().map(|r| r.timings.planner_us as f64).collect()),
         step_ms: StageMs {
             perception: mean(&|t| t.perception_us),
@@ -251,4 +252,32 @@ pub fn markdown(rows: &[Row]) -> String {
         ));
     }
     out
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn a_row_without_steps_prints_zeros_not_negative_zeros() {
+        let config =
+            EpisodeConfig::new(codegraph_sim::TaskKind::PlaceAndStack, 0, Method::CodeGraph);
+        let failed = EpisodeResult {
+            config,
+            success: false,
+            milestone: false,
+            steps: 0,
+            failure: Some("server_error: down".into()),
+            records: Vec::new(),
+        };
+        let rows = table(&[failed]);
+        let md = markdown(&rows);
+        assert!(!md.contains("-0"), "{md}");
+        assert!(
+            md.contains(
+                "| 0.0 | 0 / 0 | 0.00 / 0.00 / 0.000 / 0.00 / 0.00 / 0.0 | server_error x1 |"
+            ),
+            "{md}"
+        );
+    }
 }

@@ -6,8 +6,8 @@ use codegraph_eval::ground_truth_request;
 use codegraph_planner::Endpoint;
 use codegraph_policy::{NdArray, Value};
 use codegraph_serve::{
-    CodeGraphServe, CodeGraphTransform, PlannerSource, ServeConfig, ViewKeys, EPISODE_KEY,
-    GRIPPER_KEY, RESET_KEY, SEGMENTATION_KEY,
+    CodeGraphServe, CodeGraphTransform, InstructionPlanner, PlannerSource, ServeConfig, ViewKeys,
+    EPISODE_KEY, GRIPPER_KEY, RESET_KEY, SEGMENTATION_KEY,
 };
 use codegraph_sim::{Sim, SimConfig, TaskKind};
 use codegraph_test_support::{FakeChat, TempDir};
@@ -404,4 +404,35 @@ fn the_wire_contracts_validate_against_their_schemas() {
         assert!(errors.is_empty(), "{errors:?}");
         serde_json::from_str::<ServeLogLine>(line).unwrap_or_else(|e| panic!("{e}"));
     }
+}
+
+#[test]
+fn one_server_serves_each_instruction_with_its_own_planner() {
+    let table = TaskKind::ALL
+        .into_iter()
+        .map(|t| InstructionPlanner {
+            instruction: t.instruction().to_owned(),
+            file: t.reference_planner().file.to_owned(),
+            source: t.reference_planner().source.to_owned(),
+        })
+        .collect();
+    let serve = CodeGraphServe::new(ServeConfig::new(PlannerSource::ByInstruction(table), None));
+    for (task, first) in [
+        (TaskKind::PickPlaceTwice, "pick up the red cube"),
+        (TaskKind::SwapCupsBlueFirst, "pick up the blue cup"),
+    ] {
+        let mut r = request(task);
+        let entry = serve
+            .transform()
+            .rewrite(&mut r)
+            .unwrap_or_else(|e| panic!("{e}"));
+        assert_eq!(entry.subtask, first);
+    }
+    let mut r = request(TaskKind::PickPlaceTwice);
+    r.insert("prompt", Value::Str("juggle the cups".into()));
+    let e = error(&mut serve.transform(), r);
+    assert!(
+        e.contains("no planner for the instruction \"juggle the cups\""),
+        "{e}"
+    );
 }

@@ -334,6 +334,9 @@ mod tests {
         serve_worker(format!("{load}\n").as_bytes(), &mut out).unwrap_or_else(|e| panic!("{e}"));
         let text = String::from_utf8_lossy(&out);
         assert!(text.contains("refusing to run planners"), "{text}");
-        assert!(text.contains("not installed as the global allocator"), "{text}");
+        assert!(
+            text.contains("not installed as the global allocator"),
+            "{text}"
+        );
     }
 }

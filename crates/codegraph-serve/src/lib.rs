@@ -31,4 +31,6 @@ pub use contract::{
 pub use error::{RequestError, Result, ServeError};
 pub use keys::{ViewKeys, ENTRY_KEY, EPISODE_KEY, GRIPPER_KEY, RESET_KEY, SEGMENTATION_KEY};
 pub use request::{image_of, segment_view};
-pub use transform::{CodeGraphServe, CodeGraphTransform, PlannerSource, ServeConfig};
+pub use transform::{
+    CodeGraphServe, CodeGraphTransform, InstructionPlanner, PlannerSource, ServeConfig,
+};

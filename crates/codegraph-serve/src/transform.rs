@@ -26,11 +26,25 @@ fn elapsed_us(t: Instant) -> u64 {
     u64::try_from(t.elapsed().as_micros()).unwrap_or(u64::MAX)
 }
 
+/// A planner for one instruction.
+#[derive(Clone, Debug, PartialEq, Eq)]
+pub struct InstructionPlanner {
+    /// The instruction (the robot's prompt), exactly.
+    pub instruction: String,
+    /// File name (for tracebacks).
+    pub file: String,
+    /// Python source.
+    pub source: String,
+}
+
 /// Where the planner comes from.
 #[derive(Clone, Debug)]
 pub enum PlannerSource {
-    /// A planner file: `(file name, source)`.
+    /// A planner file for every instruction: `(file name, source)`.
     File(String, String),
+    /// One planner per instruction (e.g. the simulator's reference planners); another
+    /// instruction is an error that lists the known ones.
+    ByInstruction(Vec<InstructionPlanner>),
     /// Synthesized by an LLM at the first request of each new instruction (verified for goal
     /// consistency), cached in memory and in `cache_dir`.
     Synthesize {
@@ -135,6 +149,16 @@ impl CodeGraphServe {
     fn planner_for(&self, instruction: &str, g0: &SemanticGraph) -> Result<(String, String)> {
         match &self.config.planner {
             PlannerSource::File(name, source) => Ok((name.clone(), source.clone())),
+            PlannerSource::ByInstruction(table) => table
+                .iter()
+                .find(|p| p.instruction == instruction)
+                .map(|p| (p.file.clone(), p.source.clone()))
+                .ok_or_else(|| {
+                    ServeError::Invalid(format!(
+                        "no planner for the instruction {instruction:?}; known: {:?}",
+                        table.iter().map(|p| &p.instruction).collect::<Vec<_>>()
+                    ))
+                }),
             PlannerSource::Synthesize {
                 endpoint,
                 cache_dir,

@@ -33,9 +33,7 @@ fn a_cube_inside_a_cup_has_no_pixels_in_the_shoulder_view() {
 }
 
 fn fnv(bytes: impl Iterator<Item = u8>) -> u64 {
-    bytes.fold(0xcbf2_9ce4_8422_2325, |h, b| {
-        (h ^ u64::from(b)).wrapping_mul(0x0100_0000_01b3)
-    })
+    codegraph_core::fnv1a64(&bytes.collect::<Vec<u8>>())
 }
 
 #[test]

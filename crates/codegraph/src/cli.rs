@@ -44,10 +44,15 @@ pub(crate) struct ServeArgs {
     /// The real VLA server (an openpi websocket server), e.g. ws://gpu-box:8000.
     #[arg(long)]
     pub(crate) upstream: String,
-    /// The planner (Python defining `policy(graph)`); without it, one is synthesized by the
-    /// LLM endpoint at the first request of each instruction.
-    #[arg(long)]
+    /// The planner (Python defining `policy(graph)`) for every instruction; without it (and
+    /// without --reference-planners), one is synthesized by the LLM endpoint at the first
+    /// request of each instruction.
+    #[arg(long, conflicts_with = "reference_planners")]
     pub(crate) planner: Option<std::path::PathBuf>,
+    /// Serve the built-in tasks' instructions with their reference planners (one server for
+    /// every simulator task, e.g. behind `eval --executor serve --task all`).
+    #[arg(long)]
+    pub(crate) reference_planners: bool,
     /// Request keys of the views: libero, droid, or view=key,view=key (default: detected).
     #[arg(long)]
     pub(crate) views: Option<String>,

@@ -4,7 +4,9 @@ use crate::cli::ServeArgs;
 use anyhow::Context;
 use codegraph_planner::Endpoint;
 use codegraph_policy::{ClientConfig, Proxy, Server, ServerConfig, Transform};
-use codegraph_serve::{CodeGraphServe, PlannerSource, ServeConfig, ViewKeys, ENTRY_KEY};
+use codegraph_serve::{
+    CodeGraphServe, InstructionPlanner, PlannerSource, ServeConfig, ViewKeys, ENTRY_KEY,
+};
 use std::sync::Arc;
 use std::time::Duration;
 
@@ -16,6 +18,16 @@ pub(crate) fn run(args: &ServeArgs) -> anyhow::Result<()> {
         );
     }
     let planner = match &args.planner {
+        None if args.reference_planners => PlannerSource::ByInstruction(
+            codegraph_tasks::TaskKind::ALL
+                .into_iter()
+                .map(|t| InstructionPlanner {
+                    instruction: t.instruction().to_owned(),
+                    file: t.reference_planner().file.to_owned(),
+                    source: t.reference_planner().source.to_owned(),
+                })
+                .collect(),
+        ),
         Some(path) => {
             let (name, source) = super::read_planner(path)?;
             // Compile now, so a broken planner fails at startup rather than at the first request.
