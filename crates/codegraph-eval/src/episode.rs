@@ -203,7 +203,7 @@ pub fn run_loop(
                     step,
                     subtask: plan.subtask.clone(),
                     raw: lp.frames[0].clone(),
-                    given: given[0].clone(),
+                    given: Some(given[0].clone()),
                     graph: tracker.graph().clone(),
                 });
             }
@@ -265,7 +265,7 @@ pub fn run_loop(
             step: records.len() as u64,
             subtask: if done { "done" } else { "(episode ended)" }.into(),
             raw: lp.frames[0].clone(),
-            given: lp.frames[0].rgb.clone(),
+            given: None,
             graph: tracker.graph().clone(),
         });
     }

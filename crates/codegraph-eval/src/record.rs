@@ -55,8 +55,8 @@ pub struct KeyFrame {
     pub subtask: String,
     /// Raw shoulder view.
     pub raw: Frame,
-    /// What the executor was given of the shoulder view.
-    pub given: Vec<u8>,
+    /// What the executor was given of the shoulder view (`None` for the final state).
+    pub given: Option<Vec<u8>>,
     /// The graph at that step.
     pub graph: SemanticGraph,
 }

@@ -36,6 +36,9 @@ fn graph_diagram(graph: &SemanticGraph, x0: f32, y0: f32, width: f32) -> String 
             .map(|i| (x0 + step * (i as f32 + 0.5), y0 + 70.0))
     };
     let mut out = String::new();
+    // Arcs rise with their span, so nested arcs do not coincide; a label that would land on an
+    // earlier one moves up a line.
+    let mut labels: Vec<(f32, f32)> = Vec::new();
     for e in graph.edges().iter().filter(|e| e.rel != Relation::Near) {
         if let (Some((ax, ay)), Some((bx, _))) = (pos(e.src.as_str()), pos(e.dst.as_str())) {
             let mid = 0.5 * (ax + bx);
@@ -44,12 +47,19 @@ fn graph_diagram(graph: &SemanticGraph, x0: f32, y0: f32, width: f32) -> String 
             } else {
                 "#2471a3"
             };
+            let rise = (24.0 + 0.45 * (bx - ax).abs()).min(110.0);
+            let base = ay - 14.0;
+            let mut label_y = base - 0.5 * rise - 4.0;
+            while labels
+                .iter()
+                .any(|(x, y)| (x - mid).abs() < 28.0 && (y - label_y).abs() < 11.0)
+            {
+                label_y -= 12.0;
+            }
+            labels.push((mid, label_y));
             out.push_str(&format!(
-                r#"<path d="M{ax:.0},{:.0} Q{mid:.0},{:.0} {bx:.0},{:.0}" fill="none" stroke="{colour}" stroke-width="2" marker-end="url(#arrow)"/><text x="{mid:.0}" y="{:.0}" font-size="11" fill="{colour}" text-anchor="middle">{}</text>"#,
-                ay - 14.0,
-                ay - 60.0,
-                ay - 14.0,
-                ay - 42.0,
+                r#"<path d="M{ax:.0},{base:.0} Q{mid:.0},{:.0} {bx:.0},{base:.0}" fill="none" stroke="{colour}" stroke-width="2" marker-end="url(#arrow)"/><text x="{mid:.0}" y="{label_y:.0}" font-size="11" fill="{colour}" text-anchor="middle">{}</text>"#,
+                base - rise,
                 e.rel
             ));
         }
@@ -99,19 +109,25 @@ pub fn contact_sheet_svg(title: &str, frames: &[KeyFrame]) -> Result<String> {
     for (k, f) in frames.iter().enumerate() {
         let y = 50.0 + row_h * k as f32;
         let raw = png_href(f.raw.width, f.raw.height, &f.raw.rgb)?;
-        let given = png_href(f.raw.width, f.raw.height, &f.given)?;
         svg.push_str(&format!(
-            r##"<text x="16" y="{:.0}" font-size="13"><tspan font-weight="bold">step {}</tspan>: {}</text><image x="16" y="{:.0}" width="{img_w:.0}" height="{img_h:.0}" href="{raw}"/><image x="{:.0}" y="{:.0}" width="{img_w:.0}" height="{img_h:.0}" href="{given}"/><text x="16" y="{:.0}" font-size="10" fill="#666">raw shoulder view</text><text x="{:.0}" y="{:.0}" font-size="10" fill="#666">what the executor sees</text>"##,
+            r##"<text x="16" y="{:.0}" font-size="13"><tspan font-weight="bold">step {}</tspan>: {}</text><image x="16" y="{:.0}" width="{img_w:.0}" height="{img_h:.0}" href="{raw}"/><text x="16" y="{:.0}" font-size="10" fill="#666">{}</text>"##,
             y + 14.0,
             f.step,
             escape(&f.subtask),
             y + 20.0,
-            24.0 + img_w,
-            y + 20.0,
             y + 32.0 + img_h,
-            24.0 + img_w,
-            y + 32.0 + img_h
+            if f.given.is_some() { "raw shoulder view" } else { "final state (shoulder view)" },
         ));
+        if let Some(given) = &f.given {
+            let given = png_href(f.raw.width, f.raw.height, given)?;
+            svg.push_str(&format!(
+                r##"<image x="{:.0}" y="{:.0}" width="{img_w:.0}" height="{img_h:.0}" href="{given}"/><text x="{:.0}" y="{:.0}" font-size="10" fill="#666">what the executor sees</text>"##,
+                24.0 + img_w,
+                y + 20.0,
+                24.0 + img_w,
+                y + 32.0 + img_h
+            ));
+        }
         svg.push_str(&graph_diagram(
             &f.graph,
             40.0 + 2.0 * img_w,
