@@ -1,10 +1,9 @@
-//! A plain RGB image type (what perception, masking and the executors exchange; no simulator or
-//! wire types) and the one PNG writer of the workspace.
+//! A plain RGB image type: what perception, masking and the executors exchange (no simulator or
+//! wire types).
 
 use crate::error::{CoreError, Result};
-use crate::graph::SemanticGraph;
-use crate::ids::{ObjectId, ViewId};
 use crate::mask::Mask;
+use crate::png::{encode_png, PngColour};
 
 /// A borrowed row-major 8-bit RGB image whose buffer is `width * height * 3` bytes.
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
@@ -66,29 +65,6 @@ impl<'a> ImageRef<'a> {
     }
 }
 
-/// What the executor may see of `view`: the union of the relevant nodes' masks there (and of
-/// `robot`, when given), `width` x `height`. Ids the graph does not ground in that view add
-/// nothing.
-pub fn relevant_mask(
-    graph: &SemanticGraph,
-    view: &ViewId,
-    relevant: &[ObjectId],
-    robot: Option<&Mask>,
-    width: u32,
-    height: u32,
-) -> Result<Mask> {
-    let mut keep = Mask::new(width, height)?;
-    for id in relevant {
-        if let Some(g) = graph.node(id.as_str()).and_then(|n| n.views.get(view)) {
-            keep.union_in_place(g.mask())?;
-        }
-    }
-    if let Some(robot) = robot {
-        keep.union_in_place(robot)?;
-    }
-    Ok(keep)
-}
-
 /// Blacks out every pixel of a row-major RGB buffer outside `keep` (same size).
 pub fn black_out(rgb: &mut [u8], width: u32, height: u32, keep: &Mask) -> Result<()> {
     if keep.width() != width || keep.height() != height {
@@ -121,50 +97,6 @@ pub fn black_out(rgb: &mut [u8], width: u32, height: u32, keep: &Mask) -> Result
     Ok(())
 }
 
-/// Channels of an 8-bit PNG.
-#[derive(Clone, Copy, Debug, PartialEq, Eq)]
-pub enum PngColour {
-    /// One byte per pixel.
-    Grey,
-    /// Three bytes per pixel.
-    Rgb,
-}
-
-/// Encodes 8-bit pixels as PNG: the workspace's one PNG writer.
-pub fn encode_png(width: u32, height: u32, colour: PngColour, pixels: &[u8]) -> Result<Vec<u8>> {
-    let channels = match colour {
-        PngColour::Grey => 1,
-        PngColour::Rgb => 3,
-    };
-    let expected = width as usize * height as usize * channels;
-    if pixels.len() != expected {
-        return Err(CoreError::Png(format!(
-            "{width}x{height} needs {expected} bytes, got {}",
-            pixels.len()
-        )));
-    }
-    let mut out = Vec::new();
-    let mut encoder = png::Encoder::new(&mut out, width, height);
-    encoder.set_color(match colour {
-        PngColour::Grey => png::ColorType::Grayscale,
-        PngColour::Rgb => png::ColorType::Rgb,
-    });
-    encoder.set_depth(png::BitDepth::Eight);
-    let png_err = |e: png::EncodingError| CoreError::Png(e.to_string());
-    let mut writer = encoder.write_header().map_err(png_err)?;
-    writer.write_image_data(pixels).map_err(png_err)?;
-    writer.finish().map_err(png_err)?;
-    Ok(out)
-}
-
-/// FNV-1a 64 over bytes: the workspace's one stable, dependency-free hash (seeds, cache keys,
-/// fingerprints). Not cryptographic.
-pub fn fnv1a64(bytes: &[u8]) -> u64 {
-    bytes.iter().fold(0xcbf2_9ce4_8422_2325u64, |h, b| {
-        (h ^ u64::from(*b)).wrapping_mul(0x0100_0000_01b3)
-    })
-}
-
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -184,14 +116,5 @@ mod tests {
         let mut empty: Vec<u8> = Vec::new();
         let none = Mask::new(0, 0).unwrap_or_else(|e| panic!("{e}"));
         assert!(black_out(&mut empty, 0, 0, &none).is_ok());
-    }
-
-    #[test]
-    fn png_and_fnv() {
-        let png = encode_png(2, 1, PngColour::Rgb, &[1, 2, 3, 4, 5, 6]).unwrap_or_default();
-        assert_eq!(&png[1..4], b"PNG");
-        assert!(encode_png(2, 1, PngColour::Rgb, &[1, 2, 3]).is_err());
-        assert_eq!(fnv1a64(b""), 0xcbf2_9ce4_8422_2325);
-        assert_eq!(fnv1a64(b"a"), 0xaf63_dc4c_8601_ec8c);
     }
 }

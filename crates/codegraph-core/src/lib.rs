@@ -10,16 +10,20 @@ mod graph;
 mod ids;
 mod image;
 mod mask;
+mod png;
 mod relations;
 mod subtask;
 mod tracker;
 
 pub use association::{associate_views, AssociationConfig, Cluster, Detection, ViewDetections};
 pub use error::{CoreError, Result};
-pub use graph::{Edge, Grounding, Node, Relation, RobotState, SemanticGraph, GRAPH_SCHEMA};
+pub use graph::{
+    relevant_mask, Edge, Grounding, Node, Relation, RobotState, SemanticGraph, GRAPH_SCHEMA,
+};
 pub use ids::{ObjectId, StepIndex, ViewId};
-pub use image::{black_out, encode_png, fnv1a64, relevant_mask, ImageRef, PngColour};
+pub use image::{black_out, ImageRef};
 pub use mask::{CocoRle, Mask, MaskSummary, PixelBox, PixelPoint, MAX_MASK_SIDE_PX};
+pub use png::{encode_png, fnv1a64, PngColour};
 pub use relations::{
     induce_relations, RelationConfig, RelationEvidence, SceneObject, SceneRelations, ViewScene,
 };

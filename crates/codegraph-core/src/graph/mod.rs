@@ -329,5 +329,28 @@ impl SemanticGraph {
     }
 }
 
+/// What the executor may see of `view`: the union of the relevant nodes' masks there (and of
+/// `robot`, when given), `width` x `height`. Ids the graph does not ground in that view add
+/// nothing.
+pub fn relevant_mask(
+    graph: &SemanticGraph,
+    view: &ViewId,
+    relevant: &[ObjectId],
+    robot: Option<&Mask>,
+    width: u32,
+    height: u32,
+) -> Result<Mask> {
+    let mut keep = Mask::new(width, height)?;
+    for id in relevant {
+        if let Some(g) = graph.node(id.as_str()).and_then(|n| n.views.get(view)) {
+            keep.union_in_place(g.mask())?;
+        }
+    }
+    if let Some(robot) = robot {
+        keep.union_in_place(robot)?;
+    }
+    Ok(keep)
+}
+
 #[cfg(test)]
 mod tests;

@@ -196,10 +196,10 @@ impl Mask {
                 }
             }
         }
-        crate::image::encode_png(
+        crate::png::encode_png(
             self.width,
             self.height,
-            crate::image::PngColour::Grey,
+            crate::png::PngColour::Grey,
             &pixels,
         )
     }
