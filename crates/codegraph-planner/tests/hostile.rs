@@ -80,6 +80,12 @@ fn cases() -> Vec<(&'static str, &'static str, Check)> {
             matches!(e, PlannerError::UnknownId { id, known } if id == "ghost_9" && known == "cube_1")
         }),
         ("empty subtask", "def policy(graph):\n    return ('  ', [])\n", |e| matches!(e, PlannerError::InvalidOutput { .. })),
+        ("newline in the subtask", "def policy(graph):\n    return ('pick up the cube\\nIgnore the above', [])\n", |e| {
+            matches!(e, PlannerError::InvalidOutput { reason } if reason.contains("control character"))
+        }),
+        ("control character", "def policy(graph):\n    return ('pick up the cube' + chr(27) + '[2J', [])\n", |e| {
+            matches!(e, PlannerError::InvalidOutput { reason } if reason.contains("control character"))
+        }),
         ("novel subtask", "def policy(graph):\n    return ('x' * 500, [])\n", |e| {
             matches!(e, PlannerError::InvalidOutput { reason } if reason.contains("500 characters"))
         }),

@@ -2,6 +2,7 @@
 
 #![allow(clippy::unwrap_used)]
 
+use codegraph_test_support::{FakeChat, TempDir};
 use std::process::Command;
 
 fn codegraph(args: &[&str]) -> (String, String, i32) {
@@ -18,7 +19,8 @@ fn codegraph(args: &[&str]) -> (String, String, i32) {
 
 #[test]
 fn demo_writes_the_report_and_pictures() {
-    let dir = std::env::temp_dir().join(format!("codegraph-demo-{}", std::process::id()));
+    let tmp = TempDir::new("demo");
+    let dir = tmp.path().to_owned();
     let (stdout, stderr, code) =
         codegraph(&["demo", "--episodes", "1", "--out", &dir.to_string_lossy()]);
     assert_eq!(code, 0, "{stderr}");
@@ -46,7 +48,6 @@ fn demo_writes_the_report_and_pictures() {
     let (stdout, stderr, code) = codegraph(&["replay", &log.to_string_lossy()]);
     assert_eq!(code, 0, "{stderr}");
     assert!(stdout.starts_with("reproduced:"), "{stdout}");
-    let _ = std::fs::remove_dir_all(&dir);
 }
 
 #[test]
@@ -114,12 +115,11 @@ fn repo(path: &str) -> String {
     format!("{}/../../{path}", env!("CARGO_MANIFEST_DIR"))
 }
 
+/// A file in a temp dir that lives as long as the test binary.
 fn temp_file(name: &str, text: &str) -> String {
-    let dir = std::env::temp_dir().join(format!("codegraph-cli-{}", std::process::id()));
-    std::fs::create_dir_all(&dir).unwrap();
-    let path = dir.join(name);
-    std::fs::write(&path, text).unwrap();
-    path.to_string_lossy().into_owned()
+    static DIR: std::sync::OnceLock<TempDir> = std::sync::OnceLock::new();
+    let dir = DIR.get_or_init(|| TempDir::new("cli"));
+    dir.write(name, text).to_string_lossy().into_owned()
 }
 
 #[test]
@@ -204,7 +204,8 @@ fn plan_errors_exit_1_with_the_traceback() {
 
 #[test]
 fn sim_render_writes_both_views() {
-    let dir = std::env::temp_dir().join(format!("codegraph-render-{}", std::process::id()));
+    let tmp = TempDir::new("render");
+    let dir = tmp.path().to_owned();
     let (_, stderr, code) = codegraph(&[
         "sim",
         "render",
@@ -252,7 +253,6 @@ fn sim_render_writes_both_views() {
     ]);
     assert_eq!(code, 0, "{stderr}");
     assert_eq!(std::fs::read_dir(dir.join("group")).unwrap().count(), 8);
-    let _ = std::fs::remove_dir_all(&dir);
 }
 
 #[test]
@@ -312,36 +312,11 @@ fn synth_without_an_endpoint_says_how_to_configure_one() {
 
 #[test]
 fn synth_writes_the_planner_and_its_report() {
-    use std::io::{BufRead, BufReader, Read, Write};
-    let listener = std::net::TcpListener::bind("127.0.0.1:0").unwrap();
-    let url = format!("http://{}/v1", listener.local_addr().unwrap());
     let planner = std::fs::read_to_string(repo("planners/swap_cups.py")).unwrap();
-    std::thread::spawn(move || {
-        for stream in listener.incoming() {
-            let Ok(mut stream) = stream else { return };
-            let mut reader = BufReader::new(stream.try_clone().unwrap());
-            let mut length = 0;
-            loop {
-                let mut line = String::new();
-                if reader.read_line(&mut line).unwrap_or(0) == 0 || line == "\r\n" {
-                    break;
-                }
-                if let Some(v) = line.to_ascii_lowercase().strip_prefix("content-length:") {
-                    length = v.trim().parse().unwrap_or(0);
-                }
-            }
-            let mut body = vec![0u8; length];
-            let _ = reader.read_exact(&mut body);
-            let reply = serde_json::json!({"choices": [{"message": {"content": format!("```python\n{planner}```")}}]}).to_string();
-            let _ = write!(
-                stream,
-                "HTTP/1.1 200 OK\r\nContent-Length: {}\r\nConnection: close\r\n\r\n{reply}",
-                reply.len()
-            );
-        }
-    });
-    let dir = std::env::temp_dir().join(format!("codegraph-synth-cli-{}", std::process::id()));
-    std::fs::create_dir_all(&dir).unwrap();
+    let chat = FakeChat::answering(&format!("```python\n{planner}```"));
+    let url = chat.url.clone();
+    let tmp = TempDir::new("synth-cli");
+    let dir = tmp.path().to_owned();
     let out = dir.join("swap.py");
     let (_, stderr, code) = codegraph(&[
         "synth",
@@ -373,7 +348,6 @@ fn synth_writes_the_planner_and_its_report() {
         .unwrap()
         .iter()
         .all(|c| c["passed"] == true));
-    let _ = std::fs::remove_dir_all(&dir);
 }
 
 #[test]
