@@ -24,9 +24,9 @@ pub enum EvalError {
     /// A request or response that breaks the openpi contract (action rows, state, entry).
     #[error("bad message: {0}")]
     Wire(#[from] codegraph_serve::RequestError),
-    /// The simulator's openpi spaces: a malformed action row or state.
-    #[error("{0}")]
-    Space(String),
+    /// A message that breaks the simulator's openpi spaces.
+    #[error(transparent)]
+    Space(#[from] SpaceError),
     /// The openpi wire protocol or a remote policy failed.
     #[error(transparent)]
     Policy(#[from] codegraph_policy::PolicyError),
@@ -49,6 +49,37 @@ pub enum EvalError {
         /// What is wrong.
         reason: String,
     },
+}
+
+/// What breaks the simulator's openpi spaces (see `openpi.rs`).
+#[derive(Debug, Error, PartialEq)]
+#[non_exhaustive]
+pub enum SpaceError {
+    /// An action row with too few columns.
+    #[error("action rows have {columns} columns; the simulator needs {needed}: x, y, z, yaw, gripper")]
+    ShortRow {
+        /// Columns given.
+        columns: usize,
+        /// Columns needed.
+        needed: usize,
+    },
+    /// An action row with NaN or infinity.
+    #[error("non-finite action row {0:?}")]
+    NonFiniteRow(Vec<f64>),
+    /// A state that is too short or not finite.
+    #[error("`observation/state` must hold {needed} finite floats (6 joints, finger gap, gripper closed), got {got:?}")]
+    BadState {
+        /// Values needed.
+        needed: usize,
+        /// What came.
+        got: Vec<f64>,
+    },
+    /// Not the two views the simulator sends.
+    #[error("the simulator over openpi sends 2 views, got {0}")]
+    ViewCount(usize),
+    /// A key the scripted VLA needs.
+    #[error("the request has no `{0}`")]
+    Missing(&'static str),
 }
 
 /// Result alias for the eval crate.

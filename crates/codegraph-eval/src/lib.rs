@@ -22,7 +22,7 @@ mod served;
 
 pub use config::{EpisodeConfig, ExecutorSpec, Method};
 pub use episode::{initial_graph, run_loop};
-pub use error::{EvalError, Result};
+pub use error::{EvalError, Result, SpaceError};
 pub use eval::{
     aggregate, configs, log_name, markdown, run_many, table, Percentiles, Row, StageMs,
 };

@@ -9,7 +9,7 @@
 //! - action rows: [`SIM_ACTION_DIM`] floats: TCP target x, y, z (world frame, metres), finger
 //!   yaw (rad), gripper (>= 0.5 closes). Extra columns are ignored.
 
-use crate::error::{EvalError, Result};
+use crate::error::{Result, SpaceError};
 use crate::executor::{Executor, ExecutorInput};
 use codegraph_policy::{
     actions, ClientConfig, Handler, HandlerError, NdArray, PolicyClient, Service, Value,
@@ -166,13 +166,14 @@ pub fn actions_from_rows(rows: &[Vec<f64>]) -> Result<Vec<Action>> {
     rows.iter()
         .map(|r| {
             if r.len() < SIM_ACTION_DIM {
-                return Err(EvalError::Space(format!(
-                    "action rows have {} columns; the simulator needs {SIM_ACTION_DIM}: x, y, z, yaw, gripper",
-                    r.len()
-                )));
+                return Err(SpaceError::ShortRow {
+                    columns: r.len(),
+                    needed: SIM_ACTION_DIM,
+                }
+                .into());
             }
             if r[..SIM_ACTION_DIM].iter().any(|v| !v.is_finite()) {
-                return Err(EvalError::Space(format!("non-finite action row {r:?}")));
+                return Err(SpaceError::NonFiniteRow(r.clone()).into());
             }
             Ok(Action {
                 tcp_target: Vec3::new(r[0] as f32, r[1] as f32, r[2] as f32),
@@ -190,9 +191,11 @@ pub fn actions_from_rows(rows: &[Vec<f64>]) -> Result<Vec<Action>> {
 /// Proprioception from the simulator's `observation/state`.
 pub fn proprio_from_state(state: &[f64]) -> Result<Proprio> {
     if state.len() < SIM_STATE_DIM || state.iter().any(|v| !v.is_finite()) {
-        return Err(EvalError::Space(format!(
-            "`observation/state` must hold {SIM_STATE_DIM} finite floats (6 joints, finger gap, gripper closed), got {state:?}"
-        )));
+        return Err(SpaceError::BadState {
+            needed: SIM_STATE_DIM,
+            got: state.to_vec(),
+        }
+        .into());
     }
     let joints = [state[0], state[1], state[2], state[3], state[4], state[5]];
     let tcp = tcp_pose(&joints).w_axis.truncate().as_vec3();
@@ -237,10 +240,7 @@ impl Executor for RemoteExecutor {
         proprio: &Proprio,
     ) -> Result<Vec<Action>> {
         let [shoulder, wrist] = views else {
-            return Err(EvalError::Space(format!(
-                "the simulator over openpi sends 2 views, got {}",
-                views.len()
-            )));
+            return Err(SpaceError::ViewCount(views.len()).into());
         };
         let request = sim_request(
             [shoulder.image.rgb(), wrist.image.rgb()],
@@ -304,10 +304,10 @@ fn scripted_chunk(request: &Value) -> Result<Vec<Action>> {
     let prompt = request
         .get(&keys.prompt)
         .and_then(Value::as_str)
-        .ok_or_else(|| EvalError::Space("no `prompt` string".into()))?;
+        .ok_or(SpaceError::Missing("prompt"))?;
     let state = match request.get("observation/state") {
         Some(Value::NdArray(a)) => a.to_f64(),
-        _ => return Err(EvalError::Space("no `observation/state` array".into())),
+        _ => return Err(SpaceError::Missing("observation/state").into()),
     };
     let proprio = proprio_from_state(&state)?;
     let shoulder = image_of(request, &keys.views[0].1)?;
