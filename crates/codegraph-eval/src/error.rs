@@ -56,7 +56,9 @@ pub enum EvalError {
 #[non_exhaustive]
 pub enum SpaceError {
     /// An action row with too few columns.
-    #[error("action rows have {columns} columns; the simulator needs {needed}: x, y, z, yaw, gripper")]
+    #[error(
+        "action rows have {columns} columns; the simulator needs {needed}: x, y, z, yaw, gripper"
+    )]
     ShortRow {
         /// Columns given.
         columns: usize,

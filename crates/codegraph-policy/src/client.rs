@@ -41,7 +41,7 @@ pub enum PolicyError {
 }
 
 /// Client settings.
-#[derive(Clone, Copy, Debug, PartialEq)]
+#[derive(Clone, PartialEq)]
 pub struct ClientConfig {
     /// Connection attempts before giving up.
     pub connect_attempts: u32,
@@ -53,11 +53,28 @@ pub struct ClientConfig {
     pub ping_interval: Duration,
     /// Decoder limits.
     pub limits: CodecLimits,
+    /// Sent as `Authorization: Api-Key KEY`, as openpi_client does with `api_key`.
+    pub api_key: Option<String>,
+}
+
+impl std::fmt::Debug for ClientConfig {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        // Never print the key.
+        f.debug_struct("ClientConfig")
+            .field("connect_attempts", &self.connect_attempts)
+            .field("backoff_ms", &self.backoff_ms)
+            .field("infer_timeout", &self.infer_timeout)
+            .field("ping_interval", &self.ping_interval)
+            .field("limits", &self.limits)
+            .field("api_key", &self.api_key.as_ref().map(|_| "<set>"))
+            .finish()
+    }
 }
 
 impl Default for ClientConfig {
     fn default() -> Self {
         Self {
+            api_key: None,
             connect_attempts: 5,
             backoff_ms: 500,
             infer_timeout: Duration::from_mins(1),
@@ -83,7 +100,9 @@ impl std::fmt::Debug for PolicyClient {
     }
 }
 
-fn open(url: &str, limits: &CodecLimits) -> Result<WebSocket<TcpStream>, String> {
+fn open(url: &str, config: &ClientConfig) -> Result<WebSocket<TcpStream>, String> {
+    use tungstenite::client::IntoClientRequest;
+    let limits = &config.limits;
     let authority = url
         .strip_prefix("ws://")
         .ok_or("only ws:// URLs are supported (openpi servers are plain websocket)")?;
@@ -91,10 +110,17 @@ fn open(url: &str, limits: &CodecLimits) -> Result<WebSocket<TcpStream>, String>
     let stream = TcpStream::connect(host).map_err(|e| e.to_string())?;
     stream.set_nodelay(true).map_err(|e| e.to_string())?;
     // openpi sets no message size limit; ours is the codec's byte limit.
-    let config = tungstenite::protocol::WebSocketConfig::default()
+    let mut request = url.into_client_request().map_err(|e| e.to_string())?;
+    if let Some(key) = &config.api_key {
+        let value = format!("Api-Key {key}")
+            .parse()
+            .map_err(|_| "the API key is not a valid header value".to_owned())?;
+        request.headers_mut().insert("Authorization", value);
+    }
+    let ws_config = tungstenite::protocol::WebSocketConfig::default()
         .max_message_size(Some(limits.max_bytes))
         .max_frame_size(Some(limits.max_bytes));
-    let (socket, _) = tungstenite::client::client_with_config(url, stream, Some(config))
+    let (socket, _) = tungstenite::client::client_with_config(request, stream, Some(ws_config))
         .map_err(|e| e.to_string())?;
     Ok(socket)
 }
@@ -109,15 +135,16 @@ impl PolicyClient {
                     config.backoff_ms << (attempt - 1).min(6),
                 ));
             }
-            match open(url, &config.limits) {
+            match open(url, &config) {
                 Ok(socket) => {
+                    let deadline = Instant::now() + config.infer_timeout;
                     let mut client = Self {
                         url: url.to_owned(),
                         config,
                         socket,
                         metadata: Value::Nil,
                     };
-                    client.metadata = client.receive(Instant::now() + config.infer_timeout)?;
+                    client.metadata = client.receive(deadline)?;
                     return Ok(client);
                 }
                 Err(e) => last = e,
@@ -177,7 +204,7 @@ impl PolicyClient {
 
     /// Reconnects after a failure (same URL and settings).
     pub fn reconnect(&mut self) -> Result<(), PolicyError> {
-        *self = Self::connect(&self.url, self.config)?;
+        *self = Self::connect(&self.url, self.config.clone())?;
         Ok(())
     }
 }

@@ -90,7 +90,7 @@ impl Service for Proxy {
     /// Connects upstream for the new client. When the upstream is down, the client still gets
     /// metadata (so openpi_client starts) and the first request reports the failure clearly.
     fn connect(&self) -> (Value, Box<dyn Handler>) {
-        let upstream = PolicyClient::connect(&self.upstream, self.client);
+        let upstream = PolicyClient::connect(&self.upstream, self.client.clone());
         let mut metadata = match &upstream {
             Ok(c) if matches!(c.metadata(), Value::Map(_)) => c.metadata().clone(),
             _ => Value::Map(Vec::new()),
@@ -105,7 +105,7 @@ impl Service for Proxy {
         );
         let handler = ProxyHandler {
             url: self.upstream.clone(),
-            config: self.client,
+            config: self.client.clone(),
             upstream: upstream.ok(),
             entry_key: self.entry_key.clone(),
             transform: (self.make)(),
@@ -130,7 +130,7 @@ impl ProxyHandler {
             let client = match &mut self.upstream {
                 Some(c) => c,
                 None => self.upstream.insert(
-                    PolicyClient::connect(&self.url, self.config)
+                    PolicyClient::connect(&self.url, self.config.clone())
                         .map_err(ProxyError::Unavailable)?,
                 ),
             };

@@ -35,10 +35,14 @@ pub trait Service: Send + Sync {
 }
 
 /// Server settings.
-#[derive(Clone, Copy, Debug, PartialEq)]
+#[derive(Clone, PartialEq)]
 pub struct ServerConfig {
     /// Most concurrent websocket clients. Default 8.
     pub max_clients: usize,
+    /// When set, websocket clients must send `Authorization: Api-Key KEY` (what
+    /// `openpi_client.WebsocketClientPolicy(api_key=KEY)` sends); others get HTTP 401 before
+    /// the handshake. `GET /healthz` stays open. Default: none.
+    pub api_key: Option<String>,
     /// Longest wait for a client's HTTP request head. Default 10 s.
     pub handshake_timeout: Duration,
     /// Decoder limits (also the websocket message size limit).
@@ -49,9 +53,22 @@ impl Default for ServerConfig {
     fn default() -> Self {
         Self {
             max_clients: 8,
+            api_key: None,
             handshake_timeout: Duration::from_secs(10),
             limits: CodecLimits::default(),
         }
+    }
+}
+
+impl std::fmt::Debug for ServerConfig {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        // Never print the key.
+        f.debug_struct("ServerConfig")
+            .field("max_clients", &self.max_clients)
+            .field("api_key", &self.api_key.as_ref().map(|_| "<set>"))
+            .field("handshake_timeout", &self.handshake_timeout)
+            .field("limits", &self.limits)
+            .finish()
     }
 }
 
@@ -145,6 +162,7 @@ impl Server {
 
     fn serve(self, stop: &AtomicBool) {
         let active = Arc::new(AtomicUsize::new(0));
+        let shared = Arc::new(self.config.clone());
         // Every open TCP connection holds a thread, websocket or not (a client may idle in its
         // HTTP head for the handshake timeout), so their number is bounded too.
         let open = Arc::new(AtomicUsize::new(0));
@@ -160,7 +178,7 @@ impl Server {
             }
             let (service, config, active, slot) = (
                 Arc::clone(&self.service),
-                self.config,
+                Arc::clone(&shared),
                 Arc::clone(&active),
                 Arc::clone(&open),
             );
@@ -168,7 +186,7 @@ impl Server {
                 .name("openpi-connection".into())
                 .spawn(move || {
                     let _open = Slot(&slot);
-                    connection(stream, service.as_ref(), config, &active);
+                    connection(stream, service.as_ref(), &config, &active);
                 });
             if let Err(e) = spawned {
                 open.fetch_sub(1, Ordering::SeqCst);
@@ -182,7 +200,10 @@ impl Server {
 #[derive(Debug, PartialEq, Eq)]
 enum Route {
     Health,
-    Websocket,
+    Websocket {
+        /// The value of the `Authorization` header, if any.
+        authorization: Option<String>,
+    },
     NotWebsocket,
     Malformed,
 }
@@ -218,16 +239,33 @@ fn classify(head: &str) -> Route {
     if path == "/healthz" {
         return Route::Health;
     }
-    let upgrade = lines.any(|l| {
-        l.split_once(':').is_some_and(|(k, v)| {
-            k.trim().eq_ignore_ascii_case("upgrade") && v.to_ascii_lowercase().contains("websocket")
-        })
-    });
+    let (mut upgrade, mut authorization) = (false, None);
+    for (k, v) in lines.filter_map(|l| l.split_once(':')) {
+        let key = k.trim();
+        if key.eq_ignore_ascii_case("upgrade") && v.to_ascii_lowercase().contains("websocket") {
+            upgrade = true;
+        } else if key.eq_ignore_ascii_case("authorization") {
+            authorization = Some(v.trim().to_owned());
+        }
+    }
     if upgrade {
-        Route::Websocket
+        Route::Websocket { authorization }
     } else {
         Route::NotWebsocket
     }
+}
+
+/// Whether `given` (an `Authorization` header value) is `Api-Key KEY`, compared in time that does
+/// not depend on where they differ.
+fn authorized(given: Option<&str>, key: &str) -> bool {
+    let expected = format!("Api-Key {key}");
+    let given = given.unwrap_or_default().as_bytes();
+    let expected = expected.as_bytes();
+    let mut diff = u8::from(given.len() != expected.len());
+    for (i, e) in expected.iter().enumerate() {
+        diff |= e ^ given.get(i).copied().unwrap_or(0);
+    }
+    diff == 0
 }
 
 /// Answers a plain HTTP request and closes. The peeked request bytes are consumed first: closing
@@ -256,7 +294,7 @@ impl Drop for Slot<'_> {
 fn connection(
     stream: TcpStream,
     service: &dyn Service,
-    config: ServerConfig,
+    config: &ServerConfig,
     active: &AtomicUsize,
 ) {
     let _ = stream.set_read_timeout(Some(config.handshake_timeout));
@@ -275,7 +313,21 @@ fn connection(
         Route::Malformed => {
             return http_reply(&stream, peeked, "400 Bad Request", "malformed request\n")
         }
-        Route::Websocket => {}
+        Route::Websocket { authorization } => {
+            if let Some(key) = &config.api_key {
+                if !authorized(authorization.as_deref(), key) {
+                    tracing::warn!(
+                        "refused a client without the right `Authorization: Api-Key` header"
+                    );
+                    return http_reply(
+                        &stream,
+                        peeked,
+                        "401 Unauthorized",
+                        "this server needs `Authorization: Api-Key KEY` (openpi_client: WebsocketClientPolicy(api_key=KEY))\n",
+                    );
+                }
+            }
+        }
     }
     if active.fetch_add(1, Ordering::SeqCst) >= config.max_clients {
         active.fetch_sub(1, Ordering::SeqCst);
@@ -480,10 +532,33 @@ mod tests {
         assert_eq!(classify("GET /healthz?probe=1 HTTP/1.1"), Route::Health);
         assert_eq!(
             classify("GET / HTTP/1.1\r\nHost: x\r\nConnection: Upgrade\r\nUpgrade: WebSocket"),
-            Route::Websocket
+            Route::Websocket {
+                authorization: None
+            }
+        );
+        assert_eq!(
+            classify("GET / HTTP/1.1\r\nUpgrade: websocket\r\nauthorization:  Api-Key k "),
+            Route::Websocket {
+                authorization: Some("Api-Key k".into())
+            }
         );
         assert_eq!(classify("GET / HTTP/1.1\r\nHost: x"), Route::NotWebsocket);
         assert_eq!(classify("garbage"), Route::Malformed);
         assert_eq!(classify(""), Route::Malformed);
+    }
+
+    #[test]
+    fn the_key_must_match_exactly() {
+        assert!(authorized(Some("Api-Key k3y"), "k3y"));
+        for bad in [
+            None,
+            Some(""),
+            Some("Api-Key k3"),
+            Some("Api-Key k3yy"),
+            Some("api-key k3y"),
+            Some("Bearer k3y"),
+        ] {
+            assert!(!authorized(bad, "k3y"), "{bad:?}");
+        }
     }
 }

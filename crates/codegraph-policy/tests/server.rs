@@ -404,3 +404,62 @@ fn idle_connections_are_bounded_too() {
     let ok = http_get(server.addr(), "/healthz");
     assert!(ok.starts_with("HTTP/1.1 200 OK"), "{ok}");
 }
+
+#[test]
+fn an_api_key_is_required_the_openpi_way_and_healthz_stays_open() {
+    let config = ServerConfig {
+        api_key: Some("s3cret".into()),
+        ..ServerConfig::default()
+    };
+    let server = spawn(Counting { sleep_ms: 0 }, config);
+    assert!(http_get(server.addr(), "/healthz").starts_with("HTTP/1.1 200 OK"));
+    // No header, a wrong key, a wrong scheme: 401 before any handshake.
+    for header in [
+        "",
+        "Authorization: Api-Key wrong\r\n",
+        "Authorization: Bearer s3cret\r\n",
+        "Authorization: Api-Key s3cret2\r\n",
+    ] {
+        let mut s = TcpStream::connect(server.addr()).unwrap();
+        write!(
+            s,
+            "GET / HTTP/1.1\r\nHost: x\r\nUpgrade: websocket\r\nConnection: Upgrade\r\nSec-WebSocket-Key: dGhlIHNhbXBsZSBub25jZQ==\r\nSec-WebSocket-Version: 13\r\n{header}\r\n"
+        )
+        .unwrap();
+        let mut out = String::new();
+        s.read_to_string(&mut out).unwrap();
+        assert!(out.starts_with("HTTP/1.1 401"), "{header:?}: {out}");
+        assert!(out.contains("api_key=KEY"), "{out}");
+    }
+    let wrong = PolicyClient::connect(
+        &server.url(),
+        ClientConfig {
+            api_key: Some("nope".into()),
+            ..fast()
+        },
+    );
+    assert!(
+        matches!(wrong, Err(PolicyError::Connect { .. })),
+        "{wrong:?}"
+    );
+    let mut right = PolicyClient::connect(
+        &server.url(),
+        ClientConfig {
+            api_key: Some("s3cret".into()),
+            ..fast()
+        },
+    )
+    .unwrap();
+    let response = right.infer(&Value::Map(vec![])).unwrap();
+    assert_eq!(response.get("request"), Some(&Value::Int(1)));
+    // The key is never printed.
+    assert!(!format!(
+        "{:?} {:?}",
+        ServerConfig {
+            api_key: Some("s3cret".into()),
+            ..ServerConfig::default()
+        },
+        right
+    )
+    .contains("s3cret"));
+}

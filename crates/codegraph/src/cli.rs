@@ -38,9 +38,17 @@ pub(crate) enum Command {
 
 #[derive(Debug, clap::Args)]
 pub(crate) struct ServeArgs {
-    /// Address to listen on.
-    #[arg(long, default_value = "0.0.0.0:8000")]
+    /// Address to listen on (loopback by default; binding another address without --api-key
+    /// prints a warning).
+    #[arg(long, default_value = "127.0.0.1:8000")]
     pub(crate) listen: String,
+    /// Require `Authorization: Api-Key KEY` from robot clients (what
+    /// `openpi_client.WebsocketClientPolicy(api_key=KEY)` sends). `GET /healthz` stays open.
+    #[arg(long, env = crate::env::API_KEY, hide_env_values = true)]
+    pub(crate) api_key: Option<String>,
+    /// The API key the upstream VLA server requires, sent as `Authorization: Api-Key KEY`.
+    #[arg(long, env = crate::env::UPSTREAM_API_KEY, hide_env_values = true)]
+    pub(crate) upstream_api_key: Option<String>,
     /// The real VLA server (an openpi websocket server), e.g. ws://gpu-box:8000.
     #[arg(long)]
     pub(crate) upstream: String,

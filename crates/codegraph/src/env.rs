@@ -6,3 +6,9 @@ pub(crate) const PLANNER_WORKER: &str = "CODEGRAPH_PLANNER_WORKER";
 /// Log filter for the libraries' `tracing` output on stderr (default `info`), e.g. `debug` or
 /// `codegraph_serve=debug`.
 pub(crate) const LOG: &str = "RUST_LOG";
+
+/// `codegraph serve --api-key`: the key robot clients must send.
+pub(crate) const API_KEY: &str = "CODEGRAPH_API_KEY";
+
+/// `codegraph serve --upstream-api-key`: the key the upstream VLA server requires.
+pub(crate) const UPSTREAM_API_KEY: &str = "CODEGRAPH_UPSTREAM_API_KEY";

@@ -317,6 +317,27 @@ fn the_real_openpi_client_drives_codegraph_serve() {
         }
     }
 
+    // openpi's api_key: refused without it, served with it.
+    let planner = repo().join("planners/pick_place_twice.py");
+    let locked = listening(&[
+        "serve",
+        "--listen",
+        "127.0.0.1:0",
+        "--upstream",
+        &upstream.url(),
+        "--planner",
+        &planner.to_string_lossy(),
+        "--api-key",
+        "k3y",
+    ]);
+    let out = python_client(&python, "auth:k3y", &locked.url);
+    assert!(
+        out["without_key"].as_str().unwrap().contains("401"),
+        "{out}"
+    );
+    assert_eq!(out["with_key"]["subtask"], "pick up the red cube", "{out}");
+    drop(locked);
+
     // Two clients at once.
     let out = python_client(&python, "two", &server.url);
     assert_eq!(out["steps"], serde_json::json!([[0, 1], [0, 1]]), "{out}");

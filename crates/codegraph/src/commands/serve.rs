@@ -60,8 +60,10 @@ pub(crate) fn run(args: &ServeArgs) -> anyhow::Result<()> {
         connect_attempts: 3,
         backoff_ms: 250,
         infer_timeout: Duration::from_secs(args.upstream_timeout_secs),
+        api_key: args.upstream_api_key.clone().filter(|k| !k.is_empty()),
         ..ClientConfig::default()
     };
+    let api_key = args.api_key.clone().filter(|k| !k.is_empty());
     let proxy = Proxy::new(
         &args.upstream,
         client,
@@ -73,13 +75,24 @@ pub(crate) fn run(args: &ServeArgs) -> anyhow::Result<()> {
         Arc::new(proxy),
         ServerConfig {
             max_clients: args.max_clients,
+            api_key: api_key.clone(),
             ..ServerConfig::default()
         },
     )
     .with_context(|| format!("cannot listen on {}", args.listen))?;
+    let addr = server.local_addr()?;
+    if api_key.is_none() && !addr.ip().is_loopback() {
+        eprintln!(
+            "codegraph serve: warning: listening on {addr} without --api-key: anyone who can reach this address can drive the robot's policy"
+        );
+    }
     eprintln!(
-        "codegraph serve: listening on ws://{} (GET /healthz), forwarding to {}",
-        server.local_addr()?,
+        "codegraph serve: listening on ws://{addr} (GET /healthz){}, forwarding to {}",
+        if api_key.is_some() {
+            ", clients need the API key"
+        } else {
+            ""
+        },
         args.upstream
     );
     server.run();

@@ -8,6 +8,7 @@ Scenarios:
   expect-error  one inference that must raise the server's error
   die           one good inference, then one that must raise (the upstream died)
   garbage       raw websocket frames that are not openpi requests
+  auth:KEY      without an api_key the connection is refused (401); with api_key=KEY it works
 """
 
 import json
@@ -99,6 +100,18 @@ def garbage(url):
     return {"replies": seen}
 
 
+def auth(url, obs, key):
+    out = {}
+    try:
+        websocket_client_policy.WebsocketClientPolicy(url)
+        out["without_key"] = "connected"
+    except Exception as e:  # websockets' InvalidStatus on HTTP 401
+        out["without_key"] = f"{type(e).__name__}: {e}"
+    policy = websocket_client_policy.WebsocketClientPolicy(url, api_key=key)
+    out["with_key"] = entry(policy.infer(obs))
+    return out
+
+
 def main():
     scenario, url, path = sys.argv[1], sys.argv[2], sys.argv[3]
     obs = load(path)
@@ -112,6 +125,8 @@ def main():
         out = expect_error(url, obs, good_first=1)
     elif scenario == "garbage":
         out = garbage(url)
+    elif scenario.startswith("auth:"):
+        out = auth(url, obs, scenario.split(":", 1)[1])
     else:
         raise SystemExit(f"unknown scenario {scenario}")
     print(json.dumps(out))
