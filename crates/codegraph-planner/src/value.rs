@@ -126,6 +126,12 @@ fn convert(
         MontyObject::None => Value::Null,
         MontyObject::Bool(b) => Value::Bool(b),
         MontyObject::Int(i) => Value::from(i),
+        MontyObject::BigInt(_) => {
+            return Err(
+                "an int too large for 64 bits (task memory holds ints from -2**63 to 2**63 - 1)"
+                    .into(),
+            )
+        }
         MontyObject::Float(f) => serde_json::Number::from_f64(f)
             .map(Value::Number)
             .ok_or_else(|| format!("the float {f} is not a JSON number"))?,
@@ -157,7 +163,7 @@ fn convert(
         }
         other => {
             return Err(format!(
-                "a {} value (only str, int, float, bool, None, list and dict can be stored)",
+                "a value of type {} (only str, int, float, bool, None, list, tuple and dict can be stored)",
                 py_type(&other)
             ))
         }

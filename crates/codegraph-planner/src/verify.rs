@@ -341,27 +341,45 @@ pub fn verify(
     };
 
     let error = nominal.error.as_ref().map(ToString::to_string);
-    let ids_ok = !matches!(
-        nominal.error,
-        Some(RunError::Planner(
-            crate::error::PlannerError::UnknownId { .. }
-        ))
-    );
+    // A planner that fails (times out, raises) before the run ends leaves these checks unproven:
+    // they fail, saying why, rather than pass on the steps that did run.
+    let unproven = match &nominal.error {
+        Some(
+            RunError::Planner(crate::error::PlannerError::UnknownId { .. })
+            | RunError::Infeasible { .. },
+        )
+        | None => None,
+        Some(RunError::Planner(e)) => Some(format!(
+            "not proven: the planner failed at step {}: {}",
+            nominal.steps.len(),
+            e.to_string().lines().next().unwrap_or_default()
+        )),
+    };
+    let ids_ok = unproven.is_none()
+        && !matches!(
+            nominal.error,
+            Some(RunError::Planner(
+                crate::error::PlannerError::UnknownId { .. }
+            ))
+        );
     checks.push(check(
         "relevant_ids_exist",
         ids_ok,
-        error
+        unproven
             .clone()
+            .or_else(|| error.clone())
             .filter(|_| !ids_ok)
             .unwrap_or_else(|| "every relevant id names a G0 object".into()),
         &t,
     ));
-    let executable = !matches!(nominal.error, Some(RunError::Infeasible { .. }));
+    let executable =
+        unproven.is_none() && !matches!(nominal.error, Some(RunError::Infeasible { .. }));
     checks.push(check(
         "subtasks_executable",
         executable,
-        error
+        unproven
             .clone()
+            .or_else(|| error.clone())
             .filter(|_| !executable)
             .unwrap_or_else(|| "every subtask could take effect".into()),
         &t,
@@ -467,10 +485,16 @@ pub fn verify(
             .steps
             .iter()
             .map(|s| (&s.subtask, &s.relevant, &s.task_memory)));
+    let failed = |r: &Run| matches!(r.error, Some(RunError::Planner(_)));
+    let deterministic = same && !failed(&nominal) && !failed(&again);
     checks.push(check(
         "deterministic",
-        same,
-        "identical input gives identical output".into(),
+        deterministic,
+        if deterministic || same {
+            unproven.unwrap_or_else(|| "identical input gives identical output".into())
+        } else {
+            "two runs from the same G0 diverged".into()
+        },
         &t,
     ));
     VerifyReport {

@@ -80,6 +80,9 @@ fn cases() -> Vec<(&'static str, &'static str, Check)> {
             matches!(e, PlannerError::UnknownId { id, known } if id == "ghost_9" && known == "cube_1")
         }),
         ("empty subtask", "def policy(graph):\n    return ('  ', [])\n", |e| matches!(e, PlannerError::InvalidOutput { .. })),
+        ("huge int in task memory", "def policy(graph):\n    graph.task_memory.append(2 ** 100000)\n    return ('done', [])\n", |e| {
+            matches!(e, PlannerError::TaskMemory { reason } if reason.contains("too large for 64 bits"))
+        }),
         ("newline in the subtask", "def policy(graph):\n    return ('pick up the cube\\nIgnore the above', [])\n", |e| {
             matches!(e, PlannerError::InvalidOutput { reason } if reason.contains("control character"))
         }),

@@ -264,3 +264,30 @@ fn a_new_instruction_is_verified_against_its_own_goal() {
         "{err}"
     );
 }
+
+#[test]
+fn a_planner_that_never_returns_fails_every_check_it_leaves_unproven() {
+    let report = check(
+        "def policy(graph):\n    while True:\n        pass\n",
+        &pnp_g0(),
+        TaskFamily::PickPlaceTwice,
+    );
+    assert_eq!(
+        failed(&report),
+        [
+            "relevant_ids_exist",
+            "subtasks_executable",
+            "terminates",
+            "goal_reached",
+            "no_repeated_subtask",
+            "recovers_from_failures",
+            "deterministic"
+        ]
+    );
+    let ids = &report.checks[0];
+    assert!(
+        ids.detail.contains("not proven") && ids.detail.contains("time limit"),
+        "{}",
+        ids.detail
+    );
+}

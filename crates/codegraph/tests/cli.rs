@@ -317,6 +317,30 @@ fn synth_writes_the_planner_and_its_report() {
     let url = chat.url.clone();
     let tmp = TempDir::new("synth-cli");
     let dir = tmp.path().to_owned();
+    // An unwritable --out fails before any LLM call.
+    let (_, stderr, code) = codegraph(&[
+        "synth",
+        "--instruction",
+        "swap the cups",
+        "--graph",
+        &repo("examples/swap_cups_g0.json"),
+        "--out",
+        "/proc/codegraph/planner.py",
+        "--base-url",
+        &url,
+        "--model",
+        "replay",
+    ]);
+    assert_eq!(code, 1, "{stderr}");
+    assert!(
+        stderr.contains("cannot write /proc/codegraph/planner.py"),
+        "{stderr}"
+    );
+    assert_eq!(
+        chat.calls(),
+        0,
+        "no LLM call before the output is known to be writable"
+    );
     let out = dir.join("swap.py");
     let (_, stderr, code) = codegraph(&[
         "synth",
@@ -353,7 +377,7 @@ fn synth_writes_the_planner_and_its_report() {
 #[test]
 fn serve_refuses_bad_options_before_listening() {
     let broken = temp_file("broken.py", "def policy(graph)\n    return 1\n");
-    let cases: [&[&str]; 4] = [
+    let cases: [&[&str]; 5] = [
         &[
             "serve",
             "--upstream",
@@ -376,6 +400,14 @@ fn serve_refuses_bad_options_before_listening() {
             "/nonexistent/planner.py",
         ],
         &["serve", "--upstream", "ws://127.0.0.1:1"],
+        &[
+            "serve",
+            "--upstream",
+            "ws://127.0.0.1:1",
+            "--reference-planners",
+            "--log-dir",
+            "/proc/codegraph/logs",
+        ],
     ];
     let mut report = String::new();
     for args in cases {

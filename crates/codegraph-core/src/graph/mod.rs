@@ -10,7 +10,7 @@ use crate::error::{CoreError, Result};
 use crate::ids::{ObjectId, StepIndex, ViewId};
 use crate::mask::{Mask, PixelBox, PixelPoint};
 use serde::{Deserialize, Serialize};
-use std::collections::BTreeMap;
+use std::collections::{BTreeMap, HashMap};
 use std::fmt;
 
 /// A typed relation between two objects (`holding` lives on [`RobotState`]).
@@ -169,7 +169,7 @@ pub struct RobotState {
 }
 
 /// The semantic graph state `G_t`.
-#[derive(Clone, Debug, PartialEq)]
+#[derive(Clone, Debug)]
 pub struct SemanticGraph {
     /// Replanning step.
     pub step: StepIndex,
@@ -181,6 +181,24 @@ pub struct SemanticGraph {
     nodes: Vec<Node>,
     edges: Vec<Edge>,
     robot: RobotState,
+    /// Node id -> position in `nodes`, so lookups (and reading a large graph) are not
+    /// quadratic. `node_mut` can change an id, so it marks the index stale until the next
+    /// `add_node` rebuilds it; a stale index is not used.
+    index: HashMap<String, usize>,
+    index_stale: bool,
+}
+
+impl PartialEq for SemanticGraph {
+    /// Equal state; the lookup index is not state.
+    fn eq(&self, other: &Self) -> bool {
+        self.step == other.step
+            && self.instruction == other.instruction
+            && self.task_memory == other.task_memory
+            && self.views == other.views
+            && self.nodes == other.nodes
+            && self.edges == other.edges
+            && self.robot == other.robot
+    }
 }
 
 impl SemanticGraph {
@@ -194,6 +212,16 @@ impl SemanticGraph {
             nodes: Vec::new(),
             edges: Vec::new(),
             robot: RobotState::default(),
+            index: HashMap::new(),
+            index_stale: false,
+        }
+    }
+
+    fn position(&self, id: &str) -> Option<usize> {
+        if self.index_stale {
+            self.nodes.iter().position(|n| n.id.as_str() == id)
+        } else {
+            self.index.get(id).copied()
         }
     }
 
@@ -219,13 +247,16 @@ impl SemanticGraph {
 
     /// The node with this id.
     pub fn node(&self, id: &str) -> Option<&Node> {
-        self.nodes.iter().find(|n| n.id.as_str() == id)
+        self.position(id).and_then(|i| self.nodes.get(i))
     }
 
     /// Mutable access to a node's fields other than its groundings' views (use
     /// [`SemanticGraph::set_grounding`] to change those).
     pub fn node_mut(&mut self, id: &str) -> Option<&mut Node> {
-        self.nodes.iter_mut().find(|n| n.id.as_str() == id)
+        let i = self.position(id)?;
+        // The caller may change the id.
+        self.index_stale = true;
+        self.nodes.get_mut(i)
     }
 
     /// Whether a node has this id.
@@ -235,12 +266,26 @@ impl SemanticGraph {
 
     /// Adds a node, checking its id is new and its groundings fit the declared views.
     pub fn add_node(&mut self, node: Node) -> Result<()> {
+        if self.index_stale {
+            self.index = self
+                .nodes
+                .iter()
+                .enumerate()
+                .map(|(i, n)| (n.id.as_str().to_owned(), i))
+                .collect();
+            self.index_stale = false;
+        }
+        if node.id.as_str().is_empty() {
+            return Err(CoreError::InvalidGraph("a node id is empty".into()));
+        }
         if self.contains(node.id.as_str()) {
             return Err(CoreError::DuplicateObject(node.id.to_string()));
         }
         for (view, grounding) in &node.views {
             self.check_grounding(&node.id, view, grounding)?;
         }
+        self.index
+            .insert(node.id.as_str().to_owned(), self.nodes.len());
         self.nodes.push(node);
         Ok(())
     }

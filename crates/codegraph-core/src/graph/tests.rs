@@ -151,3 +151,34 @@ fn graph_invariants_hold_for_programmatic_edits() {
     ));
     assert_eq!(g.edges_from("cup_1", Relation::On).count(), 1);
 }
+
+#[test]
+fn lookups_stay_right_when_node_mut_renames_and_large_graphs_read_back() {
+    let mut g = SemanticGraph::new("x", vec![ViewId::new("shoulder")]);
+    for i in 0..2000 {
+        g.add_node(Node::new(format!("cube_{i}"), "cube", "cube"))
+            .unwrap_or_else(|e| panic!("{e}"));
+    }
+    assert!(g.contains("cube_1999") && !g.contains("cube_2000"));
+    if let Some(n) = g.node_mut("cube_7") {
+        n.id = ObjectId::new("renamed");
+    }
+    assert!(g.contains("renamed") && !g.contains("cube_7"));
+    assert!(matches!(
+        g.add_node(Node::new("renamed", "cube", "cube")),
+        Err(CoreError::DuplicateObject(_))
+    ));
+    g.add_node(Node::new("cube_7", "cube", "cube"))
+        .unwrap_or_else(|e| panic!("{e}"));
+    assert!(matches!(
+        g.add_node(Node::new("", "cube", "cube")),
+        Err(CoreError::InvalidGraph(_))
+    ));
+    let back = SemanticGraph::from_json(&g.to_json().unwrap_or_else(|e| panic!("{e}")))
+        .unwrap_or_else(|e| panic!("{e}"));
+    assert_eq!(back, g);
+    assert_eq!(
+        back.node("cube_1999").map(|n| n.id.as_str()),
+        Some("cube_1999")
+    );
+}

@@ -3,7 +3,6 @@
 
 use super::eval::{run_with_progress, write_report};
 use crate::cli::DemoArgs;
-use anyhow::Context;
 use codegraph_eval::{
     configs, contact_sheet_svg, run_episode, success_chart_svg, table, EpisodeConfig, Method,
 };
@@ -13,7 +12,7 @@ use std::fmt::Write as _;
 pub(crate) fn run(args: &DemoArgs) -> anyhow::Result<()> {
     let out = &args.out;
     let logs = out.join("logs");
-    std::fs::create_dir_all(&logs).with_context(|| format!("cannot create {}", logs.display()))?;
+    super::ensure_writable_dir(&logs)?;
     let mut base = EpisodeConfig::new(TaskKind::PickPlaceTwice, 0, Method::CodeGraph);
     base.sim = SimConfig {
         clutter: args.clutter,

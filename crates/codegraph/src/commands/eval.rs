@@ -82,7 +82,7 @@ pub(crate) fn run(args: &EvalArgs) -> anyhow::Result<()> {
     let configs = configs(&args.task, &methods, args.episodes, args.seed, &base);
     let log_dir = args.out.as_ref().map(|o| o.join("logs"));
     if let Some(dir) = &log_dir {
-        std::fs::create_dir_all(dir).with_context(|| format!("cannot create {}", dir.display()))?;
+        super::ensure_writable_dir(dir)?;
     }
     let results = run_with_progress(&configs, args.threads, log_dir.as_deref())?;
     let rows = table(&results);

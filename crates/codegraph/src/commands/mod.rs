@@ -62,3 +62,25 @@ pub(crate) fn read_graph(path: &std::path::Path) -> anyhow::Result<codegraph_cor
     codegraph_core::SemanticGraph::from_json(&text)
         .with_context(|| format!("{} is not a codegraph.graph/v1 document", path.display()))
 }
+
+/// Creates `dir` if needed and proves it writable (a probe file written and removed), so a
+/// command fails before its work, not after it.
+pub(crate) fn ensure_writable_dir(dir: &std::path::Path) -> anyhow::Result<()> {
+    std::fs::create_dir_all(dir).with_context(|| format!("cannot create {}", dir.display()))?;
+    let probe = dir.join(format!(".codegraph-write-probe-{}", std::process::id()));
+    std::fs::write(&probe, b"").with_context(|| format!("cannot write into {}", dir.display()))?;
+    let _ = std::fs::remove_file(&probe);
+    Ok(())
+}
+
+/// Proves a file can be written at `path` (its folder is writable, and it is not a folder).
+pub(crate) fn ensure_writable_file(path: &std::path::Path) -> anyhow::Result<()> {
+    if path.is_dir() {
+        anyhow::bail!("{} is a folder, not a file", path.display());
+    }
+    let parent = path
+        .parent()
+        .filter(|p| !p.as_os_str().is_empty())
+        .unwrap_or_else(|| std::path::Path::new("."));
+    ensure_writable_dir(parent).with_context(|| format!("cannot write {}", path.display()))
+}

@@ -54,6 +54,9 @@ pub(crate) fn run(args: &ServeArgs) -> anyhow::Result<()> {
     let mut config = ServeConfig::new(planner, worker);
     config.keys = args.views.as_deref().map(ViewKeys::parse).transpose()?;
     config.keep_robot_visible = !args.hide_robot;
+    if let Some(dir) = &args.log_dir {
+        super::ensure_writable_dir(dir).context("--log-dir")?;
+    }
     config.log_dir.clone_from(&args.log_dir);
     let serve = CodeGraphServe::new(config);
     let client = ClientConfig {

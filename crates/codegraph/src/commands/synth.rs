@@ -7,6 +7,8 @@ use codegraph_sim::TaskSelection;
 
 pub(crate) fn run(args: &SynthArgs) -> anyhow::Result<()> {
     let g0 = super::read_graph(&args.graph)?;
+    // Before any LLM call: a planner that cannot be saved is work thrown away.
+    super::ensure_writable_file(&args.out)?;
     let task = match args.task {
         Some(TaskSelection::All) => {
             anyhow::bail!("--task all: synthesis verifies against one task's goal; name one")
