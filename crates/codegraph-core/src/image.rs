@@ -75,15 +75,7 @@ pub fn black_out(rgb: &mut [u8], width: u32, height: u32, keep: &Mask) -> Result
             right_height: height,
         });
     }
-    let expected = width as usize * height as usize * 3;
-    if rgb.len() != expected {
-        return Err(CoreError::ImageSize {
-            width,
-            height,
-            expected,
-            actual: rgb.len(),
-        });
-    }
+    ImageRef::new(width, height, rgb)?;
     for (y, row) in rgb
         .chunks_exact_mut(3 * (width as usize).max(1))
         .enumerate()

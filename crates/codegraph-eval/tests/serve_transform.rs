@@ -436,3 +436,52 @@ fn one_server_serves_each_instruction_with_its_own_planner() {
         "{e}"
     );
 }
+
+#[test]
+fn nan_ids_and_embeddings_are_refused_with_the_field_named() {
+    let mut r = request(TaskKind::PickPlaceTwice);
+    if let Some(seg) = r
+        .get_mut(SEGMENTATION_KEY)
+        .and_then(|s| s.get_mut("observation/image"))
+    {
+        seg.insert(
+            "robot",
+            Value::NdArray(NdArray::from_f64(vec![2], &[100.0, f64::NAN])),
+        );
+    }
+    let e = error(&mut transform(), r);
+    assert!(e.contains("observation/image.robot"), "{e}");
+    let mut r = request(TaskKind::PickPlaceTwice);
+    if let Some(seg) = r
+        .get_mut(SEGMENTATION_KEY)
+        .and_then(|s| s.get_mut("observation/image"))
+    {
+        seg.insert(
+            "objects",
+            Value::Array(vec![Value::Map(vec![
+                ("id".into(), Value::Int(10)),
+                ("label".into(), Value::Str("plate".into())),
+                (
+                    "embedding".into(),
+                    Value::Array(vec![Value::Float(f64::NAN)]),
+                ),
+            ])]),
+        );
+    }
+    let e = error(&mut transform(), r);
+    assert!(e.contains("observation/image.objects"), "{e}");
+    let mut r = request(TaskKind::PickPlaceTwice);
+    if let Some(seg) = r
+        .get_mut(SEGMENTATION_KEY)
+        .and_then(|s| s.get_mut("observation/image"))
+    {
+        seg.insert(
+            "objects",
+            Value::Array(vec![Value::Map(vec![
+                ("id".into(), Value::Int(10)),
+                ("label".into(), Value::Str(String::new())),
+            ])]),
+        );
+    }
+    assert!(error(&mut transform(), r).contains("empty label"));
+}

@@ -307,6 +307,23 @@ impl WorkerPlanner {
     /// Why the worker went away.
     fn death(&mut self) -> PlannerError {
         let status = self.running.as_mut().and_then(|r| r.child.wait().ok());
+        // An allocation refused by RLIMIT_AS ends a Rust process with SIGABRT: that is the
+        // planner's memory, not a broken worker.
+        #[cfg(unix)]
+        let aborted = {
+            use std::os::unix::process::ExitStatusExt;
+            status.and_then(|s| s.signal()) == Some(6)
+        };
+        #[cfg(not(unix))]
+        let aborted = false;
+        if aborted {
+            return PlannerError::Memory {
+                limit_bytes: self.limits.max_memory_bytes,
+                traceback:
+                    "the worker ran out of address space (its RLIMIT_AS backstop) and aborted"
+                        .into(),
+            };
+        }
         match status.and_then(|s| s.code()) {
             Some(monty_types::OOM_EXIT_CODE) => PlannerError::Memory {
                 limit_bytes: self.limits.max_memory_bytes,

@@ -195,3 +195,24 @@ fn a_worker_that_is_killed_is_replaced() {
     let err = WorkerPlanner::spawn(bad, GOOD, "good.py", PlannerLimits::default()).unwrap_err();
     assert!(err.to_string().contains("cannot start"), "{err}");
 }
+
+#[test]
+fn a_task_memory_bomb_in_the_worker_is_a_typed_memory_error() {
+    // 200k strings of 200 bytes pushed into task memory: the worker's address space runs out
+    // (SIGABRT); that must come back as a typed memory error, never as a "broken worker".
+    let bomb = "def policy(graph):\n    for i in range(200000):\n        graph.task_memory.append('x' * 200 + str(i))\n    return ('done', [])\n";
+    let limits = PlannerLimits {
+        time_ms: 5_000,
+        ..PlannerLimits::default()
+    };
+    let err = WorkerPlanner::spawn(worker(), bomb, "bomb.py", limits)
+        .and_then(|mut p| p.step(&view()))
+        .unwrap_err();
+    assert!(
+        matches!(
+            err,
+            PlannerError::Memory { .. } | PlannerError::TaskMemory { .. }
+        ),
+        "{err:?}"
+    );
+}
