@@ -55,6 +55,10 @@ pub struct ClientConfig {
     pub limits: CodecLimits,
     /// Sent as `Authorization: Api-Key KEY`, as openpi_client does with `api_key`.
     pub api_key: Option<String>,
+    /// One deadline for connecting, all attempts together: TCP connect, websocket handshake
+    /// and the metadata frame. A server that accepts and never answers fails within it.
+    /// Default 10 s.
+    pub connect_timeout: Duration,
 }
 
 impl std::fmt::Debug for ClientConfig {
@@ -67,6 +71,7 @@ impl std::fmt::Debug for ClientConfig {
             .field("ping_interval", &self.ping_interval)
             .field("limits", &self.limits)
             .field("api_key", &self.api_key.as_ref().map(|_| "<set>"))
+            .field("connect_timeout", &self.connect_timeout)
             .finish()
     }
 }
@@ -75,6 +80,7 @@ impl Default for ClientConfig {
     fn default() -> Self {
         Self {
             api_key: None,
+            connect_timeout: Duration::from_secs(10),
             connect_attempts: 5,
             backoff_ms: 500,
             infer_timeout: Duration::from_mins(1),
@@ -100,15 +106,44 @@ impl std::fmt::Debug for PolicyClient {
     }
 }
 
-fn open(url: &str, config: &ClientConfig) -> Result<WebSocket<TcpStream>, String> {
+/// Time left until `deadline`, at least 1 ms (a zero timeout means "none" to the socket API).
+fn left(deadline: Instant) -> Duration {
+    deadline
+        .saturating_duration_since(Instant::now())
+        .max(Duration::from_millis(1))
+}
+
+fn open(
+    url: &str,
+    config: &ClientConfig,
+    deadline: Instant,
+) -> Result<WebSocket<TcpStream>, String> {
+    use std::net::ToSocketAddrs;
     use tungstenite::client::IntoClientRequest;
+    use tungstenite::HandshakeError;
     let limits = &config.limits;
     let authority = url
         .strip_prefix("ws://")
         .ok_or("only ws:// URLs are supported (openpi servers are plain websocket)")?;
     let host = authority.split('/').next().unwrap_or(authority);
-    let stream = TcpStream::connect(host).map_err(|e| e.to_string())?;
+    let mut last = format!("cannot resolve {host}");
+    let mut connected = None;
+    for addr in host.to_socket_addrs().map_err(|e| e.to_string())? {
+        match TcpStream::connect_timeout(&addr, left(deadline)) {
+            Ok(s) => {
+                connected = Some(s);
+                break;
+            }
+            Err(e) => last = e.to_string(),
+        }
+    }
+    let stream = connected.ok_or(last)?;
     stream.set_nodelay(true).map_err(|e| e.to_string())?;
+    // The handshake may not outlast the deadline either.
+    stream
+        .set_read_timeout(Some(left(deadline)))
+        .and_then(|()| stream.set_write_timeout(Some(left(deadline))))
+        .map_err(|e| e.to_string())?;
     // openpi sets no message size limit; ours is the codec's byte limit.
     let mut request = url.into_client_request().map_err(|e| e.to_string())?;
     if let Some(key) = &config.api_key {
@@ -121,33 +156,54 @@ fn open(url: &str, config: &ClientConfig) -> Result<WebSocket<TcpStream>, String
         .max_message_size(Some(limits.max_bytes))
         .max_frame_size(Some(limits.max_bytes));
     let (socket, _) = tungstenite::client::client_with_config(request, stream, Some(ws_config))
-        .map_err(|e| e.to_string())?;
+        .map_err(|e| match e {
+            HandshakeError::Interrupted(_) => format!(
+                "the websocket handshake did not complete within {:?}",
+                config.connect_timeout
+            ),
+            HandshakeError::Failure(e) => e.to_string(),
+        })?;
+    let _ = socket.get_ref().set_write_timeout(None);
     Ok(socket)
 }
 
 impl PolicyClient {
     /// Connects and reads the metadata frame, retrying with exponential backoff.
     pub fn connect(url: &str, config: ClientConfig) -> Result<Self, PolicyError> {
+        let deadline = Instant::now() + config.connect_timeout;
         let mut last = String::new();
         for attempt in 0..config.connect_attempts.max(1) {
             if attempt > 0 {
-                std::thread::sleep(Duration::from_millis(
-                    config.backoff_ms << (attempt - 1).min(6),
-                ));
+                let backoff = Duration::from_millis(config.backoff_ms << (attempt - 1).min(6));
+                if Instant::now() + backoff >= deadline {
+                    break;
+                }
+                std::thread::sleep(backoff);
             }
-            match open(url, &config) {
+            match open(url, &config, deadline) {
                 Ok(socket) => {
-                    let deadline = Instant::now() + config.infer_timeout;
+                    let limit = config.connect_timeout;
                     let mut client = Self {
                         url: url.to_owned(),
                         config,
                         socket,
                         metadata: Value::Nil,
                     };
-                    client.metadata = client.receive(deadline)?;
+                    client.metadata = match client.receive(deadline, limit) {
+                        Err(PolicyError::Timeout(_)) => {
+                            return Err(PolicyError::Connect {
+                                url: url.to_owned(),
+                                reason: format!("no metadata frame within {limit:?}"),
+                            })
+                        }
+                        other => other?,
+                    };
                     return Ok(client);
                 }
                 Err(e) => last = e,
+            }
+            if Instant::now() >= deadline {
+                break;
             }
         }
         Err(PolicyError::Connect {
@@ -166,17 +222,21 @@ impl PolicyClient {
         self.socket
             .send(Message::binary(encode(observation)))
             .map_err(|e| PolicyError::Disconnected(e.to_string()))?;
-        self.receive(Instant::now() + self.config.infer_timeout)
+        self.receive(
+            Instant::now() + self.config.infer_timeout,
+            self.config.infer_timeout,
+        )
     }
 
-    /// Waits for a binary frame, answering and sending pings meanwhile.
-    fn receive(&mut self, deadline: Instant) -> Result<Value, PolicyError> {
+    /// Waits until `deadline` (reported as `limit`) for a binary frame, answering and sending
+    /// pings meanwhile.
+    fn receive(&mut self, deadline: Instant, limit: Duration) -> Result<Value, PolicyError> {
         let tick = Duration::from_millis(200);
         let _ = self.socket.get_ref().set_read_timeout(Some(tick));
         let mut last_ping = Instant::now();
         loop {
             if Instant::now() > deadline {
-                return Err(PolicyError::Timeout(self.config.infer_timeout));
+                return Err(PolicyError::Timeout(limit));
             }
             if last_ping.elapsed() >= self.config.ping_interval {
                 let _ = self.socket.send(Message::Ping(Vec::new().into()));

@@ -201,3 +201,35 @@ fn garbage_and_slow_servers() {
         Err(PolicyError::Timeout(_))
     ));
 }
+
+#[test]
+fn a_server_that_accepts_and_never_answers_fails_within_the_connect_deadline() {
+    // TCP accepted (the kernel's backlog does that), then silence: no handshake reply.
+    let silent = TcpListener::bind("127.0.0.1:0").unwrap();
+    let url = format!("ws://{}", silent.local_addr().unwrap());
+    let config = ClientConfig {
+        connect_timeout: Duration::from_millis(300),
+        connect_attempts: 4,
+        backoff_ms: 20,
+        ..fast()
+    };
+    let err = PolicyClient::connect(&url, config.clone()).unwrap_err();
+    assert!(
+        matches!(&err, PolicyError::Connect { reason, .. } if reason.contains("handshake did not complete")),
+        "{err:?}"
+    );
+    // Handshake done, metadata never sent.
+    let mute = TcpListener::bind("127.0.0.1:0").unwrap();
+    let url = format!("ws://{}", mute.local_addr().unwrap());
+    std::thread::spawn(move || {
+        let (stream, _) = mute.accept().unwrap();
+        let _ws = tungstenite::accept(stream).unwrap();
+        std::thread::sleep(Duration::from_secs(5));
+    });
+    let err = PolicyClient::connect(&url, config).unwrap_err();
+    assert!(
+        matches!(&err, PolicyError::Connect { reason, .. } if reason.contains("no metadata frame")),
+        "{err:?}"
+    );
+    drop(silent);
+}

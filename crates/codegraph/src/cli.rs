@@ -82,6 +82,10 @@ pub(crate) struct ServeArgs {
     /// Longest wait for one upstream inference, in seconds.
     #[arg(long, default_value_t = 60)]
     pub(crate) upstream_timeout_secs: u64,
+    /// One deadline for reaching the upstream (TCP connect, websocket handshake, metadata),
+    /// all attempts together, in seconds; past it the client's request gets the openpi error.
+    #[arg(long, default_value_t = 10, value_parser = clap::value_parser!(u64).range(1..))]
+    pub(crate) upstream_connect_timeout_secs: u64,
     /// Run the planner in this process instead of the sandbox worker (trusted planners only).
     #[arg(long)]
     pub(crate) in_process: bool,

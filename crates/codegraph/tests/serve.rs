@@ -192,6 +192,29 @@ fn failures_are_reported_to_the_client_and_the_server_stays_up() {
     let err = client.infer(&request).unwrap_err().to_string();
     assert!(err.contains("unavailable"), "{err}");
 
+    // An upstream that accepts TCP and never answers: the client still gets metadata, and its
+    // first request the openpi error, within the connect deadline (not a slot held forever).
+    let silent = TcpListener::bind("127.0.0.1:0").unwrap();
+    let planner = repo().join("planners/pick_place_twice.py");
+    let server = listening(&[
+        "serve",
+        "--listen",
+        "127.0.0.1:0",
+        "--upstream",
+        &format!("ws://{}", silent.local_addr().unwrap()),
+        "--planner",
+        &planner.to_string_lossy(),
+        "--upstream-connect-timeout-secs",
+        "1",
+    ]);
+    let mut client = PolicyClient::connect(&server.url, fast()).unwrap();
+    let err = client.infer(&request).unwrap_err().to_string();
+    assert!(
+        err.contains("unavailable") && err.contains("handshake did not complete"),
+        "{err}"
+    );
+    drop((client, server, silent));
+
     // Upstream dying mid-run.
     let server = serve(&dies_after_one());
     let mut client = PolicyClient::connect(&server.url, fast()).unwrap();

@@ -63,6 +63,7 @@ pub(crate) fn run(args: &ServeArgs) -> anyhow::Result<()> {
         connect_attempts: 3,
         backoff_ms: 250,
         infer_timeout: Duration::from_secs(args.upstream_timeout_secs),
+        connect_timeout: Duration::from_secs(args.upstream_connect_timeout_secs),
         api_key: args.upstream_api_key.clone().filter(|k| !k.is_empty()),
         ..ClientConfig::default()
     };
