@@ -43,6 +43,9 @@ pub struct ServerConfig {
     /// `openpi_client.WebsocketClientPolicy(api_key=KEY)` sends); others get HTTP 401 before
     /// the handshake. `GET /healthz` stays open. Default: none.
     pub api_key: Option<String>,
+    /// A websocket client that sends no request for this long is closed (code 1000, "idle"),
+    /// freeing its slot; pings do not count as requests. `None` never closes. Default 600 s.
+    pub idle_timeout: Option<Duration>,
     /// Longest wait for a client's HTTP request head. Default 10 s.
     pub handshake_timeout: Duration,
     /// Decoder limits (also the websocket message size limit).
@@ -54,6 +57,7 @@ impl Default for ServerConfig {
         Self {
             max_clients: 8,
             api_key: None,
+            idle_timeout: Some(Duration::from_mins(10)),
             handshake_timeout: Duration::from_secs(10),
             limits: CodecLimits::default(),
         }
@@ -66,6 +70,7 @@ impl std::fmt::Debug for ServerConfig {
         f.debug_struct("ServerConfig")
             .field("max_clients", &self.max_clients)
             .field("api_key", &self.api_key.as_ref().map(|_| "<set>"))
+            .field("idle_timeout", &self.idle_timeout)
             .field("handshake_timeout", &self.handshake_timeout)
             .field("limits", &self.limits)
             .finish()
@@ -349,7 +354,7 @@ fn connection(
     if ws.send(Message::binary(encode(&metadata))).is_err() {
         return;
     }
-    if let Err(reason) = session(&mut ws, handler, &config.limits) {
+    if let Err(reason) = session(&mut ws, handler, &config.limits, config.idle_timeout) {
         // The operator sees what the client was told (its first line; the client gets it all).
         let peer = ws
             .get_ref()
@@ -440,6 +445,7 @@ fn session(
     ws: &mut WebSocket<TcpStream>,
     mut handler: Box<dyn Handler>,
     limits: &CodecLimits,
+    idle_timeout: Option<Duration>,
 ) -> Result<(), String> {
     let (requests, inbox) = mpsc::channel::<Value>();
     let (outbox, responses) = mpsc::channel::<Result<Value, String>>();
@@ -460,7 +466,11 @@ fn session(
         .map_err(|e| format!("cannot start the request handler: {e}"))?;
     let mut pending: VecDeque<Value> = VecDeque::new();
     let mut busy = false;
-    let _ = ws.get_ref().set_read_timeout(None);
+    // While idle, the socket is read in slices so the idle deadline can be checked.
+    let _ = ws
+        .get_ref()
+        .set_read_timeout(idle_timeout.map(|t| t.min(IDLE_CHECK)));
+    let mut last_request = Instant::now();
     loop {
         if busy {
             match responses.recv_timeout(PING_CHECK) {
@@ -494,13 +504,26 @@ fn session(
                 .send(next)
                 .map_err(|_| "internal error: the request handler stopped".to_owned())?;
             busy = true;
+            last_request = Instant::now();
             continue;
         }
-        if matches!(read_frame(ws, &mut pending, limits)?, Inbound::Closed) {
-            return Ok(());
+        match read_frame(ws, &mut pending, limits)? {
+            Inbound::Closed => return Ok(()),
+            Inbound::Empty if idle_timeout.is_some_and(|t| last_request.elapsed() >= t) => {
+                let _ = ws.close(Some(CloseFrame {
+                    code: CloseCode::Normal,
+                    reason: "idle: no request within the server's idle timeout".into(),
+                }));
+                let _ = ws.flush();
+                return Ok(());
+            }
+            _ => {}
         }
     }
 }
+
+/// How often an idle session checks its idle deadline.
+const IDLE_CHECK: Duration = Duration::from_secs(1);
 
 /// openpi's failure path: a text frame, then close 1011, then drain until the client closes.
 fn fail(ws: &mut WebSocket<TcpStream>, reason: &str) {

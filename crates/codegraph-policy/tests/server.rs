@@ -463,3 +463,35 @@ fn an_api_key_is_required_the_openpi_way_and_healthz_stays_open() {
     )
     .contains("s3cret"));
 }
+
+#[test]
+fn an_idle_client_is_closed_and_its_slot_freed() {
+    let config = ServerConfig {
+        max_clients: 1,
+        idle_timeout: Some(Duration::from_millis(300)),
+        ..ServerConfig::default()
+    };
+    let server = spawn(Counting { sleep_ms: 0 }, config);
+    let mut idle = raw_client(&server.url());
+    // Pings are not requests: the client is still idle.
+    idle.send(Message::Ping(Vec::new().into())).unwrap();
+    let started = Instant::now();
+    let close = loop {
+        match idle.read() {
+            Ok(Message::Close(frame)) => break frame,
+            Ok(_) => {}
+            Err(e) => panic!("{e}"),
+        }
+    };
+    assert!(started.elapsed() < Duration::from_secs(10));
+    let frame = close.unwrap();
+    assert_eq!(u16::from(frame.code), 1000);
+    assert!(frame.reason.contains("idle"), "{}", frame.reason);
+    drop(idle);
+    // The only slot is free again, and an active client is not closed while it works.
+    let mut client = PolicyClient::connect(&server.url(), fast()).unwrap();
+    for _ in 0..3 {
+        client.infer(&Value::Map(vec![])).unwrap();
+        std::thread::sleep(Duration::from_millis(150));
+    }
+}

@@ -79,6 +79,11 @@ pub(crate) struct ServeArgs {
     /// Most concurrent robot clients.
     #[arg(long, default_value_t = 8)]
     pub(crate) max_clients: usize,
+    /// Close a robot connection that sends no request for this long, freeing its slot (pings
+    /// do not count; an unfinished task with an episode id is parked for its reconnect);
+    /// 0 never closes.
+    #[arg(long, default_value_t = 600)]
+    pub(crate) idle_timeout_secs: u64,
     /// Longest wait for one upstream inference, in seconds.
     #[arg(long, default_value_t = 60)]
     pub(crate) upstream_timeout_secs: u64,

@@ -80,6 +80,8 @@ pub(crate) fn run(args: &ServeArgs) -> anyhow::Result<()> {
         ServerConfig {
             max_clients: args.max_clients,
             api_key: api_key.clone(),
+            idle_timeout: (args.idle_timeout_secs > 0)
+                .then(|| Duration::from_secs(args.idle_timeout_secs)),
             ..ServerConfig::default()
         },
     )
