@@ -43,7 +43,11 @@ fn initial_world() -> world::World {
 /// runtime crash; the planner's memory survives only through its snapshot).
 fn save_world(dir: &Path, w: &world::World) {
     let state = serde_json::json!({"parents": w.parents, "holding": w.holding});
-    std::fs::write(dir.join("world.json"), state.to_string()).unwrap();
+    // Atomically, as the kill can land mid-write (a torn file read back as empty JSON made this
+    // test flaky).
+    let tmp = dir.join("world.json.tmp");
+    std::fs::write(&tmp, state.to_string()).unwrap();
+    std::fs::rename(&tmp, dir.join("world.json")).unwrap();
 }
 
 fn load_world(dir: &Path) -> world::World {

@@ -86,7 +86,23 @@ impl Proxy {
     }
 }
 
+/// Longest a `/readyz` probe waits for the upstream.
+const READY_PROBE: std::time::Duration = std::time::Duration::from_secs(2);
+
 impl Service for Proxy {
+    /// Ready when the upstream answers a websocket handshake with its metadata within 2 s (each
+    /// probe opens, and closes, one upstream connection).
+    fn ready(&self) -> Result<(), String> {
+        let probe = ClientConfig {
+            connect_attempts: 1,
+            connect_timeout: READY_PROBE.min(self.client.connect_timeout),
+            ..self.client.clone()
+        };
+        PolicyClient::connect(&self.upstream, probe)
+            .map(drop)
+            .map_err(|e| format!("upstream {}: {e}", self.upstream))
+    }
+
     /// Connects upstream for the new client. When the upstream is down, the client still gets
     /// metadata (so openpi_client starts) and the first request reports the failure clearly.
     fn connect(&self) -> (Value, Box<dyn Handler>) {

@@ -32,6 +32,12 @@ pub trait Handler: Send {
 pub trait Service: Send + Sync {
     /// Called once per websocket connection, after the handshake.
     fn connect(&self) -> (Value, Box<dyn Handler>);
+
+    /// Whether the service can answer requests now (`GET /readyz`); the error says why not.
+    /// Default: always ready.
+    fn ready(&self) -> Result<(), String> {
+        Ok(())
+    }
 }
 
 /// Server settings.
@@ -205,6 +211,7 @@ impl Server {
 #[derive(Debug, PartialEq, Eq)]
 enum Route {
     Health,
+    Ready,
     Websocket {
         /// The value of the `Authorization` header, if any.
         authorization: Option<String>,
@@ -243,6 +250,9 @@ fn classify(head: &str) -> Route {
     let path = target.split('?').next().unwrap_or(target);
     if path == "/healthz" {
         return Route::Health;
+    }
+    if path == "/readyz" {
+        return Route::Ready;
     }
     let (mut upgrade, mut authorization) = (false, None);
     for (k, v) in lines.filter_map(|l| l.split_once(':')) {
@@ -307,6 +317,17 @@ fn connection(
     let (route, peeked) = route(&stream, config.handshake_timeout);
     match route {
         Route::Health => return http_reply(&stream, peeked, "200 OK", "OK\n"),
+        Route::Ready => {
+            return match service.ready() {
+                Ok(()) => http_reply(&stream, peeked, "200 OK", "READY\n"),
+                Err(reason) => http_reply(
+                    &stream,
+                    peeked,
+                    "503 Service Unavailable",
+                    &format!("NOT READY: {reason}\n"),
+                ),
+            }
+        }
         Route::NotWebsocket => {
             return http_reply(
                 &stream,
@@ -553,6 +574,7 @@ mod tests {
     fn routes_health_websocket_and_plain_http() {
         assert_eq!(classify("GET /healthz HTTP/1.1\r\nHost: x"), Route::Health);
         assert_eq!(classify("GET /healthz?probe=1 HTTP/1.1"), Route::Health);
+        assert_eq!(classify("GET /readyz HTTP/1.1\r\nHost: x"), Route::Ready);
         assert_eq!(
             classify("GET / HTTP/1.1\r\nHost: x\r\nConnection: Upgrade\r\nUpgrade: WebSocket"),
             Route::Websocket {

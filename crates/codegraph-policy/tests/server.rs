@@ -495,3 +495,45 @@ fn an_idle_client_is_closed_and_its_slot_freed() {
         std::thread::sleep(Duration::from_millis(150));
     }
 }
+
+#[test]
+fn readyz_says_whether_the_upstream_answers_and_healthz_stays_ok() {
+    let port = TcpListener::bind("127.0.0.1:0")
+        .unwrap()
+        .local_addr()
+        .unwrap()
+        .port();
+    let dead = spawn(
+        Proxy::new(
+            format!("ws://127.0.0.1:{port}"),
+            fast(),
+            "codegraph",
+            Box::new(|| Box::new(Passthrough)),
+        ),
+        ServerConfig::default(),
+    );
+    let not_ready = http_get(dead.addr(), "/readyz");
+    assert!(not_ready.starts_with("HTTP/1.1 503"), "{not_ready}");
+    assert!(
+        not_ready.contains("NOT READY: upstream ws://127.0.0.1:"),
+        "{not_ready}"
+    );
+    assert!(http_get(dead.addr(), "/healthz").starts_with("HTTP/1.1 200 OK"));
+    let upstream = spawn(Counting { sleep_ms: 0 }, ServerConfig::default());
+    let live = spawn(
+        Proxy::new(
+            upstream.url(),
+            fast(),
+            "codegraph",
+            Box::new(|| Box::new(Passthrough)),
+        ),
+        ServerConfig::default(),
+    );
+    let ready = http_get(live.addr(), "/readyz");
+    assert!(
+        ready.starts_with("HTTP/1.1 200 OK") && ready.ends_with("READY\n"),
+        "{ready}"
+    );
+    // A plain service is always ready.
+    assert!(http_get(upstream.addr(), "/readyz").starts_with("HTTP/1.1 200 OK"));
+}
