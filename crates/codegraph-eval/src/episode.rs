@@ -5,7 +5,8 @@ use crate::config::{EpisodeConfig, Method};
 use crate::error::Result;
 use crate::executor::{Executor, ExecutorInput};
 use crate::record::{
-    finish, write_header, write_record, EpisodeResult, KeyFrame, StageTimings, StepRecord,
+    elapsed_us, finish, write_header, write_record, EpisodeResult, KeyFrame, StageTimings,
+    StepRecord,
 };
 use codegraph_core::{
     relevant_mask, GraphTracker, ImageRef, Mask, ObjectId, Observation, SemanticGraph,
@@ -102,10 +103,6 @@ impl Loop {
         )?;
         Ok(frame.image()?.masked(&keep)?)
     }
-}
-
-pub(crate) fn elapsed_us(t: Instant) -> u64 {
-    u64::try_from(t.elapsed().as_micros()).unwrap_or(u64::MAX)
 }
 
 /// Runs one episode in process with `executor`; writes a JSON-lines log (header line, then one

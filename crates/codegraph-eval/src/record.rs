@@ -130,6 +130,11 @@ impl EpisodeResult {
     }
 }
 
+/// Microseconds since `t` (saturating).
+pub(crate) fn elapsed_us(t: std::time::Instant) -> u64 {
+    u64::try_from(t.elapsed().as_micros()).unwrap_or(u64::MAX)
+}
+
 fn log_io(e: std::io::Error) -> EvalError {
     EvalError::Io {
         path: "episode log".into(),

@@ -7,7 +7,9 @@
 use crate::config::EpisodeConfig;
 use crate::error::Result;
 use crate::openpi::{actions_from_rows, ground_truth_request};
-use crate::record::{finish, write_header, write_record, EpisodeResult, StageTimings, StepRecord};
+use crate::record::{
+    elapsed_us, finish, write_header, write_record, EpisodeResult, StageTimings, StepRecord,
+};
 use codegraph_policy::{actions, ClientConfig, PolicyClient, Value};
 use codegraph_serve::{ServeEntry, EPISODE_KEY, RESET_KEY};
 use codegraph_sim::Sim;
@@ -87,8 +89,4 @@ pub fn run_served_episode(
         }
     }
     finish(config, &sim, records, failure, done, log)
-}
-
-fn elapsed_us(t: Instant) -> u64 {
-    u64::try_from(t.elapsed().as_micros()).unwrap_or(u64::MAX)
 }

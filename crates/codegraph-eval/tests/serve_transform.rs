@@ -31,6 +31,12 @@ fn transform() -> CodeGraphTransform {
     .transform()
 }
 
+/// The shoulder image's entry of the request's segmentation, to edit.
+fn shoulder_segmentation(r: &mut Value) -> Option<&mut Value> {
+    r.get_mut(SEGMENTATION_KEY)
+        .and_then(|s| s.get_mut("observation/image"))
+}
+
 fn error(t: &mut CodeGraphTransform, mut r: Value) -> String {
     match t.rewrite(&mut r) {
         Ok(_) => panic!("accepted"),
@@ -105,10 +111,7 @@ fn bad_requests_say_what_is_wrong() {
     r.insert(GRIPPER_KEY, Value::Int(1));
     assert!(error(&mut t, r).contains("must be a bool"));
     let mut r = request(TaskKind::PickPlaceTwice);
-    if let Some(seg) = r
-        .get_mut(SEGMENTATION_KEY)
-        .and_then(|s| s.get_mut("observation/image"))
-    {
+    if let Some(seg) = shoulder_segmentation(&mut r) {
         seg.insert(
             "ids",
             Value::NdArray(NdArray::from_u8(vec![2, 2], vec![0; 4])),
@@ -121,10 +124,7 @@ fn bad_requests_say_what_is_wrong() {
     }
     assert!(error(&mut t, r).contains("no `codegraph/segmentation.observation/wrist_image`"));
     let mut r = request(TaskKind::PickPlaceTwice);
-    if let Some(seg) = r
-        .get_mut(SEGMENTATION_KEY)
-        .and_then(|s| s.get_mut("observation/image"))
-    {
+    if let Some(seg) = shoulder_segmentation(&mut r) {
         seg.insert(
             "objects",
             Value::Array(vec![Value::Map(vec![("id".into(), Value::Int(10))])]),
@@ -332,10 +332,7 @@ fn a_reconnecting_robot_with_its_episode_id_resumes_the_task() {
 fn only_listed_ids_are_segmented_and_their_number_is_bounded() {
     // Every background pixel gets its own unlisted id: no mask is made for them.
     let mut r = request(TaskKind::PickPlaceTwice);
-    if let Some(Value::NdArray(ids)) = r
-        .get_mut(SEGMENTATION_KEY)
-        .and_then(|s| s.get_mut("observation/image"))
-        .and_then(|v| v.get_mut("ids"))
+    if let Some(Value::NdArray(ids)) = shoulder_segmentation(&mut r).and_then(|v| v.get_mut("ids"))
     {
         for (i, px) in ids.data.chunks_exact_mut(4).enumerate() {
             if px == [0, 0, 0, 0] || px == [1, 0, 0, 0] {
@@ -356,10 +353,7 @@ fn only_listed_ids_are_segmented_and_their_number_is_bounded() {
             ])
         })
         .collect();
-    if let Some(seg) = r
-        .get_mut(SEGMENTATION_KEY)
-        .and_then(|s| s.get_mut("observation/image"))
-    {
+    if let Some(seg) = shoulder_segmentation(&mut r) {
         seg.insert("objects", Value::Array(many));
     }
     assert!(error(&mut transform(), r).contains("at most 256"));
@@ -440,10 +434,7 @@ fn one_server_serves_each_instruction_with_its_own_planner() {
 #[test]
 fn nan_ids_and_embeddings_are_refused_with_the_field_named() {
     let mut r = request(TaskKind::PickPlaceTwice);
-    if let Some(seg) = r
-        .get_mut(SEGMENTATION_KEY)
-        .and_then(|s| s.get_mut("observation/image"))
-    {
+    if let Some(seg) = shoulder_segmentation(&mut r) {
         seg.insert(
             "robot",
             Value::NdArray(NdArray::from_f64(vec![2], &[100.0, f64::NAN])),
@@ -452,10 +443,7 @@ fn nan_ids_and_embeddings_are_refused_with_the_field_named() {
     let e = error(&mut transform(), r);
     assert!(e.contains("observation/image.robot"), "{e}");
     let mut r = request(TaskKind::PickPlaceTwice);
-    if let Some(seg) = r
-        .get_mut(SEGMENTATION_KEY)
-        .and_then(|s| s.get_mut("observation/image"))
-    {
+    if let Some(seg) = shoulder_segmentation(&mut r) {
         seg.insert(
             "objects",
             Value::Array(vec![Value::Map(vec![
@@ -471,10 +459,7 @@ fn nan_ids_and_embeddings_are_refused_with_the_field_named() {
     let e = error(&mut transform(), r);
     assert!(e.contains("observation/image.objects"), "{e}");
     let mut r = request(TaskKind::PickPlaceTwice);
-    if let Some(seg) = r
-        .get_mut(SEGMENTATION_KEY)
-        .and_then(|s| s.get_mut("observation/image"))
-    {
+    if let Some(seg) = shoulder_segmentation(&mut r) {
         seg.insert(
             "objects",
             Value::Array(vec![Value::Map(vec![

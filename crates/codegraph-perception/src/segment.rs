@@ -28,7 +28,7 @@ pub struct InstanceInfo {
     pub label: String,
     /// Colour attribute, if known.
     pub color: Option<String>,
-    /// Detector confidence (default 1).
+    /// Detector confidence in [0, 1] (default 1).
     pub score: Option<f32>,
     /// Appearance embedding; computed from the pixels when absent.
     pub embedding: Option<Vec<f32>>,
@@ -137,8 +137,8 @@ impl Segmenter for GivenSegmentation {
             if object.label.trim().is_empty() {
                 return Err(bad("empty label"));
             }
-            if object.score.is_some_and(|s| !s.is_finite()) {
-                return Err(bad("score is not finite"));
+            if object.score.is_some_and(|s| !(0.0..=1.0).contains(&s)) {
+                return Err(bad("score must be in [0, 1]"));
             }
             if object
                 .embedding

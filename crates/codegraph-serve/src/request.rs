@@ -203,40 +203,17 @@ pub fn segment_view(
             .into())
         }
     };
-    let mut infos = Vec::with_capacity(objects.len());
-    for o in objects {
-        if o.label.trim().is_empty() {
-            return Err(invalid(
-                format!("{path}.objects"),
-                format!("object {} has an empty label", o.id),
-            )
-            .into());
-        }
-        if o.score.is_some_and(|s| !(0.0..=1.0).contains(&s)) {
-            return Err(invalid(
-                format!("{path}.objects"),
-                format!("object {} score must be in [0, 1]", o.id),
-            )
-            .into());
-        }
-        if o.embedding
-            .as_ref()
-            .is_some_and(|e| e.iter().any(|x| !x.is_finite()))
-        {
-            return Err(invalid(
-                format!("{path}.objects"),
-                format!("object {} embedding has a NaN or infinity", o.id),
-            )
-            .into());
-        }
-        infos.push(InstanceInfo {
+    // Label, score and embedding are checked once, by perception's `GivenSegmentation`.
+    let infos: Vec<InstanceInfo> = objects
+        .into_iter()
+        .map(|o| InstanceInfo {
             id: o.id,
             label: o.label,
             color: o.color,
             score: o.score,
             embedding: o.embedding,
-        });
-    }
+        })
+        .collect();
     let input = SegmentInput {
         view,
         image,

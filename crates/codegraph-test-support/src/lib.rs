@@ -3,8 +3,8 @@
 //!   replies and records the request bodies;
 //! - [`Recorder`] / [`recorder`] and [`dies_after_one`]: fake openpi upstreams;
 //! - [`TempDir`]: a fresh directory, removed on drop;
-//! - [`repo`] and [`shared`]: the repository root and `../shared` (fixtures, models), with
-//!   [`shared_or_skip`] printing why a test that needs them does nothing.
+//! - [`repo`]: the repository root;
+//! - [`schema`]: validators for the JSON Schemas in `schemas/`.
 
 #![allow(clippy::unwrap_used, clippy::expect_used, missing_docs)]
 
@@ -260,23 +260,6 @@ impl Drop for TempDir {
 /// The repository root.
 pub fn repo() -> PathBuf {
     PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("../..")
-}
-
-/// `../shared` beside the repository (fixtures, models, images).
-pub fn shared() -> PathBuf {
-    repo().join("../shared")
-}
-
-/// `shared()/rel` if it exists; otherwise prints why the calling test does nothing and returns
-/// `None`.
-pub fn shared_or_skip(rel: &str) -> Option<PathBuf> {
-    let path = shared().join(rel);
-    if path.exists() {
-        Some(path)
-    } else {
-        println!("skipped: {} is absent", path.display());
-        None
-    }
 }
 
 /// A validator for `schemas/{name}`, with every other schema of `schemas/` registered under its
