@@ -7,7 +7,6 @@ use crate::keys::SEGMENTATION_KEY;
 use codegraph_core::{ImageRef, ViewId};
 use codegraph_perception::{
     GivenInstances, GivenSegmentation, InstanceInfo, SegmentInput, Segmented, Segmenter,
-    MAX_LISTED_IDS,
 };
 use codegraph_policy::{DType, NdArray, Value};
 
@@ -165,14 +164,6 @@ pub fn segment_view(
         id_list(seg, &path, "robot")?,
         id_list(seg, &path, "gripper")?,
     );
-    let listed = objects.len() + robot.len() + gripper.len();
-    if listed > 4 * MAX_LISTED_IDS {
-        return Err(invalid(
-            &path,
-            format!("lists {listed} ids; at most {MAX_LISTED_IDS} distinct are accepted"),
-        )
-        .into());
-    }
     let (width, height) = (image.width(), image.height());
     let ids = match seg.get("ids") {
         Some(Value::NdArray(a)) if a.shape == [height as usize, width as usize] => match a.dtype {
