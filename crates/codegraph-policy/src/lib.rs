@@ -9,7 +9,9 @@
 
 mod client;
 mod codec;
+mod http;
 mod proxy;
+mod reception;
 mod server;
 
 pub use client::{actions, ActionChunkBroker, ClientConfig, PolicyClient, PolicyError};

@@ -6,8 +6,10 @@
 //! number of concurrent clients is bounded (extra ones get HTTP 503 before the upgrade).
 
 use crate::codec::{decode, encode, CodecLimits, Value};
+use crate::http::{authorized, http_reply, route, Route};
+use crate::reception::{Reception, Refusal, Ticket};
 use std::collections::VecDeque;
-use std::io::{Read, Write};
+use std::io::Write;
 use std::net::{SocketAddr, TcpListener, TcpStream, ToSocketAddrs};
 use std::sync::atomic::{AtomicBool, AtomicUsize, Ordering};
 use std::sync::{mpsc, Arc};
@@ -52,8 +54,15 @@ pub struct ServerConfig {
     /// A websocket client that sends no request for this long is closed (code 1000, "idle"),
     /// freeing its slot; pings do not count as requests. `None` never closes. Default 600 s.
     pub idle_timeout: Option<Duration>,
-    /// Longest wait for a client's HTTP request head. Default 10 s.
+    /// Longest wait for a client's HTTP request head and websocket handshake. Default 10 s.
     pub handshake_timeout: Duration,
+    /// Most connections still waiting for their HTTP request head; past it, the oldest waiting
+    /// one is dropped, so a prober's `GET /healthz` is always read. Default 32.
+    pub max_waiting: usize,
+    /// Most open connections from one IP address (websocket sessions and waiting ones); past
+    /// it, that address's oldest waiting connection is dropped, or the new one is refused with
+    /// HTTP 429. Default 16.
+    pub max_connections_per_address: usize,
     /// Decoder limits (also the websocket message size limit).
     pub limits: CodecLimits,
 }
@@ -65,6 +74,8 @@ impl Default for ServerConfig {
             api_key: None,
             idle_timeout: Some(Duration::from_mins(10)),
             handshake_timeout: Duration::from_secs(10),
+            max_waiting: 32,
+            max_connections_per_address: 16,
             limits: CodecLimits::default(),
         }
     }
@@ -78,6 +89,11 @@ impl std::fmt::Debug for ServerConfig {
             .field("api_key", &self.api_key.as_ref().map(|_| "<set>"))
             .field("idle_timeout", &self.idle_timeout)
             .field("handshake_timeout", &self.handshake_timeout)
+            .field("max_waiting", &self.max_waiting)
+            .field(
+                "max_connections_per_address",
+                &self.max_connections_per_address,
+            )
             .field("limits", &self.limits)
             .finish()
     }
@@ -174,126 +190,53 @@ impl Server {
     fn serve(self, stop: &AtomicBool) {
         let active = Arc::new(AtomicUsize::new(0));
         let shared = Arc::new(self.config.clone());
-        // Every open TCP connection holds a thread, websocket or not (a client may idle in its
-        // HTTP head for the handshake timeout), so their number is bounded too.
-        let open = Arc::new(AtomicUsize::new(0));
-        let max_open = self.config.max_clients + MAX_HANDSHAKES;
+        let reception = Reception::new(
+            self.config.max_waiting,
+            self.config.max_connections_per_address,
+        );
         for stream in self.listener.incoming() {
             if stop.load(Ordering::SeqCst) {
                 return;
             }
             let Ok(stream) = stream else { continue };
-            if open.fetch_add(1, Ordering::SeqCst) >= max_open {
-                open.fetch_sub(1, Ordering::SeqCst);
-                continue; // dropped: the client sees the connection close
-            }
-            let (service, config, active, slot) = (
+            // Every admitted connection holds a thread; their number is bounded by
+            // `max_waiting` (older idlers are evicted) plus the routed ones, which are at
+            // most `max_clients` sessions and replies on their way out.
+            let ticket = match reception.admit(&stream) {
+                Ok(ticket) => ticket,
+                Err(Refusal::AddressFull(cap)) => {
+                    refuse(&stream, cap);
+                    continue;
+                }
+                Err(Refusal::Socket) => continue,
+            };
+            let (service, config, active) = (
                 Arc::clone(&self.service),
                 Arc::clone(&shared),
                 Arc::clone(&active),
-                Arc::clone(&open),
             );
             let spawned = std::thread::Builder::new()
                 .name("openpi-connection".into())
                 .spawn(move || {
-                    let _open = Slot(&slot);
-                    connection(stream, service.as_ref(), &config, &active);
+                    connection(stream, &ticket, service.as_ref(), &config, &active);
+                    drop(ticket);
                 });
             if let Err(e) = spawned {
-                open.fetch_sub(1, Ordering::SeqCst);
                 tracing::error!("cannot start a connection thread: {e}");
             }
         }
     }
 }
 
-/// What the HTTP request head asks for.
-#[derive(Debug, PartialEq, Eq)]
-enum Route {
-    Health,
-    Ready,
-    Websocket {
-        /// The value of the `Authorization` header, if any.
-        authorization: Option<String>,
-    },
-    NotWebsocket,
-    Malformed,
-}
-
-/// Peeks (without consuming) the request head, so the websocket handshake can still read it;
-/// returns the route and the bytes peeked.
-fn route(stream: &TcpStream, timeout: Duration) -> (Route, usize) {
-    let deadline = Instant::now() + timeout;
-    let mut buf = vec![0u8; 16 * 1024];
-    loop {
-        let n = match stream.peek(&mut buf) {
-            Ok(0) | Err(_) => return (Route::Malformed, 0),
-            Ok(n) => n,
-        };
-        let head = &buf[..n];
-        if let Some(end) = head.windows(4).position(|w| w == b"\r\n\r\n") {
-            return (classify(&String::from_utf8_lossy(&head[..end])), n);
-        }
-        if n == buf.len() || Instant::now() > deadline {
-            return (Route::Malformed, n);
-        }
-        std::thread::sleep(Duration::from_millis(2));
-    }
-}
-
-fn classify(head: &str) -> Route {
-    let mut lines = head.lines();
-    let mut request = lines.next().unwrap_or_default().split_whitespace();
-    let (Some(_method), Some(target)) = (request.next(), request.next()) else {
-        return Route::Malformed;
-    };
-    let path = target.split('?').next().unwrap_or(target);
-    if path == "/healthz" {
-        return Route::Health;
-    }
-    if path == "/readyz" {
-        return Route::Ready;
-    }
-    let (mut upgrade, mut authorization) = (false, None);
-    for (k, v) in lines.filter_map(|l| l.split_once(':')) {
-        let key = k.trim();
-        if key.eq_ignore_ascii_case("upgrade") && v.to_ascii_lowercase().contains("websocket") {
-            upgrade = true;
-        } else if key.eq_ignore_ascii_case("authorization") {
-            authorization = Some(v.trim().to_owned());
-        }
-    }
-    if upgrade {
-        Route::Websocket { authorization }
-    } else {
-        Route::NotWebsocket
-    }
-}
-
-/// Whether `given` (an `Authorization` header value) is `Api-Key KEY`, compared in time that does
-/// not depend on where they differ.
-fn authorized(given: Option<&str>, key: &str) -> bool {
-    let expected = format!("Api-Key {key}");
-    let given = given.unwrap_or_default().as_bytes();
-    let expected = expected.as_bytes();
-    let mut diff = u8::from(given.len() != expected.len());
-    for (i, e) in expected.iter().enumerate() {
-        diff |= e ^ given.get(i).copied().unwrap_or(0);
-    }
-    diff == 0
-}
-
-/// Answers a plain HTTP request and closes. The peeked request bytes are consumed first: closing
-/// a socket with unread input would reset the connection before the client reads the reply.
-fn http_reply(mut stream: &TcpStream, peeked: usize, status: &str, body: &str) {
-    let mut sink = vec![0u8; peeked];
-    let _ = stream.read_exact(&mut sink);
+/// Answers a connection from an address at its cap (without reading its request) and closes.
+fn refuse(mut stream: &TcpStream, cap: usize) {
+    let body = format!("too many connections from your address (at most {cap})\n");
+    let _ = stream.set_write_timeout(Some(Duration::from_millis(200)));
     let _ = write!(
         stream,
-        "HTTP/1.1 {status}\r\nContent-Type: text/plain\r\nContent-Length: {}\r\nConnection: close\r\n\r\n{body}",
+        "HTTP/1.1 429 Too Many Requests\r\nContent-Type: text/plain\r\nContent-Length: {}\r\nConnection: close\r\n\r\n{body}",
         body.len()
     );
-    let _ = stream.flush();
     let _ = stream.shutdown(std::net::Shutdown::Write);
 }
 
@@ -308,6 +251,7 @@ impl Drop for Slot<'_> {
 
 fn connection(
     stream: TcpStream,
+    ticket: &Ticket,
     service: &dyn Service,
     config: &ServerConfig,
     active: &AtomicUsize,
@@ -315,6 +259,9 @@ fn connection(
     let _ = stream.set_read_timeout(Some(config.handshake_timeout));
     let _ = stream.set_nodelay(true);
     let (route, peeked) = route(&stream, config.handshake_timeout);
+    if !ticket.routed() {
+        return; // evicted while waiting for its head
+    }
     match route {
         Route::Health => return http_reply(&stream, peeked, "200 OK", "OK\n"),
         Route::Ready => {
@@ -388,9 +335,6 @@ fn connection(
         fail(&mut ws, &reason);
     }
 }
-
-/// Connections allowed beyond `max_clients` while their HTTP head is read or answered.
-const MAX_HANDSHAKES: usize = 32;
 
 /// Requests a client may send ahead of their responses (openpi clients send one at a time).
 const MAX_PIPELINED: usize = 4;
@@ -562,48 +506,6 @@ fn fail(ws: &mut WebSocket<TcpStream>, reason: &str) {
             Ok(_) => {}
             Err(e) if crate::client::is_read_timeout(&e) => {}
             Err(_) => return,
-        }
-    }
-}
-
-#[cfg(test)]
-mod tests {
-    use super::*;
-
-    #[test]
-    fn routes_health_websocket_and_plain_http() {
-        assert_eq!(classify("GET /healthz HTTP/1.1\r\nHost: x"), Route::Health);
-        assert_eq!(classify("GET /healthz?probe=1 HTTP/1.1"), Route::Health);
-        assert_eq!(classify("GET /readyz HTTP/1.1\r\nHost: x"), Route::Ready);
-        assert_eq!(
-            classify("GET / HTTP/1.1\r\nHost: x\r\nConnection: Upgrade\r\nUpgrade: WebSocket"),
-            Route::Websocket {
-                authorization: None
-            }
-        );
-        assert_eq!(
-            classify("GET / HTTP/1.1\r\nUpgrade: websocket\r\nauthorization:  Api-Key k "),
-            Route::Websocket {
-                authorization: Some("Api-Key k".into())
-            }
-        );
-        assert_eq!(classify("GET / HTTP/1.1\r\nHost: x"), Route::NotWebsocket);
-        assert_eq!(classify("garbage"), Route::Malformed);
-        assert_eq!(classify(""), Route::Malformed);
-    }
-
-    #[test]
-    fn the_key_must_match_exactly() {
-        assert!(authorized(Some("Api-Key k3y"), "k3y"));
-        for bad in [
-            None,
-            Some(""),
-            Some("Api-Key k3"),
-            Some("Api-Key k3yy"),
-            Some("api-key k3y"),
-            Some("Bearer k3y"),
-        ] {
-            assert!(!authorized(bad, "k3y"), "{bad:?}");
         }
     }
 }

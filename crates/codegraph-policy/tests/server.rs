@@ -374,32 +374,57 @@ fn the_proxy_reports_an_upstream_that_is_down_or_dies() {
 }
 
 #[test]
-fn idle_connections_are_bounded_too() {
+fn idle_connections_never_keep_healthz_out() {
     let server = spawn(
         Counting { sleep_ms: 0 },
         ServerConfig {
-            max_clients: 1,
-            handshake_timeout: Duration::from_secs(5),
+            max_clients: 2,
+            max_connections_per_address: 1000,
+            handshake_timeout: Duration::from_secs(30),
             ..ServerConfig::default()
         },
     );
-    // 1 + 32 connections that never send their HTTP head hold every slot...
-    let idle: Vec<TcpStream> = (0..33)
+    // Both websocket slots are held by idle sessions, and 100 TCP connections (3x the
+    // reception) never send their HTTP head...
+    let _sessions: Vec<_> = (0..2).map(|_| raw_client(&server.url())).collect();
+    let idle: Vec<TcpStream> = (0..100)
         .map(|_| TcpStream::connect(server.addr()).unwrap())
         .collect();
     std::thread::sleep(Duration::from_millis(200));
-    // ...so the next one is closed at once instead of getting a thread.
-    let mut extra = TcpStream::connect(server.addr()).unwrap();
-    extra
-        .set_read_timeout(Some(Duration::from_secs(2)))
-        .unwrap();
-    let mut buf = [0u8; 16];
-    let read = extra.read(&mut buf);
-    assert!(
-        matches!(read, Ok(0)),
-        "closed at once, without a reply: {read:?}"
+    // ...yet every probe is answered: the oldest idlers are dropped to make room.
+    for _ in 0..20 {
+        let ok = http_get(server.addr(), "/healthz");
+        assert!(ok.starts_with("HTTP/1.1 200 OK"), "{ok}");
+    }
+    // The evicted idlers see their connection closed (the newest 31 may still wait).
+    let closed = idle
+        .iter()
+        .filter(|s| {
+            s.set_read_timeout(Some(Duration::from_millis(100)))
+                .unwrap();
+            matches!((&mut &**s).read(&mut [0u8; 1]), Ok(0) | Err(_))
+        })
+        .count();
+    assert!(closed >= 100 - 32, "{closed} of 100 idlers closed");
+}
+
+#[test]
+fn one_address_is_capped_and_told_so() {
+    let server = spawn(
+        Counting { sleep_ms: 0 },
+        ServerConfig {
+            max_connections_per_address: 2,
+            ..ServerConfig::default()
+        },
     );
-    drop(idle);
+    let sessions: Vec<_> = (0..2).map(|_| raw_client(&server.url())).collect();
+    let refused = http_get(server.addr(), "/healthz");
+    assert!(
+        refused.starts_with("HTTP/1.1 429 Too Many Requests"),
+        "{refused}"
+    );
+    assert!(refused.contains("at most 2"), "{refused}");
+    drop(sessions);
     std::thread::sleep(Duration::from_millis(300));
     let ok = http_get(server.addr(), "/healthz");
     assert!(ok.starts_with("HTTP/1.1 200 OK"), "{ok}");

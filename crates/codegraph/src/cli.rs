@@ -84,6 +84,13 @@ pub(crate) struct ServeArgs {
     /// 0 never closes.
     #[arg(long, default_value_t = 600)]
     pub(crate) idle_timeout_secs: u64,
+    /// Longest wait for a robot client's HTTP request head and websocket handshake, in seconds.
+    #[arg(long, default_value_t = 10, value_parser = clap::value_parser!(u64).range(1..))]
+    pub(crate) handshake_timeout_secs: u64,
+    /// Most open connections from one IP address; past it, that address's oldest connection
+    /// still waiting for its request head is dropped, or the new one gets HTTP 429.
+    #[arg(long, default_value_t = 16, value_parser = clap::value_parser!(u64).range(1..))]
+    pub(crate) max_connections_per_address: u64,
     /// Longest wait for one upstream inference, in seconds.
     #[arg(long, default_value_t = 60)]
     pub(crate) upstream_timeout_secs: u64,

@@ -82,6 +82,9 @@ pub(crate) fn run(args: &ServeArgs) -> anyhow::Result<()> {
             api_key: api_key.clone(),
             idle_timeout: (args.idle_timeout_secs > 0)
                 .then(|| Duration::from_secs(args.idle_timeout_secs)),
+            handshake_timeout: Duration::from_secs(args.handshake_timeout_secs),
+            max_connections_per_address: usize::try_from(args.max_connections_per_address)
+                .unwrap_or(usize::MAX),
             ..ServerConfig::default()
         },
     )
