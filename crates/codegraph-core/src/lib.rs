@@ -31,5 +31,6 @@ pub use subtask::{
     ObjectPhrase, Placement, Subtask, SubtaskAction, DONE as SUBTASK_DONE, MAX_SUBTASK_CHARS,
 };
 pub use tracker::{
-    AllRelevant, GraphTracker, Observation, RelevanceFilter, TrackerConfig, UpdateReport,
+    AllRelevant, GraphTracker, Observation, RelevanceFilter, TrackerConfig, TrackerState,
+    UpdateReport, TRACKER_STATE_SCHEMA,
 };

@@ -6,7 +6,7 @@
 
 use codegraph_core::{
     Detection, GraphTracker, Mask, Observation, PixelBox, PixelPoint, Relation, TrackerConfig,
-    ViewDetections, ViewId,
+    TrackerState, ViewDetections, ViewId,
 };
 use serde::Deserialize;
 use std::collections::BTreeMap;
@@ -276,4 +276,119 @@ fn tracking_scenarios() {
     );
     let problems: Vec<String> = files.iter().flat_map(|f| run(f)).collect();
     assert!(problems.is_empty(), "\n{}", problems.join("\n"));
+}
+
+/// Every scenario twice: uninterrupted, and frozen to JSON text and thawed after every step
+/// (what `codegraph serve --state-dir` does). Both must be in the same state at every step.
+#[test]
+fn a_tracker_thawed_after_every_step_continues_exactly() {
+    let dir = Path::new(env!("CARGO_MANIFEST_DIR")).join("tests/data/tracking");
+    let mut files: Vec<_> = std::fs::read_dir(&dir)
+        .unwrap()
+        .filter_map(|e| e.ok().map(|e| e.path()))
+        .filter(|p| p.extension().is_some_and(|x| x == "json"))
+        .collect();
+    files.sort();
+    let mut steps = 0;
+    for path in &files {
+        let scenario: Scenario =
+            serde_json::from_str(&std::fs::read_to_string(path).unwrap()).unwrap();
+        let relevant = |d: &Detection| scenario.relevant.contains(&d.label);
+        let views: Vec<ViewId> = scenario
+            .views
+            .iter()
+            .map(|v| ViewId::new(v.as_str()))
+            .collect();
+        let config = scenario.config.clone().unwrap_or_default();
+        let mut pair: Option<(GraphTracker, GraphTracker)> = None;
+        for (i, step) in scenario.steps.iter().enumerate() {
+            let obs = observation(&scenario, step);
+            let (straight, thawed) = match pair.take() {
+                None => {
+                    let t = GraphTracker::init(
+                        "scenario",
+                        views.clone(),
+                        &obs,
+                        &relevant,
+                        config.clone(),
+                    )
+                    .unwrap();
+                    (t.clone(), t)
+                }
+                Some((mut straight, thawed)) => {
+                    let text = serde_json::to_string(&thawed.freeze().unwrap()).unwrap();
+                    let mut thawed =
+                        GraphTracker::thaw(serde_json::from_str::<TrackerState>(&text).unwrap())
+                            .unwrap();
+                    straight.update(&obs, &relevant).unwrap();
+                    thawed.update(&obs, &relevant).unwrap();
+                    (straight, thawed)
+                }
+            };
+            assert_eq!(
+                straight.freeze().unwrap(),
+                thawed.freeze().unwrap(),
+                "{} step {i}",
+                path.display()
+            );
+            steps += 1;
+            pair = Some((straight, thawed));
+        }
+    }
+    assert!(steps > 20, "only {steps} steps checked");
+}
+
+#[test]
+fn a_damaged_frozen_tracker_is_refused() {
+    let obs = Observation {
+        views: vec![ViewDetections {
+            view: ViewId::new("v"),
+            detections: vec![Detection {
+                label: "cup".into(),
+                mask: paint(
+                    &[Shape::Rect {
+                        x0: 1,
+                        y0: 1,
+                        x1: 4,
+                        y1: 4,
+                    }],
+                    8,
+                    8,
+                ),
+                embedding: Some(vec![1.0, 0.0]),
+                attributes: BTreeMap::new(),
+                score: 1.0,
+            }],
+            gripper: None,
+        }],
+        gripper_closed: false,
+    };
+    let t = GraphTracker::init(
+        "t",
+        vec![ViewId::new("v")],
+        &obs,
+        &|_: &Detection| true,
+        TrackerConfig::default(),
+    )
+    .unwrap();
+    let good = serde_json::to_value(t.freeze().unwrap()).unwrap();
+    assert_eq!(good["seen_now"], serde_json::json!([["cup_1", "v"]]));
+    assert!(GraphTracker::thaw(serde_json::from_value(good.clone()).unwrap()).is_ok());
+    let edits: [(&str, fn(&mut serde_json::Value)); 3] = [
+        ("schema", |v| {
+            v["schema"] = "codegraph.tracker-state/v0".into()
+        }),
+        ("unknown node", |v| {
+            v["embeddings"]["ghost_0"] = serde_json::json!([1.0])
+        }),
+        ("unknown view", |v| {
+            v["seen_now"] = serde_json::json!([["cup_1", "elsewhere"]])
+        }),
+    ];
+    for (what, edit) in edits {
+        let mut bad = good.clone();
+        edit(&mut bad);
+        let state: TrackerState = serde_json::from_value(bad).unwrap();
+        assert!(GraphTracker::thaw(state).is_err(), "{what} accepted");
+    }
 }

@@ -6,8 +6,10 @@
 mod config;
 mod matching;
 mod refresh;
+mod state;
 
 pub use config::{AllRelevant, RelevanceFilter, TrackerConfig};
+pub use state::{TrackerState, TRACKER_STATE_SCHEMA};
 
 use crate::association::{associate_views, cosine_distance, Cluster, Detection, ViewDetections};
 use crate::error::{CoreError, Result};
@@ -43,7 +45,8 @@ pub struct UpdateReport {
 }
 
 /// A candidate object seen in consecutive steps but not yet confirmed.
-#[derive(Clone, Debug, PartialEq)]
+#[derive(Clone, Debug, PartialEq, serde::Serialize, serde::Deserialize)]
+#[serde(deny_unknown_fields)]
 struct Pending {
     label: String,
     attributes: BTreeMap<String, String>,

@@ -1,0 +1,100 @@
+//! Freeze/thaw (copper-rs style): everything a [`GraphTracker`] needs to continue, as one
+//! serde value, so a task can be snapshotted after every step and resumed after a crash with
+//! the same graph and the same next update.
+
+use super::{GraphTracker, Pending, TrackerConfig};
+use crate::error::{CoreError, Result};
+use crate::graph::SemanticGraph;
+use crate::ids::{ObjectId, ViewId};
+use crate::mask::PixelPoint;
+use serde::{Deserialize, Serialize};
+use std::collections::BTreeMap;
+
+/// The `schema` of a frozen tracker this build reads and writes.
+pub const TRACKER_STATE_SCHEMA: &str = "codegraph.tracker-state/v1";
+
+/// A frozen [`GraphTracker`]: the graph (as `codegraph.graph/v1`), the configuration, the
+/// node embeddings, which nodes each view matched last, the gripper's last centroids, the
+/// unconfirmed candidates and the id counters. Made by [`GraphTracker::freeze`], checked by
+/// [`GraphTracker::thaw`].
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct TrackerState {
+    schema: String,
+    graph: serde_json::Value,
+    config: TrackerConfig,
+    embeddings: BTreeMap<ObjectId, Vec<f32>>,
+    seen_now: Vec<(ObjectId, ViewId)>,
+    gripper_centroids: BTreeMap<ViewId, PixelPoint>,
+    pending: Vec<Pending>,
+    next_index: BTreeMap<String, u32>,
+}
+
+impl GraphTracker {
+    /// Everything needed to continue this tracker elsewhere or later.
+    pub fn freeze(&self) -> Result<TrackerState> {
+        Ok(TrackerState {
+            schema: TRACKER_STATE_SCHEMA.to_owned(),
+            graph: self.graph.to_json_value()?,
+            config: self.config.clone(),
+            embeddings: self.embeddings.clone(),
+            seen_now: self.seen_now.iter().cloned().collect(),
+            gripper_centroids: self.gripper_centroids.clone(),
+            pending: self.pending.clone(),
+            next_index: self.next_index.clone(),
+        })
+    }
+
+    /// A tracker that continues exactly where the frozen one stopped. Everything is checked
+    /// (it may come from a file): the schema, the graph, the configuration, that embeddings and
+    /// matches name known nodes and views, and that numbers are finite.
+    pub fn thaw(state: TrackerState) -> Result<Self> {
+        let bad = |what: String| CoreError::InvalidGraph(format!("frozen tracker: {what}"));
+        if state.schema != TRACKER_STATE_SCHEMA {
+            return Err(bad(format!(
+                "schema `{}`, this build reads `{TRACKER_STATE_SCHEMA}`",
+                state.schema
+            )));
+        }
+        state.config.validate()?;
+        let graph = SemanticGraph::from_json_value(state.graph)?;
+        for (id, embedding) in &state.embeddings {
+            if graph.node(id.as_str()).is_none() {
+                return Err(bad(format!("an embedding for the unknown node `{id}`")));
+            }
+            if embedding.iter().any(|x| !x.is_finite()) {
+                return Err(bad(format!("the embedding of `{id}` is not finite")));
+            }
+        }
+        let known_view = |v: &ViewId| graph.views().contains(v);
+        for (id, view) in &state.seen_now {
+            if graph.node(id.as_str()).is_none() || !known_view(view) {
+                return Err(bad(format!("a match of `{id}` in `{view}`, unknown")));
+            }
+        }
+        let finite = |p: &PixelPoint| p.x.is_finite() && p.y.is_finite();
+        for (view, p) in &state.gripper_centroids {
+            if !known_view(view) || !finite(p) {
+                return Err(bad(format!("the gripper centroid in `{view}`")));
+            }
+        }
+        for p in &state.pending {
+            let embedding_ok = p
+                .embedding
+                .as_ref()
+                .is_none_or(|e| e.iter().all(|x| x.is_finite()));
+            if !embedding_ok || !p.centroids.iter().all(|(v, c)| known_view(v) && finite(c)) {
+                return Err(bad(format!("a `{}` candidate", p.label)));
+            }
+        }
+        Ok(Self {
+            graph,
+            config: state.config,
+            embeddings: state.embeddings,
+            seen_now: state.seen_now.into_iter().collect(),
+            gripper_centroids: state.gripper_centroids,
+            pending: state.pending,
+            next_index: state.next_index,
+        })
+    }
+}
