@@ -374,20 +374,26 @@ fn a_damaged_frozen_tracker_is_refused() {
     let good = serde_json::to_value(t.freeze().unwrap()).unwrap();
     assert_eq!(good["seen_now"], serde_json::json!([["cup_1", "v"]]));
     assert!(GraphTracker::thaw(serde_json::from_value(good.clone()).unwrap()).is_ok());
-    let edits: [(&str, fn(&mut serde_json::Value)); 3] = [
-        ("schema", |v| {
-            v["schema"] = "codegraph.tracker-state/v0".into()
-        }),
-        ("unknown node", |v| {
-            v["embeddings"]["ghost_0"] = serde_json::json!([1.0])
-        }),
-        ("unknown view", |v| {
-            v["seen_now"] = serde_json::json!([["cup_1", "elsewhere"]])
-        }),
+    let edits = [
+        (
+            "schema",
+            "/schema",
+            serde_json::json!("codegraph.tracker-state/v0"),
+        ),
+        (
+            "unknown node",
+            "/embeddings",
+            serde_json::json!({"ghost_0": [1.0]}),
+        ),
+        (
+            "unknown view",
+            "/seen_now",
+            serde_json::json!([["cup_1", "elsewhere"]]),
+        ),
     ];
-    for (what, edit) in edits {
+    for (what, pointer, value) in edits {
         let mut bad = good.clone();
-        edit(&mut bad);
+        *bad.pointer_mut(pointer).unwrap() = value;
         let state: TrackerState = serde_json::from_value(bad).unwrap();
         assert!(GraphTracker::thaw(state).is_err(), "{what} accepted");
     }

@@ -150,25 +150,19 @@ impl PlannerSession {
         source: &str,
         snapshot_path: Option<PathBuf>,
     ) -> Result<Self> {
-        let planner_fingerprint = fingerprint(source);
         let existing = match &snapshot_path {
             Some(path) => PlannerSnapshot::load(path)?,
             None => None,
         };
+        let where_ = snapshot_path
+            .as_ref()
+            .map(|p| p.display().to_string())
+            .unwrap_or_default();
         let snapshot = match existing {
-            Some(s) if s.planner_fingerprint != planner_fingerprint => {
-                return Err(PlannerError::Snapshot {
-                    path: snapshot_path.map(|p| p.display().to_string()).unwrap_or_default(),
-                    reason: format!(
-                        "it was written by another planner ({}, this one is {planner_fingerprint}); delete it to start over",
-                        s.planner_fingerprint
-                    ),
-                })
-            }
-            Some(s) => s,
+            Some(s) => checked(s, source, &where_)?,
             None => PlannerSnapshot {
                 schema: SNAPSHOT_SCHEMA.to_owned(),
-                planner_fingerprint,
+                planner_fingerprint: fingerprint(source),
                 steps: 0,
                 task_memory: Vec::new(),
                 last: None,
@@ -178,6 +172,20 @@ impl PlannerSession {
             backend,
             snapshot_path,
             snapshot,
+        })
+    }
+
+    /// A session that continues from `snapshot` (kept by its caller, e.g. in serve's state
+    /// directory); refuses a snapshot of another planner or schema.
+    pub fn resume(
+        backend: PlannerBackend,
+        source: &str,
+        snapshot: PlannerSnapshot,
+    ) -> Result<Self> {
+        Ok(Self {
+            backend,
+            snapshot_path: None,
+            snapshot: checked(snapshot, source, "the resumed session")?,
         })
     }
 
@@ -205,6 +213,27 @@ impl PlannerSession {
         graph.task_memory.clone_from(&step.task_memory);
         Ok(step)
     }
+}
+
+/// `snapshot` if it belongs to the planner `source` and this build's schema.
+fn checked(snapshot: PlannerSnapshot, source: &str, path: &str) -> Result<PlannerSnapshot> {
+    let planner_fingerprint = fingerprint(source);
+    if snapshot.schema != SNAPSHOT_SCHEMA {
+        return Err(PlannerError::Snapshot {
+            path: path.to_owned(),
+            reason: format!("schema `{}`, expected `{SNAPSHOT_SCHEMA}`", snapshot.schema),
+        });
+    }
+    if snapshot.planner_fingerprint != planner_fingerprint {
+        return Err(PlannerError::Snapshot {
+            path: path.to_owned(),
+            reason: format!(
+                "it was written by another planner ({}, this one is {planner_fingerprint}); delete it to start over",
+                snapshot.planner_fingerprint
+            ),
+        });
+    }
+    Ok(snapshot)
 }
 
 #[cfg(test)]

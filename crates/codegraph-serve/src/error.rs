@@ -56,6 +56,14 @@ pub enum ServeError {
     /// A bad setting.
     #[error("invalid option: {0}")]
     Invalid(String),
+    /// The task state directory (`--state-dir`) cannot be used.
+    #[error("task state {path}: {reason}")]
+    State {
+        /// The directory or file.
+        path: String,
+        /// What failed.
+        reason: String,
+    },
 }
 
 /// Result alias for the serve crate.

@@ -22,6 +22,7 @@ mod error;
 mod keys;
 mod log;
 mod request;
+mod state;
 mod transform;
 
 pub use contract::{
@@ -31,6 +32,7 @@ pub use contract::{
 pub use error::{RequestError, Result, ServeError};
 pub use keys::{ViewKeys, ENTRY_KEY, EPISODE_KEY, GRIPPER_KEY, RESET_KEY, SEGMENTATION_KEY};
 pub use request::{image_of, segment_view};
+pub use state::{StateDirConfig, TASK_STATE_SCHEMA};
 pub use transform::{
     CodeGraphServe, CodeGraphTransform, InstructionPlanner, PlannerSource, ServeConfig,
 };

@@ -7,6 +7,9 @@ use crate::error::{RequestError, Result, ServeError};
 use crate::keys::{ViewKeys, EPISODE_KEY, GRIPPER_KEY, RESET_KEY, SEGMENTATION_KEY};
 use crate::log::{ConnectionLog, Entry};
 use crate::request::{droid_gripper_closed, image_of, segment_view, take_bool};
+use crate::state::{
+    episode_json, now_unix_ms, StateDirConfig, StateStore, TaskFile, TASK_STATE_SCHEMA,
+};
 use codegraph_core::{
     black_out, relevant_mask, GraphTracker, Observation, SemanticGraph, TrackerConfig,
 };
@@ -96,6 +99,7 @@ pub struct CodeGraphServe {
     synthesized: Arc<Mutex<BTreeMap<String, String>>>,
     connections: Arc<AtomicU64>,
     parked: Arc<Mutex<Vec<Parked>>>,
+    state: Option<Arc<StateStore>>,
 }
 
 impl CodeGraphServe {
@@ -106,7 +110,15 @@ impl CodeGraphServe {
             synthesized: Arc::default(),
             connections: Arc::default(),
             parked: Arc::default(),
+            state: None,
         }
+    }
+
+    /// Keeps every task with an episode id in `state` after each request, so it survives a
+    /// crash of this process (see [`StateDirConfig`]); opens the directory now.
+    pub fn with_state_dir(mut self, state: StateDirConfig) -> Result<Self> {
+        self.state = Some(Arc::new(StateStore::open(state)?));
+        Ok(self)
     }
 
     /// A fresh transform for a new connection.
@@ -144,6 +156,62 @@ impl CodeGraphServe {
             p.task.instruction() == instruction && p.task.episode.as_ref() == Some(episode)
         })?;
         Some(parked.remove(i).task)
+    }
+
+    /// The task `episode` of `instruction` from the state directory, if it was saved there.
+    /// A state that cannot be resumed (damaged, or written for another planner than the one
+    /// configured now) is logged and the task starts over.
+    fn thaw(&self, instruction: &str, episode: &Value) -> Option<Task> {
+        let store = self.state.as_ref()?;
+        let id = episode_json(episode)?;
+        let file = store.load(instruction, &id)?;
+        match self.resume(file, episode) {
+            Ok(task) => Some(task),
+            Err(e) => {
+                tracing::warn!(
+                    "cannot resume task {instruction:?} (episode {id}): {e}; starting over"
+                );
+                store.remove(instruction, &id);
+                None
+            }
+        }
+    }
+
+    fn resume(&self, file: TaskFile, episode: &Value) -> Result<Task> {
+        let tracker = GraphTracker::thaw(file.tracker)?;
+        let source = if matches!(self.config.planner, PlannerSource::Synthesize { .. }) {
+            // A synthesized planner was verified when it was made: reuse it, not the LLM.
+            if let Ok(mut m) = self.synthesized.lock() {
+                m.entry(file.instruction.clone())
+                    .or_insert_with(|| file.planner_source.clone());
+            }
+            file.planner_source
+        } else {
+            let (_, current) = self.planner_for(&file.instruction, tracker.graph())?;
+            if current != file.planner_source {
+                return Err(ServeError::Invalid(
+                    "it was planned by another planner than the one configured now".into(),
+                ));
+            }
+            current
+        };
+        let config = &self.config;
+        let backend = PlannerBackend::start(
+            config.worker.clone(),
+            &source,
+            &file.planner_file,
+            config.limits.clone(),
+        )?;
+        Ok(Task {
+            episode: Some(episode.clone()),
+            relevance: InstructionRelevance::new(&file.instruction),
+            planner: PlannerSession::resume(backend, &source, file.planner)?,
+            tracker,
+            last_subtask: file.last_subtask,
+            last_relevant: file.last_relevant,
+            planner_file: file.planner_file,
+            planner_source: source,
+        })
     }
 
     fn planner_for(&self, instruction: &str, g0: &SemanticGraph) -> Result<(String, String)> {
@@ -205,11 +273,36 @@ struct Task {
     last_subtask: String,
     /// The relevant ids of `last_subtask`.
     last_relevant: Vec<codegraph_core::ObjectId>,
+    planner_file: String,
+    planner_source: String,
 }
 
 impl Task {
     fn instruction(&self) -> &str {
         &self.tracker.graph().instruction
+    }
+
+    /// Writes this task to the state directory (a finished one is deleted instead).
+    fn persist(&self, store: &StateStore, done: bool) -> Result<()> {
+        let Some(episode) = self.episode.as_ref().and_then(episode_json) else {
+            return Ok(()); // without an episode id no reconnect could claim it
+        };
+        if done {
+            store.remove(self.instruction(), &episode);
+            return Ok(());
+        }
+        store.save(&TaskFile {
+            schema: TASK_STATE_SCHEMA.to_owned(),
+            saved_unix_ms: now_unix_ms(),
+            instruction: self.instruction().to_owned(),
+            episode,
+            planner_file: self.planner_file.clone(),
+            planner_source: self.planner_source.clone(),
+            tracker: self.tracker.freeze()?,
+            planner: self.planner.snapshot().clone(),
+            last_subtask: self.last_subtask.clone(),
+            last_relevant: self.last_relevant.clone(),
+        })
     }
 
     /// The planner said done: the next request starts a new task.
@@ -344,6 +437,9 @@ impl CodeGraphTransform {
         let mut resumed = false;
         if let (None, Some(id), false) = (&self.episode, &episode, reset) {
             self.episode = self.serve.unpark(&instruction, id);
+            if self.episode.is_none() {
+                self.episode = self.serve.thaw(&instruction, id);
+            }
             resumed = self.episode.is_some();
             if resumed {
                 tracing::info!("resumed task {instruction:?} (episode {id:?})");
@@ -388,6 +484,8 @@ impl CodeGraphTransform {
                 tracker,
                 last_subtask: String::new(),
                 last_relevant: Vec::new(),
+                planner_file: name,
+                planner_source: source,
             });
         }
         let graph_us = elapsed_us(started);
@@ -422,6 +520,9 @@ impl CodeGraphTransform {
         }
         request.insert(&keys.prompt, Value::Str(task.last_subtask.clone()));
         let prompt_us = elapsed_us(started);
+        if let Some(store) = &self.serve.state {
+            task.persist(store, plan.done)?;
+        }
         if let Some(log) = &mut self.log {
             let entry = Entry {
                 instruction: &instruction,

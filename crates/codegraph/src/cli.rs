@@ -101,6 +101,17 @@ pub(crate) struct ServeArgs {
     /// Run the planner in this process instead of the sandbox worker (trusted planners only).
     #[arg(long)]
     pub(crate) in_process: bool,
+    /// Keep each task that has a `codegraph/episode` id here, written atomically after every
+    /// request (graph tracker, planner task memory, step), so a restarted serve resumes it
+    /// when the robot reconnects with the same episode id and prompt.
+    #[arg(long)]
+    pub(crate) state_dir: Option<std::path::PathBuf>,
+    /// A task state not written for this long is not resumed (and is deleted), in seconds.
+    #[arg(long, default_value_t = 86_400, value_parser = clap::value_parser!(u64).range(1..))]
+    pub(crate) state_ttl_secs: u64,
+    /// Most megabytes of task states in --state-dir; past it the oldest are deleted.
+    #[arg(long, default_value_t = 1024, value_parser = clap::value_parser!(u64).range(1..))]
+    pub(crate) state_max_mb: u64,
     /// Write per-connection logs here: JSON lines (graph, subtask, task memory, timings) and a
     /// PNG of each masked view whenever the subtask changes.
     #[arg(long)]

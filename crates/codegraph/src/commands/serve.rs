@@ -5,7 +5,8 @@ use anyhow::Context;
 use codegraph_planner::Endpoint;
 use codegraph_policy::{ClientConfig, Proxy, Server, ServerConfig, Transform};
 use codegraph_serve::{
-    CodeGraphServe, InstructionPlanner, PlannerSource, ServeConfig, ViewKeys, ENTRY_KEY,
+    CodeGraphServe, InstructionPlanner, PlannerSource, ServeConfig, StateDirConfig, ViewKeys,
+    ENTRY_KEY,
 };
 use std::sync::Arc;
 use std::time::Duration;
@@ -58,7 +59,17 @@ pub(crate) fn run(args: &ServeArgs) -> anyhow::Result<()> {
         super::ensure_writable_dir(dir).context("--log-dir")?;
     }
     config.log_dir.clone_from(&args.log_dir);
-    let serve = CodeGraphServe::new(config);
+    let mut serve = CodeGraphServe::new(config);
+    if let Some(dir) = &args.state_dir {
+        super::ensure_writable_dir(dir).context("--state-dir")?;
+        serve = serve
+            .with_state_dir(StateDirConfig {
+                dir: dir.clone(),
+                ttl: Duration::from_secs(args.state_ttl_secs),
+                max_bytes: args.state_max_mb.saturating_mul(1 << 20),
+            })
+            .context("--state-dir")?;
+    }
     let client = ClientConfig {
         connect_attempts: 3,
         backoff_ms: 250,

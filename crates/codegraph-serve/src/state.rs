@@ -1,0 +1,253 @@
+//! `codegraph serve --state-dir`: crash-safe tasks (copper-rs freeze/thaw). After every
+//! request, a task with an episode id is written to `DIR/task-<hash>.json` (temporary file,
+//! fsync, rename: a reader sees the old state or the new one, never half). After `kill -9` and a
+//! restart, the robot's next request with the same episode id and prompt thaws it: same step,
+//! same graph, same task memory, so no finished subtask is issued again.
+//!
+//! Bounds: a file older than `ttl` is never resumed and is deleted (at startup and when met);
+//! when the directory's task files exceed `max_bytes`, the oldest others are deleted. A task
+//! that the planner finished is deleted at once.
+
+use crate::error::{Result, ServeError};
+use codegraph_core::{fnv1a64, ObjectId, TrackerState};
+use codegraph_planner::PlannerSnapshot;
+use codegraph_policy::Value;
+use serde::{Deserialize, Serialize};
+use std::collections::BTreeMap;
+use std::path::{Path, PathBuf};
+use std::sync::{Mutex, PoisonError};
+use std::time::{Duration, SystemTime, UNIX_EPOCH};
+
+/// The `schema` of a task state file this build reads and writes.
+pub const TASK_STATE_SCHEMA: &str = "codegraph.serve-task/v1";
+
+/// Where and how long task states are kept.
+#[derive(Clone, Debug, PartialEq, Eq)]
+pub struct StateDirConfig {
+    /// The directory (created if missing).
+    pub dir: PathBuf,
+    /// A state not written for this long is expired. Default 24 h.
+    pub ttl: Duration,
+    /// Most bytes of task files; past it the oldest go. Default 1 GiB.
+    pub max_bytes: u64,
+}
+
+impl StateDirConfig {
+    /// Defaults for `dir`.
+    pub fn new(dir: impl Into<PathBuf>) -> Self {
+        Self {
+            dir: dir.into(),
+            ttl: Duration::from_hours(24),
+            max_bytes: 1 << 30,
+        }
+    }
+}
+
+/// One task, frozen.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub(crate) struct TaskFile {
+    pub(crate) schema: String,
+    pub(crate) saved_unix_ms: u64,
+    pub(crate) instruction: String,
+    /// The request's `codegraph/episode`: a JSON string or integer.
+    pub(crate) episode: serde_json::Value,
+    pub(crate) planner_file: String,
+    pub(crate) planner_source: String,
+    pub(crate) tracker: TrackerState,
+    pub(crate) planner: PlannerSnapshot,
+    pub(crate) last_subtask: String,
+    pub(crate) last_relevant: Vec<ObjectId>,
+}
+
+/// The episode id as JSON (`None` for values that cannot be episode ids).
+pub(crate) fn episode_json(episode: &Value) -> Option<serde_json::Value> {
+    match episode {
+        Value::Str(s) => Some(serde_json::Value::from(s.as_str())),
+        Value::Int(i) => Some(serde_json::Value::from(*i)),
+        _ => None,
+    }
+}
+
+fn unix_ms(t: SystemTime) -> u64 {
+    t.duration_since(UNIX_EPOCH)
+        .map_or(0, |d| u64::try_from(d.as_millis()).unwrap_or(u64::MAX))
+}
+
+/// The task states of one directory, with a byte count kept in memory.
+#[derive(Debug)]
+pub(crate) struct StateStore {
+    config: StateDirConfig,
+    /// File -> (bytes, written at, unix ms).
+    files: Mutex<BTreeMap<PathBuf, (u64, u64)>>,
+}
+
+impl StateStore {
+    /// Opens (creating) the directory, deletes expired states and enforces the byte bound.
+    pub(crate) fn open(config: StateDirConfig) -> Result<Self> {
+        let err = |e: std::io::Error| state_error(&config.dir, &e.to_string());
+        std::fs::create_dir_all(&config.dir).map_err(err)?;
+        let mut files = BTreeMap::new();
+        for entry in std::fs::read_dir(&config.dir).map_err(err)? {
+            let Ok(entry) = entry else { continue };
+            let path = entry.path();
+            let name = entry.file_name().to_string_lossy().into_owned();
+            let is_task = name.starts_with("task-")
+                && path
+                    .extension()
+                    .is_some_and(|x| x.eq_ignore_ascii_case("json"));
+            if !is_task {
+                continue;
+            }
+            let Ok(meta) = entry.metadata() else { continue };
+            let written = meta.modified().map_or(0, unix_ms);
+            files.insert(path, (meta.len(), written));
+        }
+        let store = Self {
+            config,
+            files: Mutex::new(files),
+        };
+        store.enforce(None);
+        Ok(store)
+    }
+
+    fn path_for(&self, instruction: &str, episode: &serde_json::Value) -> PathBuf {
+        let key = format!("{instruction}\0{episode}");
+        self.config
+            .dir
+            .join(format!("task-{:016x}.json", fnv1a64(key.as_bytes())))
+    }
+
+    /// Writes a task's state atomically, then enforces the bounds (never deleting this one).
+    pub(crate) fn save(&self, task: &TaskFile) -> Result<()> {
+        let path = self.path_for(&task.instruction, &task.episode);
+        let text = serde_json::to_vec(task)
+            .map_err(|e| state_error(&path, &format!("cannot encode: {e}")))?;
+        let tmp = path.with_extension("json.tmp");
+        let write = || -> std::io::Result<()> {
+            use std::io::Write;
+            let mut f = std::fs::File::create(&tmp)?;
+            f.write_all(&text)?;
+            f.sync_data()?;
+            std::fs::rename(&tmp, &path)
+        };
+        if let Err(e) = write() {
+            let _ = std::fs::remove_file(&tmp);
+            return Err(state_error(&path, &e.to_string()));
+        }
+        self.files
+            .lock()
+            .unwrap_or_else(PoisonError::into_inner)
+            .insert(path.clone(), (text.len() as u64, task.saved_unix_ms));
+        self.enforce(Some(&path));
+        Ok(())
+    }
+
+    /// The saved state of this task, if there is one that is not expired and reads back.
+    pub(crate) fn load(&self, instruction: &str, episode: &serde_json::Value) -> Option<TaskFile> {
+        let path = self.path_for(instruction, episode);
+        let text = match std::fs::read(&path) {
+            Ok(t) => t,
+            Err(e) if e.kind() == std::io::ErrorKind::NotFound => return None,
+            Err(e) => {
+                tracing::warn!("cannot read the task state {}: {e}", path.display());
+                return None;
+            }
+        };
+        let task: TaskFile = match serde_json::from_slice(&text) {
+            Ok(t) => t,
+            Err(e) => {
+                tracing::warn!(
+                    "the task state {} is unreadable ({e}); starting the task over",
+                    path.display()
+                );
+                self.delete(&path);
+                return None;
+            }
+        };
+        if task.schema != TASK_STATE_SCHEMA
+            || task.instruction != instruction
+            || &task.episode != episode
+        {
+            tracing::warn!(
+                "the task state {} is of another schema or task; starting over",
+                path.display()
+            );
+            return None;
+        }
+        if self.expired(task.saved_unix_ms) {
+            tracing::info!("the task state {} expired", path.display());
+            self.delete(&path);
+            return None;
+        }
+        Some(task)
+    }
+
+    /// Deletes a task's state (it finished).
+    pub(crate) fn remove(&self, instruction: &str, episode: &serde_json::Value) {
+        let path = self.path_for(instruction, episode);
+        self.delete(&path);
+    }
+
+    fn delete(&self, path: &Path) {
+        let _ = std::fs::remove_file(path);
+        self.files
+            .lock()
+            .unwrap_or_else(PoisonError::into_inner)
+            .remove(path);
+    }
+
+    fn expired(&self, saved_unix_ms: u64) -> bool {
+        let age_ms = unix_ms(SystemTime::now()).saturating_sub(saved_unix_ms);
+        u128::from(age_ms) > self.config.ttl.as_millis()
+    }
+
+    /// Deletes expired files, then the oldest until the total fits (`keep` is never deleted).
+    fn enforce(&self, keep: Option<&Path>) {
+        let mut files = self.files.lock().unwrap_or_else(PoisonError::into_inner);
+        let expired: Vec<PathBuf> = files
+            .iter()
+            .filter(|(p, (_, t))| Some(p.as_path()) != keep && self.expired(*t))
+            .map(|(p, _)| p.clone())
+            .collect();
+        for p in expired {
+            let _ = std::fs::remove_file(&p);
+            files.remove(&p);
+        }
+        let mut total: u64 = files.values().map(|(n, _)| n).sum();
+        if total <= self.config.max_bytes {
+            return;
+        }
+        let mut by_age: Vec<(u64, PathBuf, u64)> = files
+            .iter()
+            .filter(|(p, _)| Some(p.as_path()) != keep)
+            .map(|(p, (n, t))| (*t, p.clone(), *n))
+            .collect();
+        by_age.sort();
+        for (_, p, n) in by_age {
+            if total <= self.config.max_bytes {
+                break;
+            }
+            tracing::warn!(
+                "the state directory is over its {} bytes: deleting the oldest task state {}",
+                self.config.max_bytes,
+                p.display()
+            );
+            let _ = std::fs::remove_file(&p);
+            files.remove(&p);
+            total = total.saturating_sub(n);
+        }
+    }
+}
+
+fn state_error(path: &Path, reason: &str) -> ServeError {
+    ServeError::State {
+        path: path.display().to_string(),
+        reason: reason.to_owned(),
+    }
+}
+
+/// Now, in unix milliseconds.
+pub(crate) fn now_unix_ms() -> u64 {
+    unix_ms(SystemTime::now())
+}
