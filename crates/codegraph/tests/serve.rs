@@ -499,3 +499,77 @@ fn eval_as_the_robot_client_of_codegraph_serve_matches_in_process() {
     assert!(summary(&served)[0].2 > 0.99, "{served}");
     assert_eq!(served["settings"]["executor"]["kind"], "serve");
 }
+
+/// A robot on Pick-and-Place Twice (seed 3) through a `codegraph serve` binary in front of the
+/// scripted VLA; `kill -9` of serve after `crash_after` requests, then a new serve on the same
+/// `serve_args`. Returns `(step, subtask, resumed)` per request and whether the task succeeded.
+fn robot_through_serve(
+    serve_args: &[&str],
+    episode: &str,
+    crash_after: Option<usize>,
+) -> (Vec<(u64, String, bool)>, bool) {
+    use codegraph_eval::{actions_from_rows, ScriptedVla};
+    let vla = codegraph_policy::Server::bind(
+        "127.0.0.1:0",
+        std::sync::Arc::new(ScriptedVla),
+        codegraph_policy::ServerConfig::default(),
+    )
+    .unwrap()
+    .spawn()
+    .unwrap();
+    let upstream = vla.url();
+    let start = || {
+        let mut args = vec!["serve", "--listen", "127.0.0.1:0", "--upstream", &upstream];
+        args.extend_from_slice(serve_args);
+        listening(&args)
+    };
+    let task = TaskKind::PickPlaceTwice;
+    let mut sim = Sim::new(task, 3, SimConfig::default()).unwrap();
+    let mut serve = start();
+    let mut client = PolicyClient::connect(&serve.url, fast()).unwrap();
+    let mut steps = Vec::new();
+    for i in 0..200 {
+        if Some(i) == crash_after {
+            serve.child.kill().unwrap(); // SIGKILL: no chance to save anything on the way out
+            serve.child.wait().unwrap();
+            serve = start();
+            client = PolicyClient::connect(&serve.url, fast()).unwrap();
+        }
+        let mut request = ground_truth_request(&sim, task.instruction());
+        request.insert(codegraph_serve::EPISODE_KEY, Value::Str(episode.into()));
+        let response = client.infer(&request).unwrap();
+        let entry = codegraph_serve::ServeEntry::from_response(&response).unwrap();
+        steps.push((entry.step, entry.subtask.clone(), entry.resumed));
+        if entry.done {
+            break;
+        }
+        let rows = codegraph_policy::actions(&response).unwrap();
+        for action in actions_from_rows(&rows).unwrap() {
+            sim.step(&action);
+        }
+    }
+    (steps, codegraph_sim::progress(&sim).success)
+}
+
+#[test]
+fn kill_9_of_serve_with_a_state_dir_loses_no_task() {
+    let dir = codegraph_test_support::TempDir::new("serve-state");
+    let state = dir.path().to_string_lossy().into_owned();
+    let args = ["--reference-planners", "--state-dir", &state];
+    let (straight, ok) = robot_through_serve(&args, "straight", None);
+    assert!(ok, "the uninterrupted run must succeed: {straight:?}");
+    let first = &straight[0].1;
+    let crash_after = straight
+        .iter()
+        .position(|s| &s.1 != first)
+        .unwrap()
+        + 2;
+    let (resumed, ok) = robot_through_serve(&args, "crashed", Some(crash_after));
+    let mut expected = straight.clone();
+    expected[crash_after].2 = true;
+    assert_eq!(resumed, expected, "resumed at the same step, no subtask repeated");
+    assert!(ok);
+    // Without --state-dir the same kill starts the task over at step 0 with the first subtask.
+    let (lost, _) = robot_through_serve(&["--reference-planners"], "lost", Some(crash_after));
+    assert_eq!(lost[crash_after], (0, first.clone(), false));
+}
