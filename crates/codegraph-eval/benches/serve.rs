@@ -11,7 +11,9 @@ use codegraph_policy::{
     decode, encode, ClientConfig, CodecLimits, Handler, NdArray, PolicyClient, Proxy, Server,
     ServerConfig, ServerHandle, Service, Transform, Value,
 };
-use codegraph_serve::{CodeGraphServe, PlannerSource, ServeConfig, ENTRY_KEY};
+use codegraph_serve::{
+    CodeGraphServe, PlannerSource, ServeConfig, StateDirConfig, ENTRY_KEY, EPISODE_KEY,
+};
 use codegraph_sim::{Sim, SimConfig, TaskKind};
 use std::sync::{Arc, OnceLock};
 
@@ -38,13 +40,33 @@ fn serve() -> CodeGraphServe {
 
 #[divan::bench]
 fn rewrite(bencher: divan::Bencher) {
-    let request = request();
+    let mut request = request();
+    request.insert(EPISODE_KEY, Value::Str("bench".into()));
     let mut t = serve().transform();
     let mut warm = request.clone();
     t.rewrite(&mut warm).unwrap_or_else(|e| panic!("{e}"));
     bencher
         .with_inputs(|| request.clone())
         .bench_local_refs(|r| t.rewrite(r).unwrap_or_else(|e| panic!("{e}")));
+}
+
+/// The rewrite when the task is frozen to a state directory after every request (what
+/// `--state-dir` adds: tracker and planner state to JSON, write, fsync, rename).
+#[divan::bench]
+fn rewrite_with_state_dir(bencher: divan::Bencher) {
+    let mut request = request();
+    request.insert(EPISODE_KEY, Value::Str("bench".into()));
+    let dir = std::env::temp_dir().join(format!("codegraph-bench-state-{}", std::process::id()));
+    let mut t = serve()
+        .with_state_dir(StateDirConfig::new(&dir))
+        .unwrap_or_else(|e| panic!("{e}"))
+        .transform();
+    let mut warm = request.clone();
+    t.rewrite(&mut warm).unwrap_or_else(|e| panic!("{e}"));
+    bencher
+        .with_inputs(|| request.clone())
+        .bench_local_refs(|r| t.rewrite(r).unwrap_or_else(|e| panic!("{e}")));
+    let _ = std::fs::remove_dir_all(&dir);
 }
 
 #[divan::bench]

@@ -2,7 +2,14 @@
 //! frame, `infer` (keepalive pings while waiting, server text-frame errors surfaced with their
 //! traceback), and an action-chunk broker as openpi's `ActionChunkBroker`.
 
-use crate::codec::{decode, encode, CodecError, CodecLimits, NdArray, Value};
+use crate::codec::{decode, CodecError, CodecLimits, NdArray, Value};
+use crate::encode::encode;
+use tungstenite::protocol::frame::coding::{Data, OpCode};
+use tungstenite::protocol::frame::Frame;
+use tungstenite::Bytes;
+
+/// Largest websocket frame the client sends; longer messages are fragmented.
+pub const MAX_FRAME_BYTES: usize = 1 << 20;
 use std::net::TcpStream;
 use std::time::{Duration, Instant};
 use thiserror::Error;
@@ -219,13 +226,40 @@ impl PolicyClient {
 
     /// One inference: sends the observation, returns the server's response.
     pub fn infer(&mut self, observation: &Value) -> Result<Value, PolicyError> {
-        self.socket
-            .send(Message::binary(encode(observation)))
+        self.infer_encoded(&Bytes::from(encode(observation)))
+    }
+
+    /// One inference of an already encoded observation (see [`crate::encode_owned`]), so a
+    /// caller that may resend it keeps one copy and no `Value`.
+    pub fn infer_encoded(&mut self, message: &Bytes) -> Result<Value, PolicyError> {
+        self.send_binary(message)
             .map_err(|e| PolicyError::Disconnected(e.to_string()))?;
         self.receive(
             Instant::now() + self.config.infer_timeout,
             self.config.infer_timeout,
         )
+    }
+
+    /// Sends one binary message, in frames of at most [`MAX_FRAME_BYTES`]: the websocket
+    /// write buffer holds a masked copy of a frame, so this keeps it small whatever the
+    /// message's size (RFC 6455 fragmentation; openpi's server reassembles it).
+    fn send_binary(&mut self, message: &Bytes) -> tungstenite::Result<()> {
+        if message.len() <= MAX_FRAME_BYTES {
+            return self.socket.send(Message::Binary(message.clone()));
+        }
+        let mut start = 0;
+        while start < message.len() {
+            let end = (start + MAX_FRAME_BYTES).min(message.len());
+            let opcode = if start == 0 {
+                OpCode::Data(Data::Binary)
+            } else {
+                OpCode::Data(Data::Continue)
+            };
+            let frame = Frame::message(message.slice(start..end), opcode, end == message.len());
+            self.socket.send(Message::Frame(frame))?;
+            start = end;
+        }
+        Ok(())
     }
 
     /// Waits until `deadline` (reported as `limit`) for a binary frame, answering and sending

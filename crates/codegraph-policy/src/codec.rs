@@ -279,50 +279,6 @@ impl Value {
     }
 }
 
-fn bin_key(k: &str) -> Raw {
-    Raw::Binary(k.as_bytes().to_vec())
-}
-
-fn to_raw(v: &Value) -> Raw {
-    match v {
-        Value::Nil => Raw::Nil,
-        Value::Bool(b) => Raw::Boolean(*b),
-        Value::Int(i) => Raw::from(*i),
-        Value::Float(f) => Raw::F64(*f),
-        Value::Str(s) => Raw::from(s.as_str()),
-        Value::Bin(b) => Raw::Binary(b.clone()),
-        Value::Array(items) => Raw::Array(items.iter().map(to_raw).collect()),
-        Value::Map(entries) => Raw::Map(
-            entries
-                .iter()
-                .map(|(k, v)| (Raw::from(k.as_str()), to_raw(v)))
-                .collect(),
-        ),
-        Value::NdArray(a) => Raw::Map(vec![
-            (bin_key("__ndarray__"), Raw::Boolean(true)),
-            (bin_key("data"), Raw::Binary(a.data.clone())),
-            (bin_key("dtype"), Raw::from(a.dtype.numpy_str())),
-            (
-                bin_key("shape"),
-                Raw::Array(a.shape.iter().map(|&d| Raw::from(d as u64)).collect()),
-            ),
-        ]),
-        Value::Scalar(dtype, value) => Raw::Map(vec![
-            (bin_key("__npgeneric__"), Raw::Boolean(true)),
-            (bin_key("data"), to_raw(value)),
-            (bin_key("dtype"), Raw::from(dtype.numpy_str())),
-        ]),
-    }
-}
-
-/// Encodes a message exactly as openpi_client's `msgpack_numpy.packb` would.
-pub fn encode(value: &Value) -> Vec<u8> {
-    let mut out = Vec::new();
-    // Writing into a Vec cannot fail.
-    let _ = rmpv::encode::write_value(&mut out, &to_raw(value));
-    out
-}
-
 fn describe(raw: &Raw) -> String {
     match raw {
         Raw::Integer(i) => format!("integer {i}"),

@@ -7,14 +7,21 @@
 //! true, b"data": item, b"dtype": str}`. Decoding rejects malformed input with a typed error;
 //! nothing from the wire is trusted (sizes, nesting, data length against shape x itemsize).
 
+mod budget;
 mod client;
 mod codec;
+mod encode;
 mod http;
 mod proxy;
 mod reception;
 mod server;
 
-pub use client::{actions, ActionChunkBroker, ClientConfig, PolicyClient, PolicyError};
-pub use codec::{decode, encode, CodecError, CodecLimits, DType, NdArray, Value};
+pub use client::{
+    actions, ActionChunkBroker, ClientConfig, PolicyClient, PolicyError, MAX_FRAME_BYTES,
+};
+pub use codec::{decode, CodecError, CodecLimits, DType, NdArray, Value};
+pub use encode::{encode, encode_owned, encoded_len};
 pub use proxy::{Passthrough, Proxy, ProxyError, Transform, TransformFactory};
-pub use server::{Handler, HandlerError, Server, ServerConfig, ServerHandle, Service};
+pub use server::{
+    Handler, HandlerError, Server, ServerConfig, ServerHandle, Service, DEFAULT_MAX_FRAME_BYTES,
+};

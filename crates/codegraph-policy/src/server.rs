@@ -5,7 +5,9 @@
 //! handler runs on its own thread), frames are unbounded up to the codec's byte limit, and the
 //! number of concurrent clients is bounded (extra ones get HTTP 503 before the upgrade).
 
-use crate::codec::{decode, encode, CodecLimits, Value};
+use crate::budget::{ByteBudget, Held};
+use crate::codec::{decode, CodecLimits, Value};
+use crate::encode::encode;
 use crate::http::{authorized, http_reply, route, Route};
 use crate::reception::{Reception, Refusal, Ticket};
 use std::collections::VecDeque;
@@ -63,7 +65,12 @@ pub struct ServerConfig {
     /// it, that address's oldest waiting connection is dropped, or the new one is refused with
     /// HTTP 429. Default 16.
     pub max_connections_per_address: usize,
-    /// Decoder limits (also the websocket message size limit).
+    /// Most request bytes being decoded or handled at once, across all clients; a request
+    /// past it gets an openpi error ("server busy") and its connection closes. Default 1 GiB.
+    pub max_inflight_bytes: usize,
+    /// Decoder limits (also the websocket message size limit). Default: the codec's, with
+    /// frames of at most 64 MiB (openpi frames of a few cameras are a few hundred KB to a few
+    /// MB; a larger one is refused before it is decoded).
     pub limits: CodecLimits,
 }
 
@@ -76,7 +83,11 @@ impl Default for ServerConfig {
             handshake_timeout: Duration::from_secs(10),
             max_waiting: 32,
             max_connections_per_address: 16,
-            limits: CodecLimits::default(),
+            max_inflight_bytes: 1 << 30,
+            limits: CodecLimits {
+                max_bytes: DEFAULT_MAX_FRAME_BYTES,
+                ..CodecLimits::default()
+            },
         }
     }
 }
@@ -94,10 +105,14 @@ impl std::fmt::Debug for ServerConfig {
                 "max_connections_per_address",
                 &self.max_connections_per_address,
             )
+            .field("max_inflight_bytes", &self.max_inflight_bytes)
             .field("limits", &self.limits)
             .finish()
     }
 }
+
+/// The server's default frame limit, bytes (64 MiB).
+pub const DEFAULT_MAX_FRAME_BYTES: usize = 64 << 20;
 
 /// A bound, not yet running server.
 pub struct Server {
@@ -190,6 +205,7 @@ impl Server {
     fn serve(self, stop: &AtomicBool) {
         let active = Arc::new(AtomicUsize::new(0));
         let shared = Arc::new(self.config.clone());
+        let budget = ByteBudget::new(self.config.max_inflight_bytes);
         let reception = Reception::new(
             self.config.max_waiting,
             self.config.max_connections_per_address,
@@ -210,15 +226,22 @@ impl Server {
                 }
                 Err(Refusal::Socket) => continue,
             };
-            let (service, config, active) = (
+            let (service, config, active, budget) = (
                 Arc::clone(&self.service),
                 Arc::clone(&shared),
                 Arc::clone(&active),
+                budget.clone(),
             );
             let spawned = std::thread::Builder::new()
                 .name("openpi-connection".into())
                 .spawn(move || {
-                    connection(stream, &ticket, service.as_ref(), &config, &active);
+                    let shared = Shared {
+                        service: service.as_ref(),
+                        config: &config,
+                        active: &active,
+                        budget: &budget,
+                    };
+                    connection(stream, &ticket, &shared);
                     drop(ticket);
                 });
             if let Err(e) = spawned {
@@ -249,13 +272,22 @@ impl Drop for Slot<'_> {
     }
 }
 
-fn connection(
-    stream: TcpStream,
-    ticket: &Ticket,
-    service: &dyn Service,
-    config: &ServerConfig,
-    active: &AtomicUsize,
-) {
+/// What every connection of a server shares.
+struct Shared<'a> {
+    service: &'a dyn Service,
+    config: &'a ServerConfig,
+    /// Websocket sessions open.
+    active: &'a AtomicUsize,
+    budget: &'a ByteBudget,
+}
+
+fn connection(stream: TcpStream, ticket: &Ticket, shared: &Shared<'_>) {
+    let Shared {
+        service,
+        config,
+        active,
+        budget,
+    } = *shared;
     let _ = stream.set_read_timeout(Some(config.handshake_timeout));
     let _ = stream.set_nodelay(true);
     let (route, peeked) = route(&stream, config.handshake_timeout);
@@ -322,7 +354,13 @@ fn connection(
     if ws.send(Message::binary(encode(&metadata))).is_err() {
         return;
     }
-    if let Err(reason) = session(&mut ws, handler, &config.limits, config.idle_timeout) {
+    if let Err(reason) = session(
+        &mut ws,
+        handler,
+        &config.limits,
+        budget,
+        config.idle_timeout,
+    ) {
         // The operator sees what the client was told (its first line; the client gets it all).
         let peer = ws
             .get_ref()
@@ -355,11 +393,20 @@ enum Inbound {
 /// Reads one frame: queues requests, answers pings; `Err` is a client error.
 fn read_frame(
     ws: &mut WebSocket<TcpStream>,
-    pending: &mut VecDeque<Value>,
+    pending: &mut VecDeque<(Value, Held)>,
     limits: &CodecLimits,
+    budget: &ByteBudget,
 ) -> Result<Inbound, String> {
     match ws.read() {
         Ok(Message::Binary(bytes)) => {
+            let held = budget.take(bytes.len()).map_err(|used| {
+                format!(
+                    "server busy: {} MiB of requests are in flight across clients, and this one's {} MiB would pass the limit of {} MiB; retry later",
+                    used >> 20,
+                    bytes.len() >> 20,
+                    budget.limit() >> 20
+                )
+            })?;
             let request = decode(&bytes, limits).map_err(|e| format!("bad request: {e}"))?;
             if !matches!(request, Value::Map(_)) {
                 return Err(format!(
@@ -372,7 +419,7 @@ fn read_frame(
                     "bad request: more than {MAX_PIPELINED} requests sent without waiting for responses"
                 ));
             }
-            pending.push_back(request);
+            pending.push_back((request, held));
             Ok(Inbound::Progress)
         }
         Ok(Message::Text(_)) => {
@@ -410,26 +457,26 @@ fn session(
     ws: &mut WebSocket<TcpStream>,
     mut handler: Box<dyn Handler>,
     limits: &CodecLimits,
+    budget: &ByteBudget,
     idle_timeout: Option<Duration>,
 ) -> Result<(), String> {
-    let (requests, inbox) = mpsc::channel::<Value>();
+    let (requests, inbox) = mpsc::channel::<(Value, Held)>();
     let (outbox, responses) = mpsc::channel::<Result<Value, String>>();
     // The handler runs on its own thread so this one keeps answering pings meanwhile. A
     // panicking handler drops `outbox`, which ends the connection with an error frame.
     std::thread::Builder::new()
         .name("openpi-handler".into())
         .spawn(move || {
-            for request in inbox {
-                if outbox
-                    .send(handler.infer(request).map_err(|e| e.to_string()))
-                    .is_err()
-                {
+            for (request, held) in inbox {
+                let response = handler.infer(request).map_err(|e| e.to_string());
+                drop(held); // the request is gone; the response is small
+                if outbox.send(response).is_err() {
                     return;
                 }
             }
         })
         .map_err(|e| format!("cannot start the request handler: {e}"))?;
-    let mut pending: VecDeque<Value> = VecDeque::new();
+    let mut pending: VecDeque<(Value, Held)> = VecDeque::new();
     let mut busy = false;
     // While idle, the socket is read in slices so the idle deadline can be checked.
     let _ = ws
@@ -451,7 +498,7 @@ fn session(
                 Err(mpsc::RecvTimeoutError::Timeout) => {
                     let _ = ws.get_ref().set_nonblocking(true);
                     let drained = loop {
-                        match read_frame(ws, &mut pending, limits) {
+                        match read_frame(ws, &mut pending, limits, budget) {
                             Ok(Inbound::Progress) => {}
                             other => break other,
                         }
@@ -472,7 +519,7 @@ fn session(
             last_request = Instant::now();
             continue;
         }
-        match read_frame(ws, &mut pending, limits)? {
+        match read_frame(ws, &mut pending, limits, budget)? {
             Inbound::Closed => return Ok(()),
             Inbound::Empty if idle_timeout.is_some_and(|t| last_request.elapsed() >= t) => {
                 let _ = ws.close(Some(CloseFrame {
@@ -491,20 +538,31 @@ fn session(
 const IDLE_CHECK: Duration = Duration::from_secs(1);
 
 /// openpi's failure path: a text frame, then close 1011, then drain until the client closes.
+///
+/// The drain reads the raw socket, not the websocket: after some errors (a frame over the size
+/// limit) tungstenite's reader is left mid-frame and must not be read again. Draining (rather
+/// than closing at once) lets the client read the error before the connection goes: closing a
+/// socket with unread input resets it.
 fn fail(ws: &mut WebSocket<TcpStream>, reason: &str) {
     let _ = ws.send(Message::text(reason));
     let _ = ws.close(Some(CloseFrame {
         code: CloseCode::Error,
         reason: "Internal server error. Traceback included in previous frame.".into(),
     }));
+    let _ = ws.flush();
+    let stream = ws.get_mut();
+    let _ = stream.set_read_timeout(Some(Duration::from_millis(50)));
     let deadline = Instant::now() + Duration::from_secs(2);
-    let _ = ws
-        .get_ref()
-        .set_read_timeout(Some(Duration::from_millis(50)));
+    let mut sink = vec![0u8; 64 * 1024];
     while Instant::now() < deadline {
-        match ws.read() {
+        match std::io::Read::read(stream, &mut sink) {
+            Ok(0) => return,
             Ok(_) => {}
-            Err(e) if crate::client::is_read_timeout(&e) => {}
+            Err(e)
+                if matches!(
+                    e.kind(),
+                    std::io::ErrorKind::WouldBlock | std::io::ErrorKind::TimedOut
+                ) => {}
             Err(_) => return,
         }
     }

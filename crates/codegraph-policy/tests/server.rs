@@ -562,3 +562,50 @@ fn readyz_says_whether_the_upstream_answers_and_healthz_stays_ok() {
     // A plain service is always ready.
     assert!(http_get(upstream.addr(), "/readyz").starts_with("HTTP/1.1 200 OK"));
 }
+
+#[test]
+fn past_the_in_flight_byte_budget_a_request_gets_an_openpi_error() {
+    let server = spawn(
+        Counting { sleep_ms: 600 },
+        ServerConfig {
+            max_inflight_bytes: 1 << 20,
+            ..ServerConfig::default()
+        },
+    );
+    let image = |n: usize| {
+        Value::Map(vec![(
+            "image".into(),
+            Value::NdArray(NdArray::from_u8(vec![n], vec![1; n])),
+        )])
+    };
+    let url = server.url();
+    let first = std::thread::spawn(move || {
+        let mut client = PolicyClient::connect(&url, fast()).unwrap();
+        client
+            .infer(&image(700_000))
+            .map(|r| r.get("echo_len").cloned())
+    });
+    std::thread::sleep(Duration::from_millis(200)); // the first one is being handled
+    let mut ws = raw_client(&server.url());
+    ws.send(Message::binary(encode(&image(700_000)))).unwrap();
+    let (text, code) = read_failure(&mut ws);
+    assert!(text.starts_with("server busy:"), "{text}");
+    assert!(text.contains("limit of 1 MiB"), "{text}");
+    assert_eq!(code, Some(1011));
+    assert_eq!(first.join().unwrap().unwrap(), Some(Value::Int(700_000)));
+    // The budget was given back: the same request now passes.
+    let mut client = PolicyClient::connect(&server.url(), fast()).unwrap();
+    assert!(client.infer(&image(700_000)).is_ok());
+}
+
+#[test]
+fn frames_over_the_default_64_mib_are_refused_before_decoding() {
+    let server = spawn(Counting { sleep_ms: 0 }, ServerConfig::default());
+    let mut ws = raw_client(&server.url());
+    let n = codegraph_policy::DEFAULT_MAX_FRAME_BYTES + 1;
+    ws.send(Message::binary(vec![0u8; n])).unwrap();
+    let (text, code) = read_failure(&mut ws);
+    assert!(text.starts_with("bad request:"), "{text}");
+    assert!(text.contains(&n.to_string()), "says the size: {text}");
+    assert_eq!(code, Some(1011));
+}

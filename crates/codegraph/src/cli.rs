@@ -91,6 +91,14 @@ pub(crate) struct ServeArgs {
     /// still waiting for its request head is dropped, or the new one gets HTTP 429.
     #[arg(long, default_value_t = 16, value_parser = clap::value_parser!(u64).range(1..))]
     pub(crate) max_connections_per_address: u64,
+    /// Largest request frame a robot client may send, in MiB (openpi frames are a few hundred
+    /// KB to a few MB); a larger one gets an openpi error before it is decoded.
+    #[arg(long, default_value_t = 64, value_parser = clap::value_parser!(u64).range(1..=4096))]
+    pub(crate) max_frame_mb: u64,
+    /// Most request bytes being decoded or handled at once across all clients, in MiB; a
+    /// request past it gets an openpi error ("server busy").
+    #[arg(long, default_value_t = 1024, value_parser = clap::value_parser!(u64).range(1..))]
+    pub(crate) max_inflight_mb: u64,
     /// Longest wait for one upstream inference, in seconds.
     #[arg(long, default_value_t = 60)]
     pub(crate) upstream_timeout_secs: u64,

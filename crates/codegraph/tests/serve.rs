@@ -559,15 +559,14 @@ fn kill_9_of_serve_with_a_state_dir_loses_no_task() {
     let (straight, ok) = robot_through_serve(&args, "straight", None);
     assert!(ok, "the uninterrupted run must succeed: {straight:?}");
     let first = &straight[0].1;
-    let crash_after = straight
-        .iter()
-        .position(|s| &s.1 != first)
-        .unwrap()
-        + 2;
+    let crash_after = straight.iter().position(|s| &s.1 != first).unwrap() + 2;
     let (resumed, ok) = robot_through_serve(&args, "crashed", Some(crash_after));
     let mut expected = straight.clone();
     expected[crash_after].2 = true;
-    assert_eq!(resumed, expected, "resumed at the same step, no subtask repeated");
+    assert_eq!(
+        resumed, expected,
+        "resumed at the same step, no subtask repeated"
+    );
     assert!(ok);
     // Without --state-dir the same kill starts the task over at step 0 with the first subtask.
     let (lost, _) = robot_through_serve(&["--reference-planners"], "lost", Some(crash_after));

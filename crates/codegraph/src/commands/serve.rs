@@ -11,6 +11,10 @@ use codegraph_serve::{
 use std::sync::Arc;
 use std::time::Duration;
 
+fn mib(n: u64) -> usize {
+    usize::try_from(n.saturating_mul(1 << 20)).unwrap_or(usize::MAX)
+}
+
 pub(crate) fn run(args: &ServeArgs) -> anyhow::Result<()> {
     if !args.upstream.starts_with("ws://") {
         anyhow::bail!(
@@ -96,6 +100,11 @@ pub(crate) fn run(args: &ServeArgs) -> anyhow::Result<()> {
             handshake_timeout: Duration::from_secs(args.handshake_timeout_secs),
             max_connections_per_address: usize::try_from(args.max_connections_per_address)
                 .unwrap_or(usize::MAX),
+            max_inflight_bytes: mib(args.max_inflight_mb),
+            limits: codegraph_policy::CodecLimits {
+                max_bytes: mib(args.max_frame_mb),
+                ..codegraph_policy::CodecLimits::default()
+            },
             ..ServerConfig::default()
         },
     )
