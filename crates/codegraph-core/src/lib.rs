@@ -22,7 +22,7 @@ pub use graph::{
 };
 pub use ids::{ObjectId, StepIndex, ViewId};
 pub use image::{black_out, ImageRef};
-pub use mask::{CocoRle, Mask, MaskSummary, PixelBox, PixelPoint, MAX_MASK_SIDE_PX};
+pub use mask::{CocoRle, IdBuffer, Mask, MaskSummary, PixelBox, PixelPoint, MAX_MASK_SIDE_PX};
 pub use png::{encode_png, fnv1a64, PngColour};
 pub use relations::{
     induce_relations, RelationConfig, RelationEvidence, SceneObject, SceneRelations, ViewScene,

@@ -115,7 +115,7 @@ pub fn add_ground_truth_segmentation(request: &mut Value, sim: &Sim, frames: [&F
                         Value::NdArray(NdArray {
                             dtype: codegraph_policy::DType::I32,
                             shape: vec![frame.height as usize, frame.width as usize],
-                            data: ids,
+                            data: ids.into(),
                         }),
                     ),
                     ("objects".into(), Value::Array(objects.clone())),

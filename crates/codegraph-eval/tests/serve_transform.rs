@@ -334,11 +334,13 @@ fn only_listed_ids_are_segmented_and_their_number_is_bounded() {
     let mut r = request(TaskKind::PickPlaceTwice);
     if let Some(Value::NdArray(ids)) = shoulder_segmentation(&mut r).and_then(|v| v.get_mut("ids"))
     {
-        for (i, px) in ids.data.chunks_exact_mut(4).enumerate() {
-            if px == [0, 0, 0, 0] || px == [1, 0, 0, 0] {
-                px.copy_from_slice(&(5000 + i as i32).to_le_bytes());
+        ids.modify(|data| {
+            for (i, px) in data.chunks_exact_mut(4).enumerate() {
+                if px == [0, 0, 0, 0] || px == [1, 0, 0, 0] {
+                    px.copy_from_slice(&(5000 + i as i32).to_le_bytes());
+                }
             }
-        }
+        });
     }
     let entry = transform()
         .rewrite(&mut r)
@@ -614,4 +616,19 @@ fn a_damaged_or_foreign_task_state_starts_the_task_over() {
         .unwrap_or_else(|e| panic!("{e}"));
     let mut t = serve(source).transform();
     assert_eq!(step_of(&mut t, &[id]), (0, false));
+}
+
+#[test]
+fn a_negative_instance_id_is_refused_with_its_pixel() {
+    let mut r = request(TaskKind::PickPlaceTwice);
+    if let Some(Value::NdArray(ids)) = shoulder_segmentation(&mut r).and_then(|v| v.get_mut("ids"))
+    {
+        ids.modify(|data| data[40..44].copy_from_slice(&(-5i32).to_le_bytes()));
+    }
+    let e = error(&mut transform(), r);
+    assert!(e.contains("instance id -5 at pixel 10"), "{e}");
+    assert!(
+        e.contains("codegraph/segmentation.observation/image.ids"),
+        "{e}"
+    );
 }

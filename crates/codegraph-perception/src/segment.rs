@@ -2,7 +2,7 @@
 
 use crate::embed::crop_embedding;
 use crate::error::{PerceptionError, Result};
-use codegraph_core::{Detection, ImageRef, Mask, ViewDetections, ViewId};
+use codegraph_core::{Detection, IdBuffer, ImageRef, Mask, ViewDetections, ViewId};
 
 /// Masks smaller than this are segmentation noise, not detections, pixels.
 pub const MIN_AREA_PX: u64 = 4;
@@ -38,8 +38,8 @@ pub struct InstanceInfo {
 /// (0 = nothing) and what its ids are.
 #[derive(Clone, Copy, Debug)]
 pub struct GivenInstances<'a> {
-    /// Instance id per pixel, row-major.
-    pub ids: &'a [u32],
+    /// Instance id per pixel, row-major, read in place.
+    pub ids: IdBuffer<'a>,
     /// The objects (ids not listed here, under `robot` or under `gripper` are ignored).
     pub objects: &'a [InstanceInfo],
     /// Robot pixels' ids (links and fingers).
@@ -213,7 +213,7 @@ mod tests {
             image,
             step: 0,
             given: Some(GivenInstances {
-                ids: &ids,
+                ids: IdBuffer::U32(&ids),
                 objects: &objects,
                 robot: &[7],
                 gripper: &[7],

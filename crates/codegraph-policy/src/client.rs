@@ -2,8 +2,8 @@
 //! frame, `infer` (keepalive pings while waiting, server text-frame errors surfaced with their
 //! traceback), and an action-chunk broker as openpi's `ActionChunkBroker`.
 
-use crate::codec::{decode, CodecError, CodecLimits, NdArray, Value};
-use crate::encode::encode;
+use crate::codec::{CodecError, CodecLimits, NdArray, Value};
+use crate::decode::decode_shared;
 use tungstenite::protocol::frame::coding::{Data, OpCode};
 use tungstenite::protocol::frame::Frame;
 use tungstenite::Bytes;
@@ -225,41 +225,24 @@ impl PolicyClient {
     }
 
     /// One inference: sends the observation, returns the server's response.
+    ///
+    /// The observation is encoded straight into websocket frames of at most
+    /// [`MAX_FRAME_BYTES`] (RFC 6455 fragmentation; openpi's server reassembles them), so its
+    /// encoding never exists whole: sending costs about one frame of memory whatever its size.
     pub fn infer(&mut self, observation: &Value) -> Result<Value, PolicyError> {
-        self.infer_encoded(&Bytes::from(encode(observation)))
-    }
-
-    /// One inference of an already encoded observation (see [`crate::encode_owned`]), so a
-    /// caller that may resend it keeps one copy and no `Value`.
-    pub fn infer_encoded(&mut self, message: &Bytes) -> Result<Value, PolicyError> {
-        self.send_binary(message)
+        let mut sink = FrameSink {
+            socket: &mut self.socket,
+            buffer: Vec::new(),
+            started: false,
+            error: None,
+        };
+        crate::encode::encode_into(&mut sink, observation);
+        sink.finish()
             .map_err(|e| PolicyError::Disconnected(e.to_string()))?;
         self.receive(
             Instant::now() + self.config.infer_timeout,
             self.config.infer_timeout,
         )
-    }
-
-    /// Sends one binary message, in frames of at most [`MAX_FRAME_BYTES`]: the websocket
-    /// write buffer holds a masked copy of a frame, so this keeps it small whatever the
-    /// message's size (RFC 6455 fragmentation; openpi's server reassembles it).
-    fn send_binary(&mut self, message: &Bytes) -> tungstenite::Result<()> {
-        if message.len() <= MAX_FRAME_BYTES {
-            return self.socket.send(Message::Binary(message.clone()));
-        }
-        let mut start = 0;
-        while start < message.len() {
-            let end = (start + MAX_FRAME_BYTES).min(message.len());
-            let opcode = if start == 0 {
-                OpCode::Data(Data::Binary)
-            } else {
-                OpCode::Data(Data::Continue)
-            };
-            let frame = Frame::message(message.slice(start..end), opcode, end == message.len());
-            self.socket.send(Message::Frame(frame))?;
-            start = end;
-        }
-        Ok(())
     }
 
     /// Waits until `deadline` (reported as `limit`) for a binary frame, answering and sending
@@ -277,7 +260,9 @@ impl PolicyClient {
                 last_ping = Instant::now();
             }
             match self.socket.read() {
-                Ok(Message::Binary(bytes)) => return Ok(decode(&bytes, &self.config.limits)?),
+                Ok(Message::Binary(bytes)) => {
+                    return Ok(decode_shared(&bytes, &self.config.limits)?)
+                }
                 Ok(Message::Text(text)) => {
                     return Err(PolicyError::Server {
                         traceback: text.to_string(),
@@ -382,4 +367,63 @@ fn actions_of(a: &NdArray) -> Result<Vec<Vec<f64>>, PolicyError> {
         )));
     }
     Ok(a.to_f64().chunks(d).map(<[f64]>::to_vec).collect())
+}
+
+/// Writes one binary websocket message as frames of at most [`MAX_FRAME_BYTES`]; keeps the
+/// first send error (later writes are dropped) for [`FrameSink::finish`].
+struct FrameSink<'a> {
+    socket: &'a mut WebSocket<TcpStream>,
+    buffer: Vec<u8>,
+    /// Whether a first (non-final) frame went out.
+    started: bool,
+    error: Option<tungstenite::Error>,
+}
+
+impl FrameSink<'_> {
+    fn emit(&mut self, last: bool) {
+        if self.error.is_some() {
+            return;
+        }
+        let opcode = if self.started {
+            OpCode::Data(Data::Continue)
+        } else {
+            OpCode::Data(Data::Binary)
+        };
+        let payload = Bytes::from(std::mem::take(&mut self.buffer));
+        if let Err(e) = self
+            .socket
+            .send(Message::Frame(Frame::message(payload, opcode, last)))
+        {
+            self.error = Some(e);
+        }
+        self.started = true;
+    }
+
+    /// Sends the last frame; the first error of the message, if any.
+    fn finish(mut self) -> tungstenite::Result<()> {
+        self.emit(true);
+        self.error.map_or(Ok(()), Err)
+    }
+}
+
+impl std::io::Write for FrameSink<'_> {
+    fn write(&mut self, data: &[u8]) -> std::io::Result<usize> {
+        if self.error.is_some() {
+            return Ok(data.len());
+        }
+        if self.buffer.len() == MAX_FRAME_BYTES {
+            self.emit(false); // full, and more is coming
+        }
+        if self.buffer.capacity() == 0 {
+            self.buffer
+                .reserve_exact(MAX_FRAME_BYTES.min(data.len().max(64 * 1024)));
+        }
+        let n = data.len().min(MAX_FRAME_BYTES - self.buffer.len());
+        self.buffer.extend_from_slice(&data[..n]);
+        Ok(n)
+    }
+
+    fn flush(&mut self) -> std::io::Result<()> {
+        Ok(())
+    }
 }

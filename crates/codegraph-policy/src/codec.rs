@@ -1,6 +1,7 @@
-//! msgpack-numpy codec over `rmpv` (which caps pre-allocation and nesting while reading).
+//! The msgpack-numpy message types: [`Value`], [`NdArray`], [`DType`], the decoder's
+//! [`CodecLimits`] and its [`CodecError`]. Reading is in `decode.rs`, writing in `encode.rs`.
 
-use rmpv::Value as Raw;
+use bytes::Bytes;
 use thiserror::Error;
 
 /// Why a message was rejected.
@@ -56,6 +57,9 @@ pub struct CodecLimits {
     pub max_depth: usize,
     /// Most dimensions of an array. Default 8.
     pub max_dims: usize,
+    /// Most values (scalars, strings, list items, map keys and values) in one message,
+    /// counted before they are allocated. Default 1,048,576 (openpi messages hold tens).
+    pub max_values: usize,
 }
 
 impl Default for CodecLimits {
@@ -64,6 +68,7 @@ impl Default for CodecLimits {
             max_bytes: 512 << 20,
             max_depth: 32,
             max_dims: 8,
+            max_values: 1 << 20,
         }
     }
 }
@@ -129,8 +134,9 @@ pub struct NdArray {
     pub dtype: DType,
     /// Shape.
     pub shape: Vec<usize>,
-    /// `shape.product() * itemsize` bytes.
-    pub data: Vec<u8>,
+    /// `shape.product() * itemsize` bytes. A shared buffer: arrays decoded from a received
+    /// message are slices of it (no copy); see [`NdArray::modify`] to change them.
+    pub data: Bytes,
 }
 
 impl NdArray {
@@ -143,12 +149,24 @@ impl NdArray {
         }
     }
 
+    /// Changes the bytes: in place when this array owns them alone, else on a copy that then
+    /// replaces them (the message they were sliced from is not written to).
+    pub fn modify<R>(&mut self, f: impl FnOnce(&mut [u8]) -> R) -> R {
+        let mut bytes = match std::mem::take(&mut self.data).try_into_mut() {
+            Ok(unique) => unique,
+            Err(shared) => bytes::BytesMut::from(&shared[..]),
+        };
+        let out = f(&mut bytes);
+        self.data = bytes.freeze();
+        out
+    }
+
     /// A `|u1` array (e.g. an HWC image) from its bytes.
     pub fn from_u8(shape: Vec<usize>, data: Vec<u8>) -> Self {
         Self {
             dtype: DType::U8,
             shape,
-            data,
+            data: data.into(),
         }
     }
 
@@ -277,170 +295,4 @@ impl Value {
             Value::Scalar(..) => "numpy scalar",
         }
     }
-}
-
-fn describe(raw: &Raw) -> String {
-    match raw {
-        Raw::Integer(i) => format!("integer {i}"),
-        Raw::Nil => "nil".into(),
-        Raw::Boolean(b) => format!("bool {b}"),
-        Raw::F32(_) | Raw::F64(_) => "float".into(),
-        Raw::Binary(b) => format!("bytes {:?}", String::from_utf8_lossy(b)),
-        Raw::Array(_) => "array".into(),
-        Raw::Map(_) => "map".into(),
-        Raw::String(_) => "string".into(),
-        Raw::Ext(t, _) => format!("ext type {t}"),
-    }
-}
-
-fn from_raw(raw: Raw, limits: &CodecLimits) -> Result<Value, CodecError> {
-    Ok(match raw {
-        Raw::Nil => Value::Nil,
-        Raw::Boolean(b) => Value::Bool(b),
-        Raw::Integer(i) => match i.as_i64() {
-            Some(v) => Value::Int(v),
-            None => return Err(CodecError::Msgpack(format!("integer {i} does not fit i64"))),
-        },
-        Raw::F32(f) => Value::Float(f64::from(f)),
-        Raw::F64(f) => Value::Float(f),
-        Raw::String(s) => Value::Str(
-            s.into_str()
-                .ok_or_else(|| CodecError::Msgpack("string is not UTF-8".into()))?,
-        ),
-        Raw::Binary(b) => Value::Bin(b),
-        Raw::Array(items) => Value::Array(
-            items
-                .into_iter()
-                .map(|x| from_raw(x, limits))
-                .collect::<Result<_, _>>()?,
-        ),
-        Raw::Ext(t, _) => {
-            return Err(CodecError::Msgpack(format!(
-                "msgpack ext type {t} is not used by openpi"
-            )))
-        }
-        Raw::Map(entries) => {
-            let marker = |name: &[u8]| {
-                entries
-                    .iter()
-                    .any(|(k, _)| matches!(k, Raw::Binary(b) if b == name))
-            };
-            if marker(b"__ndarray__") {
-                return array(entries, limits).map(Value::NdArray);
-            }
-            if marker(b"__npgeneric__") {
-                return scalar(entries, limits);
-            }
-            let mut out = Vec::with_capacity(entries.len());
-            for (k, v) in entries {
-                let Raw::String(s) = k else {
-                    return Err(CodecError::KeyType(describe(&k)));
-                };
-                let key = s
-                    .into_str()
-                    .ok_or_else(|| CodecError::Msgpack("map key is not UTF-8".into()))?;
-                out.push((key, from_raw(v, limits)?));
-            }
-            Value::Map(out)
-        }
-    })
-}
-
-/// The bin-keyed fields of an array or scalar map, moved out (no copy of the data).
-#[derive(Default)]
-struct Fields {
-    data: Option<Raw>,
-    dtype: Option<Raw>,
-    shape: Option<Raw>,
-}
-
-fn fields(entries: Vec<(Raw, Raw)>) -> Fields {
-    let mut f = Fields::default();
-    for (k, v) in entries {
-        match &k {
-            Raw::Binary(b) if b == b"data" => f.data = Some(v),
-            Raw::Binary(b) if b == b"dtype" => f.dtype = Some(v),
-            Raw::Binary(b) if b == b"shape" => f.shape = Some(v),
-            _ => {}
-        }
-    }
-    f
-}
-
-fn dtype_of(dtype: Option<Raw>, what: &str) -> Result<DType, CodecError> {
-    let Some(Raw::String(s)) = dtype else {
-        return Err(CodecError::BadArray(format!(
-            "{what} without a str `dtype`"
-        )));
-    };
-    let s = String::from_utf8_lossy(s.as_bytes()).into_owned();
-    DType::parse(&s).ok_or(CodecError::DType(s))
-}
-
-fn array(entries: Vec<(Raw, Raw)>, limits: &CodecLimits) -> Result<NdArray, CodecError> {
-    let f = fields(entries);
-    let dtype = dtype_of(f.dtype, "array")?;
-    let Some(Raw::Binary(data)) = f.data else {
-        return Err(CodecError::BadArray("no bin `data`".into()));
-    };
-    let Some(Raw::Array(dims)) = f.shape else {
-        return Err(CodecError::BadArray("no `shape` list".into()));
-    };
-    let shape: Vec<u64> = dims
-        .iter()
-        .map(|d| {
-            d.as_u64()
-                .ok_or_else(|| CodecError::BadArray(format!("shape entry {}", describe(d))))
-        })
-        .collect::<Result<_, _>>()?;
-    if shape.len() > limits.max_dims {
-        return Err(CodecError::Shape(shape));
-    }
-    let count = shape
-        .iter()
-        .try_fold(1u64, |acc, &d| acc.checked_mul(d))
-        .ok_or_else(|| CodecError::Shape(shape.clone()))?;
-    let expected = count
-        .checked_mul(dtype.itemsize() as u64)
-        .filter(|&n| n <= limits.max_bytes as u64)
-        .ok_or_else(|| CodecError::Shape(shape.clone()))?;
-    if expected != data.len() as u64 {
-        return Err(CodecError::DataLength {
-            got: data.len(),
-            expected: expected as usize,
-            shape,
-            itemsize: dtype.itemsize(),
-        });
-    }
-    Ok(NdArray {
-        dtype,
-        shape: shape.into_iter().map(|d| d as usize).collect(),
-        data,
-    })
-}
-
-fn scalar(entries: Vec<(Raw, Raw)>, limits: &CodecLimits) -> Result<Value, CodecError> {
-    let f = fields(entries);
-    let dtype = dtype_of(f.dtype, "numpy scalar")?;
-    let data = f
-        .data
-        .ok_or_else(|| CodecError::BadArray("numpy scalar without `data`".into()))?;
-    Ok(Value::Scalar(dtype, Box::new(from_raw(data, limits)?)))
-}
-
-/// Decodes one message, rejecting malformed input.
-pub fn decode(bytes: &[u8], limits: &CodecLimits) -> Result<Value, CodecError> {
-    if bytes.len() > limits.max_bytes {
-        return Err(CodecError::TooLarge {
-            size: bytes.len(),
-            limit: limits.max_bytes,
-        });
-    }
-    let mut reader = bytes;
-    let raw = rmpv::decode::read_value_with_max_depth(&mut reader, limits.max_depth)
-        .map_err(|e| CodecError::Msgpack(e.to_string()))?;
-    if !reader.is_empty() {
-        return Err(CodecError::Trailing(reader.len()));
-    }
-    from_raw(raw, limits)
 }

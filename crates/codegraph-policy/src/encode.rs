@@ -4,11 +4,12 @@
 //! Written against `rmp`'s primitive writers instead of building an `rmpv::Value` first: that
 //! tree cloned every array and the output grew by doubling, so encoding a frame of F bytes
 //! peaked near 4F. Here the output is allocated once at its exact size ([`encoded_len`]) and
-//! array bytes are copied once; [`encode_owned`] also frees each array as soon as it is
-//! written, so a consumed request and its encoding together stay near F.
+//! array bytes are copied once; [`encode_into`] writes to any sink (the client streams a
+//! request into websocket frames this way, so its encoding never exists whole).
 
 use crate::codec::{NdArray, Value};
 use rmp::encode as w;
+use std::io::Write;
 
 /// Encodes a message exactly as openpi_client's `msgpack_numpy.packb` would.
 pub fn encode(value: &Value) -> Vec<u8> {
@@ -17,11 +18,10 @@ pub fn encode(value: &Value) -> Vec<u8> {
     out
 }
 
-/// [`encode`], consuming the value: each array's memory is released once it is written.
-pub fn encode_owned(value: Value) -> Vec<u8> {
-    let mut out = Vec::with_capacity(encoded_len(&value));
-    write_owned(&mut out, value);
-    out
+/// Writes the encoding of `value` to `out`. Write errors are ignored: give a sink that keeps
+/// its first error itself (a `Vec` never fails).
+pub fn encode_into(out: &mut impl Write, value: &Value) {
+    write(out, value);
 }
 
 /// The exact length of [`encode`]'s output.
@@ -110,9 +110,10 @@ fn len32(n: usize) -> u32 {
     u32::try_from(n).unwrap_or(u32::MAX)
 }
 
-// Writing into a Vec cannot fail, so the writers' `Result`s are ignored below.
+// Writing into a Vec cannot fail, and other sinks keep their own first error (see
+// `encode_into`), so the writers' `Result`s are ignored below.
 
-fn write_int(out: &mut Vec<u8>, i: i64) {
+fn write_int(out: &mut impl Write, i: i64) {
     if i >= 0 {
         let _ = w::write_uint(out, i.unsigned_abs());
     } else {
@@ -120,22 +121,22 @@ fn write_int(out: &mut Vec<u8>, i: i64) {
     }
 }
 
-fn write_bin(out: &mut Vec<u8>, b: &[u8]) {
+fn write_bin(out: &mut impl Write, b: &[u8]) {
     let _ = w::write_bin(out, b);
 }
 
-fn write_str(out: &mut Vec<u8>, s: &str) {
+fn write_str(out: &mut impl Write, s: &str) {
     let _ = w::write_str(out, s);
 }
 
-fn write_array_header(out: &mut Vec<u8>) {
+fn write_array_header(out: &mut impl Write) {
     let _ = w::write_map_len(out, 4);
     write_bin(out, b"__ndarray__");
     let _ = w::write_bool(out, true);
     write_bin(out, b"data");
 }
 
-fn write_array_tail(out: &mut Vec<u8>, a: &NdArray) {
+fn write_array_tail(out: &mut impl Write, a: &NdArray) {
     write_bin(out, b"dtype");
     write_str(out, a.dtype.numpy_str());
     write_bin(out, b"shape");
@@ -145,7 +146,7 @@ fn write_array_tail(out: &mut Vec<u8>, a: &NdArray) {
     }
 }
 
-fn write(out: &mut Vec<u8>, value: &Value) {
+fn write(out: &mut impl Write, value: &Value) {
     match value {
         Value::Nil => {
             let _ = w::write_nil(out);
@@ -189,35 +190,11 @@ fn write(out: &mut Vec<u8>, value: &Value) {
     }
 }
 
-fn write_owned(out: &mut Vec<u8>, value: Value) {
-    match value {
-        Value::Array(items) => {
-            let _ = w::write_array_len(out, len32(items.len()));
-            for item in items {
-                write_owned(out, item);
-            }
-        }
-        Value::Map(entries) => {
-            let _ = w::write_map_len(out, len32(entries.len()));
-            for (k, v) in entries {
-                write_str(out, &k);
-                write_owned(out, v);
-            }
-        }
-        Value::NdArray(mut a) => {
-            write_array_header(out);
-            write_bin(out, &a.data);
-            a.data = Vec::new(); // freed before the next array is written
-            write_array_tail(out, &a);
-        }
-        other => write(out, &other),
-    }
-}
-
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::codec::{decode, CodecLimits, DType};
+    use crate::codec::{CodecLimits, DType};
+    use crate::decode::decode;
     use proptest::prelude::*;
 
     fn leaf() -> impl Strategy<Value = Value> {
@@ -248,7 +225,7 @@ mod tests {
             (1usize..40, 1usize..3).prop_map(|(n, c)| Value::NdArray(NdArray {
                 dtype: DType::U8,
                 shape: vec![n, c],
-                data: vec![7; n * c],
+                data: vec![7; n * c].into(),
             })),
         ]
     }
@@ -264,10 +241,9 @@ mod tests {
 
     proptest! {
         #[test]
-        fn the_length_is_exact_and_owned_encoding_is_the_same(v in value()) {
+        fn the_length_is_exact(v in value()) {
             let bytes = encode(&v);
             prop_assert_eq!(encoded_len(&v), bytes.len());
-            prop_assert_eq!(&encode_owned(v.clone()), &bytes);
             prop_assert_eq!(bytes.capacity(), bytes.len(), "allocated once, exactly");
             if matches!(v, Value::Map(_)) {
                 let back = decode(&bytes, &CodecLimits::default());

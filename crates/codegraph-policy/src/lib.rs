@@ -10,17 +10,20 @@
 mod budget;
 mod client;
 mod codec;
+mod decode;
 mod encode;
 mod http;
 mod proxy;
 mod reception;
 mod server;
 
+pub use bytes::Bytes;
 pub use client::{
     actions, ActionChunkBroker, ClientConfig, PolicyClient, PolicyError, MAX_FRAME_BYTES,
 };
-pub use codec::{decode, CodecError, CodecLimits, DType, NdArray, Value};
-pub use encode::{encode, encode_owned, encoded_len};
+pub use codec::{CodecError, CodecLimits, DType, NdArray, Value};
+pub use decode::{decode, decode_shared, SHARE_MIN_BYTES};
+pub use encode::{encode, encode_into, encoded_len};
 pub use proxy::{Passthrough, Proxy, ProxyError, Transform, TransformFactory};
 pub use server::{
     Handler, HandlerError, Server, ServerConfig, ServerHandle, Service, DEFAULT_MAX_FRAME_BYTES,

@@ -140,10 +140,8 @@ struct ProxyHandler {
 
 impl ProxyHandler {
     /// Forwards one request; after a lost connection, reconnects once and resends.
-    fn forward(&mut self, request: Value) -> Result<Value, ProxyError> {
-        // Encoded once, consuming the request (each array is freed once copied), so the
-        // request's memory is held once while the upstream answers, and a resend reuses it.
-        let message = tungstenite::Bytes::from(crate::encode::encode_owned(request));
+    fn forward(&mut self, request: &Value) -> Result<Value, ProxyError> {
+        // The client streams the request into frames: its encoding never exists whole.
         let mut retried = false;
         loop {
             let client = match &mut self.upstream {
@@ -153,7 +151,7 @@ impl ProxyHandler {
                         .map_err(ProxyError::Unavailable)?,
                 ),
             };
-            match client.infer_encoded(&message) {
+            match client.infer(request) {
                 Ok(response) => return Ok(response),
                 Err(PolicyError::Disconnected(reason)) if !retried => {
                     tracing::warn!(upstream = %self.url, "upstream dropped ({reason}); reconnecting");
@@ -182,7 +180,8 @@ impl Handler for ProxyHandler {
     fn infer(&mut self, mut request: Value) -> Result<Value, HandlerError> {
         let mut entry = self.transform.request(&mut request)?;
         let started = Instant::now();
-        let mut response = self.forward(request)?;
+        let mut response = self.forward(&request)?;
+        drop(request);
         if !matches!(response, Value::Map(_)) {
             return Err(ProxyError::NotADict {
                 url: self.url.clone(),

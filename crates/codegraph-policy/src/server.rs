@@ -6,7 +6,8 @@
 //! number of concurrent clients is bounded (extra ones get HTTP 503 before the upgrade).
 
 use crate::budget::{ByteBudget, Held};
-use crate::codec::{decode, CodecLimits, Value};
+use crate::codec::{CodecLimits, Value};
+use crate::decode::decode_shared;
 use crate::encode::encode;
 use crate::http::{authorized, http_reply, route, Route};
 use crate::reception::{Reception, Refusal, Ticket};
@@ -407,7 +408,7 @@ fn read_frame(
                     budget.limit() >> 20
                 )
             })?;
-            let request = decode(&bytes, limits).map_err(|e| format!("bad request: {e}"))?;
+            let request = decode_shared(&bytes, limits).map_err(|e| format!("bad request: {e}"))?;
             if !matches!(request, Value::Map(_)) {
                 return Err(format!(
                     "bad request: expected a dict of observations, got a {}",

@@ -91,7 +91,7 @@ fn observation() -> Value {
             Value::NdArray(NdArray {
                 dtype: codegraph_policy::DType::U8,
                 shape: vec![4, 4, 3],
-                data: vec![9; 48],
+                data: vec![9; 48].into(),
             }),
         ),
         (
@@ -232,4 +232,43 @@ fn a_server_that_accepts_and_never_answers_fails_within_the_connect_deadline() {
         "{err:?}"
     );
     drop(silent);
+}
+
+#[test]
+fn large_requests_go_out_as_frames_of_at_most_1_mib() {
+    // A server that refuses any frame over 1 MiB but takes messages up to 64 MiB: a 20 MiB
+    // request only passes if it arrives fragmented, and must arrive whole and unchanged.
+    let listener = TcpListener::bind("127.0.0.1:0").unwrap();
+    let url = format!("ws://{}", listener.local_addr().unwrap());
+    let server = std::thread::spawn(move || {
+        let (stream, _) = listener.accept().unwrap();
+        let config = tungstenite::protocol::WebSocketConfig::default()
+            .max_frame_size(Some(codegraph_policy::MAX_FRAME_BYTES))
+            .max_message_size(Some(64 << 20));
+        let mut ws = tungstenite::accept_with_config(stream, Some(config)).unwrap();
+        ws.send(Message::binary(encode(&Value::Map(vec![]))))
+            .unwrap();
+        let Message::Binary(bytes) = ws.read().unwrap() else {
+            panic!("not binary")
+        };
+        let request = decode(&bytes, &CodecLimits::default()).unwrap();
+        ws.send(Message::binary(encode(&Value::Map(vec![(
+            "actions".into(),
+            Value::NdArray(NdArray::from_f64(vec![1, 1], &[0.0])),
+        )]))))
+        .unwrap();
+        request
+    });
+    let n = 20 << 20;
+    let data: Vec<u8> = (0..n).map(|i| (i % 251) as u8).collect();
+    let sent = Value::Map(vec![
+        (
+            "image".into(),
+            Value::NdArray(NdArray::from_u8(vec![n], data)),
+        ),
+        ("prompt".into(), Value::Str("go".into())),
+    ]);
+    let mut client = PolicyClient::connect(&url, ClientConfig::default()).unwrap();
+    client.infer(&sent).unwrap();
+    assert_eq!(server.join().unwrap(), sent);
 }

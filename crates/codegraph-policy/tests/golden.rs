@@ -112,7 +112,7 @@ fn malformed_input_is_a_clear_error() {
     ));
     // Data length not matching shape x itemsize.
     let mut bad = NdArray::from_f32(vec![2, 2], &[1.0, 2.0, 3.0, 4.0]);
-    bad.data.pop();
+    bad.data = bad.data.slice(..15);
     let err = decode(&encode(&Value::NdArray(bad)), &limits).unwrap_err();
     assert!(
         matches!(
@@ -129,7 +129,7 @@ fn malformed_input_is_a_clear_error() {
     let huge = NdArray {
         dtype: DType::F64,
         shape: vec![1 << 40, 1 << 40],
-        data: vec![],
+        data: codegraph_policy::Bytes::new(),
     };
     assert!(matches!(
         decode(&encode(&Value::NdArray(huge)), &limits),
@@ -139,7 +139,7 @@ fn malformed_input_is_a_clear_error() {
     let mut swapped = encode(&Value::NdArray(NdArray {
         dtype: DType::U8,
         shape: vec![1],
-        data: vec![1],
+        data: vec![1].into(),
     }));
     let at = swapped.windows(3).position(|w| w == b"|u1").unwrap();
     swapped[at..at + 3].copy_from_slice(b"<U1");

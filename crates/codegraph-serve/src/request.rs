@@ -4,11 +4,11 @@
 use crate::contract::{decode, SegmentationObject};
 use crate::error::{RequestError, Result};
 use crate::keys::SEGMENTATION_KEY;
-use codegraph_core::{ImageRef, ViewId};
+use codegraph_core::{IdBuffer, ImageRef, ViewId};
 use codegraph_perception::{
     GivenInstances, GivenSegmentation, InstanceInfo, SegmentInput, Segmented, Segmenter,
 };
-use codegraph_policy::{DType, NdArray, Value};
+use codegraph_policy::{DType, Value};
 
 fn wrong(key: &str, expected: &'static str, got: impl Into<String>) -> RequestError {
     RequestError::WrongType {
@@ -115,28 +115,6 @@ fn id_list(seg: &Value, key: &str, field: &str) -> Result<Vec<u32>, RequestError
     }
 }
 
-/// The id image as u32; `None` on a negative id.
-fn id_image(a: &NdArray) -> Option<Vec<u32>> {
-    let convert = |v: i64| u32::try_from(v).ok();
-    match a.dtype {
-        DType::U8 => Some(a.data.iter().map(|b| u32::from(*b)).collect()),
-        DType::I32 => a
-            .data
-            .chunks_exact(4)
-            .map(|c| convert(i64::from(i32::from_le_bytes([c[0], c[1], c[2], c[3]]))))
-            .collect(),
-        _ => a
-            .data
-            .chunks_exact(8)
-            .map(|c| {
-                convert(i64::from_le_bytes([
-                    c[0], c[1], c[2], c[3], c[4], c[5], c[6], c[7],
-                ]))
-            })
-            .collect(),
-    }
-}
-
 /// One view's detections and robot mask from its `codegraph/segmentation` entry.
 pub fn segment_view(
     view: &ViewId,
@@ -168,7 +146,19 @@ pub fn segment_view(
     let ids = match seg.get("ids") {
         Some(Value::NdArray(a)) if a.shape == [height as usize, width as usize] => match a.dtype {
             DType::U8 | DType::I32 | DType::I64 => {
-                id_image(a).ok_or_else(|| invalid(format!("{path}.ids"), "negative instance id"))?
+                let ids = match a.dtype {
+                    DType::U8 => IdBuffer::U8(&a.data),
+                    DType::I32 => IdBuffer::I32Le(&a.data),
+                    _ => IdBuffer::I64Le(&a.data),
+                };
+                if let Some((i, id)) = ids.first_invalid() {
+                    return Err(invalid(
+                        format!("{path}.ids"),
+                        format!("instance id {id} at pixel {i} (ids are 0..=4294967295)"),
+                    )
+                    .into());
+                }
+                ids
             }
             other => {
                 return Err(wrong(
@@ -210,7 +200,7 @@ pub fn segment_view(
         image,
         step: 0,
         given: Some(GivenInstances {
-            ids: &ids,
+            ids,
             objects: &infos,
             robot: &robot,
             gripper: &gripper,

@@ -11,7 +11,7 @@ use crate::state::{
     episode_json, now_unix_ms, StateDirConfig, StateStore, TaskFile, TASK_STATE_SCHEMA,
 };
 use codegraph_core::{
-    black_out, relevant_mask, GraphTracker, Observation, SemanticGraph, TrackerConfig,
+    relevant_mask, GraphTracker, ImageRef, Observation, SemanticGraph, TrackerConfig,
 };
 use codegraph_perception::InstructionRelevance;
 use codegraph_planner::{
@@ -515,7 +515,9 @@ impl CodeGraphTransform {
                     w,
                     h,
                 )?;
-                black_out(&mut image.data, w, h, &keep)?;
+                // A fresh masked copy: the received image stays a slice of the request frame.
+                let masked = ImageRef::new(w, h, &image.data)?.masked(&keep)?;
+                image.data = masked.into();
             }
         }
         request.insert(&keys.prompt, Value::Str(task.last_subtask.clone()));

@@ -7,7 +7,7 @@ use crate::raster::Frame;
 use crate::rng::Rng;
 use crate::scene::{Colour, FINGER_IDS, OBJECT_ID_BASE, ROBOT_ID_BASE};
 use crate::sim::Sim;
-use codegraph_core::{fnv1a64, Mask, PixelBox, ViewDetections, ViewId};
+use codegraph_core::{fnv1a64, IdBuffer, Mask, PixelBox, ViewDetections, ViewId};
 use codegraph_perception::{
     instance_detection, GivenInstances, PerceptionError, SegmentInput, Segmented, Segmenter,
     MIN_AREA_PX,
@@ -79,7 +79,7 @@ impl GroundTruthSegmenter {
             image: frame.image()?,
             step,
             given: Some(GivenInstances {
-                ids: &frame.ids,
+                ids: IdBuffer::U32(&frame.ids),
                 objects: &[],
                 robot: &[],
                 gripper: &FINGER_IDS,
@@ -95,7 +95,15 @@ impl Segmenter for GroundTruthSegmenter {
             view: input.view.as_str().to_owned(),
         })?;
         let (width, height) = (input.image.width(), input.image.height());
-        let masks = Mask::split_instance_ids(given.ids, width, height)?;
+        let owned;
+        let ids = match given.ids {
+            IdBuffer::U32(ids) => ids,
+            other => {
+                owned = other.to_vec();
+                &owned
+            }
+        };
+        let masks = Mask::split_instance_ids(ids, width, height)?;
         // Independent noise per (episode seed, step, view).
         let view_hash = fnv1a64(input.view.as_str().as_bytes());
         let mut rng = Rng::new(self.seed ^ input.step.wrapping_mul(0x9E37_79B9) ^ view_hash);

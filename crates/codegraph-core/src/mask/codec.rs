@@ -129,45 +129,37 @@ impl Mask {
 
     /// Like [`Mask::split_instance_ids`], but only for the ids in `wanted` (sorted, deduplicated):
     /// a buffer with many distinct ids makes no more masks than were asked for. Runs of equal
-    /// ids cost one lookup.
+    /// ids cost one lookup. The ids are read where they are ([`IdBuffer`]): an id image that
+    /// arrived as numpy bytes is not converted first.
     pub fn split_listed_ids(
-        ids: &[u32],
+        ids: IdBuffer<'_>,
         width: u32,
         height: u32,
         wanted: &[u32],
     ) -> Result<BTreeMap<u32, Mask>> {
         check_buffer(ids.len(), width, height)?;
-        let empty = Mask::new(width, height)?;
-        let mut masks: Vec<Option<Mask>> = vec![None; wanted.len()];
-        let mut last: Option<(u32, Option<usize>)> = None;
-        for (y, row) in ids
-            .chunks_exact(width.max(1) as usize)
-            .enumerate()
-            .take(height as usize)
-        {
-            for (x, &value) in row.iter().enumerate() {
-                let slot = match last {
-                    Some((prev, slot)) if prev == value => slot,
-                    _ => {
-                        let slot = (value != 0)
-                            .then(|| wanted.binary_search(&value).ok())
-                            .flatten();
-                        last = Some((value, slot));
-                        slot
-                    }
-                };
-                if let Some(i) = slot {
-                    masks[i]
-                        .get_or_insert_with(|| empty.clone())
-                        .set_unchecked(x as u32, y as u32);
-                }
-            }
+        match ids {
+            IdBuffer::U32(v) => split_listed(v.iter().copied(), width, height, wanted),
+            IdBuffer::U8(v) => split_listed(v.iter().map(|&b| u32::from(b)), width, height, wanted),
+            IdBuffer::I32Le(v) => split_listed(
+                v.chunks_exact(4).map(|c| {
+                    u32::try_from(i32::from_le_bytes([c[0], c[1], c[2], c[3]])).unwrap_or(0)
+                }),
+                width,
+                height,
+                wanted,
+            ),
+            IdBuffer::I64Le(v) => split_listed(
+                // Negative or huge ids are no listed id (`IdBuffer::first_invalid` finds them).
+                v.chunks_exact(8).map(|c| {
+                    let id = i64::from_le_bytes([c[0], c[1], c[2], c[3], c[4], c[5], c[6], c[7]]);
+                    u32::try_from(id).unwrap_or(0)
+                }),
+                width,
+                height,
+                wanted,
+            ),
         }
-        Ok(wanted
-            .iter()
-            .zip(masks)
-            .filter_map(|(id, m)| m.map(|m| (*id, m)))
-            .collect())
     }
 
     /// Writes `id` into a row-major instance-id buffer wherever the mask is set.
@@ -268,4 +260,105 @@ fn check_buffer(len: usize, width: u32, height: u32) -> Result<()> {
             actual: len,
         })
     }
+}
+
+/// A row-major instance-id image, read in place: `u32`s, or the little-endian bytes of a
+/// numpy `uint8`, `int32` or `int64` array.
+#[derive(Clone, Copy, Debug)]
+pub enum IdBuffer<'a> {
+    /// One `u32` per pixel.
+    U32(&'a [u32]),
+    /// One byte per pixel.
+    U8(&'a [u8]),
+    /// Four little-endian bytes per pixel (`<i4`).
+    I32Le(&'a [u8]),
+    /// Eight little-endian bytes per pixel (`<i8`).
+    I64Le(&'a [u8]),
+}
+
+impl IdBuffer<'_> {
+    /// Pixels (whole ones).
+    pub fn len(&self) -> usize {
+        match self {
+            Self::U32(v) => v.len(),
+            Self::U8(v) => v.len(),
+            Self::I32Le(v) => v.len() / 4,
+            Self::I64Le(v) => v.len() / 8,
+        }
+    }
+
+    /// The ids as `u32`s (invalid ones, see [`IdBuffer::first_invalid`], read as 0).
+    pub fn to_vec(&self) -> Vec<u32> {
+        match self {
+            Self::U32(v) => v.to_vec(),
+            Self::U8(v) => v.iter().map(|&b| u32::from(b)).collect(),
+            Self::I32Le(v) => v
+                .chunks_exact(4)
+                .map(|c| u32::try_from(i32::from_le_bytes([c[0], c[1], c[2], c[3]])).unwrap_or(0))
+                .collect(),
+            Self::I64Le(v) => v
+                .chunks_exact(8)
+                .map(|c| {
+                    let id = i64::from_le_bytes([c[0], c[1], c[2], c[3], c[4], c[5], c[6], c[7]]);
+                    u32::try_from(id).unwrap_or(0)
+                })
+                .collect(),
+        }
+    }
+
+    /// Whether it has no pixels.
+    pub fn is_empty(&self) -> bool {
+        self.len() == 0
+    }
+
+    /// The first pixel whose id is not a valid id (negative, or past `u32`), and that id.
+    pub fn first_invalid(&self) -> Option<(usize, i64)> {
+        match self {
+            Self::U32(_) | Self::U8(_) => None,
+            Self::I32Le(v) => v
+                .chunks_exact(4)
+                .map(|c| i64::from(i32::from_le_bytes([c[0], c[1], c[2], c[3]])))
+                .enumerate()
+                .find(|(_, id)| *id < 0),
+            Self::I64Le(v) => v
+                .chunks_exact(8)
+                .map(|c| i64::from_le_bytes([c[0], c[1], c[2], c[3], c[4], c[5], c[6], c[7]]))
+                .enumerate()
+                .find(|(_, id)| u32::try_from(*id).is_err()),
+        }
+    }
+}
+
+fn split_listed(
+    ids: impl Iterator<Item = u32>,
+    width: u32,
+    height: u32,
+    wanted: &[u32],
+) -> Result<BTreeMap<u32, Mask>> {
+    let empty = Mask::new(width, height)?;
+    let mut masks: Vec<Option<Mask>> = vec![None; wanted.len()];
+    let mut last: Option<(u32, Option<usize>)> = None;
+    let w = width.max(1) as usize;
+    for (i, value) in ids.enumerate().take(w * height as usize) {
+        let slot = match last {
+            Some((prev, slot)) if prev == value => slot,
+            _ => {
+                let slot = (value != 0)
+                    .then(|| wanted.binary_search(&value).ok())
+                    .flatten();
+                last = Some((value, slot));
+                slot
+            }
+        };
+        if let Some(k) = slot {
+            masks[k]
+                .get_or_insert_with(|| empty.clone())
+                .set_unchecked((i % w) as u32, (i / w) as u32);
+        }
+    }
+    Ok(wanted
+        .iter()
+        .zip(masks)
+        .filter_map(|(id, m)| m.map(|m| (*id, m)))
+        .collect())
 }

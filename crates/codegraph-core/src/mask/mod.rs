@@ -8,7 +8,7 @@ mod codec;
 mod geometry;
 mod morph;
 
-pub use codec::CocoRle;
+pub use codec::{CocoRle, IdBuffer};
 pub use geometry::{PixelBox, PixelPoint};
 
 use crate::error::{CoreError, Result};

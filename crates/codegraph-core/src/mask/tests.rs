@@ -1,4 +1,5 @@
 use super::*;
+use crate::mask::IdBuffer;
 use proptest::prelude::*;
 
 fn random_mask(width: u32, height: u32, bits: &[bool]) -> Mask {
@@ -116,7 +117,7 @@ proptest! {
         }
         prop_assert_eq!(rebuilt.as_slice(), ids);
         // Listed ids only: the same masks for the wanted ids, none for the rest.
-        let listed = Mask::split_listed_ids(ids, width, height, &[1, 3]).unwrap_or_else(|e| panic!("{e}"));
+        let listed = Mask::split_listed_ids(IdBuffer::U32(ids), width, height, &[1, 3]).unwrap_or_else(|e| panic!("{e}"));
         let expected: std::collections::BTreeMap<u32, Mask> =
             masks.into_iter().filter(|(id, _)| *id == 1 || *id == 3).collect();
         prop_assert_eq!(listed, expected);
