@@ -4,6 +4,7 @@
 //! - [`Recorder`] / [`recorder`] and [`dies_after_one`]: fake openpi upstreams;
 //! - [`TempDir`]: a fresh directory, removed on drop;
 //! - [`repo`]: the repository root;
+//! - [`Listening`]: a server process started and waited for until it listens;
 //! - [`schema`]: validators for the JSON Schemas in `schemas/`.
 
 #![allow(clippy::unwrap_used, clippy::expect_used, missing_docs)]
@@ -254,6 +255,48 @@ impl TempDir {
 impl Drop for TempDir {
     fn drop(&mut self) {
         let _ = std::fs::remove_dir_all(&self.0);
+    }
+}
+
+/// A server process (e.g. `codegraph serve`) that printed `listening on ws://ADDR`; killed on
+/// drop. Its stderr keeps being drained so it never blocks on a full pipe.
+pub struct Listening {
+    pub child: std::process::Child,
+    pub url: String,
+    pub addr: String,
+}
+
+impl Listening {
+    /// Runs `program args` and waits for its "listening on ws://ADDR" line on stderr.
+    pub fn start(program: impl AsRef<std::ffi::OsStr>, args: &[&str]) -> Self {
+        let mut child = std::process::Command::new(program)
+            .args(args)
+            .stderr(std::process::Stdio::piped())
+            .spawn()
+            .unwrap();
+        let mut lines = BufReader::new(child.stderr.take().unwrap()).lines();
+        let addr = loop {
+            let line = lines
+                .next()
+                .expect("the server exited before listening")
+                .unwrap();
+            if let Some(rest) = line.split("listening on ws://").nth(1) {
+                break rest.split_whitespace().next().unwrap().to_owned();
+            }
+        };
+        std::thread::spawn(move || for _ in lines {});
+        Self {
+            child,
+            url: format!("ws://{addr}"),
+            addr,
+        }
+    }
+}
+
+impl Drop for Listening {
+    fn drop(&mut self) {
+        let _ = self.child.kill();
+        let _ = self.child.wait();
     }
 }
 

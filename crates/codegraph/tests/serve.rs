@@ -8,10 +8,10 @@
 use codegraph_eval::ground_truth_request;
 use codegraph_policy::{encode, ClientConfig, NdArray, PolicyClient, Value};
 use codegraph_sim::{Sim, SimConfig, TaskKind, OBJECT_ID_BASE, ROBOT_ID_BASE, TABLE_ID};
-use codegraph_test_support::{dies_after_one, recorder, repo};
-use std::io::{BufRead, BufReader, Read, Write};
+use codegraph_test_support::{dies_after_one, recorder, repo, Listening};
+use std::io::{Read, Write};
 use std::net::{TcpListener, TcpStream};
-use std::process::{Child, Command, Stdio};
+use std::process::Command;
 use std::time::Duration;
 use tungstenite::Message;
 
@@ -19,18 +19,7 @@ use tungstenite::Message;
 const OPENPI_PYTHON: &str = "CODEGRAPH_OPENPI_PYTHON";
 
 /// A running `codegraph serve`; killed on drop.
-struct Serve {
-    child: Child,
-    url: String,
-    addr: String,
-}
-
-impl Drop for Serve {
-    fn drop(&mut self) {
-        let _ = self.child.kill();
-        let _ = self.child.wait();
-    }
-}
+type Serve = Listening;
 
 fn serve(upstream: &str) -> Serve {
     let planner = repo().join("planners/pick_place_twice.py");
@@ -47,25 +36,7 @@ fn serve(upstream: &str) -> Serve {
 
 /// Starts `codegraph ARGS` and waits for its "listening on ws://ADDR" line.
 fn listening(args: &[&str]) -> Serve {
-    let mut child = Command::new(env!("CARGO_BIN_EXE_codegraph"))
-        .args(args)
-        .stderr(Stdio::piped())
-        .spawn()
-        .unwrap();
-    let mut lines = BufReader::new(child.stderr.take().unwrap()).lines();
-    let addr = loop {
-        let line = lines.next().unwrap().unwrap();
-        if let Some(rest) = line.split("listening on ws://").nth(1) {
-            break rest.split_whitespace().next().unwrap().to_owned();
-        }
-    };
-    // Keep draining stderr so the server never blocks on a full pipe.
-    std::thread::spawn(move || for _ in lines {});
-    Serve {
-        child,
-        url: format!("ws://{addr}"),
-        addr,
-    }
+    Listening::start(env!("CARGO_BIN_EXE_codegraph"), args)
 }
 
 /// The first frame of Pick-and-Place Twice with clutter, as a robot would send it.
