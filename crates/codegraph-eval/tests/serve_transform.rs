@@ -2,47 +2,18 @@
 //! here because `codegraph-serve` does not depend on the simulator, not even for its tests.
 
 use codegraph_core::ViewId;
-use codegraph_eval::ground_truth_request;
 use codegraph_planner::Endpoint;
 use codegraph_policy::{NdArray, Value};
 use codegraph_serve::{
-    CodeGraphServe, CodeGraphTransform, InstructionPlanner, PlannerSource, ServeConfig,
-    StateDirConfig, ViewKeys, EPISODE_KEY, GRIPPER_KEY, RESET_KEY, SEGMENTATION_KEY,
+    CodeGraphServe, InstructionPlanner, PlannerSource, ServeConfig, ViewKeys, GRIPPER_KEY,
+    SEGMENTATION_KEY,
 };
-use codegraph_sim::{Sim, SimConfig, TaskKind};
+use codegraph_sim::TaskKind;
 use codegraph_test_support::{FakeChat, TempDir};
 
-fn reference_planner(task: TaskKind) -> (&'static str, &'static str) {
-    let p = task.reference_planner();
-    (p.file, p.source)
-}
+mod common;
 
-fn request(task: TaskKind) -> Value {
-    let sim = Sim::new(task, 1, SimConfig::default()).unwrap_or_else(|e| panic!("{e}"));
-    ground_truth_request(&sim, task.instruction())
-}
-
-fn transform() -> CodeGraphTransform {
-    let (name, source) = reference_planner(TaskKind::PickPlaceTwice);
-    CodeGraphServe::new(ServeConfig::new(
-        PlannerSource::File(name.into(), source.into()),
-        None,
-    ))
-    .transform()
-}
-
-/// The shoulder image's entry of the request's segmentation, to edit.
-fn shoulder_segmentation(r: &mut Value) -> Option<&mut Value> {
-    r.get_mut(SEGMENTATION_KEY)
-        .and_then(|s| s.get_mut("observation/image"))
-}
-
-fn error(t: &mut CodeGraphTransform, mut r: Value) -> String {
-    match t.rewrite(&mut r) {
-        Ok(_) => panic!("accepted"),
-        Err(e) => e.to_string(),
-    }
-}
+use common::{error, reference_planner, request, shoulder_segmentation, transform};
 
 #[test]
 fn view_keys_parse() {
@@ -250,84 +221,6 @@ fn the_log_has_a_line_per_request_and_pictures_when_the_subtask_changes() {
     assert_eq!(&png[1..4], b"PNG");
 }
 
-fn step_of(t: &mut CodeGraphTransform, extra: &[(&str, Value)]) -> (u64, bool) {
-    let mut r = request(TaskKind::PickPlaceTwice);
-    for (k, v) in extra {
-        r.insert(k, v.clone());
-    }
-    let entry = t.rewrite(&mut r).unwrap_or_else(|e| panic!("{e}"));
-    (entry.step, entry.resumed)
-}
-
-#[test]
-fn reset_and_episode_ids_start_new_tasks() {
-    let mut t = transform();
-    let id = |s: &str| (EPISODE_KEY, Value::Str(s.into()));
-    assert_eq!(step_of(&mut t, &[id("a")]).0, 0);
-    assert_eq!(step_of(&mut t, &[id("a")]).0, 1);
-    assert_eq!(step_of(&mut t, &[]).0, 2, "no id: the same task");
-    assert_eq!(step_of(&mut t, &[id("b")]).0, 0, "a new id");
-    assert_eq!(step_of(&mut t, &[id("b")]).0, 1);
-    assert_eq!(step_of(&mut t, &[(RESET_KEY, Value::Bool(true))]).0, 0);
-    let mut r = request(TaskKind::PickPlaceTwice);
-    r.insert(EPISODE_KEY, Value::Float(1.5));
-    assert!(error(&mut t, r).contains("must be a str or an int"));
-    let mut r = request(TaskKind::PickPlaceTwice);
-    r.insert(RESET_KEY, Value::Str("yes".into()));
-    assert!(error(&mut t, r).contains("must be a bool"));
-}
-
-#[test]
-fn after_done_the_next_request_is_a_new_task() {
-    let serve = CodeGraphServe::new(ServeConfig::new(
-        PlannerSource::File(
-            "done.py".into(),
-            "def policy(graph):\n    return ('done', [])\n".into(),
-        ),
-        None,
-    ));
-    let mut t = serve.transform();
-    for _ in 0..2 {
-        let mut r = request(TaskKind::PickPlaceTwice);
-        let entry = t.rewrite(&mut r).unwrap_or_else(|e| panic!("{e}"));
-        assert!(entry.done);
-        assert_eq!(entry.step, 0);
-    }
-}
-
-#[test]
-fn a_reconnecting_robot_with_its_episode_id_resumes_the_task() {
-    let (name, source) = reference_planner(TaskKind::PickPlaceTwice);
-    let serve = CodeGraphServe::new(ServeConfig::new(
-        PlannerSource::File(name.into(), source.into()),
-        None,
-    ));
-    let id = (EPISODE_KEY, Value::Int(7));
-    let mut first = serve.transform();
-    step_of(&mut first, std::slice::from_ref(&id));
-    step_of(&mut first, std::slice::from_ref(&id));
-    drop(first); // the connection drops mid-task
-    let mut other = serve.transform();
-    assert_eq!(
-        step_of(&mut other, &[(EPISODE_KEY, Value::Int(8))]),
-        (0, false),
-        "another episode id does not take it"
-    );
-    let mut anonymous = serve.transform();
-    assert_eq!(
-        step_of(&mut anonymous, &[]),
-        (0, false),
-        "no episode id, no resume"
-    );
-    let mut again = serve.transform();
-    assert_eq!(
-        step_of(&mut again, std::slice::from_ref(&id)),
-        (2, true),
-        "graph and task memory carried over"
-    );
-    assert_eq!(step_of(&mut again, &[id]), (3, false));
-}
-
 #[test]
 fn only_listed_ids_are_segmented_and_their_number_is_bounded() {
     // Every background pixel gets its own unlisted id: no mask is made for them.
@@ -471,151 +364,6 @@ fn nan_ids_and_embeddings_are_refused_with_the_field_named() {
         );
     }
     assert!(error(&mut transform(), r).contains("empty label"));
-}
-
-/// What one closed-loop run through serve transforms and the scripted VLA showed.
-#[derive(Debug, PartialEq)]
-struct LoopRun {
-    /// `(step, subtask, resumed)` per request.
-    steps: Vec<(u64, String, bool)>,
-    success: bool,
-    final_graph: serde_json::Value,
-}
-
-/// Pick-and-Place Twice (seed 3) through serve. With `crash_after` = k, the serve instance is
-/// thrown away after k requests (its in-memory parking with it, as `kill -9` would) and a new
-/// one on the same state directory takes the robot's next request.
-fn closed_loop(state_dir: Option<&std::path::Path>, crash_after: Option<usize>) -> LoopRun {
-    use codegraph_eval::{actions_from_rows, ScriptedVla};
-    use codegraph_policy::Handler as _;
-    let task = TaskKind::PickPlaceTwice;
-    let (name, source) = reference_planner(task);
-    let new_serve = || {
-        let serve = CodeGraphServe::new(ServeConfig::new(
-            PlannerSource::File(name.into(), source.into()),
-            None,
-        ));
-        match state_dir {
-            Some(dir) => serve
-                .with_state_dir(StateDirConfig::new(dir))
-                .unwrap_or_else(|e| panic!("{e}")),
-            None => serve,
-        }
-    };
-    let mut sim = Sim::new(task, 3, SimConfig::default()).unwrap_or_else(|e| panic!("{e}"));
-    let mut serve = new_serve();
-    let mut transform = serve.transform();
-    let mut vla = ScriptedVla;
-    let mut steps = Vec::new();
-    for i in 0..200 {
-        if Some(i) == crash_after {
-            std::mem::forget(transform); // no Drop: nothing is parked, as after kill -9
-            serve = new_serve();
-            transform = serve.transform();
-        }
-        let mut request = ground_truth_request(&sim, task.instruction());
-        request.insert(EPISODE_KEY, Value::Str("robot-1".into()));
-        let entry = transform
-            .rewrite(&mut request)
-            .unwrap_or_else(|e| panic!("step {i}: {e}"));
-        steps.push((entry.step, entry.subtask.clone(), entry.resumed));
-        if entry.done {
-            break;
-        }
-        let response = vla.infer(request).unwrap_or_else(|e| panic!("{e}"));
-        let rows = codegraph_policy::actions(&response).unwrap_or_else(|e| panic!("{e}"));
-        for action in actions_from_rows(&rows).unwrap_or_else(|e| panic!("{e}")) {
-            sim.step(&action);
-        }
-    }
-    LoopRun {
-        steps,
-        success: codegraph_sim::progress(&sim).success,
-        final_graph: transform
-            .graph()
-            .map(|g| g.to_json_value().unwrap_or_else(|e| panic!("{e}")))
-            .unwrap_or_default(),
-    }
-}
-
-#[test]
-fn with_a_state_dir_a_task_survives_a_crash_exactly() {
-    let straight = closed_loop(None, None);
-    assert!(straight.success, "the uninterrupted run must succeed");
-    let subtasks: Vec<&str> = straight.steps.iter().map(|s| s.1.as_str()).collect();
-    // Crash after the first subtask is finished and the second has started.
-    let second = subtasks
-        .iter()
-        .position(|s| *s != subtasks[0])
-        .unwrap_or_else(|| panic!("one subtask only: {subtasks:?}"));
-    let crash_after = second + 2;
-    eprintln!(
-        "{} steps, subtasks {:?}; crash after {crash_after}",
-        subtasks.len(),
-        {
-            let mut u = subtasks.clone();
-            u.dedup();
-            u
-        }
-    );
-    let dir = TempDir::new("state-dir");
-    let resumed = closed_loop(Some(dir.path()), Some(crash_after));
-    let mut expected = straight.steps.clone();
-    expected[crash_after].2 = true;
-    assert_eq!(
-        resumed.steps, expected,
-        "same steps, subtasks and graph after the crash"
-    );
-    assert_eq!(resumed.final_graph, straight.final_graph);
-    assert!(resumed.success);
-    assert!(
-        std::fs::read_dir(dir.path())
-            .unwrap_or_else(|e| panic!("{e}"))
-            .next()
-            .is_none(),
-        "a finished task's state is deleted"
-    );
-
-    // Without a state dir the same crash starts the task over: the finished first subtask is
-    // issued again at step 0 (the effect the state dir removes).
-    let lost = closed_loop(None, Some(crash_after));
-    assert_eq!(lost.steps[crash_after], (0, subtasks[0].to_owned(), false));
-}
-
-#[test]
-fn a_damaged_or_foreign_task_state_starts_the_task_over() {
-    let dir = TempDir::new("state-dir-bad");
-    let (name, source) = reference_planner(TaskKind::PickPlaceTwice);
-    let serve = |source: &str| {
-        CodeGraphServe::new(ServeConfig::new(
-            PlannerSource::File(name.into(), source.into()),
-            None,
-        ))
-        .with_state_dir(StateDirConfig::new(dir.path()))
-        .unwrap_or_else(|e| panic!("{e}"))
-    };
-    let id = (EPISODE_KEY, Value::Int(9));
-    let first = serve(source);
-    let mut t = first.transform();
-    step_of(&mut t, std::slice::from_ref(&id));
-    step_of(&mut t, std::slice::from_ref(&id));
-    std::mem::forget(t);
-    // Another planner now: its memory would not fit, so the task starts over.
-    let other = format!("{source}\n# edited\n");
-    let mut t = serve(&other).transform();
-    assert_eq!(step_of(&mut t, std::slice::from_ref(&id)), (0, false));
-    std::mem::forget(t);
-    // A torn or edited file is refused the same way, never a panic.
-    let file = std::fs::read_dir(dir.path())
-        .unwrap_or_else(|e| panic!("{e}"))
-        .filter_map(Result::ok)
-        .map(|e| e.path())
-        .find(|p| p.extension().is_some_and(|x| x == "json"))
-        .unwrap_or_else(|| panic!("no state file"));
-    std::fs::write(&file, b"{\"schema\": \"codegraph.serve-task/v1\", \"step\"")
-        .unwrap_or_else(|e| panic!("{e}"));
-    let mut t = serve(source).transform();
-    assert_eq!(step_of(&mut t, &[id]), (0, false));
 }
 
 #[test]

@@ -251,3 +251,72 @@ fn state_error(path: &Path, reason: &str) -> ServeError {
 pub(crate) fn now_unix_ms() -> u64 {
     unix_ms(SystemTime::now())
 }
+
+#[cfg(test)]
+mod tests {
+    #![allow(clippy::unwrap_used)]
+    use super::*;
+
+    /// A fresh directory under the system temp dir, removed at the end.
+    struct Dir(PathBuf);
+
+    impl Dir {
+        fn new(name: &str) -> Self {
+            let dir = std::env::temp_dir().join(format!(
+                "codegraph-state-{name}-{}-{}",
+                std::process::id(),
+                now_unix_ms()
+            ));
+            std::fs::create_dir_all(&dir).unwrap();
+            Self(dir)
+        }
+
+        /// A task file of `bytes` bytes last written `age` ago.
+        fn file(&self, name: &str, bytes: usize, age: Duration) -> PathBuf {
+            let path = self.0.join(name);
+            std::fs::write(&path, vec![b' '; bytes]).unwrap();
+            let f = std::fs::File::options().write(true).open(&path).unwrap();
+            f.set_modified(SystemTime::now() - age).unwrap();
+            path
+        }
+    }
+
+    impl Drop for Dir {
+        fn drop(&mut self) {
+            let _ = std::fs::remove_dir_all(&self.0);
+        }
+    }
+
+    #[test]
+    fn expired_states_and_the_oldest_past_the_byte_bound_are_deleted() {
+        let dir = Dir::new("bounds");
+        let hour = Duration::from_hours(1);
+        let expired = dir.file("task-0000000000000001.json", 10, 30 * hour);
+        let oldest = dir.file("task-0000000000000002.json", 100, 3 * hour);
+        let middle = dir.file("task-0000000000000003.json", 100, 2 * hour);
+        let newest = dir.file("task-0000000000000004.json", 100, hour);
+        let other = dir.file("notes.txt", 1000, 100 * hour);
+        let store = StateStore::open(StateDirConfig {
+            dir: dir.0.clone(),
+            ttl: Duration::from_hours(24),
+            max_bytes: 250,
+        })
+        .unwrap();
+        assert!(!expired.exists(), "older than the TTL");
+        assert!(!oldest.exists(), "300 bytes > 250: the oldest goes");
+        assert!(middle.exists() && newest.exists());
+        assert!(
+            other.exists(),
+            "files that are not task states are left alone"
+        );
+        assert_eq!(store.files.lock().unwrap().len(), 2);
+    }
+
+    #[test]
+    fn an_unusable_directory_is_an_error_at_open() {
+        let dir = Dir::new("unusable");
+        let file = dir.file("not-a-dir", 1, Duration::ZERO);
+        let err = StateStore::open(StateDirConfig::new(&file)).unwrap_err();
+        assert!(err.to_string().starts_with("task state "), "{err}");
+    }
+}
