@@ -93,7 +93,19 @@ pub struct EpisodeConfig {
     /// The executor.
     #[serde(default)]
     pub executor: ExecutorSpec,
+    /// Frames of the still scene rendered and segmented before the first action; `G_0` keeps
+    /// what a strict majority of them show (`GraphTracker::init_confirmed`). Default 3; old
+    /// logs without it read as 1 (how they were made).
+    #[serde(default = "one_frame")]
+    pub init_frames: usize,
 }
+
+fn one_frame() -> usize {
+    1
+}
+
+/// Frames `G_0` is confirmed over by default.
+pub const DEFAULT_INIT_FRAMES: usize = 3;
 
 impl EpisodeConfig {
     /// Defaults for a task, seed and method.
@@ -108,6 +120,7 @@ impl EpisodeConfig {
             keep_robot_visible: true,
             planner: None,
             executor: ExecutorSpec::Scripted,
+            init_frames: DEFAULT_INIT_FRAMES,
         }
     }
 }

@@ -48,7 +48,35 @@ impl Loop {
         })
     }
 
-    /// A graph built from `obs` alone (`G_0`, or the Markovian baseline's every step).
+    /// `G_0`, confirmed over `frames` frames of the still scene: the first is step 0's (its
+    /// images and robot masks stay for the step-0 prompt), the others are segmented with
+    /// their own noise.
+    ///
+    /// Returns the tracker and the perception, render and graph times (all frames).
+    fn initial_tracker(&mut self, frames: usize) -> Result<(GraphTracker, [u64; 3])> {
+        let (mut perception_us, mut render_us) = (0, 0);
+        let mut extra = Vec::new();
+        for i in 1..frames.max(1) {
+            let (obs, p_us, r_us) = self.perceive(INIT_FRAME_STEP_BASE + i as u64)?;
+            extra.push(obs);
+            (perception_us, render_us) = (perception_us + p_us, render_us + r_us);
+        }
+        let (obs, p_us, r_us) = self.perceive(0)?;
+        (perception_us, render_us) = (perception_us + p_us, render_us + r_us);
+        let mut all = vec![obs];
+        all.extend(extra);
+        let started = Instant::now();
+        let tracker = GraphTracker::init_confirmed(
+            self.sim.task().instruction(),
+            self.views.clone(),
+            &all,
+            &self.relevance,
+            TrackerConfig::default(),
+        )?;
+        Ok((tracker, [perception_us, render_us, elapsed_us(started)]))
+    }
+
+    /// A graph built from `obs` alone (the Markovian baseline's every step after the first).
     fn fresh_graph(&self, obs: &Observation) -> Result<GraphTracker> {
         Ok(GraphTracker::init(
             self.sim.task().instruction(),
@@ -132,10 +160,8 @@ pub fn run_loop(
         (p.file.to_owned(), p.source.to_owned())
     };
     let mut planner = PlannerBackend::start(worker, &source, &file, PlannerLimits::default())?;
-    let (obs, perception_us, render_us) = lp.perceive(0)?;
-    let started = Instant::now();
-    let mut tracker = lp.fresh_graph(&obs)?;
-    let mut graph_us = elapsed_us(started);
+    let (mut tracker, [perception_us, render_us, mut graph_us]) =
+        lp.initial_tracker(config.init_frames)?;
     let mut perception_us = perception_us;
     let mut sim_us = render_us;
     let mut records = Vec::new();
@@ -273,6 +299,8 @@ pub fn run_loop(
 /// (exactly), filtered by the instruction and associated across views.
 pub fn initial_graph(task: TaskKind, seed: u64, sim: SimConfig) -> Result<SemanticGraph> {
     let mut lp = Loop::new(task, seed, sim, None)?;
-    let (obs, _, _) = lp.perceive(0)?;
-    Ok(lp.fresh_graph(&obs)?.graph().clone())
+    Ok(lp.initial_tracker(1)?.0.graph().clone())
 }
+
+/// The noise steps of the extra frames `G_0` is confirmed over (far from any episode step).
+const INIT_FRAME_STEP_BASE: u64 = 1 << 32;

@@ -20,7 +20,7 @@ mod report;
 mod run;
 mod served;
 
-pub use config::{EpisodeConfig, ExecutorSpec, Method};
+pub use config::{EpisodeConfig, ExecutorSpec, Method, DEFAULT_INIT_FRAMES};
 pub use episode::{initial_graph, run_loop};
 pub use error::{EvalError, Result, SpaceError};
 pub use eval::{

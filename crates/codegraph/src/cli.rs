@@ -193,6 +193,10 @@ pub(crate) struct EvalArgs {
     /// Step cap per episode.
     #[arg(long, default_value_t = 40)]
     pub(crate) max_steps: usize,
+    /// Frames of the still scene segmented before the first action; G_0 keeps what a strict
+    /// majority of them show (1 = the first frame alone).
+    #[arg(long, default_value_t = codegraph_eval::DEFAULT_INIT_FRAMES, value_parser = at_least_one)]
+    pub(crate) init_frames: usize,
     /// Worker threads.
     #[arg(long, default_value_t = 2, value_parser = at_least_one)]
     pub(crate) threads: usize,

@@ -290,6 +290,24 @@ impl SemanticGraph {
         Ok(())
     }
 
+    /// Removes a node with every edge that names it (and `holding`, if it is held).
+    pub fn remove_node(&mut self, id: &str) -> Option<Node> {
+        let at = self.nodes.iter().position(|n| n.id.as_str() == id)?;
+        let node = self.nodes.remove(at);
+        self.edges.retain(|e| e.src != node.id && e.dst != node.id);
+        if self.robot.holding.as_ref() == Some(&node.id) {
+            self.robot.holding = None;
+        }
+        self.index = self
+            .nodes
+            .iter()
+            .enumerate()
+            .map(|(i, n)| (n.id.as_str().to_owned(), i))
+            .collect();
+        self.index_stale = false;
+        Some(node)
+    }
+
     /// Sets (or replaces) a node's grounding in one view.
     pub fn set_grounding(&mut self, id: &str, view: &ViewId, grounding: Grounding) -> Result<()> {
         let object = ObjectId::new(id);

@@ -4,6 +4,7 @@
 //! ARCHITECTURE.md ("Online update").
 
 mod config;
+mod confirm;
 mod matching;
 mod refresh;
 mod state;

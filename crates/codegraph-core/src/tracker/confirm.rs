@@ -1,0 +1,237 @@
+//! A confirmed `G_0` (issue: noisy segmentation at step 0): built from the first k frames of
+//! the still scene, before the first action, so one frame's phantom detection or missed object
+//! does not decide which nodes and edges the planner binds its roles to.
+
+use super::{GraphTracker, Observation, RelevanceFilter, TrackerConfig};
+use crate::error::{CoreError, Result};
+use crate::graph::Edge;
+use crate::ids::{ObjectId, StepIndex, ViewId};
+use std::collections::BTreeMap;
+
+impl GraphTracker {
+    /// `G_0` from `frames`, the first k frames of a scene that has not moved yet (k >= 1):
+    /// the frames are tracked in order, then a node is kept when it was seen in a strict
+    /// majority of the k frames, and an edge when it held in a strict majority of the frames in
+    /// which both its ends were seen. The result is at step 0. With one frame this is
+    /// [`GraphTracker::init`].
+    pub fn init_confirmed(
+        instruction: impl Into<String>,
+        views: Vec<ViewId>,
+        frames: &[Observation],
+        relevance: &dyn RelevanceFilter,
+        config: TrackerConfig,
+    ) -> Result<Self> {
+        let Some((first, rest)) = frames.split_first() else {
+            return Err(CoreError::InvalidGraph(
+                "a confirmed G_0 needs at least one frame".into(),
+            ));
+        };
+        let mut tracker = Self::init(instruction, views, first, relevance, config)?;
+        if rest.is_empty() {
+            return Ok(tracker);
+        }
+        let mut seen: BTreeMap<ObjectId, usize> = BTreeMap::new();
+        // Edge -> (frames it held with both ends seen, frames both ends were seen).
+        let mut edges: BTreeMap<Edge, (usize, usize)> = BTreeMap::new();
+        let tally = |tracker: &GraphTracker,
+                     seen: &mut BTreeMap<ObjectId, usize>,
+                     edges: &mut BTreeMap<Edge, (usize, usize)>| {
+            let graph = tracker.graph();
+            for n in graph.nodes().iter().filter(|n| n.visible) {
+                *seen.entry(n.id.clone()).or_default() += 1;
+            }
+            let visible = |id: &ObjectId| graph.node(id.as_str()).is_some_and(|n| n.visible);
+            for e in graph.edges() {
+                edges.entry(e.clone()).or_default();
+            }
+            for (edge, (held, both)) in edges.iter_mut() {
+                if visible(&edge.src) && visible(&edge.dst) {
+                    *both += 1;
+                    if graph.edges().contains(edge) {
+                        *held += 1;
+                    }
+                }
+            }
+        };
+        tally(&tracker, &mut seen, &mut edges);
+        for frame in rest {
+            let report = tracker.update(frame, relevance)?;
+            // A node confirmed now was seen in the `confirm_steps` frames up to this one.
+            let earlier = tracker.config.confirm_steps.saturating_sub(1) as usize;
+            for id in &report.added {
+                *seen.entry(id.clone()).or_default() += earlier;
+            }
+            tally(&tracker, &mut seen, &mut edges);
+        }
+        let k = frames.len();
+        let unconfirmed: Vec<ObjectId> = tracker
+            .graph
+            .nodes()
+            .iter()
+            .map(|n| n.id.clone())
+            .filter(|id| seen.get(id).copied().unwrap_or(0) * 2 <= k)
+            .collect();
+        // (core does no IO, so no log line: the caller sees the dropped nodes by their absence.)
+        for id in &unconfirmed {
+            tracker.forget(id);
+        }
+        let kept: Vec<Edge> = edges
+            .into_iter()
+            .filter(|(e, (held, both))| {
+                held * 2 > *both
+                    && tracker.graph.contains(e.src.as_str())
+                    && tracker.graph.contains(e.dst.as_str())
+            })
+            .map(|(e, _)| e)
+            .collect();
+        tracker.graph.set_edges(kept)?;
+        tracker.graph.step = StepIndex(0);
+        let ids: Vec<ObjectId> = tracker.graph.nodes().iter().map(|n| n.id.clone()).collect();
+        for id in ids {
+            if let Some(n) = tracker.graph.node_mut(id.as_str()) {
+                n.last_seen_step = StepIndex(0);
+            }
+        }
+        Ok(tracker)
+    }
+
+    /// Removes a node and everything the tracker knows of it.
+    fn forget(&mut self, id: &ObjectId) {
+        self.graph.remove_node(id.as_str());
+        self.embeddings.remove(id);
+        self.seen_now.retain(|(n, _)| n != id);
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    #![allow(clippy::unwrap_used)]
+    use super::*;
+    use crate::association::{Detection, ViewDetections};
+    use crate::graph::Relation;
+    use crate::mask::{Mask, PixelBox};
+    use crate::tracker::AllRelevant;
+
+    fn boxed(x: u32, y: u32, w: u32, h: u32) -> Mask {
+        let mut m = Mask::new(160, 120).unwrap();
+        m.fill_box(PixelBox::new(x, y, x + w, y + h));
+        m
+    }
+
+    /// A cube on a plate (side view), plus whatever `extra` says.
+    fn frame(cube: bool, plate: bool, phantom: bool) -> Observation {
+        let mut detections = Vec::new();
+        if cube {
+            detections.push(Detection::new("cube", boxed(40, 40, 20, 20)));
+        }
+        if plate {
+            detections.push(Detection::new("plate", boxed(30, 60, 40, 6)));
+        }
+        if phantom {
+            detections.push(Detection::new("plate", boxed(120, 100, 30, 6)));
+        }
+        Observation {
+            views: vec![ViewDetections {
+                view: ViewId::new("side"),
+                detections,
+                gripper: None,
+            }],
+            gripper_closed: false,
+        }
+    }
+
+    fn g0(frames: &[Observation]) -> GraphTracker {
+        GraphTracker::init_confirmed(
+            "put the cube on the plate",
+            vec![ViewId::new("side")],
+            frames,
+            &AllRelevant,
+            TrackerConfig::default(),
+        )
+        .unwrap()
+    }
+
+    fn summary(t: &GraphTracker) -> (Vec<String>, Vec<String>) {
+        let g = t.graph();
+        (
+            g.nodes().iter().map(|n| n.id.to_string()).collect(),
+            g.edges()
+                .iter()
+                .filter(|e| e.rel != Relation::Near)
+                .map(|e| format!("{} {} {}", e.src, e.rel, e.dst))
+                .collect(),
+        )
+    }
+
+    #[test]
+    fn one_frame_is_plain_init() {
+        let f = frame(true, true, false);
+        let plain = GraphTracker::init(
+            "put the cube on the plate",
+            vec![ViewId::new("side")],
+            &f,
+            &AllRelevant,
+            TrackerConfig::default(),
+        )
+        .unwrap();
+        assert_eq!(
+            g0(std::slice::from_ref(&f)).freeze().unwrap(),
+            plain.freeze().unwrap()
+        );
+        assert!(GraphTracker::init_confirmed(
+            "x",
+            vec![],
+            &[],
+            &AllRelevant,
+            TrackerConfig::default()
+        )
+        .is_err());
+    }
+
+    #[test]
+    fn a_phantom_of_one_frame_is_dropped_and_a_miss_of_one_frame_is_kept() {
+        // Frame 0 has a phantom plate and misses the cube; frames 1 and 2 are right.
+        let frames = [
+            frame(false, true, true),
+            frame(true, true, false),
+            frame(true, true, false),
+        ];
+        let (nodes, edges) = summary(&g0(&frames));
+        assert_eq!(nodes.len(), 2, "{nodes:?}");
+        assert!(nodes.iter().any(|n| n.starts_with("cube")), "{nodes:?}");
+        assert_eq!(edges.len(), 1, "{edges:?}");
+        assert!(
+            edges[0].starts_with("cube") && edges[0].contains(" on plate"),
+            "{edges:?}"
+        );
+        let t = g0(&frames);
+        assert_eq!(t.graph().step, StepIndex(0));
+        assert!(t
+            .graph()
+            .nodes()
+            .iter()
+            .all(|n| n.last_seen_step == StepIndex(0)));
+        // A single frame would have bound the phantom and missed the cube.
+        let (nodes, _) = summary(&g0(&frames[..1]));
+        assert_eq!(nodes.len(), 2);
+        assert!(nodes.iter().all(|n| n.starts_with("plate")), "{nodes:?}");
+    }
+
+    #[test]
+    fn an_edge_needs_a_majority_of_the_frames_that_see_both_ends() {
+        // The cube floats above the plate in two of three frames: no `on`.
+        let floating = |f: Observation| {
+            let mut f = f;
+            f.views[0].detections[0].mask = boxed(40, 20, 20, 20);
+            f
+        };
+        let frames = [
+            frame(true, true, false),
+            floating(frame(true, true, false)),
+            floating(frame(true, true, false)),
+        ];
+        let (nodes, edges) = summary(&g0(&frames));
+        assert_eq!(nodes.len(), 2);
+        assert!(edges.is_empty(), "{edges:?}");
+    }
+}
