@@ -17,6 +17,18 @@ import numpy as np
 REL_ORDER = {"in": 0, "on": 1, "near": 2}
 
 
+def is_class(label, classes, cfg):
+    """RelationConfig::class_of: the label, its alias, its last word, that word's alias."""
+    if not classes:
+        return True
+    label = label.strip().lower()
+    aliases = cfg["class_aliases"]
+    for l in (label, label.split(" ")[-1]):
+        if l in classes or aliases.get(l) in classes:
+            return True
+    return False
+
+
 def dilate(mask, r):
     if r == 0 or not mask.any():
         return mask.copy()
@@ -87,7 +99,8 @@ class Features:
     def __init__(self, oid, cls, mask, cfg):
         ys, xs = np.nonzero(mask)
         self.id, self.mask = oid, mask
-        self.container = (not cfg["container_classes"]) or cls in cfg["container_classes"]
+        self.container = is_class(cls, cfg["container_classes"], cfg)
+        self.support = is_class(cls, cfg["support_classes"], cfg)
         self.area = len(xs)
         self.bbox = (int(xs.min()), int(ys.min()), int(xs.max()) + 1, int(ys.max()) + 1)
         self.centroid = (xs.mean() + 0.5, ys.mean() + 0.5)
@@ -120,6 +133,8 @@ def rule_in(a, b, cfg):
 
 
 def rule_on(a, b, cfg):
+    if not b.support:
+        return None
     c = a.contact_with(b)
     if c < cfg["on_min_contact"]:
         return None

@@ -26,6 +26,7 @@ pub use mask::{CocoRle, IdBuffer, Mask, MaskSummary, PixelBox, PixelPoint, MAX_M
 pub use png::{encode_png, fnv1a64, PngColour};
 pub use relations::{
     induce_relations, RelationConfig, RelationEvidence, SceneObject, SceneRelations, ViewScene,
+    DEFAULT_CLASS_ALIASES, DEFAULT_CONTAINER_CLASSES,
 };
 pub use subtask::{
     ObjectPhrase, Placement, Subtask, SubtaskAction, DONE as SUBTASK_DONE, MAX_SUBTASK_CHARS,

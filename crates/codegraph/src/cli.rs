@@ -76,6 +76,11 @@ pub(crate) struct ServeArgs {
     /// Black out the robot's own pixels too (ids listed under `robot`).
     #[arg(long)]
     pub(crate) hide_robot: bool,
+    /// Relation settings as JSON (any fields of RelationConfig: thresholds, and the vocabulary
+    /// `container_classes`, `support_classes`, `class_aliases` mapping your segmenter's labels
+    /// onto them); absent fields keep their defaults.
+    #[arg(long)]
+    pub(crate) relations: Option<std::path::PathBuf>,
     /// Most concurrent robot clients.
     #[arg(long, default_value_t = 8)]
     pub(crate) max_clients: usize,

@@ -377,7 +377,9 @@ fn synth_writes_the_planner_and_its_report() {
 #[test]
 fn serve_refuses_bad_options_before_listening() {
     let broken = temp_file("broken.py", "def policy(graph)\n    return 1\n");
-    let cases: [&[&str]; 5] = [
+    let bad_threshold = temp_file("relations-nan.json", r#"{"near_max_distance": -1.0}"#);
+    let unknown_field = temp_file("relations-typo.json", r#"{"container_class": ["tray"]}"#);
+    let cases: [&[&str]; 7] = [
         &[
             "serve",
             "--upstream",
@@ -408,6 +410,22 @@ fn serve_refuses_bad_options_before_listening() {
             "--log-dir",
             "/proc/codegraph/logs",
         ],
+        &[
+            "serve",
+            "--upstream",
+            "ws://127.0.0.1:1",
+            "--reference-planners",
+            "--relations",
+            &bad_threshold,
+        ],
+        &[
+            "serve",
+            "--upstream",
+            "ws://127.0.0.1:1",
+            "--reference-planners",
+            "--relations",
+            &unknown_field,
+        ],
     ];
     let mut report = String::new();
     for args in cases {
@@ -417,10 +435,15 @@ fn serve_refuses_bad_options_before_listening() {
             .output()
             .unwrap();
         assert_eq!(out.status.code(), Some(1), "{args:?}");
-        let stderr = String::from_utf8_lossy(&out.stderr).replace(&broken, "BROKEN.py");
+        let hide = |t: &str| {
+            t.replace(&broken, "BROKEN.py")
+                .replace(&bad_threshold, "RELATIONS-NAN.json")
+                .replace(&unknown_field, "RELATIONS-TYPO.json")
+        };
+        let stderr = hide(&String::from_utf8_lossy(&out.stderr));
         report.push_str(&format!(
             "$ codegraph {}\n{stderr}\n",
-            args.join(" ").replace(&broken, "BROKEN.py")
+            hide(&args.join(" "))
         ));
     }
     insta::assert_snapshot!(report);

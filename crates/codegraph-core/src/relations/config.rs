@@ -2,6 +2,34 @@
 
 use crate::error::{CoreError, Result};
 use serde::{Deserialize, Serialize};
+use std::collections::BTreeMap;
+
+/// The default container classes: what `in` accepts as the container.
+pub const DEFAULT_CONTAINER_CLASSES: [&str; 12] = [
+    "cup", "mug", "bowl", "basket", "box", "tray", "drawer", "pot", "pan", "caddy", "bin", "jar",
+];
+
+/// The default table from labels real segmenters say to the classes above (label -> class).
+/// A label not in the table that has several words is read by its last word ("storage bin" is
+/// a bin, "coffee mug" a mug), so only synonyms need an entry.
+pub const DEFAULT_CLASS_ALIASES: [(&str, &str); 16] = [
+    ("beaker", "cup"),
+    ("bucket", "bin"),
+    ("carton", "box"),
+    ("container", "box"),
+    ("crate", "box"),
+    ("glass", "cup"),
+    ("hamper", "basket"),
+    ("holder", "caddy"),
+    ("saucepan", "pot"),
+    ("skillet", "pan"),
+    ("teacup", "cup"),
+    ("tote", "bin"),
+    ("trash can", "bin"),
+    ("tumbler", "cup"),
+    ("wastebasket", "bin"),
+    ("wok", "pan"),
+];
 
 /// Thresholds for relation induction. Every field has a documented default; [`validate`] rejects
 /// NaN, infinite, negative or out-of-range values by name.
@@ -35,8 +63,16 @@ pub struct RelationConfig {
     /// of the fingers). Default 0.2.
     pub holding_min_fraction: f32,
     /// Classes that can contain things (`in` needs one of them as container; a support of
-    /// another class may have things `on` it seen from above). Empty = every class.
+    /// another class may have things `on` it seen from above). Empty = every class. Default
+    /// [`DEFAULT_CONTAINER_CLASSES`].
     pub container_classes: Vec<String>,
+    /// Classes that can support things (`on` needs one of them as support). Empty (the
+    /// default) = every class.
+    pub support_classes: Vec<String>,
+    /// A segmenter's labels mapped onto the classes above (lower-case label -> class), looked up
+    /// before the container and support checks; see [`RelationConfig::class_of`]. Default
+    /// [`DEFAULT_CLASS_ALIASES`].
+    pub class_aliases: BTreeMap<String, String>,
 }
 
 impl Default for RelationConfig {
@@ -51,9 +87,12 @@ impl Default for RelationConfig {
             on_min_support_width: 0.8,
             holding_tolerance_px: 3,
             holding_min_fraction: 0.2,
-            container_classes: ["cup", "bowl", "mug", "box", "basket", "bin", "jar", "pot"]
-                .map(String::from)
-                .to_vec(),
+            container_classes: DEFAULT_CONTAINER_CLASSES.map(String::from).to_vec(),
+            support_classes: Vec::new(),
+            class_aliases: DEFAULT_CLASS_ALIASES
+                .iter()
+                .map(|(label, class)| ((*label).to_owned(), (*class).to_owned()))
+                .collect(),
         }
     }
 }
@@ -124,9 +163,30 @@ impl RelationConfig {
         Ok(())
     }
 
-    /// Whether `class` can contain other objects.
-    pub fn is_container(&self, class: &str) -> bool {
-        self.container_classes.is_empty() || self.container_classes.iter().any(|c| c == class)
+    /// Whether a `label` can contain other objects.
+    pub fn is_container(&self, label: &str) -> bool {
+        self.container_classes.is_empty() || self.class_of(label, &self.container_classes).is_some()
+    }
+
+    /// Whether a `label` can support other objects.
+    pub fn is_support(&self, label: &str) -> bool {
+        self.support_classes.is_empty() || self.class_of(label, &self.support_classes).is_some()
+    }
+
+    /// Which of `classes` a segmenter's `label` is: the label itself (lower-cased, trimmed),
+    /// else its entry in `class_aliases`, else (for a label of several words) its last word or
+    /// that word's alias.
+    pub fn class_of<'c>(&self, label: &str, classes: &'c [String]) -> Option<&'c str> {
+        let label = label.trim().to_lowercase();
+        let last = label.rsplit(' ').next().unwrap_or_default().to_owned();
+        [label.clone(), last]
+            .into_iter()
+            .flat_map(|l| {
+                let alias = self.class_aliases.get(&l).cloned();
+                [Some(l), alias]
+            })
+            .flatten()
+            .find_map(|l| classes.iter().find(|c| **c == l).map(String::as_str))
     }
 }
 

@@ -14,7 +14,7 @@
 mod config;
 mod rules;
 
-pub use config::RelationConfig;
+pub use config::{RelationConfig, DEFAULT_CLASS_ALIASES, DEFAULT_CONTAINER_CLASSES};
 
 use crate::error::{CoreError, Result};
 use crate::graph::{Edge, Relation};

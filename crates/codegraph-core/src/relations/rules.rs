@@ -11,6 +11,7 @@ pub(super) struct Features<'a> {
     pub(super) id: &'a ObjectId,
     pub(super) mask: &'a Mask,
     container: bool,
+    support: bool,
     area: u64,
     bbox: PixelBox,
     centroid: PixelPoint,
@@ -36,6 +37,7 @@ impl<'a> Features<'a> {
             id: object.id,
             mask,
             container: config.is_container(object.class),
+            support: config.is_support(object.class),
             area: summary.area,
             bbox,
             centroid: summary.centroid,
@@ -87,6 +89,9 @@ pub(super) fn inside(a: &Features<'_>, b: &Features<'_>, config: &RelationConfig
 /// edge not below `b`'s, x-ranges overlapping, `b` about as wide or wider: the side view), or `b` is a non-container support
 /// whose extent encloses `a` (the top-down view of a cube on a plate).
 pub(super) fn on(a: &Features<'_>, b: &Features<'_>, config: &RelationConfig) -> Option<f32> {
+    if !b.support {
+        return None;
+    }
     let contact = a.contact_with(b);
     if contact < config.on_min_contact {
         return None;

@@ -353,3 +353,93 @@ fn bad_input_is_a_typed_error() {
     .unwrap_err();
     assert!(err.to_string().contains("near_max_distance"), "{err}");
 }
+
+#[test]
+fn container_and_support_classes_are_an_open_vocabulary() {
+    let config = RelationConfig::default();
+    for label in [
+        "basket",
+        "tray",
+        "drawer",
+        "caddy",
+        "pan",
+        "Bowl",
+        "storage bin",
+        "coffee mug",
+        "crate",
+        "plastic crate",
+        "trash can",
+        "wastebasket",
+    ] {
+        assert!(config.is_container(label), "{label}");
+    }
+    for label in ["plate", "cube", "orange juice", "table"] {
+        assert!(!config.is_container(label), "{label}");
+    }
+    assert_eq!(
+        config.class_of("plastic tote", &config.container_classes),
+        Some("bin")
+    );
+    // Every class supports by default; a configured list restricts `on`.
+    assert!(config.is_support("anything"));
+    let only_plates = RelationConfig {
+        support_classes: vec!["plate".into()],
+        ..RelationConfig::default()
+    };
+    assert!(only_plates.is_support("dinner plate") && !only_plates.is_support("cube"));
+}
+
+/// The same scene with every object of class `from` labelled `to`.
+fn relabel(p: &Painter, from: &str, to: &'static str) -> Painter {
+    let mut out = Painter::new();
+    out.ids.clone_from(&p.ids);
+    out.names = p
+        .names
+        .iter()
+        .map(|(id, name, class)| (*id, name.clone(), if *class == from { to } else { *class }))
+        .collect();
+    out
+}
+
+fn induce_with(views: &[&Painter], config: &RelationConfig) -> SceneRelations {
+    let view_ids: Vec<ViewId> = (0..views.len())
+        .map(|i| ViewId::new(format!("view{i}")))
+        .collect();
+    let masks: Vec<_> = views.iter().map(|p| p.masks()).collect();
+    let scenes: Vec<ViewScene<'_>> = masks
+        .iter()
+        .zip(&view_ids)
+        .map(|(objects, view)| ViewScene {
+            view,
+            objects: objects
+                .iter()
+                .map(|(id, class, mask)| SceneObject { id, class, mask })
+                .collect(),
+            gripper: None,
+        })
+        .collect();
+    induce_relations(&scenes, false, config).unwrap_or_else(|e| panic!("{e}"))
+}
+
+#[test]
+fn a_cube_in_a_basket_and_the_support_list_decides_on() {
+    let scene = cube_in_cup_above();
+    let basket = relabel(&scene, "cup", "wicker basket");
+    let r = induce(&[&basket], None, false);
+    assert!(has(&r, "cube", Relation::In, "cup"), "{:?}", r.edges);
+    // Not a container class: no `in`.
+    let plant = relabel(&scene, "cup", "plant");
+    let r = induce(&[&plant], None, false);
+    assert!(!has(&r, "cube", Relation::In, "cup"), "{:?}", r.edges);
+    // The support list: a cube on a plate only counts when plates may support.
+    let side = cube_on_plate_side();
+    let mut config = RelationConfig {
+        support_classes: vec!["table".into()],
+        ..RelationConfig::default()
+    };
+    let r = induce_with(&[&side], &config);
+    assert!(!has(&r, "cube", Relation::On, "plate"), "{:?}", r.edges);
+    config.support_classes.push("plate".into());
+    let r = induce_with(&[&side], &config);
+    assert!(has(&r, "cube", Relation::On, "plate"), "{:?}", r.edges);
+}

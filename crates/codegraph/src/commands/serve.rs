@@ -11,6 +11,14 @@ use codegraph_serve::{
 use std::sync::Arc;
 use std::time::Duration;
 
+/// A `RelationConfig` from a JSON file (absent fields default), validated.
+fn read_relations(path: &std::path::Path) -> anyhow::Result<codegraph_core::RelationConfig> {
+    let text = std::fs::read_to_string(path)?;
+    let config: codegraph_core::RelationConfig = serde_json::from_str(&text)?;
+    config.validate()?;
+    Ok(config)
+}
+
 fn mib(n: u64) -> usize {
     usize::try_from(n.saturating_mul(1 << 20)).unwrap_or(usize::MAX)
 }
@@ -59,6 +67,10 @@ pub(crate) fn run(args: &ServeArgs) -> anyhow::Result<()> {
     let mut config = ServeConfig::new(planner, worker);
     config.keys = args.views.as_deref().map(ViewKeys::parse).transpose()?;
     config.keep_robot_visible = !args.hide_robot;
+    if let Some(path) = &args.relations {
+        config.tracker.relations =
+            read_relations(path).with_context(|| format!("--relations {}", path.display()))?;
+    }
     if let Some(dir) = &args.log_dir {
         super::ensure_writable_dir(dir).context("--log-dir")?;
     }
