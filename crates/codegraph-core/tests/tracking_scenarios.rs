@@ -260,8 +260,8 @@ fn run(path: &Path) -> Vec<String> {
     problems
 }
 
-#[test]
-fn tracking_scenarios() {
+/// The scenario files, sorted, and their folder.
+fn scenario_files() -> (std::path::PathBuf, Vec<std::path::PathBuf>) {
     let dir = Path::new(env!("CARGO_MANIFEST_DIR")).join("tests/data/tracking");
     let mut files: Vec<_> = std::fs::read_dir(&dir)
         .unwrap()
@@ -269,6 +269,12 @@ fn tracking_scenarios() {
         .filter(|p| p.extension().is_some_and(|x| x == "json"))
         .collect();
     files.sort();
+    (dir, files)
+}
+
+#[test]
+fn tracking_scenarios() {
+    let (dir, files) = scenario_files();
     assert!(
         files.len() >= 6,
         "scenario files missing in {}",
@@ -282,13 +288,7 @@ fn tracking_scenarios() {
 /// (what `codegraph serve --state-dir` does). Both must be in the same state at every step.
 #[test]
 fn a_tracker_thawed_after_every_step_continues_exactly() {
-    let dir = Path::new(env!("CARGO_MANIFEST_DIR")).join("tests/data/tracking");
-    let mut files: Vec<_> = std::fs::read_dir(&dir)
-        .unwrap()
-        .filter_map(|e| e.ok().map(|e| e.path()))
-        .filter(|p| p.extension().is_some_and(|x| x == "json"))
-        .collect();
-    files.sort();
+    let (_, files) = scenario_files();
     let mut steps = 0;
     for path in &files {
         let scenario: Scenario =

@@ -6,36 +6,19 @@
 
 #![allow(missing_docs)]
 
-use codegraph_eval::ground_truth_request;
 use codegraph_policy::{
-    decode, encode, ClientConfig, CodecLimits, Handler, NdArray, PolicyClient, Proxy, Server,
-    ServerConfig, ServerHandle, Service, Transform, Value,
+    decode, encode, ClientConfig, CodecLimits, PolicyClient, Proxy, ServerHandle, Transform, Value,
 };
-use codegraph_serve::{
-    CodeGraphServe, PlannerSource, ServeConfig, StateDirConfig, ENTRY_KEY, EPISODE_KEY,
-};
-use codegraph_sim::{Sim, SimConfig, TaskKind};
-use std::sync::{Arc, OnceLock};
+use codegraph_serve::{StateDirConfig, ENTRY_KEY, EPISODE_KEY};
+use std::sync::OnceLock;
+
+#[path = "support/mod.rs"]
+mod support;
+
+use support::{request, serve, spawn, Fixed};
 
 fn main() {
     divan::main();
-}
-
-fn request() -> Value {
-    let config = SimConfig {
-        clutter: 4,
-        ..SimConfig::default()
-    };
-    let sim = Sim::new(TaskKind::PickPlaceTwice, 0, config).unwrap_or_else(|e| panic!("{e}"));
-    ground_truth_request(&sim, TaskKind::PickPlaceTwice.instruction())
-}
-
-fn serve() -> CodeGraphServe {
-    let planner = TaskKind::PickPlaceTwice.reference_planner();
-    CodeGraphServe::new(ServeConfig::new(
-        PlannerSource::File(planner.file.into(), planner.source.into()),
-        None,
-    ))
 }
 
 #[divan::bench]
@@ -79,29 +62,6 @@ fn encode_request(bencher: divan::Bencher) {
 fn decode_request(bencher: divan::Bencher) {
     let bytes = encode(&request());
     bencher.bench(|| decode(&bytes, &CodecLimits::default()).unwrap_or_else(|e| panic!("{e}")));
-}
-
-struct Fixed;
-
-impl Service for Fixed {
-    fn connect(&self) -> (Value, Box<dyn Handler>) {
-        (Value::Map(Vec::new()), Box::new(Fixed))
-    }
-}
-
-impl Handler for Fixed {
-    fn infer(&mut self, _request: Value) -> Result<Value, codegraph_policy::HandlerError> {
-        Ok(Value::Map(vec![(
-            "actions".into(),
-            Value::NdArray(NdArray::from_f64(vec![10, 7], &[0.0; 70])),
-        )]))
-    }
-}
-
-fn spawn(service: impl Service + 'static) -> ServerHandle {
-    Server::bind("127.0.0.1:0", Arc::new(service), ServerConfig::default())
-        .and_then(Server::spawn)
-        .unwrap_or_else(|e| panic!("{e}"))
 }
 
 /// The upstream and the proxy in front of it, started once.

@@ -8,51 +8,14 @@
 
 #![allow(missing_docs)]
 
-use codegraph_eval::ground_truth_request;
-use codegraph_policy::{
-    ClientConfig, Handler, NdArray, PolicyClient, Proxy, Server, ServerConfig, ServerHandle,
-    Service, Transform, Value,
-};
-use codegraph_serve::{CodeGraphServe, PlannerSource, ServeConfig, ENTRY_KEY, EPISODE_KEY};
-use codegraph_sim::{Sim, SimConfig, TaskKind};
-use std::sync::Arc;
+#[path = "support/mod.rs"]
+mod support;
+
+use support::{request, serve, spawn, Fixed};
+
+use codegraph_policy::{ClientConfig, PolicyClient, Proxy, Transform, Value};
+use codegraph_serve::{ENTRY_KEY, EPISODE_KEY};
 use std::time::Instant;
-
-struct Fixed;
-
-impl Service for Fixed {
-    fn connect(&self) -> (Value, Box<dyn Handler>) {
-        (Value::Map(Vec::new()), Box::new(Fixed))
-    }
-}
-
-impl Handler for Fixed {
-    fn infer(&mut self, _request: Value) -> Result<Value, codegraph_policy::HandlerError> {
-        Ok(Value::Map(vec![(
-            "actions".into(),
-            Value::NdArray(NdArray::from_f64(vec![10, 7], &[0.0; 70])),
-        )]))
-    }
-}
-
-fn spawn(service: impl Service + 'static) -> ServerHandle {
-    let config = ServerConfig {
-        max_clients: 16,
-        ..ServerConfig::default()
-    };
-    Server::bind("127.0.0.1:0", Arc::new(service), config)
-        .and_then(Server::spawn)
-        .unwrap_or_else(|e| panic!("{e}"))
-}
-
-fn request() -> Value {
-    let config = SimConfig {
-        clutter: 4,
-        ..SimConfig::default()
-    };
-    let sim = Sim::new(TaskKind::PickPlaceTwice, 0, config).unwrap_or_else(|e| panic!("{e}"));
-    ground_truth_request(&sim, TaskKind::PickPlaceTwice.instruction())
-}
 
 /// `clients` closed-loop clients, `per_client` requests each after a warm-up; latencies, ms.
 fn run(url: &str, clients: usize, per_client: usize) -> Vec<f64> {
@@ -91,11 +54,7 @@ fn main() {
     // `cargo test --benches` runs this with `--bench` absent: keep that run short.
     let quick = !std::env::args().any(|a| a == "--bench");
     let upstream = spawn(Fixed);
-    let planner = TaskKind::PickPlaceTwice.reference_planner();
-    let serve = CodeGraphServe::new(ServeConfig::new(
-        PlannerSource::File(planner.file.into(), planner.source.into()),
-        None,
-    ));
+    let serve = serve();
     let proxy = spawn(Proxy::new(
         upstream.url(),
         ClientConfig::default(),

@@ -225,12 +225,7 @@ fn a_damaged_or_foreign_task_state_starts_the_task_over() {
     assert_eq!(step_of(&mut t, std::slice::from_ref(&id)), (0, false));
     std::mem::forget(t);
     // A torn or edited file is refused the same way, never a panic.
-    let file = std::fs::read_dir(dir.path())
-        .unwrap_or_else(|e| panic!("{e}"))
-        .filter_map(Result::ok)
-        .map(|e| e.path())
-        .find(|p| p.extension().is_some_and(|x| x == "json"))
-        .unwrap_or_else(|| panic!("no state file"));
+    let file = state_file(dir.path());
     std::fs::write(&file, b"{\"schema\": \"codegraph.serve-task/v1\", \"step\"")
         .unwrap_or_else(|e| panic!("{e}"));
     let mut t = serve(source).transform();
@@ -254,12 +249,7 @@ fn an_expired_task_state_is_not_resumed() {
     step_of(&mut t, std::slice::from_ref(&id));
     step_of(&mut t, std::slice::from_ref(&id));
     std::mem::forget(t);
-    let file = std::fs::read_dir(dir.path())
-        .unwrap_or_else(|e| panic!("{e}"))
-        .filter_map(Result::ok)
-        .map(|e| e.path())
-        .find(|p| p.extension().is_some_and(|x| x == "json"))
-        .unwrap_or_else(|| panic!("no state file"));
+    let file = state_file(dir.path());
     let mut state: serde_json::Value =
         serde_json::from_slice(&std::fs::read(&file).unwrap_or_else(|e| panic!("{e}")))
             .unwrap_or_else(|e| panic!("{e}"));
@@ -271,4 +261,14 @@ fn an_expired_task_state_is_not_resumed() {
     std::fs::write(&file, state.to_string()).unwrap_or_else(|e| panic!("{e}"));
     let mut t = serve().transform();
     assert_eq!(step_of(&mut t, &[id]), (0, false), "expired: a new task");
+}
+
+/// The one task state file in `dir`.
+fn state_file(dir: &std::path::Path) -> std::path::PathBuf {
+    std::fs::read_dir(dir)
+        .unwrap_or_else(|e| panic!("{e}"))
+        .filter_map(Result::ok)
+        .map(|e| e.path())
+        .find(|p| p.extension().is_some_and(|x| x == "json"))
+        .unwrap_or_else(|| panic!("no state file"))
 }

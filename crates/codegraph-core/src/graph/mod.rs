@@ -267,13 +267,7 @@ impl SemanticGraph {
     /// Adds a node, checking its id is new and its groundings fit the declared views.
     pub fn add_node(&mut self, node: Node) -> Result<()> {
         if self.index_stale {
-            self.index = self
-                .nodes
-                .iter()
-                .enumerate()
-                .map(|(i, n)| (n.id.as_str().to_owned(), i))
-                .collect();
-            self.index_stale = false;
+            self.rebuild_index();
         }
         if node.id.as_str().is_empty() {
             return Err(CoreError::InvalidGraph("a node id is empty".into()));
@@ -298,6 +292,11 @@ impl SemanticGraph {
         if self.robot.holding.as_ref() == Some(&node.id) {
             self.robot.holding = None;
         }
+        self.rebuild_index();
+        Some(node)
+    }
+
+    fn rebuild_index(&mut self) {
         self.index = self
             .nodes
             .iter()
@@ -305,7 +304,6 @@ impl SemanticGraph {
             .map(|(i, n)| (n.id.as_str().to_owned(), i))
             .collect();
         self.index_stale = false;
-        Some(node)
     }
 
     /// Sets (or replaces) a node's grounding in one view.

@@ -56,6 +56,15 @@ impl Painter {
 }
 
 fn induce(views: &[&Painter], gripper: Option<&Mask>, closed: bool) -> SceneRelations {
+    induce_with(views, gripper, closed, &RelationConfig::default())
+}
+
+fn induce_with(
+    views: &[&Painter],
+    gripper: Option<&Mask>,
+    closed: bool,
+    config: &RelationConfig,
+) -> SceneRelations {
     let view_ids: Vec<ViewId> = (0..views.len())
         .map(|i| ViewId::new(format!("view{i}")))
         .collect();
@@ -72,7 +81,7 @@ fn induce(views: &[&Painter], gripper: Option<&Mask>, closed: bool) -> SceneRela
             gripper,
         })
         .collect();
-    induce_relations(&scenes, closed, &RelationConfig::default()).unwrap_or_else(|e| panic!("{e}"))
+    induce_relations(&scenes, closed, config).unwrap_or_else(|e| panic!("{e}"))
 }
 
 fn has(rel: &SceneRelations, src: &str, r: Relation, dst: &str) -> bool {
@@ -401,26 +410,6 @@ fn relabel(p: &Painter, from: &str, to: &'static str) -> Painter {
     out
 }
 
-fn induce_with(views: &[&Painter], config: &RelationConfig) -> SceneRelations {
-    let view_ids: Vec<ViewId> = (0..views.len())
-        .map(|i| ViewId::new(format!("view{i}")))
-        .collect();
-    let masks: Vec<_> = views.iter().map(|p| p.masks()).collect();
-    let scenes: Vec<ViewScene<'_>> = masks
-        .iter()
-        .zip(&view_ids)
-        .map(|(objects, view)| ViewScene {
-            view,
-            objects: objects
-                .iter()
-                .map(|(id, class, mask)| SceneObject { id, class, mask })
-                .collect(),
-            gripper: None,
-        })
-        .collect();
-    induce_relations(&scenes, false, config).unwrap_or_else(|e| panic!("{e}"))
-}
-
 #[test]
 fn a_cube_in_a_basket_and_the_support_list_decides_on() {
     let scene = cube_in_cup_above();
@@ -437,9 +426,9 @@ fn a_cube_in_a_basket_and_the_support_list_decides_on() {
         support_classes: vec!["table".into()],
         ..RelationConfig::default()
     };
-    let r = induce_with(&[&side], &config);
+    let r = induce_with(&[&side], None, false, &config);
     assert!(!has(&r, "cube", Relation::On, "plate"), "{:?}", r.edges);
     config.support_classes.push("plate".into());
-    let r = induce_with(&[&side], &config);
+    let r = induce_with(&[&side], None, false, &config);
     assert!(has(&r, "cube", Relation::On, "plate"), "{:?}", r.edges);
 }

@@ -109,14 +109,8 @@ mod tests {
     use super::*;
     use crate::association::{Detection, ViewDetections};
     use crate::graph::Relation;
-    use crate::mask::{Mask, PixelBox};
+    use crate::tracker::tests::boxed;
     use crate::tracker::AllRelevant;
-
-    fn boxed(x: u32, y: u32, w: u32, h: u32) -> Mask {
-        let mut m = Mask::new(160, 120).unwrap();
-        m.fill_box(PixelBox::new(x, y, x + w, y + h));
-        m
-    }
 
     /// A cube on a plate (side view), plus whatever `extra` says.
     fn frame(cube: bool, plate: bool, phantom: bool) -> Observation {
