@@ -8,19 +8,25 @@
 //! - [`instance_detection`]: how a detection is built from a mask (label, colour attribute,
 //!   appearance embedding), shared by every segmenter so they agree.
 //! - [`crop_embedding`]: the appearance embedding of a masked crop.
+//! - [`colour_of`]: a colour name from pixels (CIELAB palette match, shading-tolerant).
 //! - [`InstructionRelevance`]: the offline relevance rule.
 //!
 //! [`ImageRef`]: codegraph_core::ImageRef
 
+mod colour;
 mod embed;
 mod error;
 mod relevance;
 mod segment;
 
+pub use colour::{
+    colour_of, name_lab, srgb_to_lab, ColourEstimate, ACHROMATIC_MAX_CHROMA, MAX_MATCH_DISTANCE,
+    PALETTE,
+};
 pub use embed::crop_embedding;
 pub use error::{PerceptionError, Result};
 pub use relevance::{InstructionRelevance, COLOUR_WORDS};
 pub use segment::{
     instance_detection, GivenInstances, GivenSegmentation, InstanceInfo, SegmentInput, Segmented,
-    Segmenter, MAX_LISTED_IDS, MIN_AREA_PX,
+    Segmenter, MAX_LISTED_IDS, MIN_AREA_PX, MIN_COLOUR_CONFIDENCE,
 };

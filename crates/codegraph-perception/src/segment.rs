@@ -67,8 +67,13 @@ pub trait Segmenter: Send {
     fn segment(&mut self, input: &SegmentInput<'_>) -> Result<Segmented>;
 }
 
-/// A detection of one instance: its label, colour attribute and appearance embedding (the given
-/// one, else [`crop_embedding`] of its pixels). Every segmenter builds detections here.
+/// A colour read from pixels is an attribute only when its match is at least this clear
+/// ([`crate::ColourEstimate::confidence`]).
+pub const MIN_COLOUR_CONFIDENCE: f32 = 0.15;
+
+/// A detection of one instance: its label, colour attribute (the given one, else the name
+/// [`crate::colour_of`] reads from its pixels when clear enough) and appearance embedding (the
+/// given one, else [`crop_embedding`] of its pixels). Every segmenter builds detections here.
 pub fn instance_detection(
     label: &str,
     colour: Option<&str>,
@@ -78,8 +83,13 @@ pub fn instance_detection(
 ) -> Detection {
     let mut d = Detection::new(label, mask);
     d.embedding = Some(embedding.unwrap_or_else(|| crop_embedding(image, &d.mask)));
+    let colour = colour.map(str::to_owned).or_else(|| {
+        crate::colour::colour_of(image, &d.mask)
+            .filter(|e| e.confidence >= MIN_COLOUR_CONFIDENCE)
+            .map(|e| e.name.to_owned())
+    });
     if let Some(colour) = colour {
-        d.attributes.insert("color".into(), colour.to_owned());
+        d.attributes.insert("color".into(), colour);
     }
     d
 }
