@@ -256,7 +256,10 @@ mod tests {
 
         #[test]
         fn grammar_round_trips(m in "[a-z]{1,8}", c in "[a-z]{2,8}", d in "[a-z]{2,8}") {
-            prop_assume!(!["the", "on", "up", "inside", "into"].contains(&c.as_str()) && !["the", "on", "up", "inside", "into"].contains(&d.as_str()) && m != "the");
+            // The grammar's own words cannot be object words ("put the on x on the y" splits at
+            // the first "on").
+            let reserved = ["the", "on", "up", "inside", "into"];
+            prop_assume!(![&m, &c, &d].iter().any(|w| reserved.contains(&w.as_str())));
             let s = Subtask::parse(&format!("put the {m} {c} on the {d}")).map_err(|e| TestCaseError::fail(e.to_string()))?;
             match s.action() {
                 Some(SubtaskAction::Place { object, destination, placement: Placement::On, stack: false }) => {

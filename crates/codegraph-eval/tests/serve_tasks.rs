@@ -272,3 +272,73 @@ fn state_file(dir: &std::path::Path) -> std::path::PathBuf {
         .find(|p| p.extension().is_some_and(|x| x == "json"))
         .unwrap_or_else(|| panic!("no state file"))
 }
+
+/// The request with a phantom purple plate (id 9999, a 12x12 block in the top-left corner) in
+/// the shoulder view only.
+fn with_phantom(mut r: Value) -> Value {
+    let seg = common::shoulder_segmentation(&mut r).unwrap_or_else(|| panic!("no segmentation"));
+    if let Some(Value::NdArray(ids)) = seg.get_mut("ids") {
+        let width = ids.shape[1];
+        ids.modify(|data| {
+            for y in 0..12 {
+                for x in 0..12 {
+                    let i = 4 * (y * width + x);
+                    data[i..i + 4].copy_from_slice(&9999i32.to_le_bytes());
+                }
+            }
+        });
+    }
+    if let Some(Value::Array(objects)) = seg.get_mut("objects") {
+        objects.push(Value::Map(vec![
+            ("id".into(), Value::Int(9999)),
+            ("label".into(), Value::Str("plate".into())),
+            ("color".into(), Value::Str("purple".into())),
+        ]));
+    }
+    r
+}
+
+#[test]
+fn a_g0_object_seen_once_in_one_view_is_dropped_and_the_planner_binds_again() {
+    let mut t = transform();
+    let mut first = with_phantom(request(TaskKind::PickPlaceTwice));
+    t.rewrite(&mut first).unwrap_or_else(|e| panic!("{e}"));
+    let graph = t.graph().unwrap_or_else(|| panic!("no graph"));
+    let phantom = graph
+        .nodes()
+        .iter()
+        .find(|n| n.attributes.get("color").map(String::as_str) == Some("purple"))
+        .map_or_else(
+            || panic!("the phantom is in G_0: {:?}", graph.nodes()),
+            |n| n.id.clone(),
+        );
+    let real = graph.nodes().len() - 1;
+    // The reference planner bound the phantom as one of its plates at step 0.
+    let memory = serde_json::to_string(&graph.task_memory).unwrap_or_default();
+    assert!(memory.contains(phantom.as_str()), "{memory}");
+    // The next frame does not show it: it is gone, and nothing points at it.
+    let mut second = request(TaskKind::PickPlaceTwice);
+    let entry = t.rewrite(&mut second).unwrap_or_else(|e| panic!("{e}"));
+    assert_eq!(entry.step, 1);
+    let graph = t.graph().unwrap_or_else(|| panic!("no graph"));
+    assert!(graph.node(phantom.as_str()).is_none());
+    assert_eq!(graph.nodes().len(), real, "the real objects stay");
+    assert!(graph
+        .edges()
+        .iter()
+        .all(|e| e.src != phantom && e.dst != phantom));
+    let memory = serde_json::to_string(&graph.task_memory).unwrap_or_default();
+    assert!(!memory.contains(phantom.as_str()), "{memory}");
+    assert!(!entry.relevant.contains(&phantom));
+    // The confirmed objects stay when a frame does not show them (occlusion, not deletion).
+    let mut third = request(TaskKind::PickPlaceTwice);
+    if let Some(Value::Map(entries)) = third.get_mut(codegraph_serve::SEGMENTATION_KEY) {
+        for (_, view) in entries.iter_mut() {
+            if let Some(Value::Array(objects)) = view.get_mut("objects") {
+                objects.clear();
+            }
+        }
+    }
+    t.rewrite(&mut third).unwrap_or_else(|e| panic!("{e}"));
+    assert_eq!(t.graph().map(|g| g.nodes().len()), Some(real));
+}

@@ -189,6 +189,17 @@ impl PlannerSession {
         })
     }
 
+    /// Forgets the task memory and the last step (the planner binds its roles again at the
+    /// next step), e.g. when an object it may have bound no longer exists; saves.
+    pub fn reset_memory(&mut self) -> Result<()> {
+        self.snapshot.task_memory.clear();
+        self.snapshot.last = None;
+        if let Some(path) = &self.snapshot_path {
+            self.snapshot.save(path)?;
+        }
+        Ok(())
+    }
+
     /// The persisted state.
     pub fn snapshot(&self) -> &PlannerSnapshot {
         &self.snapshot

@@ -453,12 +453,25 @@ impl CodeGraphTransform {
             });
         if same_task {
             if let Some(task) = &mut self.episode {
-                task.tracker.update(&obs, &task.relevance)?;
+                let report = task.tracker.update(&obs, &task.relevance)?;
+                if !report.dropped.is_empty() {
+                    // A G_0 object seen once in one view was not seen again: the planner may
+                    // have bound a role to it, so it binds its roles again on what remains.
+                    tracing::info!(
+                        "G_0 objects {:?} were not seen again: dropped, task memory reset",
+                        report.dropped
+                    );
+                    task.planner.reset_memory()?;
+                    task.tracker.graph_mut().task_memory.clear();
+                    let graph = task.tracker.graph();
+                    task.last_relevant.retain(|id| graph.contains(id.as_str()));
+                }
             }
         } else {
             self.episode = None;
             let relevance = InstructionRelevance::new(&instruction);
-            let tracker = GraphTracker::init(
+            // One frame per request: an object seen in one view only must be seen again.
+            let tracker = GraphTracker::init_provisional(
                 &instruction,
                 keys.views.iter().map(|(v, _)| v.clone()).collect(),
                 &obs,

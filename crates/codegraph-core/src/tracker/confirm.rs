@@ -95,11 +95,59 @@ impl GraphTracker {
         Ok(tracker)
     }
 
+    /// `G_0` from one frame where no more frames are at hand (a server sees one per request): a
+    /// node seen in two or more views is confirmed; one seen in a single view is provisional
+    /// and must be seen again in each of the next `confirm_steps - 1` updates, else it is
+    /// removed with its edges and listed in [`UpdateReport::dropped`] (its caller decides what a
+    /// planner bound to it does; serve starts the planner's task memory over). With a single
+    /// view every node is provisional.
+    pub fn init_provisional(
+        instruction: impl Into<String>,
+        views: Vec<ViewId>,
+        observation: &Observation,
+        relevance: &dyn RelevanceFilter,
+        config: TrackerConfig,
+    ) -> Result<Self> {
+        let mut tracker = Self::init(instruction, views, observation, relevance, config)?;
+        let needed = tracker.config.confirm_steps.saturating_sub(1);
+        if needed > 0 {
+            tracker.provisional = tracker
+                .graph
+                .nodes()
+                .iter()
+                .filter(|n| n.views.len() < 2)
+                .map(|n| (n.id.clone(), needed))
+                .collect();
+        }
+        Ok(tracker)
+    }
+
+    /// Provisional nodes: the ones matched now count down, the others are removed.
+    pub(super) fn settle_provisional(&mut self, matched: &[ObjectId]) -> Vec<ObjectId> {
+        let mut dropped = Vec::new();
+        let provisional = std::mem::take(&mut self.provisional);
+        for (id, needed) in provisional {
+            if matched.binary_search(&id).is_err() {
+                self.forget(&id);
+                dropped.push(id);
+            } else if needed > 1 {
+                self.provisional.insert(id, needed - 1);
+            }
+        }
+        dropped
+    }
+
+    /// The `G_0` nodes still waiting to be seen again.
+    pub fn provisional(&self) -> impl Iterator<Item = &ObjectId> {
+        self.provisional.keys()
+    }
+
     /// Removes a node and everything the tracker knows of it.
     fn forget(&mut self, id: &ObjectId) {
         self.graph.remove_node(id.as_str());
         self.embeddings.remove(id);
         self.seen_now.retain(|(n, _)| n != id);
+        self.provisional.remove(id);
     }
 }
 
@@ -227,5 +275,43 @@ mod tests {
         let (nodes, edges) = summary(&g0(&frames));
         assert_eq!(nodes.len(), 2);
         assert!(edges.is_empty(), "{edges:?}");
+    }
+
+    #[test]
+    fn a_provisional_node_not_seen_again_is_dropped_with_its_edges() {
+        let provisional = |f: &Observation| {
+            GraphTracker::init_provisional(
+                "put the cube on the plate",
+                vec![ViewId::new("side")],
+                f,
+                &AllRelevant,
+                TrackerConfig::default(),
+            )
+            .unwrap()
+        };
+        // One view: every G_0 node is provisional; the phantom plate is not seen again.
+        let mut t = provisional(&frame(true, true, true));
+        assert_eq!(t.provisional().count(), 3);
+        let report = t.update(&frame(true, true, false), &AllRelevant).unwrap();
+        assert_eq!(report.dropped.len(), 1, "{report:?}");
+        let phantom = &report.dropped[0];
+        assert!(t.graph().node(phantom.as_str()).is_none());
+        assert!(t
+            .graph()
+            .edges()
+            .iter()
+            .all(|e| &e.src != phantom && &e.dst != phantom));
+        assert_eq!(t.provisional().count(), 0, "the others are confirmed");
+        let (nodes, edges) = summary(&t);
+        assert_eq!(nodes.len(), 2, "{nodes:?}");
+        assert_eq!(edges.len(), 1, "{edges:?}");
+        // Confirmed nodes are kept (occluded, not dropped) when unseen later.
+        let report = t.update(&frame(false, true, false), &AllRelevant).unwrap();
+        assert!(report.dropped.is_empty());
+        assert_eq!(t.graph().nodes().len(), 2);
+        // A frozen tracker keeps what is still provisional.
+        let t = provisional(&frame(true, true, false));
+        let back = GraphTracker::thaw(t.freeze().unwrap()).unwrap();
+        assert_eq!(back.provisional().count(), 2);
     }
 }

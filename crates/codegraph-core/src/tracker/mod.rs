@@ -43,6 +43,9 @@ pub struct UpdateReport {
     pub hidden: Vec<ObjectId>,
     /// Relevant detections not (yet) part of any node.
     pub unmatched_detections: usize,
+    /// Provisional `G_0` nodes that were not seen again and are gone (see
+    /// [`GraphTracker::init_provisional`]), with their edges.
+    pub dropped: Vec<ObjectId>,
 }
 
 /// A candidate object seen in consecutive steps but not yet confirmed.
@@ -67,6 +70,8 @@ pub struct GraphTracker {
     gripper_centroids: BTreeMap<ViewId, PixelPoint>,
     pending: Vec<Pending>,
     next_index: BTreeMap<String, u32>,
+    /// `G_0` nodes seen in one view only, with the further consecutive sightings they need.
+    provisional: BTreeMap<ObjectId, u32>,
 }
 
 impl GraphTracker {
@@ -87,6 +92,7 @@ impl GraphTracker {
             gripper_centroids: BTreeMap::new(),
             pending: Vec::new(),
             next_index: BTreeMap::new(),
+            provisional: BTreeMap::new(),
         };
         let observed = tracker.accept(observation)?;
         let relevant: Vec<ViewDetections> = observed
@@ -209,6 +215,7 @@ impl GraphTracker {
         report.matched.sort();
         report.matched.dedup();
         self.finish_step(&observed, observation.gripper_closed, &previous)?;
+        report.dropped = self.settle_provisional(&report.matched);
         Ok(report)
     }
 

@@ -28,6 +28,9 @@ pub struct TrackerState {
     gripper_centroids: BTreeMap<ViewId, PixelPoint>,
     pending: Vec<Pending>,
     next_index: BTreeMap<String, u32>,
+    /// Provisional `G_0` nodes and the sightings they still need (absent: none).
+    #[serde(default)]
+    provisional: BTreeMap<ObjectId, u32>,
 }
 
 impl GraphTracker {
@@ -42,6 +45,7 @@ impl GraphTracker {
             gripper_centroids: self.gripper_centroids.clone(),
             pending: self.pending.clone(),
             next_index: self.next_index.clone(),
+            provisional: self.provisional.clone(),
         })
     }
 
@@ -87,6 +91,13 @@ impl GraphTracker {
                 return Err(bad(format!("a `{}` candidate", p.label)));
             }
         }
+        if let Some(id) = state
+            .provisional
+            .keys()
+            .find(|id| graph.node(id.as_str()).is_none())
+        {
+            return Err(bad(format!("the unknown provisional node `{id}`")));
+        }
         Ok(Self {
             graph,
             config: state.config,
@@ -95,6 +106,7 @@ impl GraphTracker {
             gripper_centroids: state.gripper_centroids,
             pending: state.pending,
             next_index: state.next_index,
+            provisional: state.provisional,
         })
     }
 }
