@@ -48,10 +48,14 @@ pub struct Row {
     pub episodes: usize,
     /// Fraction successful.
     pub success_rate: f64,
+    /// Wilson 95 % interval of `success_rate`, `[low, high]`.
+    pub success_ci95: [f64; 2],
     /// The milestone's name (PnP Once, Drop Cube, Stage Cup).
     pub milestone: String,
     /// Fraction reaching it.
     pub milestone_rate: f64,
+    /// Wilson 95 % interval of `milestone_rate`, `[low, high]`.
+    pub milestone_ci95: [f64; 2],
     /// Mean planner steps.
     pub mean_steps: f64,
     /// Planner call time, microseconds.
@@ -74,6 +78,20 @@ fn percentiles(mut v: Vec<f64>) -> Percentiles {
     }
 }
 
+/// The Wilson score interval (95 %, z = 1.96) of `k` successes in `n` trials: right at small
+/// `n` and at rates of 0 or 1, where the normal approximation fails. `[0, 1]` for `n = 0`.
+pub fn wilson_ci95(k: usize, n: usize) -> [f64; 2] {
+    if n == 0 {
+        return [0.0, 1.0];
+    }
+    let (k, n, z) = (k as f64, n as f64, 1.96f64);
+    let p = k / n;
+    let denominator = 1.0 + z * z / n;
+    let centre = (p + z * z / (2.0 * n)) / denominator;
+    let half = z * (p * (1.0 - p) / n + z * z / (4.0 * n * n)).sqrt() / denominator;
+    [(centre - half).max(0.0), (centre + half).min(1.0)]
+}
+
 /// Aggregates results of one task family and method.
 pub fn aggregate(task: TaskFamily, method: Method, results: &[&EpisodeResult]) -> Row {
     let n = results.len().max(1) as f64;
@@ -83,6 +101,8 @@ pub fn aggregate(task: TaskFamily, method: Method, results: &[&EpisodeResult]) -
     let mean = |f: &dyn Fn(&StageTimings) -> u64| {
         steps.iter().map(|r| f(&r.timings) as f64).sum::<f64>() / s / 1000.0 + 0.0
     };
+    let successes = results.iter().filter(|r| r.success).count();
+    let milestones = results.iter().filter(|r| r.milestone).count();
     let mut failures = BTreeMap::new();
     for r in results {
         if let Some(cause) = &r.failure {
@@ -94,9 +114,11 @@ pub fn aggregate(task: TaskFamily, method: Method, results: &[&EpisodeResult]) -
         task: task.name().to_owned(),
         method: method.name().to_owned(),
         episodes: results.len(),
-        success_rate: results.iter().filter(|r| r.success).count() as f64 / n,
+        success_rate: successes as f64 / n,
+        success_ci95: wilson_ci95(successes, results.len()),
         milestone: task.milestone_name().to_owned(),
-        milestone_rate: results.iter().filter(|r| r.milestone).count() as f64 / n,
+        milestone_rate: milestones as f64 / n,
+        milestone_ci95: wilson_ci95(milestones, results.len()),
         mean_steps: results.iter().map(|r| r.steps as f64).sum::<f64>() / n + 0.0,
         planner_us: percentiles(steps.iter().map(|r| r.timings.planner_us as f64).collect()),
         step_ms: StageMs {
@@ -221,9 +243,19 @@ pub fn table(results: &[EpisodeResult]) -> Vec<Row> {
         .collect()
 }
 
+/// `95 % [76, 99]`.
+fn rate(rate: f64, [low, high]: [f64; 2]) -> String {
+    format!(
+        "{:.0} % [{:.0}, {:.0}]",
+        100.0 * rate,
+        100.0 * low,
+        100.0 * high
+    )
+}
+
 /// The Table-1-style Markdown table.
 pub fn markdown(rows: &[Row]) -> String {
-    let mut out = String::from("| task | method | episodes | milestone | milestone rate | success rate | mean steps | planner us (median / p95) | step ms (perception / graph / planner / prompt / executor / sim) | failures |\n|---|---|---|---|---|---|---|---|---|---|\n");
+    let mut out = String::from("| task | method | episodes | milestone | milestone rate [95 % CI] | success rate [95 % CI] | mean steps | planner us (median / p95) | step ms (perception / graph / planner / prompt / executor / sim) | failures |\n|---|---|---|---|---|---|---|---|---|---|\n");
     for r in rows {
         let failures: Vec<String> = r
             .failures
@@ -232,13 +264,13 @@ pub fn markdown(rows: &[Row]) -> String {
             .collect();
         let t = r.step_ms;
         out.push_str(&format!(
-            "| {} | {} | {} | {} | {:.0} % | {:.0} % | {:.1} | {:.0} / {:.0} | {:.2} / {:.2} / {:.3} / {:.2} / {:.2} / {:.1} | {} |\n",
+            "| {} | {} | {} | {} | {} | {} | {:.1} | {:.0} / {:.0} | {:.2} / {:.2} / {:.3} / {:.2} / {:.2} / {:.1} | {} |\n",
             r.task,
             r.method,
             r.episodes,
             r.milestone,
-            100.0 * r.milestone_rate,
-            100.0 * r.success_rate,
+            rate(r.milestone_rate, r.milestone_ci95),
+            rate(r.success_rate, r.success_ci95),
             r.mean_steps,
             r.planner_us.median,
             r.planner_us.p95,
@@ -257,6 +289,29 @@ pub fn markdown(rows: &[Row]) -> String {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn wilson_intervals_match_published_values() {
+        // 19 of 20: [0.764, 0.991]; 0 of 20: [0, 0.161]; 20 of 20: [0.839, 1].
+        let close =
+            |a: [f64; 2], b: [f64; 2]| (a[0] - b[0]).abs() < 0.001 && (a[1] - b[1]).abs() < 0.001;
+        assert!(
+            close(wilson_ci95(19, 20), [0.7639, 0.9911]),
+            "{:?}",
+            wilson_ci95(19, 20)
+        );
+        assert!(
+            close(wilson_ci95(0, 20), [0.0, 0.1611]),
+            "{:?}",
+            wilson_ci95(0, 20)
+        );
+        assert!(
+            close(wilson_ci95(20, 20), [0.8389, 1.0]),
+            "{:?}",
+            wilson_ci95(20, 20)
+        );
+        assert!(close(wilson_ci95(0, 0), [0.0, 1.0]));
+    }
 
     #[test]
     fn a_row_without_steps_prints_zeros_not_negative_zeros() {

@@ -24,7 +24,7 @@ pub use config::{EpisodeConfig, ExecutorSpec, Method, DEFAULT_INIT_FRAMES};
 pub use episode::{initial_graph, run_loop};
 pub use error::{EvalError, Result, SpaceError};
 pub use eval::{
-    aggregate, configs, log_name, markdown, run_many, table, Percentiles, Row, StageMs,
+    aggregate, configs, log_name, markdown, run_many, table, wilson_ci95, Percentiles, Row, StageMs,
 };
 pub use executor::{Executor, ExecutorInput, Scripted};
 pub use openpi::{

@@ -139,7 +139,8 @@ pub fn contact_sheet_svg(title: &str, frames: &[KeyFrame]) -> Result<String> {
     Ok(svg)
 }
 
-/// Grouped bars: per task, per method, success (solid) over milestone (pale).
+/// Grouped bars: per task, per method, success (solid, with its Wilson 95 % interval as a
+/// whisker) over milestone (pale).
 pub fn success_chart_svg(rows: &[Row]) -> String {
     let tasks: Vec<&str> = {
         let mut t: Vec<&str> = rows.iter().map(|r| r.task.as_str()).collect();
@@ -152,7 +153,7 @@ pub fn success_chart_svg(rows: &[Row]) -> String {
     let group = bar * methods.len() as f32 + gap;
     let width = 80.0 + group * tasks.len() as f32 + 140.0;
     let mut svg = format!(
-        r##"<svg xmlns="http://www.w3.org/2000/svg" width="{width:.0}" height="330" font-family="sans-serif"><rect width="100%" height="100%" fill="#fff"/><text x="20" y="24" font-size="16" font-weight="bold">Success (solid) and milestone (pale) rate by method</text>"##
+        r##"<svg xmlns="http://www.w3.org/2000/svg" width="{width:.0}" height="330" font-family="sans-serif"><rect width="100%" height="100%" fill="#fff"/><text x="20" y="24" font-size="16" font-weight="bold">Success (solid, 95 % CI) and milestone (pale) by method</text>"##
     );
     for pct in [0, 25, 50, 75, 100] {
         let y = 40.0 + plot_h * (1.0 - pct as f32 / 100.0);
@@ -178,6 +179,16 @@ pub fn success_chart_svg(rows: &[Row]) -> String {
                 x + 0.5 * (bar - 4.0),
                 36.0 + plot_h - h_s,
                 100.0 * row.success_rate
+            ));
+            // The success rate's Wilson 95 % interval as a whisker.
+            let [low, high] = row.success_ci95.map(|v| 40.0 + plot_h * (1.0 - v as f32));
+            let cx = x + 0.5 * (bar - 4.0);
+            svg.push_str(&format!(
+                r##"<path d="M{:.1} {high:.1}H{:.1}M{cx:.1} {high:.1}V{low:.1}M{:.1} {low:.1}H{:.1}" stroke="#333" stroke-width="1.2" fill="none"/>"##,
+                cx - 4.0,
+                cx + 4.0,
+                cx - 4.0,
+                cx + 4.0
             ));
         }
         svg.push_str(&format!(
