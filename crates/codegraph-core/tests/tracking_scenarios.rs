@@ -24,6 +24,14 @@ struct Scenario {
     steps: Vec<Step>,
 }
 
+impl Scenario {
+    /// The tracker's views and configuration for this scenario.
+    fn tracker_setup(&self) -> (Vec<ViewId>, TrackerConfig) {
+        let views = self.views.iter().map(|v| ViewId::new(v.as_str())).collect();
+        (views, self.config.clone().unwrap_or_default())
+    }
+}
+
 #[derive(Deserialize)]
 struct Step {
     #[serde(default)]
@@ -221,12 +229,7 @@ fn run(path: &Path) -> Vec<String> {
     let scenario: Scenario = serde_json::from_str(&text).unwrap_or_else(|e| panic!("{name}: {e}"));
     assert!(!scenario.description.is_empty());
     let relevant = |d: &Detection| scenario.relevant.contains(&d.label);
-    let views: Vec<ViewId> = scenario
-        .views
-        .iter()
-        .map(|v| ViewId::new(v.as_str()))
-        .collect();
-    let config = scenario.config.clone().unwrap_or_default();
+    let (views, config) = scenario.tracker_setup();
     let mut problems = Vec::new();
     let mut tracker = None;
     for (i, step) in scenario.steps.iter().enumerate() {
@@ -294,12 +297,7 @@ fn a_tracker_thawed_after_every_step_continues_exactly() {
         let scenario: Scenario =
             serde_json::from_str(&std::fs::read_to_string(path).unwrap()).unwrap();
         let relevant = |d: &Detection| scenario.relevant.contains(&d.label);
-        let views: Vec<ViewId> = scenario
-            .views
-            .iter()
-            .map(|v| ViewId::new(v.as_str()))
-            .collect();
-        let config = scenario.config.clone().unwrap_or_default();
+        let (views, config) = scenario.tracker_setup();
         let mut pair: Option<(GraphTracker, GraphTracker)> = None;
         for (i, step) in scenario.steps.iter().enumerate() {
             let obs = observation(&scenario, step);

@@ -7,15 +7,15 @@
 #![allow(missing_docs)]
 
 use codegraph_policy::{
-    decode, encode, ClientConfig, CodecLimits, PolicyClient, Proxy, ServerHandle, Transform, Value,
+    decode, encode, ClientConfig, CodecLimits, PolicyClient, ServerHandle, Value,
 };
-use codegraph_serve::{StateDirConfig, ENTRY_KEY, EPISODE_KEY};
+use codegraph_serve::{StateDirConfig, EPISODE_KEY};
 use std::sync::OnceLock;
 
 #[path = "support/mod.rs"]
 mod support;
 
-use support::{request, serve, spawn, Fixed};
+use support::{request, serve, upstream_and_proxy};
 
 fn main() {
     divan::main();
@@ -67,17 +67,7 @@ fn decode_request(bencher: divan::Bencher) {
 /// The upstream and the proxy in front of it, started once.
 fn servers() -> &'static (ServerHandle, ServerHandle) {
     static SERVERS: OnceLock<(ServerHandle, ServerHandle)> = OnceLock::new();
-    SERVERS.get_or_init(|| {
-        let upstream = spawn(Fixed);
-        let serve = serve();
-        let proxy = spawn(Proxy::new(
-            upstream.url(),
-            ClientConfig::default(),
-            ENTRY_KEY,
-            Box::new(move || Box::new(serve.transform()) as Box<dyn Transform>),
-        ));
-        (upstream, proxy)
-    })
+    SERVERS.get_or_init(upstream_and_proxy)
 }
 
 #[divan::bench]

@@ -11,10 +11,10 @@
 #[path = "support/mod.rs"]
 mod support;
 
-use support::{request, serve, spawn, Fixed};
+use support::{request, upstream_and_proxy};
 
-use codegraph_policy::{ClientConfig, PolicyClient, Proxy, Transform, Value};
-use codegraph_serve::{ENTRY_KEY, EPISODE_KEY};
+use codegraph_policy::{ClientConfig, PolicyClient, Value};
+use codegraph_serve::EPISODE_KEY;
 use std::time::Instant;
 
 /// `clients` closed-loop clients, `per_client` requests each after a warm-up; latencies, ms.
@@ -53,14 +53,7 @@ fn percentile(sorted: &[f64], p: f64) -> f64 {
 fn main() {
     // `cargo test --benches` runs this with `--bench` absent: keep that run short.
     let quick = !std::env::args().any(|a| a == "--bench");
-    let upstream = spawn(Fixed);
-    let serve = serve();
-    let proxy = spawn(Proxy::new(
-        upstream.url(),
-        ClientConfig::default(),
-        ENTRY_KEY,
-        Box::new(move || Box::new(serve.transform()) as Box<dyn Transform>),
-    ));
+    let (upstream, proxy) = upstream_and_proxy();
     println!("| clients | requests | direct p50 / p99 ms | through serve p50 / p99 ms | serve adds p50 / p99 ms |");
     println!("|---|---|---|---|---|");
     for clients in [1, 8] {

@@ -27,6 +27,8 @@ struct Loop {
     views: Vec<ViewId>,
     robot_masks: Vec<Mask>,
     frames: Vec<Frame>,
+    /// The gripper state when `frames` were rendered.
+    gripper_closed: bool,
 }
 
 impl Loop {
@@ -44,25 +46,27 @@ impl Loop {
             views: VIEWS.iter().map(|v| ViewId::new(*v)).collect(),
             robot_masks: Vec::new(),
             frames: Vec::new(),
+            gripper_closed: false,
             sim,
         })
     }
 
-    /// `G_0`, confirmed over `frames` frames of the still scene: the first is step 0's (its
-    /// images and robot masks stay for the step-0 prompt), the others are segmented with
-    /// their own noise.
+    /// `G_0`, confirmed over `frames` frames of the still scene: rendered once, segmented
+    /// once per frame with that frame's own noise; the step-0 segmentation (its robot masks
+    /// serve the step-0 prompt) is the first frame.
     ///
     /// Returns the tracker and the perception, render and graph times (all frames).
     fn initial_tracker(&mut self, frames: usize) -> Result<(GraphTracker, [u64; 3])> {
-        let (mut perception_us, mut render_us) = (0, 0);
+        let render_us = self.render();
+        let mut perception_us = 0;
         let mut extra = Vec::new();
         for i in 1..frames.max(1) {
-            let (obs, p_us, r_us) = self.perceive(INIT_FRAME_STEP_BASE + i as u64)?;
+            let (obs, us) = self.segment(INIT_FRAME_STEP_BASE + i as u64)?;
             extra.push(obs);
-            (perception_us, render_us) = (perception_us + p_us, render_us + r_us);
+            perception_us += us;
         }
-        let (obs, p_us, r_us) = self.perceive(0)?;
-        (perception_us, render_us) = (perception_us + p_us, render_us + r_us);
+        let (obs, us) = self.segment(0)?;
+        perception_us += us;
         let mut all = vec![obs];
         all.extend(extra);
         let started = Instant::now();
@@ -86,29 +90,40 @@ impl Loop {
             TrackerConfig::default(),
         )?)
     }
+
     /// Renders and segments both views; returns the observation, perception and render time.
     fn perceive(&mut self, step: u64) -> Result<(Observation, u64, u64)> {
+        let render_us = self.render();
+        let (obs, perception_us) = self.segment(step)?;
+        Ok((obs, perception_us, render_us))
+    }
+
+    /// Renders both views into `frames`; returns the render time.
+    fn render(&mut self) -> u64 {
         let started = Instant::now();
         let obs = self.sim.observe();
-        let sim_us = elapsed_us(started);
+        self.gripper_closed = obs.proprio.gripper_closed;
+        self.frames = vec![obs.shoulder, obs.wrist];
+        elapsed_us(started)
+    }
+
+    /// Segments the rendered `frames` (noise seeded by `step`); returns the observation and
+    /// the perception time.
+    fn segment(&mut self, step: u64) -> Result<(Observation, u64)> {
         let started = Instant::now();
         let mut views: Vec<ViewDetections> = Vec::new();
         self.robot_masks.clear();
-        self.frames = vec![obs.shoulder, obs.wrist];
         for (view, frame) in self.views.iter().zip(&self.frames) {
             let input = GroundTruthSegmenter::input(view, frame, step)?;
             let Segmented { detections, robot } = self.segmenter.segment(&input)?;
             views.push(detections);
             self.robot_masks.push(robot);
         }
-        Ok((
-            Observation {
-                views,
-                gripper_closed: obs.proprio.gripper_closed,
-            },
-            elapsed_us(started),
-            sim_us,
-        ))
+        let obs = Observation {
+            views,
+            gripper_closed: self.gripper_closed,
+        };
+        Ok((obs, elapsed_us(started)))
     }
 
     /// The executor's view of `frame`: masked to the relevant objects' masks in `G_t`.

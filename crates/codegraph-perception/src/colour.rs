@@ -14,7 +14,11 @@
 
 use codegraph_core::{ImageRef, Mask};
 
-/// The named colours and their reference sRGB values.
+/// The named colours and their reference sRGB values. The references of the eight colours
+/// the simulator paints (black, white, red, orange, yellow, green, blue, pink) are its own
+/// object colours, so the simulator test checks tolerance to shading, not naming accuracy on
+/// real objects: with CSS's named colours as references instead, 333 of the 429 shaded
+/// objects it checks are named right (saturated red reads as brown).
 pub const PALETTE: [(&str, [u8; 3]); 12] = [
     ("black", [25, 25, 28]),
     ("gray", [128, 128, 128]),
@@ -53,13 +57,20 @@ pub struct ColourEstimate {
     pub lab: [f32; 3],
 }
 
-fn linear(c: u8) -> f32 {
+/// The sRGB transfer function undone, for one 8-bit channel.
+fn linear_of(c: u8) -> f32 {
     let c = f32::from(c) / 255.0;
     if c <= 0.040_45 {
         c / 12.92
     } else {
         ((c + 0.055) / 1.055).powf(2.4)
     }
+}
+
+/// [`linear_of`] by table: every detection of every step reads thousands of pixels.
+fn linear(c: u8) -> f32 {
+    static TABLE: std::sync::OnceLock<[f32; 256]> = std::sync::OnceLock::new();
+    TABLE.get_or_init(|| std::array::from_fn(|i| linear_of(i as u8)))[usize::from(c)]
 }
 
 /// CIELAB (D65) of a linear-light RGB colour.
@@ -150,9 +161,14 @@ pub fn colour_of(image: ImageRef<'_>, mask: &Mask) -> Option<ColourEstimate> {
     if pixels.len() < MIN_PIXELS {
         return None;
     }
-    pixels.sort_by(|a, b| a.1.total_cmp(&b.1));
+    // The 60th-95th percentile band by luminance, by two selections instead of a sort.
     let n = pixels.len();
-    let band = &pixels[n * 60 / 100..(n * 95 / 100).max(n * 60 / 100 + 1)];
+    let (lo, hi) = (n * 60 / 100, (n * 95 / 100).max(n * 60 / 100 + 1));
+    let by_luminance = |a: &([f32; 3], f32), b: &([f32; 3], f32)| a.1.total_cmp(&b.1);
+    pixels.select_nth_unstable_by(hi - 1, by_luminance);
+    let below_hi = &mut pixels[..hi];
+    below_hi.select_nth_unstable_by(lo, by_luminance);
+    let band = &below_hi[lo..];
     let mut mean = [0f32; 3];
     for (rgb, _) in band {
         for (m, v) in mean.iter_mut().zip(rgb) {

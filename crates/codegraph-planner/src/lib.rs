@@ -20,7 +20,8 @@ pub use error::{PlannerError, Result};
 pub use llm::{Chat, Endpoint, HttpChat, Message, API_KEY_ENV, BASE_URL_ENV};
 pub use runtime::{graph_api_doc, GoalCheck, PlanStep, Planner, PlannerLimits, PRELUDE};
 pub use session::{
-    fingerprint, PlannerBackend, PlannerSession, PlannerSnapshot, PolicyStep, SNAPSHOT_SCHEMA,
+    fingerprint, write_atomically, PlannerBackend, PlannerSession, PlannerSnapshot, PolicyStep,
+    SNAPSHOT_SCHEMA,
 };
 pub use synth::{cache_key, extract_code, prompt, synthesize, SynthOutcome, SynthRequest};
 pub use verify::{verify, Check, Goal, VerifyReport};

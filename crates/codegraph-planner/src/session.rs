@@ -122,16 +122,28 @@ impl PlannerSnapshot {
             reason,
         };
         let text = serde_json::to_string_pretty(self).map_err(|e| err(e.to_string()))?;
-        let tmp = path.with_extension("tmp");
-        let write = || -> std::io::Result<()> {
-            use std::io::Write;
-            let mut f = std::fs::File::create(&tmp)?;
-            f.write_all(text.as_bytes())?;
-            f.sync_all()?;
-            std::fs::rename(&tmp, path)
-        };
-        write().map_err(|e| err(e.to_string()))
+        write_atomically(path, text.as_bytes()).map_err(|e| err(e.to_string()))
     }
+}
+
+/// Writes `bytes` to `path` so that a reader (or a process killed midway) sees the old file or
+/// the new one, never half: a temporary file beside it (`PATH.tmp`), synced, then renamed over.
+/// The temporary file is removed if any step fails. (Planner snapshots and serve's task states
+/// are written this way.)
+pub fn write_atomically(path: &Path, bytes: &[u8]) -> std::io::Result<()> {
+    use std::io::Write;
+    let mut tmp = path.as_os_str().to_owned();
+    tmp.push(".tmp");
+    let tmp = PathBuf::from(tmp);
+    let write = || -> std::io::Result<()> {
+        let mut f = std::fs::File::create(&tmp)?;
+        f.write_all(bytes)?;
+        f.sync_all()?;
+        std::fs::rename(&tmp, path)
+    };
+    write().inspect_err(|_| {
+        let _ = std::fs::remove_file(&tmp);
+    })
 }
 
 /// A planner plus its persisted state.

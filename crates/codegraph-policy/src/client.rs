@@ -4,16 +4,16 @@
 
 use crate::codec::{CodecError, CodecLimits, NdArray, Value};
 use crate::decode::decode_shared;
-use tungstenite::protocol::frame::coding::{Data, OpCode};
-use tungstenite::protocol::frame::Frame;
-use tungstenite::Bytes;
-
-/// Largest websocket frame the client sends; longer messages are fragmented.
-pub const MAX_FRAME_BYTES: usize = 1 << 20;
 use std::net::TcpStream;
 use std::time::{Duration, Instant};
 use thiserror::Error;
+use tungstenite::protocol::frame::coding::{Data, OpCode};
+use tungstenite::protocol::frame::Frame;
+use tungstenite::Bytes;
 use tungstenite::{Message, WebSocket};
+
+/// Largest websocket frame the client sends; longer messages are fragmented.
+pub const MAX_FRAME_BYTES: usize = 1 << 20;
 
 /// What can go wrong talking to a policy server.
 #[derive(Debug, Error)]

@@ -12,7 +12,6 @@ use crate::encode::encode;
 use crate::http::{authorized, http_reply, route, Route};
 use crate::reception::{Reception, Refusal, Ticket};
 use std::collections::VecDeque;
-use std::io::Write;
 use std::net::{SocketAddr, TcpListener, TcpStream, ToSocketAddrs};
 use std::sync::atomic::{AtomicBool, AtomicUsize, Ordering};
 use std::sync::{mpsc, Arc};
@@ -253,15 +252,11 @@ impl Server {
 }
 
 /// Answers a connection from an address at its cap (without reading its request) and closes.
-fn refuse(mut stream: &TcpStream, cap: usize) {
-    let body = format!("too many connections from your address (at most {cap})\n");
+/// This runs on the accept loop, so a client that does not read cannot hold it up.
+fn refuse(stream: &TcpStream, cap: usize) {
     let _ = stream.set_write_timeout(Some(Duration::from_millis(200)));
-    let _ = write!(
-        stream,
-        "HTTP/1.1 429 Too Many Requests\r\nContent-Type: text/plain\r\nContent-Length: {}\r\nConnection: close\r\n\r\n{body}",
-        body.len()
-    );
-    let _ = stream.shutdown(std::net::Shutdown::Write);
+    let body = format!("too many connections from your address (at most {cap})\n");
+    http_reply(stream, 0, "429 Too Many Requests", &body);
 }
 
 /// Releases a client slot when the connection ends, however it ends.

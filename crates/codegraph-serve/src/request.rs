@@ -144,31 +144,29 @@ pub fn segment_view(
     );
     let (width, height) = (image.width(), image.height());
     let ids = match seg.get("ids") {
-        Some(Value::NdArray(a)) if a.shape == [height as usize, width as usize] => match a.dtype {
-            DType::U8 | DType::I32 | DType::I64 => {
-                let ids = match a.dtype {
-                    DType::U8 => IdBuffer::U8(&a.data),
-                    DType::I32 => IdBuffer::I32Le(&a.data),
-                    _ => IdBuffer::I64Le(&a.data),
-                };
-                if let Some((i, id)) = ids.first_invalid() {
-                    return Err(invalid(
-                        format!("{path}.ids"),
-                        format!("instance id {id} at pixel {i} (ids are 0..=4294967295)"),
+        Some(Value::NdArray(a)) if a.shape == [height as usize, width as usize] => {
+            let ids = match a.dtype {
+                DType::U8 => IdBuffer::U8(&a.data),
+                DType::I32 => IdBuffer::I32Le(&a.data),
+                DType::I64 => IdBuffer::I64Le(&a.data),
+                other => {
+                    return Err(wrong(
+                        &format!("{path}.ids"),
+                        "an integer array",
+                        other.numpy_str(),
                     )
-                    .into());
+                    .into())
                 }
-                ids
-            }
-            other => {
-                return Err(wrong(
-                    &format!("{path}.ids"),
-                    "an integer array",
-                    other.numpy_str(),
+            };
+            if let Some((i, id)) = ids.first_invalid() {
+                return Err(invalid(
+                    format!("{path}.ids"),
+                    format!("instance id {id} at pixel {i} (ids are 0..=4294967295)"),
                 )
-                .into())
+                .into());
             }
-        },
+            ids
+        }
         Some(Value::NdArray(a)) => {
             return Err(invalid(
                 format!("{path}.ids"),

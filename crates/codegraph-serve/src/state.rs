@@ -6,7 +6,8 @@
 //!
 //! Bounds: a file older than `ttl` is never resumed and is deleted (at startup and when met);
 //! when the directory's task files exceed `max_bytes`, the oldest others are deleted. A task
-//! that the planner finished is deleted at once.
+//! that the planner finished is deleted at once. A state that cannot be resumed (unreadable,
+//! or written by another planner) is not deleted but renamed to `...json.rejected`.
 
 use crate::error::{Result, ServeError};
 use codegraph_core::{fnv1a64, ObjectId, TrackerState};
@@ -123,18 +124,8 @@ impl StateStore {
         let path = self.path_for(&task.instruction, &task.episode);
         let text = serde_json::to_vec(task)
             .map_err(|e| state_error(&path, &format!("cannot encode: {e}")))?;
-        let tmp = path.with_extension("json.tmp");
-        let write = || -> std::io::Result<()> {
-            use std::io::Write;
-            let mut f = std::fs::File::create(&tmp)?;
-            f.write_all(&text)?;
-            f.sync_data()?;
-            std::fs::rename(&tmp, &path)
-        };
-        if let Err(e) = write() {
-            let _ = std::fs::remove_file(&tmp);
-            return Err(state_error(&path, &e.to_string()));
-        }
+        codegraph_planner::write_atomically(&path, &text)
+            .map_err(|e| state_error(&path, &e.to_string()))?;
         self.files
             .lock()
             .unwrap_or_else(PoisonError::into_inner)
@@ -157,11 +148,8 @@ impl StateStore {
         let task: TaskFile = match serde_json::from_slice(&text) {
             Ok(t) => t,
             Err(e) => {
-                tracing::warn!(
-                    "the task state {} is unreadable ({e}); starting the task over",
-                    path.display()
-                );
-                self.delete(&path);
+                tracing::warn!("the task state {} is unreadable ({e})", path.display());
+                self.set_aside(&path);
                 return None;
             }
         };
@@ -187,6 +175,30 @@ impl StateStore {
     pub(crate) fn remove(&self, instruction: &str, episode: &serde_json::Value) {
         let path = self.path_for(instruction, episode);
         self.delete(&path);
+    }
+
+    /// Keeps a task's state that cannot be resumed (damaged, or of another planner) as
+    /// `task-<hash>.json.rejected` for the operator, out of the way of the task that starts
+    /// over (one per task; a later rejection replaces it).
+    pub(crate) fn reject(&self, instruction: &str, episode: &serde_json::Value) {
+        let path = self.path_for(instruction, episode);
+        self.set_aside(&path);
+    }
+
+    fn set_aside(&self, path: &Path) {
+        let mut aside = path.as_os_str().to_owned();
+        aside.push(".rejected");
+        match std::fs::rename(path, &aside) {
+            Ok(()) => tracing::warn!(
+                "kept it as {}; the task starts over",
+                Path::new(&aside).display()
+            ),
+            Err(e) => tracing::warn!("cannot set {} aside: {e}", path.display()),
+        }
+        self.files
+            .lock()
+            .unwrap_or_else(PoisonError::into_inner)
+            .remove(path);
     }
 
     fn delete(&self, path: &Path) {

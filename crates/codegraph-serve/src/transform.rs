@@ -160,7 +160,7 @@ impl CodeGraphServe {
 
     /// The task `episode` of `instruction` from the state directory, if it was saved there.
     /// A state that cannot be resumed (damaged, or written for another planner than the one
-    /// configured now) is logged and the task starts over.
+    /// configured now) is logged and set aside, and the task starts over.
     fn thaw(&self, instruction: &str, episode: &Value) -> Option<Task> {
         let store = self.state.as_ref()?;
         let id = episode_json(episode)?;
@@ -168,10 +168,8 @@ impl CodeGraphServe {
         match self.resume(file, episode) {
             Ok(task) => Some(task),
             Err(e) => {
-                tracing::warn!(
-                    "cannot resume task {instruction:?} (episode {id}): {e}; starting over"
-                );
-                store.remove(instruction, &id);
+                tracing::warn!("cannot resume task {instruction:?} (episode {id}): {e}");
+                store.reject(instruction, &id);
                 None
             }
         }
@@ -187,13 +185,8 @@ impl CodeGraphServe {
             }
             file.planner_source
         } else {
-            let (_, current) = self.planner_for(&file.instruction, tracker.graph())?;
-            if current != file.planner_source {
-                return Err(ServeError::Invalid(
-                    "it was planned by another planner than the one configured now".into(),
-                ));
-            }
-            current
+            // The configured planner; `PlannerSession::resume` refuses a snapshot of another.
+            self.planner_for(&file.instruction, tracker.graph())?.1
         };
         let config = &self.config;
         let backend = PlannerBackend::start(

@@ -99,7 +99,7 @@ impl Segmenter for GroundTruthSegmenter {
         let ids = match given.ids {
             IdBuffer::U32(ids) => ids,
             other => {
-                owned = other.to_vec();
+                owned = other.ids().collect::<Vec<u32>>();
                 &owned
             }
         };

@@ -1,5 +1,7 @@
 //! Colour names from rendered pixels (perception's `colour_of`) against the simulator's own
-//! object colours, on shaded renders of every task with clutter, in both views.
+//! object colours, on shaded renders of every task with clutter, in both views. The palette's
+//! references for these colours are the simulator's own (see `codegraph_perception::PALETTE`),
+//! so this checks tolerance to shading and highlights, not naming accuracy on real objects.
 
 use codegraph_core::Mask;
 use codegraph_perception::colour_of;

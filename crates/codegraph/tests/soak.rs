@@ -424,6 +424,10 @@ fn serve_survives_upstream_faults_and_hostile_clients() {
     assert!(ready.starts_with("HTTP/1.1 200 OK"), "{ready}");
     assert_eq!(free_slots, MAX_CLIENTS, "a slot leaked");
     assert!(
+        peak_kib > 0,
+        "serve's peak RSS could not be read from /proc/{pid}/status, so its bound is unchecked"
+    );
+    assert!(
         peak_kib / 1024 < RSS_BOUND_MIB,
         "peak RSS {} MiB over the bound",
         peak_kib / 1024

@@ -286,7 +286,7 @@ impl SemanticGraph {
 
     /// Removes a node with every edge that names it (and `holding`, if it is held).
     pub fn remove_node(&mut self, id: &str) -> Option<Node> {
-        let at = self.nodes.iter().position(|n| n.id.as_str() == id)?;
+        let at = self.position(id)?;
         let node = self.nodes.remove(at);
         self.edges.retain(|e| e.src != node.id && e.dst != node.id);
         if self.robot.holding.as_ref() == Some(&node.id) {

@@ -138,28 +138,7 @@ impl Mask {
         wanted: &[u32],
     ) -> Result<BTreeMap<u32, Mask>> {
         check_buffer(ids.len(), width, height)?;
-        match ids {
-            IdBuffer::U32(v) => split_listed(v.iter().copied(), width, height, wanted),
-            IdBuffer::U8(v) => split_listed(v.iter().map(|&b| u32::from(b)), width, height, wanted),
-            IdBuffer::I32Le(v) => split_listed(
-                v.chunks_exact(4).map(|c| {
-                    u32::try_from(i32::from_le_bytes([c[0], c[1], c[2], c[3]])).unwrap_or(0)
-                }),
-                width,
-                height,
-                wanted,
-            ),
-            IdBuffer::I64Le(v) => split_listed(
-                // Negative or huge ids are no listed id (`IdBuffer::first_invalid` finds them).
-                v.chunks_exact(8).map(|c| {
-                    let id = i64::from_le_bytes([c[0], c[1], c[2], c[3], c[4], c[5], c[6], c[7]]);
-                    u32::try_from(id).unwrap_or(0)
-                }),
-                width,
-                height,
-                wanted,
-            ),
-        }
+        split_listed(ids.ids(), width, height, wanted)
     }
 
     /// Writes `id` into a row-major instance-id buffer wherever the mask is set.
@@ -287,45 +266,39 @@ impl IdBuffer<'_> {
         }
     }
 
-    /// The ids as `u32`s (invalid ones, see [`IdBuffer::first_invalid`], read as 0).
-    pub fn to_vec(&self) -> Vec<u32> {
-        match self {
-            Self::U32(v) => v.to_vec(),
-            Self::U8(v) => v.iter().map(|&b| u32::from(b)).collect(),
-            Self::I32Le(v) => v
-                .chunks_exact(4)
-                .map(|c| u32::try_from(i32::from_le_bytes([c[0], c[1], c[2], c[3]])).unwrap_or(0))
-                .collect(),
-            Self::I64Le(v) => v
-                .chunks_exact(8)
-                .map(|c| {
-                    let id = i64::from_le_bytes([c[0], c[1], c[2], c[3], c[4], c[5], c[6], c[7]]);
-                    u32::try_from(id).unwrap_or(0)
-                })
-                .collect(),
-        }
-    }
-
     /// Whether it has no pixels.
     pub fn is_empty(&self) -> bool {
         self.len() == 0
     }
 
+    /// The ids as stored, signed (so a negative one stays visible), in pixel order.
+    fn raw(&self) -> impl Iterator<Item = i64> + '_ {
+        let (words, bytes, width): (&[u32], &[u8], usize) = match *self {
+            Self::U32(v) => (v, &[], 1),
+            Self::U8(v) => (&[], v, 1),
+            Self::I32Le(v) => (&[], v, 4),
+            Self::I64Le(v) => (&[], v, 8),
+        };
+        // `chunks_exact` yields only whole chunks, so the indexing below cannot fail.
+        let from_bytes = bytes.chunks_exact(width).map(|c| match c.len() {
+            1 => i64::from(c[0]),
+            4 => i64::from(i32::from_le_bytes([c[0], c[1], c[2], c[3]])),
+            _ => i64::from_le_bytes([c[0], c[1], c[2], c[3], c[4], c[5], c[6], c[7]]),
+        });
+        words.iter().map(|&w| i64::from(w)).chain(from_bytes)
+    }
+
+    /// The ids as `u32`s, in pixel order; an invalid one (see [`IdBuffer::first_invalid`])
+    /// reads as 0, background.
+    pub fn ids(&self) -> impl Iterator<Item = u32> + '_ {
+        self.raw().map(|id| u32::try_from(id).unwrap_or(0))
+    }
+
     /// The first pixel whose id is not a valid id (negative, or past `u32`), and that id.
     pub fn first_invalid(&self) -> Option<(usize, i64)> {
-        match self {
-            Self::U32(_) | Self::U8(_) => None,
-            Self::I32Le(v) => v
-                .chunks_exact(4)
-                .map(|c| i64::from(i32::from_le_bytes([c[0], c[1], c[2], c[3]])))
-                .enumerate()
-                .find(|(_, id)| *id < 0),
-            Self::I64Le(v) => v
-                .chunks_exact(8)
-                .map(|c| i64::from_le_bytes([c[0], c[1], c[2], c[3], c[4], c[5], c[6], c[7]]))
-                .enumerate()
-                .find(|(_, id)| u32::try_from(*id).is_err()),
-        }
+        self.raw()
+            .enumerate()
+            .find(|(_, id)| u32::try_from(*id).is_err())
     }
 }
 

@@ -273,3 +273,28 @@ fn translation_moves_and_clips() {
     assert_eq!(t.area(), 50);
     assert_eq!(m.translated(3, 4).translated(-3, -4), m);
 }
+
+#[test]
+fn id_buffers_read_numpy_bytes_in_place() {
+    let i32s: Vec<u8> = [0i32, 7, -3, 7]
+        .iter()
+        .flat_map(|v| v.to_le_bytes())
+        .collect();
+    let i64s: Vec<u8> = [5i64, 1 << 40, 0, 5]
+        .iter()
+        .flat_map(|v| v.to_le_bytes())
+        .collect();
+    let cases = [
+        (IdBuffer::U32(&[0, 7, 9, 7]), vec![0, 7, 9, 7], None),
+        (IdBuffer::U8(&[0, 7, 9, 7]), vec![0, 7, 9, 7], None),
+        (IdBuffer::I32Le(&i32s), vec![0, 7, 0, 7], Some((2, -3))),
+        (IdBuffer::I64Le(&i64s), vec![5, 0, 0, 5], Some((1, 1 << 40))),
+    ];
+    for (buffer, ids, invalid) in cases {
+        assert_eq!(buffer.len(), 4);
+        assert_eq!(buffer.ids().collect::<Vec<_>>(), ids, "{buffer:?}");
+        assert_eq!(buffer.first_invalid(), invalid, "{buffer:?}");
+        let masks = Mask::split_listed_ids(buffer, 2, 2, &[7]).unwrap_or_else(|e| panic!("{e}"));
+        assert_eq!(masks.get(&7).map(Mask::area), ids.contains(&7).then_some(2));
+    }
+}

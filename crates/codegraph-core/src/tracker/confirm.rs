@@ -155,9 +155,9 @@ impl GraphTracker {
 mod tests {
     #![allow(clippy::unwrap_used)]
     use super::*;
-    use crate::association::{Detection, ViewDetections};
+    use crate::association::Detection;
     use crate::graph::Relation;
-    use crate::tracker::tests::boxed;
+    use crate::tracker::tests::{boxed, obs};
     use crate::tracker::AllRelevant;
 
     /// A cube on a plate (side view), plus whatever `extra` says.
@@ -172,14 +172,7 @@ mod tests {
         if phantom {
             detections.push(Detection::new("plate", boxed(120, 100, 30, 6)));
         }
-        Observation {
-            views: vec![ViewDetections {
-                view: ViewId::new("side"),
-                detections,
-                gripper: None,
-            }],
-            gripper_closed: false,
-        }
+        obs(detections)
     }
 
     fn g0(frames: &[Observation]) -> GraphTracker {

@@ -12,7 +12,7 @@ fn views() -> Vec<ViewId> {
     vec![ViewId::new("side"), ViewId::new("top")]
 }
 
-fn obs(detections: Vec<Detection>) -> Observation {
+pub(super) fn obs(detections: Vec<Detection>) -> Observation {
     Observation {
         views: vec![ViewDetections {
             view: ViewId::new("side"),

@@ -2,7 +2,11 @@
 //! trivial upstream.
 
 use codegraph_eval::ground_truth_request;
-use codegraph_policy::{Handler, NdArray, Server, ServerConfig, ServerHandle, Service, Value};
+use codegraph_policy::{
+    ClientConfig, Handler, NdArray, Proxy, Server, ServerConfig, ServerHandle, Service, Transform,
+    Value,
+};
+use codegraph_serve::ENTRY_KEY;
 use codegraph_serve::{CodeGraphServe, PlannerSource, ServeConfig};
 use codegraph_sim::{Sim, SimConfig, TaskKind};
 use std::sync::Arc;
@@ -54,4 +58,17 @@ pub(crate) fn spawn(service: impl Service + 'static) -> ServerHandle {
     Server::bind("127.0.0.1:0", Arc::new(service), config)
         .and_then(Server::spawn)
         .unwrap_or_else(|e| panic!("{e}"))
+}
+
+/// A trivial upstream and the CodeGraph proxy in front of it: `(upstream, proxy)`.
+pub(crate) fn upstream_and_proxy() -> (ServerHandle, ServerHandle) {
+    let upstream = spawn(Fixed);
+    let serve = serve();
+    let proxy = spawn(Proxy::new(
+        upstream.url(),
+        ClientConfig::default(),
+        ENTRY_KEY,
+        Box::new(move || Box::new(serve.transform()) as Box<dyn Transform>),
+    ));
+    (upstream, proxy)
 }
