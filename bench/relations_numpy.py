@@ -125,11 +125,24 @@ class Features:
         return self.area <= cfg["in_max_area_ratio"] * other.hull_area
 
 
+ABSTAIN = "abstain"  # a view's "cannot tell"; None is a no, a number a yes with its score
+
+
+def h_overlap(a, b):
+    return max(0, min(a.bbox[2], b.bbox[2]) - max(a.bbox[0], b.bbox[0])) / max(a.width, 1)
+
+
 def rule_in(a, b, cfg):
-    if not b.container:
+    """Views of unknown orientation (the benchmark scene declares none)."""
+    if not b.container or not a.fits_inside(b, cfg):
         return None
     e = a.enclosure_in(b)
-    return e if e >= cfg["in_min_containment"] and a.fits_inside(b, cfg) else None
+    if e >= cfg["in_min_containment"]:
+        return e
+    maybe = (e >= cfg["abstain_min_overlap"] and a.bbox[3] > b.bbox[1]
+             and a.bbox[3] <= b.bbox[3] + a.tol
+             and h_overlap(a, b) >= cfg["on_min_horizontal_overlap"])
+    return ABSTAIN if maybe else None
 
 
 def rule_on(a, b, cfg):
@@ -138,19 +151,31 @@ def rule_on(a, b, cfg):
     c = a.contact_with(b)
     if c < cfg["on_min_contact"]:
         return None
-    x_overlap = max(0, min(a.bbox[2], b.bbox[2]) - max(a.bbox[0], b.bbox[0]))
-    b_width = b.bbox[2] - b.bbox[0]
-    stacked = (a.centroid[1] < b.centroid[1] and b_width >= cfg["on_min_support_width"] * a.width
-               and a.bbox[3] <= b.bbox[3] + a.tol
-               and x_overlap >= cfg["on_min_horizontal_overlap"] * a.width)
     enclosed = (not b.container and a.enclosure_in(b) >= cfg["in_min_containment"]
                 and a.fits_inside(b, cfg))
-    return c if stacked or enclosed else None
+    b_width = b.bbox[2] - b.bbox[0]
+    above = (a.centroid[1] < b.centroid[1] and b_width >= cfg["on_min_support_width"] * a.width
+             and h_overlap(a, b) >= cfg["on_min_horizontal_overlap"])
+    if not above or a.bbox[3] > b.bbox[3] + a.tol:
+        side = None
+    else:
+        inset = a.bbox[3] - b.bbox[1]
+        if inset < max(cfg["on_min_base_inset"] * a.width, 2 * a.tol):
+            side = ABSTAIN
+        elif inset <= cfg["on_top_region"] * (b.bbox[3] - b.bbox[1]) + a.tol:
+            side = c
+        else:
+            side = None
+    if side is not None and side != ABSTAIN:
+        return side
+    return c if enclosed else side
 
 
 def rule_near(a, b, cfg):
     d = np.hypot(a.centroid[0] - b.centroid[0], a.centroid[1] - b.centroid[1]) / a.diagonal
-    return 1.0 - d / cfg["near_max_distance"] if d <= cfg["near_max_distance"] else None
+    if d <= cfg["near_max_distance"]:
+        return 1.0 - d / cfg["near_max_distance"]
+    return ABSTAIN if d <= cfg["near_max_distance"] * cfg["near_abstain_factor"] else None
 
 
 def rule_holding(band, grasp, a, cfg):
@@ -168,11 +193,17 @@ class Vote:
     def cast(self, s):
         if s is None:
             self.no += 1
+        elif s == ABSTAIN:
+            pass
         else:
             self.yes += 1
             self.total += s
 
     def holds(self):
+        """A strict majority of the views that voted."""
+        return self.yes >= 1 and self.yes > self.no
+
+    def holds_for_gripper(self):
         return self.yes >= 1 and self.yes >= self.no
 
     def score(self):
@@ -203,7 +234,7 @@ def induce(views, gripper_closed, cfg):
 def resolve(votes, holding_votes):
     key = lambda k: (k[0], REL_ORDER[k[1]], k[2])
     evidence = [(k, v) for k, v in sorted(votes.items(), key=lambda kv: key(kv[0])) if v.yes > 0]
-    held = [(v.score(), oid) for oid, v in sorted(holding_votes.items()) if v.holds()]
+    held = [(v.score(), oid) for oid, v in sorted(holding_votes.items()) if v.holds_for_gripper()]
     holding = None
     if held:
         top = max(s for s, _ in held)

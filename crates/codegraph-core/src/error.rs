@@ -101,6 +101,9 @@ pub enum CoreError {
     /// A graph whose contents contradict themselves (derived fields that disagree with the mask...).
     #[error("invalid graph: {0}")]
     InvalidGraph(String),
+    /// A camera or depth image that cannot be used (not a rigid pose, sizes that disagree...).
+    #[error("invalid view geometry: {0}")]
+    InvalidGeometry(String),
     /// A subtask that cannot be a VLA prompt (empty, too long, control characters) or, where
     /// the grammar is required, is not in it.
     #[error("bad subtask {text:?}: {reason}")]

@@ -6,6 +6,7 @@
 
 mod association;
 mod error;
+mod geometry;
 mod graph;
 mod ids;
 mod image;
@@ -17,6 +18,9 @@ mod tracker;
 
 pub use association::{associate_views, AssociationConfig, Cluster, Detection, ViewDetections};
 pub use error::{CoreError, Result};
+pub use geometry::{
+    world_points, CameraIntrinsics, CameraModel, DepthMap, ViewGeometry, MAX_POINTS_PER_MASK,
+};
 pub use graph::{
     relevant_mask, Edge, Grounding, Node, Relation, RobotState, SemanticGraph, GRAPH_SCHEMA,
 };

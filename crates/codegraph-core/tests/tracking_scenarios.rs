@@ -137,6 +137,7 @@ fn observation(s: &Scenario, step: &Step) -> Observation {
                 view: ViewId::new(name.as_str()),
                 detections,
                 gripper,
+                geometry: codegraph_core::ViewGeometry::default(),
             }
         })
         .collect();
@@ -358,6 +359,7 @@ fn a_damaged_frozen_tracker_is_refused() {
                 score: 1.0,
             }],
             gripper: None,
+            geometry: codegraph_core::ViewGeometry::default(),
         }],
         gripper_closed: false,
     };

@@ -178,6 +178,7 @@ impl Segmenter for GivenSegmentation {
                 view: input.view.clone(),
                 detections,
                 gripper: (!gripper.is_empty()).then_some(gripper),
+                geometry: codegraph_core::ViewGeometry::default(),
             },
             robot,
         })

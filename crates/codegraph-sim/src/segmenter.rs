@@ -170,6 +170,7 @@ impl Segmenter for GroundTruthSegmenter {
                 view: input.view.clone(),
                 detections,
                 gripper,
+                geometry: codegraph_core::ViewGeometry::default(),
             },
             robot,
         })

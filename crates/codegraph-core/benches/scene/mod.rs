@@ -136,6 +136,7 @@ impl SceneMasks {
                     })
                     .collect(),
                 gripper: gripper.as_ref(),
+                geometry: None,
             })
             .collect()
     }
@@ -196,6 +197,7 @@ pub fn observation() -> codegraph_core::Observation {
                 view: view.clone(),
                 detections,
                 gripper: gripper.clone(),
+                geometry: codegraph_core::ViewGeometry::default(),
             }
         })
         .collect();

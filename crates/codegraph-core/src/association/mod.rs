@@ -6,6 +6,7 @@
 pub(crate) mod assign;
 
 use crate::error::{CoreError, Result};
+use crate::geometry::ViewGeometry;
 use crate::ids::ViewId;
 use crate::mask::{Mask, MaskSummary};
 use serde::{Deserialize, Serialize};
@@ -48,6 +49,8 @@ pub struct ViewDetections {
     pub detections: Vec<Detection>,
     /// Gripper fingers' mask (for `holding` and for predicting carried objects).
     pub gripper: Option<Mask>,
+    /// Camera, depth and orientation of the view, where known (default: none).
+    pub geometry: ViewGeometry,
 }
 
 impl ViewDetections {
@@ -65,6 +68,7 @@ impl ViewDetections {
                 .map(|(_, d)| d.clone())
                 .collect(),
             gripper: self.gripper.clone(),
+            geometry: self.geometry.clone(),
         }
     }
 }

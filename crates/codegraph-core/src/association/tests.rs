@@ -16,6 +16,7 @@ fn view(name: &str, detections: Vec<Detection>) -> ViewDetections {
         view: ViewId::new(name),
         detections,
         gripper: None,
+        geometry: crate::ViewGeometry::default(),
     }
 }
 

@@ -40,6 +40,9 @@ pub const DEFAULT_CLASS_ALIASES: [(&str, &str); 16] = [
 pub struct RelationConfig {
     /// `near`: centroid distance divided by the image diagonal must be at most this. Default 0.2.
     pub near_max_distance: f32,
+    /// `near`: a view abstains (instead of voting no) up to this multiple of
+    /// `near_max_distance`. Default 1.5.
+    pub near_abstain_factor: f32,
     /// `in`: fraction of the subject's pixels inside the container's mask or its filled convex
     /// hull (so a cube seen through a cup's opening counts). Default 0.8.
     pub in_min_containment: f32,
@@ -57,6 +60,37 @@ pub struct RelationConfig {
     /// `on` (stacked case): the support's width as a fraction of the subject's, at least this
     /// (a cup does not rest on a cube in front of it). Default 0.8.
     pub on_min_support_width: f32,
+    /// `on` (side views): how far the support's visible top edge must lie above the subject's
+    /// bottom edge, as a fraction of the subject's width (at least 2 contact tolerances): the
+    /// support's surface shows behind the subject's base. Less, and the subject may stand
+    /// behind the support, partly hidden by it: the view abstains. Default 0.08.
+    pub on_min_base_inset: f32,
+    /// `on` (side views): the subject's bottom edge must lie in this top fraction of the
+    /// support's visible height (lower, and it stands in front of it). Default 0.9.
+    pub on_top_region: f32,
+    /// `in`, and `on` from above: a view abstains instead of voting no when at least this
+    /// fraction of the subject lies over the container or support without meeting the full
+    /// threshold (contents seen over a rim, an object overhanging an edge). Default 0.3.
+    pub abstain_min_overlap: f32,
+    /// A view whose optical axis is within `acos(top_down_min_cos)` of straight down is
+    /// top-down (used when the view's orientation is not declared but its camera is known).
+    /// Default 0.866 (30 degrees).
+    pub top_down_min_cos: f32,
+    /// 3D (views with depth): the subject's base is its points within this height of its
+    /// lowest point, metres. Default 0.01.
+    pub base_band_m: f32,
+    /// 3D `on`: a base point is supported when the support has a point within
+    /// `xy_tolerance_m` horizontally and this vertically, metres. Default 0.01.
+    pub on_max_gap_m: f32,
+    /// 3D `on`: fraction of the base points that must be supported. Default 0.5.
+    pub on_min_supported: f32,
+    /// 3D: horizontal tolerance for footprints and support lookups, metres. Default 0.01.
+    pub xy_tolerance_m: f32,
+    /// 3D `in`: the subject's points may rise this far above the container's top and still
+    /// count as inside it (a cube sticking out of a bowl), metres. Default 0.03.
+    pub in_max_above_rim_m: f32,
+    /// 3D `near`: horizontal centroid distance at most this, metres. Default 0.15.
+    pub near_max_distance_m: f32,
     /// `holding`: distance in pixels within which an object touches the fingers. Default 3.
     pub holding_tolerance_px: u32,
     /// `holding`: fraction of the object's pixels inside the grasp region (the filled convex hull
@@ -79,12 +113,23 @@ impl Default for RelationConfig {
     fn default() -> Self {
         Self {
             near_max_distance: 0.2,
+            near_abstain_factor: 1.5,
             in_min_containment: 0.8,
             in_max_area_ratio: 0.9,
             contact_tolerance_px: 2,
             on_min_contact: 0.3,
             on_min_horizontal_overlap: 0.5,
             on_min_support_width: 0.8,
+            on_min_base_inset: 0.08,
+            on_top_region: 0.9,
+            abstain_min_overlap: 0.3,
+            top_down_min_cos: 0.866,
+            base_band_m: 0.01,
+            on_max_gap_m: 0.01,
+            on_min_supported: 0.5,
+            xy_tolerance_m: 0.01,
+            in_max_above_rim_m: 0.03,
+            near_max_distance_m: 0.15,
             holding_tolerance_px: 3,
             holding_min_fraction: 0.2,
             container_classes: DEFAULT_CONTAINER_CLASSES.map(String::from).to_vec(),
@@ -103,6 +148,13 @@ impl RelationConfig {
         // (field, value, smallest allowed, largest allowed, whether the smallest is allowed)
         let ranges = [
             ("near_max_distance", self.near_max_distance, 0.0, 2.0, false),
+            (
+                "near_abstain_factor",
+                self.near_abstain_factor,
+                1.0,
+                10.0,
+                true,
+            ),
             (
                 "in_min_containment",
                 self.in_min_containment,
@@ -124,6 +176,34 @@ impl RelationConfig {
                 0.0,
                 1.0,
                 true,
+            ),
+            ("on_min_base_inset", self.on_min_base_inset, 0.0, 10.0, true),
+            ("on_top_region", self.on_top_region, 0.0, 1.0, false),
+            (
+                "abstain_min_overlap",
+                self.abstain_min_overlap,
+                0.0,
+                1.0,
+                true,
+            ),
+            ("top_down_min_cos", self.top_down_min_cos, 0.0, 1.0, false),
+            ("base_band_m", self.base_band_m, 0.0, 1.0, false),
+            ("on_max_gap_m", self.on_max_gap_m, 0.0, 1.0, false),
+            ("on_min_supported", self.on_min_supported, 0.0, 1.0, false),
+            ("xy_tolerance_m", self.xy_tolerance_m, 0.0, 1.0, false),
+            (
+                "in_max_above_rim_m",
+                self.in_max_above_rim_m,
+                0.0,
+                1.0,
+                true,
+            ),
+            (
+                "near_max_distance_m",
+                self.near_max_distance_m,
+                0.0,
+                100.0,
+                false,
             ),
             (
                 "holding_min_fraction",

@@ -2,9 +2,20 @@
 //! the per-view segmentation masks, one function per relation, combined across views.
 //!
 //! **View combination rule.** For every ordered pair and relation, each view that sees *both*
-//! objects votes yes or no; the relation holds when at least one view votes yes and yes-votes are
-//! at least no-votes (a tie holds: one view often cannot see a relation that another shows, e.g.
-//! the inside of a cup). `holding` is voted by the views that have a gripper mask.
+//! objects votes yes, no, or abstains (it cannot tell: the subject may stand behind the
+//! support, contents may show over a rim); the relation holds on a strict majority of the
+//! views that voted, abstentions excluded. Top-down views (declared, or inferred from the
+//! camera pose) vote on containment and overlap only, never on image-up ordering. `holding` is
+//! a robot state, not a pairwise relation: it is voted by the views that have a gripper mask and
+//! holds with at least one yes and no fewer yes than no (a finger often hides the object from
+//! one of them).
+//!
+//! **Depth.** When views carry depth and a camera ([`ViewGeometry`]), each object's masks in
+//! those views become points in the robot frame, fused over the views, and every pair whose
+//! objects both have points is decided once in 3D (`solid.rs`: support surface under the
+//! subject's lowest points, containment in the container's footprint and height range, metric
+//! distance). A 3D decision replaces the pair's 2D votes, except where 3D abstains (the
+//! subject's sides were never seen): there the 2D votes stand.
 //!
 //! **Consistency.** An object rests on or in at most one parent (the best-scoring candidate; `in`
 //! beats `on` for the same pair), two objects never support each other (the weaker direction is
@@ -13,14 +24,16 @@
 
 mod config;
 mod rules;
+mod solid;
 
 pub use config::{RelationConfig, DEFAULT_CLASS_ALIASES, DEFAULT_CONTAINER_CLASSES};
 
 use crate::error::{CoreError, Result};
+use crate::geometry::{world_points, ViewGeometry};
 use crate::graph::{Edge, Relation};
 use crate::ids::{ObjectId, ViewId};
 use crate::mask::Mask;
-use rules::Features;
+use rules::{Features, Orientation, Verdict};
 use std::collections::{BTreeMap, BTreeSet};
 
 /// One object as seen in one view.
@@ -43,6 +56,8 @@ pub struct ViewScene<'a> {
     pub objects: Vec<SceneObject<'a>>,
     /// The gripper fingers' mask in this view, if segmented (fingers only, not the whole arm).
     pub gripper: Option<&'a Mask>,
+    /// Camera, depth and orientation of the view, where known.
+    pub geometry: Option<&'a ViewGeometry>,
 }
 
 /// The vote behind one candidate edge (for logs, reports and debugging thresholds).
@@ -54,6 +69,10 @@ pub struct RelationEvidence {
     pub yes_views: u32,
     /// Views that saw both objects and voted no.
     pub no_views: u32,
+    /// Views that saw both objects and could not tell.
+    pub abstain_views: u32,
+    /// Decided once in 3D from fused depth points (then `yes_views + no_views` is 1).
+    pub in_3d: bool,
     /// Mean rule score over the yes-votes, in `[0, 1]`.
     pub score: f32,
 }
@@ -73,21 +92,30 @@ pub struct SceneRelations {
 struct Vote {
     yes: u32,
     no: u32,
+    abstain: u32,
     score_sum: f32,
+    in_3d: bool,
 }
 
 impl Vote {
-    fn cast(&mut self, score: Option<f32>) {
-        match score {
-            Some(s) => {
+    fn cast(&mut self, verdict: Verdict) {
+        match verdict {
+            Verdict::Yes(s) => {
                 self.yes += 1;
                 self.score_sum += s;
             }
-            None => self.no += 1,
+            Verdict::No => self.no += 1,
+            Verdict::Abstain => self.abstain += 1,
         }
     }
 
+    /// A strict majority of the views that voted.
     fn holds(self) -> bool {
+        self.yes >= 1 && self.yes > self.no
+    }
+
+    /// `holding`'s rule (see the module docs): a tie holds.
+    fn holds_for_gripper(self) -> bool {
         self.yes >= 1 && self.yes >= self.no
     }
 
@@ -128,9 +156,23 @@ impl Ballot {
         (a * self.ids.len() + b) * 3 + r
     }
 
-    fn cast(&mut self, a: usize, rel: Relation, b: usize, score: Option<f32>) {
+    fn cast(&mut self, a: usize, rel: Relation, b: usize, verdict: Verdict) {
         let slot = self.slot(a, rel, b);
-        self.pairs[slot].cast(score);
+        self.pairs[slot].cast(verdict);
+    }
+
+    /// Replaces the pair's votes by one 3D decision, unless 3D abstains.
+    fn decide_in_3d(&mut self, a: usize, rel: Relation, b: usize, verdict: Verdict) {
+        if verdict == Verdict::Abstain {
+            return;
+        }
+        let slot = self.slot(a, rel, b);
+        let mut vote = Vote {
+            in_3d: true,
+            ..Vote::default()
+        };
+        vote.cast(verdict);
+        self.pairs[slot] = vote;
     }
 
     fn vote(&self, edge: &Edge) -> Vote {
@@ -155,20 +197,35 @@ pub fn induce_relations(
         .flat_map(|v| v.objects.iter().map(|o| o.id))
         .collect();
     let mut ballot = Ballot::new(ids.into_iter().cloned().collect());
+    let mut points: Vec<Vec<[f32; 3]>> = vec![Vec::new(); ballot.ids.len()];
+    let mut classes: Vec<&str> = vec![""; ballot.ids.len()];
     for scene in views {
         let features = view_features(scene, config)?;
         let index: Vec<usize> = features
             .iter()
             .map(|f| ballot.ids.binary_search(f.id).unwrap_or_default())
             .collect();
+        let orientation = match scene
+            .geometry
+            .and_then(|g| g.is_top_down(config.top_down_min_cos))
+        {
+            Some(true) => Orientation::TopDown,
+            Some(false) => Orientation::Side,
+            None => Orientation::Unknown,
+        };
         for (i, a) in features.iter().enumerate() {
             for (j, b) in features.iter().enumerate() {
                 if i == j {
                     continue;
                 }
                 let (ia, ib) = (index[i], index[j]);
-                ballot.cast(ia, Relation::In, ib, rules::inside(a, b, config));
-                ballot.cast(ia, Relation::On, ib, rules::on(a, b, config));
+                ballot.cast(
+                    ia,
+                    Relation::In,
+                    ib,
+                    rules::inside(a, b, orientation, config),
+                );
+                ballot.cast(ia, Relation::On, ib, rules::on(a, b, orientation, config));
                 if ia < ib {
                     ballot.cast(ia, Relation::Near, ib, rules::near(a, b, config));
                 }
@@ -177,7 +234,44 @@ pub fn induce_relations(
         if let (true, Some(gripper)) = (gripper_closed, scene.gripper) {
             let region = rules::GripperRegion::new(gripper, config.holding_tolerance_px);
             for (i, object) in features.iter().enumerate() {
-                ballot.holding[index[i]].cast(rules::holding(&region, object, config)?);
+                let verdict = match rules::holding(&region, object, config)? {
+                    Some(score) => Verdict::Yes(score),
+                    None => Verdict::No,
+                };
+                ballot.holding[index[i]].cast(verdict);
+            }
+        }
+        if let Some((camera, depth)) = scene.geometry.and_then(ViewGeometry::camera_and_depth) {
+            for (object, &i) in scene.objects.iter().zip(&index) {
+                points[i].extend(world_points(object.mask, camera, depth)?);
+                classes[i] = object.class;
+            }
+        }
+    }
+    let solids: Vec<Option<solid::Solid>> = points
+        .into_iter()
+        .zip(&classes)
+        .map(|(p, class)| {
+            solid::Solid::new(
+                p,
+                config.is_container(class),
+                config.is_support(class),
+                config,
+            )
+        })
+        .collect();
+    for (a, sa) in solids.iter().enumerate() {
+        for (b, sb) in solids.iter().enumerate() {
+            let (Some(sa), Some(sb)) = (sa, sb) else {
+                continue;
+            };
+            if a == b {
+                continue;
+            }
+            ballot.decide_in_3d(a, Relation::In, b, solid::inside(sa, sb, config));
+            ballot.decide_in_3d(a, Relation::On, b, solid::on(sa, sb, config));
+            if a < b {
+                ballot.decide_in_3d(a, Relation::Near, b, solid::near(sa, sb, config));
             }
         }
     }
@@ -185,6 +279,9 @@ pub fn induce_relations(
 }
 
 fn view_features<'a>(scene: &ViewScene<'a>, config: &RelationConfig) -> Result<Vec<Features<'a>>> {
+    if let (Some(geometry), Some(first)) = (scene.geometry, scene.objects.first()) {
+        geometry.validate(Some(first.mask.size()))?;
+    }
     let mut seen = BTreeSet::new();
     let mut features: Vec<Features<'a>> = Vec::with_capacity(scene.objects.len());
     for object in &scene.objects {
@@ -200,6 +297,7 @@ fn view_features<'a>(scene: &ViewScene<'a>, config: &RelationConfig) -> Result<V
         if let Some(gripper) = scene.gripper {
             gripper.check_same_size(object.mask)?;
         }
+
         let f = Features::new(object, config).ok_or_else(|| {
             CoreError::EmptyMask(format!("object `{}` in view `{}`", object.id, scene.view))
         })?;
@@ -224,6 +322,8 @@ fn resolve(ballot: &Ballot) -> SceneRelations {
                         },
                         yes_views: vote.yes,
                         no_views: vote.no,
+                        abstain_views: vote.abstain,
+                        in_3d: vote.in_3d,
                         score: vote.score(),
                     });
                 }
@@ -234,7 +334,7 @@ fn resolve(ballot: &Ballot) -> SceneRelations {
         .ids
         .iter()
         .zip(&ballot.holding)
-        .filter(|(_, v)| v.holds())
+        .filter(|(_, v)| v.holds_for_gripper())
         .max_by(|(ia, a), (ib, b)| a.score().total_cmp(&b.score()).then_with(|| ib.cmp(ia)))
         .map(|(id, _)| id.clone());
 

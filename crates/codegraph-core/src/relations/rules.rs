@@ -1,10 +1,42 @@
-//! One function per relation, over per-view object features. Each returns `Some(score)` in
-//! `[0, 1]` when the view votes yes, `None` when it votes no.
+//! One function per relation, over per-view object features. Each returns a [`Verdict`]: yes
+//! with a score in `[0, 1]`, no, or abstain when this view cannot tell.
 
 use super::{RelationConfig, SceneObject};
 use crate::error::Result;
 use crate::ids::ObjectId;
 use crate::mask::{Mask, PixelBox, PixelPoint};
+
+/// One view's vote on one candidate relation.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub(super) enum Verdict {
+    /// The view shows it, with the rule's score in `[0, 1]`.
+    Yes(f32),
+    /// The view shows it does not hold.
+    No,
+    /// The view cannot tell (e.g. the subject may stand behind the support); not counted.
+    Abstain,
+}
+
+impl Verdict {
+    fn yes_if(condition: bool, score: f32) -> Self {
+        if condition {
+            Verdict::Yes(score)
+        } else {
+            Verdict::No
+        }
+    }
+}
+
+/// How a view looks at the scene, which decides the rules it may apply.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub(super) enum Orientation {
+    /// Looking down: only containment and overlap, never image-up ordering.
+    TopDown,
+    /// A side or oblique view: "higher in the image" is "above".
+    Side,
+    /// Not known: the side rules, and enclosure by a flat support as in a top-down view.
+    Unknown,
+}
 
 /// What the rules need of one object in one view, computed once per step.
 pub(super) struct Features<'a> {
@@ -70,46 +102,126 @@ impl<'a> Features<'a> {
         (touching as f32 / band as f32).min(1.0)
     }
 
+    /// Overlap of the x-ranges as a fraction of `self`'s width.
+    fn horizontal_overlap(&self, other: &Features<'_>) -> f32 {
+        self.bbox.x_overlap(&other.bbox) as f32 / self.bbox.width().max(1) as f32
+    }
+
     fn fits_inside(&self, container: &Features<'_>, config: &RelationConfig) -> bool {
         self.area as f32 <= config.in_max_area_ratio * container.hull_area as f32
     }
 }
 
 /// `a in b`: `b` is a container class and encloses most of `a` (its mask or its convex hull,
-/// so contents seen through an opening count), and `a` is smaller than `b`'s extent.
-pub(super) fn inside(a: &Features<'_>, b: &Features<'_>, config: &RelationConfig) -> Option<f32> {
+/// so contents seen through an opening count), and `a` is smaller than `b`'s extent. A view
+/// abstains when `a` only partly overlaps `b` but could be inside it: from above, when at least
+/// `abstain_min_overlap` of `a` lies over `b`; from the side, when `a`'s bottom edge is within
+/// `b`'s rows and x-range (contents showing over the rim).
+pub(super) fn inside(
+    a: &Features<'_>,
+    b: &Features<'_>,
+    orientation: Orientation,
+    config: &RelationConfig,
+) -> Verdict {
     if !b.container {
-        return None;
+        return Verdict::No;
     }
     let enclosure = a.enclosure_in(b);
-    (enclosure >= config.in_min_containment && a.fits_inside(b, config)).then_some(enclosure)
+    if !a.fits_inside(b, config) {
+        return Verdict::No;
+    }
+    if enclosure >= config.in_min_containment {
+        return Verdict::Yes(enclosure);
+    }
+    let maybe = match orientation {
+        Orientation::TopDown => enclosure >= config.abstain_min_overlap,
+        Orientation::Side | Orientation::Unknown => {
+            enclosure >= config.abstain_min_overlap
+                && a.bbox.y1 > b.bbox.y0
+                && a.bbox.y1 <= b.bbox.y1 + a.tolerance_px
+                && a.horizontal_overlap(b) >= config.on_min_horizontal_overlap
+        }
+    };
+    if maybe {
+        Verdict::Abstain
+    } else {
+        Verdict::No
+    }
 }
 
-/// `a on b`: the masks touch, and either `a` sits above `b` in the image (centroid higher, bottom
-/// edge not below `b`'s, x-ranges overlapping, `b` about as wide or wider: the side view), or `b` is a non-container support
-/// whose extent encloses `a` (the top-down view of a cube on a plate).
-pub(super) fn on(a: &Features<'_>, b: &Features<'_>, config: &RelationConfig) -> Option<f32> {
+/// `a on b` needs `b` to be a support class and the masks to touch. Then, by view:
+/// - **top-down**: `b` is not a container and encloses `a` (mask or hull); abstain when only
+///   part of `a` (at least `abstain_min_overlap`) lies over `b`; never image-up ordering;
+/// - **side**: evidence of support, not contact alone. `a` is above `b` (centroid higher,
+///   x-ranges overlapping, `b` about as wide or wider) and its bottom edge rests in `b`'s top
+///   region: not below `b`'s visible bottom (else `a` stands in front of `b`), not in the lowest
+///   `1 - on_top_region` of `b`, and inset into `b` by at least `on_min_base_inset` of `a`'s
+///   width, i.e. `b`'s surface shows behind `a`'s base. A bottom edge *at* `b`'s top edge is
+///   what an object standing behind `b`, partly hidden by it, looks like: the view abstains;
+/// - **unknown**: the side rule, or the top-down enclosure of a flat support.
+pub(super) fn on(
+    a: &Features<'_>,
+    b: &Features<'_>,
+    orientation: Orientation,
+    config: &RelationConfig,
+) -> Verdict {
     if !b.support {
-        return None;
+        return Verdict::No;
     }
     let contact = a.contact_with(b);
     if contact < config.on_min_contact {
-        return None;
+        return Verdict::No;
     }
-    let stacked = a.centroid.y < b.centroid.y
-        && b.bbox.width() as f32 >= config.on_min_support_width * a.bbox.width() as f32
-        && a.bbox.y1 <= b.bbox.y1 + a.tolerance_px
-        && a.bbox.x_overlap(&b.bbox) as f32
-            >= config.on_min_horizontal_overlap * a.bbox.width() as f32;
+    let enclosure = a.enclosure_in(b);
     let enclosed =
-        !b.container && a.enclosure_in(b) >= config.in_min_containment && a.fits_inside(b, config);
-    (stacked || enclosed).then_some(contact)
+        !b.container && enclosure >= config.in_min_containment && a.fits_inside(b, config);
+    if orientation == Orientation::TopDown {
+        if enclosed {
+            return Verdict::Yes(contact);
+        }
+        return if !b.container && enclosure >= config.abstain_min_overlap {
+            Verdict::Abstain
+        } else {
+            Verdict::No
+        };
+    }
+    let above = a.centroid.y < b.centroid.y
+        && b.bbox.width() as f32 >= config.on_min_support_width * a.bbox.width() as f32
+        && a.horizontal_overlap(b) >= config.on_min_horizontal_overlap;
+    let side = if !above || a.bbox.y1 > b.bbox.y1 + a.tolerance_px {
+        Verdict::No
+    } else {
+        let inset = a.bbox.y1 as f32 - b.bbox.y0 as f32;
+        let min_inset =
+            (config.on_min_base_inset * a.bbox.width() as f32).max(2.0 * a.tolerance_px as f32);
+        if inset < min_inset {
+            Verdict::Abstain
+        } else {
+            Verdict::yes_if(
+                inset <= config.on_top_region * b.bbox.height() as f32 + a.tolerance_px as f32,
+                contact,
+            )
+        }
+    };
+    match (side, orientation) {
+        (Verdict::Yes(_), _) | (_, Orientation::Side) => side,
+        _ if enclosed => Verdict::Yes(contact),
+        _ => side,
+    }
 }
 
-/// `a near b`: centroid distance over the image diagonal at most `near_max_distance`.
-pub(super) fn near(a: &Features<'_>, b: &Features<'_>, config: &RelationConfig) -> Option<f32> {
+/// `a near b`: centroid distance over the image diagonal at most `near_max_distance`; a view
+/// abstains up to `near_abstain_factor` times that (foreshortening makes image distance a poor
+/// ruler: a pair near in one view may look a little farther in another).
+pub(super) fn near(a: &Features<'_>, b: &Features<'_>, config: &RelationConfig) -> Verdict {
     let distance = a.centroid.distance(&b.centroid) / a.diagonal_px;
-    (distance <= config.near_max_distance).then(|| 1.0 - distance / config.near_max_distance)
+    if distance <= config.near_max_distance {
+        Verdict::Yes(1.0 - distance / config.near_max_distance)
+    } else if distance <= config.near_max_distance * config.near_abstain_factor {
+        Verdict::Abstain
+    } else {
+        Verdict::No
+    }
 }
 
 /// The gripper's grasp region (the filled convex hull of the finger masks) and the band of

@@ -79,9 +79,33 @@ fn induce_with(
                 .map(|(id, class, mask)| SceneObject { id, class, mask })
                 .collect(),
             gripper,
+            geometry: None,
         })
         .collect();
     induce_relations(&scenes, closed, config).unwrap_or_else(|e| panic!("{e}"))
+}
+
+/// Induces over views with per-view geometry (no gripper).
+fn induce_geometry(views: &[(&Painter, Option<&ViewGeometry>)]) -> SceneRelations {
+    let view_ids: Vec<ViewId> = (0..views.len())
+        .map(|i| ViewId::new(format!("view{i}")))
+        .collect();
+    let masks: Vec<_> = views.iter().map(|(p, _)| p.masks()).collect();
+    let scenes: Vec<ViewScene<'_>> = masks
+        .iter()
+        .zip(&view_ids)
+        .zip(views)
+        .map(|((objects, view), (_, geometry))| ViewScene {
+            view,
+            objects: objects
+                .iter()
+                .map(|(id, class, mask)| SceneObject { id, class, mask })
+                .collect(),
+            gripper: None,
+            geometry: *geometry,
+        })
+        .collect();
+    induce_relations(&scenes, false, &RelationConfig::default()).unwrap_or_else(|e| panic!("{e}"))
 }
 
 fn has(rel: &SceneRelations, src: &str, r: Relation, dst: &str) -> bool {
@@ -192,12 +216,16 @@ fn hidden_cube_does_not_vote_and_top_view_decides() {
 
 #[test]
 fn cup_stacked_on_cup() {
+    // Side view of two cylinders: the top cup's elliptic bottom hides the lower cup's rim, whose
+    // ends still show beside it, above the top cup's lowest pixels.
     let mut p = Painter::new();
     let red = p.object("red_cup", "cup");
     let blue = p.object("blue_cup", "cup");
     p.rect(red, 280, 300, 360, 390);
+    p.ellipse(red, 320.0, 390.0, 40.0, 10.0);
     p.ellipse(red, 320.0, 300.0, 40.0, 10.0);
     p.rect(blue, 282, 215, 358, 300);
+    p.ellipse(blue, 320.0, 300.0, 38.0, 10.0);
     p.ellipse(blue, 320.0, 215.0, 38.0, 10.0);
     let rel = induce(&[&p], None, false);
     assert_eq!(
@@ -205,6 +233,97 @@ fn cup_stacked_on_cup() {
         vec![Edge::new("blue_cup", Relation::On, "red_cup")],
         "{rel:#?}"
     );
+}
+
+#[test]
+fn a_box_behind_a_cabinet_is_not_on_it() {
+    // Oblique view: a rack stands behind a wider cabinet; the cabinet's top edge cuts the rack,
+    // so the rack's visible bottom is the cabinet's top. That view abstains; a top-down view
+    // shows them apart and decides.
+    let mut side = Painter::new();
+    let rack = side.object("rack", "rack");
+    let cabinet = side.object("cabinet", "cabinet");
+    side.rect(rack, 300, 100, 360, 260);
+    side.rect(cabinet, 240, 200, 420, 400);
+    let ev = |rel: &SceneRelations| {
+        rel.evidence
+            .iter()
+            .find(|e| e.edge == Edge::new("rack", Relation::On, "cabinet"))
+            .map(|e| (e.yes_views, e.no_views, e.abstain_views))
+    };
+    let alone = induce(&[&side], None, false);
+    assert!(!has(&alone, "rack", Relation::On, "cabinet"), "{alone:#?}");
+    let mut above = Painter::new();
+    let rack = above.object("rack", "rack");
+    let cabinet = above.object("cabinet", "cabinet");
+    above.rect(rack, 300, 60, 360, 100);
+    above.rect(cabinet, 240, 100, 420, 200);
+    let top = ViewGeometry {
+        top_down: Some(true),
+        ..ViewGeometry::default()
+    };
+    let both = induce_geometry(&[(&side, None), (&above, Some(&top))]);
+    assert!(!has(&both, "rack", Relation::On, "cabinet"), "{both:#?}");
+    assert_eq!(ev(&both), None, "no view votes yes");
+    // The same picture with the rack standing on the cabinet's visible top face votes yes.
+    let mut on = Painter::new();
+    let rack = on.object("rack", "rack");
+    let cabinet = on.object("cabinet", "cabinet");
+    on.rect(cabinet, 240, 200, 420, 400);
+    on.rect(rack, 300, 100, 360, 240);
+    let rel = induce(&[&on], None, false);
+    assert!(has(&rel, "rack", Relation::On, "cabinet"), "{rel:#?}");
+}
+
+#[test]
+fn a_can_in_front_of_a_carton_is_not_on_it() {
+    // The can stands on the table in front of the carton: it touches it in the image and is
+    // higher (centroid), but its bottom edge is below the carton's.
+    let mut p = Painter::new();
+    let carton = p.object("carton", "carton");
+    let can = p.object("can", "can");
+    p.rect(carton, 200, 150, 400, 300);
+    p.rect(can, 280, 120, 330, 310);
+    let rel = induce(&[&p], None, false);
+    assert!(!has(&rel, "can", Relation::On, "carton"), "{rel:#?}");
+}
+
+#[test]
+fn top_down_views_never_read_image_up_as_above() {
+    // From above, a plate overlapping a bowl's far side is "higher in the image" and touches
+    // it; read as a side view that is support evidence, from above it is not.
+    let mut p = Painter::new();
+    let bowl = p.object("bowl", "bowl");
+    let plate = p.object("plate", "plate");
+    p.ellipse(bowl, 320.0, 300.0, 60.0, 60.0);
+    p.ellipse(plate, 320.0, 225.0, 52.0, 52.0);
+    let vote = |rel: &SceneRelations| {
+        rel.evidence
+            .iter()
+            .find(|e| e.edge == Edge::new("plate", Relation::On, "bowl"))
+            .map(|e| (e.yes_views, e.no_views, e.abstain_views))
+    };
+    let side = ViewGeometry {
+        top_down: Some(false),
+        ..ViewGeometry::default()
+    };
+    let rel = induce_geometry(&[(&p, Some(&side))]);
+    assert!(has(&rel, "plate", Relation::On, "bowl"), "{rel:#?}");
+    let top = ViewGeometry {
+        top_down: Some(true),
+        ..ViewGeometry::default()
+    };
+    let rel = induce_geometry(&[(&p, Some(&top))]);
+    assert!(!has(&rel, "plate", Relation::On, "bowl"), "{rel:#?}");
+    assert_eq!(vote(&rel), None, "no yes-vote at all");
+    // A cube inside the plate's outline from above is still on it.
+    let mut q = Painter::new();
+    let plate = q.object("plate", "plate");
+    let cube = q.object("cube", "cube");
+    q.ellipse(plate, 320.0, 240.0, 80.0, 80.0);
+    q.rect(cube, 300, 220, 340, 260);
+    let rel = induce_geometry(&[(&q, Some(&top))]);
+    assert!(has(&rel, "cube", Relation::On, "plate"), "{rel:#?}");
 }
 
 #[test]
@@ -261,18 +380,37 @@ fn holding_needs_a_closed_gripper_touching_the_object() {
 }
 
 #[test]
-fn views_vote_and_ties_hold() {
-    // View 0 shows the cube on the plate; view 1 shows them apart: a 1-1 tie holds.
+fn a_strict_majority_of_voting_views_decides() {
+    // View 0 shows the cube on the plate; view 1 shows them apart: a 1-1 tie does not hold.
     let mut apart = Painter::new();
     let plate = apart.object("plate", "plate");
     let cube = apart.object("cube", "cube");
     apart.ellipse(plate, 320.0, 320.0, 90.0, 22.0);
     apart.rect(cube, 40, 100, 70, 130);
     let rel = induce(&[&cube_on_plate_side(), &apart], None, false);
-    assert!(has(&rel, "cube", Relation::On, "plate"));
-    // Two views against one: it does not hold.
-    let rel = induce(&[&cube_on_plate_side(), &apart, &apart], None, false);
     assert!(!has(&rel, "cube", Relation::On, "plate"), "{rel:#?}");
+    let rel = induce(
+        &[&cube_on_plate_side(), &cube_on_plate_side(), &apart],
+        None,
+        false,
+    );
+    assert!(has(&rel, "cube", Relation::On, "plate"), "2 of 3: {rel:#?}");
+    // An abstaining view does not count: yes + abstain holds.
+    let mut behind = Painter::new();
+    let plate = behind.object("plate", "plate");
+    let cube = behind.object("cube", "cube");
+    behind.rect(cube, 305, 260, 335, 300);
+    behind.ellipse(plate, 320.0, 322.0, 90.0, 22.0);
+    let rel = induce(&[&cube_on_plate_side(), &behind], None, false);
+    let ev = rel
+        .evidence
+        .iter()
+        .find(|e| e.edge == Edge::new("cube", Relation::On, "plate"));
+    assert_eq!(
+        ev.map(|e| (e.yes_views, e.no_views, e.abstain_views)),
+        Some((1, 0, 1))
+    );
+    assert!(has(&rel, "cube", Relation::On, "plate"), "{rel:#?}");
 }
 
 #[test]
@@ -298,6 +436,7 @@ fn bad_input_is_a_typed_error() {
                 },
             ],
             gripper: None,
+            geometry: None,
         };
         induce_relations(&[scene], false, &RelationConfig::default())
     };
@@ -326,6 +465,7 @@ fn bad_input_is_a_typed_error() {
             },
         ],
         gripper: None,
+        geometry: None,
     };
     assert!(matches!(
         induce_relations(&[dup], false, &RelationConfig::default()),

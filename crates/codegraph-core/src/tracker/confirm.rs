@@ -160,14 +160,15 @@ mod tests {
     use crate::tracker::tests::{boxed, obs};
     use crate::tracker::AllRelevant;
 
-    /// A cube on a plate (side view), plus whatever `extra` says.
+    /// A cube on a plate (side view: the plate's surface shows behind the cube's base), plus
+    /// whatever the flags say.
     fn frame(cube: bool, plate: bool, phantom: bool) -> Observation {
         let mut detections = Vec::new();
         if cube {
             detections.push(Detection::new("cube", boxed(40, 40, 20, 20)));
         }
         if plate {
-            detections.push(Detection::new("plate", boxed(30, 60, 40, 6)));
+            detections.push(Detection::new("plate", boxed(30, 55, 40, 11)));
         }
         if phantom {
             detections.push(Detection::new("plate", boxed(120, 100, 30, 6)));

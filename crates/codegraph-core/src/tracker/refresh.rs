@@ -130,6 +130,7 @@ pub(super) fn refresh_relations(
                 })
                 .collect(),
             gripper: v.gripper.as_ref(),
+            geometry: Some(&v.geometry),
         })
         .collect();
     let induced = induce_relations(&scenes, gripper_closed, &tracker.config.relations)?;

@@ -18,6 +18,7 @@ pub(super) fn obs(detections: Vec<Detection>) -> Observation {
             view: ViewId::new("side"),
             detections,
             gripper: None,
+            geometry: crate::ViewGeometry::default(),
         }],
         gripper_closed: false,
     }

@@ -1,0 +1,263 @@
+//! Relations decided in 3D, for objects with points from views that have depth and a camera.
+//! Every view's points are fused in the robot (world) frame first, so a pair is decided once,
+//! not voted per view. Heights are world z (up), metres.
+
+use super::rules::Verdict;
+use super::RelationConfig;
+use std::collections::HashMap;
+
+/// Side of the height-map cells used to look up a support's surface, metres.
+const CELL_M: f32 = 0.01;
+/// Fewest points for an object to be judged in 3D (fewer: the 2D rules decide).
+pub(super) const MIN_POINTS: usize = 8;
+
+/// One object's fused points and what the 3D rules need of them.
+pub(super) struct Solid {
+    points: Vec<[f32; 3]>,
+    container: bool,
+    support: bool,
+    /// 5th and 95th percentile of z (robust to stray points).
+    z_lo: f32,
+    z_hi: f32,
+    /// Mean of the base points (those within `base_band_m` of `z_lo`), horizontal.
+    base_xy: [f32; 2],
+    centroid_xy: [f32; 2],
+    /// Counter-clockwise convex hull of the points, horizontal.
+    hull: Vec<[f32; 2]>,
+    hull_area: f32,
+    /// Height-map cell -> (lowest z, highest z) of the points in it.
+    cells: HashMap<(i32, i32), (f32, f32)>,
+}
+
+fn cell_of(x: f32, y: f32) -> (i32, i32) {
+    ((x / CELL_M).floor() as i32, (y / CELL_M).floor() as i32)
+}
+
+impl Solid {
+    /// `None` with fewer than [`MIN_POINTS`] finite points.
+    pub(super) fn new(
+        mut points: Vec<[f32; 3]>,
+        container: bool,
+        support: bool,
+        config: &RelationConfig,
+    ) -> Option<Self> {
+        points.retain(|p| p.iter().all(|v| v.is_finite()));
+        if points.len() < MIN_POINTS {
+            return None;
+        }
+        let mut z: Vec<f32> = points.iter().map(|p| p[2]).collect();
+        z.sort_by(f32::total_cmp);
+        let pick = |q: f32| z[((z.len() - 1) as f32 * q).round() as usize];
+        let (z_lo, z_hi) = (pick(0.05), pick(0.95));
+        let mean = |ps: &mut dyn Iterator<Item = &[f32; 3]>| {
+            let (mut sx, mut sy, mut n) = (0.0f64, 0.0f64, 0usize);
+            for p in ps {
+                sx += f64::from(p[0]);
+                sy += f64::from(p[1]);
+                n += 1;
+            }
+            let n = n.max(1) as f64;
+            [(sx / n) as f32, (sy / n) as f32]
+        };
+        let band = z_lo + config.base_band_m;
+        let base_xy = mean(&mut points.iter().filter(|p| p[2] >= z_lo && p[2] <= band));
+        let centroid_xy = mean(&mut points.iter());
+        let hull = convex_hull(points.iter().map(|p| [p[0], p[1]]).collect());
+        let hull_area = polygon_area(&hull);
+        let mut cells: HashMap<(i32, i32), (f32, f32)> = HashMap::new();
+        for p in &points {
+            let e = cells.entry(cell_of(p[0], p[1])).or_insert((p[2], p[2]));
+            e.0 = e.0.min(p[2]);
+            e.1 = e.1.max(p[2]);
+        }
+        Some(Self {
+            points,
+            container,
+            support,
+            z_lo,
+            z_hi,
+            base_xy,
+            centroid_xy,
+            hull,
+            hull_area,
+            cells,
+        })
+    }
+
+    /// Whether `b` has a point within `xy` horizontally of `p` whose height is within `gap`.
+    fn surface_near(&self, p: &[f32; 3], xy: f32, gap: f32) -> bool {
+        let k = (xy / CELL_M).ceil() as i32;
+        let (cx, cy) = cell_of(p[0], p[1]);
+        (-k..=k).any(|dx| {
+            (-k..=k).any(|dy| {
+                self.cells
+                    .get(&(cx + dx, cy + dy))
+                    .is_some_and(|&(lo, hi)| lo <= p[2] + gap && hi >= p[2] - gap)
+            })
+        })
+    }
+}
+
+/// `a on b` in 3D: `b` supports things, `a`'s base (its points within `base_band_m` of its
+/// lowest) lies over `b`'s footprint and above `b`'s lowest points, and at least
+/// `on_min_supported` of the base points have `b`'s surface within `on_max_gap_m` right under
+/// or beside them. Abstains when `a` shows no sides (seen only from above, its base is hidden).
+pub(super) fn on(a: &Solid, b: &Solid, config: &RelationConfig) -> Verdict {
+    if !b.support || a.z_lo <= b.z_lo + config.on_max_gap_m {
+        return Verdict::No;
+    }
+    if !inside_hull(&b.hull, a.base_xy, config.xy_tolerance_m) {
+        return Verdict::No;
+    }
+    if a.z_hi - a.z_lo < config.base_band_m {
+        return Verdict::Abstain;
+    }
+    let band = a.z_lo + config.base_band_m;
+    let (mut base, mut supported) = (0usize, 0usize);
+    for p in a.points.iter().filter(|p| p[2] >= a.z_lo && p[2] <= band) {
+        base += 1;
+        supported += usize::from(b.surface_near(p, config.xy_tolerance_m, config.on_max_gap_m));
+    }
+    let fraction = supported as f32 / base.max(1) as f32;
+    if fraction >= config.on_min_supported {
+        Verdict::Yes(fraction)
+    } else {
+        Verdict::No
+    }
+}
+
+/// `a in b` in 3D: `b` is a container, `a` is smaller than `b`'s footprint, `a`'s lowest
+/// points are below `b`'s top and not below its bottom, and at least `in_min_containment` of
+/// `a`'s points lie within `b`'s footprint (hull, plus `xy_tolerance_m`) no higher than
+/// `in_max_above_rim_m` over `b`'s top.
+pub(super) fn inside(a: &Solid, b: &Solid, config: &RelationConfig) -> Verdict {
+    if !b.container
+        || a.hull_area > config.in_max_area_ratio * b.hull_area
+        || a.z_lo >= b.z_hi - config.on_max_gap_m
+        || a.z_lo < b.z_lo - config.on_max_gap_m
+    {
+        return Verdict::No;
+    }
+    let top = b.z_hi + config.in_max_above_rim_m;
+    let contained = a
+        .points
+        .iter()
+        .filter(|p| p[2] <= top && inside_hull(&b.hull, [p[0], p[1]], config.xy_tolerance_m))
+        .count();
+    let fraction = contained as f32 / a.points.len() as f32;
+    if fraction >= config.in_min_containment {
+        Verdict::Yes(fraction)
+    } else {
+        Verdict::No
+    }
+}
+
+/// `a near b` in 3D: horizontal centroid distance at most `near_max_distance_m`.
+pub(super) fn near(a: &Solid, b: &Solid, config: &RelationConfig) -> Verdict {
+    let d = (a.centroid_xy[0] - b.centroid_xy[0]).hypot(a.centroid_xy[1] - b.centroid_xy[1]);
+    if d <= config.near_max_distance_m {
+        Verdict::Yes(1.0 - d / config.near_max_distance_m)
+    } else {
+        Verdict::No
+    }
+}
+
+/// Convex hull (monotone chain), counter-clockwise, without collinear points.
+fn convex_hull(mut points: Vec<[f32; 2]>) -> Vec<[f32; 2]> {
+    points.sort_by(|a, b| a[0].total_cmp(&b[0]).then(a[1].total_cmp(&b[1])));
+    points.dedup();
+    if points.len() < 3 {
+        return points;
+    }
+    let cross = |o: [f32; 2], a: [f32; 2], b: [f32; 2]| {
+        (a[0] - o[0]) * (b[1] - o[1]) - (a[1] - o[1]) * (b[0] - o[0])
+    };
+    let mut hull: Vec<[f32; 2]> = Vec::with_capacity(points.len() * 2);
+    for pass in 0..2 {
+        let start = hull.len();
+        let iter: Box<dyn Iterator<Item = &[f32; 2]>> = if pass == 0 {
+            Box::new(points.iter())
+        } else {
+            Box::new(points.iter().rev())
+        };
+        for &p in iter {
+            while hull.len() >= start + 2
+                && cross(hull[hull.len() - 2], hull[hull.len() - 1], p) <= 0.0
+            {
+                hull.pop();
+            }
+            hull.push(p);
+        }
+        hull.pop();
+    }
+    hull
+}
+
+fn polygon_area(hull: &[[f32; 2]]) -> f32 {
+    let n = hull.len();
+    if n < 3 {
+        return 0.0;
+    }
+    0.5 * (0..n)
+        .map(|i| {
+            let (a, b) = (hull[i], hull[(i + 1) % n]);
+            a[0] * b[1] - b[0] * a[1]
+        })
+        .sum::<f32>()
+        .abs()
+}
+
+/// Whether `p` lies in the counter-clockwise convex `hull` or within `tolerance` of it.
+fn inside_hull(hull: &[[f32; 2]], p: [f32; 2], tolerance: f32) -> bool {
+    let n = hull.len();
+    if n == 0 {
+        return false;
+    }
+    if n < 3 {
+        return hull
+            .iter()
+            .any(|q| (q[0] - p[0]).hypot(q[1] - p[1]) <= tolerance);
+    }
+    (0..n).all(|i| {
+        let (a, b) = (hull[i], hull[(i + 1) % n]);
+        let (ex, ey) = (b[0] - a[0], b[1] - a[1]);
+        let len = ex.hypot(ey).max(f32::EPSILON);
+        // Signed distance to the left of edge a -> b (inside is left for a ccw hull).
+        let left = (ex * (p[1] - a[1]) - ey * (p[0] - a[0])) / len;
+        left >= -tolerance
+    })
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use proptest::prelude::*;
+
+    proptest! {
+        #[test]
+        fn every_point_is_inside_its_hull(points in prop::collection::vec((-1.0f32..1.0, -1.0f32..1.0), 1..60)) {
+            let pts: Vec<[f32; 2]> = points.iter().map(|&(x, y)| [x, y]).collect();
+            let hull = convex_hull(pts.clone());
+            for p in &pts {
+                prop_assert!(inside_hull(&hull, *p, 1e-4), "{p:?} outside {hull:?}");
+            }
+            let far = [5.0, 5.0];
+            prop_assert!(!inside_hull(&hull, far, 1e-4));
+        }
+    }
+
+    #[test]
+    fn square_hull_and_area() {
+        let hull = convex_hull(vec![
+            [0.0, 0.0],
+            [1.0, 0.0],
+            [1.0, 1.0],
+            [0.0, 1.0],
+            [0.5, 0.5],
+        ]);
+        assert_eq!(hull.len(), 4);
+        assert!((polygon_area(&hull) - 1.0).abs() < 1e-6);
+        assert!(inside_hull(&hull, [1.005, 0.5], 0.01));
+        assert!(!inside_hull(&hull, [1.05, 0.5], 0.01));
+    }
+}
