@@ -19,7 +19,8 @@ mod tracker;
 pub use association::{associate_views, AssociationConfig, Cluster, Detection, ViewDetections};
 pub use error::{CoreError, Result};
 pub use geometry::{
-    world_points, CameraIntrinsics, CameraModel, DepthMap, ViewGeometry, MAX_POINTS_PER_MASK,
+    world_points, CameraIntrinsics, CameraModel, DepthMap, ViewGeometry, MAX_DEPTH_SPREAD_M,
+    MAX_POINTS_PER_MASK,
 };
 pub use graph::{
     relevant_mask, Edge, Grounding, Node, Relation, RobotState, SemanticGraph, GRAPH_SCHEMA,

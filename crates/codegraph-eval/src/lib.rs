@@ -15,6 +15,7 @@ mod eval;
 mod executor;
 mod openpi;
 mod record;
+mod relbench;
 mod replay;
 mod report;
 mod run;
@@ -33,6 +34,11 @@ pub use openpi::{
 };
 pub use record::{
     EndRecord, EpisodeLogLine, EpisodeResult, KeyFrame, LogHeader, StageTimings, StepRecord,
+};
+pub use relbench::{
+    relation_bench_table, run_relation_benchmark, scene as relation_bench_scene, BenchScene,
+    ConditionReport, Counts, GeometryLevel, GroupErrors, GroupKind, RelationBenchConfig,
+    RelationBenchReport, NOISE_MORPH_PX,
 };
 pub use replay::{replay, ReplayReport};
 pub use report::{contact_sheet_svg, success_chart_svg};

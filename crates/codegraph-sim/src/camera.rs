@@ -57,6 +57,25 @@ impl Camera {
         }
     }
 
+    /// The same camera as the core's calibration type (what a robot would report).
+    pub fn model(&self) -> codegraph_core::CameraModel {
+        let k = &self.intrinsics;
+        let m = self.world_from_camera;
+        codegraph_core::CameraModel {
+            intrinsics: codegraph_core::CameraIntrinsics {
+                width: k.width,
+                height: k.height,
+                fx: f64::from(k.fx),
+                fy: f64::from(k.fy),
+                cx: f64::from(k.cx),
+                cy: f64::from(k.cy),
+            },
+            world_from_camera: std::array::from_fn(|r| {
+                std::array::from_fn(|c| f64::from(m.col(c)[r]))
+            }),
+        }
+    }
+
     /// Camera position in the world.
     pub fn eye(&self) -> Vec3 {
         self.world_from_camera.w_axis.truncate()

@@ -12,7 +12,7 @@ const NEAR: f32 = 0.01;
 const BACKGROUND: [u8; 3] = [18, 18, 24];
 
 /// One rendered view.
-#[derive(Clone, Debug, PartialEq, Eq)]
+#[derive(Clone, Debug, PartialEq)]
 pub struct Frame {
     /// Width in pixels.
     pub width: u32,
@@ -22,6 +22,9 @@ pub struct Frame {
     pub rgb: Vec<u8>,
     /// Row-major instance ids (0 = nothing).
     pub ids: Vec<u32>,
+    /// Row-major z-depth along the optical axis, metres (the z-buffer; 0 where nothing was
+    /// drawn), as an RGB-D camera registered to the image would give it.
+    pub depth_m: Vec<f32>,
 }
 
 /// Renders `triangles` as seen by `camera`.
@@ -56,11 +59,17 @@ pub fn render(triangles: &[Triangle], camera: &Camera) -> Frame {
             });
         }
     }
+    for d in &mut depth {
+        if !d.is_finite() {
+            *d = 0.0;
+        }
+    }
     Frame {
         width: w as u32,
         height: h as u32,
         rgb,
         ids,
+        depth_m: depth,
     }
 }
 

@@ -175,8 +175,19 @@ pub fn wrist_camera(width: u32, height: u32, q: &[f64; 6]) -> Camera {
 impl Sim {
     /// A seeded episode of `task`.
     pub fn new(task: TaskKind, seed: u64, config: SimConfig) -> Result<Self> {
-        config.validate()?;
         let objects = layout(task, seed, config.clutter);
+        Self::with_objects(task, objects, seed, config)
+    }
+
+    /// An episode of `task` on a scene of one's own (`config.clutter` is ignored): what the
+    /// relation benchmark renders. Objects' `support` must say what they rest on.
+    pub fn with_objects(
+        task: TaskKind,
+        objects: Vec<SimObject>,
+        seed: u64,
+        config: SimConfig,
+    ) -> Result<Self> {
+        config.validate()?;
         let mut arm = Arm::home();
         arm.solve_ik(Vec3::new(0.6, 0.0, 0.42), 0.0, 200);
         Ok(Self {

@@ -108,3 +108,44 @@ fn first_frames_match_their_png_snapshots() {
         }
     }
 }
+
+#[test]
+fn depth_and_the_camera_model_put_pixels_back_on_the_objects() {
+    // Every object pixel, unprojected with the z-buffer and the reported camera, lands within
+    // a few millimetres of that object's body; the table's pixels land on z = 0.
+    let sim = Sim::new(TaskKind::PlaceAndStack, 5, SimConfig::default()).unwrap();
+    let obs = sim.observe();
+    for (frame, camera) in [
+        (&obs.shoulder, obs.shoulder_camera),
+        (&obs.wrist, obs.wrist_camera),
+    ] {
+        let model = camera.model();
+        model.validate().unwrap();
+        let mut checked = 0;
+        for (i, (&id, &d)) in frame.ids.iter().zip(&frame.depth_m).enumerate().step_by(7) {
+            let (x, y) = (i as u32 % frame.width, i as u32 / frame.width);
+            let p = model.unproject(f64::from(x) + 0.5, f64::from(y) + 0.5, f64::from(d));
+            if id == codegraph_sim::TABLE_ID {
+                assert!(p[2].abs() < 2e-3, "table pixel ({x}, {y}) at z {}", p[2]);
+                checked += 1;
+            } else if let Some(o) = id
+                .checked_sub(OBJECT_ID_BASE)
+                .and_then(|i| sim.objects().get(i as usize))
+            {
+                let r = f64::from(o.shape.footprint_radius()) + 2e-3;
+                let dx = p[0] - f64::from(o.position.x);
+                let dy = p[1] - f64::from(o.position.y);
+                assert!(dx.hypot(dy) <= r, "{}: {p:?} outside its footprint", o.name);
+                let z0 = f64::from(o.position.z) - 2e-3;
+                assert!(
+                    p[2] >= z0 && p[2] <= f64::from(o.top_z()) + 2e-3,
+                    "{}: z {}",
+                    o.name,
+                    p[2]
+                );
+                checked += 1;
+            }
+        }
+        assert!(checked > 1000, "{checked}");
+    }
+}

@@ -235,6 +235,25 @@ pub(crate) enum SimCommand {
     Render(SimRenderArgs),
     /// Serve the scripted executor as an openpi policy (a stand-in VLA, no GPU needed).
     Vla(SimVlaArgs),
+    /// The relation benchmark: precision and recall of `on` and `in` on scenes built for the
+    /// rules' failure classes, with masks only, with cameras, and with depth, clean and noisy.
+    Relations(SimRelationsArgs),
+}
+
+#[derive(Debug, clap::Args)]
+pub(crate) struct SimRelationsArgs {
+    /// Scenes (two groups of objects each; the group kinds cycle).
+    #[arg(long, default_value_t = 220)]
+    pub(crate) scenes: usize,
+    /// Seed of layouts and noise.
+    #[arg(long, default_value_t = 0)]
+    pub(crate) seed: u64,
+    /// Relation thresholds (a `RelationConfig` JSON, as `serve --relations` takes).
+    #[arg(long)]
+    pub(crate) relations: Option<std::path::PathBuf>,
+    /// Print the report as one JSON document instead of the table.
+    #[arg(long)]
+    pub(crate) json: bool,
 }
 
 #[derive(Debug, clap::Args)]

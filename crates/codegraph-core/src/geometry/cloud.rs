@@ -8,6 +8,9 @@ use crate::mask::Mask;
 /// to fit), which bounds the cost of 3D relations whatever the image size.
 pub const MAX_POINTS_PER_MASK: usize = 768;
 
+/// Depth readings of a mask farther than this from its median depth are dropped, metres.
+pub const MAX_DEPTH_SPREAD_M: f32 = 0.1;
+
 /// The world-frame points (metres) of `mask`'s pixels that have a depth reading, sampled on a
 /// regular grid of at most [`MAX_POINTS_PER_MASK`] pixels. The mask is first eroded by one
 /// pixel when that keeps at least half of it: boundary pixels of real depth sensors mix the
@@ -29,7 +32,8 @@ pub fn world_points(mask: &Mask, camera: &CameraModel, depth: &DepthMap) -> Resu
         .sqrt()
         .ceil()
         .max(1.0) as u32;
-    let mut points = Vec::with_capacity((area / (stride * stride) as usize + 1).min(4096));
+    let mut samples: Vec<(u32, u32, f32)> =
+        Vec::with_capacity((area / (stride * stride) as usize + 1).min(4096));
     // Offset the grid by half a stride so thin objects are not missed by a grid line.
     let start = stride / 2;
     let mut y = bbox.y0 + start.min(bbox.height() - 1);
@@ -38,14 +42,27 @@ pub fn world_points(mask: &Mask, camera: &CameraModel, depth: &DepthMap) -> Resu
         while x < bbox.x1 {
             if source.get(x, y) {
                 if let Some(d) = depth.metres_at(x, y) {
-                    let p = camera.unproject(f64::from(x) + 0.5, f64::from(y) + 0.5, f64::from(d));
-                    points.push(p.map(|v| v as f32));
+                    samples.push((x, y, d));
                 }
             }
             x += stride;
         }
         y += stride;
     }
+    // Readings far from the mask's median depth are what lies behind (or in front of) the
+    // object at its outline: a segmenter's halo. No tabletop object spans more than this.
+    let mut sorted: Vec<f32> = samples.iter().map(|s| s.2).collect();
+    sorted.sort_by(f32::total_cmp);
+    let median = sorted.get(sorted.len() / 2).copied().unwrap_or(0.0);
+    let mut points: Vec<[f32; 3]> = samples
+        .iter()
+        .filter(|(_, _, d)| (d - median).abs() <= MAX_DEPTH_SPREAD_M)
+        .map(|&(x, y, d)| {
+            camera
+                .unproject(f64::from(x) + 0.5, f64::from(y) + 0.5, f64::from(d))
+                .map(|v| v as f32)
+        })
+        .collect();
     if points.len() > MAX_POINTS_PER_MASK {
         let keep = MAX_POINTS_PER_MASK;
         let n = points.len();

@@ -9,7 +9,7 @@
 
 mod cloud;
 
-pub use cloud::{world_points, MAX_POINTS_PER_MASK};
+pub use cloud::{world_points, MAX_DEPTH_SPREAD_M, MAX_POINTS_PER_MASK};
 
 use crate::error::{CoreError, Result};
 use crate::mask::Mask;

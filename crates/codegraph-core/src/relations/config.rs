@@ -61,7 +61,7 @@ pub struct RelationConfig {
     /// (a cup does not rest on a cube in front of it). Default 0.8.
     pub on_min_support_width: f32,
     /// `on` (side views): how far the support's visible top edge must lie above the subject's
-    /// bottom edge, as a fraction of the subject's width (at least 2 contact tolerances): the
+    /// bottom edge, as a fraction of the subject's width (at least the contact tolerance): the
     /// support's surface shows behind the subject's base. Less, and the subject may stand
     /// behind the support, partly hidden by it: the view abstains. Default 0.08.
     pub on_min_base_inset: f32,
@@ -72,6 +72,10 @@ pub struct RelationConfig {
     /// fraction of the subject lies over the container or support without meeting the full
     /// threshold (contents seen over a rim, an object overhanging an edge). Default 0.3.
     pub abstain_min_overlap: f32,
+    /// `on`, from above or an unknown view: a view abstains instead of voting no when at least
+    /// this fraction of the support's pixels lie within a quarter of the subject's width of it
+    /// (the support is seen as a rim: mostly hidden under the subject). Default 0.6.
+    pub abstain_hidden_support: f32,
     /// A view whose optical axis is within `acos(top_down_min_cos)` of straight down is
     /// top-down (used when the view's orientation is not declared but its camera is known).
     /// Default 0.866 (30 degrees).
@@ -79,11 +83,10 @@ pub struct RelationConfig {
     /// 3D (views with depth): the subject's base is its points within this height of its
     /// lowest point, metres. Default 0.01.
     pub base_band_m: f32,
-    /// 3D `on`: a base point is supported when the support has a point within
-    /// `xy_tolerance_m` horizontally and this vertically, metres. Default 0.01.
+    /// 3D `on`: the subject's lowest points must be within this height of the support's
+    /// surface under and around it, metres (covers a camera's depth error and the subject's
+    /// bottom edge hidden by a pixel or two). Default 0.02.
     pub on_max_gap_m: f32,
-    /// 3D `on`: fraction of the base points that must be supported. Default 0.5.
-    pub on_min_supported: f32,
     /// 3D: horizontal tolerance for footprints and support lookups, metres. Default 0.01.
     pub xy_tolerance_m: f32,
     /// 3D `in`: the subject's points may rise this far above the container's top and still
@@ -123,10 +126,10 @@ impl Default for RelationConfig {
             on_min_base_inset: 0.08,
             on_top_region: 0.9,
             abstain_min_overlap: 0.3,
+            abstain_hidden_support: 0.6,
             top_down_min_cos: 0.866,
             base_band_m: 0.01,
-            on_max_gap_m: 0.01,
-            on_min_supported: 0.5,
+            on_max_gap_m: 0.02,
             xy_tolerance_m: 0.01,
             in_max_above_rim_m: 0.03,
             near_max_distance_m: 0.15,
@@ -186,10 +189,16 @@ impl RelationConfig {
                 1.0,
                 true,
             ),
+            (
+                "abstain_hidden_support",
+                self.abstain_hidden_support,
+                0.0,
+                1.0,
+                false,
+            ),
             ("top_down_min_cos", self.top_down_min_cos, 0.0, 1.0, false),
             ("base_band_m", self.base_band_m, 0.0, 1.0, false),
             ("on_max_gap_m", self.on_max_gap_m, 0.0, 1.0, false),
-            ("on_min_supported", self.on_min_supported, 0.0, 1.0, false),
             ("xy_tolerance_m", self.xy_tolerance_m, 0.0, 1.0, false),
             (
                 "in_max_above_rim_m",

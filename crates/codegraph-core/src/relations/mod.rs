@@ -197,7 +197,7 @@ pub fn induce_relations(
         .flat_map(|v| v.objects.iter().map(|o| o.id))
         .collect();
     let mut ballot = Ballot::new(ids.into_iter().cloned().collect());
-    let mut points: Vec<Vec<[f32; 3]>> = vec![Vec::new(); ballot.ids.len()];
+    let mut points: Vec<Vec<Vec<[f32; 3]>>> = vec![Vec::new(); ballot.ids.len()];
     let mut classes: Vec<&str> = vec![""; ballot.ids.len()];
     for scene in views {
         let features = view_features(scene, config)?;
@@ -243,7 +243,7 @@ pub fn induce_relations(
         }
         if let Some((camera, depth)) = scene.geometry.and_then(ViewGeometry::camera_and_depth) {
             for (object, &i) in scene.objects.iter().zip(&index) {
-                points[i].extend(world_points(object.mask, camera, depth)?);
+                points[i].push(world_points(object.mask, camera, depth)?);
                 classes[i] = object.class;
             }
         }

@@ -102,6 +102,22 @@ impl<'a> Features<'a> {
         (touching as f32 / band as f32).min(1.0)
     }
 
+    /// Whether at least `abstain_hidden_support` of `self`'s pixels lie within a quarter of
+    /// `other`'s width of `other`: `self` is seen as a rim around it, mostly hidden under it.
+    fn mostly_hidden_by(&self, other: &Features<'_>, config: &RelationConfig) -> bool {
+        let (w, h) = self.mask.size();
+        let band_px = (other.bbox.width() / 4).max(self.tolerance_px);
+        let region = other.bbox.expand(band_px, w, h);
+        if region.intersect(&self.bbox).is_none() {
+            return false;
+        }
+        let near = other.mask.dilate(band_px);
+        let close = self
+            .mask
+            .intersection_area_within(&near, region.intersect(&self.bbox).unwrap_or(region));
+        close as f32 >= config.abstain_hidden_support * self.area as f32
+    }
+
     /// Overlap of the x-ranges as a fraction of `self`'s width.
     fn horizontal_overlap(&self, other: &Features<'_>) -> f32 {
         self.bbox.x_overlap(&other.bbox) as f32 / self.bbox.width().max(1) as f32
@@ -159,6 +175,10 @@ pub(super) fn inside(
 ///   width, i.e. `b`'s surface shows behind `a`'s base. A bottom edge *at* `b`'s top edge is
 ///   what an object standing behind `b`, partly hidden by it, looks like: the view abstains;
 /// - **unknown**: the side rule, or the top-down enclosure of a flat support.
+///
+/// From above (or not knowing), a support seen mostly as a rim around `a` (at least
+/// `abstain_hidden_support` of its pixels within a quarter of `a`'s width of `a`) is mostly
+/// hidden under `a`: the view abstains rather than vote no (a cup stacked on a cup).
 pub(super) fn on(
     a: &Features<'_>,
     b: &Features<'_>,
@@ -179,7 +199,8 @@ pub(super) fn on(
         if enclosed {
             return Verdict::Yes(contact);
         }
-        return if !b.container && enclosure >= config.abstain_min_overlap {
+        let partly_over = !b.container && enclosure >= config.abstain_min_overlap;
+        return if partly_over || b.mostly_hidden_by(a, config) {
             Verdict::Abstain
         } else {
             Verdict::No
@@ -193,7 +214,7 @@ pub(super) fn on(
     } else {
         let inset = a.bbox.y1 as f32 - b.bbox.y0 as f32;
         let min_inset =
-            (config.on_min_base_inset * a.bbox.width() as f32).max(2.0 * a.tolerance_px as f32);
+            (config.on_min_base_inset * a.bbox.width() as f32).max(a.tolerance_px as f32);
         if inset < min_inset {
             Verdict::Abstain
         } else {
@@ -206,6 +227,7 @@ pub(super) fn on(
     match (side, orientation) {
         (Verdict::Yes(_), _) | (_, Orientation::Side) => side,
         _ if enclosed => Verdict::Yes(contact),
+        (Verdict::No, _) if b.mostly_hidden_by(a, config) => Verdict::Abstain,
         _ => side,
     }
 }

@@ -16,7 +16,7 @@ pub(super) struct Solid {
     points: Vec<[f32; 3]>,
     container: bool,
     support: bool,
-    /// 5th and 95th percentile of z (robust to stray points).
+    /// Robust lowest and highest z (see [`Solid::new`]).
     z_lo: f32,
     z_hi: f32,
     /// Mean of the base points (those within `base_band_m` of `z_lo`), horizontal.
@@ -34,21 +34,33 @@ fn cell_of(x: f32, y: f32) -> (i32, i32) {
 }
 
 impl Solid {
-    /// `None` with fewer than [`MIN_POINTS`] finite points.
+    /// From each view's points of the object; `None` when no view has [`MIN_POINTS`] finite
+    /// points. Heights are robust per view, then combined: `z_lo` is the lowest of the views'
+    /// 5th percentiles (one view may see only the top face: its lowest points are not the
+    /// object's), `z_hi` the highest of their 95th.
     pub(super) fn new(
-        mut points: Vec<[f32; 3]>,
+        per_view: Vec<Vec<[f32; 3]>>,
         container: bool,
         support: bool,
         config: &RelationConfig,
     ) -> Option<Self> {
-        points.retain(|p| p.iter().all(|v| v.is_finite()));
-        if points.len() < MIN_POINTS {
+        let mut points = Vec::new();
+        let (mut z_lo, mut z_hi) = (f32::INFINITY, f32::NEG_INFINITY);
+        for mut view in per_view {
+            view.retain(|p| p.iter().all(|v| v.is_finite()));
+            if view.len() < MIN_POINTS {
+                continue;
+            }
+            let mut z: Vec<f32> = view.iter().map(|p| p[2]).collect();
+            z.sort_by(f32::total_cmp);
+            let pick = |q: f32| z[((z.len() - 1) as f32 * q).round() as usize];
+            z_lo = z_lo.min(pick(0.05));
+            z_hi = z_hi.max(pick(0.95));
+            points.extend(view);
+        }
+        if points.is_empty() {
             return None;
         }
-        let mut z: Vec<f32> = points.iter().map(|p| p[2]).collect();
-        z.sort_by(f32::total_cmp);
-        let pick = |q: f32| z[((z.len() - 1) as f32 * q).round() as usize];
-        let (z_lo, z_hi) = (pick(0.05), pick(0.95));
         let mean = |ps: &mut dyn Iterator<Item = &[f32; 3]>| {
             let (mut sx, mut sy, mut n) = (0.0f64, 0.0f64, 0usize);
             for p in ps {
@@ -84,26 +96,30 @@ impl Solid {
         })
     }
 
-    /// Whether `b` has a point within `xy` horizontally of `p` whose height is within `gap`.
-    fn surface_near(&self, p: &[f32; 3], xy: f32, gap: f32) -> bool {
-        let k = (xy / CELL_M).ceil() as i32;
-        let (cx, cy) = cell_of(p[0], p[1]);
-        (-k..=k).any(|dx| {
-            (-k..=k).any(|dy| {
-                self.cells
-                    .get(&(cx + dx, cy + dy))
-                    .is_some_and(|&(lo, hi)| lo <= p[2] + gap && hi >= p[2] - gap)
-            })
-        })
+    /// The highest point of `self` within `k` cells of any cell `other` occupies: `self`'s
+    /// surface around and under `other` (what `other` would rest on), `None` if there is none.
+    fn top_near(&self, other: &Solid, k: i32) -> Option<f32> {
+        let mut top: Option<f32> = None;
+        for &(cx, cy) in other.cells.keys() {
+            for dx in -k..=k {
+                for dy in -k..=k {
+                    if let Some(&(_, hi)) = self.cells.get(&(cx + dx, cy + dy)) {
+                        top = Some(top.map_or(hi, |t| t.max(hi)));
+                    }
+                }
+            }
+        }
+        top
     }
 }
 
-/// `a on b` in 3D: `b` supports things, `a`'s base (its points within `base_band_m` of its
-/// lowest) lies over `b`'s footprint and above `b`'s lowest points, and at least
-/// `on_min_supported` of the base points have `b`'s surface within `on_max_gap_m` right under
-/// or beside them. Abstains when `a` shows no sides (seen only from above, its base is hidden).
+/// `a on b` in 3D: `b` supports things, `a`'s base (the mean of its points within
+/// `base_band_m` of its lowest) lies over `b`'s footprint, and `a`'s lowest points are within
+/// `on_max_gap_m` of `b`'s surface under and around `a` (its highest points within
+/// `xy_tolerance_m` of `a`'s footprint). Abstains when `a` shows no sides (seen only from
+/// above, its bottom is hidden).
 pub(super) fn on(a: &Solid, b: &Solid, config: &RelationConfig) -> Verdict {
-    if !b.support || a.z_lo <= b.z_lo + config.on_max_gap_m {
+    if !b.support || a.z_lo < b.z_lo - config.on_max_gap_m {
         return Verdict::No;
     }
     if !inside_hull(&b.hull, a.base_xy, config.xy_tolerance_m) {
@@ -112,28 +128,25 @@ pub(super) fn on(a: &Solid, b: &Solid, config: &RelationConfig) -> Verdict {
     if a.z_hi - a.z_lo < config.base_band_m {
         return Verdict::Abstain;
     }
-    let band = a.z_lo + config.base_band_m;
-    let (mut base, mut supported) = (0usize, 0usize);
-    for p in a.points.iter().filter(|p| p[2] >= a.z_lo && p[2] <= band) {
-        base += 1;
-        supported += usize::from(b.surface_near(p, config.xy_tolerance_m, config.on_max_gap_m));
-    }
-    let fraction = supported as f32 / base.max(1) as f32;
-    if fraction >= config.on_min_supported {
-        Verdict::Yes(fraction)
+    let k = (config.xy_tolerance_m / CELL_M).ceil() as i32;
+    let surface = b.top_near(a, k).unwrap_or(b.z_hi);
+    let gap = (a.z_lo - surface).abs();
+    if gap <= config.on_max_gap_m {
+        Verdict::Yes(1.0 - gap / config.on_max_gap_m)
     } else {
         Verdict::No
     }
 }
 
 /// `a in b` in 3D: `b` is a container, `a` is smaller than `b`'s footprint, `a`'s lowest
-/// points are below `b`'s top and not below its bottom, and at least `in_min_containment` of
+/// points are below `b`'s top (contents seen only over the rim have their lowest visible points
+/// just under it) and not below its bottom, and at least `in_min_containment` of
 /// `a`'s points lie within `b`'s footprint (hull, plus `xy_tolerance_m`) no higher than
 /// `in_max_above_rim_m` over `b`'s top.
 pub(super) fn inside(a: &Solid, b: &Solid, config: &RelationConfig) -> Verdict {
     if !b.container
         || a.hull_area > config.in_max_area_ratio * b.hull_area
-        || a.z_lo >= b.z_hi - config.on_max_gap_m
+        || a.z_lo >= b.z_hi
         || a.z_lo < b.z_lo - config.on_max_gap_m
     {
         return Verdict::No;

@@ -23,6 +23,7 @@ pub(crate) fn run(cli: Cli) -> anyhow::Result<()> {
         Command::Serve(args) => serve::run(&args),
         Command::Sim(SimCommand::Render(args)) => sim::render(&args),
         Command::Sim(SimCommand::Vla(args)) => sim::vla(&args),
+        Command::Sim(SimCommand::Relations(args)) => sim::relations(&args),
         Command::PlannerWorker => {
             codegraph_planner::serve_worker(std::io::stdin().lock(), std::io::stdout().lock())?;
             Ok(())

@@ -12,7 +12,9 @@ use std::sync::Arc;
 use std::time::Duration;
 
 /// A `RelationConfig` from a JSON file (absent fields default), validated.
-fn read_relations(path: &std::path::Path) -> anyhow::Result<codegraph_core::RelationConfig> {
+pub(crate) fn read_relations(
+    path: &std::path::Path,
+) -> anyhow::Result<codegraph_core::RelationConfig> {
     let text = std::fs::read_to_string(path)?;
     let config: codegraph_core::RelationConfig = serde_json::from_str(&text)?;
     config.validate()?;

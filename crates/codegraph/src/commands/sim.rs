@@ -1,6 +1,6 @@
-//! `codegraph sim render` and `codegraph sim vla`.
+//! `codegraph sim render`, `codegraph sim vla` and `codegraph sim relations`.
 
-use crate::cli::{SimRenderArgs, SimVlaArgs};
+use crate::cli::{SimRelationsArgs, SimRenderArgs, SimVlaArgs};
 use anyhow::Context;
 use codegraph_sim::{Sim, SimConfig};
 
@@ -50,5 +50,26 @@ pub(crate) fn vla(args: &SimVlaArgs) -> anyhow::Result<()> {
         server.local_addr()?
     );
     server.run();
+    Ok(())
+}
+
+/// Runs the relation benchmark and prints its table (or JSON).
+pub(crate) fn relations(args: &SimRelationsArgs) -> anyhow::Result<()> {
+    let relations = match &args.relations {
+        Some(path) => super::serve::read_relations(path)?,
+        None => codegraph_core::RelationConfig::default(),
+    };
+    anyhow::ensure!(args.scenes > 0, "--scenes must be at least 1");
+    let config = codegraph_eval::RelationBenchConfig {
+        scenes: args.scenes,
+        seed: args.seed,
+        relations,
+    };
+    let report = codegraph_eval::run_relation_benchmark(&config)?;
+    if args.json {
+        println!("{}", serde_json::to_string_pretty(&report)?);
+    } else {
+        print!("{}", codegraph_eval::relation_bench_table(&report));
+    }
     Ok(())
 }
