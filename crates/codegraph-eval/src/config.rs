@@ -98,6 +98,24 @@ pub struct EpisodeConfig {
     /// logs without it read as 1 (how they were made).
     #[serde(default = "one_frame")]
     pub init_frames: usize,
+    /// What the graph is given besides masks: nothing (the paper's setting, the default),
+    /// the calibrated cameras, or cameras and depth. Old logs without it read as nothing.
+    #[serde(default)]
+    pub geometry: GeometryInput,
+}
+
+/// What perception hands the relation rules besides masks (see `codegraph_core::ViewGeometry`).
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Hash, Serialize, Deserialize)]
+#[cfg_attr(feature = "clap", derive(clap::ValueEnum))]
+#[serde(rename_all = "kebab-case")]
+pub enum GeometryInput {
+    /// Masks only: views of unknown orientation.
+    #[default]
+    None,
+    /// The cameras' intrinsics and poses (top-down views are inferred).
+    Cameras,
+    /// Cameras and each view's depth (the renderer's z-buffer): relations decided in 3D.
+    Depth,
 }
 
 fn one_frame() -> usize {
@@ -121,6 +139,7 @@ impl EpisodeConfig {
             planner: None,
             executor: ExecutorSpec::Scripted,
             init_frames: DEFAULT_INIT_FRAMES,
+            geometry: GeometryInput::None,
         }
     }
 }

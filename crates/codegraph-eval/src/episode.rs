@@ -1,7 +1,7 @@
 //! One episode of the closed loop (BRIEF section 2): observe -> perceive -> graph -> planner ->
 //! clutter-free prompt -> executor -> simulate, with per-stage timings and a JSON-lines log.
 
-use crate::config::{EpisodeConfig, Method};
+use crate::config::{EpisodeConfig, GeometryInput, Method};
 use crate::error::Result;
 use crate::executor::{Executor, ExecutorInput};
 use crate::record::{
@@ -9,8 +9,8 @@ use crate::record::{
     StepRecord,
 };
 use codegraph_core::{
-    relevant_mask, GraphTracker, ImageRef, Mask, ObjectId, Observation, SemanticGraph,
-    TrackerConfig, ViewDetections, ViewId,
+    relevant_mask, DepthMap, GraphTracker, ImageRef, Mask, ObjectId, Observation, SemanticGraph,
+    TrackerConfig, ViewDetections, ViewGeometry, ViewId,
 };
 use codegraph_perception::{InstructionRelevance, Segmented, Segmenter};
 use codegraph_planner::{GraphView, PlannerBackend, PlannerLimits, WorkerCommand};
@@ -27,6 +27,9 @@ struct Loop {
     views: Vec<ViewId>,
     robot_masks: Vec<Mask>,
     frames: Vec<Frame>,
+    /// What each view's detections carry besides masks (cameras of `frames`, their depth).
+    geometry: GeometryInput,
+    view_geometry: Vec<ViewGeometry>,
     /// The gripper state when `frames` were rendered.
     gripper_closed: bool,
 }
@@ -38,9 +41,12 @@ impl Loop {
         seed: u64,
         sim: SimConfig,
         noise: Option<SegmentationNoise>,
+        geometry: GeometryInput,
     ) -> Result<Self> {
         let sim = Sim::new(task, seed, sim)?;
         Ok(Self {
+            geometry,
+            view_geometry: Vec::new(),
             segmenter: GroundTruthSegmenter::new(&sim, noise, seed),
             relevance: InstructionRelevance::new(task.instruction()),
             views: VIEWS.iter().map(|v| ViewId::new(*v)).collect(),
@@ -103,6 +109,23 @@ impl Loop {
         let started = Instant::now();
         let obs = self.sim.observe();
         self.gripper_closed = obs.proprio.gripper_closed;
+        self.view_geometry.clear();
+        for (frame, camera) in [
+            (&obs.shoulder, &obs.shoulder_camera),
+            (&obs.wrist, &obs.wrist_camera),
+        ] {
+            let mut g = ViewGeometry::default();
+            if self.geometry != GeometryInput::None {
+                g.camera = Some(camera.model());
+            }
+            if self.geometry == GeometryInput::Depth {
+                // The z-buffer has one reading per pixel, so the sizes always agree.
+                g.depth = DepthMap::from_metres(frame.width, frame.height, frame.depth_m.clone())
+                    .ok()
+                    .map(std::sync::Arc::new);
+            }
+            self.view_geometry.push(g);
+        }
         self.frames = vec![obs.shoulder, obs.wrist];
         elapsed_us(started)
     }
@@ -115,7 +138,13 @@ impl Loop {
         self.robot_masks.clear();
         for (view, frame) in self.views.iter().zip(&self.frames) {
             let input = GroundTruthSegmenter::input(view, frame, step)?;
-            let Segmented { detections, robot } = self.segmenter.segment(&input)?;
+            let Segmented {
+                mut detections,
+                robot,
+            } = self.segmenter.segment(&input)?;
+            if let Some(g) = self.view_geometry.get(views.len()) {
+                detections.geometry = g.clone();
+            }
             views.push(detections);
             self.robot_masks.push(robot);
         }
@@ -167,6 +196,7 @@ pub fn run_loop(
         config.seed,
         config.sim.clone(),
         config.noise.clone(),
+        config.geometry,
     )?;
     let (file, source) = if let Some((f, s)) = &config.planner {
         (f.clone(), s.clone())
@@ -313,7 +343,7 @@ pub fn run_loop(
 /// `G_0` of a task as the loop would build it: the first frame of a seeded episode, segmented
 /// (exactly), filtered by the instruction and associated across views.
 pub fn initial_graph(task: TaskKind, seed: u64, sim: SimConfig) -> Result<SemanticGraph> {
-    let mut lp = Loop::new(task, seed, sim, None)?;
+    let mut lp = Loop::new(task, seed, sim, None, GeometryInput::None)?;
     Ok(lp.initial_tracker(1)?.0.graph().clone())
 }
 

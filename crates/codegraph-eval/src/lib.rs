@@ -21,7 +21,7 @@ mod report;
 mod run;
 mod served;
 
-pub use config::{EpisodeConfig, ExecutorSpec, Method, DEFAULT_INIT_FRAMES};
+pub use config::{EpisodeConfig, ExecutorSpec, GeometryInput, Method, DEFAULT_INIT_FRAMES};
 pub use episode::{initial_graph, run_loop};
 pub use error::{EvalError, Result, SpaceError};
 pub use eval::{
@@ -29,8 +29,9 @@ pub use eval::{
 };
 pub use executor::{Executor, ExecutorInput, Scripted};
 pub use openpi::{
-    action_rows, actions_from_rows, add_ground_truth_segmentation, ground_truth_request,
-    proprio_from_state, sim_request, RemoteExecutor, ScriptedVla, SIM_ACTION_DIM, SIM_STATE_DIM,
+    action_rows, actions_from_rows, add_geometry, add_ground_truth_segmentation,
+    ground_truth_request, ground_truth_request_with, proprio_from_state, sim_request,
+    RemoteExecutor, ScriptedVla, SIM_ACTION_DIM, SIM_STATE_DIM,
 };
 pub use record::{
     EndRecord, EpisodeLogLine, EpisodeResult, KeyFrame, LogHeader, StageTimings, StepRecord,

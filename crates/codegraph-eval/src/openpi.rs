@@ -9,15 +9,18 @@
 //! - action rows: [`SIM_ACTION_DIM`] floats: TCP target x, y, z (world frame, metres), finger
 //!   yaw (rad), gripper (>= 0.5 closes). Extra columns are ignored.
 
+use crate::config::GeometryInput;
 use crate::error::{Result, SpaceError};
 use crate::executor::{Executor, ExecutorInput};
 use codegraph_policy::{
     actions, ClientConfig, Handler, HandlerError, NdArray, PolicyClient, Service, Value,
 };
-use codegraph_serve::{image_of, SegmentationObject, ViewKeys, GRIPPER_KEY, SEGMENTATION_KEY};
+use codegraph_serve::{
+    image_of, SegmentationObject, ViewKeys, CAMERAS_KEY, DEPTH_KEY, GRIPPER_KEY, SEGMENTATION_KEY,
+};
 use codegraph_sim::{
-    shoulder_camera, tcp_pose, wrist_camera, Action, ExecutorView, Frame, GripperCommand, Proprio,
-    ScriptedExecutor, Sim, FINGER_IDS, OBJECT_ID_BASE, ROBOT_ID_BASE,
+    shoulder_camera, tcp_pose, wrist_camera, Action, ExecutorView, Frame, GripperCommand,
+    Observation, Proprio, ScriptedExecutor, Sim, FINGER_IDS, OBJECT_ID_BASE, ROBOT_ID_BASE,
 };
 use glam::Vec3;
 use std::time::{Duration, Instant};
@@ -129,9 +132,74 @@ pub fn add_ground_truth_segmentation(request: &mut Value, sim: &Sim, frames: [&F
     request.insert(GRIPPER_KEY, Value::Bool(sim.proprio().gripper_closed));
 }
 
+/// Adds `codegraph/cameras` (at [`GeometryInput::Cameras`]) and `codegraph/depth` as `uint16`
+/// millimetres (at [`GeometryInput::Depth`]) to a [`sim_request`]: what a calibrated RGB-D
+/// robot would send.
+pub fn add_geometry(request: &mut Value, obs: &Observation, geometry: GeometryInput) {
+    if geometry == GeometryInput::None {
+        return;
+    }
+    let views = ViewKeys::libero().views;
+    let frames = [
+        (&obs.shoulder, &obs.shoulder_camera),
+        (&obs.wrist, &obs.wrist_camera),
+    ];
+    let float = |v: f64| Value::Float(v);
+    let cameras = views
+        .iter()
+        .zip(frames)
+        .map(|((_, key), (_, camera))| {
+            let m = camera.model();
+            let k = m.intrinsics;
+            let rows = m
+                .world_from_camera
+                .iter()
+                .map(|r| Value::Array(r.iter().map(|v| float(*v)).collect()))
+                .collect();
+            let intrinsics = Value::Map(vec![
+                ("fx".into(), float(k.fx)),
+                ("fy".into(), float(k.fy)),
+                ("cx".into(), float(k.cx)),
+                ("cy".into(), float(k.cy)),
+            ]);
+            let entry = vec![
+                ("intrinsics".into(), intrinsics),
+                ("world_from_camera".into(), Value::Array(rows)),
+            ];
+            (key.clone(), Value::Map(entry))
+        })
+        .collect();
+    request.insert(CAMERAS_KEY, Value::Map(cameras));
+    if geometry == GeometryInput::Depth {
+        let depth = views
+            .iter()
+            .zip(frames)
+            .map(|((_, key), (frame, _))| {
+                let mm: Vec<u8> = frame
+                    .depth_m
+                    .iter()
+                    .flat_map(|d| ((d * 1000.0).round().clamp(0.0, 65535.0) as u16).to_le_bytes())
+                    .collect();
+                let array = NdArray {
+                    dtype: codegraph_policy::DType::U16,
+                    shape: vec![frame.height as usize, frame.width as usize],
+                    data: mm.into(),
+                };
+                (key.clone(), Value::NdArray(array))
+            })
+            .collect();
+        request.insert(DEPTH_KEY, Value::Map(depth));
+    }
+}
+
 /// The request a robot with its own segmenter would send `codegraph serve` for the
 /// simulator's current frame: [`sim_request`] plus the ground-truth segmentation.
 pub fn ground_truth_request(sim: &Sim, prompt: &str) -> Value {
+    ground_truth_request_with(sim, prompt, GeometryInput::None)
+}
+
+/// [`ground_truth_request`] with the cameras and depth `geometry` asks for.
+pub fn ground_truth_request_with(sim: &Sim, prompt: &str, geometry: GeometryInput) -> Value {
     let obs = sim.observe();
     let mut request = sim_request(
         [&obs.shoulder.rgb, &obs.wrist.rgb],
@@ -141,6 +209,7 @@ pub fn ground_truth_request(sim: &Sim, prompt: &str) -> Value {
         prompt,
     );
     add_ground_truth_segmentation(&mut request, sim, [&obs.shoulder, &obs.wrist]);
+    add_geometry(&mut request, &obs, geometry);
     request
 }
 

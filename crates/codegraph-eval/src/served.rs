@@ -6,7 +6,7 @@
 
 use crate::config::EpisodeConfig;
 use crate::error::Result;
-use crate::openpi::{actions_from_rows, ground_truth_request};
+use crate::openpi::{actions_from_rows, ground_truth_request_with};
 use crate::record::{
     elapsed_us, finish, write_header, write_record, EpisodeResult, StageTimings, StepRecord,
 };
@@ -37,7 +37,8 @@ pub fn run_served_episode(
     let (mut records, mut failure, mut done) = (Vec::new(), None, false);
     for step in 0..config.max_steps as u64 {
         let started = Instant::now();
-        let mut request = ground_truth_request(&sim, config.task.instruction());
+        let mut request =
+            ground_truth_request_with(&sim, config.task.instruction(), config.geometry);
         request.insert(EPISODE_KEY, episode_id.clone());
         request.insert(RESET_KEY, Value::Bool(step == 0));
         let sim_us = elapsed_us(started);

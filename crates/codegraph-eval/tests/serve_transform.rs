@@ -380,3 +380,52 @@ fn a_negative_instance_id_is_refused_with_its_pixel() {
         "{e}"
     );
 }
+
+#[test]
+fn depth_and_cameras_in_the_request_decide_relations_in_3d_and_are_stripped() {
+    // A robot with calibrated RGB-D cameras sends codegraph/depth and codegraph/cameras; serve
+    // reads them (the graph's cup-on-plate edges come out as with masks alone) and never
+    // forwards them. Garbage in either is a request error naming the key.
+    use codegraph_eval::{ground_truth_request_with, GeometryInput};
+    use codegraph_serve::{CAMERAS_KEY, DEPTH_KEY};
+    let task = TaskKind::SwapCupsBlackFirst;
+    let sim = codegraph_sim::Sim::new(task, 1, codegraph_sim::SimConfig::default())
+        .unwrap_or_else(|e| panic!("{e}"));
+    let (name, source) = common::reference_planner(task);
+    let serve = CodeGraphServe::new(ServeConfig::new(
+        PlannerSource::File(name.into(), source.into()),
+        None,
+    ));
+    let edges = |geometry| {
+        let mut t = serve.transform();
+        let mut r = ground_truth_request_with(&sim, task.instruction(), geometry);
+        t.rewrite(&mut r).unwrap_or_else(|e| panic!("{e}"));
+        assert!(r.get(DEPTH_KEY).is_none() && r.get(CAMERAS_KEY).is_none());
+        let g = t.graph().unwrap_or_else(|| panic!("no graph"));
+        let mut e: Vec<String> = g
+            .edges()
+            .iter()
+            .filter(|e| e.rel != codegraph_core::Relation::Near)
+            .map(|e| format!("{} {} {}", e.src, e.rel, e.dst))
+            .collect();
+        e.sort();
+        e
+    };
+    let masks = edges(GeometryInput::None);
+    assert_eq!(masks.len(), 2, "{masks:?}");
+    assert_eq!(edges(GeometryInput::Cameras), masks);
+    assert_eq!(edges(GeometryInput::Depth), masks);
+
+    let mut t = serve.transform();
+    let mut r = ground_truth_request_with(&sim, task.instruction(), GeometryInput::Depth);
+    r.remove(CAMERAS_KEY);
+    let e = common::error(&mut t, r);
+    assert!(
+        e.contains("codegraph/depth.observation/image") && e.contains("camera"),
+        "{e}"
+    );
+    let mut r = ground_truth_request_with(&sim, task.instruction(), GeometryInput::Depth);
+    r.insert(DEPTH_KEY, codegraph_policy::Value::Int(3));
+    let e = common::error(&mut serve.transform(), r);
+    assert!(e.contains("codegraph/depth") && e.contains("dict"), "{e}");
+}

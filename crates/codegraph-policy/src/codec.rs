@@ -78,6 +78,8 @@ impl Default for CodecLimits {
 pub enum DType {
     /// `|u1`.
     U8,
+    /// `<u2` (e.g. depth in millimetres).
+    U16,
     /// `<i4`.
     I32,
     /// `<i8`.
@@ -95,6 +97,7 @@ impl DType {
     pub fn numpy_str(self) -> &'static str {
         match self {
             DType::U8 => "|u1",
+            DType::U16 => "<u2",
             DType::I32 => "<i4",
             DType::I64 => "<i8",
             DType::F32 => "<f4",
@@ -107,6 +110,7 @@ impl DType {
     pub fn parse(s: &str) -> Option<DType> {
         [
             DType::U8,
+            DType::U16,
             DType::I32,
             DType::I64,
             DType::F32,
@@ -121,6 +125,7 @@ impl DType {
     pub fn itemsize(self) -> usize {
         match self {
             DType::U8 | DType::Bool => 1,
+            DType::U16 => 2,
             DType::I32 | DType::F32 => 4,
             DType::I64 | DType::F64 => 8,
         }
@@ -186,6 +191,7 @@ impl NdArray {
             .chunks_exact(w)
             .map(|c| match self.dtype {
                 DType::U8 => f64::from(c[0]),
+                DType::U16 => f64::from(u16::from_le_bytes([c[0], c[1]])),
                 DType::Bool => f64::from(u8::from(c[0] != 0)),
                 DType::I32 => f64::from(i32::from_le_bytes([c[0], c[1], c[2], c[3]])),
                 DType::F32 => f64::from(f32::from_le_bytes([c[0], c[1], c[2], c[3]])),

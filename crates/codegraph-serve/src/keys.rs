@@ -6,6 +6,12 @@ use codegraph_policy::Value;
 
 /// Request key of the per-image instance segmentation (see the module docs).
 pub const SEGMENTATION_KEY: &str = "codegraph/segmentation";
+/// Request key of per-image depth, `{image key: (H, W) uint16 mm or float32 m}` (optional; see
+/// the `geometry` module).
+pub const DEPTH_KEY: &str = "codegraph/depth";
+/// Request key of per-image cameras, `{image key: {intrinsics, world_from_camera, top_down}}`
+/// (optional; see the `geometry` module).
+pub const CAMERAS_KEY: &str = "codegraph/cameras";
 /// Request key of the gripper state (bool).
 pub const GRIPPER_KEY: &str = "codegraph/gripper_closed";
 /// Request key of an episode id (str or int): a new value starts a new task, and a connection

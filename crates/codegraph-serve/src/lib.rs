@@ -12,13 +12,17 @@
 //!   [{"id", "label", "color"?, "score"?, "embedding"?}], "robot": [ids]?, "gripper": [ids]?}`;
 //! - [`GRIPPER_KEY`]: bool, the gripper is closed (else DROID's `observation/gripper_position`
 //!   > 0.5, else open);
-//! - [`EPISODE_KEY`] (str or int) and [`RESET_KEY`] (bool), optional: task boundaries.
+//! - [`EPISODE_KEY`] (str or int) and [`RESET_KEY`] (bool), optional: task boundaries;
+//! - [`DEPTH_KEY`] and [`CAMERAS_KEY`], optional, per image key: depth (`uint16` mm or
+//!   `float32` m) and the calibrated camera (`intrinsics`, `world_from_camera`, `top_down`); with
+//!   both, relations are decided in 3D (see [`view_geometry`]).
 //!
 //! A new task (new `G_0`, empty task memory) starts when the prompt or the episode id changes,
 //! on a reset, or after the planner said done. This crate does not depend on the simulator.
 
 mod contract;
 mod error;
+mod geometry;
 mod keys;
 mod log;
 mod request;
@@ -30,7 +34,11 @@ pub use contract::{
     ServeTimings,
 };
 pub use error::{RequestError, Result, ServeError};
-pub use keys::{ViewKeys, ENTRY_KEY, EPISODE_KEY, GRIPPER_KEY, RESET_KEY, SEGMENTATION_KEY};
+pub use geometry::view_geometry;
+pub use keys::{
+    ViewKeys, CAMERAS_KEY, DEPTH_KEY, ENTRY_KEY, EPISODE_KEY, GRIPPER_KEY, RESET_KEY,
+    SEGMENTATION_KEY,
+};
 pub use request::{image_of, segment_view};
 pub use state::{StateDirConfig, TASK_STATE_SCHEMA};
 pub use transform::{

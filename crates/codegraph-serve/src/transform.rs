@@ -4,7 +4,9 @@
 
 use crate::contract::{encode, ServeEntry, ServeTimings};
 use crate::error::{RequestError, Result, ServeError};
-use crate::keys::{ViewKeys, EPISODE_KEY, GRIPPER_KEY, RESET_KEY, SEGMENTATION_KEY};
+use crate::keys::{
+    ViewKeys, CAMERAS_KEY, DEPTH_KEY, EPISODE_KEY, GRIPPER_KEY, RESET_KEY, SEGMENTATION_KEY,
+};
 use crate::log::{ConnectionLog, Entry};
 use crate::request::{droid_gripper_closed, image_of, segment_view, take_bool};
 use crate::state::{
@@ -389,6 +391,17 @@ impl CodeGraphTransform {
                     hint: "send per-image instance-id images (no built-in segmenter is configured)"
                         .into(),
                 })?;
+        let (depth, cameras) = (request.remove(DEPTH_KEY), request.remove(CAMERAS_KEY));
+        for (key, map) in [(DEPTH_KEY, &depth), (CAMERAS_KEY, &cameras)] {
+            if let Some(other) = map.as_ref().filter(|v| !matches!(v, Value::Map(_))) {
+                return Err(RequestError::WrongType {
+                    key: key.into(),
+                    expected: "a dict keyed by image key",
+                    got: format!("a {}", other.kind()),
+                }
+                .into());
+            }
+        }
         let gripper_closed = match take_bool(request, GRIPPER_KEY)? {
             Some(closed) => closed,
             None => droid_gripper_closed(request),
@@ -416,7 +429,14 @@ impl CodeGraphTransform {
                 key: format!("{SEGMENTATION_KEY}.{key}"),
                 hint: "the segmentation of that image".into(),
             })?;
-            let segmented = segment_view(view, key, image, seg)?;
+            let mut segmented = segment_view(view, key, image, seg)?;
+            segmented.detections.geometry = crate::geometry::view_geometry(
+                &format!("{DEPTH_KEY}.{key}"),
+                &format!("{CAMERAS_KEY}.{key}"),
+                (image.width(), image.height()),
+                depth.as_ref().and_then(|d| d.get(key)),
+                cameras.as_ref().and_then(|c| c.get(key)),
+            )?;
             views.push(segmented.detections);
             robots.push(segmented.robot);
         }

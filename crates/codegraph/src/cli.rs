@@ -202,6 +202,11 @@ pub(crate) struct EvalArgs {
     /// majority of them show (1 = the first frame alone).
     #[arg(long, default_value_t = codegraph_eval::DEFAULT_INIT_FRAMES, value_parser = at_least_one)]
     pub(crate) init_frames: usize,
+    /// What the graph gets besides masks: none (the paper's setting), cameras (calibrated
+    /// intrinsics and poses: top-down views are known), depth (cameras and each view's depth:
+    /// relations decided in 3D).
+    #[arg(long, value_enum, default_value = "none")]
+    pub(crate) geometry: codegraph_eval::GeometryInput,
     /// Worker threads.
     #[arg(long, default_value_t = 2, value_parser = at_least_one)]
     pub(crate) threads: usize,

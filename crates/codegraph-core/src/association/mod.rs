@@ -1,9 +1,19 @@
 //! Multi-view association (paper section 3.2): link per-view detections into view-consistent
-//! objects. First semantic matching (embedding cosine distance under `tau_vis`, label-gated),
-//! then the rest by normalized distance signatures to the semantic anchors (`d / max_a d`)
-//! under `tau_geo`; both steps solve an optimal assignment (Hungarian), not a greedy one.
+//! objects. Every step is label-gated and solves an optimal assignment (Hungarian):
+//! 1. semantic: embedding cosine distance under `tau_vis`, but only where it discriminates
+//!    (the cluster has one candidate under `tau_vis` and the detection one cluster): identical
+//!    objects (two plates, two bowls) are never linked by the embedding alone;
+//! 2. metric, where both views are calibrated: 3D centroid distance (with depth) or the closest
+//!    approach of the rays through the mask centroids (cameras only), under `tau_metric_m`;
+//! 3. geometric: normalized distance signatures to the anchors matched so far (`d / max_a d`)
+//!    under `tau_geo`. Between very different views (top-down and oblique) with few anchors,
+//!    perspective distorts signatures: identical objects may then stay unlinked (a duplicate
+//!    node per view), never swapped;
+//! 4. last resort, for pairs no geometry could judge (no cameras, too few anchors): the
+//!    embedding, as in step 1 but without the uniqueness condition.
 
 pub(crate) mod assign;
+mod metric;
 
 use crate::error::{CoreError, Result};
 use crate::geometry::ViewGeometry;
@@ -84,6 +94,10 @@ pub struct AssociationConfig {
     pub tau_geo: f32,
     /// Fewest anchors for geometric matching (one anchor gives a constant signature). Default 2.
     pub min_anchors: usize,
+    /// Metric matching (calibrated views) accepts pairs whose 3D centroids, or centroid rays,
+    /// pass within this many metres. Default 0.06 (the visible parts of one object seen from
+    /// two sides have different centroids).
+    pub tau_metric_m: f32,
 }
 
 impl Default for AssociationConfig {
@@ -92,6 +106,7 @@ impl Default for AssociationConfig {
             tau_vis: 0.2,
             tau_geo: 0.15,
             min_anchors: 2,
+            tau_metric_m: 0.06,
         }
     }
 }
@@ -99,7 +114,11 @@ impl Default for AssociationConfig {
 impl AssociationConfig {
     /// Checks the thresholds are finite and positive.
     pub fn validate(&self) -> Result<()> {
-        for (name, value) in [("tau_vis", self.tau_vis), ("tau_geo", self.tau_geo)] {
+        for (name, value) in [
+            ("tau_vis", self.tau_vis),
+            ("tau_geo", self.tau_geo),
+            ("tau_metric_m", self.tau_metric_m),
+        ] {
             if !value.is_finite() || value <= 0.0 || value > 2.0 {
                 return Err(CoreError::InvalidThreshold {
                     name,
@@ -186,6 +205,7 @@ pub fn associate_views(
 ) -> Result<Vec<Cluster>> {
     config.validate()?;
     let summaries = summarize(views)?;
+    let loci = metric::loci(views, &summaries);
     let mut clusters: Vec<Cluster> = Vec::new();
     for (v, view) in views.iter().enumerate() {
         let detections = &view.detections;
@@ -211,15 +231,41 @@ pub fn associate_views(
             .collect();
         let mut taken = vec![false; detections.len()];
         let mut matched_cluster = vec![false; clusters.len()];
-        for (c, d) in assign::assign(&semantic, detections.len(), f64::from(config.tau_vis)) {
+        let tau_vis = f64::from(config.tau_vis);
+        let discriminating = only_unique_under(&semantic, detections.len(), tau_vis);
+        for (c, d) in assign::assign(&discriminating, detections.len(), tau_vis) {
             clusters[c].members.insert(v, d);
             taken[d] = true;
             matched_cluster[c] = true;
         }
-        // 2. Geometric matching of the rest, relative to the semantic anchors.
+        // 2. Metric matching where both views are calibrated.
+        let tau_metric = f64::from(config.tau_metric_m);
+        let open: Vec<usize> = (0..clusters.len())
+            .filter(|&c| !matched_cluster[c])
+            .collect();
+        let free: Vec<usize> = (0..detections.len()).filter(|&d| !taken[d]).collect();
+        let metric_costs: Vec<Vec<Option<f64>>> = open
+            .iter()
+            .map(|&c| {
+                free.iter()
+                    .map(|&d| {
+                        (label_of(&clusters[c]) == Some(detections[d].label.as_str()))
+                            .then(|| metric::cost(&loci, &clusters[c], v, d))
+                            .flatten()
+                    })
+                    .collect()
+            })
+            .collect();
+        for (row, col) in assign::assign(&metric_costs, free.len(), tau_metric) {
+            clusters[open[row]].members.insert(v, free[col]);
+            taken[free[col]] = true;
+            matched_cluster[open[row]] = true;
+        }
+        // 3. Geometric matching of the rest, relative to the anchors matched so far.
         let anchors: Vec<usize> = (0..clusters.len())
             .filter(|&c| matched_cluster[c])
             .collect();
+        let mut judged: Vec<(usize, usize)> = Vec::new();
         if anchors.len() >= config.min_anchors.max(1) {
             let open: Vec<usize> = (0..clusters.len())
                 .filter(|&c| !matched_cluster[c])
@@ -238,10 +284,41 @@ pub fn associate_views(
                         .collect()
                 })
                 .collect();
+            for (r, row) in geometric.iter().enumerate() {
+                for (k, cost) in row.iter().enumerate() {
+                    if cost.is_some() {
+                        judged.push((open[r], free[k]));
+                    }
+                }
+            }
             for (row, col) in assign::assign(&geometric, free.len(), f64::from(config.tau_geo)) {
                 clusters[open[row]].members.insert(v, free[col]);
                 taken[free[col]] = true;
+                matched_cluster[open[row]] = true;
             }
+        }
+        // 4. Last resort: the embedding, for pairs no geometry could judge.
+        let open: Vec<usize> = (0..clusters.len())
+            .filter(|&c| !matched_cluster[c])
+            .collect();
+        let free: Vec<usize> = (0..detections.len()).filter(|&d| !taken[d]).collect();
+        let unjudged: Vec<Vec<Option<f64>>> = open
+            .iter()
+            .map(|&c| {
+                free.iter()
+                    .map(|&d| {
+                        let metric = metric::cost(&loci, &clusters[c], v, d);
+                        if metric.is_some() || judged.contains(&(c, d)) {
+                            return None;
+                        }
+                        semantic[c][d]
+                    })
+                    .collect()
+            })
+            .collect();
+        for (row, col) in assign::assign(&unjudged, free.len(), tau_vis) {
+            clusters[open[row]].members.insert(v, free[col]);
+            taken[free[col]] = true;
         }
         // 3. The rest start new clusters.
         for (d, _) in taken.iter().enumerate().filter(|(_, t)| !**t) {
@@ -263,6 +340,38 @@ pub fn associate_views(
     };
     clusters.sort_by_cached_key(key);
     Ok(clusters)
+}
+
+/// The entries of `costs` under `threshold` that are the only such entry of their row and of
+/// their column (an embedding that tells one candidate from the others); the rest `None`.
+fn only_unique_under(
+    costs: &[Vec<Option<f64>>],
+    columns: usize,
+    threshold: f64,
+) -> Vec<Vec<Option<f64>>> {
+    let under = |c: Option<f64>| c.is_some_and(|c| c < threshold);
+    let row_count: Vec<usize> = costs
+        .iter()
+        .map(|r| r.iter().filter(|c| under(**c)).count())
+        .collect();
+    let col_count: Vec<usize> = (0..columns)
+        .map(|k| {
+            costs
+                .iter()
+                .filter(|r| under(r.get(k).copied().flatten()))
+                .count()
+        })
+        .collect();
+    costs
+        .iter()
+        .enumerate()
+        .map(|(r, row)| {
+            row.iter()
+                .enumerate()
+                .map(|(k, c)| c.filter(|_| under(*c) && row_count[r] == 1 && col_count[k] == 1))
+                .collect()
+        })
+        .collect()
 }
 
 /// Signature distance between unmatched cluster `c` (in the first earlier view where it and

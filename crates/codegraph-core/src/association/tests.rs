@@ -193,3 +193,128 @@ fn signature_normalizes_scale() {
     let s2 = signature(PixelPoint::new(4.0, 0.0), &big).unwrap();
     assert!(signature_distance(&s1, &s2) < 1e-9);
 }
+
+/// A camera at `eye` looking at `target` (image down is world `-up` projected), 320x240.
+fn look_at(eye: [f64; 3], target: [f64; 3], up: [f64; 3]) -> crate::CameraModel {
+    let sub = |a: [f64; 3], b: [f64; 3]| [a[0] - b[0], a[1] - b[1], a[2] - b[2]];
+    let cross = |a: [f64; 3], b: [f64; 3]| {
+        [
+            a[1] * b[2] - a[2] * b[1],
+            a[2] * b[0] - a[0] * b[2],
+            a[0] * b[1] - a[1] * b[0],
+        ]
+    };
+    let unit = |a: [f64; 3]| {
+        let n = (a[0] * a[0] + a[1] * a[1] + a[2] * a[2]).sqrt();
+        a.map(|v| v / n)
+    };
+    let z = unit(sub(target, eye));
+    let x = unit(cross(z, up));
+    let y = cross(z, x);
+    crate::CameraModel {
+        intrinsics: crate::CameraIntrinsics {
+            width: 320,
+            height: 240,
+            fx: 280.0,
+            fy: 280.0,
+            cx: 160.0,
+            cy: 120.0,
+        },
+        world_from_camera: [
+            [x[0], y[0], z[0], eye[0]],
+            [x[1], y[1], z[1], eye[1]],
+            [x[2], y[2], z[2], eye[2]],
+            [0.0, 0.0, 0.0, 1.0],
+        ],
+    }
+}
+
+/// A 10x10 detection around where `camera` sees world point `p`.
+fn seen(label: &str, camera: &crate::CameraModel, p: [f64; 3]) -> Detection {
+    let (u, v) = camera.project(p).unwrap_or_else(|| panic!("behind"));
+    let mut d = det(
+        label,
+        (u as u32).saturating_sub(5),
+        (v as u32).saturating_sub(5),
+        Some(vec![1.0, 0.5, 0.2]),
+    );
+    d.embedding = Some(vec![1.0, 0.5, 0.2]);
+    d
+}
+
+/// Two identical plates and two identical bowls (same label, same embedding) in two views whose
+/// detection orders disagree; `extra` adds two distinct anchors (a cup and a cube).
+fn identical_scene(cameras: bool, extra: bool) -> (Vec<ViewDetections>, Vec<&'static str>) {
+    let top = look_at([0.62, 0.0, 0.9], [0.62, 0.0, 0.0], [1.0, 0.0, 0.0]);
+    let side = look_at([-0.1, -0.7, 0.6], [0.62, 0.0, 0.0], [0.0, 0.0, 1.0]);
+    let mut objects: Vec<(&'static str, &'static str, [f64; 3])> = vec![
+        ("plate", "plate A", [0.55, -0.12, 0.0]),
+        ("plate", "plate B", [0.55, 0.12, 0.0]),
+        ("bowl", "bowl A", [0.72, -0.1, 0.02]),
+        ("bowl", "bowl B", [0.72, 0.1, 0.02]),
+    ];
+    if extra {
+        objects.push(("cup", "cup", [0.62, 0.0, 0.05]));
+        objects.push(("cube", "cube", [0.45, 0.2, 0.02]));
+    }
+    let make = |name: &str, camera: crate::CameraModel, reverse: bool| {
+        let mut order: Vec<usize> = (0..objects.len()).collect();
+        if reverse {
+            order.reverse();
+        }
+        let mut v = view(
+            name,
+            order
+                .iter()
+                .map(|&i| seen(objects[i].0, &camera, objects[i].2))
+                .collect(),
+        );
+        if cameras {
+            v.geometry.camera = Some(camera);
+        }
+        (v, order)
+    };
+    let (a, order_a) = make("top", top, false);
+    let (b, order_b) = make("side", side, true);
+    // Name of each detection, per view, for the check.
+    let names: Vec<&'static str> = order_a
+        .iter()
+        .map(|&i| objects[i].1)
+        .chain(order_b.iter().map(|&i| objects[i].1))
+        .collect();
+    (vec![a, b], names)
+}
+
+/// Checks no cluster holds two objects; with `paired`, also that each holds both views.
+fn every_cluster_is_one_object(
+    views: &[ViewDetections],
+    names: &[&str],
+    paired: bool,
+) -> Result<(), String> {
+    let clusters =
+        associate_views(views, &AssociationConfig::default()).map_err(|e| e.to_string())?;
+    let first_view = views[0].detections.len();
+    for c in &clusters {
+        let seen: std::collections::BTreeSet<&str> = c
+            .members
+            .iter()
+            .map(|(&v, &d)| names[if v == 0 { d } else { first_view + d }])
+            .collect();
+        if seen.len() != 1 || (paired && c.members.len() != 2) {
+            return Err(format!("cluster {:?} holds {seen:?}", c.members));
+        }
+    }
+    Ok(())
+}
+
+#[test]
+fn identical_objects_stay_apart_with_cameras_or_anchors() {
+    // Calibrated views: the rays through the centroids decide, no anchor needed; every object
+    // is one cluster seen in both views.
+    let (views, names) = identical_scene(true, false);
+    every_cluster_is_one_object(&views, &names, true).unwrap_or_else(|e| panic!("{e}"));
+    // No cameras, two distinct anchors, a top-down and an oblique view: the signatures are
+    // distorted by perspective; what matters is that no cluster mixes two objects.
+    let (views, names) = identical_scene(false, true);
+    every_cluster_is_one_object(&views, &names, false).unwrap_or_else(|e| panic!("{e}"));
+}

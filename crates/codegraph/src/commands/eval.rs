@@ -78,6 +78,7 @@ pub(crate) fn run(args: &EvalArgs) -> anyhow::Result<()> {
     base.noise = args.noisy.then(SegmentationNoise::default);
     base.max_steps = args.max_steps;
     base.init_frames = args.init_frames;
+    base.geometry = args.geometry;
     base.keep_robot_visible = !args.hide_robot;
     base.executor = executor(args)?;
     let configs = configs(&args.task, &methods, args.episodes, args.seed, &base);
@@ -87,7 +88,7 @@ pub(crate) fn run(args: &EvalArgs) -> anyhow::Result<()> {
     }
     let results = run_with_progress(&configs, args.threads, log_dir.as_deref())?;
     let rows = table(&results);
-    let settings = serde_json::json!({"episodes": args.episodes, "seed": args.seed, "clutter": args.clutter, "noisy": args.noisy, "grasp_failure": args.grasp_failure, "max_steps": args.max_steps, "init_frames": args.init_frames, "hide_robot": args.hide_robot, "executor": base.executor});
+    let settings = serde_json::json!({"episodes": args.episodes, "seed": args.seed, "clutter": args.clutter, "noisy": args.noisy, "grasp_failure": args.grasp_failure, "max_steps": args.max_steps, "init_frames": args.init_frames, "geometry": args.geometry, "hide_robot": args.hide_robot, "executor": base.executor});
     if let Some(out) = &args.out {
         write_report(out, "CodeGraph evaluation", &rows, "", &settings)?;
         eprintln!("wrote {}/report.md, report.json and logs/", out.display());
