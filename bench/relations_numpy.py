@@ -160,7 +160,7 @@ def rule_on(a, b, cfg):
         side = None
     else:
         inset = a.bbox[3] - b.bbox[1]
-        if inset < max(cfg["on_min_base_inset"] * a.width, 2 * a.tol):
+        if inset < max(cfg["on_min_base_inset"] * a.width, cfg["on_min_base_inset_px"]):
             side = ABSTAIN
         elif inset <= cfg["on_top_region"] * (b.bbox[3] - b.bbox[1]) + a.tol:
             side = c

@@ -1,5 +1,7 @@
 //! Multi-view association (paper section 3.2): link per-view detections into view-consistent
-//! objects. Every step is label-gated and solves an optimal assignment (Hungarian):
+//! objects. Every step is gated on the label and the attributes (a detection never joins a
+//! cluster whose members disagree with one of its attributes) and solves an optimal assignment
+//! (Hungarian):
 //! 1. semantic: embedding cosine distance under `tau_vis`, but only where it discriminates
 //!    (the cluster has one candidate under `tau_vis` and the detection one cluster): identical
 //!    objects (two plates, two bowls) are never linked by the embedding alone;
@@ -209,9 +211,16 @@ pub fn associate_views(
     let mut clusters: Vec<Cluster> = Vec::new();
     for (v, view) in views.iter().enumerate() {
         let detections = &view.detections;
-        let label_of = |c: &Cluster| {
-            let (&u, &i) = c.members.iter().next()?;
-            Some(views[u].detections[i].label.as_str())
+        // Same label, and no attribute both know that they disagree on (a pink and a white
+        // plate are never one object, however alike their embeddings).
+        let compatible = |c: &Cluster, d: &Detection| {
+            c.members.iter().all(|(&u, &i)| {
+                let m = &views[u].detections[i];
+                m.label == d.label
+                    && m.attributes
+                        .iter()
+                        .all(|(k, a)| d.attributes.get(k).is_none_or(|b| a == b))
+            })
         };
         // 1. Semantic matching against the clusters built from earlier views.
         let semantic: Vec<Vec<Option<f64>>> = clusters
@@ -221,7 +230,7 @@ pub fn associate_views(
                 detections
                     .iter()
                     .map(|d| {
-                        if label_of(c) != Some(d.label.as_str()) {
+                        if !compatible(c, d) {
                             return None;
                         }
                         cosine_distance(embedding.as_deref(), d.embedding.as_deref())
@@ -249,7 +258,7 @@ pub fn associate_views(
             .map(|&c| {
                 free.iter()
                     .map(|&d| {
-                        (label_of(&clusters[c]) == Some(detections[d].label.as_str()))
+                        compatible(&clusters[c], &detections[d])
                             .then(|| metric::cost(&loci, &clusters[c], v, d))
                             .flatten()
                     })
@@ -276,7 +285,7 @@ pub fn associate_views(
                 .map(|&c| {
                     free.iter()
                         .map(|&d| {
-                            if label_of(&clusters[c]) != Some(detections[d].label.as_str()) {
+                            if !compatible(&clusters[c], &detections[d]) {
                                 return None;
                             }
                             geometric_cost(&clusters, &summaries, &anchors, c, v, d, config)

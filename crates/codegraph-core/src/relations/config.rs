@@ -49,7 +49,8 @@ pub struct RelationConfig {
     /// `in` (and enclosed `on`): the subject's area may be at most this fraction of the
     /// container hull's area, so a cup covering another is not "in" it. Default 0.9.
     pub in_max_area_ratio: f32,
-    /// `on`: distance in pixels within which two masks count as touching. Default 2.
+    /// `on`: distance in pixels within which two masks count as touching. Default 3 (a
+    /// segmenter's masks of two objects that touch often leave a pixel or two between them).
     pub contact_tolerance_px: u32,
     /// `on`: touching pixels of the support, per pixel of subject width and of tolerance, at
     /// least this (1 = a full-width contact band). Default 0.3.
@@ -61,10 +62,13 @@ pub struct RelationConfig {
     /// (a cup does not rest on a cube in front of it). Default 0.8.
     pub on_min_support_width: f32,
     /// `on` (side views): how far the support's visible top edge must lie above the subject's
-    /// bottom edge, as a fraction of the subject's width (at least the contact tolerance): the
+    /// bottom edge, as a fraction of the subject's width (at least `on_min_base_inset_px`): the
     /// support's surface shows behind the subject's base. Less, and the subject may stand
     /// behind the support, partly hidden by it: the view abstains. Default 0.08.
     pub on_min_base_inset: f32,
+    /// `on` (side views): the smallest inset in pixels, whatever the subject's width (mask
+    /// edges are uncertain by a pixel or two). Default 2.
+    pub on_min_base_inset_px: f32,
     /// `on` (side views): the subject's bottom edge must lie in this top fraction of the
     /// support's visible height (lower, and it stands in front of it). Default 0.9.
     pub on_top_region: f32,
@@ -119,11 +123,12 @@ impl Default for RelationConfig {
             near_abstain_factor: 1.5,
             in_min_containment: 0.8,
             in_max_area_ratio: 0.9,
-            contact_tolerance_px: 2,
+            contact_tolerance_px: 3,
             on_min_contact: 0.3,
             on_min_horizontal_overlap: 0.5,
             on_min_support_width: 0.8,
             on_min_base_inset: 0.08,
+            on_min_base_inset_px: 2.0,
             on_top_region: 0.9,
             abstain_min_overlap: 0.3,
             abstain_hidden_support: 0.6,
@@ -181,6 +186,13 @@ impl RelationConfig {
                 true,
             ),
             ("on_min_base_inset", self.on_min_base_inset, 0.0, 10.0, true),
+            (
+                "on_min_base_inset_px",
+                self.on_min_base_inset_px,
+                0.0,
+                1000.0,
+                true,
+            ),
             ("on_top_region", self.on_top_region, 0.0, 1.0, false),
             (
                 "abstain_min_overlap",

@@ -84,7 +84,7 @@ pub struct SceneRelations {
     pub edges: Vec<Edge>,
     /// The held object, if the gripper is closed on one.
     pub holding: Option<ObjectId>,
-    /// Every candidate that got at least one yes-vote, held or not.
+    /// Every candidate that got at least one yes-vote or abstention, held or not.
     pub evidence: Vec<RelationEvidence>,
 }
 
@@ -313,7 +313,7 @@ fn resolve(ballot: &Ballot) -> SceneRelations {
         for rel in Ballot::RELATIONS {
             for b in 0..n {
                 let vote = ballot.pairs[ballot.slot(a, rel, b)];
-                if vote.yes > 0 {
+                if vote.yes > 0 || vote.abstain > 0 {
                     evidence.push(RelationEvidence {
                         edge: Edge {
                             src: ballot.ids[a].clone(),

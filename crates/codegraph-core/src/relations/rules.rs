@@ -214,7 +214,7 @@ pub(super) fn on(
     } else {
         let inset = a.bbox.y1 as f32 - b.bbox.y0 as f32;
         let min_inset =
-            (config.on_min_base_inset * a.bbox.width() as f32).max(a.tolerance_px as f32);
+            (config.on_min_base_inset * a.bbox.width() as f32).max(config.on_min_base_inset_px);
         if inset < min_inset {
             Verdict::Abstain
         } else {

@@ -264,7 +264,11 @@ fn a_box_behind_a_cabinet_is_not_on_it() {
     };
     let both = induce_geometry(&[(&side, None), (&above, Some(&top))]);
     assert!(!has(&both, "rack", Relation::On, "cabinet"), "{both:#?}");
-    assert_eq!(ev(&both), None, "no view votes yes");
+    assert_eq!(
+        ev(&both).map(|(yes, _, _)| yes),
+        Some(0),
+        "no view votes yes"
+    );
     // The same picture with the rack standing on the cabinet's visible top face votes yes.
     let mut on = Painter::new();
     let rack = on.object("rack", "rack");

@@ -31,7 +31,7 @@ impl GraphTracker {
             return Ok(tracker);
         }
         let mut seen: BTreeMap<ObjectId, usize> = BTreeMap::new();
-        // Edge -> (frames it held with both ends seen, frames both ends were seen).
+        // Edge -> (frames it held with both ends seen by one view, frames they were).
         let mut edges: BTreeMap<Edge, (usize, usize)> = BTreeMap::new();
         let tally = |tracker: &GraphTracker,
                      seen: &mut BTreeMap<ObjectId, usize>,
@@ -40,12 +40,18 @@ impl GraphTracker {
             for n in graph.nodes().iter().filter(|n| n.visible) {
                 *seen.entry(n.id.clone()).or_default() += 1;
             }
-            let visible = |id: &ObjectId| graph.node(id.as_str()).is_some_and(|n| n.visible);
+            // Both ends seen by one view: only such a view can induce (or deny) the edge.
+            let together = |a: &ObjectId, b: &ObjectId| {
+                tracker
+                    .seen_now
+                    .iter()
+                    .any(|(n, v)| n == a && tracker.seen_now.contains(&(b.clone(), v.clone())))
+            };
             for e in graph.edges() {
                 edges.entry(e.clone()).or_default();
             }
             for (edge, (held, both)) in edges.iter_mut() {
-                if visible(&edge.src) && visible(&edge.dst) {
+                if together(&edge.src, &edge.dst) {
                     *both += 1;
                     if graph.edges().contains(edge) {
                         *held += 1;

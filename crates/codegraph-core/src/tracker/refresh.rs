@@ -156,6 +156,14 @@ pub(super) fn refresh_relations(
         .cloned()
         .collect();
     let has_support = |edges: &[Edge], id: &ObjectId| edges.iter().any(|e| &e.src == id);
+    // Candidates no view voted against (only abstentions, or too few yes): seeing both ends
+    // then is no evidence against an earlier edge.
+    let undecided: BTreeSet<&Edge> = induced
+        .evidence
+        .iter()
+        .filter(|e| e.no_views == 0)
+        .map(|e| &e.edge)
+        .collect();
     let diag = super::matching::diagonal(observed);
     for edge in graph.edges().iter().filter(|e| e.rel != Relation::Near) {
         if Some(&edge.src) == holding.as_ref()
@@ -163,7 +171,7 @@ pub(super) fn refresh_relations(
             || supports
                 .iter()
                 .any(|e| e.src == edge.dst && e.dst == edge.src)
-            || contradicted(tracker, edge, diag)
+            || (!undecided.contains(edge) && contradicted(tracker, edge, diag))
         {
             continue;
         }
