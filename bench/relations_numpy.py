@@ -111,6 +111,14 @@ class Features:
         self.tol = cfg["contact_tolerance_px"]
         self.dilated = dilate(mask, self.tol)
         self.width = self.bbox[2] - self.bbox[0]
+        x0, y0, x1, y1 = self.bbox
+        self.truncated = x0 == 0 or y0 == 0 or x1 >= w or y1 >= h
+        t = self.tol
+        self.grown = (max(x0 - t, 0), max(y0 - t, 0), min(x1 + t, w), min(y1 + t, h))
+
+    def support_like(self, other):
+        g, b = self.grown, other.bbox
+        return min(g[2], b[2]) > max(g[0], b[0]) and min(g[3], b[3]) > max(g[1], b[1])
 
     def enclosure_in(self, other):
         direct = np.count_nonzero(self.mask & other.mask)
@@ -132,7 +140,22 @@ def h_overlap(a, b):
     return max(0, min(a.bbox[2], b.bbox[2]) - max(a.bbox[0], b.bbox[0])) / max(a.width, 1)
 
 
+def unless_truncated(verdict, a, b):
+    """A view cutting a or b at the border abstains rather than vote no."""
+    if verdict is None and (a.truncated or b.truncated) and a.support_like(b):
+        return ABSTAIN
+    return verdict
+
+
 def rule_in(a, b, cfg):
+    return unless_truncated(rule_in_view(a, b, cfg), a, b)
+
+
+def rule_on(a, b, cfg):
+    return unless_truncated(rule_on_view(a, b, cfg), a, b)
+
+
+def rule_in_view(a, b, cfg):
     """Views of unknown orientation (the benchmark scene declares none)."""
     if not b.container or not a.fits_inside(b, cfg):
         return None
@@ -145,7 +168,7 @@ def rule_in(a, b, cfg):
     return ABSTAIN if maybe else None
 
 
-def rule_on(a, b, cfg):
+def rule_on_view(a, b, cfg):
     if not b.support:
         return None
     c = a.contact_with(b)

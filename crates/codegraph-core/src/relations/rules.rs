@@ -54,6 +54,8 @@ pub(super) struct Features<'a> {
     dilated: Mask,
     dilated_bbox: PixelBox,
     tolerance_px: u32,
+    /// The mask touches the image border: the object may extend beyond the view.
+    truncated: bool,
 }
 
 impl<'a> Features<'a> {
@@ -79,6 +81,7 @@ impl<'a> Features<'a> {
             dilated: mask.dilate(tolerance_px),
             dilated_bbox: bbox.expand(tolerance_px, w, h),
             tolerance_px,
+            truncated: bbox.x0 == 0 || bbox.y0 == 0 || bbox.x1 >= w || bbox.y1 >= h,
         })
     }
 
@@ -118,6 +121,12 @@ impl<'a> Features<'a> {
         close as f32 >= config.abstain_hidden_support * self.area as f32
     }
 
+    /// Whether the two could be in a support relation at all in this view: their boxes,
+    /// grown by the contact tolerance, meet (far-apart objects are a clear no, cut or not).
+    fn support_like(&self, other: &Features<'_>) -> bool {
+        self.dilated_bbox.intersect(&other.bbox).is_some()
+    }
+
     /// Overlap of the x-ranges as a fraction of `self`'s width.
     fn horizontal_overlap(&self, other: &Features<'_>) -> f32 {
         self.bbox.x_overlap(&other.bbox) as f32 / self.bbox.width().max(1) as f32
@@ -133,7 +142,7 @@ impl<'a> Features<'a> {
 /// abstains when `a` only partly overlaps `b` but could be inside it: from above, when at least
 /// `abstain_min_overlap` of `a` lies over `b`; from the side, when `a`'s bottom edge is within
 /// `b`'s rows and x-range (contents showing over the rim).
-pub(super) fn inside(
+fn inside_in_view(
     a: &Features<'_>,
     b: &Features<'_>,
     orientation: Orientation,
@@ -179,7 +188,7 @@ pub(super) fn inside(
 /// From above (or not knowing), a support seen mostly as a rim around `a` (at least
 /// `abstain_hidden_support` of its pixels within a quarter of `a`'s width of `a`) is mostly
 /// hidden under `a`: the view abstains rather than vote no (a cup stacked on a cup).
-pub(super) fn on(
+fn on_in_view(
     a: &Features<'_>,
     b: &Features<'_>,
     orientation: Orientation,
@@ -230,6 +239,36 @@ pub(super) fn on(
         (Verdict::No, _) if b.mostly_hidden_by(a, config) => Verdict::Abstain,
         _ => side,
     }
+}
+
+/// A view that cuts `a` or `b` at the image border sees only part of it: it abstains rather
+/// than vote no (its yes still counts).
+fn unless_truncated(verdict: Verdict, a: &Features<'_>, b: &Features<'_>) -> Verdict {
+    if verdict == Verdict::No && (a.truncated || b.truncated) && a.support_like(b) {
+        Verdict::Abstain
+    } else {
+        verdict
+    }
+}
+
+/// [`inside_in_view`], abstaining where the border cuts an object.
+pub(super) fn inside(
+    a: &Features<'_>,
+    b: &Features<'_>,
+    orientation: Orientation,
+    config: &RelationConfig,
+) -> Verdict {
+    unless_truncated(inside_in_view(a, b, orientation, config), a, b)
+}
+
+/// [`on_in_view`], abstaining where the border cuts an object.
+pub(super) fn on(
+    a: &Features<'_>,
+    b: &Features<'_>,
+    orientation: Orientation,
+    config: &RelationConfig,
+) -> Verdict {
+    unless_truncated(on_in_view(a, b, orientation, config), a, b)
 }
 
 /// `a near b`: centroid distance over the image diagonal at most `near_max_distance`; a view

@@ -576,3 +576,22 @@ fn a_cube_in_a_basket_and_the_support_list_decides_on() {
     let r = induce_with(&[&side], None, false, &config);
     assert!(has(&r, "cube", Relation::On, "plate"), "{:?}", r.edges);
 }
+
+#[test]
+fn a_view_that_cuts_an_object_at_the_border_abstains() {
+    // The second view sees the cup and the plate cut by its left border: part of a picture
+    // is no evidence against the first view's clear yes.
+    let mut cut = Painter::new();
+    let plate = cut.object("plate", "plate");
+    let cube = cut.object("cube", "cube");
+    cut.ellipse(plate, 20.0, 320.0, 40.0, 22.0);
+    cut.rect(cube, 0, 300, 30, 350);
+    let rel = induce(&[&cube_on_plate_side(), &cut], None, false);
+    let ev = rel
+        .evidence
+        .iter()
+        .find(|e| e.edge == Edge::new("cube", Relation::On, "plate"))
+        .map(|e| (e.yes_views, e.no_views, e.abstain_views));
+    assert_eq!(ev, Some((1, 0, 1)), "{rel:#?}");
+    assert!(has(&rel, "cube", Relation::On, "plate"));
+}

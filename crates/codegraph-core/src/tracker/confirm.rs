@@ -60,13 +60,12 @@ impl GraphTracker {
             }
         };
         tally(&tracker, &mut seen, &mut edges);
+        // Within the still scene a new object becomes a node at once (the majority below is
+        // the confirmation), so its edges are counted from the first frame that shows it.
+        let confirm_steps = tracker.config.confirm_steps;
+        tracker.config.confirm_steps = 1;
         for frame in rest {
-            let report = tracker.update(frame, relevance)?;
-            // A node confirmed now was seen in the `confirm_steps` frames up to this one.
-            let earlier = tracker.config.confirm_steps.saturating_sub(1) as usize;
-            for id in &report.added {
-                *seen.entry(id.clone()).or_default() += earlier;
-            }
+            tracker.update(frame, relevance)?;
             tally(&tracker, &mut seen, &mut edges);
         }
         let k = frames.len();
@@ -92,6 +91,7 @@ impl GraphTracker {
             .collect();
         tracker.graph.set_edges(kept)?;
         tracker.graph.step = StepIndex(0);
+        tracker.config.confirm_steps = confirm_steps;
         let ids: Vec<ObjectId> = tracker.graph.nodes().iter().map(|n| n.id.clone()).collect();
         for id in ids {
             if let Some(n) = tracker.graph.node_mut(id.as_str()) {
