@@ -36,8 +36,8 @@ fn cell_of(x: f32, y: f32) -> (i32, i32) {
 impl Solid {
     /// From each view's points of the object; `None` when no view has [`MIN_POINTS`] finite
     /// points. Heights are robust per view, then combined: `z_lo` is the lowest of the views'
-    /// 5th percentiles (one view may see only the top face: its lowest points are not the
-    /// object's), `z_hi` the highest of their 95th.
+    /// 2nd percentiles (one view may see only the top face: its lowest points are not the
+    /// object's), `z_hi` the highest of their 98th.
     pub(super) fn new(
         per_view: Vec<Vec<[f32; 3]>>,
         container: bool,
@@ -54,8 +54,8 @@ impl Solid {
             let mut z: Vec<f32> = view.iter().map(|p| p[2]).collect();
             z.sort_by(f32::total_cmp);
             let pick = |q: f32| z[((z.len() - 1) as f32 * q).round() as usize];
-            z_lo = z_lo.min(pick(0.05));
-            z_hi = z_hi.max(pick(0.95));
+            z_lo = z_lo.min(pick(0.02));
+            z_hi = z_hi.max(pick(0.98));
             points.extend(view);
         }
         if points.is_empty() {
@@ -96,16 +96,26 @@ impl Solid {
         })
     }
 
-    /// The highest point of `self` within `k` cells of any cell `other` occupies: `self`'s
-    /// surface around and under `other` (what `other` would rest on), `None` if there is none.
-    fn top_near(&self, other: &Solid, k: i32) -> Option<f32> {
+    /// The height of `self`'s surface under and around `other`: the highest point of `self`
+    /// within `k` cells of the cells `other` occupies, except that in `other`'s own cells a
+    /// height above `other`'s base (plus `gap`) is not surface but a segmenter's halo (some of
+    /// `other`'s pixels in `self`'s mask): there the cell's lowest point counts. `None` when
+    /// `self` has no point near `other`.
+    fn top_near(&self, other: &Solid, k: i32, gap: f32) -> Option<f32> {
         let mut top: Option<f32> = None;
         for &(cx, cy) in other.cells.keys() {
             for dx in -k..=k {
                 for dy in -k..=k {
-                    if let Some(&(_, hi)) = self.cells.get(&(cx + dx, cy + dy)) {
-                        top = Some(top.map_or(hi, |t| t.max(hi)));
-                    }
+                    let cell = (cx + dx, cy + dy);
+                    let Some(&(lo, hi)) = self.cells.get(&cell) else {
+                        continue;
+                    };
+                    let surface = if other.cells.contains_key(&cell) && hi > other.z_lo + gap {
+                        lo
+                    } else {
+                        hi
+                    };
+                    top = Some(top.map_or(surface, |t| t.max(surface)));
                 }
             }
         }
@@ -129,7 +139,7 @@ pub(super) fn on(a: &Solid, b: &Solid, config: &RelationConfig) -> Verdict {
         return Verdict::Abstain;
     }
     let k = (config.xy_tolerance_m / CELL_M).ceil() as i32;
-    let surface = b.top_near(a, k).unwrap_or(b.z_hi);
+    let surface = b.top_near(a, k, config.on_max_gap_m).unwrap_or(b.z_hi);
     let gap = (a.z_lo - surface).abs();
     if gap <= config.on_max_gap_m {
         Verdict::Yes(1.0 - gap / config.on_max_gap_m)
