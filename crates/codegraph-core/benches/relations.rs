@@ -1,6 +1,7 @@
 //! `cargo bench -p codegraph-core --bench relations`
 //!
-//! Divan benchmarks of relation induction (2 views, 640x480, 10 objects) and of COCO RLE
+//! Divan benchmarks of relation induction (2 views, 640x480, 10 objects; masks only, and with
+//! depth and cameras) and of COCO RLE
 //! encode/decode, then a same-run comparison against the plain-numpy implementation in
 //! `bench/relations_numpy.py` (skipped with a reason when no Python with numpy is found; set
 //! `CODEGRAPH_PYTHON` to choose the interpreter).
@@ -24,6 +25,59 @@ fn induce_2_views_10_objects(bencher: divan::Bencher<'_, '_>) {
     let config = RelationConfig::default();
     bencher.bench_local(|| {
         let scenes = masks.scenes();
+        induce_relations(divan::black_box(&scenes), true, &config)
+    });
+}
+
+/// A camera 1 m above the table looking down, every pixel 1 m away.
+fn down_camera_and_flat_depth() -> (codegraph_core::CameraModel, codegraph_core::DepthMap) {
+    let camera = codegraph_core::CameraModel {
+        intrinsics: codegraph_core::CameraIntrinsics {
+            width: 640,
+            height: 480,
+            fx: 550.0,
+            fy: 550.0,
+            cx: 320.0,
+            cy: 240.0,
+        },
+        world_from_camera: [
+            [1.0, 0.0, 0.0, 0.6],
+            [0.0, -1.0, 0.0, 0.0],
+            [0.0, 0.0, -1.0, 1.0],
+            [0.0, 0.0, 0.0, 1.0],
+        ],
+    };
+    let depth = codegraph_core::DepthMap::from_metres(640, 480, vec![1.0; 640 * 480])
+        .unwrap_or_else(|e| panic!("{e}"));
+    (camera, depth)
+}
+
+/// One mask (the shoulder view's cup) to robot-frame points.
+#[divan::bench]
+fn world_points_640x480(bencher: divan::Bencher<'_, '_>) {
+    let mask = cup_mask();
+    let (camera, depth) = down_camera_and_flat_depth();
+    bencher.bench_local(|| codegraph_core::world_points(divan::black_box(&mask), &camera, &depth));
+}
+
+/// The same scene with a depth image and a camera per view (a camera 1 m above the table
+/// looking down, every pixel 1 m away: the geometry is flat, the work is not): the cost of
+/// the 3D path (points, hulls, height maps, fused decisions).
+#[divan::bench]
+fn induce_2_views_10_objects_with_depth(bencher: divan::Bencher<'_, '_>) {
+    let masks = scene::masks();
+    let config = RelationConfig::default();
+    let (camera, depth) = down_camera_and_flat_depth();
+    let geometry = codegraph_core::ViewGeometry {
+        camera: Some(camera),
+        depth: Some(std::sync::Arc::new(depth)),
+        top_down: Some(false),
+    };
+    bencher.bench_local(|| {
+        let mut scenes = masks.scenes();
+        for s in &mut scenes {
+            s.geometry = Some(&geometry);
+        }
         induce_relations(divan::black_box(&scenes), true, &config)
     });
 }

@@ -77,7 +77,7 @@ pub struct RelationConfig {
     /// threshold (contents seen over a rim, an object overhanging an edge). Default 0.3.
     pub abstain_min_overlap: f32,
     /// `on`, from above or an unknown view: a view abstains instead of voting no when at least
-    /// this fraction of the support's pixels lie within a quarter of the subject's width of it
+    /// this fraction of the support's pixels lie within a quarter of the subject's width of its box
     /// (the support is seen as a rim: mostly hidden under the subject). Default 0.6.
     pub abstain_hidden_support: f32,
     /// A view whose optical axis is within `acos(top_down_min_cos)` of straight down is

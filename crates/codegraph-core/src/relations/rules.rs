@@ -106,19 +106,17 @@ impl<'a> Features<'a> {
     }
 
     /// Whether at least `abstain_hidden_support` of `self`'s pixels lie within a quarter of
-    /// `other`'s width of `other`: `self` is seen as a rim around it, mostly hidden under it.
+    /// `other`'s width of `other`'s box: `self` is seen as a rim around it, mostly hidden under
+    /// it.
     fn mostly_hidden_by(&self, other: &Features<'_>, config: &RelationConfig) -> bool {
+        // The band is measured to `other`'s box, not its mask: a popcount over a box instead
+        // of a wide dilation per pair (the same answer for the compact shapes objects have).
         let (w, h) = self.mask.size();
         let band_px = (other.bbox.width() / 4).max(self.tolerance_px);
-        let region = other.bbox.expand(band_px, w, h);
-        if region.intersect(&self.bbox).is_none() {
+        let Some(region) = other.bbox.expand(band_px, w, h).intersect(&self.bbox) else {
             return false;
-        }
-        let near = other.mask.dilate(band_px);
-        let close = self
-            .mask
-            .intersection_area_within(&near, region.intersect(&self.bbox).unwrap_or(region));
-        close as f32 >= config.abstain_hidden_support * self.area as f32
+        };
+        self.mask.area_within(region) as f32 >= config.abstain_hidden_support * self.area as f32
     }
 
     /// Whether the two could be in a support relation at all in this view: their boxes,

@@ -24,6 +24,8 @@ pub(super) struct Solid {
     centroid_xy: [f32; 2],
     /// Counter-clockwise convex hull of the points, horizontal.
     hull: Vec<[f32; 2]>,
+    /// Horizontal bounding box `[x0, y0, x1, y1]` of the points (cheap rejections).
+    xy_box: [f32; 4],
     hull_area: f32,
     /// Height-map cell -> (lowest z, highest z) of the points in it.
     cells: HashMap<(i32, i32), (f32, f32)>,
@@ -75,6 +77,22 @@ impl Solid {
         let base_xy = mean(&mut points.iter().filter(|p| p[2] >= z_lo && p[2] <= band));
         let centroid_xy = mean(&mut points.iter());
         let hull = convex_hull(points.iter().map(|p| [p[0], p[1]]).collect());
+        let xy_box = points.iter().fold(
+            [
+                f32::INFINITY,
+                f32::INFINITY,
+                f32::NEG_INFINITY,
+                f32::NEG_INFINITY,
+            ],
+            |b, p| {
+                [
+                    b[0].min(p[0]),
+                    b[1].min(p[1]),
+                    b[2].max(p[0]),
+                    b[3].max(p[1]),
+                ]
+            },
+        );
         let hull_area = polygon_area(&hull);
         let mut cells: HashMap<(i32, i32), (f32, f32)> = HashMap::new();
         for p in &points {
@@ -91,9 +109,19 @@ impl Solid {
             base_xy,
             centroid_xy,
             hull,
+            xy_box,
             hull_area,
             cells,
         })
+    }
+
+    /// Whether the horizontal boxes, grown by `margin`, meet.
+    fn boxes_meet(&self, other: &Solid, margin: f32) -> bool {
+        let (a, b) = (self.xy_box, other.xy_box);
+        a[0] - margin <= b[2]
+            && b[0] - margin <= a[2]
+            && a[1] - margin <= b[3]
+            && b[1] - margin <= a[3]
     }
 
     /// The height of `self`'s surface under and around `other`: the highest point of `self`
@@ -129,7 +157,10 @@ impl Solid {
 /// `xy_tolerance_m` of `a`'s footprint). Abstains when `a` shows no sides (seen only from
 /// above, its bottom is hidden).
 pub(super) fn on(a: &Solid, b: &Solid, config: &RelationConfig) -> Verdict {
-    if !b.support || a.z_lo < b.z_lo - config.on_max_gap_m {
+    if !b.support
+        || a.z_lo < b.z_lo - config.on_max_gap_m
+        || !a.boxes_meet(b, config.xy_tolerance_m)
+    {
         return Verdict::No;
     }
     if !inside_hull(&b.hull, a.base_xy, config.xy_tolerance_m) {
@@ -155,6 +186,7 @@ pub(super) fn on(a: &Solid, b: &Solid, config: &RelationConfig) -> Verdict {
 /// `in_max_above_rim_m` over `b`'s top.
 pub(super) fn inside(a: &Solid, b: &Solid, config: &RelationConfig) -> Verdict {
     if !b.container
+        || !a.boxes_meet(b, config.xy_tolerance_m)
         || a.hull_area > config.in_max_area_ratio * b.hull_area
         || a.z_lo >= b.z_hi
         || a.z_lo < b.z_lo - config.on_max_gap_m
@@ -162,10 +194,19 @@ pub(super) fn inside(a: &Solid, b: &Solid, config: &RelationConfig) -> Verdict {
         return Verdict::No;
     }
     let top = b.z_hi + config.in_max_above_rim_m;
+    let t = config.xy_tolerance_m;
+    let bx = b.xy_box;
     let contained = a
         .points
         .iter()
-        .filter(|p| p[2] <= top && inside_hull(&b.hull, [p[0], p[1]], config.xy_tolerance_m))
+        .filter(|p| {
+            p[2] <= top
+                && p[0] >= bx[0] - t
+                && p[0] <= bx[2] + t
+                && p[1] >= bx[1] - t
+                && p[1] <= bx[3] + t
+                && inside_hull(&b.hull, [p[0], p[1]], t)
+        })
         .count();
     let fraction = contained as f32 / a.points.len() as f32;
     if fraction >= config.in_min_containment {
