@@ -9,12 +9,14 @@ use crate::record::{
     StepRecord,
 };
 use codegraph_core::{
-    relevant_mask, DepthMap, GraphTracker, ImageRef, Mask, ObjectId, Observation, SemanticGraph,
-    TrackerConfig, ViewDetections, ViewGeometry, ViewId,
+    relevant_mask, CameraModel, DepthMap, GraphTracker, ImageRef, Mask, ObjectId, Observation,
+    SemanticGraph, TrackerConfig, ViewDetections, ViewGeometry, ViewId,
 };
 use codegraph_perception::{InstructionRelevance, Segmented, Segmenter};
 use codegraph_planner::{GraphView, PlannerBackend, PlannerLimits, WorkerCommand};
-use codegraph_sim::{Frame, GroundTruthSegmenter, SegmentationNoise, Sim, SimConfig, TaskKind};
+use codegraph_sim::{
+    noisy_depth_m, Frame, GroundTruthSegmenter, Rng, SegmentationNoise, Sim, SimConfig, TaskKind,
+};
 use std::io::Write;
 use std::time::Instant;
 
@@ -27,9 +29,12 @@ struct Loop {
     views: Vec<ViewId>,
     robot_masks: Vec<Mask>,
     frames: Vec<Frame>,
-    /// What each view's detections carry besides masks (cameras of `frames`, their depth).
+    /// What each view's detections carry besides masks: the cameras of `frames` and, at
+    /// `GeometryInput::Depth`, their z-buffers (with the depth camera's noise when the
+    /// segmentation is noisy: `depth_noise_seed`).
     geometry: GeometryInput,
-    view_geometry: Vec<ViewGeometry>,
+    cameras: Vec<CameraModel>,
+    depth_noise_seed: Option<u64>,
     /// The gripper state when `frames` were rendered.
     gripper_closed: bool,
 }
@@ -46,7 +51,8 @@ impl Loop {
         let sim = Sim::new(task, seed, sim)?;
         Ok(Self {
             geometry,
-            view_geometry: Vec::new(),
+            cameras: Vec::new(),
+            depth_noise_seed: noise.is_some().then_some(seed ^ 0xDE97_4000),
             segmenter: GroundTruthSegmenter::new(&sim, noise, seed),
             relevance: InstructionRelevance::new(task.instruction()),
             views: VIEWS.iter().map(|v| ViewId::new(*v)).collect(),
@@ -109,23 +115,7 @@ impl Loop {
         let started = Instant::now();
         let obs = self.sim.observe();
         self.gripper_closed = obs.proprio.gripper_closed;
-        self.view_geometry.clear();
-        for (frame, camera) in [
-            (&obs.shoulder, &obs.shoulder_camera),
-            (&obs.wrist, &obs.wrist_camera),
-        ] {
-            let mut g = ViewGeometry::default();
-            if self.geometry != GeometryInput::None {
-                g.camera = Some(camera.model());
-            }
-            if self.geometry == GeometryInput::Depth {
-                // The z-buffer has one reading per pixel, so the sizes always agree.
-                g.depth = DepthMap::from_metres(frame.width, frame.height, frame.depth_m.clone())
-                    .ok()
-                    .map(std::sync::Arc::new);
-            }
-            self.view_geometry.push(g);
-        }
+        self.cameras = vec![obs.shoulder_camera.model(), obs.wrist_camera.model()];
         self.frames = vec![obs.shoulder, obs.wrist];
         elapsed_us(started)
     }
@@ -142,9 +132,7 @@ impl Loop {
                 mut detections,
                 robot,
             } = self.segmenter.segment(&input)?;
-            if let Some(g) = self.view_geometry.get(views.len()) {
-                detections.geometry = g.clone();
-            }
+            detections.geometry = self.view_geometry(views.len(), frame, step)?;
             views.push(detections);
             self.robot_masks.push(robot);
         }
@@ -153,6 +141,28 @@ impl Loop {
             gripper_closed: self.gripper_closed,
         };
         Ok((obs, elapsed_us(started)))
+    }
+
+    /// View `v`'s geometry at `step`, as `self.geometry` asks (depth noise seeded by the step and
+    /// the view, like the segmentation's).
+    fn view_geometry(&self, v: usize, frame: &Frame, step: u64) -> Result<ViewGeometry> {
+        let mut g = ViewGeometry::default();
+        if self.geometry == GeometryInput::None {
+            return Ok(g);
+        }
+        g.camera = self.cameras.get(v).copied();
+        if self.geometry == GeometryInput::Depth {
+            let metres = match self.depth_noise_seed {
+                Some(seed) => {
+                    let stream = step.wrapping_mul(0x9E37_79B9) ^ (v as u64) << 56;
+                    noisy_depth_m(&frame.depth_m, &mut Rng::new(seed ^ stream))
+                }
+                None => frame.depth_m.clone(),
+            };
+            let depth = DepthMap::from_metres(frame.width, frame.height, metres)?;
+            g.depth = Some(std::sync::Arc::new(depth));
+        }
+        Ok(g)
     }
 
     /// The executor's view of `frame`: masked to the relevant objects' masks in `G_t`.

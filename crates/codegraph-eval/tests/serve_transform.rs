@@ -424,6 +424,15 @@ fn depth_and_cameras_in_the_request_decide_relations_in_3d_and_are_stripped() {
         e.contains("codegraph/depth.observation/image") && e.contains("camera"),
         "{e}"
     );
+    let mut r = ground_truth_request_with(&sim, task.instruction(), GeometryInput::Cameras);
+    if let Some(codegraph_policy::Value::Map(entries)) = r.get_mut(CAMERAS_KEY) {
+        entries[0].0 = "observation/imgae".into();
+    }
+    let e = common::error(&mut serve.transform(), r);
+    assert!(
+        e.contains("codegraph/cameras.observation/imgae") && e.contains("observation/image"),
+        "{e}"
+    );
     let mut r = ground_truth_request_with(&sim, task.instruction(), GeometryInput::Depth);
     r.insert(DEPTH_KEY, codegraph_policy::Value::Int(3));
     let e = common::error(&mut serve.transform(), r);

@@ -9,24 +9,10 @@
 //!   come together, and depth needs both.
 
 use crate::error::RequestError;
+use crate::request::{invalid, wrong};
 use codegraph_core::{CameraIntrinsics, CameraModel, DepthMap, ViewGeometry};
 use codegraph_policy::{DType, Value};
 use std::sync::Arc;
-
-fn invalid(key: impl Into<String>, reason: impl Into<String>) -> RequestError {
-    RequestError::Invalid {
-        key: key.into(),
-        reason: reason.into(),
-    }
-}
-
-fn wrong(key: &str, expected: &'static str, got: impl Into<String>) -> RequestError {
-    RequestError::WrongType {
-        key: key.to_owned(),
-        expected,
-        got: got.into(),
-    }
-}
 
 /// One image's geometry from its entries in the two maps (either may be absent); `size` is the
 /// image's `(width, height)`.
@@ -80,14 +66,14 @@ fn read_depth(
         ));
     }
     let map = match a.dtype {
-        DType::U16 => {
-            let mm: Vec<u16> = a
-                .data
+        DType::U16 => DepthMap::from_metres(
+            width,
+            height,
+            a.data
                 .chunks_exact(2)
-                .map(|c| u16::from_le_bytes([c[0], c[1]]))
-                .collect();
-            DepthMap::from_millimetres(width, height, &mm)
-        }
+                .map(|c| f32::from(u16::from_le_bytes([c[0], c[1]])) * 1e-3)
+                .collect(),
+        ),
         DType::F32 | DType::F64 => DepthMap::from_metres(
             width,
             height,
@@ -193,6 +179,12 @@ fn read_camera(
             ))
         }
     };
+    if values.len() != 16 {
+        return Err(invalid(
+            &pp,
+            format!("{} numbers, expected 16", values.len()),
+        ));
+    }
     let world_from_camera: [[f64; 4]; 4] =
         std::array::from_fn(|r| std::array::from_fn(|c| values[4 * r + c]));
     geometry.camera = Some(CameraModel {

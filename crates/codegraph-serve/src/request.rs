@@ -10,7 +10,8 @@ use codegraph_perception::{
 };
 use codegraph_policy::{DType, Value};
 
-fn wrong(key: &str, expected: &'static str, got: impl Into<String>) -> RequestError {
+/// A key of the wrong type (shared by the request readers).
+pub(crate) fn wrong(key: &str, expected: &'static str, got: impl Into<String>) -> RequestError {
     RequestError::WrongType {
         key: key.to_owned(),
         expected,
@@ -18,7 +19,8 @@ fn wrong(key: &str, expected: &'static str, got: impl Into<String>) -> RequestEr
     }
 }
 
-fn invalid(key: impl Into<String>, reason: impl Into<String>) -> RequestError {
+/// A key that breaks its contract (shared by the request readers).
+pub(crate) fn invalid(key: impl Into<String>, reason: impl Into<String>) -> RequestError {
     RequestError::Invalid {
         key: key.into(),
         reason: reason.into(),

@@ -393,13 +393,37 @@ impl CodeGraphTransform {
                 })?;
         let (depth, cameras) = (request.remove(DEPTH_KEY), request.remove(CAMERAS_KEY));
         for (key, map) in [(DEPTH_KEY, &depth), (CAMERAS_KEY, &cameras)] {
-            if let Some(other) = map.as_ref().filter(|v| !matches!(v, Value::Map(_))) {
-                return Err(RequestError::WrongType {
-                    key: key.into(),
-                    expected: "a dict keyed by image key",
-                    got: format!("a {}", other.kind()),
+            match map {
+                None => {}
+                Some(Value::Map(entries)) => {
+                    // A misspelt image key would silently leave that view without geometry.
+                    let unknown = entries
+                        .iter()
+                        .map(|(k, _)| k)
+                        .find(|k| !keys.views.iter().any(|(_, image)| image == *k));
+                    if let Some(k) = unknown {
+                        return Err(RequestError::Invalid {
+                            key: format!("{key}.{k}"),
+                            reason: format!(
+                                "not an image key of this request (expected one of {})",
+                                keys.views
+                                    .iter()
+                                    .map(|(_, image)| format!("`{image}`"))
+                                    .collect::<Vec<_>>()
+                                    .join(", ")
+                            ),
+                        }
+                        .into());
+                    }
                 }
-                .into());
+                Some(other) => {
+                    return Err(RequestError::WrongType {
+                        key: key.into(),
+                        expected: "a dict keyed by image key",
+                        got: format!("a {}", other.kind()),
+                    }
+                    .into())
+                }
             }
         }
         let gripper_closed = match take_bool(request, GRIPPER_KEY)? {

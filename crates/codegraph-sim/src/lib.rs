@@ -33,7 +33,7 @@ pub use scene::{
     layout, Colour, Shape, SimObject, Support, TaskKind, FINGER_IDS, OBJECT_ID_BASE, ROBOT_ID_BASE,
     TABLE_ID, WORKSPACE,
 };
-pub use segmenter::{GroundTruthSegmenter, SegmentationNoise};
+pub use segmenter::{noisy_depth_m, GroundTruthSegmenter, SegmentationNoise};
 pub use sim::{
     shoulder_camera, wrist_camera, Action, GripperCommand, Observation, Placement, Proprio, Sim,
     SimConfig, CONTROL_HZ,

@@ -37,6 +37,22 @@ impl Default for SegmentationNoise {
     }
 }
 
+/// The simulated depth camera's noise: Gaussian with a standard deviation of
+/// `0.002 + 0.003 d^2` metres at `d` metres (a structured-light camera's growth with
+/// distance), added to every reading of a z-buffer; no reading (0) stays no reading.
+pub fn noisy_depth_m(depth_m: &[f32], rng: &mut Rng) -> Vec<f32> {
+    depth_m
+        .iter()
+        .map(|&d| {
+            if d > 0.0 {
+                d + rng.normal() * (0.002 + 0.003 * d * d)
+            } else {
+                d
+            }
+        })
+        .collect()
+}
+
 /// The simulator's ground truth (instance ids and object colours), optionally noisy.
 #[derive(Clone, Debug)]
 pub struct GroundTruthSegmenter {

@@ -22,7 +22,7 @@ use crate::geometry::ViewGeometry;
 use crate::ids::ViewId;
 use crate::mask::{Mask, MaskSummary};
 use serde::{Deserialize, Serialize};
-use std::collections::BTreeMap;
+use std::collections::{BTreeMap, BTreeSet};
 
 /// One instance found by a segmenter in one view.
 #[derive(Clone, Debug, PartialEq)]
@@ -239,97 +239,37 @@ pub fn associate_views(
             })
             .collect();
         let mut taken = vec![false; detections.len()];
-        let mut matched_cluster = vec![false; clusters.len()];
+        let mut matched = vec![false; clusters.len()];
         let tau_vis = f64::from(config.tau_vis);
         let discriminating = only_unique_under(&semantic, detections.len(), tau_vis);
-        for (c, d) in assign::assign(&discriminating, detections.len(), tau_vis) {
-            clusters[c].members.insert(v, d);
-            taken[d] = true;
-            matched_cluster[c] = true;
-        }
+        let (links, _) = step(&matched, &taken, tau_vis, |c, d| discriminating[c][d]);
+        link(&mut clusters, &mut matched, &mut taken, v, &links);
         // 2. Metric matching where both views are calibrated.
-        let tau_metric = f64::from(config.tau_metric_m);
-        let open: Vec<usize> = (0..clusters.len())
-            .filter(|&c| !matched_cluster[c])
-            .collect();
-        let free: Vec<usize> = (0..detections.len()).filter(|&d| !taken[d]).collect();
-        let metric_costs: Vec<Vec<Option<f64>>> = open
-            .iter()
-            .map(|&c| {
-                free.iter()
-                    .map(|&d| {
-                        compatible(&clusters[c], &detections[d])
-                            .then(|| metric::cost(&loci, &clusters[c], v, d))
-                            .flatten()
-                    })
-                    .collect()
-            })
-            .collect();
-        for (row, col) in assign::assign(&metric_costs, free.len(), tau_metric) {
-            clusters[open[row]].members.insert(v, free[col]);
-            taken[free[col]] = true;
-            matched_cluster[open[row]] = true;
-        }
+        let (links, mut judged) = step(&matched, &taken, f64::from(config.tau_metric_m), |c, d| {
+            compatible(&clusters[c], &detections[d])
+                .then(|| metric::cost(&loci, &clusters[c], v, d))
+                .flatten()
+        });
+        link(&mut clusters, &mut matched, &mut taken, v, &links);
         // 3. Geometric matching of the rest, relative to the anchors matched so far.
-        let anchors: Vec<usize> = (0..clusters.len())
-            .filter(|&c| matched_cluster[c])
-            .collect();
-        let mut judged: Vec<(usize, usize)> = Vec::new();
+        let anchors: Vec<usize> = (0..clusters.len()).filter(|&c| matched[c]).collect();
         if anchors.len() >= config.min_anchors.max(1) {
-            let open: Vec<usize> = (0..clusters.len())
-                .filter(|&c| !matched_cluster[c])
-                .collect();
-            let free: Vec<usize> = (0..detections.len()).filter(|&d| !taken[d]).collect();
-            let geometric: Vec<Vec<Option<f64>>> = open
-                .iter()
-                .map(|&c| {
-                    free.iter()
-                        .map(|&d| {
-                            if !compatible(&clusters[c], &detections[d]) {
-                                return None;
-                            }
-                            geometric_cost(&clusters, &summaries, &anchors, c, v, d, config)
-                        })
-                        .collect()
-                })
-                .collect();
-            for (r, row) in geometric.iter().enumerate() {
-                for (k, cost) in row.iter().enumerate() {
-                    if cost.is_some() {
-                        judged.push((open[r], free[k]));
-                    }
-                }
-            }
-            for (row, col) in assign::assign(&geometric, free.len(), f64::from(config.tau_geo)) {
-                clusters[open[row]].members.insert(v, free[col]);
-                taken[free[col]] = true;
-                matched_cluster[open[row]] = true;
-            }
+            let (links, geometric) = step(&matched, &taken, f64::from(config.tau_geo), |c, d| {
+                compatible(&clusters[c], &detections[d])
+                    .then(|| geometric_cost(&clusters, &summaries, &anchors, c, v, d, config))
+                    .flatten()
+            });
+            judged.extend(geometric);
+            link(&mut clusters, &mut matched, &mut taken, v, &links);
         }
         // 4. Last resort: the embedding, for pairs no geometry could judge.
-        let open: Vec<usize> = (0..clusters.len())
-            .filter(|&c| !matched_cluster[c])
-            .collect();
-        let free: Vec<usize> = (0..detections.len()).filter(|&d| !taken[d]).collect();
-        let unjudged: Vec<Vec<Option<f64>>> = open
-            .iter()
-            .map(|&c| {
-                free.iter()
-                    .map(|&d| {
-                        let metric = metric::cost(&loci, &clusters[c], v, d);
-                        if metric.is_some() || judged.contains(&(c, d)) {
-                            return None;
-                        }
-                        semantic[c][d]
-                    })
-                    .collect()
-            })
-            .collect();
-        for (row, col) in assign::assign(&unjudged, free.len(), tau_vis) {
-            clusters[open[row]].members.insert(v, free[col]);
-            taken[free[col]] = true;
-        }
-        // 3. The rest start new clusters.
+        let (links, _) = step(&matched, &taken, tau_vis, |c, d| {
+            (!judged.contains(&(c, d)))
+                .then_some(semantic[c][d])
+                .flatten()
+        });
+        link(&mut clusters, &mut matched, &mut taken, v, &links);
+        // 5. The rest start new clusters.
         for (d, _) in taken.iter().enumerate().filter(|(_, t)| !**t) {
             clusters.push(Cluster {
                 members: BTreeMap::from([(v, d)]),
@@ -349,6 +289,57 @@ pub fn associate_views(
     };
     clusters.sort_by_cached_key(key);
     Ok(clusters)
+}
+
+/// `(cluster, detection)` index pairs.
+type Pairs = Vec<(usize, usize)>;
+
+/// One assignment step over the clusters not yet matched in this view and the detections not
+/// yet taken: the optimal links with `cost(cluster, detection)` under `reject`, and every pair
+/// that had a cost at all (it was judged, whether linked or not).
+fn step(
+    matched: &[bool],
+    taken: &[bool],
+    reject: f64,
+    cost: impl Fn(usize, usize) -> Option<f64>,
+) -> (Pairs, BTreeSet<(usize, usize)>) {
+    let open: Vec<usize> = (0..matched.len()).filter(|&c| !matched[c]).collect();
+    let free: Vec<usize> = (0..taken.len()).filter(|&d| !taken[d]).collect();
+    let mut judged = BTreeSet::new();
+    let costs: Vec<Vec<Option<f64>>> = open
+        .iter()
+        .map(|&c| {
+            free.iter()
+                .map(|&d| {
+                    let x = cost(c, d);
+                    if x.is_some() {
+                        judged.insert((c, d));
+                    }
+                    x
+                })
+                .collect()
+        })
+        .collect();
+    let links = assign::assign(&costs, free.len(), reject)
+        .into_iter()
+        .map(|(row, col)| (open[row], free[col]))
+        .collect();
+    (links, judged)
+}
+
+/// Adds each linked detection of view `v` to its cluster.
+fn link(
+    clusters: &mut [Cluster],
+    matched: &mut [bool],
+    taken: &mut [bool],
+    v: usize,
+    links: &[(usize, usize)],
+) {
+    for &(c, d) in links {
+        clusters[c].members.insert(v, d);
+        matched[c] = true;
+        taken[d] = true;
+    }
 }
 
 /// The entries of `costs` under `threshold` that are the only such entry of their row and of

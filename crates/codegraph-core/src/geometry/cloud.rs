@@ -51,9 +51,13 @@ pub fn world_points(mask: &Mask, camera: &CameraModel, depth: &DepthMap) -> Resu
     }
     // Readings far from the mask's median depth are what lies behind (or in front of) the
     // object at its outline: a segmenter's halo. No tabletop object spans more than this.
-    let mut sorted: Vec<f32> = samples.iter().map(|s| s.2).collect();
-    sorted.sort_by(f32::total_cmp);
-    let median = sorted.get(sorted.len() / 2).copied().unwrap_or(0.0);
+    let mut depths: Vec<f32> = samples.iter().map(|s| s.2).collect();
+    let mid = depths.len() / 2;
+    let median = if depths.is_empty() {
+        0.0
+    } else {
+        *depths.select_nth_unstable_by(mid, f32::total_cmp).1
+    };
     let mut points: Vec<[f32; 3]> = samples
         .iter()
         .filter(|(_, _, d)| (d - median).abs() <= MAX_DEPTH_SPREAD_M)

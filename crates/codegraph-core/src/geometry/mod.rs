@@ -141,15 +141,7 @@ pub struct DepthMap {
 impl DepthMap {
     /// From `float32` metres, row-major.
     pub fn from_metres(width: u32, height: u32, metres: Vec<f32>) -> Result<Self> {
-        let expected = width as usize * height as usize;
-        if metres.len() != expected {
-            return Err(CoreError::BufferLength {
-                width,
-                height,
-                expected,
-                actual: metres.len(),
-            });
-        }
+        crate::mask::check_buffer(metres.len(), width, height)?;
         Ok(Self {
             width,
             height,

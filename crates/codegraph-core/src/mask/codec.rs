@@ -227,7 +227,8 @@ fn push_pixels(counts: &mut Vec<u32>, current: &mut bool, run: &mut u32, value: 
     *run += n;
 }
 
-fn check_buffer(len: usize, width: u32, height: u32) -> Result<()> {
+/// Checks a row-major buffer of one value per pixel has `width * height` entries.
+pub(crate) fn check_buffer(len: usize, width: u32, height: u32) -> Result<()> {
     let expected = width as usize * height as usize;
     if len == expected {
         Ok(())

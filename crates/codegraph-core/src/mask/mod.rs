@@ -8,6 +8,7 @@ mod codec;
 mod geometry;
 mod morph;
 
+pub(crate) use codec::check_buffer;
 pub use codec::{CocoRle, IdBuffer};
 pub use geometry::{PixelBox, PixelPoint};
 

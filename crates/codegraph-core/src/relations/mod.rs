@@ -198,7 +198,8 @@ pub fn induce_relations(
         .collect();
     let mut ballot = Ballot::new(ids.into_iter().cloned().collect());
     let mut points: Vec<Vec<Vec<[f32; 3]>>> = vec![Vec::new(); ballot.ids.len()];
-    let mut classes: Vec<&str> = vec![""; ballot.ids.len()];
+    // (container, support) of each object, from its features in a view with depth.
+    let mut kinds: Vec<(bool, bool)> = vec![(false, false); ballot.ids.len()];
     for scene in views {
         let features = view_features(scene, config)?;
         let index: Vec<usize> = features
@@ -219,13 +220,10 @@ pub fn induce_relations(
                     continue;
                 }
                 let (ia, ib) = (index[i], index[j]);
-                ballot.cast(
-                    ia,
-                    Relation::In,
-                    ib,
-                    rules::inside(a, b, orientation, config),
-                );
-                ballot.cast(ia, Relation::On, ib, rules::on(a, b, orientation, config));
+                let inside = rules::inside(a, b, orientation, config);
+                let on = rules::on(a, b, orientation, config);
+                ballot.cast(ia, Relation::In, ib, rules::unless_truncated(inside, a, b));
+                ballot.cast(ia, Relation::On, ib, rules::unless_truncated(on, a, b));
                 if ia < ib {
                     ballot.cast(ia, Relation::Near, ib, rules::near(a, b, config));
                 }
@@ -242,22 +240,20 @@ pub fn induce_relations(
             }
         }
         if let Some((camera, depth)) = scene.geometry.and_then(ViewGeometry::camera_and_depth) {
-            for (object, &i) in scene.objects.iter().zip(&index) {
-                points[i].push(world_points(object.mask, camera, depth)?);
-                classes[i] = object.class;
+            for (f, &i) in features.iter().zip(&index) {
+                points[i].push(world_points(f.mask, camera, depth)?);
+                kinds[i] = (f.container, f.support);
             }
         }
     }
     let solids: Vec<Option<solid::Solid>> = points
         .into_iter()
-        .zip(&classes)
-        .map(|(p, class)| {
-            solid::Solid::new(
-                p,
-                config.is_container(class),
-                config.is_support(class),
-                config,
-            )
+        .zip(kinds)
+        .map(|(p, (container, support))| {
+            // No view with depth saw it (the common case without depth): nothing to build.
+            (!p.is_empty())
+                .then(|| solid::Solid::new(p, container, support, config))
+                .flatten()
         })
         .collect();
     for (a, sa) in solids.iter().enumerate() {
@@ -297,7 +293,6 @@ fn view_features<'a>(scene: &ViewScene<'a>, config: &RelationConfig) -> Result<V
         if let Some(gripper) = scene.gripper {
             gripper.check_same_size(object.mask)?;
         }
-
         let f = Features::new(object, config).ok_or_else(|| {
             CoreError::EmptyMask(format!("object `{}` in view `{}`", object.id, scene.view))
         })?;

@@ -42,8 +42,8 @@ pub(super) enum Orientation {
 pub(super) struct Features<'a> {
     pub(super) id: &'a ObjectId,
     pub(super) mask: &'a Mask,
-    container: bool,
-    support: bool,
+    pub(super) container: bool,
+    pub(super) support: bool,
     area: u64,
     bbox: PixelBox,
     centroid: PixelPoint,
@@ -140,7 +140,7 @@ impl<'a> Features<'a> {
 /// abstains when `a` only partly overlaps `b` but could be inside it: from above, when at least
 /// `abstain_min_overlap` of `a` lies over `b`; from the side, when `a`'s bottom edge is within
 /// `b`'s rows and x-range (contents showing over the rim).
-fn inside_in_view(
+pub(super) fn inside(
     a: &Features<'_>,
     b: &Features<'_>,
     orientation: Orientation,
@@ -186,7 +186,7 @@ fn inside_in_view(
 /// From above (or not knowing), a support seen mostly as a rim around `a` (at least
 /// `abstain_hidden_support` of its pixels within a quarter of `a`'s width of `a`) is mostly
 /// hidden under `a`: the view abstains rather than vote no (a cup stacked on a cup).
-fn on_in_view(
+pub(super) fn on(
     a: &Features<'_>,
     b: &Features<'_>,
     orientation: Orientation,
@@ -239,34 +239,14 @@ fn on_in_view(
     }
 }
 
-/// A view that cuts `a` or `b` at the image border sees only part of it: it abstains rather
-/// than vote no (its yes still counts).
-fn unless_truncated(verdict: Verdict, a: &Features<'_>, b: &Features<'_>) -> Verdict {
+/// A view that cuts `a` or `b` at the image border sees only part of it: on `in` and `on` it
+/// abstains rather than vote no (its yes still counts).
+pub(super) fn unless_truncated(verdict: Verdict, a: &Features<'_>, b: &Features<'_>) -> Verdict {
     if verdict == Verdict::No && (a.truncated || b.truncated) && a.support_like(b) {
         Verdict::Abstain
     } else {
         verdict
     }
-}
-
-/// [`inside_in_view`], abstaining where the border cuts an object.
-pub(super) fn inside(
-    a: &Features<'_>,
-    b: &Features<'_>,
-    orientation: Orientation,
-    config: &RelationConfig,
-) -> Verdict {
-    unless_truncated(inside_in_view(a, b, orientation, config), a, b)
-}
-
-/// [`on_in_view`], abstaining where the border cuts an object.
-pub(super) fn on(
-    a: &Features<'_>,
-    b: &Features<'_>,
-    orientation: Orientation,
-    config: &RelationConfig,
-) -> Verdict {
-    unless_truncated(on_in_view(a, b, orientation, config), a, b)
 }
 
 /// `a near b`: centroid distance over the image diagonal at most `near_max_distance`; a view

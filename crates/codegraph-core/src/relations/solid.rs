@@ -77,7 +77,8 @@ impl Solid {
         let base_xy = mean(&mut points.iter().filter(|p| p[2] >= z_lo && p[2] <= band));
         let centroid_xy = mean(&mut points.iter());
         let hull = convex_hull(points.iter().map(|p| [p[0], p[1]]).collect());
-        let xy_box = points.iter().fold(
+        // The hull's box is the points' box (a few vertices instead of every point).
+        let xy_box = hull.iter().fold(
             [
                 f32::INFINITY,
                 f32::INFINITY,
@@ -153,7 +154,7 @@ impl Solid {
 
 /// `a on b` in 3D: `b` supports things, `a`'s base (the mean of its points within
 /// `base_band_m` of its lowest) lies over `b`'s footprint, and `a`'s lowest points are within
-/// `on_max_gap_m` of `b`'s surface under and around `a` (its highest points within
+/// `on_max_gap_m` of `b`'s surface under and around `a` ([`Solid::top_near`], within
 /// `xy_tolerance_m` of `a`'s footprint). Abstains when `a` shows no sides (seen only from
 /// above, its bottom is hidden).
 pub(super) fn on(a: &Solid, b: &Solid, config: &RelationConfig) -> Verdict {

@@ -15,7 +15,7 @@ use codegraph_core::{
     induce_relations, DepthMap, Edge, Mask, ObjectId, Relation, RelationConfig, SceneObject,
     ViewGeometry, ViewId, ViewScene,
 };
-use codegraph_sim::{Frame, Rng, Sim, SimConfig, Support, TaskKind, OBJECT_ID_BASE};
+use codegraph_sim::{noisy_depth_m, Frame, Rng, Sim, SimConfig, Support, TaskKind, OBJECT_ID_BASE};
 use serde::Serialize;
 use std::collections::{BTreeMap, BTreeSet};
 use std::sync::Arc;
@@ -73,8 +73,8 @@ impl Default for RelationBenchConfig {
 
 /// Noise of the "noisy" condition, per object and view: the mask is eroded or dilated by up to
 /// [`NOISE_MORPH_PX`] pixels (dilation takes in background pixels, like a real segmenter's
-/// halo, and with them background depth) and shifted by up to one pixel; depth gets Gaussian
-/// noise of `0.002 + 0.003 d^2` metres (a structured-light camera's growth with distance).
+/// halo, and with them background depth) and shifted by up to one pixel; depth gets
+/// [`noisy_depth_m`] (the simulator's depth-camera noise, as in `eval --noisy --geometry depth`).
 pub const NOISE_MORPH_PX: u32 = 1;
 
 /// True, false and missed edges of one relation.
@@ -137,6 +137,16 @@ pub struct ConditionReport {
     /// Median and 95th percentile of one `induce_relations` call (both views), microseconds
     /// (wall time on this machine; informative, not a result).
     pub induce_us: [u64; 2],
+}
+
+impl ConditionReport {
+    /// `given, masks` as the table prints it (e.g. `masks + cameras, noisy`).
+    fn label(&self) -> (&'static str, &'static str) {
+        (
+            self.geometry.name(),
+            if self.noisy { "noisy" } else { "clean" },
+        )
+    }
 }
 
 /// The whole benchmark.
@@ -266,21 +276,6 @@ fn noisy_mask(mask: &Mask, rng: &mut Rng) -> Mask {
     morphed.translated(dx, dy)
 }
 
-fn noisy_depth(depth: &DepthMap, rng: &mut Rng) -> Result<DepthMap> {
-    let (w, h) = (depth.width(), depth.height());
-    let mut metres = Vec::with_capacity(w as usize * h as usize);
-    for y in 0..h {
-        for x in 0..w {
-            metres.push(
-                depth
-                    .metres_at(x, y)
-                    .map_or(0.0, |d| d + rng.normal() * (0.002 + 0.003 * d * d)),
-            );
-        }
-    }
-    Ok(DepthMap::from_metres(w, h, metres)?)
-}
-
 fn induce(
     rendered: &Rendered,
     bench: &BenchScene,
@@ -306,9 +301,10 @@ fn induce(
             GeometryLevel::None => ViewGeometry::default(),
             GeometryLevel::Cameras => cameras.clone(),
             GeometryLevel::Depth if condition.noisy => {
-                let depth = with_depth.depth.as_deref().map(|d| noisy_depth(d, rng));
+                let metres = noisy_depth_m(&frame.depth_m, rng);
+                let depth = DepthMap::from_metres(frame.width, frame.height, metres)?;
                 ViewGeometry {
-                    depth: depth.transpose()?.map(Arc::new),
+                    depth: Some(Arc::new(depth)),
                     ..with_depth.clone()
                 }
             }
@@ -440,21 +436,16 @@ pub fn relation_bench_table(report: &RelationBenchReport) -> String {
     for c in &report.conditions {
         let (op, or) = pr(&c.on);
         let (ip, ir) = pr(&c.inside);
+        let (given, masks) = c.label();
         out.push_str(&format!(
-            "| {} | {} | {op} | {or} | {ip} | {ir} | {} / {} |\n",
-            c.geometry.name(),
-            if c.noisy { "noisy" } else { "clean" },
-            c.induce_us[0],
-            c.induce_us[1]
+            "| {given} | {masks} | {op} | {or} | {ip} | {ir} | {} / {} |\n",
+            c.induce_us[0], c.induce_us[1]
         ));
     }
     out.push_str("\nerrors by group (wrong / missed on+in edges):\n\n| group |");
     for c in &report.conditions {
-        out.push_str(&format!(
-            " {}, {} |",
-            c.geometry.name(),
-            if c.noisy { "noisy" } else { "clean" }
-        ));
+        let (given, masks) = c.label();
+        out.push_str(&format!(" {given}, {masks} |"));
     }
     out.push_str("\n|---|");
     out.push_str(&"---|".repeat(report.conditions.len()));
