@@ -39,6 +39,44 @@ pub fn encode_png(width: u32, height: u32, colour: PngColour, pixels: &[u8]) -> 
     Ok(out)
 }
 
+/// Decodes a PNG of any colour type and depth into 8-bit RGB (grey is replicated, alpha is
+/// dropped, 16-bit is reduced), refusing images with a side over `max_side_px`. Returns
+/// `(width, height, rgb)`.
+pub fn decode_png_rgb(bytes: &[u8], max_side_px: u32) -> Result<(u32, u32, Vec<u8>)> {
+    let mut decoder = png::Decoder::new(std::io::Cursor::new(bytes));
+    decoder.set_transformations(png::Transformations::EXPAND | png::Transformations::STRIP_16);
+    let mut reader = decoder
+        .read_info()
+        .map_err(|e| CoreError::Png(e.to_string()))?;
+    let (width, height) = (reader.info().width, reader.info().height);
+    if width > max_side_px || height > max_side_px {
+        return Err(CoreError::Png(format!(
+            "{width}x{height} image: sides of at most {max_side_px} px are accepted"
+        )));
+    }
+    let size = reader
+        .output_buffer_size()
+        .ok_or_else(|| CoreError::Png("image too large to decode".into()))?;
+    let mut buffer = vec![0u8; size];
+    let frame = reader
+        .next_frame(&mut buffer)
+        .map_err(|e| CoreError::Png(e.to_string()))?;
+    let channels = frame.color_type.samples();
+    let mut rgb = Vec::with_capacity(width as usize * height as usize * 3);
+    for y in 0..height as usize {
+        let row = &buffer[y * frame.line_size..y * frame.line_size + width as usize * channels];
+        for px in row.chunks_exact(channels) {
+            match frame.color_type {
+                png::ColorType::Grayscale | png::ColorType::GrayscaleAlpha => {
+                    rgb.extend_from_slice(&[px[0], px[0], px[0]]);
+                }
+                _ => rgb.extend_from_slice(&px[..3]),
+            }
+        }
+    }
+    Ok((width, height, rgb))
+}
+
 /// FNV-1a 64 over bytes: the workspace's one stable, dependency-free hash (seeds, cache keys,
 /// fingerprints). Not cryptographic.
 pub fn fnv1a64(bytes: &[u8]) -> u64 {
@@ -55,6 +93,14 @@ mod tests {
     fn png_and_fnv() {
         let png = encode_png(2, 1, PngColour::Rgb, &[1, 2, 3, 4, 5, 6]).unwrap_or_default();
         assert_eq!(&png[1..4], b"PNG");
+        assert_eq!(
+            decode_png_rgb(&png, 16).ok(),
+            Some((2, 1, vec![1, 2, 3, 4, 5, 6]))
+        );
+        let grey = encode_png(1, 1, PngColour::Grey, &[7]).unwrap_or_default();
+        assert_eq!(decode_png_rgb(&grey, 16).ok(), Some((1, 1, vec![7, 7, 7])));
+        assert!(decode_png_rgb(&png, 1).is_err(), "too wide");
+        assert!(decode_png_rgb(b"not a png", 16).is_err());
         assert!(encode_png(2, 1, PngColour::Rgb, &[1, 2, 3]).is_err());
         assert_eq!(fnv1a64(b""), 0xcbf2_9ce4_8422_2325);
         assert_eq!(fnv1a64(b"a"), 0xaf63_dc4c_8601_ec8c);

@@ -37,6 +37,31 @@ pub enum PerceptionError {
         /// What is wrong.
         reason: String,
     },
+    /// ONNX Runtime could not be loaded or lacks what was asked (the message names the fix).
+    #[error("{0}")]
+    OnnxRuntime(String),
+    /// A model that cannot be used as configured.
+    #[error("model {}: {reason}", path.display())]
+    Model {
+        /// The model file.
+        path: std::path::PathBuf,
+        /// What is wrong.
+        reason: String,
+    },
+    /// A labels file that cannot be read.
+    #[error("labels file {}: {reason}", path.display())]
+    Labels {
+        /// The file.
+        path: std::path::PathBuf,
+        /// What is wrong.
+        reason: String,
+    },
+    /// A model run that failed.
+    #[error("ONNX Runtime: {0}")]
+    Onnx(String),
+    /// A configuration value out of range.
+    #[error("{0}")]
+    Config(String),
 }
 
 /// Result alias for the perception crate.

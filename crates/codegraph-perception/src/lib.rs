@@ -4,7 +4,8 @@
 //!   the core crate (no simulator or wire types). Implementations: [`GivenSegmentation`] (an
 //!   instance segmentation that came with the frame: a robot's own segmenter through
 //!   `codegraph serve`, recorded id images), the simulator's ground truth (in `codegraph-sim`),
-//!   and the ONNX and VLM backends to come.
+//!   and [`YoloSegmenter`] (YOLO-seg on ONNX Runtime).
+//! - [`OnnxEmbedder`]: crop embeddings from any ONNX image encoder.
 //! - [`instance_detection`]: how a detection is built from a mask (label, colour attribute,
 //!   appearance embedding), shared by every segmenter so they agree.
 //! - [`crop_embedding`]: the appearance embedding of a masked crop.
@@ -15,18 +16,30 @@
 
 mod colour;
 mod embed;
+mod embedder;
 mod error;
+mod onnx;
 mod relevance;
 mod segment;
+mod yolo;
 
 pub use colour::{
     colour_of, name_lab, srgb_to_lab, ColourEstimate, ACHROMATIC_MAX_CHROMA, MAX_MATCH_DISTANCE,
     PALETTE,
 };
 pub use embed::crop_embedding;
+pub use embedder::{EmbedderConfig, OnnxEmbedder};
 pub use error::{PerceptionError, Result};
+pub use onnx::{
+    ExecutionProvider, ModelMetadata, OnnxModel, OnnxOptions, TensorInfo, TensorView,
+    ORT_DYLIB_PATH_ENV, ORT_INSTALL_HINT,
+};
 pub use relevance::{InstructionRelevance, COLOUR_WORDS};
 pub use segment::{
     instance_detection, GivenInstances, GivenSegmentation, InstanceInfo, SegmentInput, Segmented,
     Segmenter, MAX_LISTED_IDS, MIN_AREA_PX, MIN_COLOUR_CONFIDENCE,
+};
+pub use yolo::{
+    decode_outputs, parse_names_metadata, read_labels_file, Letterbox, SegmentedObject, YoloConfig,
+    YoloLayout, YoloSegmenter, YoloTimings, DEFAULT_LONG_SIDE_PX, PAD_VALUE, YOLO_STRIDE_PX,
 };

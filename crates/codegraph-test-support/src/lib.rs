@@ -337,3 +337,41 @@ pub fn schema_errors(validator: &jsonschema::Validator, value: &serde_json::Valu
         .map(|e| format!("{} at {}", e, e.instance_path()))
         .collect()
 }
+
+/// Set (to anything but `0`) where the shared test resources and ONNX Runtime are installed, as
+/// `.ci/run` does: a test that would skip for want of them fails instead.
+pub const REQUIRE_RESOURCES_ENV: &str = "CODEGRAPH_REQUIRE_TEST_RESOURCES";
+
+fn resources_required() -> bool {
+    std::env::var(REQUIRE_RESOURCES_ENV).is_ok_and(|v| !v.is_empty() && v != "0")
+}
+
+/// Skips (prints why, returns `None`) or, under [`REQUIRE_RESOURCES_ENV`], fails.
+pub fn skip_or_fail<T>(reason: &str) -> Option<T> {
+    assert!(
+        !resources_required(),
+        "{reason}, and {REQUIRE_RESOURCES_ENV} is set"
+    );
+    eprintln!("skipped: {reason}");
+    None
+}
+
+/// A file of `../shared/` beside the repository (e.g. `models/yolov5s-seg-dyn.onnx`), or a
+/// printed skip reason.
+pub fn shared_file(relative: &str) -> Option<PathBuf> {
+    let path = repo().join("../shared").join(relative);
+    if path.is_file() {
+        Some(path)
+    } else {
+        skip_or_fail(&format!("{} is absent", path.display()))
+    }
+}
+
+/// The ONNX Runtime library named by `ORT_DYLIB_PATH`, or a printed skip reason.
+pub fn onnx_runtime() -> Option<PathBuf> {
+    match std::env::var_os("ORT_DYLIB_PATH").map(PathBuf::from) {
+        Some(path) if path.is_file() => Some(path),
+        Some(path) => skip_or_fail(&format!("ORT_DYLIB_PATH={} is not a file", path.display())),
+        None => skip_or_fail("ONNX Runtime is not installed (ORT_DYLIB_PATH is unset)"),
+    }
+}

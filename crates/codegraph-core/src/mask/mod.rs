@@ -81,6 +81,26 @@ impl Mask {
         Ok(mask)
     }
 
+    /// A mask whose pixel `(x, y)` is `f(x, y)` inside `region` (clipped to the mask) and
+    /// background elsewhere; `f` is called only inside the region, so building an instance mask
+    /// costs its box, not the image.
+    pub fn from_fn_in(
+        width: u32,
+        height: u32,
+        region: PixelBox,
+        mut f: impl FnMut(u32, u32) -> bool,
+    ) -> Result<Self> {
+        let mut mask = Self::new(width, height)?;
+        for y in region.y0..region.y1.min(height) {
+            for x in region.x0..region.x1.min(width) {
+                if f(x, y) {
+                    mask.set_unchecked(x, y);
+                }
+            }
+        }
+        Ok(mask)
+    }
+
     /// An empty mask of the same size (cannot fail: the size was already accepted).
     #[must_use]
     pub fn empty_like(&self) -> Mask {
