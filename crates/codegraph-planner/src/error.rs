@@ -133,3 +133,11 @@ impl PlannerError {
 
 /// Result alias for the planner crate.
 pub type Result<T, E = PlannerError> = std::result::Result<T, E>;
+
+impl From<codegraph_llm::LlmError> for PlannerError {
+    fn from(e: codegraph_llm::LlmError) -> Self {
+        Self::Llm {
+            reason: e.reason().to_owned(),
+        }
+    }
+}

@@ -5,7 +5,6 @@
 //! step so a crashed runtime resumes without repeating completed subtasks.
 
 mod error;
-mod llm;
 mod runtime;
 mod session;
 mod synth;
@@ -17,7 +16,9 @@ mod world;
 
 pub use codegraph_tasks::{TaskFamily, TaskKind, REFERENCE_PLANNERS};
 pub use error::{PlannerError, Result};
-pub use llm::{Chat, Endpoint, HttpChat, Message, API_KEY_ENV, BASE_URL_ENV};
+pub use codegraph_llm::{
+    Chat, Endpoint, HttpChat, JsonSchemaFormat, LlmError, Message, Part, API_KEY_ENV, BASE_URL_ENV,
+};
 pub use runtime::{graph_api_doc, GoalCheck, PlanStep, Planner, PlannerLimits, PRELUDE};
 pub use session::{
     fingerprint, write_atomically, PlannerBackend, PlannerSession, PlannerSnapshot, PolicyStep,

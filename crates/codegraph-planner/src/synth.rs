@@ -5,7 +5,7 @@
 //! (instruction, `G_0` signature, model).
 
 use crate::error::{PlannerError, Result};
-use crate::llm::{Chat, Message};
+use codegraph_llm::{Chat, Message};
 use crate::runtime::{graph_api_doc, GoalCheck, PlannerLimits};
 use crate::session::fingerprint;
 use crate::verify::{verify, Goal, VerifyReport};
