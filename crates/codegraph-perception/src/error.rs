@@ -59,6 +59,9 @@ pub enum PerceptionError {
     /// A model run that failed.
     #[error("ONNX Runtime: {0}")]
     Onnx(String),
+    /// The VLM endpoint failed or kept answering badly.
+    #[error("VLM: {0}")]
+    Vlm(String),
     /// A configuration value out of range.
     #[error("{0}")]
     Config(String),

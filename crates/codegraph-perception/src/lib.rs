@@ -10,7 +10,8 @@
 //!   appearance embedding), shared by every segmenter so they agree.
 //! - [`crop_embedding`]: the appearance embedding of a masked crop.
 //! - [`colour_of`]: a colour name from pixels (CIELAB palette match, shading-tolerant).
-//! - [`InstructionRelevance`]: the offline relevance rule.
+//! - [`InstructionRelevance`]: the offline relevance rule; [`VlmRelevance`]: a VLM picks the
+//!   objects from Set-of-Mark images ([`draw_marks`]); [`Relevance`] is either.
 //!
 //! [`ImageRef`]: codegraph_core::ImageRef
 
@@ -21,6 +22,8 @@ mod error;
 mod onnx;
 mod relevance;
 mod segment;
+mod som;
+mod vlm;
 mod yolo;
 
 pub use colour::{
@@ -34,10 +37,15 @@ pub use onnx::{
     ExecutionProvider, ModelMetadata, OnnxModel, OnnxOptions, TensorInfo, TensorView,
     ORT_DYLIB_PATH_ENV, ORT_INSTALL_HINT,
 };
-pub use relevance::{InstructionRelevance, COLOUR_WORDS};
+pub use relevance::{InstructionRelevance, COLOUR_WORDS, SYNONYMS};
 pub use segment::{
     instance_detection, GivenInstances, GivenSegmentation, InstanceInfo, SegmentInput, Segmented,
     Segmenter, MAX_LISTED_IDS, MIN_AREA_PX, MIN_COLOUR_CONFIDENCE,
+};
+pub use som::{draw_label, draw_marks, mark_anchor, Mark, MARK_COLOURS};
+pub use vlm::{
+    apply_selection, mark_ids, parse_relevance, relevance_schema, MarkedView, Relevance,
+    RelevantObject, SelectedRelevance, VlmRelevance, MAX_RELEVANT, RELEVANCE_SCHEMA_NAME,
 };
 pub use yolo::{
     decode_outputs, parse_names_metadata, read_labels_file, Letterbox, SegmentedObject, YoloConfig,
