@@ -72,6 +72,7 @@ fn induce_2_views_10_objects_with_depth(bencher: divan::Bencher<'_, '_>) {
         camera: Some(camera),
         depth: Some(std::sync::Arc::new(depth)),
         top_down: Some(false),
+        wrist: false,
     };
     bencher.bench_local(|| {
         let mut scenes = masks.scenes();

@@ -374,8 +374,7 @@ mod tests {
                 .ok(),
             Some("{}".into())
         );
-        let body: serde_json::Value =
-            serde_json::from_str(&chat.requests()[0]).unwrap_or_default();
+        let body: serde_json::Value = serde_json::from_str(&chat.requests()[0]).unwrap_or_default();
         assert_eq!(body["response_format"]["type"], "json_schema");
         assert_eq!(body["response_format"]["json_schema"]["name"], "answer");
     }

@@ -47,7 +47,7 @@ impl EmbedderConfig {
     /// OpenAI CLIP's image preprocessing (224 px, its mean and std), first output.
     pub fn clip(model: impl Into<PathBuf>) -> Self {
         Self {
-            mean: [122.770_94, 116.7460, 104.093_74],
+            mean: [122.770_94, 116.746, 104.093_74],
             std: [68.500_45, 66.632_16, 70.323_16],
             output: None,
             ..Self::efficientnet_lite0(model)
@@ -100,7 +100,12 @@ impl OnnxEmbedder {
                 return Err(bad(format!("no output `{name}` (it has {names:?})")));
             }
         }
-        if config.std.iter().any(|s| !(*s > 0.0)) || config.input_px == 0 {
+        if config
+            .std
+            .iter()
+            .any(|s| s.partial_cmp(&0.0) != Some(std::cmp::Ordering::Greater))
+            || config.input_px == 0
+        {
             return Err(PerceptionError::Config(
                 "embedder std must be positive and the input size non-zero".into(),
             ));

@@ -34,11 +34,11 @@ pub struct Mark<'a> {
 /// The interior point of a mask where its label goes: the pixel farthest from the background
 /// (chamfer 3-4 distance inside the box), ties to the first in row order; `None` when empty.
 pub fn mark_anchor(mask: &Mask) -> Option<(u32, u32)> {
+    const FAR: u32 = u32::MAX / 4;
     let b = mask.bbox()?;
     let (w, h) = ((b.x1 - b.x0) as usize, (b.y1 - b.y0) as usize);
     let mut d = vec![0u32; w * h];
     let inside = |x: usize, y: usize| mask.get(b.x0 + x as u32, b.y0 + y as u32);
-    const FAR: u32 = u32::MAX / 4;
     for y in 0..h {
         for x in 0..w {
             if !inside(x, y) {
@@ -162,7 +162,7 @@ pub fn draw_label(
 }
 
 /// The Set-of-Mark image of `image`: every mark tinted, outlined (2 px) and numbered. Labels
-/// scale with the image (8 px glyphs x 2 up to 640 px wide, x 3 above).
+/// scale with the image (8 px glyphs at 1/130 of the shorter side, 2 to 6 times).
 pub fn draw_marks(image: ImageRef<'_>, marks: &[Mark<'_>]) -> Result<Vec<u8>> {
     let (w, h) = (image.width(), image.height());
     let mut rgb = image.rgb().to_vec();
@@ -192,7 +192,7 @@ pub fn draw_marks(image: ImageRef<'_>, marks: &[Mark<'_>]) -> Result<Vec<u8>> {
             }
         }
     }
-    let scale = if w > 640 { 3 } else { 2 };
+    let scale = (w.min(h) / 130).clamp(2, 6);
     for m in marks {
         let colour = MARK_COLOURS[m.id as usize % MARK_COLOURS.len()];
         if let Some(anchor) = mark_anchor(m.mask) {
@@ -213,7 +213,7 @@ mod tests {
             .unwrap_or_else(|e| panic!("{e}"));
         let (x, y) = mark_anchor(&l).unwrap_or_else(|| panic!("empty"));
         assert!(l.get(x, y));
-        assert!(x >= 5 && x < 15, "{x},{y}");
+        assert!((5..15).contains(&x), "{x},{y}");
         // A ring's centroid is a hole; the anchor never is.
         let ring = Mask::from_fn(30, 30, |x, y| {
             let d = ((x as f32 - 15.0).powi(2) + (y as f32 - 15.0).powi(2)).sqrt();

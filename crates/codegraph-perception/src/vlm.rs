@@ -184,7 +184,7 @@ impl<'c> VlmRelevance<'c> {
                 match parse_relevance(&text, &known) {
                     Ok(found) => return Ok(found),
                     Err(e) => {
-                        tracing::warn!(path = %path.display(), "ignoring a bad cache entry: {e}")
+                        tracing::warn!(path = %path.display(), "ignoring a bad cache entry: {e}");
                     }
                 }
             }

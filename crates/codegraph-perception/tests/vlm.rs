@@ -43,7 +43,7 @@ fn scene() -> (Vec<ViewDetections>, Vec<MarkedView>) {
                 object(40, "plate", "white"),
             ],
             gripper: None,
-            geometry: Default::default(),
+            geometry: codegraph_core::ViewGeometry::default(),
         })
         .collect();
     let ids = mark_ids(&views);

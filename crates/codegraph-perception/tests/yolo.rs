@@ -67,32 +67,6 @@ fn yolov5_finds_the_cup_in_coffee_png_with_a_plausible_mask() {
     );
 }
 
-#[test]
-#[ignore = "debug aid: writes /tmp/coffee_masks.png"]
-fn dump_masks() {
-    let (Some(mut seg), Some((w, h, mut rgb))) = (yolov5(), image("coffee.png")) else {
-        return;
-    };
-    let objects = seg
-        .detect(ImageRef::new(w, h, &rgb.clone()).unwrap_or_else(|e| panic!("{e}")))
-        .unwrap_or_else(|e| panic!("{e}"));
-    let colours = [[255u8, 0, 0], [0, 255, 0], [0, 0, 255]];
-    for (o, c) in objects.iter().zip(colours.iter().cycle()) {
-        for y in 0..h {
-            for x in 0..w {
-                if o.mask.get(x, y) {
-                    let i = ((y * w + x) * 3) as usize;
-                    for k in 0..3 {
-                        rgb[i + k] = ((u16::from(rgb[i + k]) + u16::from(c[k])) / 2) as u8;
-                    }
-                }
-            }
-        }
-    }
-    let png = codegraph_core::encode_png(w, h, codegraph_core::PngColour::Rgb, &rgb).unwrap();
-    std::fs::write("/tmp/coffee_masks.png", png).unwrap();
-}
-
 /// Runs `bench/yolo_reference.py` (onnxruntime + numpy) on the same image and compares.
 fn compare_with_reference(
     seg: &mut YoloSegmenter,
@@ -159,10 +133,11 @@ fn compare_with_reference(
                 "box {b:?} vs {rb:?}"
             );
         }
-        use base64::Engine as _;
-        let bits = base64::engine::general_purpose::STANDARD
-            .decode(r["mask"].as_str().unwrap_or_default())
-            .unwrap_or_else(|e| panic!("{e}"));
+        let bits = <base64::engine::GeneralPurpose as base64::Engine>::decode(
+            &base64::engine::general_purpose::STANDARD,
+            r["mask"].as_str().unwrap_or_default(),
+        )
+        .unwrap_or_else(|e| panic!("{e}"));
         let theirs = codegraph_core::Mask::from_fn(w, h, |x, y| {
             let i = (y * w + x) as usize;
             bits[i / 8] >> (7 - i % 8) & 1 == 1

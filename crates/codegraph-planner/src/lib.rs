@@ -14,11 +14,11 @@ mod view;
 mod worker;
 mod world;
 
-pub use codegraph_tasks::{TaskFamily, TaskKind, REFERENCE_PLANNERS};
-pub use error::{PlannerError, Result};
 pub use codegraph_llm::{
     Chat, Endpoint, HttpChat, JsonSchemaFormat, LlmError, Message, Part, API_KEY_ENV, BASE_URL_ENV,
 };
+pub use codegraph_tasks::{TaskFamily, TaskKind, REFERENCE_PLANNERS};
+pub use error::{PlannerError, Result};
 pub use runtime::{graph_api_doc, GoalCheck, PlanStep, Planner, PlannerLimits, PRELUDE};
 pub use session::{
     fingerprint, write_atomically, PlannerBackend, PlannerSession, PlannerSnapshot, PolicyStep,

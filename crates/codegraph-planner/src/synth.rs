@@ -5,11 +5,11 @@
 //! (instruction, `G_0` signature, model).
 
 use crate::error::{PlannerError, Result};
-use codegraph_llm::{Chat, Message};
 use crate::runtime::{graph_api_doc, GoalCheck, PlannerLimits};
 use crate::session::fingerprint;
 use crate::verify::{verify, Goal, VerifyReport};
 use crate::view::GraphView;
+use codegraph_llm::{Chat, Message};
 use codegraph_tasks::{TaskFamily, REFERENCE_PLANNERS};
 use std::path::{Path, PathBuf};
 

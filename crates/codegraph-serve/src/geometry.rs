@@ -194,6 +194,48 @@ fn read_camera(
     Ok(())
 }
 
+/// Checks that every entry of the optional per-image maps (`codegraph/depth`,
+/// `codegraph/cameras`) names an image key of the request: a misspelt key would silently leave
+/// that view without geometry.
+pub(crate) fn check_image_keys(
+    keys: &crate::keys::ViewKeys,
+    maps: [(&str, &Option<Value>); 2],
+) -> Result<(), RequestError> {
+    for (key, map) in maps {
+        match map {
+            None => {}
+            Some(Value::Map(entries)) => {
+                // A misspelt image key would silently leave that view without geometry.
+                let unknown = entries
+                    .iter()
+                    .map(|(k, _)| k)
+                    .find(|k| !keys.views.iter().any(|(_, image)| image == *k));
+                if let Some(k) = unknown {
+                    return Err(RequestError::Invalid {
+                        key: format!("{key}.{k}"),
+                        reason: format!(
+                            "not an image key of this request (expected one of {})",
+                            keys.views
+                                .iter()
+                                .map(|(_, image)| format!("`{image}`"))
+                                .collect::<Vec<_>>()
+                                .join(", ")
+                        ),
+                    });
+                }
+            }
+            Some(other) => {
+                return Err(RequestError::WrongType {
+                    key: key.into(),
+                    expected: "a dict keyed by image key",
+                    got: format!("a {}", other.kind()),
+                })
+            }
+        }
+    }
+    Ok(())
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;

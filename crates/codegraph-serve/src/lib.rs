@@ -17,6 +17,11 @@
 //!   `float32` m) and the calibrated camera (`intrinsics`, `world_from_camera`, `top_down`); with
 //!   both, relations are decided in 3D (see [`view_geometry`]).
 //!
+//! Without [`SEGMENTATION_KEY`] for an image, serve's own segmenter ([`ServePerception`], e.g.
+//! YOLO-seg on ONNX Runtime) segments it; with a VLM configured, each new task's relevant
+//! objects are picked from Set-of-Mark views. A view named `wrist` is the gripper camera: with no
+//! finger ids, `holding` is read from its grasp region.
+//!
 //! A new task (new `G_0`, empty task memory) starts when the prompt or the episode id changes,
 //! on a reset, or after the planner said done. This crate does not depend on the simulator.
 
@@ -25,6 +30,7 @@ mod error;
 mod geometry;
 mod keys;
 mod log;
+mod perceive;
 mod request;
 mod state;
 mod transform;
@@ -39,6 +45,7 @@ pub use keys::{
     ViewKeys, CAMERAS_KEY, DEPTH_KEY, ENTRY_KEY, EPISODE_KEY, GRIPPER_KEY, RESET_KEY,
     SEGMENTATION_KEY,
 };
+pub use perceive::{ServePerception, VlmSettings};
 pub use request::{image_of, segment_view};
 pub use state::{StateDirConfig, TASK_STATE_SCHEMA};
 pub use transform::{

@@ -59,6 +59,9 @@ pub(crate) struct TaskFile {
     pub(crate) planner: PlannerSnapshot,
     pub(crate) last_subtask: String,
     pub(crate) last_relevant: Vec<ObjectId>,
+    /// What a VLM picked at the task's start (absent: the instruction rule).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub(crate) relevance: Option<codegraph_perception::SelectedRelevance>,
 }
 
 /// The episode id as JSON (`None` for values that cannot be episode ids).

@@ -8,6 +8,7 @@ use crate::keys::{
     ViewKeys, CAMERAS_KEY, DEPTH_KEY, EPISODE_KEY, GRIPPER_KEY, RESET_KEY, SEGMENTATION_KEY,
 };
 use crate::log::{ConnectionLog, Entry};
+use crate::perceive::ServePerception;
 use crate::request::{droid_gripper_closed, image_of, segment_view, take_bool};
 use crate::state::{
     episode_json, now_unix_ms, StateDirConfig, StateStore, TaskFile, TASK_STATE_SCHEMA,
@@ -15,7 +16,7 @@ use crate::state::{
 use codegraph_core::{
     relevant_mask, GraphTracker, ImageRef, Observation, SemanticGraph, TrackerConfig,
 };
-use codegraph_perception::InstructionRelevance;
+use codegraph_perception::{InstructionRelevance, Relevance};
 use codegraph_planner::{
     synthesize, Endpoint, GraphView, HttpChat, PlannerBackend, PlannerLimits, PlannerSession,
     SynthRequest, WorkerCommand,
@@ -77,6 +78,8 @@ pub struct ServeConfig {
     pub tracker: TrackerConfig,
     /// Per-connection JSON-lines logs and masked-view PNGs go here.
     pub log_dir: Option<PathBuf>,
+    /// Serve's own segmenter and VLM (default: none; requests must carry segmentation).
+    pub perception: Arc<ServePerception>,
 }
 
 impl ServeConfig {
@@ -90,6 +93,7 @@ impl ServeConfig {
             keep_robot_visible: true,
             tracker: TrackerConfig::default(),
             log_dir: None,
+            perception: Arc::default(),
         }
     }
 }
@@ -199,7 +203,10 @@ impl CodeGraphServe {
         )?;
         Ok(Task {
             episode: Some(episode.clone()),
-            relevance: InstructionRelevance::new(&file.instruction),
+            relevance: file.relevance.map_or_else(
+                || Relevance::Instruction(InstructionRelevance::new(&file.instruction)),
+                Relevance::Selected,
+            ),
             planner: PlannerSession::resume(backend, &source, file.planner)?,
             tracker,
             last_subtask: file.last_subtask,
@@ -262,7 +269,7 @@ impl CodeGraphServe {
 struct Task {
     /// The request's episode id, if it sends one.
     episode: Option<Value>,
-    relevance: InstructionRelevance,
+    relevance: Relevance,
     tracker: GraphTracker,
     planner: PlannerSession,
     last_subtask: String,
@@ -297,6 +304,10 @@ impl Task {
             planner: self.planner.snapshot().clone(),
             last_subtask: self.last_subtask.clone(),
             last_relevant: self.last_relevant.clone(),
+            relevance: match &self.relevance {
+                Relevance::Selected(r) => Some(r.clone()),
+                Relevance::Instruction(_) => None,
+            },
         })
     }
 
@@ -383,49 +394,21 @@ impl CodeGraphTransform {
                 hint: "the instruction, a str".into(),
             })?
             .to_owned();
-        let segmentation =
-            request
-                .remove(SEGMENTATION_KEY)
-                .ok_or_else(|| RequestError::Missing {
+        let perception = Arc::clone(&self.serve.config.perception);
+        let segmentation = match request.remove(SEGMENTATION_KEY) {
+            Some(s) => s,
+            None if perception.has_segmenter() => Value::Map(Vec::new()),
+            None => {
+                return Err(RequestError::Missing {
                     key: SEGMENTATION_KEY.into(),
-                    hint: "send per-image instance-id images (no built-in segmenter is configured)"
+                    hint: "send per-image instance-id images, or start serve with --seg-model"
                         .into(),
-                })?;
-        let (depth, cameras) = (request.remove(DEPTH_KEY), request.remove(CAMERAS_KEY));
-        for (key, map) in [(DEPTH_KEY, &depth), (CAMERAS_KEY, &cameras)] {
-            match map {
-                None => {}
-                Some(Value::Map(entries)) => {
-                    // A misspelt image key would silently leave that view without geometry.
-                    let unknown = entries
-                        .iter()
-                        .map(|(k, _)| k)
-                        .find(|k| !keys.views.iter().any(|(_, image)| image == *k));
-                    if let Some(k) = unknown {
-                        return Err(RequestError::Invalid {
-                            key: format!("{key}.{k}"),
-                            reason: format!(
-                                "not an image key of this request (expected one of {})",
-                                keys.views
-                                    .iter()
-                                    .map(|(_, image)| format!("`{image}`"))
-                                    .collect::<Vec<_>>()
-                                    .join(", ")
-                            ),
-                        }
-                        .into());
-                    }
                 }
-                Some(other) => {
-                    return Err(RequestError::WrongType {
-                        key: key.into(),
-                        expected: "a dict keyed by image key",
-                        got: format!("a {}", other.kind()),
-                    }
-                    .into())
-                }
+                .into())
             }
-        }
+        };
+        let (depth, cameras) = (request.remove(DEPTH_KEY), request.remove(CAMERAS_KEY));
+        crate::geometry::check_image_keys(&keys, [(DEPTH_KEY, &depth), (CAMERAS_KEY, &cameras)])?;
         let gripper_closed = match take_bool(request, GRIPPER_KEY)? {
             Some(closed) => closed,
             None => droid_gripper_closed(request),
@@ -449,11 +432,18 @@ impl CodeGraphTransform {
         let mut robots = Vec::new();
         for (view, key) in &keys.views {
             let image = image_of(request, key)?;
-            let seg = segmentation.get(key).ok_or_else(|| RequestError::Missing {
-                key: format!("{SEGMENTATION_KEY}.{key}"),
-                hint: "the segmentation of that image".into(),
-            })?;
-            let mut segmented = segment_view(view, key, image, seg)?;
+            // The robot's own segmentation wins; else serve's segmenter, if any.
+            let mut segmented = match (segmentation.get(key), perception.segment(view, image)) {
+                (Some(seg), _) => segment_view(view, key, image, seg)?,
+                (None, Some(segmented)) => segmented?,
+                (None, None) => {
+                    return Err(RequestError::Missing {
+                        key: format!("{SEGMENTATION_KEY}.{key}"),
+                        hint: "the segmentation of that image".into(),
+                    }
+                    .into())
+                }
+            };
             segmented.detections.geometry = crate::geometry::view_geometry(
                 &format!("{DEPTH_KEY}.{key}"),
                 &format!("{CAMERAS_KEY}.{key}"),
@@ -461,10 +451,11 @@ impl CodeGraphTransform {
                 depth.as_ref().and_then(|d| d.get(key)),
                 cameras.as_ref().and_then(|c| c.get(key)),
             )?;
+            segmented.detections.geometry.wrist = view.as_str() == "wrist";
             views.push(segmented.detections);
             robots.push(segmented.robot);
         }
-        let obs = Observation {
+        let mut obs = Observation {
             views,
             gripper_closed,
         };
@@ -506,7 +497,12 @@ impl CodeGraphTransform {
             }
         } else {
             self.episode = None;
-            let relevance = InstructionRelevance::new(&instruction);
+            let images = keys
+                .views
+                .iter()
+                .map(|(_, key)| image_of(request, key))
+                .collect::<std::result::Result<Vec<_>, _>>()?;
+            let relevance = perception.relevance(&instruction, &mut obs, &images)?;
             // One frame per request: an object seen in one view only must be seen again.
             let tracker = GraphTracker::init_provisional(
                 &instruction,

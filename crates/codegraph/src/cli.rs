@@ -25,9 +25,12 @@ pub(crate) enum Command {
     Verify(VerifyArgs),
     /// Run one planner step: policy(graph) on a graph JSON file.
     Plan(PlanArgs),
+    /// Build G_0 from real photos: instance segmentation (YOLO-seg on ONNX Runtime), crop
+    /// embeddings, relevance (a VLM over Set-of-Mark images, or the instruction rule).
+    Perceive(PerceiveArgs),
     /// An openpi-compatible policy server in front of a real VLA server: graph, planner,
     /// masked images and the subtask prompt, then the VLA's actions.
-    Serve(ServeArgs),
+    Serve(Box<ServeArgs>),
     /// The built-in simulator.
     #[command(subcommand)]
     Sim(SimCommand),
@@ -129,6 +132,90 @@ pub(crate) struct ServeArgs {
     /// PNG of each masked view whenever the subtask changes.
     #[arg(long)]
     pub(crate) log_dir: Option<std::path::PathBuf>,
+    /// Segment images whose request carries no `codegraph/segmentation` with this YOLO-seg
+    /// model (.onnx); robot-sent segmentation still wins where present.
+    #[arg(long, env = crate::env::SEG_MODEL)]
+    pub(crate) seg_model: Option<std::path::PathBuf>,
+    /// Class names for --seg-model when it has no `names` metadata.
+    #[arg(long, requires = "seg_model")]
+    pub(crate) seg_labels: Option<std::path::PathBuf>,
+    /// An ONNX image encoder for crop embeddings of --seg-model's detections.
+    #[arg(long, requires = "seg_model")]
+    pub(crate) embedder: Option<std::path::PathBuf>,
+    /// An OpenAI-compatible endpoint with a vision model that picks each task's relevant
+    /// objects from Set-of-Mark views (default: the instruction rule).
+    #[arg(long)]
+    pub(crate) vlm_base_url: Option<String>,
+    /// The VLM's model name.
+    #[arg(long)]
+    pub(crate) vlm_model: Option<String>,
+    /// Cache directory for VLM answers.
+    #[arg(long, default_value = ".codegraph-cache/vlm")]
+    pub(crate) vlm_cache: std::path::PathBuf,
+    #[command(flatten)]
+    pub(crate) onnx: OnnxArgs,
+}
+
+/// How ONNX models run (shared by `perceive` and `serve`).
+#[derive(Debug, clap::Args)]
+pub(crate) struct OnnxArgs {
+    /// ONNX Runtime execution provider: cpu, cuda or tensorrt (the latter two need a GPU build
+    /// of ONNX Runtime, e.g. `onnxruntime-gpu`). The library is `$ORT_DYLIB_PATH`.
+    #[arg(long, default_value = "cpu")]
+    pub(crate) ort_provider: codegraph_perception::ExecutionProvider,
+    /// Crop-embedder preprocessing: clip (OpenAI CLIP's mean/std) or efficientnet-lite0
+    /// ((p - 127) / 128, output `embedding`).
+    #[arg(long, default_value = "clip", value_parser = ["clip", "efficientnet-lite0"])]
+    pub(crate) embedder_preset: String,
+    /// The embedder's output to read (default: the preset's, else the first).
+    #[arg(long)]
+    pub(crate) embedder_output: Option<String>,
+    /// Detections under this confidence are dropped.
+    #[arg(long, default_value_t = 0.25)]
+    pub(crate) conf: f32,
+    /// Model input WxH for models with dynamic input (multiples of 32; default: the image
+    /// scaled to a 640 px long side).
+    #[arg(long)]
+    pub(crate) input_size: Option<String>,
+}
+
+#[derive(Debug, clap::Args)]
+pub(crate) struct PerceiveArgs {
+    /// A view's image: VIEW=PATH (PNG), repeated per view (`wrist` names the gripper camera).
+    #[arg(long = "image", required = true, value_name = "VIEW=PATH")]
+    pub(crate) images: Vec<String>,
+    /// The task instruction.
+    #[arg(long)]
+    pub(crate) instruction: String,
+    /// Output directory: graph.json (G_0), som_<view>.png, detections.json.
+    #[arg(long)]
+    pub(crate) out: std::path::PathBuf,
+    /// The YOLO-seg model (.onnx: YOLOv5-seg, YOLOv8/YOLO11-seg or YOLOE exports).
+    #[arg(long, env = crate::env::SEG_MODEL)]
+    pub(crate) model: std::path::PathBuf,
+    /// Class names when the model has no `names` metadata (JSON list, JSON object or one per
+    /// line).
+    #[arg(long)]
+    pub(crate) labels: Option<std::path::PathBuf>,
+    /// An ONNX image encoder for crop embeddings (CLIP image tower, EfficientNet...); default:
+    /// the mean-colour embedding.
+    #[arg(long)]
+    pub(crate) embedder: Option<std::path::PathBuf>,
+    /// An OpenAI-compatible endpoint with a vision model: it picks the relevant objects from
+    /// Set-of-Mark images (default: the offline instruction rule).
+    #[arg(long)]
+    pub(crate) vlm_base_url: Option<String>,
+    /// The VLM's model name.
+    #[arg(long)]
+    pub(crate) vlm_model: Option<String>,
+    /// Cache directory for VLM answers.
+    #[arg(long, default_value = ".codegraph-cache/vlm")]
+    pub(crate) vlm_cache: std::path::PathBuf,
+    #[command(flatten)]
+    pub(crate) onnx: OnnxArgs,
+    /// Print a JSON summary instead of text.
+    #[arg(long)]
+    pub(crate) json: bool,
 }
 
 #[derive(Debug, clap::Args)]

@@ -12,3 +12,11 @@ pub(crate) const API_KEY: &str = "CODEGRAPH_API_KEY";
 
 /// `codegraph serve --upstream-api-key`: the key the upstream VLA server requires.
 pub(crate) const UPSTREAM_API_KEY: &str = "CODEGRAPH_UPSTREAM_API_KEY";
+
+/// `codegraph perceive --model` / `codegraph serve --seg-model`: the YOLO-seg ONNX model.
+pub(crate) const SEG_MODEL: &str = "CODEGRAPH_SEG_MODEL";
+
+/// The ONNX Runtime shared library to load (`ort`'s variable; read by the perception crate),
+/// e.g. `.../site-packages/onnxruntime/capi/libonnxruntime.so.1.32.0`.
+#[allow(dead_code)]
+pub(crate) const ORT_DYLIB_PATH: &str = codegraph_perception::ORT_DYLIB_PATH_ENV;

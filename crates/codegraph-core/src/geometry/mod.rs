@@ -188,6 +188,9 @@ pub struct ViewGeometry {
     pub depth: Option<Arc<DepthMap>>,
     /// Whether the view looks down (declared); `None` infers it from `camera`, if any.
     pub top_down: Option<bool>,
+    /// Whether the camera rides on the gripper (a wrist view): without finger masks, `holding`
+    /// is read from its grasp region (`RelationConfig::wrist_grasp_region`).
+    pub wrist: bool,
 }
 
 impl ViewGeometry {

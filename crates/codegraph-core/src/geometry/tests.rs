@@ -88,7 +88,7 @@ fn bad_geometry_is_named() {
     let wrong_size = ViewGeometry {
         camera: Some(down_camera(32, 24, 25.0)),
         depth: Some(Arc::new(depth)),
-        top_down: None,
+        ..ViewGeometry::default()
     };
     assert!(wrong_size.validate(None).is_err());
     assert!(DepthMap::from_metres(4, 4, vec![1.0; 15]).is_err());

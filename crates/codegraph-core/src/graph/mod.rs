@@ -53,6 +53,19 @@ pub struct Edge {
     pub dst: ObjectId,
 }
 
+impl fmt::Display for Edge {
+    /// `src rel dst`, e.g. `cup_0 on plate_1`.
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        write!(
+            f,
+            "{} {} {}",
+            self.src.as_str(),
+            self.rel,
+            self.dst.as_str()
+        )
+    }
+}
+
 impl Edge {
     /// An edge from its parts.
     pub fn new(src: impl Into<ObjectId>, rel: Relation, dst: impl Into<ObjectId>) -> Self {

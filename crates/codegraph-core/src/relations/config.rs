@@ -103,6 +103,13 @@ pub struct RelationConfig {
     /// `holding`: fraction of the object's pixels inside the grasp region (the filled convex hull
     /// of the fingers). Default 0.2.
     pub holding_min_fraction: f32,
+    /// `holding` without finger masks, in a wrist view (camera on the gripper): the grasp
+    /// region as fractions of the image `[x0, y0, x1, y1]`, where a held object sits between
+    /// the fingers. Default `[0.3, 0.45, 0.7, 1.0]` (centre, lower half).
+    pub wrist_grasp_region: [f32; 4],
+    /// `holding` in a wrist view without finger masks: the fraction of the grasp region an
+    /// object must cover (the one covering most is held). Default 0.25.
+    pub wrist_grasp_min_cover: f32,
     /// Classes that can contain things (`in` needs one of them as container; a support of
     /// another class may have things `on` it seen from above). Empty = every class. Default
     /// [`DEFAULT_CONTAINER_CLASSES`].
@@ -140,6 +147,8 @@ impl Default for RelationConfig {
             near_max_distance_m: 0.15,
             holding_tolerance_px: 3,
             holding_min_fraction: 0.2,
+            wrist_grasp_region: [0.3, 0.45, 0.7, 1.0],
+            wrist_grasp_min_cover: 0.25,
             container_classes: DEFAULT_CONTAINER_CLASSES.map(String::from).to_vec(),
             support_classes: Vec::new(),
             class_aliases: DEFAULT_CLASS_ALIASES
@@ -233,7 +242,22 @@ impl RelationConfig {
                 1.0,
                 false,
             ),
+            (
+                "wrist_grasp_min_cover",
+                self.wrist_grasp_min_cover,
+                0.0,
+                1.0,
+                false,
+            ),
         ];
+        let [x0, y0, x1, y1] = self.wrist_grasp_region;
+        if !(0.0 <= x0 && x0 < x1 && x1 <= 1.0 && 0.0 <= y0 && y0 < y1 && y1 <= 1.0) {
+            return Err(invalid(
+                "wrist_grasp_region",
+                x0,
+                "must be [x0, y0, x1, y1] fractions with 0 <= x0 < x1 <= 1, 0 <= y0 < y1 <= 1",
+            ));
+        }
         for (name, value, lo, hi, lo_allowed) in ranges {
             if !value.is_finite() {
                 return Err(invalid(name, value, "must be a finite number"));

@@ -229,15 +229,38 @@ pub fn induce_relations(
                 }
             }
         }
-        if let (true, Some(gripper)) = (gripper_closed, scene.gripper) {
-            let region = rules::GripperRegion::new(gripper, config.holding_tolerance_px);
-            for (i, object) in features.iter().enumerate() {
-                let verdict = match rules::holding(&region, object, config)? {
-                    Some(score) => Verdict::Yes(score),
-                    None => Verdict::No,
-                };
-                ballot.holding[index[i]].cast(verdict);
+        let wrist = scene.geometry.is_some_and(|g| g.wrist);
+        match (gripper_closed, scene.gripper) {
+            (true, Some(gripper)) => {
+                let region = rules::GripperRegion::new(gripper, config.holding_tolerance_px);
+                for (i, object) in features.iter().enumerate() {
+                    let verdict = match rules::holding(&region, object, config)? {
+                        Some(score) => Verdict::Yes(score),
+                        None => Verdict::No,
+                    };
+                    ballot.holding[index[i]].cast(verdict);
+                }
             }
+            (true, None) if wrist => {
+                // No finger masks: the wrist camera's grasp region; the object covering most
+                // of it is the held one.
+                if let Some(size) = features.first().map(|f| f.mask.size()) {
+                    let region = rules::wrist_grasp_box(size, config);
+                    let covers: Vec<Option<f32>> = features
+                        .iter()
+                        .map(|f| rules::wrist_holding(region, f, config))
+                        .collect();
+                    let best = covers.iter().flatten().copied().fold(0f32, f32::max);
+                    for (i, cover) in covers.into_iter().enumerate() {
+                        let verdict = match cover {
+                            Some(c) if c >= best => Verdict::Yes(c),
+                            _ => Verdict::No,
+                        };
+                        ballot.holding[index[i]].cast(verdict);
+                    }
+                }
+            }
+            _ => {}
         }
         if let Some((camera, depth)) = scene.geometry.and_then(ViewGeometry::camera_and_depth) {
             for (f, &i) in features.iter().zip(&index) {

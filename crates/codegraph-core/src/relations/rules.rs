@@ -301,3 +301,30 @@ pub(super) fn holding(
     let inside = a.mask.intersection_area_within(&gripper.grasp, region) as f32 / a.area as f32;
     Ok((inside >= config.holding_min_fraction).then_some(inside))
 }
+
+/// The grasp region of a wrist view without finger masks, in pixels.
+pub(super) fn wrist_grasp_box(size: (u32, u32), config: &RelationConfig) -> PixelBox {
+    let [x0, y0, x1, y1] = config.wrist_grasp_region;
+    let (w, h) = (size.0 as f32, size.1 as f32);
+    PixelBox {
+        x0: (x0 * w).floor() as u32,
+        y0: (y0 * h).floor() as u32,
+        x1: ((x1 * w).ceil() as u32).min(size.0),
+        y1: ((y1 * h).ceil() as u32).min(size.1),
+    }
+}
+
+/// `holding a` in a wrist view without finger masks (gripper closed): the fraction of the grasp
+/// region `a` covers, when at least `wrist_grasp_min_cover`.
+pub(super) fn wrist_holding(
+    region: PixelBox,
+    a: &Features<'_>,
+    config: &RelationConfig,
+) -> Option<f32> {
+    let area = u64::from(region.width()) * u64::from(region.height());
+    if area == 0 {
+        return None;
+    }
+    let cover = a.mask.area_within(region) as f32 / area as f32;
+    (cover >= config.wrist_grasp_min_cover).then_some(cover)
+}

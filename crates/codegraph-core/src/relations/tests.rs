@@ -384,6 +384,62 @@ fn holding_needs_a_closed_gripper_touching_the_object() {
 }
 
 #[test]
+fn holding_without_finger_masks_comes_from_the_wrist_view() {
+    // The wrist camera looks down between the fingers: a held cube fills the lower centre.
+    let mut p = Painter::new();
+    let cube = p.object("cube", "cube");
+    let cup = p.object("cup", "cup");
+    p.rect(cube, 250, 260, 390, 480);
+    p.rect(cup, 20, 300, 120, 420); // in view, outside the grasp region
+    let masks = p.masks();
+    let view = ViewId::new("wrist");
+    let wrist = ViewGeometry {
+        wrist: true,
+        ..ViewGeometry::default()
+    };
+    let scene = |geometry| ViewScene {
+        view: &view,
+        objects: masks
+            .iter()
+            .map(|(id, class, mask)| SceneObject { id, class, mask })
+            .collect(),
+        gripper: None,
+        geometry,
+    };
+    let config = RelationConfig::default();
+    let rel = |geometry, closed| {
+        induce_relations(&[scene(geometry)], closed, &config).unwrap_or_else(|e| panic!("{e}"))
+    };
+    assert_eq!(rel(Some(&wrist), true).holding, Some(ObjectId::new("cube")));
+    assert_eq!(
+        rel(Some(&wrist), false).holding,
+        None,
+        "an open gripper holds nothing"
+    );
+    assert_eq!(
+        rel(None, true).holding,
+        None,
+        "a view not on the gripper says nothing"
+    );
+    // Nothing between the fingers: nothing held.
+    let mut empty = Painter::new();
+    let cup = empty.object("cup", "cup");
+    empty.rect(cup, 20, 300, 120, 420);
+    let masks = empty.masks();
+    let scene = ViewScene {
+        view: &view,
+        objects: masks
+            .iter()
+            .map(|(id, class, mask)| SceneObject { id, class, mask })
+            .collect(),
+        gripper: None,
+        geometry: Some(&wrist),
+    };
+    let rel = induce_relations(&[scene], true, &config).unwrap_or_else(|e| panic!("{e}"));
+    assert_eq!(rel.holding, None);
+}
+
+#[test]
 fn a_strict_majority_of_voting_views_decides() {
     // View 0 shows the cube on the plate; view 1 shows them apart: a 1-1 tie does not hold.
     let mut apart = Painter::new();

@@ -84,7 +84,7 @@ pub(crate) fn candidates(
         let objectness = match layout {
             YoloLayout::V5 => {
                 let o = at(i, 4);
-                if !(o > conf_threshold) {
+                if o.is_nan() || o <= conf_threshold {
                     continue;
                 }
                 o
@@ -99,7 +99,7 @@ pub(crate) fn candidates(
             }
         }
         let score = best * objectness;
-        if !(score > conf_threshold) || !score.is_finite() {
+        if !score.is_finite() || score <= conf_threshold {
             continue;
         }
         let (cx, cy, w, h) = (at(i, 0), at(i, 1), at(i, 2), at(i, 3));

@@ -343,7 +343,7 @@ impl Segmenter for YoloSegmenter {
                 view: input.view.clone(),
                 detections,
                 gripper: None,
-                geometry: Default::default(),
+                geometry: codegraph_core::ViewGeometry::default(),
             },
             robot: Mask::new(input.image.width(), input.image.height())?,
         })

@@ -2,6 +2,8 @@
 
 mod demo;
 mod eval;
+mod perceive;
+mod perception;
 mod plan;
 mod serve;
 mod sim;
@@ -18,6 +20,7 @@ pub(crate) fn run(cli: Cli) -> anyhow::Result<()> {
         Command::Eval(args) => eval::run(&args),
         Command::Replay(args) => eval::replay(&args),
         Command::Plan(args) => plan::run(&args),
+        Command::Perceive(args) => perceive::run(&args),
         Command::Verify(args) => verify::run(&args),
         Command::Synth(args) => synth::run(&args),
         Command::Serve(args) => serve::run(&args),

@@ -5,8 +5,8 @@ use anyhow::Context;
 use codegraph_planner::Endpoint;
 use codegraph_policy::{ClientConfig, Proxy, Server, ServerConfig, Transform};
 use codegraph_serve::{
-    CodeGraphServe, InstructionPlanner, PlannerSource, ServeConfig, StateDirConfig, ViewKeys,
-    ENTRY_KEY,
+    CodeGraphServe, InstructionPlanner, PlannerSource, ServeConfig, ServePerception,
+    StateDirConfig, ViewKeys, VlmSettings, ENTRY_KEY,
 };
 use std::sync::Arc;
 use std::time::Duration;
@@ -77,6 +77,33 @@ pub(crate) fn run(args: &ServeArgs) -> anyhow::Result<()> {
         super::ensure_writable_dir(dir).context("--log-dir")?;
     }
     config.log_dir.clone_from(&args.log_dir);
+    let mut perception = ServePerception::default();
+    if let Some(model) = &args.seg_model {
+        let segmenter = super::perception::load_segmenter(
+            model,
+            args.seg_labels.as_deref(),
+            args.embedder.as_deref(),
+            &args.onnx,
+        )
+        .context("--seg-model")?;
+        tracing::info!(
+            "segmenting requests without codegraph/segmentation with {} ({} classes)",
+            model.display(),
+            segmenter.labels().len()
+        );
+        perception = perception.with_segmenter(Box::new(segmenter));
+    }
+    if let Some(url) = &args.vlm_base_url {
+        perception = perception.with_vlm(VlmSettings {
+            endpoint: Endpoint::configure_for(
+                "--vlm-base-url",
+                Some(url.clone()),
+                args.vlm_model.clone(),
+            )?,
+            cache_dir: Some(args.vlm_cache.clone()),
+        });
+    }
+    config.perception = Arc::new(perception);
     let mut serve = CodeGraphServe::new(config);
     if let Some(dir) = &args.state_dir {
         super::ensure_writable_dir(dir).context("--state-dir")?;

@@ -1,0 +1,257 @@
+//! `codegraph perceive`: G_0 from real photos (segment, embed, pick the relevant objects).
+
+use super::perception::load_segmenter;
+use crate::cli::PerceiveArgs;
+use anyhow::{bail, Context};
+use codegraph_core::{
+    decode_png_rgb, encode_png, GraphTracker, ImageRef, Observation, PngColour, RelevanceFilter,
+    TrackerConfig, ViewId, MAX_MASK_SIDE_PX,
+};
+use codegraph_perception::{
+    apply_selection, draw_marks, mark_ids, InstructionRelevance, Mark, MarkedView, Relevance,
+    SegmentInput, Segmenter, VlmRelevance,
+};
+use codegraph_planner::{Endpoint, HttpChat};
+use std::path::PathBuf;
+use std::time::Instant;
+
+struct View {
+    id: ViewId,
+    path: PathBuf,
+    width: u32,
+    height: u32,
+    rgb: Vec<u8>,
+}
+
+fn read_views(specs: &[String]) -> anyhow::Result<Vec<View>> {
+    let mut views: Vec<View> = Vec::new();
+    for spec in specs {
+        let (name, path) = spec
+            .split_once('=')
+            .filter(|(n, p)| !n.trim().is_empty() && !p.is_empty())
+            .with_context(|| format!("--image {spec}: expected VIEW=PATH, e.g. front=front.png"))?;
+        let name = name.trim();
+        if views.iter().any(|v| v.id.as_str() == name) {
+            bail!("--image {spec}: view `{name}` is given twice");
+        }
+        let path = PathBuf::from(path);
+        let bytes =
+            std::fs::read(&path).with_context(|| format!("cannot read {}", path.display()))?;
+        let (width, height, rgb) = decode_png_rgb(&bytes, MAX_MASK_SIDE_PX)
+            .with_context(|| format!("{}: not a PNG CodeGraph can read", path.display()))?;
+        views.push(View {
+            id: ViewId::new(name),
+            path,
+            width,
+            height,
+            rgb,
+        });
+    }
+    Ok(views)
+}
+
+pub(crate) fn run(args: &PerceiveArgs) -> anyhow::Result<()> {
+    let views = read_views(&args.images)?;
+    std::fs::create_dir_all(&args.out)
+        .with_context(|| format!("cannot create {}", args.out.display()))?;
+    let mut segmenter = load_segmenter(
+        &args.model,
+        args.labels.as_deref(),
+        args.embedder.as_deref(),
+        &args.onnx,
+    )?;
+    let images: Vec<ImageRef<'_>> = views
+        .iter()
+        .map(|v| ImageRef::new(v.width, v.height, &v.rgb))
+        .collect::<Result<_, _>>()?;
+    let mut detections = Vec::new();
+    let mut timings = Vec::new();
+    for (v, image) in views.iter().zip(&images) {
+        let started = Instant::now();
+        let mut segmented = segmenter
+            .segment(&SegmentInput {
+                view: &v.id,
+                image: *image,
+                step: 0,
+                given: None,
+            })
+            .with_context(|| format!("segmenting {}", v.path.display()))?;
+        segmented.detections.geometry.wrist = v.id.as_str() == "wrist";
+        let t = segmenter.timings();
+        timings.push(serde_json::json!({
+            "view": v.id.as_str(),
+            "preprocess_ms": t.preprocess.as_secs_f64() * 1e3,
+            "run_ms": t.run.as_secs_f64() * 1e3,
+            "postprocess_ms": t.postprocess.as_secs_f64() * 1e3,
+            "total_ms": started.elapsed().as_secs_f64() * 1e3,
+        }));
+        detections.push(segmented.detections);
+    }
+    // Set-of-Mark images: what the VLM sees (written with or without one).
+    let ids = mark_ids(&detections);
+    let mut marked = Vec::new();
+    for ((v, image), (dets, ids)) in views.iter().zip(&images).zip(detections.iter().zip(&ids)) {
+        let marks: Vec<Mark<'_>> = dets
+            .detections
+            .iter()
+            .zip(ids)
+            .map(|(d, &id)| Mark { id, mask: &d.mask })
+            .collect();
+        let png = encode_png(
+            v.width,
+            v.height,
+            PngColour::Rgb,
+            &draw_marks(*image, &marks)?,
+        )?;
+        let path = args.out.join(format!("som_{}.png", v.id.as_str()));
+        std::fs::write(&path, &png).with_context(|| format!("cannot write {}", path.display()))?;
+        marked.push(MarkedView {
+            view: v.id.clone(),
+            png,
+            marks: dets
+                .detections
+                .iter()
+                .zip(ids)
+                .map(|(d, &id)| (id, d.label.clone()))
+                .collect(),
+        });
+    }
+    let all = detections.clone();
+    let mut observation = Observation {
+        views: detections,
+        gripper_closed: false,
+    };
+    let (relevance, picked) = match &args.vlm_base_url {
+        Some(url) => {
+            let endpoint = Endpoint::configure_for(
+                "--vlm-base-url",
+                Some(url.clone()),
+                args.vlm_model.clone(),
+            )?;
+            let chat = HttpChat::new(endpoint);
+            let picked = VlmRelevance::new(&chat, Some(args.vlm_cache.clone()))
+                .select(&args.instruction, &marked)?;
+            let rule = apply_selection(&mut observation.views, &ids, &picked);
+            (Relevance::Selected(rule), Some(picked))
+        }
+        None => (
+            Relevance::Instruction(InstructionRelevance::new(&args.instruction)),
+            None,
+        ),
+    };
+    let tracker = GraphTracker::init(
+        &args.instruction,
+        views.iter().map(|v| v.id.clone()).collect(),
+        &observation,
+        &relevance,
+        TrackerConfig::default(),
+    )?;
+    let graph = tracker.graph();
+    let graph_path = args.out.join("graph.json");
+    std::fs::write(&graph_path, graph.to_json_pretty()?)
+        .with_context(|| format!("cannot write {}", graph_path.display()))?;
+
+    // Everything the segmenter found, relevant or not.
+    let picked_ids: Option<std::collections::BTreeSet<u32>> =
+        picked.as_ref().map(|p| p.iter().map(|o| o.id).collect());
+    let views_json: Vec<serde_json::Value> = all
+        .iter()
+        .zip(&ids)
+        .zip(&views)
+        .map(|((dets, ids), v)| {
+            let objects: Vec<serde_json::Value> = dets
+                .detections
+                .iter()
+                .zip(ids)
+                .map(|(d, &id)| {
+                    let relevant = match &picked_ids {
+                        Some(p) => p.contains(&id),
+                        None => relevance.is_relevant(d),
+                    };
+                    let rle = d.mask.to_coco_rle();
+                    let b = d
+                        .mask
+                        .bbox()
+                        .unwrap_or(codegraph_core::PixelBox::new(0, 0, 0, 0));
+                    serde_json::json!({
+                        "mark": id,
+                        "label": d.label,
+                        "score": d.score,
+                        "attributes": d.attributes,
+                        "bbox_xywh": [b.x0, b.y0, b.x1 - b.x0, b.y1 - b.y0],
+                        "area": d.mask.area(),
+                        "segmentation": {"size": rle.size, "counts": rle.counts},
+                        "relevant": relevant,
+                    })
+                })
+                .collect();
+            serde_json::json!({
+                "view": v.id.as_str(),
+                "image": v.path.display().to_string(),
+                "width": v.width,
+                "height": v.height,
+                "objects": objects,
+            })
+        })
+        .collect();
+    let doc = serde_json::json!({
+        "schema": "codegraph.detections/v1",
+        "instruction": args.instruction,
+        "model": args.model.display().to_string(),
+        "labels": segmenter.labels().len(),
+        "layout": segmenter.layout().map(|l| format!("{l:?}")),
+        "relevance": if picked.is_some() { "vlm" } else { "instruction" },
+        "views": views_json,
+        "timings": timings,
+    });
+    let det_path = args.out.join("detections.json");
+    std::fs::write(&det_path, serde_json::to_string_pretty(&doc)?)
+        .with_context(|| format!("cannot write {}", det_path.display()))?;
+
+    if args.json {
+        let nodes: Vec<serde_json::Value> = graph
+            .nodes()
+            .iter()
+            .map(|n| serde_json::json!({"id": n.id.as_str(), "class": n.class, "attributes": n.attributes}))
+            .collect();
+        let edges: Vec<String> = graph.edges().iter().map(ToString::to_string).collect();
+        println!(
+            "{}",
+            serde_json::to_string_pretty(&serde_json::json!({
+                "out": args.out.display().to_string(),
+                "detections": all.iter().map(|v| v.detections.len()).sum::<usize>(),
+                "nodes": nodes,
+                "edges": edges,
+                "timings": doc["timings"],
+            }))?
+        );
+        return Ok(());
+    }
+    for (v, dets) in views.iter().zip(&all) {
+        let labels: Vec<String> = dets
+            .detections
+            .iter()
+            .map(|d| format!("{} {:.2}", d.label, d.score))
+            .collect();
+        println!(
+            "{}: {} detections ({})",
+            v.id.as_str(),
+            labels.len(),
+            labels.join(", ")
+        );
+    }
+    println!("G_0: {} relevant objects", graph.nodes().len());
+    for n in graph.nodes() {
+        let attrs: Vec<String> = n
+            .attributes
+            .iter()
+            .map(|(k, v)| format!("{k}={v}"))
+            .collect();
+        println!("  {} ({}) {}", n.id.as_str(), n.class, attrs.join(" "));
+    }
+    for e in graph.edges() {
+        println!("  {e}");
+    }
+    println!("wrote {}", args.out.display());
+    Ok(())
+}

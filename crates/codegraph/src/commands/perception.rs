@@ -1,0 +1,55 @@
+//! Loading the perception models from command-line flags (shared by `perceive` and `serve`).
+
+use crate::cli::OnnxArgs;
+use anyhow::Context;
+use codegraph_perception::{EmbedderConfig, OnnxEmbedder, OnnxOptions, YoloConfig, YoloSegmenter};
+use std::path::Path;
+
+fn onnx_options(args: &OnnxArgs) -> OnnxOptions {
+    OnnxOptions {
+        provider: args.ort_provider,
+        ..OnnxOptions::default()
+    }
+}
+
+/// `WxH` -> `(W, H)`.
+fn parse_size(text: &str) -> anyhow::Result<(u32, u32)> {
+    let (w, h) = text
+        .split_once(['x', 'X'])
+        .with_context(|| format!("--input-size {text}: expected WxH, e.g. 640x480"))?;
+    Ok((
+        w.trim()
+            .parse()
+            .with_context(|| format!("--input-size {text}"))?,
+        h.trim()
+            .parse()
+            .with_context(|| format!("--input-size {text}"))?,
+    ))
+}
+
+/// The YOLO-seg segmenter of `model` (with `labels` and `embedder` if given).
+pub(crate) fn load_segmenter(
+    model: &Path,
+    labels: Option<&Path>,
+    embedder: Option<&Path>,
+    args: &OnnxArgs,
+) -> anyhow::Result<YoloSegmenter> {
+    let mut config = YoloConfig::new(model);
+    config.labels = labels.map(Path::to_owned);
+    config.conf_threshold = args.conf;
+    config.input_wh = args.input_size.as_deref().map(parse_size).transpose()?;
+    config.onnx = onnx_options(args);
+    let mut segmenter = YoloSegmenter::load(config)?;
+    if let Some(path) = embedder {
+        let mut config = match args.embedder_preset.as_str() {
+            "efficientnet-lite0" => EmbedderConfig::efficientnet_lite0(path),
+            _ => EmbedderConfig::clip(path),
+        };
+        if let Some(output) = &args.embedder_output {
+            config.output = Some(output.clone());
+        }
+        config.onnx = onnx_options(args);
+        segmenter = segmenter.with_embedder(OnnxEmbedder::load(config)?);
+    }
+    Ok(segmenter)
+}

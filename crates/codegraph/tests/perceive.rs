@@ -1,0 +1,267 @@
+//! `codegraph perceive` and `codegraph serve --seg-model` end to end on real photos with the
+//! real COCO YOLOv5s-seg (`../shared/`), on ONNX Runtime; skipped with a printed reason where
+//! they are absent (and failing instead under `.ci/run`).
+
+#![allow(clippy::unwrap_used)]
+
+use codegraph_core::{decode_png_rgb, CocoRle, Mask, SemanticGraph};
+use codegraph_policy::{ClientConfig, NdArray, PolicyClient, Value};
+use codegraph_test_support::{
+    onnx_runtime, recorder, schema, schema_errors, shared_file, FakeChat, Listening, TempDir,
+};
+use std::path::{Path, PathBuf};
+use std::process::Command;
+use std::time::Duration;
+
+struct Models {
+    yolo: PathBuf,
+    labels: PathBuf,
+    embedder: PathBuf,
+    coffee: PathBuf,
+}
+
+fn models() -> Option<Models> {
+    onnx_runtime()?;
+    Some(Models {
+        yolo: shared_file("models/yolov5s-seg-dyn.onnx")?,
+        labels: shared_file("models/yolov5s-seg-dyn.names.json")?,
+        embedder: shared_file("models/efficientnet-lite0-emb.onnx")?,
+        coffee: shared_file("images/coffee.png")?,
+    })
+}
+
+fn codegraph() -> Command {
+    Command::new(env!("CARGO_BIN_EXE_codegraph"))
+}
+
+fn perceive(m: &Models, out: &Path, images: &[String], extra: &[&str]) -> std::process::Output {
+    let mut cmd = codegraph();
+    cmd.arg("perceive");
+    for image in images {
+        cmd.args(["--image", image]);
+    }
+    cmd.args(["--instruction", "put the spoon in the cup", "--out"])
+        .arg(out)
+        .arg("--model")
+        .arg(&m.yolo)
+        .arg("--labels")
+        .arg(&m.labels)
+        .arg("--embedder")
+        .arg(&m.embedder)
+        .args(["--embedder-preset", "efficientnet-lite0"])
+        .args(extra);
+    cmd.output().unwrap()
+}
+
+fn read_json(path: &Path) -> serde_json::Value {
+    serde_json::from_str(&std::fs::read_to_string(path).unwrap()).unwrap()
+}
+
+#[test]
+fn perceive_on_a_real_photo_writes_g0_som_and_every_detection() {
+    let Some(m) = models() else { return };
+    let dir = TempDir::new("perceive");
+    let out = perceive(
+        &m,
+        dir.path(),
+        &[format!("front={}", m.coffee.display())],
+        &["--json"],
+    );
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    let summary: serde_json::Value = serde_json::from_slice(&out.stdout).unwrap();
+    assert!(summary["detections"].as_u64().unwrap() >= 3, "{summary}");
+    // G_0: the instruction's cup and spoon, a valid codegraph.graph/v1 document.
+    let graph_json = read_json(&dir.join("graph.json"));
+    assert_eq!(
+        schema_errors(&schema("graph.v1.schema.json"), &graph_json),
+        Vec::<String>::new()
+    );
+    let graph = SemanticGraph::from_json(&graph_json.to_string()).unwrap();
+    let mut classes: Vec<&str> = graph.nodes().iter().map(|n| n.class.as_str()).collect();
+    classes.sort_unstable();
+    assert_eq!(classes, ["cup", "spoon"], "{summary}");
+    // Every detection, relevant or not, with a COCO RLE mask that decodes to its area.
+    let det = read_json(&dir.join("detections.json"));
+    let objects = det["views"][0]["objects"].as_array().unwrap();
+    let labels: Vec<&str> = objects
+        .iter()
+        .map(|o| o["label"].as_str().unwrap())
+        .collect();
+    assert!(labels.contains(&"dining table"), "{labels:?}");
+    for o in objects {
+        let rle: CocoRle = serde_json::from_value(o["segmentation"].clone()).unwrap();
+        assert_eq!(rle.size, [400, 600]);
+        let mask = Mask::from_coco_rle(&rle).unwrap();
+        assert_eq!(mask.area(), o["area"].as_u64().unwrap());
+        let relevant = o["relevant"].as_bool().unwrap();
+        assert_eq!(
+            relevant,
+            o["label"] == "cup" || o["label"] == "spoon",
+            "{o}"
+        );
+    }
+    // The Set-of-Mark image: the photo's size, with the marks drawn.
+    let som = std::fs::read(dir.join("som_front.png")).unwrap();
+    let (w, h, rgb) = decode_png_rgb(&som, 4096).unwrap();
+    let (_, _, photo) = decode_png_rgb(&std::fs::read(&m.coffee).unwrap(), 4096).unwrap();
+    assert_eq!((w, h), (600, 400));
+    let changed = rgb
+        .chunks(3)
+        .zip(photo.chunks(3))
+        .filter(|(a, b)| a != b)
+        .count();
+    assert!(changed > 10_000, "marks drawn on {changed} pixels");
+    assert!(summary["timings"][0]["run_ms"].as_f64().unwrap() > 0.0);
+}
+
+#[test]
+fn perceive_asks_the_vlm_and_keeps_what_it_picked() {
+    let Some(m) = models() else { return };
+    // Mark 1 is the best detection (the cup): the VLM picks only it, with a colour.
+    let chat = FakeChat::answering(
+        r#"{"relevant": [{"id": 1, "name": "white cup", "attributes": {"color": "white"}}]}"#,
+    );
+    let dir = TempDir::new("perceive-vlm");
+    let cache = dir.join("cache");
+    let out = perceive(
+        &m,
+        &dir.join("out"),
+        &[format!("front={}", m.coffee.display())],
+        &[
+            "--vlm-base-url",
+            &chat.url,
+            "--vlm-model",
+            "stub",
+            "--vlm-cache",
+            cache.to_str().unwrap(),
+        ],
+    );
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    let graph =
+        SemanticGraph::from_json(&std::fs::read_to_string(dir.join("out/graph.json")).unwrap())
+            .unwrap();
+    let nodes: Vec<(&str, Option<&String>)> = graph
+        .nodes()
+        .iter()
+        .map(|n| (n.class.as_str(), n.attributes.get("color")))
+        .collect();
+    assert_eq!(nodes, [("cup", Some(&"white".to_owned()))]);
+    let body: serde_json::Value = serde_json::from_str(&chat.requests()[0]).unwrap();
+    assert_eq!(body["model"], "stub");
+    let parts = body["messages"][1]["content"].as_array().unwrap();
+    assert!(parts.iter().any(|p| p["type"] == "image_url"));
+    assert!(parts
+        .iter()
+        .any(|p| p["text"].as_str().is_some_and(|t| t.contains("1: cup"))));
+}
+
+#[test]
+fn a_missing_onnx_runtime_is_a_one_line_error_naming_the_fix() {
+    let dir = TempDir::new("perceive-no-ort");
+    let image = dir.join("x.png");
+    std::fs::write(
+        &image,
+        codegraph_core::encode_png(2, 2, codegraph_core::PngColour::Rgb, &[0; 12]).unwrap(),
+    )
+    .unwrap();
+    let out = codegraph()
+        .args(["perceive", "--image"])
+        .arg(format!("front={}", image.display()))
+        .args(["--instruction", "x", "--out"])
+        .arg(dir.join("out"))
+        .args(["--model", "/nonexistent/model.onnx"])
+        .env("ORT_DYLIB_PATH", "/nonexistent/libonnxruntime.so")
+        .output()
+        .unwrap();
+    assert!(!out.status.success());
+    let stderr = String::from_utf8_lossy(&out.stderr);
+    assert!(
+        stderr.contains("cannot load ONNX Runtime") && stderr.contains("pip install onnxruntime"),
+        "{stderr}"
+    );
+    assert_eq!(stderr.trim().lines().count(), 1, "{stderr}");
+}
+
+/// A planner for any instruction with a spoon: pick it up.
+const SPOON_PLANNER: &str = r#"
+def policy(graph):
+    spoons = graph.find("spoon")
+    if not spoons:
+        return ("done", [])
+    return ("pick up the spoon", [spoons[0].id])
+"#;
+
+#[test]
+fn serve_with_seg_model_segments_requests_that_carry_no_segmentation() {
+    let Some(m) = models() else { return };
+    let dir = TempDir::new("serve-seg");
+    let planner = dir.write("spoon.py", SPOON_PLANNER);
+    let (upstream, seen) = recorder();
+    let url = upstream.url();
+    let server = Listening::start(
+        env!("CARGO_BIN_EXE_codegraph"),
+        &[
+            "serve",
+            "--listen",
+            "127.0.0.1:0",
+            "--upstream",
+            &url,
+            "--planner",
+            planner.to_str().unwrap(),
+            "--seg-model",
+            m.yolo.to_str().unwrap(),
+            "--seg-labels",
+            m.labels.to_str().unwrap(),
+        ],
+    );
+    let (w, h, rgb) = decode_png_rgb(&std::fs::read(&m.coffee).unwrap(), 4096).unwrap();
+    let image = || {
+        Value::NdArray(NdArray::from_u8(
+            vec![h as usize, w as usize, 3],
+            rgb.clone(),
+        ))
+    };
+    let request = Value::Map(vec![
+        ("observation/image".into(), image()),
+        ("observation/wrist_image".into(), image()),
+        (
+            "prompt".into(),
+            Value::Str("put the spoon in the cup".into()),
+        ),
+    ]);
+    let config = ClientConfig {
+        infer_timeout: Duration::from_mins(1),
+        ..ClientConfig::default()
+    };
+    let mut client = PolicyClient::connect(&server.url, config).unwrap();
+    let response = client.infer(&request).unwrap();
+    let entry = codegraph_serve::ServeEntry::from_response(&response).unwrap();
+    assert_eq!(entry.subtask, "pick up the spoon");
+    let seen = seen.lock().unwrap();
+    let Some(Value::NdArray(sent)) = seen[0].get("observation/image") else {
+        panic!("no image upstream")
+    };
+    // Only the spoon is left: a few thousand pixels, all unchanged; the rest black.
+    let kept: Vec<usize> = (0..(w * h) as usize)
+        .filter(|&i| sent.data[3 * i..3 * i + 3] != [0, 0, 0])
+        .collect();
+    assert!(
+        (2_000..12_000).contains(&kept.len()),
+        "{} pixels kept",
+        kept.len()
+    );
+    assert!(kept
+        .iter()
+        .all(|&i| sent.data[3 * i..3 * i + 3] == rgb[3 * i..3 * i + 3]));
+    // The spoon lies right of and below the cup's centre in coffee.png.
+    let cx = kept.iter().map(|&i| (i % w as usize) as f64).sum::<f64>() / kept.len() as f64;
+    assert!(cx > 300.0, "spoon centroid x {cx}");
+}
