@@ -79,25 +79,40 @@ pub(crate) fn candidates(
         YoloLayout::V5 => 5,
         YoloLayout::V8 => 4,
     };
+    // V8 stores each field as a row over the anchors: the best class is found row by row
+    // (sequential reads), not anchor by anchor (a cache miss per class).
+    let mut best_v8: Vec<(f32, usize)> = Vec::new();
+    if layout == YoloLayout::V8 {
+        best_v8 = vec![(f32::NEG_INFINITY, 0); num_anchors];
+        for c in 0..num_classes {
+            let row =
+                &output0[(first_class + c) * num_anchors..(first_class + c + 1) * num_anchors];
+            for (b, &s) in best_v8.iter_mut().zip(row) {
+                if s > b.0 {
+                    *b = (s, c);
+                }
+            }
+        }
+    }
     let mut out = Vec::new();
     for i in 0..num_anchors {
-        let objectness = match layout {
+        let (best, class, objectness) = match layout {
             YoloLayout::V5 => {
                 let o = at(i, 4);
                 if o.is_nan() || o <= conf_threshold {
                     continue;
                 }
-                o
+                let (mut best, mut class) = (f32::NEG_INFINITY, 0);
+                for c in 0..num_classes {
+                    let s = at(i, first_class + c);
+                    if s > best {
+                        (best, class) = (s, c);
+                    }
+                }
+                (best, class, o)
             }
-            YoloLayout::V8 => 1.0,
+            YoloLayout::V8 => (best_v8[i].0, best_v8[i].1, 1.0),
         };
-        let (mut best, mut class) = (f32::NEG_INFINITY, 0);
-        for c in 0..num_classes {
-            let s = at(i, first_class + c);
-            if s > best {
-                (best, class) = (s, c);
-            }
-        }
         let score = best * objectness;
         if !score.is_finite() || score <= conf_threshold {
             continue;
@@ -221,24 +236,55 @@ pub(crate) fn instance_mask(
     for v in scratch.iter_mut() {
         *v = 1.0 / (1.0 + (-*v).exp());
     }
+    // Bilinear values are convex combinations of these cells: none over 0.5, no mask pixel.
+    if scratch.iter().all(|&v| v <= 0.5) {
+        return None;
+    }
+    // Bilinear resampling is separable: per image column, its two proto columns and weight
+    // (computed once); per image row, the two proto rows blended into one (once per row).
     let grid = &*scratch;
-    let sample = |u: f32, v: f32| -> f32 {
-        // u, v: continuous proto coordinates (cell centres at i + 0.5).
-        let su = (u - 0.5).clamp(0.0, (mw - 1) as f32);
-        let sv = (v - 0.5).clamp(0.0, (mh - 1) as f32);
-        let (i0, j0) = (su.floor() as usize, sv.floor() as usize);
-        let (i1, j1) = ((i0 + 1).min(mw - 1), (j0 + 1).min(mh - 1));
-        let (fx, fy) = (su - i0 as f32, sv - j0 as f32);
-        let g =
-            |i: usize, j: usize| grid[(j.clamp(cy0, cy1) - cy0) * gw + (i.clamp(cx0, cx1) - cx0)];
-        let top = g(i0, j0) + (g(i1, j0) - g(i0, j0)) * fx;
-        let bottom = g(i0, j1) + (g(i1, j1) - g(i0, j1)) * fx;
-        top + (bottom - top) * fy
+    let taps = |n: usize,
+                lo: usize,
+                hi: usize,
+                coord: &dyn Fn(u32) -> f32,
+                range: std::ops::Range<u32>| {
+        range
+            .map(|p| {
+                let s = (coord(p) - 0.5).clamp(0.0, (n - 1) as f32);
+                let i0 = (s.floor() as usize).clamp(lo, hi);
+                let i1 = (i0 + 1).min(n - 1).clamp(lo, hi);
+                (i0 - lo, i1 - lo, s - s.floor())
+            })
+            .collect::<Vec<(usize, usize, f32)>>()
     };
+    let columns = taps(
+        mw,
+        cx0,
+        cx1,
+        &|x| lb.to_input(x as f32 + 0.5, 0.0).0 / stride_x,
+        region.x0..region.x1,
+    );
+    let rows = taps(
+        mh,
+        cy0,
+        cy1,
+        &|y| lb.to_input(0.0, y as f32 + 0.5).1 / stride_y,
+        region.y0..region.y1,
+    );
+    let mut row = vec![0f32; gw];
+    let mut row_y = u32::MAX;
     let (w, h) = lb.image_wh;
     let mask = Mask::from_fn_in(w, h, region, |x, y| {
-        let (xi, yi) = lb.to_input(x as f32 + 0.5, y as f32 + 0.5);
-        sample(xi / stride_x, yi / stride_y) > 0.5
+        if y != row_y {
+            let (j0, j1, fy) = rows[(y - region.y0) as usize];
+            let (top, bottom) = (&grid[j0 * gw..(j0 + 1) * gw], &grid[j1 * gw..(j1 + 1) * gw]);
+            for ((r, t), b) in row.iter_mut().zip(top).zip(bottom) {
+                *r = t + (b - t) * fy;
+            }
+            row_y = y;
+        }
+        let (i0, i1, fx) = columns[(x - region.x0) as usize];
+        row[i0] + (row[i1] - row[i0]) * fx > 0.5
     })
     .ok()?;
     (!mask.is_empty()).then_some(mask)
