@@ -111,7 +111,10 @@ pub(crate) fn candidates(
                 }
                 (best, class, o)
             }
-            YoloLayout::V8 => (best_v8[i].0, best_v8[i].1, 1.0),
+            YoloLayout::V8 => {
+                let (best, class) = best_v8.get(i).copied().unwrap_or((f32::NEG_INFINITY, 0));
+                (best, class, 1.0)
+            }
         };
         let score = best * objectness;
         if !score.is_finite() || score <= conf_threshold {
