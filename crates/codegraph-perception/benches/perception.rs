@@ -217,10 +217,7 @@ fn main() {
     .map(|p| p.display().to_string())
     .collect();
     if !missing.is_empty() || std::env::var_os(codegraph_perception::ORT_DYLIB_PATH_ENV).is_none() {
-        println!(
-            "perception benchmarks skipped: need ORT_DYLIB_PATH and {:?}",
-            missing
-        );
+        println!("perception benchmarks skipped: need ORT_DYLIB_PATH and {missing:?}");
         return;
     }
     divan::main();
