@@ -86,6 +86,10 @@ fn perceive_on_a_real_photo_writes_g0_som_and_every_detection() {
     assert_eq!(classes, ["cup", "spoon"], "{summary}");
     // Every detection, relevant or not, with a COCO RLE mask that decodes to its area.
     let det = read_json(&dir.join("detections.json"));
+    assert_eq!(
+        schema_errors(&schema("detections.v1.schema.json"), &det),
+        Vec::<String>::new()
+    );
     let objects = det["views"][0]["objects"].as_array().unwrap();
     let labels: Vec<&str> = objects
         .iter()
