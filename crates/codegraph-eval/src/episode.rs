@@ -54,7 +54,8 @@ impl Loop {
             cameras: Vec::new(),
             depth_noise_seed: noise.is_some().then_some(seed ^ 0xDE97_4000),
             segmenter: GroundTruthSegmenter::new(&sim, noise, seed),
-            relevance: InstructionRelevance::new(task.instruction()),
+            relevance: InstructionRelevance::new(task.instruction())
+                .distinguishing(codegraph_sim::SIM_CLASSES),
             views: VIEWS.iter().map(|v| ViewId::new(*v)).collect(),
             robot_masks: Vec::new(),
             frames: Vec::new(),

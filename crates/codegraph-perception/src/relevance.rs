@@ -37,10 +37,12 @@ const MODIFIERS: [&str; 20] = [
 /// the blue cup", "black and blue cups"); a colour word that is part of a named label ("orange
 /// juice") is not a colour. Any label works ("mug", "bottle"), so a robot's own segmenter can
 /// be used.
-#[derive(Clone, Debug, PartialEq, Eq)]
+#[derive(Clone, Debug, PartialEq, Eq, serde::Serialize, serde::Deserialize)]
 pub struct InstructionRelevance {
     /// Lower-case words of the instruction.
     words: Vec<String>,
+    /// Labels the segmenter tells apart: two of them are never synonyms.
+    distinct: Vec<String>,
 }
 
 fn words_of(text: &str) -> Vec<String> {
@@ -62,8 +64,9 @@ fn same_word(w: &str, form: &str) -> bool {
 }
 
 /// The word sequences that name `label`: itself, its synonyms, and its last word with its
-/// synonyms (a "storage bin" is named by "bin").
-fn forms_of(label: &str) -> Vec<Vec<String>> {
+/// synonyms (a "storage bin" is named by "bin"). Two labels that are both `distinct` are not
+/// synonyms of each other.
+fn forms_of(label: &str, distinct: &[String]) -> Vec<Vec<String>> {
     let label = label.to_lowercase();
     let mut heads = vec![label.clone()];
     if let Some(last) = label.split_whitespace().last() {
@@ -74,8 +77,13 @@ fn forms_of(label: &str) -> Vec<Vec<String>> {
     let mut forms: Vec<Vec<String>> = Vec::new();
     for head in heads {
         let group = SYNONYMS.iter().find(|g| g.contains(&head.as_str()));
+        let told_apart = |s: &str| distinct.iter().any(|d| d == s);
         let names: Vec<String> = match group {
-            Some(g) => g.iter().map(|s| (*s).to_owned()).collect(),
+            Some(g) => g
+                .iter()
+                .filter(|s| **s == head || !(told_apart(&head) && told_apart(s)))
+                .map(|s| (*s).to_owned())
+                .collect(),
             None => vec![head],
         };
         for name in names {
@@ -95,7 +103,22 @@ impl InstructionRelevance {
     pub fn new(instruction: &str) -> Self {
         Self {
             words: words_of(instruction),
+            distinct: Vec::new(),
         }
+    }
+
+    /// The same rule for a segmenter whose vocabulary includes `labels`: two of them are
+    /// different things, never synonyms (a simulator with both `block` and `cube` means a
+    /// box and a cube; a segmenter with only `block` means the cube the instruction names).
+    #[must_use]
+    pub fn distinguishing<'a>(mut self, labels: impl IntoIterator<Item = &'a str>) -> Self {
+        for label in labels {
+            let label = label.to_lowercase();
+            if !self.distinct.contains(&label) {
+                self.distinct.push(label);
+            }
+        }
+        self
     }
 
     /// Where `form` is named: the index of its first word, for each mention.
@@ -132,7 +155,7 @@ impl InstructionRelevance {
     /// The colours named for `label`: `None` when the label is not named at all, an empty
     /// list when no mention of it names a colour (any colour goes).
     fn colours_of(&self, label: &str) -> Option<Vec<&str>> {
-        for form in forms_of(label) {
+        for form in forms_of(label, &self.distinct) {
             let starts = self.mentions(&form);
             if !starts.is_empty() {
                 // The longest named form decides; its words are the label (the "orange" of
@@ -231,6 +254,14 @@ mod tests {
         assert!(r.is_relevant(&det("plate", "white")));
         assert!(r.is_relevant(&det("cube", "red")));
         assert!(!r.is_relevant(&det("bowl", "red")));
+        // A segmenter that tells blocks from cubes: "cube" names only cubes.
+        let r = InstructionRelevance::new("stack the red cube on the cup")
+            .distinguishing(["cube", "block", "cup"]);
+        assert!(r.is_relevant(&det("cube", "red")) && !r.is_relevant(&det("block", "red")));
+        assert!(
+            r.is_relevant(&det("mug", "red")),
+            "mug is not in the vocabulary"
+        );
         let r = InstructionRelevance::new("put the cup next to the phone");
         assert!(r.is_relevant(&det("mug", "blue")) && r.is_relevant(&det("cell phone", "black")));
     }

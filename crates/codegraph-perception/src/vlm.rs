@@ -317,7 +317,8 @@ pub fn apply_selection(
 }
 
 /// The relevance rule of a task: the instruction's words (offline), or what a VLM picked.
-#[derive(Clone, Debug, PartialEq, Eq)]
+#[derive(Clone, Debug, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
 pub enum Relevance {
     /// [`crate::InstructionRelevance`].
     Instruction(crate::InstructionRelevance),

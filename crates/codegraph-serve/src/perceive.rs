@@ -85,9 +85,15 @@ impl ServePerception {
         images: &[ImageRef<'_>],
     ) -> Result<Relevance> {
         let Some(vlm) = &self.vlm else {
-            return Ok(Relevance::Instruction(InstructionRelevance::new(
-                instruction,
-            )));
+            // The labels of this first frame tell which synonyms the segmenter tells apart.
+            let labels: Vec<&str> = obs
+                .views
+                .iter()
+                .flat_map(|v| v.detections.iter().map(|d| d.label.as_str()))
+                .collect();
+            return Ok(Relevance::Instruction(
+                InstructionRelevance::new(instruction).distinguishing(labels),
+            ));
         };
         let ids = mark_ids(&obs.views);
         let mut marked = Vec::with_capacity(obs.views.len());

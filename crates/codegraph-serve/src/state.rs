@@ -59,9 +59,10 @@ pub(crate) struct TaskFile {
     pub(crate) planner: PlannerSnapshot,
     pub(crate) last_subtask: String,
     pub(crate) last_relevant: Vec<ObjectId>,
-    /// What a VLM picked at the task's start (absent: the instruction rule).
+    /// The task's relevance rule (the instruction rule with the labels its first frame told
+    /// apart, or what a VLM picked); absent in older files: the instruction rule.
     #[serde(default, skip_serializing_if = "Option::is_none")]
-    pub(crate) relevance: Option<codegraph_perception::SelectedRelevance>,
+    pub(crate) relevance: Option<codegraph_perception::Relevance>,
 }
 
 /// The episode id as JSON (`None` for values that cannot be episode ids).

@@ -203,10 +203,9 @@ impl CodeGraphServe {
         )?;
         Ok(Task {
             episode: Some(episode.clone()),
-            relevance: file.relevance.map_or_else(
-                || Relevance::Instruction(InstructionRelevance::new(&file.instruction)),
-                Relevance::Selected,
-            ),
+            relevance: file.relevance.unwrap_or_else(|| {
+                Relevance::Instruction(InstructionRelevance::new(&file.instruction))
+            }),
             planner: PlannerSession::resume(backend, &source, file.planner)?,
             tracker,
             last_subtask: file.last_subtask,
@@ -304,10 +303,7 @@ impl Task {
             planner: self.planner.snapshot().clone(),
             last_subtask: self.last_subtask.clone(),
             last_relevant: self.last_relevant.clone(),
-            relevance: match &self.relevance {
-                Relevance::Selected(r) => Some(r.clone()),
-                Relevance::Instruction(_) => None,
-            },
+            relevance: Some(self.relevance.clone()),
         })
     }
 

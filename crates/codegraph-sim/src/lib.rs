@@ -31,7 +31,7 @@ pub use robot::{
 };
 pub use scene::{
     layout, Colour, Shape, SimObject, Support, TaskKind, FINGER_IDS, OBJECT_ID_BASE, ROBOT_ID_BASE,
-    TABLE_ID, WORKSPACE,
+    SIM_CLASSES, TABLE_ID, WORKSPACE,
 };
 pub use segmenter::{noisy_depth_m, GroundTruthSegmenter, SegmentationNoise};
 pub use sim::{

@@ -127,6 +127,9 @@ pub enum Shape {
     },
 }
 
+/// Every class label the simulator's objects have (its segmenter's vocabulary).
+pub const SIM_CLASSES: [&str; 5] = ["plate", "cup", "cube", "bowl", "block"];
+
 impl Shape {
     /// Height above its bottom.
     pub fn height(&self) -> f32 {

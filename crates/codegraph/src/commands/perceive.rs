@@ -135,7 +135,10 @@ pub(crate) fn run(args: &PerceiveArgs) -> anyhow::Result<()> {
             (Relevance::Selected(rule), Some(picked))
         }
         None => (
-            Relevance::Instruction(InstructionRelevance::new(&args.instruction)),
+            Relevance::Instruction(
+                InstructionRelevance::new(&args.instruction)
+                    .distinguishing(segmenter.labels().iter().map(String::as_str)),
+            ),
             None,
         ),
     };
