@@ -271,9 +271,58 @@ fn a_wrong_model_or_input_size_is_a_one_line_error() {
         e.contains("YOLO-seg") || e.contains("two outputs") || e.contains("[1, 3, H, W]"),
         "{e}"
     );
+    // A labels file that does not fit the outputs: the layout cannot be told, said at once.
+    let dir = codegraph_test_support::TempDir::new("labels");
+    let mut config = YoloConfig::new(&v8);
+    config.labels = Some(dir.write("labels.txt", "cup\nplate\ncube\n"));
+    let mut seg = YoloSegmenter::load(config).unwrap_or_else(|e| panic!("{e}"));
+    let rgb = vec![0u8; 320 * 256 * 3];
+    let e = seg
+        .detect(ImageRef::new(320, 256, &rgb).unwrap_or_else(|e| panic!("{e}")))
+        .map(|_| ())
+        .unwrap_err()
+        .to_string();
+    assert!(
+        e.contains("neither YOLOv5-seg") && e.contains("nc = 3 labels"),
+        "{e}"
+    );
+    assert!(!e.contains('\n'), "{e}");
     let e = YoloSegmenter::load(YoloConfig::new("/nonexistent/model.onnx"))
         .map(|_| ())
         .unwrap_err()
         .to_string();
     assert!(e.contains("no such file"), "{e}");
+}
+
+#[test]
+fn the_v8_layout_runs_end_to_end_on_a_photo() {
+    if onnx_runtime().is_none() {
+        return;
+    }
+    let (Some(model), Some((w, h, rgb))) = (
+        shared_file("models/yolov8n-seg-random-256x320.onnx"),
+        image("motorcycle_left_640x480.png"),
+    ) else {
+        return;
+    };
+    // Random weights: class scores stay under 2e-4 (see the reference test).
+    let mut config = YoloConfig::new(model);
+    config.conf_threshold = 5e-5;
+    let mut seg = YoloSegmenter::load(config).unwrap_or_else(|e| panic!("{e}"));
+    assert_eq!(seg.labels().len(), 80, "names from the model's metadata");
+    assert_eq!(
+        seg.input_size_for((w, h)),
+        (320, 256),
+        "the model's fixed size"
+    );
+    let objects = seg
+        .detect(ImageRef::new(w, h, &rgb).unwrap_or_else(|e| panic!("{e}")))
+        .unwrap_or_else(|e| panic!("{e}"));
+    assert_eq!(seg.layout(), Some(YoloLayout::V8));
+    assert!(!objects.is_empty());
+    for o in &objects {
+        assert_eq!(o.mask.size(), (w, h), "masks at the image's resolution");
+        assert!(o.mask.area() > 0 && o.box_px.x1 <= w && o.box_px.y1 <= h);
+        assert!(o.score > 5e-5 && o.score < 1.0);
+    }
 }

@@ -194,9 +194,12 @@ fn a_missing_onnx_runtime_is_a_one_line_error_naming_the_fix() {
     assert_eq!(stderr.trim().lines().count(), 1, "{stderr}");
 }
 
-/// A planner for any instruction with a spoon: pick it up.
+/// A planner for any instruction with a spoon: pick it up; it names what is held instead
+/// when something is.
 const SPOON_PLANNER: &str = r#"
 def policy(graph):
+    if graph.holding is not None:
+        return ("pick up the " + graph.holding.cls, [graph.holding.id])
     spoons = graph.find("spoon")
     if not spoons:
         return ("done", [])
@@ -268,4 +271,66 @@ fn serve_with_seg_model_segments_requests_that_carry_no_segmentation() {
     // The spoon lies right of and below the cup's centre in coffee.png.
     let cx = kept.iter().map(|&i| (i % w as usize) as f64).sum::<f64>() / kept.len() as f64;
     assert!(cx > 300.0, "spoon centroid x {cx}");
+}
+
+#[test]
+fn a_robot_that_sends_only_images_and_the_gripper_state_gets_holding_from_the_wrist_view() {
+    let Some(m) = models() else { return };
+    let dir = TempDir::new("serve-wrist");
+    let planner = dir.write("spoon.py", SPOON_PLANNER);
+    let (upstream, _seen) = recorder();
+    let url = upstream.url();
+    let server = Listening::start(
+        env!("CARGO_BIN_EXE_codegraph"),
+        &[
+            "serve",
+            "--listen",
+            "127.0.0.1:0",
+            "--upstream",
+            &url,
+            "--planner",
+            planner.to_str().unwrap(),
+            "--seg-model",
+            m.yolo.to_str().unwrap(),
+            "--seg-labels",
+            m.labels.to_str().unwrap(),
+        ],
+    );
+    // The wrist camera sees the cup filling the centre of its lower half; no finger ids.
+    let (w, h, rgb) = decode_png_rgb(&std::fs::read(&m.coffee).unwrap(), 4096).unwrap();
+    let image = || {
+        Value::NdArray(NdArray::from_u8(
+            vec![h as usize, w as usize, 3],
+            rgb.clone(),
+        ))
+    };
+    let request = |closed: bool, episode: &str| {
+        Value::Map(vec![
+            ("observation/image".into(), image()),
+            ("observation/wrist_image".into(), image()),
+            (
+                "prompt".into(),
+                Value::Str("put the spoon in the cup".into()),
+            ),
+            ("codegraph/gripper_closed".into(), Value::Bool(closed)),
+            ("codegraph/episode".into(), Value::Str(episode.into())),
+        ])
+    };
+    let config = ClientConfig {
+        infer_timeout: Duration::from_mins(1),
+        ..ClientConfig::default()
+    };
+    let mut client = PolicyClient::connect(&server.url, config).unwrap();
+    let subtask = |client: &mut PolicyClient, closed, episode| {
+        let response = client.infer(&request(closed, episode)).unwrap();
+        codegraph_serve::ServeEntry::from_response(&response)
+            .unwrap()
+            .subtask
+    };
+    assert_eq!(subtask(&mut client, false, "open"), "pick up the spoon");
+    assert_eq!(
+        subtask(&mut client, true, "closed"),
+        "pick up the cup",
+        "the cup is held"
+    );
 }
