@@ -125,8 +125,8 @@ fn preprocess(bencher: divan::Bencher, case: usize) {
     bencher.bench_local(|| lb.write_chw(image, &mut out));
 }
 
-#[divan::bench(args = [0, 1, 2, 3], name = "2 ort run")]
-fn ort_run(bencher: divan::Bencher, case: usize) {
+/// The case's model, frame, letterbox and model input (planar RGB and its shape).
+fn input_of(case: usize) -> (&'static Yolo, Letterbox, Vec<f32>, [usize; 4]) {
     let (file, f) = CASES[case];
     let (y, frame) = (yolo(file), &frames()[f]);
     let image = ImageRef::new(frame.width, frame.height, &frame.rgb).unwrap();
@@ -134,19 +134,20 @@ fn ort_run(bencher: divan::Bencher, case: usize) {
     let mut input = Vec::new();
     lb.write_chw(image, &mut input);
     let shape = [1, 3, lb.input_wh.1 as usize, lb.input_wh.0 as usize];
+    (y, lb, input, shape)
+}
+
+#[divan::bench(args = [0, 1, 2, 3], name = "2 ort run")]
+fn ort_run(bencher: divan::Bencher, case: usize) {
+    let (y, _, input, shape) = input_of(case);
     let mut model = y.model.lock().unwrap();
     bencher.bench_local(|| model.run(&input, &shape, |_| Ok(())).unwrap());
 }
 
 #[divan::bench(args = [0, 1, 2, 3], name = "3 postprocess")]
 fn postprocess(bencher: divan::Bencher, case: usize) {
-    let (file, f) = CASES[case];
-    let (y, frame) = (yolo(file), &frames()[f]);
-    let image = ImageRef::new(frame.width, frame.height, &frame.rgb).unwrap();
-    let lb = letterbox_of(y, frame);
-    let mut input = Vec::new();
-    lb.write_chw(image, &mut input);
-    let shape = [1, 3, lb.input_wh.1 as usize, lb.input_wh.0 as usize];
+    let (y, lb, input, shape) = input_of(case);
+    let file = CASES[case].0;
     let outputs: Vec<(String, Vec<usize>, Vec<f32>)> = y
         .model
         .lock()

@@ -142,8 +142,18 @@ pub(crate) struct ServeArgs {
     /// An ONNX image encoder for crop embeddings of --seg-model's detections.
     #[arg(long, requires = "seg_model")]
     pub(crate) embedder: Option<std::path::PathBuf>,
-    /// An OpenAI-compatible endpoint with a vision model that picks each task's relevant
-    /// objects from Set-of-Mark views (default: the instruction rule).
+    #[command(flatten)]
+    pub(crate) vlm: VlmArgs,
+    #[command(flatten)]
+    pub(crate) onnx: OnnxArgs,
+}
+
+/// The VLM that picks relevant objects (shared by `perceive` and `serve`).
+#[derive(Debug, clap::Args)]
+#[allow(clippy::struct_field_names)] // clap makes the flags from the field names
+pub(crate) struct VlmArgs {
+    /// An OpenAI-compatible endpoint with a vision model: it picks each task's relevant
+    /// objects from Set-of-Mark images (default: the offline instruction rule).
     #[arg(long)]
     pub(crate) vlm_base_url: Option<String>,
     /// The VLM's model name.
@@ -152,8 +162,6 @@ pub(crate) struct ServeArgs {
     /// Cache directory for VLM answers.
     #[arg(long, default_value = ".codegraph-cache/vlm")]
     pub(crate) vlm_cache: std::path::PathBuf,
-    #[command(flatten)]
-    pub(crate) onnx: OnnxArgs,
 }
 
 /// How ONNX models run (shared by `perceive` and `serve`).
@@ -201,16 +209,8 @@ pub(crate) struct PerceiveArgs {
     /// the mean-colour embedding.
     #[arg(long)]
     pub(crate) embedder: Option<std::path::PathBuf>,
-    /// An OpenAI-compatible endpoint with a vision model: it picks the relevant objects from
-    /// Set-of-Mark images (default: the offline instruction rule).
-    #[arg(long)]
-    pub(crate) vlm_base_url: Option<String>,
-    /// The VLM's model name.
-    #[arg(long)]
-    pub(crate) vlm_model: Option<String>,
-    /// Cache directory for VLM answers.
-    #[arg(long, default_value = ".codegraph-cache/vlm")]
-    pub(crate) vlm_cache: std::path::PathBuf,
+    #[command(flatten)]
+    pub(crate) vlm: VlmArgs,
     #[command(flatten)]
     pub(crate) onnx: OnnxArgs,
     /// Print a JSON summary instead of text.

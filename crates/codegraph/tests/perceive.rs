@@ -206,10 +206,18 @@ def policy(graph):
     return ("pick up the spoon", [spoons[0].id])
 "#;
 
-#[test]
-fn serve_with_seg_model_segments_requests_that_carry_no_segmentation() {
-    let Some(m) = models() else { return };
-    let dir = TempDir::new("serve-seg");
+/// `codegraph serve --seg-model` with `SPOON_PLANNER` in front of a recording upstream, a
+/// client for it, and coffee.png as a request image.
+fn serve_with_seg_model(
+    m: &Models,
+    dir: &TempDir,
+) -> (
+    Listening,
+    codegraph_policy::ServerHandle,
+    codegraph_test_support::Seen,
+    PolicyClient,
+    (u32, u32, Vec<u8>),
+) {
     let planner = dir.write("spoon.py", SPOON_PLANNER);
     let (upstream, seen) = recorder();
     let url = upstream.url();
@@ -229,26 +237,43 @@ fn serve_with_seg_model_segments_requests_that_carry_no_segmentation() {
             m.labels.to_str().unwrap(),
         ],
     );
-    let (w, h, rgb) = decode_png_rgb(&std::fs::read(&m.coffee).unwrap(), 4096).unwrap();
+    let config = ClientConfig {
+        infer_timeout: Duration::from_mins(1),
+        ..ClientConfig::default()
+    };
+    let client = PolicyClient::connect(&server.url, config).unwrap();
+    let photo = decode_png_rgb(&std::fs::read(&m.coffee).unwrap(), 4096).unwrap();
+    (server, upstream, seen, client, photo)
+}
+
+/// An openpi request of `photo` as both LIBERO views, the prompt and `extra` keys.
+fn photo_request(photo: &(u32, u32, Vec<u8>), extra: Vec<(String, Value)>) -> Value {
+    let (w, h, rgb) = photo;
     let image = || {
         Value::NdArray(NdArray::from_u8(
-            vec![h as usize, w as usize, 3],
+            vec![*h as usize, *w as usize, 3],
             rgb.clone(),
         ))
     };
-    let request = Value::Map(vec![
+    let mut entries = vec![
         ("observation/image".into(), image()),
         ("observation/wrist_image".into(), image()),
         (
             "prompt".into(),
             Value::Str("put the spoon in the cup".into()),
         ),
-    ]);
-    let config = ClientConfig {
-        infer_timeout: Duration::from_mins(1),
-        ..ClientConfig::default()
-    };
-    let mut client = PolicyClient::connect(&server.url, config).unwrap();
+    ];
+    entries.extend(extra);
+    Value::Map(entries)
+}
+
+#[test]
+fn serve_with_seg_model_segments_requests_that_carry_no_segmentation() {
+    let Some(m) = models() else { return };
+    let dir = TempDir::new("serve-seg");
+    let (_server, _upstream, seen, mut client, photo) = serve_with_seg_model(&m, &dir);
+    let (w, h, rgb) = photo.clone();
+    let request = photo_request(&photo, Vec::new());
     let response = client.infer(&request).unwrap();
     let entry = codegraph_serve::ServeEntry::from_response(&response).unwrap();
     assert_eq!(entry.subtask, "pick up the spoon");
@@ -277,50 +302,17 @@ fn serve_with_seg_model_segments_requests_that_carry_no_segmentation() {
 fn a_robot_that_sends_only_images_and_the_gripper_state_gets_holding_from_the_wrist_view() {
     let Some(m) = models() else { return };
     let dir = TempDir::new("serve-wrist");
-    let planner = dir.write("spoon.py", SPOON_PLANNER);
-    let (upstream, _seen) = recorder();
-    let url = upstream.url();
-    let server = Listening::start(
-        env!("CARGO_BIN_EXE_codegraph"),
-        &[
-            "serve",
-            "--listen",
-            "127.0.0.1:0",
-            "--upstream",
-            &url,
-            "--planner",
-            planner.to_str().unwrap(),
-            "--seg-model",
-            m.yolo.to_str().unwrap(),
-            "--seg-labels",
-            m.labels.to_str().unwrap(),
-        ],
-    );
     // The wrist camera sees the cup filling the centre of its lower half; no finger ids.
-    let (w, h, rgb) = decode_png_rgb(&std::fs::read(&m.coffee).unwrap(), 4096).unwrap();
-    let image = || {
-        Value::NdArray(NdArray::from_u8(
-            vec![h as usize, w as usize, 3],
-            rgb.clone(),
-        ))
-    };
+    let (_server, _upstream, _seen, mut client, photo) = serve_with_seg_model(&m, &dir);
     let request = |closed: bool, episode: &str| {
-        Value::Map(vec![
-            ("observation/image".into(), image()),
-            ("observation/wrist_image".into(), image()),
-            (
-                "prompt".into(),
-                Value::Str("put the spoon in the cup".into()),
-            ),
-            ("codegraph/gripper_closed".into(), Value::Bool(closed)),
-            ("codegraph/episode".into(), Value::Str(episode.into())),
-        ])
+        photo_request(
+            &photo,
+            vec![
+                ("codegraph/gripper_closed".into(), Value::Bool(closed)),
+                ("codegraph/episode".into(), Value::Str(episode.into())),
+            ],
+        )
     };
-    let config = ClientConfig {
-        infer_timeout: Duration::from_mins(1),
-        ..ClientConfig::default()
-    };
-    let mut client = PolicyClient::connect(&server.url, config).unwrap();
     let subtask = |client: &mut PolicyClient, closed, episode| {
         let response = client.infer(&request(closed, episode)).unwrap();
         codegraph_serve::ServeEntry::from_response(&response)

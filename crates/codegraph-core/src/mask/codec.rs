@@ -178,39 +178,11 @@ impl Mask {
     /// Decodes a PNG of any colour type and depth: a pixel is set when any colour channel is
     /// non-zero (alpha is ignored).
     pub fn from_png(bytes: &[u8]) -> Result<Mask> {
-        let mut decoder = png::Decoder::new(std::io::Cursor::new(bytes));
-        decoder.set_transformations(png::Transformations::EXPAND | png::Transformations::STRIP_16);
-        let mut reader = decoder
-            .read_info()
-            .map_err(|e| CoreError::Png(e.to_string()))?;
-        let (width, height) = {
-            let info = reader.info();
-            (info.width, info.height)
-        };
-        let mut mask = Mask::new(width, height)?;
-        let size = reader
-            .output_buffer_size()
-            .ok_or_else(|| CoreError::Png("image too large to decode".into()))?;
-        let mut buffer = vec![0u8; size];
-        let frame = reader
-            .next_frame(&mut buffer)
-            .map_err(|e| CoreError::Png(e.to_string()))?;
-        let channels = frame.color_type.samples();
-        let colour_channels = match frame.color_type {
-            png::ColorType::GrayscaleAlpha => 1,
-            png::ColorType::Rgba => 3,
-            _ => channels,
-        };
-        for y in 0..height as usize {
-            let row = &buffer[y * frame.line_size..(y + 1) * frame.line_size];
-            for x in 0..width as usize {
-                let pixel = &row[x * channels..x * channels + colour_channels];
-                if pixel.iter().any(|&v| v != 0) {
-                    mask.set_unchecked(x as u32, y as u32);
-                }
-            }
-        }
-        Ok(mask)
+        let (width, height, rgb) = crate::png::decode_png_rgb(bytes, MAX_MASK_SIDE_PX)?;
+        let mut pixels = rgb.chunks_exact(3);
+        Mask::from_fn(width, height, |_, _| {
+            pixels.next().is_some_and(|px| px.iter().any(|&v| v != 0))
+        })
     }
 }
 

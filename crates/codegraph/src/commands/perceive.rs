@@ -11,7 +11,7 @@ use codegraph_perception::{
     apply_selection, draw_marks, mark_ids, InstructionRelevance, Mark, MarkedView, Relevance,
     SegmentInput, Segmenter, VlmRelevance,
 };
-use codegraph_planner::{Endpoint, HttpChat};
+use codegraph_planner::HttpChat;
 use std::path::PathBuf;
 use std::time::Instant;
 
@@ -121,15 +121,10 @@ pub(crate) fn run(args: &PerceiveArgs) -> anyhow::Result<()> {
         views: detections,
         gripper_closed: false,
     };
-    let (relevance, picked) = match &args.vlm_base_url {
-        Some(url) => {
-            let endpoint = Endpoint::configure_for(
-                "--vlm-base-url",
-                Some(url.clone()),
-                args.vlm_model.clone(),
-            )?;
+    let (relevance, picked) = match super::perception::vlm_endpoint(&args.vlm)? {
+        Some(endpoint) => {
             let chat = HttpChat::new(endpoint);
-            let picked = VlmRelevance::new(&chat, Some(args.vlm_cache.clone()))
+            let picked = VlmRelevance::new(&chat, Some(args.vlm.vlm_cache.clone()))
                 .select(&args.instruction, &marked)?;
             let rule = apply_selection(&mut observation.views, &ids, &picked);
             (Relevance::Selected(rule), Some(picked))

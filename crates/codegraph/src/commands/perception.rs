@@ -1,6 +1,6 @@
 //! Loading the perception models from command-line flags (shared by `perceive` and `serve`).
 
-use crate::cli::OnnxArgs;
+use crate::cli::{OnnxArgs, VlmArgs};
 use anyhow::Context;
 use codegraph_perception::{EmbedderConfig, OnnxEmbedder, OnnxOptions, YoloConfig, YoloSegmenter};
 use std::path::Path;
@@ -52,4 +52,19 @@ pub(crate) fn load_segmenter(
         segmenter = segmenter.with_embedder(OnnxEmbedder::load(config)?);
     }
     Ok(segmenter)
+}
+
+/// The VLM endpoint of `--vlm-base-url`, if given.
+pub(crate) fn vlm_endpoint(args: &VlmArgs) -> anyhow::Result<Option<codegraph_planner::Endpoint>> {
+    args.vlm_base_url
+        .as_ref()
+        .map(|url| {
+            codegraph_planner::Endpoint::configure_for(
+                "--vlm-base-url",
+                Some(url.clone()),
+                args.vlm_model.clone(),
+            )
+        })
+        .transpose()
+        .map_err(Into::into)
 }

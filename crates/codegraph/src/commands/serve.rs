@@ -93,14 +93,10 @@ pub(crate) fn run(args: &ServeArgs) -> anyhow::Result<()> {
         );
         perception = perception.with_segmenter(Box::new(segmenter));
     }
-    if let Some(url) = &args.vlm_base_url {
+    if let Some(endpoint) = super::perception::vlm_endpoint(&args.vlm)? {
         perception = perception.with_vlm(VlmSettings {
-            endpoint: Endpoint::configure_for(
-                "--vlm-base-url",
-                Some(url.clone()),
-                args.vlm_model.clone(),
-            )?,
-            cache_dir: Some(args.vlm_cache.clone()),
+            endpoint,
+            cache_dir: Some(args.vlm.vlm_cache.clone()),
         });
     }
     config.perception = Arc::new(perception);
