@@ -28,6 +28,39 @@ pub struct MarkedView {
     pub marks: Vec<(u32, String)>,
 }
 
+impl MarkedView {
+    /// The Set-of-Mark view of `view`'s detections over `image`, numbered by `ids` (one per
+    /// detection, from [`mark_ids`]).
+    pub fn draw(
+        view: &ViewDetections,
+        ids: &[u32],
+        image: codegraph_core::ImageRef<'_>,
+    ) -> Result<Self> {
+        let marks: Vec<crate::som::Mark<'_>> = view
+            .detections
+            .iter()
+            .zip(ids)
+            .map(|(d, &id)| crate::som::Mark { id, mask: &d.mask })
+            .collect();
+        let rgb = crate::som::draw_marks(image, &marks)?;
+        Ok(Self {
+            view: view.view.clone(),
+            png: codegraph_core::encode_png(
+                image.width(),
+                image.height(),
+                codegraph_core::PngColour::Rgb,
+                &rgb,
+            )?,
+            marks: view
+                .detections
+                .iter()
+                .zip(ids)
+                .map(|(d, &id)| (id, d.label.clone()))
+                .collect(),
+        })
+    }
+}
+
 /// An object the VLM picked.
 #[derive(Clone, Debug, PartialEq, Eq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]

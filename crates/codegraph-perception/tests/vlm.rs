@@ -4,7 +4,7 @@
 
 use codegraph_core::{Detection, ImageRef, Mask, RelevanceFilter, ViewDetections, ViewId};
 use codegraph_llm::{Endpoint, HttpChat};
-use codegraph_perception::{apply_selection, draw_marks, mark_ids, Mark, MarkedView, VlmRelevance};
+use codegraph_perception::{apply_selection, mark_ids, MarkedView, VlmRelevance};
 use codegraph_test_support::{FakeChat, Reply, TempDir};
 
 fn client(chat: &FakeChat, timeout_secs: u64, retries: u32) -> HttpChat {
@@ -50,26 +50,7 @@ fn scene() -> (Vec<ViewDetections>, Vec<MarkedView>) {
     let marked = views
         .iter()
         .zip(&ids)
-        .map(|(v, ids)| {
-            let marks: Vec<Mark<'_>> = v
-                .detections
-                .iter()
-                .zip(ids)
-                .map(|(d, &id)| Mark { id, mask: &d.mask })
-                .collect();
-            let rgb = draw_marks(image, &marks).unwrap();
-            MarkedView {
-                view: v.view.clone(),
-                png: codegraph_core::encode_png(64, 48, codegraph_core::PngColour::Rgb, &rgb)
-                    .unwrap(),
-                marks: v
-                    .detections
-                    .iter()
-                    .zip(ids)
-                    .map(|(d, &id)| (id, d.label.clone()))
-                    .collect(),
-            }
-        })
+        .map(|(v, ids)| MarkedView::draw(v, ids, image).unwrap())
         .collect();
     (views, marked)
 }

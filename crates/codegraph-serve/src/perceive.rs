@@ -3,10 +3,10 @@
 //! Set-of-Mark views at the first request of each task.
 
 use crate::error::Result;
-use codegraph_core::{encode_png, ImageRef, Observation, PngColour, ViewId};
+use codegraph_core::{ImageRef, Observation, ViewId};
 use codegraph_perception::{
-    apply_selection, draw_marks, mark_ids, InstructionRelevance, Mark, MarkedView, Relevance,
-    SegmentInput, Segmented, Segmenter, VlmRelevance,
+    apply_selection, mark_ids, InstructionRelevance, MarkedView, Relevance, SegmentInput,
+    Segmented, Segmenter, VlmRelevance,
 };
 use codegraph_planner::{Endpoint, HttpChat};
 use std::path::PathBuf;
@@ -96,26 +96,13 @@ impl ServePerception {
             ));
         };
         let ids = mark_ids(&obs.views);
-        let mut marked = Vec::with_capacity(obs.views.len());
-        for ((view, ids), image) in obs.views.iter().zip(&ids).zip(images) {
-            let marks: Vec<Mark<'_>> = view
-                .detections
-                .iter()
-                .zip(ids)
-                .map(|(d, &id)| Mark { id, mask: &d.mask })
-                .collect();
-            let rgb = draw_marks(*image, &marks)?;
-            marked.push(MarkedView {
-                view: view.view.clone(),
-                png: encode_png(image.width(), image.height(), PngColour::Rgb, &rgb)?,
-                marks: view
-                    .detections
-                    .iter()
-                    .zip(ids)
-                    .map(|(d, &id)| (id, d.label.clone()))
-                    .collect(),
-            });
-        }
+        let marked = obs
+            .views
+            .iter()
+            .zip(&ids)
+            .zip(images)
+            .map(|((view, ids), image)| MarkedView::draw(view, ids, *image))
+            .collect::<codegraph_perception::Result<Vec<_>>>()?;
         let chat = HttpChat::new(vlm.endpoint.clone());
         let picked =
             VlmRelevance::new(&chat, vlm.cache_dir.clone()).select(instruction, &marked)?;

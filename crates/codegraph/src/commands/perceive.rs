@@ -4,12 +4,12 @@ use super::perception::load_segmenter;
 use crate::cli::PerceiveArgs;
 use anyhow::{bail, Context};
 use codegraph_core::{
-    decode_png_rgb, encode_png, GraphTracker, ImageRef, Observation, PngColour, RelevanceFilter,
-    TrackerConfig, ViewId, MAX_MASK_SIDE_PX,
+    decode_png_rgb, GraphTracker, ImageRef, Observation, RelevanceFilter, TrackerConfig, ViewId,
+    MAX_MASK_SIDE_PX,
 };
 use codegraph_perception::{
-    apply_selection, draw_marks, mark_ids, InstructionRelevance, Mark, MarkedView, Relevance,
-    SegmentInput, Segmenter, VlmRelevance,
+    apply_selection, mark_ids, InstructionRelevance, MarkedView, Relevance, SegmentInput,
+    Segmenter, VlmRelevance,
 };
 use codegraph_planner::HttpChat;
 use std::path::PathBuf;
@@ -91,30 +91,11 @@ pub(crate) fn run(args: &PerceiveArgs) -> anyhow::Result<()> {
     let ids = mark_ids(&detections);
     let mut marked = Vec::new();
     for ((v, image), (dets, ids)) in views.iter().zip(&images).zip(detections.iter().zip(&ids)) {
-        let marks: Vec<Mark<'_>> = dets
-            .detections
-            .iter()
-            .zip(ids)
-            .map(|(d, &id)| Mark { id, mask: &d.mask })
-            .collect();
-        let png = encode_png(
-            v.width,
-            v.height,
-            PngColour::Rgb,
-            &draw_marks(*image, &marks)?,
-        )?;
+        let view = MarkedView::draw(dets, ids, *image)?;
         let path = args.out.join(format!("som_{}.png", v.id.as_str()));
-        std::fs::write(&path, &png).with_context(|| format!("cannot write {}", path.display()))?;
-        marked.push(MarkedView {
-            view: v.id.clone(),
-            png,
-            marks: dets
-                .detections
-                .iter()
-                .zip(ids)
-                .map(|(d, &id)| (id, d.label.clone()))
-                .collect(),
-        });
+        std::fs::write(&path, &view.png)
+            .with_context(|| format!("cannot write {}", path.display()))?;
+        marked.push(view);
     }
     let all = detections.clone();
     let mut observation = Observation {
