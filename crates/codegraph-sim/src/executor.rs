@@ -101,27 +101,41 @@ fn class_aspect(class: &str) -> f32 {
     }
 }
 
-/// Whether a shaded pixel shows `colour`: the best brightness scale of the base colour is in
-/// the shading range and the residual is small.
+/// Expected width of the class in metres as a camera sees it (the executor's prior: the
+/// standard objects' diameters and sides).
+fn class_width(class: &str) -> f32 {
+    match class {
+        "plate" => 0.17,
+        "cup" => 0.09,
+        "bowl" => 0.13,
+        "cube" => 0.045,
+        "block" => 0.055,
+        _ => 0.05,
+    }
+}
+
+/// How far a pixel's chromaticity may be from its colour's (max over channels), plus the
+/// rounding of dark pixels (1.5 / brightness).
+const CHROMA_TOLERANCE: f32 = 0.035;
+
+/// Whether a shaded pixel shows `colour`. Shading is a pure scale of a surface's colour
+/// (`MIN_SHADE..=1`), so the pixel's chromaticity `rgb / (r + g + b)` must be the colour's
+/// and its brightness in the colour's shaded range. No scene colour (the void, the robot, the
+/// table) passes any colour's test at any shade (`artefact` tests below).
 fn matches_colour(px: [u8; 3], colour: Colour) -> bool {
     let c = colour.rgb().map(f32::from);
     let p = px.map(f32::from);
-    let cc: f32 = c.iter().map(|x| x * x).sum();
-    let k = (p[0] * c[0] + p[1] * c[1] + p[2] * c[2]) / cc;
-    if !(0.3..=1.1).contains(&k) {
+    let (sc, sp) = (c.iter().sum::<f32>(), p.iter().sum::<f32>());
+    if sp <= 0.0 || sp < crate::raster::MIN_SHADE * sc - 3.0 || sp > sc + 3.0 {
         return false;
     }
-    let residual: f32 = (0..3)
-        .map(|i| (p[i] - k * c[i]).powi(2))
-        .sum::<f32>()
-        .sqrt();
-    residual < 26.0 + 0.06 * k * cc.sqrt()
+    let tolerance = CHROMA_TOLERANCE + 1.5 / sp;
+    (0..3).all(|i| (p[i] / sp - c[i] / sc).abs() < tolerance)
 }
 
 /// A connected blob of matching pixels.
 #[derive(Clone, Copy, Debug)]
 struct Blob {
-    area: usize,
     centroid: (f32, f32),
     bbox: (usize, usize, usize, usize),
     touches_border: bool,
@@ -168,7 +182,6 @@ fn blobs(mask: &[bool], width: usize, height: usize, min_area: usize) -> Vec<Blo
         }
         if area >= min_area {
             out.push(Blob {
-                area,
                 centroid: (sx / area as f32, sy / area as f32),
                 bbox,
                 touches_border: border,
@@ -217,8 +230,21 @@ fn locate_in(
             } else {
                 1.0
             };
-            let score =
-                (blob.area as f32).sqrt() * shape * if blob.touches_border { 0.5 } else { 1.0 };
+            // Size evidence, not area: the blob's width on the class's mid-height plane against
+            // the class's width (a big red bowl is no red cube, the void no cup).
+            let mid_z = 0.5 * class_height(&target.class);
+            let cy = blob.centroid.1;
+            let size = match (
+                view.camera.back_project_to_plane(x0 as f32, cy, mid_z),
+                view.camera.back_project_to_plane(x1 as f32, cy, mid_z),
+            ) {
+                (Some(a), Some(b)) => {
+                    let width = a.distance(b).max(1e-4);
+                    (-2.0 * (width / class_width(&target.class)).ln().abs()).exp()
+                }
+                _ => 0.0,
+            };
+            let score = shape * size * if blob.touches_border { 0.5 } else { 1.0 };
             // Back-project the blob's centroid onto the plane at the class's mid-height (plus a
             // plate's thickness, the usual support).
             let z = 0.5 * class_height(&target.class)
@@ -464,19 +490,44 @@ mod tests {
         assert!(targets("put the cube").is_err());
     }
 
+    /// Every shade the renderer can give a surface of colour `rgb`.
+    fn shades(rgb: [u8; 3]) -> impl Iterator<Item = [u8; 3]> {
+        (0..=20).map(move |i| {
+            let s = crate::raster::MIN_SHADE + (1.0 - crate::raster::MIN_SHADE) * i as f32 / 20.0;
+            rgb.map(|v| (f32::from(v) * s).round() as u8)
+        })
+    }
+
+    #[test]
+    fn no_scene_colour_passes_an_object_colour_test() {
+        let scene = [
+            ("the void", crate::raster::BACKGROUND),
+            ("robot links", crate::robot::ROBOT_LINK_RGB),
+            ("the flange", crate::robot::ROBOT_FLANGE_RGB),
+            ("fingers", crate::robot::ROBOT_FINGER_RGB),
+            ("the table", crate::sim::TABLE_RGB),
+            ("a masked-out pixel", [0, 0, 0]),
+        ];
+        for (what, rgb) in scene {
+            for px in shades(rgb) {
+                for c in Colour::ALL {
+                    assert!(!matches_colour(px, c), "{what} {px:?} looks {c:?}");
+                }
+            }
+        }
+    }
+
     #[test]
     fn colours_survive_shading() {
         for c in Colour::ALL {
-            for shade in [0.4f32, 0.7, 1.0] {
+            for shade in [0.38f32, 0.4, 0.7, 1.0] {
                 let px = c.rgb().map(|v| (f32::from(v) * shade) as u8);
                 assert!(matches_colour(px, c), "{c:?} at {shade}");
                 for other in Colour::ALL.into_iter().filter(|o| *o != c) {
-                    if shade > 0.6 {
-                        assert!(
-                            !matches_colour(px, other),
-                            "{c:?} at {shade} looks {other:?}"
-                        );
-                    }
+                    assert!(
+                        !matches_colour(px, other),
+                        "{c:?} at {shade} looks {other:?}"
+                    );
                 }
             }
         }

@@ -9,7 +9,13 @@ use glam::{Vec2, Vec3};
 /// Distance of the near clipping plane, metres.
 const NEAR: f32 = 0.01;
 /// Background colour where nothing is drawn.
-const BACKGROUND: [u8; 3] = [18, 18, 24];
+/// The void behind the table: a dusky violet that no object colour's test accepts at any
+/// shading (a near-black void read as a "black cup"; see the executor's artefact tests).
+pub(crate) const BACKGROUND: [u8; 3] = [110, 60, 140];
+
+/// The darkest Lambert shade (a surface facing away from the light); shading is a pure scale
+/// `MIN_SHADE..=1` of a surface's colour.
+pub(crate) const MIN_SHADE: f32 = 0.38;
 
 /// One rendered view.
 #[derive(Clone, Debug, PartialEq)]
@@ -43,7 +49,7 @@ pub fn render(triangles: &[Triangle], camera: &Camera) -> Frame {
     let light = Vec3::new(0.35, 0.25, 0.9).normalize();
     for t in triangles {
         let normal = (t.v[1] - t.v[0]).cross(t.v[2] - t.v[0]).normalize_or_zero();
-        let shade = 0.38 + 0.62 * normal.dot(light).abs();
+        let shade = MIN_SHADE + (1.0 - MIN_SHADE) * normal.dot(light).abs();
         let colour = t
             .rgb
             .map(|c| (f32::from(c) * shade).round().clamp(0.0, 255.0) as u8);

@@ -8,6 +8,13 @@ use crate::mesh::{MeshBuilder, Triangle};
 use crate::scene::{FINGER_IDS, ROBOT_ID_BASE};
 use glam::{DMat3, DMat4, DVec3, Mat4, Vec3};
 
+/// The arm's links (a saturated teal, unlike any object colour).
+pub(crate) const ROBOT_LINK_RGB: [u8; 3] = [45, 115, 115];
+/// The flange.
+pub(crate) const ROBOT_FLANGE_RGB: [u8; 3] = [30, 85, 90];
+/// The fingers.
+pub(crate) const ROBOT_FINGER_RGB: [u8; 3] = [70, 160, 150];
+
 /// UR10e DH parameters (Universal Robots): `a`, `d`, `alpha` per joint.
 pub const DH_A: [f64; 6] = [0.0, -0.6127, -0.57155, 0.0, 0.0, 0.0];
 /// DH `d`.
@@ -194,7 +201,8 @@ impl Arm {
     /// Link and finger triangles; `gripper_width` is the finger gap.
     pub fn triangles(&self, gripper_width: f32, out: &mut Vec<Triangle>) {
         let frames = joint_frames(&self.q);
-        let grey = [150, 152, 160];
+        // Teal: no object colour's test accepts it at any shading (grey links read as white).
+        let grey = ROBOT_LINK_RGB;
         let points: Vec<Vec3> = frames
             .iter()
             .map(|f| f.w_axis.truncate().as_vec3())
@@ -214,12 +222,13 @@ impl Arm {
         }
         // Gripper body and fingers in the flange frame.
         let flange = frames[6].as_mat4();
-        MeshBuilder::new(out, flange, ROBOT_ID_BASE + 6, [70, 72, 80]).cylinder(0.04, 0.0, 0.09);
+        MeshBuilder::new(out, flange, ROBOT_ID_BASE + 6, ROBOT_FLANGE_RGB)
+            .cylinder(0.04, 0.0, 0.09);
         let half = 0.5 * gripper_width.clamp(0.0, GRIPPER_OPEN_WIDTH);
         for (side, id) in [(-1.0f32, FINGER_IDS[0]), (1.0, FINGER_IDS[1])] {
             let finger =
                 flange * Mat4::from_translation(Vec3::new(side * (half + 0.008), 0.0, 0.0));
-            MeshBuilder::new(out, finger, id, [195, 195, 205]).cuboid(
+            MeshBuilder::new(out, finger, id, ROBOT_FINGER_RGB).cuboid(
                 0.016,
                 0.022,
                 0.09,

@@ -11,6 +11,9 @@ use crate::scene::{layout, Shape, SimObject, Support, TaskKind, OBJECT_ID_BASE, 
 use glam::{Mat4, Vec3};
 use serde::{Deserialize, Serialize};
 
+/// The table top's colour (a wood brown no object colour's test accepts).
+pub(crate) const TABLE_RGB: [u8; 3] = [150, 112, 76];
+
 /// Control rate.
 pub const CONTROL_HZ: f32 = 10.0;
 
@@ -264,7 +267,7 @@ impl Sim {
     /// Every triangle of the scene (table, objects, arm).
     pub fn triangles(&self) -> Vec<Triangle> {
         let mut out = Vec::with_capacity(2048);
-        MeshBuilder::new(&mut out, Mat4::IDENTITY, TABLE_ID, [150, 112, 76])
+        MeshBuilder::new(&mut out, Mat4::IDENTITY, TABLE_ID, TABLE_RGB)
             .cuboid(2.4, 2.4, -0.04, 0.0);
         for (i, o) in self.objects.iter().enumerate() {
             let m = Mat4::from_rotation_translation(glam::Quat::from_rotation_z(o.yaw), o.position);

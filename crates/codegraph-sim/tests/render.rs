@@ -73,7 +73,7 @@ fn rendering_is_deterministic() {
     );
 }
 
-const GOLDEN_CHECKSUM: &str = "be0adf9771b15f45";
+const GOLDEN_CHECKSUM: &str = "ec94f2dc59f4679d";
 
 #[test]
 fn first_frames_match_their_png_snapshots() {

@@ -1,0 +1,68 @@
+//! The scripted executor on raw (unmasked) renders must not be fooled by the scene itself:
+//! the void, the robot and a bigger object of the same colour are no target.
+
+use codegraph_sim::{
+    Colour, ExecutorView, ObjectRef, ScriptedExecutor, Shape, Sim, SimConfig, SimObject, Support,
+    TaskKind,
+};
+use glam::Vec3;
+
+fn object(colour: Colour, shape: Shape, x: f32, y: f32) -> SimObject {
+    SimObject {
+        name: format!("{} {}", colour.word(), shape.class()),
+        colour,
+        shape,
+        position: Vec3::new(x, y, 0.0),
+        yaw: 0.0,
+        support: Support::Table,
+        task_object: true,
+    }
+}
+
+fn locate(objects: Vec<SimObject>, colour: Colour, class: &str) -> Option<Vec3> {
+    let sim = Sim::with_objects(TaskKind::PickPlaceTwice, objects, 0, SimConfig::default())
+        .unwrap_or_else(|e| panic!("{e}"));
+    let obs = sim.observe();
+    let shoulder = ExecutorView {
+        rgb: &obs.shoulder.rgb,
+        camera: obs.shoulder_camera,
+    };
+    let wrist = ExecutorView {
+        rgb: &obs.wrist.rgb,
+        camera: obs.wrist_camera,
+    };
+    let target = ObjectRef {
+        colour: Some(colour),
+        class: class.to_owned(),
+    };
+    ScriptedExecutor
+        .locate(&shoulder, Some(&wrist), &target)
+        .unwrap_or_else(|e| panic!("{e}"))
+}
+
+#[test]
+fn the_void_and_the_robot_are_no_black_or_white_object() {
+    // Nothing black or white on the table: the executor finds nothing, rather than the void
+    // above the table (once a 24,000-pixel "black cup") or the arm's links ("white").
+    let scene = vec![
+        object(Colour::Blue, Shape::cup(), 0.62, 0.1),
+        object(Colour::Pink, Shape::plate(), 0.55, -0.15),
+    ];
+    assert_eq!(locate(scene.clone(), Colour::Black, "cup"), None);
+    assert_eq!(locate(scene.clone(), Colour::White, "plate"), None);
+    assert_eq!(locate(scene, Colour::White, "cup"), None);
+}
+
+#[test]
+fn a_big_red_bowl_is_no_red_cube() {
+    let cube = Vec3::new(0.5, -0.12, 0.0);
+    let scene = vec![
+        object(Colour::Red, Shape::bowl(), 0.62, 0.12),
+        object(Colour::Red, Shape::cube(), cube.x, cube.y),
+    ];
+    let found = locate(scene, Colour::Red, "cube").unwrap_or_else(|| panic!("no red cube"));
+    assert!(
+        found.truncate().distance(cube.truncate()) < 0.03,
+        "the red cube is at {cube:?}, the executor went to {found:?}"
+    );
+}
