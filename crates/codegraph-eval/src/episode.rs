@@ -14,6 +14,19 @@ use codegraph_core::{
 };
 use codegraph_perception::{InstructionRelevance, Segmented, Segmenter};
 use codegraph_planner::{GraphView, PlannerBackend, PlannerLimits, WorkerCommand};
+
+/// Planner limits inside `eval`: a CPU-time budget of 50 ms decides (machine load cannot
+/// change an outcome, so the same seed gives the same table and every log replays); wall time
+/// is only a 10 s backstop against a planner that never returns.
+pub const EVAL_PLANNER_LIMITS: PlannerLimits = PlannerLimits {
+    time_ms: 10_000,
+    cpu_ms: Some(50),
+    max_recursion_depth: 100,
+    max_memory_bytes: 64 << 20,
+    max_output_bytes: 4096,
+    max_subtask_chars: 200,
+    max_relevant: 32,
+};
 use codegraph_sim::{
     noisy_depth_m, Frame, GroundTruthSegmenter, Rng, SegmentationNoise, Sim, SimConfig, TaskKind,
 };
@@ -215,7 +228,7 @@ pub fn run_loop(
         let p = config.task.reference_planner();
         (p.file.to_owned(), p.source.to_owned())
     };
-    let mut planner = PlannerBackend::start(worker, &source, &file, PlannerLimits::default())?;
+    let mut planner = PlannerBackend::start(worker, &source, &file, EVAL_PLANNER_LIMITS)?;
     let (mut tracker, [perception_us, render_us, mut graph_us]) =
         lp.initial_tracker(config.init_frames)?;
     let mut perception_us = perception_us;

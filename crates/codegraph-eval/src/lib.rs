@@ -22,7 +22,7 @@ mod run;
 mod served;
 
 pub use config::{EpisodeConfig, ExecutorSpec, GeometryInput, Method, DEFAULT_INIT_FRAMES};
-pub use episode::{initial_graph, run_loop};
+pub use episode::{initial_graph, run_loop, EVAL_PLANNER_LIMITS};
 pub use error::{EvalError, Result, SpaceError};
 pub use eval::{
     aggregate, configs, log_name, markdown, run_many, table, wilson_ci95, Percentiles, Row, StageMs,

@@ -133,6 +133,45 @@ fn episodes_are_deterministic_and_logged() {
 }
 
 #[test]
+fn the_same_seed_gives_the_same_episode_on_a_loaded_machine() {
+    // Planner limits in eval are CPU time (EVAL_PLANNER_LIMITS), so busy cores change timings
+    // only, never an outcome.
+    assert!(codegraph_eval::EVAL_PLANNER_LIMITS.cpu_ms.is_some());
+    let config = EpisodeConfig::new(TaskKind::PickPlaceTwice, 2, Method::CodeGraph);
+    let outcome = |r: &codegraph_eval::EpisodeResult| {
+        (
+            r.success,
+            r.failure.clone(),
+            r.records
+                .iter()
+                .map(|s| (s.subtask.clone(), s.relevant.clone(), s.graph.clone()))
+                .collect::<Vec<_>>(),
+        )
+    };
+    let quiet = run_episode(&config, None, None).unwrap();
+    let stop = std::sync::Arc::new(std::sync::atomic::AtomicBool::new(false));
+    let hogs: Vec<_> = (0..4)
+        .map(|_| {
+            let stop = std::sync::Arc::clone(&stop);
+            std::thread::spawn(move || {
+                let mut x = 0u64;
+                while !stop.load(std::sync::atomic::Ordering::Relaxed) {
+                    x = std::hint::black_box(
+                        x.wrapping_mul(6_364_136_223_846_793_005).wrapping_add(1),
+                    );
+                }
+            })
+        })
+        .collect();
+    let loaded = run_episode(&config, None, None).unwrap();
+    stop.store(true, std::sync::atomic::Ordering::Relaxed);
+    for h in hogs {
+        h.join().unwrap();
+    }
+    assert_eq!(outcome(&quiet), outcome(&loaded));
+}
+
+#[test]
 fn replay_reproduces_a_logged_episode_and_spots_tampering() {
     let config = EpisodeConfig::new(TaskKind::PlaceAndStack, 2, Method::CodeGraph);
     let mut log = Vec::new();

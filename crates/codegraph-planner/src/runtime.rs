@@ -29,8 +29,13 @@ pub fn graph_api_doc() -> &'static str {
 #[derive(Clone, Debug, PartialEq, Eq, Serialize, Deserialize)]
 #[serde(default, deny_unknown_fields)]
 pub struct PlannerLimits {
-    /// Wall-clock budget of one call. Default 50 ms (good planners take microseconds).
+    /// Wall-clock budget of one call. Default 50 ms (good planners take microseconds). With
+    /// `cpu_ms` set it is only a backstop against a planner that never returns.
     pub time_ms: u64,
+    /// CPU-time budget of one call (the calling thread's CPU clock), when set: it decides
+    /// timeouts, so machine load cannot change an outcome (`eval` sets it; `serve` and `plan`
+    /// judge wall time, what a robot waits). Default none.
+    pub cpu_ms: Option<u64>,
     /// Deepest call stack. Default 100.
     pub max_recursion_depth: usize,
     /// Memory budget of one call; enforced in the worker subprocess, which installs monty's
@@ -48,6 +53,7 @@ impl Default for PlannerLimits {
     fn default() -> Self {
         Self {
             time_ms: 50,
+            cpu_ms: None,
             max_recursion_depth: 100,
             max_memory_bytes: 64 << 20,
             max_output_bytes: 4096,
@@ -64,6 +70,10 @@ impl PlannerLimits {
             (
                 self.time_ms == 0 || self.time_ms > 60_000,
                 "time_ms must be 1..=60000",
+            ),
+            (
+                self.cpu_ms.is_some_and(|c| c == 0 || c > self.time_ms),
+                "cpu_ms must be 1..=time_ms",
             ),
             (
                 self.max_recursion_depth == 0 || self.max_recursion_depth > 10_000,
@@ -178,13 +188,26 @@ impl Planner {
         };
         let mut printed = String::new();
         let started = Instant::now();
+        let cpu_started = cpu_time::ThreadTime::now();
         let result = self.run.run(
             vec![input],
             ResourceTracker::new(limits),
             PrintWriter::CollectString(&mut printed, Some(self.limits.max_output_bytes)),
         );
+        let cpu = cpu_started.elapsed();
         let elapsed_us = u64::try_from(started.elapsed().as_micros()).unwrap_or(u64::MAX);
         let value = result.map_err(|e| self.runtime_error(&e))?;
+        if let Some(cpu_ms) = self.limits.cpu_ms {
+            if cpu > Duration::from_millis(cpu_ms) {
+                return Err(PlannerError::Timeout {
+                    limit_ms: cpu_ms,
+                    traceback: format!(
+                        "the call used {:.1} ms of CPU time, over its {cpu_ms} ms budget",
+                        cpu.as_secs_f64() * 1e3
+                    ),
+                });
+            }
+        }
         Ok((value, printed, elapsed_us))
     }
 
@@ -395,6 +418,40 @@ fn relabel(e: &MontyException, filename: &str, source_lines: u32) -> MontyExcept
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn a_cpu_budget_decides_and_wall_time_is_only_a_backstop() {
+        let source = "def policy(graph):\n    x = 0\n    for i in range(3000000):\n        x = x + i\n    return ('done', [])\n";
+        let limits = PlannerLimits {
+            time_ms: 20_000,
+            cpu_ms: Some(5),
+            ..PlannerLimits::default()
+        };
+        let planner =
+            Planner::compile(source, "busy.py", limits.clone()).unwrap_or_else(|e| panic!("{e}"));
+        let graph = crate::GraphView::of(&codegraph_core::SemanticGraph::new("x", Vec::new()));
+        match planner.step(&graph) {
+            Err(PlannerError::Timeout {
+                limit_ms: 5,
+                traceback,
+            }) => {
+                assert!(traceback.contains("CPU time"), "{traceback}");
+            }
+            other => panic!("expected a CPU-time timeout, got {other:?}"),
+        }
+        let quick = "def policy(graph):\n    return ('done', [])\n";
+        let planner = Planner::compile(quick, "quick.py", limits).unwrap_or_else(|e| panic!("{e}"));
+        assert!(planner.step(&graph).is_ok());
+        let bad = PlannerLimits {
+            cpu_ms: Some(100),
+            time_ms: 50,
+            ..PlannerLimits::default()
+        };
+        assert!(
+            bad.validate().is_err(),
+            "a CPU budget over the wall backstop"
+        );
+    }
 
     #[test]
     fn the_api_doc_is_the_prelude_docstring() {
