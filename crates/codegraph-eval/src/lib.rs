@@ -8,6 +8,7 @@
 //! Modules depend one way: `config` <- `record` <- `executor` <- `openpi` <- `episode`,
 //! `served` <- `run` <- `eval`, `replay`, `report`.
 
+mod clutter;
 mod config;
 mod episode;
 mod error;
@@ -21,6 +22,7 @@ mod report;
 mod run;
 mod served;
 
+pub use clutter::{clutter_cells, clutter_markdown, clutter_sweep, ClutterCell, CLUTTER_METHODS};
 pub use config::{EpisodeConfig, ExecutorSpec, GeometryInput, Method, DEFAULT_INIT_FRAMES};
 pub use episode::{initial_graph, run_loop, EVAL_PLANNER_LIMITS};
 pub use error::{EvalError, Result, SpaceError};

@@ -251,6 +251,10 @@ pub(crate) struct DemoArgs {
     /// Clutter distractors per scene.
     #[arg(long, default_value_t = 4)]
     pub(crate) clutter: usize,
+    /// Clutter levels of Table 3 (codegraph vs no-mask, the same seeds at every level; the
+    /// main run's level is reused); empty skips it.
+    #[arg(long, value_delimiter = ',', default_value = "0,8")]
+    pub(crate) clutter_levels: Vec<usize>,
     /// Worker threads.
     #[arg(long, default_value_t = 2, value_parser = at_least_one)]
     pub(crate) threads: usize,

@@ -41,6 +41,22 @@ fn demo_writes_the_report_and_pictures() {
     let json: serde_json::Value =
         serde_json::from_str(&std::fs::read_to_string(dir.join("report.json")).unwrap()).unwrap();
     assert_eq!(json["rows"].as_array().map(Vec::len), Some(9));
+    // Table 3: codegraph and no-mask for each task at clutter 0, 4 (the main run) and 8.
+    assert!(
+        stdout.contains("| task | method | episodes | clutter 0 | clutter 4 | clutter 8 |"),
+        "{stdout}"
+    );
+    assert!(
+        report.contains("## Table 3: success by clutter level"),
+        "{report}"
+    );
+    let cells = json["settings"]["table3"].as_array().unwrap();
+    assert_eq!(cells.len(), 3 * 2 * 3);
+    assert!(cells.iter().all(|c| c["episodes"] == 1));
+    assert!(
+        stdout.contains("Conditions: 1 episodes per cell"),
+        "{stdout}"
+    );
     let logs = std::fs::read_dir(dir.join("logs")).unwrap().count();
     assert_eq!(logs, 9);
     // A logged episode replays step for step.

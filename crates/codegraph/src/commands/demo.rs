@@ -4,7 +4,8 @@
 use super::eval::{run_with_progress, write_report};
 use crate::cli::DemoArgs;
 use codegraph_eval::{
-    configs, contact_sheet_svg, run_episode, success_chart_svg, table, EpisodeConfig, Method,
+    clutter_cells, clutter_markdown, configs, contact_sheet_svg, run_episode, success_chart_svg,
+    table, EpisodeConfig, Method, CLUTTER_METHODS,
 };
 use codegraph_sim::{SimConfig, TaskFamily, TaskKind, TaskSelection};
 use std::fmt::Write as _;
@@ -30,6 +31,27 @@ pub(crate) fn run(args: &DemoArgs) -> anyhow::Result<()> {
     );
     let results = run_with_progress(&configs, args.threads, Some(&logs))?;
     let rows = table(&results);
+    // Table 3: the same seeds at other clutter levels, masked (codegraph) vs raw (no-mask).
+    let mut cells = clutter_cells(&results, args.clutter);
+    let others: Vec<usize> = args
+        .clutter_levels
+        .iter()
+        .copied()
+        .filter(|l| *l != args.clutter)
+        .collect();
+    if !args.clutter_levels.is_empty() {
+        let sweep = configs_at(&base, &others, args.episodes);
+        let swept = run_with_progress(&sweep, args.threads, None)?;
+        for l in &others {
+            cells.extend(clutter_cells(&swept, *l));
+        }
+    }
+    let table3 = clutter_markdown(&cells);
+    let conditions = format!(
+        "Conditions: {} episodes per cell (seeds 0-{}), clean perception (the simulator's id buffer), no grasp failure, exact placement, geometry none; Wilson 95 % intervals.",
+        args.episodes,
+        args.episodes.saturating_sub(1)
+    );
     let mut pictures =
         String::from("\n## Pictures\n\n![success by method](success_by_method.svg)\n\n");
     std::fs::write(out.join("success_by_method.svg"), success_chart_svg(&rows))?;
@@ -66,9 +88,10 @@ pub(crate) fn run(args: &DemoArgs) -> anyhow::Result<()> {
         );
     }
     let notes = format!(
-        "\nMethods: **codegraph** (persistent semantic graph, task memory, clutter-free masked images, subtask language); **markovian** (the same perception, planner code and executor, but the graph is rebuilt from the latest observation and task memory is dropped every step); **no-mask** (codegraph, but the executor sees the raw images). Episode logs are in `logs/` (`codegraph replay LOG` reproduces one).\n{pictures}"
+        "\n{conditions}\n\n## Table 3: success by clutter level\n\nThe clutter-free cue (codegraph) against raw images (no-mask), same seeds and layouts at every level.\n\n{table3}\nMethods: **codegraph** (persistent semantic graph, task memory, clutter-free masked images, subtask language); **markovian** (the same perception, planner code and executor, but the graph is rebuilt from the latest observation and task memory is dropped every step); **no-mask** (codegraph, but the executor sees the raw images). Episode logs are in `logs/` (`codegraph replay LOG` reproduces one).\n{pictures}"
     );
-    let settings = serde_json::json!({"episodes": args.episodes, "clutter": args.clutter});
+    let settings =
+        serde_json::json!({"episodes": args.episodes, "clutter": args.clutter, "table3": cells});
     write_report(
         out,
         "CodeGraph demo: the paper's Table 1 in simulation",
@@ -77,9 +100,25 @@ pub(crate) fn run(args: &DemoArgs) -> anyhow::Result<()> {
         &settings,
     )?;
     print!("{}", codegraph_eval::markdown(&rows));
+    if !args.clutter_levels.is_empty() {
+        print!("\nTable 3, success by clutter level (codegraph vs no-mask):\n\n{table3}");
+    }
+    println!("\n{conditions}");
     eprintln!(
         "wrote {}/report.md, report.json, success_by_method.svg, contact sheets and logs/",
         out.display()
     );
     Ok(())
+}
+
+/// Table 3's runs: every task x codegraph and no-mask at each of `levels`, seeds 0...
+fn configs_at(base: &EpisodeConfig, levels: &[usize], episodes: usize) -> Vec<EpisodeConfig> {
+    levels
+        .iter()
+        .flat_map(|&clutter| {
+            let mut level = base.clone();
+            level.sim.clutter = clutter;
+            configs(&[TaskSelection::All], &CLUTTER_METHODS, episodes, 0, &level)
+        })
+        .collect()
 }
