@@ -240,7 +240,9 @@ pub fn run_loop(
     for step in 0..config.max_steps as u64 {
         // Task memory lives in the graph: it persists with it, and the Markovian baseline's
         // graph, rebuilt every step, starts with none.
-        let plan = match planner.step(&GraphView::of(tracker.graph())) {
+        let mut view = GraphView::of(tracker.graph());
+        view.seed = config.seed; // symmetric tie-breaks in planners' present-only fallbacks
+        let plan = match planner.step(&view) {
             Ok(p) => p,
             Err(e) => {
                 failure = Some(format!(

@@ -59,6 +59,7 @@ pub fn swap_graph() -> GraphView {
             serde_json::json!({"swap_plan": [["cup_1", "plate_3"], ["cup_2", "plate_1"], ["cup_1", "plate_2"]]}),
             serde_json::json!({"done": 0}),
         ],
+        seed: 0,
     }
 }
 

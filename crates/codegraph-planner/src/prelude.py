@@ -12,6 +12,7 @@ graph (read-only; rebuilt for every call):
   graph.objects       list[Obj], the task-relevant objects
   graph.edges         list[Edge], their relations
   graph.holding       Obj or None, what the gripper holds
+  graph.seed          int, a per-episode seed for symmetric tie-breaks (no randomness here)
   graph.task_memory   list, YOURS: append to it (str, int, float, bool, None, list, dict);
                       it persists across calls and is the only state that does
 Obj:   .id (str, stable), .name (e.g. "black cup"), .cls (e.g. "cup"), .attrs (dict, e.g.
@@ -65,6 +66,7 @@ class _CgGraph:
         self.step = t[0]
         self.instruction = t[1]
         self.task_memory = t[5]
+        self.seed = t[6]
         holding = t[4]
         objects = t[2]
         edges = t[3]

@@ -507,6 +507,7 @@ mod tests {
             edges: vec![],
             holding: None,
             task_memory: vec![],
+            seed: 0,
         };
         let step = p.step(&view).unwrap();
         assert!(step.done);

@@ -83,6 +83,7 @@ pub(crate) fn view_to_monty(view: &GraphView) -> MontyObject {
         MontyObject::List(edges),
         view.holding.as_deref().map_or(MontyObject::None, str_obj),
         MontyObject::List(view.task_memory.iter().map(json_to_monty).collect()),
+        MontyObject::Int(i64::try_from(view.seed).unwrap_or(i64::MAX)),
     ])
 }
 

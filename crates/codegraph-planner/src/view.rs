@@ -47,6 +47,10 @@ pub struct GraphView {
     pub holding: Option<String>,
     /// The planner's memory going into this call.
     pub task_memory: Vec<serde_json::Value>,
+    /// A per-episode seed for symmetric tie-breaks (the sandbox has no randomness): eval's
+    /// episode seed, else 0.
+    #[serde(default)]
+    pub seed: u64,
 }
 
 impl GraphView {
@@ -77,6 +81,7 @@ impl GraphView {
                 .collect(),
             holding: graph.robot().holding.as_ref().map(ToString::to_string),
             task_memory: graph.task_memory.clone(),
+            seed: 0,
         }
     }
 

@@ -113,6 +113,7 @@ impl SymbolicWorld {
             edges,
             holding: self.holding.clone(),
             task_memory: self.task_memory.clone(),
+            seed: 0,
         }
     }
 

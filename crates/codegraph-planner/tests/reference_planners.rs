@@ -161,3 +161,30 @@ fn swap_cups_recovers_from_a_dropped_cup() {
     assert_eq!(subtasks.len(), 8, "{subtasks:#?}");
     assert!(world.rests("cup_1", "on", "plate_3") && world.rests("cup_2", "on", "plate_1"));
 }
+
+#[test]
+fn the_present_only_fallback_picks_a_plate_by_the_seed_not_by_order() {
+    // The cube in the hand and no memory of where it came from (the markovian baseline):
+    // either plate is as likely to be right, so the seed picks, not the sorted order.
+    let p = planner("pick_place_twice.py");
+    let mut world = pnp_world();
+    world.parents.remove("cube_1");
+    world.holding = Some("cube_1".into());
+    let mut targets = std::collections::BTreeSet::new();
+    for seed in 0..4 {
+        let mut view = world.view();
+        view.seed = seed;
+        let step = p.step(&view).unwrap();
+        assert!(
+            step.subtask.starts_with("put the cube on the"),
+            "{}",
+            step.subtask
+        );
+        targets.insert(step.relevant[1].clone());
+    }
+    assert_eq!(
+        targets.len(),
+        2,
+        "both plates are chosen over seeds: {targets:?}"
+    );
+}

@@ -50,12 +50,14 @@ def policy(graph):
     plan = bind_plan(graph)
     if plan is None:
         # Roles cannot be bound from this state (e.g. the cube is already in the hand and no
-        # memory says where it came from): best effort from the present alone.
+        # memory says where it came from): best effort from the present alone. Either plate is
+        # as likely to be right, so the episode's seed picks one (not always the first).
         cube, plates = cube_of(graph), graph.find("plate")
         if cube is None or not plates:
             raise ValueError("pick-and-place twice needs a cube and two plates")
         if is_held(graph, cube.id):
-            return ("put the " + cube.name + " on the " + plates[0].name, [cube.id, plates[0].id])
+            plate = plates[graph.seed % len(plates)]
+            return ("put the " + cube.name + " on the " + plate.name, [cube.id, plate.id])
         return ("pick up the " + cube.name, [cube.id])
     k = len(completed(graph))
     while k < len(plan) and placed(graph, plan[k][0], plan[k][1], plan[k][2]):

@@ -49,7 +49,8 @@ def policy(graph):
         cups = graph.find("cup")
         if len(cups) < 2:
             raise ValueError("place-and-stack needs a cube and two cups")
-        base, top = cups[0], cups[1]
+        # Either cup is as likely to hold the cube: the episode's seed picks the base.
+        base, top = (cups[0], cups[1]) if graph.seed % 2 == 0 else (cups[1], cups[0])
         step = [top.id, "on", base.id, "stack"]
         if placed(graph, top.id, "on", base.id):
             return ("done", [])
