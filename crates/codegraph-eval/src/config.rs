@@ -126,7 +126,20 @@ fn one_frame() -> usize {
 pub const DEFAULT_INIT_FRAMES: usize = 3;
 
 impl EpisodeConfig {
-    /// Defaults for a task, seed and method.
+    /// The headline setting for a task, seed and method (`codegraph demo`, `eval` without
+    /// `--ideal`): [`SimConfig::realistic`] physics and [`SegmentationNoise::realistic`]
+    /// perception.
+    pub fn realistic(task: TaskKind, seed: u64, method: Method) -> Self {
+        Self {
+            sim: SimConfig::realistic(),
+            noise: Some(SegmentationNoise::realistic()),
+            ..Self::new(task, seed, method)
+        }
+    }
+
+    /// The ideal world for a task, seed and method (exact perception, no grasp failure, exact
+    /// placement, releases snapped; `eval --ideal`, and what tests of the loop's mechanics
+    /// use).
     pub fn new(task: TaskKind, seed: u64, method: Method) -> Self {
         Self {
             task,
@@ -141,5 +154,44 @@ impl EpisodeConfig {
             init_frames: DEFAULT_INIT_FRAMES,
             geometry: GeometryInput::None,
         }
+    }
+}
+
+impl EpisodeConfig {
+    /// The conditions of a run of `episodes` episodes per cell from `first_seed` on, on one
+    /// line (every report states them).
+    pub fn conditions(&self, episodes: usize, first_seed: u64) -> String {
+        let sim = &self.sim;
+        let distractors = sim.distractors.map_or("every kind", |k| k.name());
+        let perception = match &self.noise {
+            None => "exact perception (the simulator's id buffer)".to_owned(),
+            Some(n) => format!(
+                "noisy perception ({:.0} % drops, {:.0} % frames with a false positive, {:.0} % label and {:.0} % colour confusions, {:.0} % touching neighbours merged, masks +-{} px, colours {})",
+                100.0 * n.drop,
+                100.0 * n.false_positive,
+                100.0 * n.label_confusion,
+                100.0 * n.colour_confusion,
+                100.0 * n.merge,
+                n.morph_px.max(1),
+                if n.colour_from_pixels { "from pixels" } else { "from the scene" }
+            ),
+        };
+        let release = match sim.release_tolerance_m {
+            None => "releases snapped into place".to_owned(),
+            Some(t) => format!("releases corrected by at most {:.1} cm", 100.0 * t),
+        };
+        format!(
+            "Conditions: {episodes} episodes per cell (seeds {first_seed}-{}), clutter {} (distractors: {distractors}), {perception}, grasp failure {:.0} %, placement noise {:.1} mm, grasp tolerance {:.1} cm, {release}, geometry {}, planner budget {} ms CPU; Wilson 95 % intervals.",
+            first_seed + episodes.saturating_sub(1) as u64,
+            sim.clutter,
+            100.0 * sim.grasp_failure,
+            1000.0 * sim.placement_noise_m,
+            100.0 * sim.grasp_tolerance_m,
+            serde_json::to_value(self.geometry)
+                .ok()
+                .and_then(|v| v.as_str().map(str::to_owned))
+                .unwrap_or_default(),
+            crate::EVAL_PLANNER_LIMITS.cpu_ms.unwrap_or(0),
+        )
     }
 }

@@ -5,6 +5,7 @@
 //! the pixels it is given.
 
 mod camera;
+mod clutter;
 mod error;
 mod executor;
 mod image;
@@ -18,6 +19,7 @@ mod sim;
 mod tasks;
 
 pub use camera::{Camera, Intrinsics};
+pub use clutter::{both_applies, DistractorKind};
 pub use codegraph_tasks::{TaskFamily, TaskSelection};
 pub use error::{Result, SimError};
 pub use executor::{targets, ExecutorView, ObjectRef, ScriptedExecutor, Targets, CHUNK};
@@ -30,12 +32,13 @@ pub use robot::{
     TCP_OFFSET,
 };
 pub use scene::{
-    layout, Colour, Shape, SimObject, Support, TaskKind, FINGER_IDS, OBJECT_ID_BASE, ROBOT_ID_BASE,
+    layout, layout_with, Colour, Shape, SimObject, Support, TaskKind, FINGER_IDS, OBJECT_ID_BASE, ROBOT_ID_BASE,
     SIM_CLASSES, TABLE_ID, WORKSPACE,
 };
 pub use segmenter::{noisy_depth_m, GroundTruthSegmenter, SegmentationNoise};
 pub use sim::{
     shoulder_camera, wrist_camera, Action, GripperCommand, Observation, Placement, Proprio, Sim,
-    SimConfig, CONTROL_HZ,
+    SimConfig, CONTROL_HZ, REALISTIC_GRASP_FAILURE, REALISTIC_GRASP_TOLERANCE_M,
+    REALISTIC_PLACEMENT_NOISE_M, REALISTIC_RELEASE_TOLERANCE_M,
 };
 pub use tasks::{progress, Progress};

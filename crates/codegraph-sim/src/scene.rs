@@ -1,5 +1,6 @@
 //! Scene contents: objects, colours, supports, and the seeded layouts of the three tasks.
 
+use crate::clutter::{add_distractors, DistractorKind};
 use crate::rng::Rng;
 pub use codegraph_tasks::TaskKind;
 use glam::Vec3;
@@ -116,6 +117,14 @@ pub enum Shape {
         /// Wall thickness.
         wall: f32,
     },
+    /// A thin flat cylinder the size of a plate (a coaster, a placemat): a plate look-alike
+    /// that is not a plate.
+    Disc {
+        /// Radius.
+        radius: f32,
+        /// Thickness.
+        height: f32,
+    },
     /// A box.
     Block {
         /// Extent along x.
@@ -128,13 +137,14 @@ pub enum Shape {
 }
 
 /// Every class label the simulator's objects have (its segmenter's vocabulary).
-pub const SIM_CLASSES: [&str; 5] = ["plate", "cup", "cube", "bowl", "block"];
+pub const SIM_CLASSES: [&str; 6] = ["plate", "cup", "cube", "bowl", "block", "disc"];
 
 impl Shape {
     /// Height above its bottom.
     pub fn height(&self) -> f32 {
         match *self {
             Shape::Plate { height, .. }
+            | Shape::Disc { height, .. }
             | Shape::Cup { height, .. }
             | Shape::Bowl { height, .. } => height,
             Shape::Cube { size } => size,
@@ -146,6 +156,7 @@ impl Shape {
     pub fn footprint_radius(&self) -> f32 {
         match *self {
             Shape::Plate { radius, .. }
+            | Shape::Disc { radius, .. }
             | Shape::Cup { radius, .. }
             | Shape::Bowl { radius, .. } => radius,
             Shape::Cube { size } => size * std::f32::consts::FRAC_1_SQRT_2,
@@ -157,6 +168,7 @@ impl Shape {
     pub fn grasp_width(&self) -> f32 {
         match *self {
             Shape::Plate { radius, .. }
+            | Shape::Disc { radius, .. }
             | Shape::Cup { radius, .. }
             | Shape::Bowl { radius, .. } => 2.0 * radius,
             Shape::Cube { size } => size,
@@ -172,6 +184,7 @@ impl Shape {
             Shape::Cube { .. } => "cube",
             Shape::Bowl { .. } => "bowl",
             Shape::Block { .. } => "block",
+            Shape::Disc { .. } => "disc",
         }
     }
 
@@ -200,6 +213,13 @@ impl Shape {
             radius: 0.065,
             height: 0.05,
             wall: 0.006,
+        }
+    }
+    /// A plate-sized disc.
+    pub fn disc() -> Shape {
+        Shape::Disc {
+            radius: 0.08,
+            height: 0.008,
         }
     }
     /// A small box.
@@ -245,7 +265,7 @@ pub struct SimObject {
 }
 
 impl SimObject {
-    fn new(colour: Colour, shape: Shape, position: Vec3, task_object: bool) -> Self {
+    pub(crate) fn new(colour: Colour, shape: Shape, position: Vec3, task_object: bool) -> Self {
         Self {
             name: format!("{} {}", colour.word(), shape.class()),
             colour,
@@ -264,7 +284,7 @@ impl SimObject {
 }
 
 /// Samples a free table position at least `clearance` away from every placed footprint.
-fn free_spot(
+pub(crate) fn free_spot(
     rng: &mut Rng,
     placed: &[(Vec3, f32)],
     radius: f32,
@@ -293,8 +313,20 @@ fn free_spot(
 /// The workspace in front of the robot where objects are laid out, `([x0, x1], [y0, y1])`.
 pub const WORKSPACE: ([f32; 2], [f32; 2]) = ([0.45, 0.85], [-0.38, 0.38]);
 
-/// Seeded layout of a task with `clutter` distractors.
+/// Seeded layout of a task with `clutter` distractors of every kind (interleaved).
 pub fn layout(task: TaskKind, seed: u64, clutter: usize) -> Vec<SimObject> {
+    layout_with(task, seed, clutter, None)
+}
+
+/// Seeded layout of a task with `clutter` distractors of `kind` (`None`: every kind,
+/// interleaved; see [`crate::DistractorKind`]). The task objects are the same at every clutter
+/// level and kind.
+pub fn layout_with(
+    task: TaskKind,
+    seed: u64,
+    clutter: usize,
+    kind: Option<DistractorKind>,
+) -> Vec<SimObject> {
     let mut rng = Rng::new(seed.wrapping_mul(0x2545_F491_4F6C_DD1D) ^ task as u64);
     let mut objects: Vec<SimObject> = Vec::new();
     let mut placed: Vec<(Vec3, f32)> = Vec::new();
@@ -331,14 +363,15 @@ pub fn layout(task: TaskKind, seed: u64, clutter: usize) -> Vec<SimObject> {
         }
         TaskKind::PlaceAndStack => {
             let side = if rng.unit() < 0.5 { 1.0 } else { -1.0 };
-            let (x_a, x_b) = (rng.range(0.55, 0.75), rng.range(0.55, 0.75));
+            let (x_a, x_b) = (rng.range(0.50, 0.78), rng.range(0.50, 0.78));
+            let (y_a, y_b) = (rng.range(0.20, 0.32), rng.range(0.20, 0.32));
             let a = put(
                 &mut objects,
                 &mut placed,
                 SimObject::new(
                     Colour::Blue,
                     Shape::cup(),
-                    Vec3::new(x_a, 0.26 * side, 0.0),
+                    Vec3::new(x_a, y_a * side, 0.0),
                     true,
                 ),
             );
@@ -348,7 +381,7 @@ pub fn layout(task: TaskKind, seed: u64, clutter: usize) -> Vec<SimObject> {
                 SimObject::new(
                     Colour::Green,
                     Shape::cup(),
-                    Vec3::new(x_b, -0.26 * side, 0.0),
+                    Vec3::new(x_b, -y_b * side, 0.0),
                     true,
                 ),
             );
@@ -366,7 +399,7 @@ pub fn layout(task: TaskKind, seed: u64, clutter: usize) -> Vec<SimObject> {
             let mut plates = Vec::new();
             let ys = [-0.27, 0.0, 0.27];
             for (k, colour) in plate_colours.iter().take(3).enumerate() {
-                let p = Vec3::new(rng.range(0.58, 0.72), ys[k] + rng.range(-0.03, 0.03), 0.0);
+                let p = Vec3::new(rng.range(0.54, 0.76), ys[k] + rng.range(-0.04, 0.04), 0.0);
                 plates.push(put(
                     &mut objects,
                     &mut placed,
@@ -395,35 +428,8 @@ pub fn layout(task: TaskKind, seed: u64, clutter: usize) -> Vec<SimObject> {
             }
         }
     }
-    // Clutter: confusable colours and shapes first.
-    let confusers = [
-        (Colour::Black, Shape::bowl()),
-        (Colour::Blue, Shape::block()),
-        (Colour::Red, Shape::block()),
-        (Colour::Green, Shape::cube()),
-        (Colour::Blue, Shape::bowl()),
-        (Colour::Orange, Shape::cube()),
-        (Colour::Yellow, Shape::block()),
-        (Colour::Red, Shape::bowl()),
-    ];
-    let mut placed: Vec<(Vec3, f32)> = objects
-        .iter()
-        .map(|o| (o.position, o.shape.footprint_radius()))
-        .collect();
-    for &(colour, shape) in confusers.iter().cycle().take(clutter.min(16)) {
-        let region = ([0.40, 0.92], [-0.45, 0.45]);
-        let p = free_spot(&mut rng, &placed, shape.footprint_radius(), region);
-        placed.push((p, shape.footprint_radius()));
-        let mut o = SimObject::new(colour, shape, p, false);
-        o.yaw = rng.range(-1.0, 1.0);
-        let same = objects
-            .iter()
-            .filter(|x| x.name.starts_with(&o.name))
-            .count();
-        if same > 0 {
-            o.name = format!("{} {}", o.name, same + 1);
-        }
-        objects.push(o);
-    }
+    // Clutter draws from its own stream, so the task objects never depend on it.
+    let mut clutter_rng = Rng::new(seed.wrapping_mul(0x9E37_79B9_7F4A_7C15) ^ 0xC1u64 ^ task as u64);
+    add_distractors(&mut objects, task, kind, clutter.min(16), &mut clutter_rng);
     objects
 }

@@ -7,7 +7,8 @@ use crate::mesh::{MeshBuilder, Triangle};
 use crate::raster::{render, Frame};
 use crate::rng::Rng;
 use crate::robot::{joint_frames, tcp_pose, Arm, GRIPPER_OPEN_WIDTH};
-use crate::scene::{layout, Shape, SimObject, Support, TaskKind, OBJECT_ID_BASE, TABLE_ID};
+use crate::clutter::DistractorKind;
+use crate::scene::{layout_with, Shape, SimObject, Support, TaskKind, OBJECT_ID_BASE, TABLE_ID};
 use glam::{Mat4, Vec3};
 use serde::{Deserialize, Serialize};
 
@@ -33,6 +34,18 @@ pub struct SimConfig {
     pub placement_noise_m: f32,
     /// Fastest TCP motion per control tick, metres. Default 0.08 (0.8 m/s).
     pub max_tcp_step_m: f32,
+    /// Which distractors clutter brings (`None`: every kind, interleaved).
+    pub distractors: Option<DistractorKind>,
+    /// How far (horizontally, metres) the TCP may be from an object's centre for a close to
+    /// grasp it. Default 0.025 (the ideal world); [`SimConfig::realistic`] 0.015.
+    pub grasp_tolerance_m: f32,
+    /// How far a release may miss and still be corrected (`None`, the ideal world: anything
+    /// released over a cup drops to its centre, a cup over a cup rests centred). With a
+    /// tolerance `t`: an object that fits a container falls in where it is released when it
+    /// clears the walls, is guided in by the wall when it misses by at most `t`, and otherwise
+    /// hits the rim and falls off outside; one that does not fit (a cup on a cup) rests on the
+    /// rim only within `t` of the centre, else falls off; flat supports keep it where it lands.
+    pub release_tolerance_m: Option<f32>,
 }
 
 impl Default for SimConfig {
@@ -44,11 +57,38 @@ impl Default for SimConfig {
             grasp_failure: 0.0,
             placement_noise_m: 0.0,
             max_tcp_step_m: 0.08,
+            distractors: None,
+            grasp_tolerance_m: 0.025,
+            release_tolerance_m: None,
         }
     }
 }
 
+/// The headline (realistic) world's physics, documented in one place: a grasp fails 1 time in
+/// 20 even when aligned, releases land with 5 mm of noise, a grasp needs the TCP within 1.5 cm
+/// of the object's centre, and a release is corrected by at most 1.5 cm.
+pub const REALISTIC_GRASP_FAILURE: f32 = 0.05;
+/// See [`REALISTIC_GRASP_FAILURE`].
+pub const REALISTIC_PLACEMENT_NOISE_M: f32 = 0.005;
+/// See [`REALISTIC_GRASP_FAILURE`].
+pub const REALISTIC_GRASP_TOLERANCE_M: f32 = 0.015;
+/// See [`REALISTIC_GRASP_FAILURE`].
+pub const REALISTIC_RELEASE_TOLERANCE_M: f32 = 0.015;
+
 impl SimConfig {
+    /// The headline world (`codegraph demo`, `eval` without `--ideal`): grasp failure,
+    /// placement noise, a tight grasp tolerance and no snapping beyond
+    /// [`REALISTIC_RELEASE_TOLERANCE_M`]. `Default` is the ideal world.
+    pub fn realistic() -> Self {
+        Self {
+            grasp_failure: REALISTIC_GRASP_FAILURE,
+            placement_noise_m: REALISTIC_PLACEMENT_NOISE_M,
+            grasp_tolerance_m: REALISTIC_GRASP_TOLERANCE_M,
+            release_tolerance_m: Some(REALISTIC_RELEASE_TOLERANCE_M),
+            ..Self::default()
+        }
+    }
+
     /// Checks ranges.
     pub fn validate(&self) -> Result<()> {
         let bad = |m: &str| Err(SimError::InvalidConfig(m.to_owned()));
@@ -63,6 +103,15 @@ impl SimConfig {
         }
         if !(0.001..=0.5).contains(&self.max_tcp_step_m) {
             return bad("max_tcp_step_m must be 0.001..=0.5");
+        }
+        if !(0.001..=0.05).contains(&self.grasp_tolerance_m) {
+            return bad("grasp_tolerance_m must be 0.001..=0.05");
+        }
+        if self
+            .release_tolerance_m
+            .is_some_and(|t| !(0.0..=0.1).contains(&t))
+        {
+            return bad("release_tolerance_m must be 0..=0.1");
         }
         if self.clutter > 16 {
             return bad("clutter must be at most 16");
@@ -178,7 +227,7 @@ pub fn wrist_camera(width: u32, height: u32, q: &[f64; 6]) -> Camera {
 impl Sim {
     /// A seeded episode of `task`.
     pub fn new(task: TaskKind, seed: u64, config: SimConfig) -> Result<Self> {
-        let objects = layout(task, seed, config.clutter);
+        let objects = layout_with(task, seed, config.clutter, config.distractors);
         Self::with_objects(task, objects, seed, config)
     }
 
@@ -273,7 +322,9 @@ impl Sim {
             let m = Mat4::from_rotation_translation(glam::Quat::from_rotation_z(o.yaw), o.position);
             let mut b = MeshBuilder::new(&mut out, m, OBJECT_ID_BASE + i as u32, o.colour.rgb());
             match o.shape {
-                Shape::Plate { radius, height } => b.cylinder(radius, 0.0, height),
+                Shape::Plate { radius, height } | Shape::Disc { radius, height } => {
+                    b.cylinder(radius, 0.0, height)
+                }
                 Shape::Cup {
                     radius,
                     height,
@@ -361,7 +412,7 @@ impl Sim {
             .filter(|(_, o)| o.shape.grasp_width() < GRIPPER_OPEN_WIDTH - 0.005)
             .filter(|(_, o)| tcp.z >= o.position.z - 0.005 && tcp.z <= o.top_z() + 0.005)
             .map(|(i, o)| (i, (tcp.truncate() - o.position.truncate()).length()))
-            .filter(|(_, d)| *d < 0.025)
+            .filter(|(_, d)| *d < self.config.grasp_tolerance_m)
             .min_by(|a, b| a.1.total_cmp(&b.1));
         let failed = self.config.grasp_failure > 0.0 && self.rng.unit() < self.config.grasp_failure;
         match candidate {
@@ -396,29 +447,66 @@ impl Sim {
     }
 
     /// Where a released object comes to rest: the highest support under its centre (plate top,
-    /// cup floor if it fits inside, else the rim), else the table.
+    /// cup floor if it fits inside, else the rim), else the table; with a release tolerance, a
+    /// miss beyond it falls off the container (see [`SimConfig::release_tolerance_m`]).
     fn support_below(&self, i: usize) -> (Support, Vec3) {
         let o = &self.objects[i];
         let subtree = self.subtree(i);
         let p = o.position;
+        let tolerance = self.config.release_tolerance_m;
+        let own_r = o.shape.footprint_radius();
         let mut best: Option<(f32, Support, Vec3)> = None;
+        let mut fell_off: Option<Vec3> = None;
         for (j, s) in self.objects.iter().enumerate() {
             if subtree.contains(&j) || s.support == Support::Held {
                 continue;
             }
-            let d = (p.truncate() - s.position.truncate()).length();
+            let offset = (p - s.position).truncate();
+            let d = offset.length();
             let radius = s.shape.footprint_radius();
             if d > radius {
                 continue;
             }
             let centre = Vec3::new(s.position.x, s.position.y, 0.0);
-            let (z, support, xy) = match s.shape {
-                Shape::Cup { radius, wall, .. } | Shape::Bowl { radius, wall, .. }
-                    if o.shape.footprint_radius() < radius - wall - 0.003 =>
+            // Outside the container's rim, along the miss (or any side when dead centre).
+            let outside = |extra: f32| {
+                let dir = offset.try_normalize().unwrap_or(glam::Vec2::X);
+                let xy = s.position.truncate() + dir * (radius + own_r + extra);
+                Vec3::new(xy.x, xy.y, 0.0)
+            };
+            let (z, support, xy) = match (s.shape, tolerance) {
+                (Shape::Cup { radius, wall, .. } | Shape::Bowl { radius, wall, .. }, t)
+                    if own_r < radius - wall - 0.003 =>
                 {
-                    (s.position.z + wall, Support::In(j), centre)
+                    let free = radius - wall - 0.003 - own_r;
+                    match t {
+                        None => (s.position.z + wall, Support::In(j), centre),
+                        Some(_) if d <= free => (s.position.z + wall, Support::In(j), p),
+                        Some(t) if d <= free + t => {
+                            let guided = s.position.truncate() + offset * (free / d.max(1e-6));
+                            (
+                                s.position.z + wall,
+                                Support::In(j),
+                                Vec3::new(guided.x, guided.y, 0.0),
+                            )
+                        }
+                        Some(_) => {
+                            fell_off.get_or_insert(outside(0.005));
+                            continue;
+                        }
+                    }
                 }
-                Shape::Cup { .. } | Shape::Bowl { .. } => (s.top_z(), Support::On(j), centre),
+                (Shape::Cup { .. } | Shape::Bowl { .. }, None) => {
+                    (s.top_z(), Support::On(j), centre)
+                }
+                (Shape::Cup { .. } | Shape::Bowl { .. }, Some(t)) => {
+                    if d <= t {
+                        (s.top_z(), Support::On(j), p)
+                    } else {
+                        fell_off.get_or_insert(outside(0.005));
+                        continue;
+                    }
+                }
                 _ => (s.top_z(), Support::On(j), Vec3::new(p.x, p.y, 0.0)),
             };
             if z > p.z + 0.03 {
@@ -428,9 +516,10 @@ impl Sim {
                 best = Some((z, support, Vec3::new(xy.x, xy.y, z)));
             }
         }
-        match best {
-            Some((_, support, at)) => (support, at),
-            None => (Support::Table, Vec3::new(p.x, p.y, 0.0)),
+        match (best, fell_off) {
+            (Some((_, support, at)), _) => (support, at),
+            (None, Some(at)) => (Support::Table, at),
+            (None, None) => (Support::Table, Vec3::new(p.x, p.y, 0.0)),
         }
     }
 }

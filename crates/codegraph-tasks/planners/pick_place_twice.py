@@ -1,8 +1,20 @@
 # Pick-and-Place Twice: move the cube from its plate to the other plate, then back.
 # The start and end scenes look the same, so progress lives in graph.task_memory.
 
+def on_a_plate(graph, obj_id):
+    parent = graph.parent(obj_id)
+    return parent is not None and parent.cls == "plate"
+
+
 def cube_of(graph):
+    """The cube the task means: the one in the hand, else one on a plate (a loose cube of the
+    same colour elsewhere on the table is clutter; only the relation tells them apart)."""
+    if graph.holding is not None and graph.holding.cls == "cube":
+        return graph.holding
     cubes = graph.find("cube")
+    on_plates = [c for c in cubes if on_a_plate(graph, c.id)]
+    if on_plates:
+        return on_plates[0]
     return cubes[0] if cubes else None
 
 

@@ -2,7 +2,14 @@
 # starting with the cup the instruction names ("start with the black cup" / "... blue cup").
 
 def cup(graph, color):
+    """The cup of that colour the task means: the one in the hand, else one on a plate (a cup
+    of the same colour standing on the table is clutter; only the relation tells them apart)."""
+    if graph.holding is not None and graph.holding.cls == "cup" and graph.holding.attrs.get("color") == color:
+        return graph.holding
     found = graph.find("cup", color=color)
+    on_plates = [c for c in found if graph.parent(c.id) is not None and graph.parent(c.id).cls == "plate"]
+    if on_plates:
+        return on_plates[0]
     return found[0] if found else None
 
 

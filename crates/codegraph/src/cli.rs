@@ -255,9 +255,29 @@ pub(crate) struct DemoArgs {
     /// main run's level is reused); empty skips it.
     #[arg(long, value_delimiter = ',', default_value = "0,8")]
     pub(crate) clutter_levels: Vec<usize>,
+    #[command(flatten)]
+    pub(crate) world: WorldArgs,
     /// Worker threads.
     #[arg(long, default_value_t = 2, value_parser = at_least_one)]
     pub(crate) threads: usize,
+}
+
+/// The simulated world of `demo` and `eval`: realistic unless `--ideal`.
+#[derive(Debug, clap::Args)]
+pub(crate) struct WorldArgs {
+    /// The ideal world, for debugging: exact perception (the simulator's id buffer), no grasp
+    /// failure, exact placement, releases snapped into place. By default perception is noisy
+    /// (drops, false positives, label and colour confusions, merged neighbours, mask jitter)
+    /// and grasps can fail and releases miss, at the rates `codegraph_sim` documents.
+    #[arg(long)]
+    pub(crate) ideal: bool,
+    /// Which distractors clutter brings: colour (a task object's colour, another class),
+    /// class (its class, another colour) or both; default every kind, interleaved.
+    #[arg(long, value_enum)]
+    pub(crate) distractors: Option<codegraph_sim::DistractorKind>,
+    /// Grasp failure probability of the simulated gripper (default 0.05; 0 with --ideal).
+    #[arg(long)]
+    pub(crate) grasp_failure: Option<f32>,
 }
 
 #[derive(Debug, clap::Args)]
@@ -277,12 +297,8 @@ pub(crate) struct EvalArgs {
     /// Clutter distractors per scene.
     #[arg(long, default_value_t = 0)]
     pub(crate) clutter: usize,
-    /// Use the noisy segmenter (eroded/dilated masks, dropped detections, false positives).
-    #[arg(long)]
-    pub(crate) noisy: bool,
-    /// Grasp failure probability of the simulated gripper.
-    #[arg(long, default_value_t = 0.0)]
-    pub(crate) grasp_failure: f32,
+    #[command(flatten)]
+    pub(crate) world: WorldArgs,
     /// Black out the robot too in the masked images (by default its pixels are kept).
     #[arg(long)]
     pub(crate) hide_robot: bool,

@@ -118,6 +118,19 @@ impl CameraModel {
         std::array::from_fn(|r| m[r][0] * p[0] + m[r][1] * p[1] + m[r][2] * p[2] + m[r][3])
     }
 
+    /// Where the ray through pixel `(u, v)` meets the horizontal plane `z = z_m` (world frame),
+    /// `None` when it runs parallel to it or meets it behind the camera.
+    pub fn on_plane(&self, u: f64, v: f64, z_m: f64) -> Option<[f64; 3]> {
+        let eye = self.eye_world();
+        let far = self.unproject(u, v, 1.0);
+        let dir = [far[0] - eye[0], far[1] - eye[1], far[2] - eye[2]];
+        if dir[2].abs() < 1e-9 {
+            return None;
+        }
+        let t = (z_m - eye[2]) / dir[2];
+        (t > 0.0).then(|| [eye[0] + t * dir[0], eye[1] + t * dir[1], z_m])
+    }
+
     /// Pixel coordinates of a world point, `None` behind the camera.
     pub fn project(&self, world: [f64; 3]) -> Option<(f64, f64)> {
         let m = &self.world_from_camera;

@@ -285,7 +285,11 @@ impl GripperRegion {
 }
 
 /// `holding a`: `a` touches the fingers and at least `holding_min_fraction` of its pixels lie in
-/// the grasp region between them (called only while the gripper is closed).
+/// the grasp region between them (called only while the gripper is closed). The score is that
+/// fraction times the share of the grasp region `a` fills: the object between the fingers
+/// beats both a support mostly hidden behind it (a plate behind a held cup: a high fraction,
+/// little of the region) and one spreading under it (a plate under a held cube: much of the
+/// region, a low fraction).
 pub(super) fn holding(
     gripper: &GripperRegion,
     a: &Features<'_>,
@@ -298,8 +302,10 @@ pub(super) fn holding(
     if gripper.band.intersection_area_within(a.mask, region) == 0 {
         return Ok(None);
     }
-    let inside = a.mask.intersection_area_within(&gripper.grasp, region) as f32 / a.area as f32;
-    Ok((inside >= config.holding_min_fraction).then_some(inside))
+    let overlap = a.mask.intersection_area_within(&gripper.grasp, region) as f32;
+    let inside = overlap / a.area as f32;
+    let fills = overlap / (gripper.grasp.area() as f32).max(1.0);
+    Ok((inside >= config.holding_min_fraction).then_some(inside * fills))
 }
 
 /// The grasp region of a wrist view without finger masks, in pixels.

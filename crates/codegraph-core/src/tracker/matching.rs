@@ -6,6 +6,7 @@ use super::GraphTracker;
 use crate::association::{
     assign::assign, cosine_distance, signature, signature_distance, ViewDetections,
 };
+use crate::geometry::CameraModel;
 use crate::graph::{Relation, SemanticGraph};
 use crate::ids::{ObjectId, ViewId};
 use crate::mask::{Mask, MaskSummary, PixelPoint};
@@ -74,11 +75,25 @@ pub(super) fn predict<'a>(
             Some((&v.view, (now.x - before.x, now.y - before.y)))
         })
         .collect();
+    // Moving calibrated cameras (a wrist camera): the camera's own motion since the last step.
+    let moved: BTreeMap<&ViewId, (&CameraModel, &CameraModel)> = observed
+        .iter()
+        .filter_map(|v| {
+            let now = v.geometry.camera.as_ref()?;
+            let before = tracker.cameras.get(&v.view)?;
+            (before != now).then_some((&v.view, (before, now)))
+        })
+        .collect();
     let mut out = BTreeMap::new();
     for node in tracker.graph.nodes() {
         for (view, grounding) in &node.views {
-            let shift = shifts.get(view).filter(|_| carried.contains(&node.id));
-            let predicted = match shift {
+            let shift = match shifts.get(view).filter(|_| carried.contains(&node.id)) {
+                Some(s) => Some(*s),
+                None => moved
+                    .get(view)
+                    .and_then(|(before, now)| ego_shift(before, now, grounding.centroid())),
+            };
+            let predicted = match shift.as_ref() {
                 Some(&(dx, dy)) => {
                     let mask = grounding
                         .mask()
@@ -103,6 +118,19 @@ pub(super) fn predict<'a>(
         }
     }
     out
+}
+
+/// Height of the plane a moving camera's predictions are made on: a tabletop object's middle.
+pub(super) const EGO_PLANE_Z_M: f64 = 0.02;
+
+/// Where a static point seen at `centroid` by camera `before` appears to camera `now`, as a
+/// pixel shift, taking the point on the plane `z = EGO_PLANE_Z_M` (exact for points on it,
+/// a few pixels off for an object's top or a cup's rim).
+fn ego_shift(before: &CameraModel, now: &CameraModel, centroid: PixelPoint) -> Option<(f32, f32)> {
+    let world = before.on_plane(f64::from(centroid.x), f64::from(centroid.y), EGO_PLANE_Z_M)?;
+    let (u, v) = now.project(world)?;
+    let (dx, dy) = (u - f64::from(centroid.x), v - f64::from(centroid.y));
+    (dx.is_finite() && dy.is_finite()).then_some((dx as f32, dy as f32))
 }
 
 fn iou(a: &Mask, sa: &MaskSummary, b: &Mask, sb: &MaskSummary) -> f64 {

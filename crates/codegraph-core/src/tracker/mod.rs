@@ -12,6 +12,7 @@ mod state;
 pub use config::{AllRelevant, RelevanceFilter, TrackerConfig};
 pub use state::{TrackerState, TRACKER_STATE_SCHEMA};
 
+use crate::geometry::CameraModel;
 use crate::association::{associate_views, cosine_distance, Cluster, Detection, ViewDetections};
 use crate::error::{CoreError, Result};
 use crate::graph::{Grounding, Node, SemanticGraph};
@@ -68,6 +69,9 @@ pub struct GraphTracker {
     /// `(node, view)` pairs matched at the latest step.
     seen_now: BTreeSet<(ObjectId, ViewId)>,
     gripper_centroids: BTreeMap<ViewId, PixelPoint>,
+    /// Each calibrated view's camera at the latest step (a moving camera's motion since then
+    /// moves every prediction in that view: `matching::predict`).
+    cameras: BTreeMap<ViewId, CameraModel>,
     pending: Vec<Pending>,
     next_index: BTreeMap<String, u32>,
     /// `G_0` nodes seen in one view only, with the further consecutive sightings they need.
@@ -90,6 +94,7 @@ impl GraphTracker {
             embeddings: BTreeMap::new(),
             seen_now: BTreeSet::new(),
             gripper_centroids: BTreeMap::new(),
+            cameras: BTreeMap::new(),
             pending: Vec::new(),
             next_index: BTreeMap::new(),
             provisional: BTreeMap::new(),
@@ -461,6 +466,10 @@ impl GraphTracker {
         refresh::carry_contents(self, previous, &gripper_now)?;
         refresh::refresh_relations(self, observed, gripper_closed)?;
         self.gripper_centroids = gripper_now;
+        self.cameras = observed
+            .iter()
+            .filter_map(|v| Some((v.view.clone(), v.geometry.camera?)))
+            .collect();
         Ok(())
     }
 }

@@ -4,6 +4,7 @@
 
 use super::{GraphTracker, Pending, TrackerConfig};
 use crate::error::{CoreError, Result};
+use crate::geometry::CameraModel;
 use crate::graph::SemanticGraph;
 use crate::ids::{ObjectId, ViewId};
 use crate::mask::PixelPoint;
@@ -31,6 +32,9 @@ pub struct TrackerState {
     /// Provisional `G_0` nodes and the sightings they still need (absent: none).
     #[serde(default)]
     provisional: BTreeMap<ObjectId, u32>,
+    /// Each calibrated view's camera at the latest step (absent: none).
+    #[serde(default)]
+    cameras: BTreeMap<ViewId, CameraModel>,
 }
 
 impl GraphTracker {
@@ -46,6 +50,7 @@ impl GraphTracker {
             pending: self.pending.clone(),
             next_index: self.next_index.clone(),
             provisional: self.provisional.clone(),
+            cameras: self.cameras.clone(),
         })
     }
 
@@ -98,6 +103,12 @@ impl GraphTracker {
         {
             return Err(bad(format!("the unknown provisional node `{id}`")));
         }
+        for (view, camera) in &state.cameras {
+            if !known_view(view) {
+                return Err(bad(format!("a camera for the unknown view `{view}`")));
+            }
+            camera.validate()?;
+        }
         Ok(Self {
             graph,
             config: state.config,
@@ -107,6 +118,7 @@ impl GraphTracker {
             pending: state.pending,
             next_index: state.next_index,
             provisional: state.provisional,
+            cameras: state.cameras,
         })
     }
 }

@@ -7,18 +7,14 @@ use codegraph_eval::{
     clutter_cells, clutter_markdown, configs, contact_sheet_svg, run_episode, success_chart_svg,
     table, EpisodeConfig, Method, CLUTTER_METHODS,
 };
-use codegraph_sim::{SimConfig, TaskFamily, TaskKind, TaskSelection};
+use codegraph_sim::{TaskFamily, TaskKind, TaskSelection};
 use std::fmt::Write as _;
 
 pub(crate) fn run(args: &DemoArgs) -> anyhow::Result<()> {
     let out = &args.out;
     let logs = out.join("logs");
     super::ensure_writable_dir(&logs)?;
-    let mut base = EpisodeConfig::new(TaskKind::PickPlaceTwice, 0, Method::CodeGraph);
-    base.sim = SimConfig {
-        clutter: args.clutter,
-        ..SimConfig::default()
-    };
+    let base = super::eval::world_base(&args.world, args.clutter)?;
     let configs = configs(&[TaskSelection::All], &Method::ALL, args.episodes, 0, &base);
     eprintln!(
         "codegraph demo: {} episodes ({} tasks x {} methods x {}), clutter {}, {} threads",
@@ -47,11 +43,7 @@ pub(crate) fn run(args: &DemoArgs) -> anyhow::Result<()> {
         }
     }
     let table3 = clutter_markdown(&cells);
-    let conditions = format!(
-        "Conditions: {} episodes per cell (seeds 0-{}), clean perception (the simulator's id buffer), no grasp failure, exact placement, geometry none; Wilson 95 % intervals.",
-        args.episodes,
-        args.episodes.saturating_sub(1)
-    );
+    let conditions = base.conditions(args.episodes, 0);
     let mut pictures =
         String::from("\n## Pictures\n\n![success by method](success_by_method.svg)\n\n");
     std::fs::write(out.join("success_by_method.svg"), success_chart_svg(&rows))?;

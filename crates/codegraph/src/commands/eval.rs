@@ -1,12 +1,12 @@
 //! `codegraph eval` and `codegraph replay`.
 
-use crate::cli::{EvalArgs, ReplayArgs};
+use crate::cli::{EvalArgs, ReplayArgs, WorldArgs};
 use anyhow::{bail, Context};
 use codegraph_eval::{
     configs, markdown, run_many, table, EpisodeConfig, EpisodeResult, ExecutorSpec, Method, Row,
 };
 use codegraph_policy::{ClientConfig, PolicyClient};
-use codegraph_sim::{SegmentationNoise, SimConfig, TaskKind};
+use codegraph_sim::TaskKind;
 use indicatif::{ProgressBar, ProgressStyle};
 use std::path::Path;
 
@@ -68,19 +68,16 @@ pub(crate) fn write_report(
 
 pub(crate) fn run(args: &EvalArgs) -> anyhow::Result<()> {
     let methods = methods(&args.method)?;
-    let mut base = EpisodeConfig::new(TaskKind::PickPlaceTwice, 0, Method::CodeGraph);
-    base.sim = SimConfig {
-        clutter: args.clutter,
-        grasp_failure: args.grasp_failure,
-        ..SimConfig::default()
-    };
-    base.sim.validate()?;
-    base.noise = args.noisy.then(SegmentationNoise::default);
+    let mut base = world_base(&args.world, args.clutter)?;
     base.max_steps = args.max_steps;
     base.init_frames = args.init_frames;
     base.geometry = args.geometry;
     base.keep_robot_visible = !args.hide_robot;
     base.executor = executor(args)?;
+    if matches!(base.executor, ExecutorSpec::Serve { .. }) {
+        // The server segments what the robot sends: here the simulator's id buffer.
+        base.noise = None;
+    }
     let configs = configs(&args.task, &methods, args.episodes, args.seed, &base);
     let log_dir = args.out.as_ref().map(|o| o.join("logs"));
     if let Some(dir) = &log_dir {
@@ -88,9 +85,10 @@ pub(crate) fn run(args: &EvalArgs) -> anyhow::Result<()> {
     }
     let results = run_with_progress(&configs, args.threads, log_dir.as_deref())?;
     let rows = table(&results);
-    let settings = serde_json::json!({"episodes": args.episodes, "seed": args.seed, "clutter": args.clutter, "noisy": args.noisy, "grasp_failure": args.grasp_failure, "max_steps": args.max_steps, "init_frames": args.init_frames, "geometry": args.geometry, "hide_robot": args.hide_robot, "executor": base.executor});
+    let conditions = base.conditions(args.episodes, args.seed);
+    let settings = serde_json::json!({"episodes": args.episodes, "seed": args.seed, "clutter": args.clutter, "ideal": args.world.ideal, "distractors": base.sim.distractors, "sim": base.sim, "noise": base.noise, "max_steps": args.max_steps, "init_frames": args.init_frames, "geometry": args.geometry, "hide_robot": args.hide_robot, "executor": base.executor, "conditions": conditions});
     if let Some(out) = &args.out {
-        write_report(out, "CodeGraph evaluation", &rows, "", &settings)?;
+        write_report(out, "CodeGraph evaluation", &rows, &format!("\n{conditions}\n"), &settings)?;
         eprintln!("wrote {}/report.md, report.json and logs/", out.display());
     }
     // Results on stdout (the table, or one JSON document with --json); progress on stderr.
@@ -101,8 +99,26 @@ pub(crate) fn run(args: &EvalArgs) -> anyhow::Result<()> {
         );
     } else {
         print!("{}", markdown(&rows));
+        println!("\n{conditions}");
     }
     Ok(())
+}
+
+/// The base episode of `demo` and `eval`: the realistic world (or the ideal one), `clutter`
+/// distractors of the kinds asked for.
+pub(crate) fn world_base(world: &WorldArgs, clutter: usize) -> anyhow::Result<EpisodeConfig> {
+    let mut base = if world.ideal {
+        EpisodeConfig::new(TaskKind::PickPlaceTwice, 0, Method::CodeGraph)
+    } else {
+        EpisodeConfig::realistic(TaskKind::PickPlaceTwice, 0, Method::CodeGraph)
+    };
+    base.sim.clutter = clutter;
+    base.sim.distractors = world.distractors;
+    if let Some(p) = world.grasp_failure {
+        base.sim.grasp_failure = p;
+    }
+    base.sim.validate()?;
+    Ok(base)
 }
 
 /// The executor an `eval` asks for; a remote one is checked to be reachable first.
@@ -117,8 +133,8 @@ fn executor(args: &EvalArgs) -> anyhow::Result<ExecutorSpec> {
             )
         }
         (kind @ ("openpi" | "serve"), Some(url)) => {
-            if kind == "serve" && (args.method != "codegraph" || args.noisy) {
-                bail!("--executor serve runs CodeGraph in the server: use --method codegraph, without --noisy");
+            if kind == "serve" && args.method != "codegraph" {
+                bail!("--executor serve runs CodeGraph in the server: use --method codegraph");
             }
             let config = ClientConfig {
                 connect_attempts: 3,
