@@ -35,9 +35,6 @@ use std::time::Instant;
 
 const VIEWS: [&str; 2] = ["shoulder", "wrist"];
 
-/// A closed gripper whose fingers stay at least this far apart holds something.
-const GRASPED_MIN_WIDTH_M: f32 = 0.005;
-
 struct Loop {
     sim: Sim,
     segmenter: GroundTruthSegmenter,
@@ -131,10 +128,7 @@ impl Loop {
     fn render(&mut self) -> u64 {
         let started = Instant::now();
         let obs = self.sim.observe();
-        // Closed on something: a closed gripper's finger gap (position feedback, which every
-        // parallel gripper reports) tells a grasp from a miss.
-        self.gripper_closed =
-            obs.proprio.gripper_closed && obs.proprio.gripper_width > GRASPED_MIN_WIDTH_M;
+        self.gripper_closed = obs.proprio.grasping();
         self.cameras = vec![obs.shoulder_camera.model(), obs.wrist_camera.model()];
         self.frames = vec![obs.shoulder, obs.wrist];
         elapsed_us(started)
@@ -344,10 +338,6 @@ pub fn run_loop(
             lp.sim.step(action);
         }
         let chunk_us = elapsed_us(started);
-        if std::env::var_os("CG_DEBUG").is_some() {
-            let o = lp.sim.objects();
-            eprintln!("DBG step {step} {:?} sim held {:?} tcp {:?} objs {:?}", plan.subtask, lp.sim.held().map(|i| (&o[i].name, o[i].task_object)), lp.sim.proprio().tcp_position, o.iter().filter(|x| x.shape.class()=="cube" || x.shape.class()=="plate").map(|x| (x.name.clone(), x.task_object, x.position, x.support)).collect::<Vec<_>>());
-        }
         let (obs, p_us, render_us) = lp.perceive(step + 1)?;
         perception_us = p_us;
         sim_us = chunk_us + render_us;

@@ -129,7 +129,7 @@ pub fn add_ground_truth_segmentation(request: &mut Value, sim: &Sim, frames: [&F
         })
         .collect();
     request.insert(SEGMENTATION_KEY, Value::Map(entries));
-    request.insert(GRIPPER_KEY, Value::Bool(sim.proprio().gripper_closed));
+    request.insert(GRIPPER_KEY, Value::Bool(sim.proprio().grasping()));
 }
 
 /// Adds `codegraph/cameras` (at [`GeometryInput::Cameras`]) and `codegraph/depth` as `uint16`

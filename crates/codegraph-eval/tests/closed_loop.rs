@@ -65,8 +65,11 @@ fn without_the_clutter_free_cue_clutter_hurts() {
         .flat_map(|task| (0..4).map(move |seed| (task, seed)))
         .map(|(task, seed)| {
             let mut c = EpisodeConfig::new(task, seed, method);
+            // Look-alikes in a task object's colour: what raw images confuse and a
+            // graph, knowing the classes, does not.
             c.sim = SimConfig {
                 clutter: 6,
+                distractors: Some(codegraph_sim::DistractorKind::Colour),
                 ..SimConfig::default()
             };
             c

@@ -12,7 +12,8 @@ pub const DEPTH_KEY: &str = "codegraph/depth";
 /// Request key of per-image cameras, `{image key: {intrinsics, world_from_camera, top_down}}`
 /// (optional; see the `geometry` module).
 pub const CAMERAS_KEY: &str = "codegraph/cameras";
-/// Request key of the gripper state (bool).
+/// Request key of the gripper state (bool): closed on an object (a gripper closed on nothing, as
+/// its finger gap tells, is `false`: nothing can be held).
 pub const GRIPPER_KEY: &str = "codegraph/gripper_closed";
 /// Request key of an episode id (str or int): a new value starts a new task, and a connection
 /// whose first request repeats the id of an unfinished task whose connection dropped resumes it.

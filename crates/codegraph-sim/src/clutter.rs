@@ -101,7 +101,7 @@ fn pool(task: TaskKind, kind: DistractorKind) -> [Spec; 8] {
             (F(Orange), cube, 1),
             (F(Blue), cube, 0),
             (F(Yellow), cube, 2),
-            (F(White), cube, 1),
+            (F(Yellow), cube, 1),
             (F(Black), cube, 0),
             (F(Pink), cube, 2),
             (F(Green), cube, 1),
@@ -122,7 +122,7 @@ fn pool(task: TaskKind, kind: DistractorKind) -> [Spec; 8] {
             (F(Orange), cube, 0),
             (F(Yellow), cube, 1),
             (F(Blue), cube, 2),
-            (F(White), cube, 0),
+            (F(Pink), cube, 0),
             (F(Black), cube, 1),
             (F(Pink), cube, 2),
             (F(Orange), cube, 1),
@@ -149,13 +149,13 @@ fn pool(task: TaskKind, kind: DistractorKind) -> [Spec; 8] {
             (F(Black), bowl, 4),
         ],
         (_, DistractorKind::Class) => [
-            (F(White), cup, 3),
+            (F(Pink), cup, 3),
             (F(Red), cup, 4),
             (F(Pink), cup, 0),
             (F(Orange), cup, 1),
             (F(Green), cup, 2),
             (F(Yellow), cup, 3),
-            (F(White), cup, 4),
+            (F(Orange), cup, 4),
             (F(Red), cup, 1),
         ],
         (_, DistractorKind::Both) => [
@@ -175,7 +175,7 @@ fn pool(task: TaskKind, kind: DistractorKind) -> [Spec; 8] {
 const CLUTTER_REGION: ([f32; 2], [f32; 2]) = ([0.40, 0.92], [-0.45, 0.45]);
 
 /// Adds `count` distractors of `kind` (`None` = the three pools interleaved) to `objects`,
-/// each beside its task object (a gap of 1.5 to 6 cm, a random side) where there is room,
+/// each beside its task object (a gap of 3 to 8 cm, a random side) where there is room,
 /// else anywhere free on the table.
 pub(crate) fn add_distractors(
     objects: &mut Vec<SimObject>,
@@ -226,7 +226,7 @@ fn beside(rng: &mut Rng, placed: &[(Vec3, f32)], at: Vec3, at_r: f32, r: f32) ->
     let ([x0, x1], [y0, y1]) = CLUTTER_REGION;
     for _ in 0..60 {
         let angle = rng.range(0.0, std::f32::consts::TAU);
-        let d = at_r + r + rng.range(0.015, 0.06);
+        let d = at_r + r + rng.range(0.03, 0.08);
         let p = Vec3::new(at.x + angle.cos() * d, at.y + angle.sin() * d, 0.0);
         if !(x0..=x1).contains(&p.x) || !(y0..=y1).contains(&p.y) {
             continue;
@@ -310,7 +310,7 @@ mod tests {
                                 - d.shape.footprint_radius()
                         })
                         .fold(f32::INFINITY, f32::min);
-                    near += usize::from(gap_to_task < 0.07);
+                    near += usize::from(gap_to_task < 0.09);
                     for (j, o) in objects.iter().enumerate() {
                         if i == j || matches!(o.support, crate::scene::Support::On(_)) {
                             continue;

@@ -43,8 +43,9 @@ pub struct SimConfig {
     /// released over a cup drops to its centre, a cup over a cup rests centred). With a
     /// tolerance `t`: an object that fits a container falls in where it is released when it
     /// clears the walls, is guided in by the wall when it misses by at most `t`, and otherwise
-    /// hits the rim and falls off outside; one that does not fit (a cup on a cup) rests on the
-    /// rim only within `t` of the centre, else falls off; flat supports keep it where it lands.
+    /// hits the rim and falls off outside; one that does not fit (a cup on a cup) rests where
+    /// it is released on the rim while its centre is within half the rim's radius (or `t`) of
+    /// the centre, else tips off outside; flat supports keep it where it lands.
     pub release_tolerance_m: Option<f32>,
 }
 
@@ -151,6 +152,17 @@ pub struct Proprio {
     pub gripper_width: f32,
     /// Whether the gripper is closed.
     pub gripper_closed: bool,
+}
+
+impl Proprio {
+    /// A closed gripper whose fingers stay at least this far apart holds something.
+    pub const GRASPED_MIN_WIDTH_M: f32 = 0.005;
+
+    /// Closed on something: the finger gap (position feedback, which every parallel gripper
+    /// reports) tells a grasp from a closed miss.
+    pub fn grasping(&self) -> bool {
+        self.gripper_closed && self.gripper_width > Self::GRASPED_MIN_WIDTH_M
+    }
 }
 
 /// A release event: which object came to rest where, at which tick.
@@ -500,7 +512,9 @@ impl Sim {
                     (s.top_z(), Support::On(j), centre)
                 }
                 (Shape::Cup { .. } | Shape::Bowl { .. }, Some(t)) => {
-                    if d <= t {
+                    // Balanced on the rim while its centre is over the inner half of the rim's
+                    // circle (no tilting is simulated), else it tips off.
+                    if d <= t.max(0.5 * radius) {
                         (s.top_z(), Support::On(j), p)
                     } else {
                         fell_off.get_or_insert(outside(0.005));

@@ -73,7 +73,7 @@ fn rendering_is_deterministic() {
     );
 }
 
-const GOLDEN_CHECKSUM: &str = "ec94f2dc59f4679d";
+const GOLDEN_CHECKSUM: &str = "08594f4616e63f89";
 
 #[test]
 fn first_frames_match_their_png_snapshots() {

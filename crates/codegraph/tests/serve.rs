@@ -463,9 +463,17 @@ fn eval_as_the_robot_client_of_codegraph_serve_matches_in_process() {
     let served = eval_json_of(
         "pick-place-twice",
         "codegraph",
-        &["--executor", "serve", "--upstream", &server.url],
+        &["--ideal", "--distractors", "colour", "--executor", "serve", "--upstream", &server.url],
     );
-    let local = eval_json_of("pick-place-twice", "codegraph", &[]);
+    // The server sees the simulator's exact segmentation: compare with the ideal world. (With
+    // identical distractors the two part ways: serve confirms G_0 over one frame, eval over
+    // three, and a second red cube beside the first can swap identities in one and not the
+    // other.)
+    let local = eval_json_of(
+        "pick-place-twice",
+        "codegraph",
+        &["--ideal", "--distractors", "colour"],
+    );
     assert_eq!(summary(&served), summary(&local));
     assert!(summary(&served)[0].2 > 0.99, "{served}");
     assert_eq!(served["settings"]["executor"]["kind"], "serve");
