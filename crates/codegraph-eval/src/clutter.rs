@@ -6,7 +6,7 @@ use crate::config::{EpisodeConfig, Method};
 use crate::error::Result;
 use crate::eval::{configs, run_many, wilson_ci95};
 use crate::record::EpisodeResult;
-use codegraph_sim::{TaskFamily, TaskSelection};
+use codegraph_sim::{DistractorKind, TaskFamily, TaskSelection};
 use serde::Serialize;
 
 /// The methods Table 3 compares: masked images vs raw images, same planner and graph.
@@ -21,6 +21,8 @@ pub struct ClutterCell {
     pub method: String,
     /// Distractors per scene.
     pub clutter: usize,
+    /// Which kind they were (`None`: every kind, interleaved).
+    pub distractors: Option<DistractorKind>,
     /// Episodes run.
     pub episodes: usize,
     /// Successful episodes.
@@ -52,14 +54,18 @@ pub fn clutter_sweep(
             &level,
         );
         let results = run_many(&runs, threads, None, on_done)?;
-        cells.extend(clutter_cells(&results, clutter));
+        cells.extend(clutter_cells(&results, clutter, base.sim.distractors));
     }
     Ok(cells)
 }
 
-/// The cells of one clutter level from episodes already run (only [`CLUTTER_METHODS`]' are
-/// used), so a run at that level need not be repeated.
-pub fn clutter_cells(results: &[EpisodeResult], clutter: usize) -> Vec<ClutterCell> {
+/// The cells of one clutter level and distractor kind from episodes already run (only
+/// [`CLUTTER_METHODS`]' are used), so a run at that level need not be repeated.
+pub fn clutter_cells(
+    results: &[EpisodeResult],
+    clutter: usize,
+    distractors: Option<DistractorKind>,
+) -> Vec<ClutterCell> {
     let mut cells = Vec::new();
     for family in TaskFamily::ALL {
         for method in CLUTTER_METHODS {
@@ -69,6 +75,7 @@ pub fn clutter_cells(results: &[EpisodeResult], clutter: usize) -> Vec<ClutterCe
                     r.config.task.family() == family
                         && r.config.method == method
                         && r.config.sim.clutter == clutter
+                        && r.config.sim.distractors == distractors
                 })
                 .map(|r| r.success)
                 .collect();
@@ -80,6 +87,7 @@ pub fn clutter_cells(results: &[EpisodeResult], clutter: usize) -> Vec<ClutterCe
                 task: family.name().to_owned(),
                 method: method.name().to_owned(),
                 clutter,
+                distractors,
                 episodes: mine.len(),
                 successes,
                 success_ci95: wilson_ci95(successes, mine.len()),
@@ -89,15 +97,19 @@ pub fn clutter_cells(results: &[EpisodeResult], clutter: usize) -> Vec<ClutterCe
     cells
 }
 
-/// Table 3 as Markdown: one row per task and method, one column per clutter level, each cell
-/// `rate [low, high]`.
+/// Table 3 as Markdown: one row per task and method, one column per clutter level (every
+/// kind of distractor), then one per level and single kind, each cell `rate [low, high]`.
 pub fn clutter_markdown(cells: &[ClutterCell]) -> String {
-    let mut levels: Vec<usize> = cells.iter().map(|c| c.clutter).collect();
+    let mut levels: Vec<(Option<DistractorKind>, usize)> =
+        cells.iter().map(|c| (c.distractors, c.clutter)).collect();
     levels.sort_unstable();
     levels.dedup();
     let mut out = String::from("| task | method | episodes |");
-    for l in &levels {
-        out.push_str(&format!(" clutter {l} |"));
+    for (kind, l) in &levels {
+        match kind {
+            None => out.push_str(&format!(" clutter {l} |")),
+            Some(k) => out.push_str(&format!(" {l} {} only |", k.name())),
+        }
     }
     out.push_str("\n|---|---|---|");
     out.push_str(&"---|".repeat(levels.len()));
@@ -115,8 +127,11 @@ pub fn clutter_markdown(cells: &[ClutterCell]) -> String {
             .collect();
         let episodes = row.first().map_or(0, |c| c.episodes);
         out.push_str(&format!("| {task} | {method} | {episodes} |"));
-        for l in &levels {
-            match row.iter().find(|c| c.clutter == *l) {
+        for (kind, l) in &levels {
+            match row
+                .iter()
+                .find(|c| c.clutter == *l && c.distractors == *kind)
+            {
                 Some(c) => {
                     let rate = c.successes as f64 / c.episodes.max(1) as f64;
                     out.push_str(&format!(
@@ -144,6 +159,7 @@ mod tests {
             task: task.into(),
             method: method.into(),
             clutter,
+            distractors: (clutter == 6).then_some(DistractorKind::Both),
             episodes: 20,
             successes,
             success_ci95: wilson_ci95(successes, 20),
@@ -153,19 +169,20 @@ mod tests {
             cell("swap-cups", "no-mask", 0, 18),
             cell("swap-cups", "codegraph", 8, 19),
             cell("swap-cups", "no-mask", 8, 12),
+            cell("swap-cups", "codegraph", 6, 10),
         ]);
         let lines: Vec<&str> = md.lines().collect();
         assert_eq!(
             lines[0],
-            "| task | method | episodes | clutter 0 | clutter 8 |"
+            "| task | method | episodes | clutter 0 | clutter 8 | 6 both only |"
         );
         assert_eq!(
             lines[2],
-            "| swap-cups | codegraph | 20 | 95 % [76, 99] | 95 % [76, 99] |"
+            "| swap-cups | codegraph | 20 | 95 % [76, 99] | 95 % [76, 99] | 50 % [30, 70] |"
         );
         assert_eq!(
             lines[3],
-            "| swap-cups | no-mask | 20 | 90 % [70, 97] | 60 % [39, 78] |"
+            "| swap-cups | no-mask | 20 | 90 % [70, 97] | 60 % [39, 78] | - |"
         );
     }
 }

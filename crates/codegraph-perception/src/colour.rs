@@ -1,8 +1,9 @@
 //! Colour names from pixels: the `color` attribute of a detection when its segmenter gives
 //! none.
 //!
-//! An object's pixels are shaded (one side faces the light) and may carry highlights. So the
-//! estimate uses its lit body: pixels are ordered by luminance, and the band between the 60th
+//! An object's pixels are shaded (one side faces the light) and may carry highlights, and a
+//! segmenter's mask spills onto its surroundings. So the estimate uses its lit interior: the
+//! mask loses [`HALO_PX`] boundary pixels (when a quarter of it remains), then pixels are ordered by luminance, and the band between the 60th
 //! and 95th percentiles (above the shadows, below specular highlights) is averaged in linear
 //! RGB. That colour is converted to CIELAB (D65) and matched to [`PALETTE`] by a colour
 //! difference in lightness, chroma and hue with lightness and chroma weighted ½ (lighting
@@ -33,6 +34,9 @@ pub const PALETTE: [(&str, [u8; 3]); 12] = [
     ("pink", [235, 120, 180]),
     ("brown", [115, 70, 35]),
 ];
+
+/// Pixels dropped from a mask's boundary before its colour is estimated (a segmenter's halo).
+pub const HALO_PX: u32 = 2;
 
 /// Chroma (CIELAB C*) under which a colour is black, gray or white.
 pub const ACHROMATIC_MAX_CHROMA: f32 = 14.0;
@@ -137,6 +141,14 @@ pub fn name_lab(lab: [f32; 3]) -> Option<ColourEstimate> {
 /// The colour of the pixels of `image` under `mask` (see the module docs); `None` for fewer
 /// than 16 pixels or no near palette colour.
 pub fn colour_of(image: ImageRef<'_>, mask: &Mask) -> Option<ColourEstimate> {
+    // A segmenter's mask spills a pixel or two onto what surrounds the object (a bright plate
+    // under a small cube outshines it): use the interior when enough of it remains.
+    let interior = mask.erode(HALO_PX);
+    let mask = if interior.area() >= (mask.area() / 4).max(MIN_PIXELS as u64) {
+        &interior
+    } else {
+        mask
+    };
     let bbox = mask.bbox()?;
     let area = usize::try_from(mask.area()).unwrap_or(usize::MAX);
     let stride = area.div_ceil(MAX_PIXELS).max(1);

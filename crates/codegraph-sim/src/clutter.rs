@@ -318,11 +318,19 @@ mod tests {
                         let gap = d.position.truncate().distance(o.position.truncate())
                             - o.shape.footprint_radius()
                             - d.shape.footprint_radius();
-                        assert!(gap > -0.03, "{task:?} seed {seed}: {} overlaps {}", d.name, o.name);
+                        assert!(
+                            gap > -0.03,
+                            "{task:?} seed {seed}: {} overlaps {}",
+                            d.name,
+                            o.name
+                        );
                     }
                 }
             }
         }
-        assert!(near * 10 >= total * 7, "only {near} of {total} beside a task object");
+        assert!(
+            near * 10 >= total * 7,
+            "only {near} of {total} beside a task object"
+        );
     }
 }

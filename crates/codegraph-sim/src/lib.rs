@@ -32,8 +32,8 @@ pub use robot::{
     TCP_OFFSET,
 };
 pub use scene::{
-    layout, layout_with, Colour, Shape, SimObject, Support, TaskKind, FINGER_IDS, OBJECT_ID_BASE, ROBOT_ID_BASE,
-    SIM_CLASSES, TABLE_ID, WORKSPACE,
+    layout, layout_with, Colour, Shape, SimObject, Support, TaskKind, FINGER_IDS, OBJECT_ID_BASE,
+    ROBOT_ID_BASE, SIM_CLASSES, TABLE_ID, WORKSPACE,
 };
 pub use segmenter::{noisy_depth_m, GroundTruthSegmenter, SegmentationNoise};
 pub use sim::{

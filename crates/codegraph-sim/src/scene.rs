@@ -429,7 +429,8 @@ pub fn layout_with(
         }
     }
     // Clutter draws from its own stream, so the task objects never depend on it.
-    let mut clutter_rng = Rng::new(seed.wrapping_mul(0x9E37_79B9_7F4A_7C15) ^ 0xC1u64 ^ task as u64);
+    let mut clutter_rng =
+        Rng::new(seed.wrapping_mul(0x9E37_79B9_7F4A_7C15) ^ 0xC1u64 ^ task as u64);
     add_distractors(&mut objects, task, kind, clutter.min(16), &mut clutter_rng);
     objects
 }

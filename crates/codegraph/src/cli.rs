@@ -255,6 +255,9 @@ pub(crate) struct DemoArgs {
     /// main run's level is reused); empty skips it.
     #[arg(long, value_delimiter = ',', default_value = "0,8")]
     pub(crate) clutter_levels: Vec<usize>,
+    /// Table 3's level for one kind of distractor at a time (colour, class, both); 0 skips it.
+    #[arg(long, default_value_t = 8)]
+    pub(crate) kinds_level: usize,
     #[command(flatten)]
     pub(crate) world: WorldArgs,
     /// Worker threads.

@@ -41,9 +41,10 @@ fn demo_writes_the_report_and_pictures() {
     let json: serde_json::Value =
         serde_json::from_str(&std::fs::read_to_string(dir.join("report.json")).unwrap()).unwrap();
     assert_eq!(json["rows"].as_array().map(Vec::len), Some(9));
-    // Table 3: codegraph and no-mask for each task at clutter 0, 4 (the main run) and 8.
+    // Table 3: codegraph and no-mask for each task at clutter 0, 4 (the main run) and 8, and
+    // at 8 with one kind of distractor at a time.
     assert!(
-        stdout.contains("| task | method | episodes | clutter 0 | clutter 4 | clutter 8 |"),
+        stdout.contains("| task | method | episodes | clutter 0 | clutter 4 | clutter 8 | 8 colour only | 8 class only | 8 both only |"),
         "{stdout}"
     );
     assert!(
@@ -51,12 +52,18 @@ fn demo_writes_the_report_and_pictures() {
         "{report}"
     );
     let cells = json["settings"]["table3"].as_array().unwrap();
-    assert_eq!(cells.len(), 3 * 2 * 3);
+    assert_eq!(cells.len(), 3 * 2 * 6);
     assert!(cells.iter().all(|c| c["episodes"] == 1));
+    // The headline world is the realistic one, and the conditions say so.
     assert!(
-        stdout.contains("Conditions: 1 episodes per cell"),
+        stdout.contains("Conditions: 1 episodes per cell (seeds 0-0), clutter 4 (distractors: every kind), noisy perception"),
         "{stdout}"
     );
+    assert!(stdout.contains("grasp failure 5 %"), "{stdout}");
+    let grasp_failure = json["settings"]["sim"]["grasp_failure"]
+        .as_f64()
+        .unwrap_or(0.0);
+    assert!((grasp_failure - 0.05).abs() < 1e-6, "{grasp_failure}");
     let logs = std::fs::read_dir(dir.join("logs")).unwrap().count();
     assert_eq!(logs, 9);
     // A logged episode replays step for step.

@@ -463,7 +463,15 @@ fn eval_as_the_robot_client_of_codegraph_serve_matches_in_process() {
     let served = eval_json_of(
         "pick-place-twice",
         "codegraph",
-        &["--ideal", "--distractors", "colour", "--executor", "serve", "--upstream", &server.url],
+        &[
+            "--ideal",
+            "--distractors",
+            "colour",
+            "--executor",
+            "serve",
+            "--upstream",
+            &server.url,
+        ],
     );
     // The server sees the simulator's exact segmentation: compare with the ideal world. (With
     // identical distractors the two part ways: serve confirms G_0 over one frame, eval over

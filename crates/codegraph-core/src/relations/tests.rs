@@ -384,6 +384,33 @@ fn holding_needs_a_closed_gripper_touching_the_object() {
 }
 
 #[test]
+fn the_held_object_is_the_one_between_the_fingers_not_a_support_behind_or_under_it() {
+    let fingers = || {
+        let mut gripper = Mask::new(W, H).unwrap_or_else(|e| panic!("{e}"));
+        gripper.fill_box(PixelBox::new(296, 270, 304, 320));
+        gripper.fill_box(PixelBox::new(336, 270, 344, 320));
+        gripper
+    };
+    // A tall cup held between the fingers, a plate behind it showing only a strip between
+    // them: every visible plate pixel is in the grasp region (the old fraction rule chose it).
+    let mut p = Painter::new();
+    let plate = p.object("plate", "plate");
+    let cup = p.object("cup", "cup");
+    p.rect(plate, 302, 300, 338, 320);
+    p.rect(cup, 300, 200, 340, 316);
+    let rel = induce(&[&p], Some(&fingers()), true);
+    assert_eq!(rel.holding, Some(ObjectId::new("cup")), "{rel:#?}");
+    // A small cube held over a big plate that spreads under the fingers.
+    let mut p = Painter::new();
+    let plate = p.object("plate", "plate");
+    let cube = p.object("cube", "cube");
+    p.rect(plate, 250, 295, 390, 330);
+    p.rect(cube, 305, 290, 335, 318);
+    let rel = induce(&[&p], Some(&fingers()), true);
+    assert_eq!(rel.holding, Some(ObjectId::new("cube")), "{rel:#?}");
+}
+
+#[test]
 fn holding_without_finger_masks_comes_from_the_wrist_view() {
     // The wrist camera looks down between the fingers: a held cube fills the lower centre.
     let mut p = Painter::new();

@@ -309,3 +309,60 @@ pub(super) fn complete_across_views(
         }
     }
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::geometry::CameraIntrinsics;
+
+    /// A camera at `eye` looking straight down (image x = world x, image y = world -y).
+    fn down_camera(eye: [f64; 3]) -> CameraModel {
+        CameraModel {
+            intrinsics: CameraIntrinsics {
+                width: 320,
+                height: 240,
+                fx: 300.0,
+                fy: 300.0,
+                cx: 160.0,
+                cy: 120.0,
+            },
+            world_from_camera: [
+                [1.0, 0.0, 0.0, eye[0]],
+                [0.0, -1.0, 0.0, eye[1]],
+                [0.0, 0.0, -1.0, eye[2]],
+                [0.0, 0.0, 0.0, 1.0],
+            ],
+        }
+    }
+
+    #[test]
+    fn a_moving_camera_predicts_where_a_still_object_now_appears() {
+        let before = down_camera([0.6, 0.0, 0.5]);
+        let now = down_camera([0.65, 0.02, 0.4]);
+        // An object standing still on the prediction plane.
+        let world = [0.62, -0.05, EGO_PLANE_Z_M];
+        let (u0, v0) = before.project(world).unwrap_or_default();
+        let (u1, v1) = now.project(world).unwrap_or_default();
+        let at = PixelPoint::new(u0 as f32, v0 as f32);
+        let (dx, dy) = ego_shift(&before, &now, at).unwrap_or_default();
+        assert!(
+            (u0 + f64::from(dx) - u1).abs() < 0.01,
+            "{dx} vs {}",
+            u1 - u0
+        );
+        assert!(
+            (v0 + f64::from(dy) - v1).abs() < 0.01,
+            "{dy} vs {}",
+            v1 - v0
+        );
+        assert!(
+            dx.abs() + dy.abs() > 5.0,
+            "the camera's motion moves the object"
+        );
+        // A camera that did not move predicts no motion.
+        assert_eq!(
+            ego_shift(&before, &before, at).map(|(x, y)| (x.abs() < 1e-3, y.abs() < 1e-3)),
+            Some((true, true))
+        );
+    }
+}

@@ -12,9 +12,9 @@ mod state;
 pub use config::{AllRelevant, RelevanceFilter, TrackerConfig};
 pub use state::{TrackerState, TRACKER_STATE_SCHEMA};
 
-use crate::geometry::CameraModel;
 use crate::association::{associate_views, cosine_distance, Cluster, Detection, ViewDetections};
 use crate::error::{CoreError, Result};
+use crate::geometry::CameraModel;
 use crate::graph::{Grounding, Node, SemanticGraph};
 use crate::ids::{ObjectId, StepIndex, ViewId};
 use crate::mask::PixelPoint;

@@ -7,7 +7,7 @@ use codegraph_eval::{
     clutter_cells, clutter_markdown, configs, contact_sheet_svg, run_episode, success_chart_svg,
     table, EpisodeConfig, Method, CLUTTER_METHODS,
 };
-use codegraph_sim::{TaskFamily, TaskKind, TaskSelection};
+use codegraph_sim::{DistractorKind, TaskFamily, TaskKind, TaskSelection};
 use std::fmt::Write as _;
 
 pub(crate) fn run(args: &DemoArgs) -> anyhow::Result<()> {
@@ -28,18 +28,32 @@ pub(crate) fn run(args: &DemoArgs) -> anyhow::Result<()> {
     let results = run_with_progress(&configs, args.threads, Some(&logs))?;
     let rows = table(&results);
     // Table 3: the same seeds at other clutter levels, masked (codegraph) vs raw (no-mask).
-    let mut cells = clutter_cells(&results, args.clutter);
+    let mut cells = clutter_cells(&results, args.clutter, base.sim.distractors);
     let others: Vec<usize> = args
         .clutter_levels
         .iter()
         .copied()
         .filter(|l| *l != args.clutter)
         .collect();
-    if !args.clutter_levels.is_empty() {
-        let sweep = configs_at(&base, &others, args.episodes);
+    // ... and at one level, one kind of distractor at a time.
+    let kinds: Vec<DistractorKind> = if args.kinds_level > 0 && base.sim.distractors.is_none() {
+        DistractorKind::ALL.to_vec()
+    } else {
+        Vec::new()
+    };
+    let mut sweep = configs_at(&base, &others, args.episodes);
+    for kind in &kinds {
+        let mut only = base.clone();
+        only.sim.distractors = Some(*kind);
+        sweep.extend(configs_at(&only, &[args.kinds_level], args.episodes));
+    }
+    if !sweep.is_empty() {
         let swept = run_with_progress(&sweep, args.threads, None)?;
         for l in &others {
-            cells.extend(clutter_cells(&swept, *l));
+            cells.extend(clutter_cells(&swept, *l, base.sim.distractors));
+        }
+        for kind in &kinds {
+            cells.extend(clutter_cells(&swept, args.kinds_level, Some(*kind)));
         }
     }
     let table3 = clutter_markdown(&cells);
@@ -80,10 +94,9 @@ pub(crate) fn run(args: &DemoArgs) -> anyhow::Result<()> {
         );
     }
     let notes = format!(
-        "\n{conditions}\n\n## Table 3: success by clutter level\n\nThe clutter-free cue (codegraph) against raw images (no-mask), same seeds and layouts at every level.\n\n{table3}\nMethods: **codegraph** (persistent semantic graph, task memory, clutter-free masked images, subtask language); **markovian** (the same perception, planner code and executor, but the graph is rebuilt from the latest observation and task memory is dropped every step); **no-mask** (codegraph, but the executor sees the raw images). Episode logs are in `logs/` (`codegraph replay LOG` reproduces one).\n{pictures}"
+        "\n{conditions}\n\n## Table 3: success by clutter level\n\nThe clutter-free cue (codegraph) against raw images (no-mask), same seeds and layouts at every level; the last columns bring one kind of distractor at a time: *colour* (a task object's colour, another class: a red bowl, a disc in a plate's colour), *class* (its class, another colour), *both* (a second red cube off the plates, a second black cup on the table: only relations tell them apart; place-and-stack gets colour distractors instead, since a second loose red cube would make its instruction ambiguous).\n\n{table3}\nMethods: **codegraph** (persistent semantic graph, task memory, clutter-free masked images, subtask language); **markovian** (the same perception, planner code and executor, but the graph is rebuilt from the latest observation and task memory is dropped every step); **no-mask** (codegraph, but the executor sees the raw images). Episode logs are in `logs/` (`codegraph replay LOG` reproduces one).\n{pictures}"
     );
-    let settings =
-        serde_json::json!({"episodes": args.episodes, "clutter": args.clutter, "table3": cells});
+    let settings = serde_json::json!({"episodes": args.episodes, "clutter": args.clutter, "ideal": args.world.ideal, "sim": base.sim, "noise": base.noise, "conditions": conditions, "table3": cells});
     write_report(
         out,
         "CodeGraph demo: the paper's Table 1 in simulation",
@@ -92,8 +105,8 @@ pub(crate) fn run(args: &DemoArgs) -> anyhow::Result<()> {
         &settings,
     )?;
     print!("{}", codegraph_eval::markdown(&rows));
-    if !args.clutter_levels.is_empty() {
-        print!("\nTable 3, success by clutter level (codegraph vs no-mask):\n\n{table3}");
+    if !cells.is_empty() {
+        print!("\nTable 3, success by clutter level and distractor kind (codegraph vs no-mask):\n\n{table3}");
     }
     println!("\n{conditions}");
     eprintln!(

@@ -88,7 +88,13 @@ pub(crate) fn run(args: &EvalArgs) -> anyhow::Result<()> {
     let conditions = base.conditions(args.episodes, args.seed);
     let settings = serde_json::json!({"episodes": args.episodes, "seed": args.seed, "clutter": args.clutter, "ideal": args.world.ideal, "distractors": base.sim.distractors, "sim": base.sim, "noise": base.noise, "max_steps": args.max_steps, "init_frames": args.init_frames, "geometry": args.geometry, "hide_robot": args.hide_robot, "executor": base.executor, "conditions": conditions});
     if let Some(out) = &args.out {
-        write_report(out, "CodeGraph evaluation", &rows, &format!("\n{conditions}\n"), &settings)?;
+        write_report(
+            out,
+            "CodeGraph evaluation",
+            &rows,
+            &format!("\n{conditions}\n"),
+            &settings,
+        )?;
         eprintln!("wrote {}/report.md, report.json and logs/", out.display());
     }
     // Results on stdout (the table, or one JSON document with --json); progress on stderr.

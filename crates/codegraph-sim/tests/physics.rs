@@ -1,0 +1,101 @@
+//! The realistic world's physics (issue 16): a grasp needs the TCP within the grasp tolerance,
+//! and a release is corrected by at most the release tolerance; the ideal world snaps.
+
+use codegraph_sim::{
+    Action, Colour, GripperCommand, Shape, Sim, SimConfig, SimObject, Support, TaskKind,
+};
+use glam::Vec3;
+
+fn object(colour: Colour, shape: Shape, x: f32, y: f32) -> SimObject {
+    SimObject {
+        name: format!("{} {}", colour.word(), shape.class()),
+        colour,
+        shape,
+        position: Vec3::new(x, y, 0.0),
+        yaw: 0.0,
+        support: Support::Table,
+        task_object: true,
+    }
+}
+
+/// Drives the TCP to `to` with the gripper as given (at most 60 ticks).
+fn go(sim: &mut Sim, to: Vec3, gripper: GripperCommand) {
+    for _ in 0..60 {
+        sim.step(&Action {
+            tcp_target: to,
+            yaw: 0.0,
+            gripper,
+        });
+        if sim.proprio().tcp_position.distance(to) < 0.002 {
+            break;
+        }
+    }
+    sim.step(&Action {
+        tcp_target: to,
+        yaw: 0.0,
+        gripper,
+    });
+}
+
+/// Grasps the cube at `(x, y)` from `off_m` beside its centre, carries it over the cup with an
+/// error of `miss_m` along x, releases it, and returns where the cube came to rest.
+fn drop_into_cup(config: SimConfig, grasp_off_m: f32, miss_m: f32) -> (Option<usize>, Support) {
+    let cube = object(Colour::Red, Shape::cube(), 0.6, -0.1);
+    let cup = object(Colour::Blue, Shape::cup(), 0.6, 0.15);
+    let mut sim = Sim::with_objects(TaskKind::PlaceAndStack, vec![cube, cup], 0, config)
+        .unwrap_or_else(|e| panic!("{e}"));
+    let grasp = Vec3::new(0.6 + grasp_off_m, -0.1, 0.035);
+    go(&mut sim, grasp + Vec3::Z * 0.2, GripperCommand::Open);
+    go(&mut sim, grasp, GripperCommand::Open);
+    go(&mut sim, grasp, GripperCommand::Close);
+    let held = sim.held();
+    go(&mut sim, grasp + Vec3::Z * 0.25, GripperCommand::Close);
+    let over = Vec3::new(0.6 + miss_m - grasp_off_m, 0.15, 0.2);
+    go(&mut sim, over, GripperCommand::Close);
+    go(&mut sim, over, GripperCommand::Open);
+    (held, sim.objects()[0].support)
+}
+
+#[test]
+fn a_grasp_needs_the_tcp_within_the_tolerance() {
+    let realistic = SimConfig {
+        grasp_failure: 0.0,
+        placement_noise_m: 0.0,
+        ..SimConfig::realistic()
+    };
+    assert_eq!(drop_into_cup(realistic.clone(), 0.01, 0.0).0, Some(0));
+    assert_eq!(
+        drop_into_cup(realistic, 0.02, 0.0).0,
+        None,
+        "2 cm off grasps nothing"
+    );
+    assert_eq!(drop_into_cup(SimConfig::default(), 0.02, 0.0).0, Some(0));
+}
+
+#[test]
+fn a_release_is_corrected_only_within_the_tolerance() {
+    let realistic = SimConfig {
+        grasp_failure: 0.0,
+        placement_noise_m: 0.0,
+        ..SimConfig::realistic()
+    };
+    // The cube (footprint radius 2.8 cm) clears the cup's walls within ~1.1 cm of its centre,
+    // is guided in up to 1.5 cm more, and beyond that hits the rim and falls off outside.
+    for (miss, inside) in [(0.0, true), (0.02, true), (0.035, false)] {
+        let (held, support) = drop_into_cup(realistic.clone(), 0.0, miss);
+        assert_eq!(held, Some(0));
+        assert_eq!(
+            support == Support::In(1),
+            inside,
+            "a miss of {miss} m ended {support:?}"
+        );
+        if !inside {
+            assert_eq!(support, Support::Table);
+        }
+    }
+    // The ideal world drops anything released over the cup into it.
+    assert_eq!(
+        drop_into_cup(SimConfig::default(), 0.0, 0.035).1,
+        Support::In(1)
+    );
+}
