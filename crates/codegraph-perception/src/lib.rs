@@ -27,8 +27,8 @@ mod vlm;
 mod yolo;
 
 pub use colour::{
-    colour_of, name_lab, srgb_to_lab, ColourEstimate, ACHROMATIC_MAX_CHROMA, MAX_MATCH_DISTANCE,
-    PALETTE,
+    colour_of, name_lab, srgb_to_lab, ColourEstimate, ACHROMATIC_MAX_CHROMA, HALO_PX,
+    MAX_MATCH_DISTANCE, PALETTE,
 };
 pub use embed::crop_embedding;
 pub use embedder::{EmbedderConfig, OnnxEmbedder};

@@ -14,7 +14,12 @@
 //!   ambiguous to a person too, so it gets the colour pool instead (and says so:
 //!   [`both_applies`]).
 //!
-//! `Mixed` (the default) interleaves the three pools. A scene's task objects do not depend on
+//! At most [`MAX_IDENTICAL`] distractors of a scene share both class and colour with task
+//! objects (a second red cube, a second black and a second blue cup): the stress test of a
+//! real table, not a table of ten black cups; `both` asks for at most that many.
+//!
+//! `Mixed` (the default) interleaves the three pools (colour, class, both, colour, class,
+//! both, colour, class; a third both-slot takes the colour pool). A scene's task objects do not depend on
 //! its clutter: the same seed lays them out identically at every level, for every method.
 
 use crate::rng::Rng;
@@ -53,6 +58,9 @@ impl DistractorKind {
     }
 }
 
+/// Most distractors a scene has that share class and colour with a task object.
+pub const MAX_IDENTICAL: usize = 2;
+
 /// Whether `task` has same-class-and-colour distractors (place-and-stack does not: see the
 /// module docs); asked for them, it gets the colour pool.
 pub fn both_applies(task: TaskKind) -> bool {
@@ -70,7 +78,7 @@ enum Paint {
 type Spec = (Paint, fn() -> Shape, usize);
 
 fn pool(task: TaskKind, kind: DistractorKind) -> [Spec; 8] {
-    use Colour::*;
+    use Colour::{Black, Blue, Green, Orange, Pink, Red, Yellow};
     use Paint::{Fixed as F, Of};
     let (disc, bowl, block, cube, cup): (fn() -> Shape, _, _, _, _) = (
         Shape::disc,
@@ -194,6 +202,11 @@ pub(crate) fn add_distractors(
             Some(kind) => (kind, k),
             None => (DistractorKind::ALL[k % 3], k / 3),
         };
+        let (kind, slot) = if kind == DistractorKind::Both && slot >= MAX_IDENTICAL {
+            (DistractorKind::Colour, 8 - MAX_IDENTICAL + slot)
+        } else {
+            (kind, slot)
+        };
         let (paint, shape, near) = pool(task, kind)[slot % 8];
         let shape = shape();
         let colour = match paint {
@@ -251,10 +264,15 @@ mod tests {
         for task in TaskKind::ALL {
             for kind in DistractorKind::ALL {
                 for seed in 0..5 {
-                    let objects = layout_with(task, seed, 8, Some(kind));
+                    let count = if kind == DistractorKind::Both {
+                        MAX_IDENTICAL
+                    } else {
+                        8
+                    };
+                    let objects = layout_with(task, seed, count, Some(kind));
                     let (task_objs, clutter): (Vec<_>, Vec<_>) =
                         objects.iter().partition(|o| o.task_object);
-                    assert_eq!(clutter.len(), 8);
+                    assert_eq!(clutter.len(), count);
                     let kind = if kind == DistractorKind::Both && !both_applies(task) {
                         DistractorKind::Colour
                     } else {
@@ -285,7 +303,7 @@ mod tests {
     fn task_objects_do_not_depend_on_the_clutter() {
         for task in TaskKind::ALL {
             let bare = layout_with(task, 3, 0, None);
-            for (count, kind) in [(4, None), (8, None), (8, Some(DistractorKind::Both))] {
+            for (count, kind) in [(4, None), (8, None), (2, Some(DistractorKind::Both))] {
                 let cluttered = layout_with(task, 3, count, kind);
                 assert_eq!(&cluttered[..bare.len()], &bare[..]);
             }

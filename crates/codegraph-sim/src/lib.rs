@@ -19,7 +19,7 @@ mod sim;
 mod tasks;
 
 pub use camera::{Camera, Intrinsics};
-pub use clutter::{both_applies, DistractorKind};
+pub use clutter::{both_applies, DistractorKind, MAX_IDENTICAL};
 pub use codegraph_tasks::{TaskFamily, TaskSelection};
 pub use error::{Result, SimError};
 pub use executor::{targets, ExecutorView, ObjectRef, ScriptedExecutor, Targets, CHUNK};

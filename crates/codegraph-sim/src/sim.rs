@@ -114,6 +114,15 @@ impl SimConfig {
         {
             return bad("release_tolerance_m must be 0..=0.1");
         }
+        if self.distractors == Some(DistractorKind::Both)
+            && self.clutter > crate::clutter::MAX_IDENTICAL
+        {
+            return bad(&format!(
+                "at most {} distractors can share class and colour with task objects (--distractors both --clutter <= {})",
+                crate::clutter::MAX_IDENTICAL,
+                crate::clutter::MAX_IDENTICAL
+            ));
+        }
         if self.clutter > 16 {
             return bad("clutter must be at most 16");
         }
@@ -335,7 +344,7 @@ impl Sim {
             let mut b = MeshBuilder::new(&mut out, m, OBJECT_ID_BASE + i as u32, o.colour.rgb());
             match o.shape {
                 Shape::Plate { radius, height } | Shape::Disc { radius, height } => {
-                    b.cylinder(radius, 0.0, height)
+                    b.cylinder(radius, 0.0, height);
                 }
                 Shape::Cup {
                     radius,

@@ -255,7 +255,8 @@ pub(crate) struct DemoArgs {
     /// main run's level is reused); empty skips it.
     #[arg(long, value_delimiter = ',', default_value = "0,8")]
     pub(crate) clutter_levels: Vec<usize>,
-    /// Table 3's level for one kind of distractor at a time (colour, class, both); 0 skips it.
+    /// Table 3's level for one kind of distractor at a time (colour, class; both at most 2);
+    /// 0 skips it.
     #[arg(long, default_value_t = 8)]
     pub(crate) kinds_level: usize,
     #[command(flatten)]
@@ -389,6 +390,9 @@ pub(crate) struct SimRenderArgs {
     /// Number of clutter distractors.
     #[arg(long, default_value_t = 0)]
     pub(crate) clutter: usize,
+    /// Which distractors: colour, class or both (default every kind, interleaved).
+    #[arg(long, value_enum)]
+    pub(crate) distractors: Option<codegraph_sim::DistractorKind>,
     /// Image width.
     #[arg(long, default_value_t = 320)]
     pub(crate) width: u32,

@@ -42,9 +42,9 @@ fn demo_writes_the_report_and_pictures() {
         serde_json::from_str(&std::fs::read_to_string(dir.join("report.json")).unwrap()).unwrap();
     assert_eq!(json["rows"].as_array().map(Vec::len), Some(9));
     // Table 3: codegraph and no-mask for each task at clutter 0, 4 (the main run) and 8, and
-    // at 8 with one kind of distractor at a time.
+    // with one kind of distractor at a time (8 of a colour or a class, the 2 identical ones).
     assert!(
-        stdout.contains("| task | method | episodes | clutter 0 | clutter 4 | clutter 8 | 8 colour only | 8 class only | 8 both only |"),
+        stdout.contains("| task | method | episodes | clutter 0 | clutter 4 | clutter 8 | 8 colour only | 8 class only | 2 both only |"),
         "{stdout}"
     );
     assert!(

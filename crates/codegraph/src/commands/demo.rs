@@ -7,7 +7,7 @@ use codegraph_eval::{
     clutter_cells, clutter_markdown, configs, contact_sheet_svg, run_episode, success_chart_svg,
     table, EpisodeConfig, Method, CLUTTER_METHODS,
 };
-use codegraph_sim::{DistractorKind, TaskFamily, TaskKind, TaskSelection};
+use codegraph_sim::{DistractorKind, TaskFamily, TaskKind, TaskSelection, MAX_IDENTICAL};
 use std::fmt::Write as _;
 
 pub(crate) fn run(args: &DemoArgs) -> anyhow::Result<()> {
@@ -42,10 +42,15 @@ pub(crate) fn run(args: &DemoArgs) -> anyhow::Result<()> {
         Vec::new()
     };
     let mut sweep = configs_at(&base, &others, args.episodes);
+    // Identical copies of task objects are capped (`MAX_IDENTICAL`): their column is at that.
+    let kind_level = |kind: DistractorKind| match kind {
+        DistractorKind::Both => args.kinds_level.min(MAX_IDENTICAL),
+        _ => args.kinds_level,
+    };
     for kind in &kinds {
         let mut only = base.clone();
         only.sim.distractors = Some(*kind);
-        sweep.extend(configs_at(&only, &[args.kinds_level], args.episodes));
+        sweep.extend(configs_at(&only, &[kind_level(*kind)], args.episodes));
     }
     if !sweep.is_empty() {
         let swept = run_with_progress(&sweep, args.threads, None)?;
@@ -53,7 +58,7 @@ pub(crate) fn run(args: &DemoArgs) -> anyhow::Result<()> {
             cells.extend(clutter_cells(&swept, *l, base.sim.distractors));
         }
         for kind in &kinds {
-            cells.extend(clutter_cells(&swept, args.kinds_level, Some(*kind)));
+            cells.extend(clutter_cells(&swept, kind_level(*kind), Some(*kind)));
         }
     }
     let table3 = clutter_markdown(&cells);
@@ -94,7 +99,7 @@ pub(crate) fn run(args: &DemoArgs) -> anyhow::Result<()> {
         );
     }
     let notes = format!(
-        "\n{conditions}\n\n## Table 3: success by clutter level\n\nThe clutter-free cue (codegraph) against raw images (no-mask), same seeds and layouts at every level; the last columns bring one kind of distractor at a time: *colour* (a task object's colour, another class: a red bowl, a disc in a plate's colour), *class* (its class, another colour), *both* (a second red cube off the plates, a second black cup on the table: only relations tell them apart; place-and-stack gets colour distractors instead, since a second loose red cube would make its instruction ambiguous).\n\n{table3}\nMethods: **codegraph** (persistent semantic graph, task memory, clutter-free masked images, subtask language); **markovian** (the same perception, planner code and executor, but the graph is rebuilt from the latest observation and task memory is dropped every step); **no-mask** (codegraph, but the executor sees the raw images). Episode logs are in `logs/` (`codegraph replay LOG` reproduces one).\n{pictures}"
+        "\n{conditions}\n\n## Table 3: success by clutter level\n\nThe clutter-free cue (codegraph) against raw images (no-mask), same seeds and layouts at every level; the last columns bring one kind of distractor at a time: *colour* (a task object's colour, another class: a red bowl, a disc in a plate's colour), *class* (its class, another colour), *both* (a second red cube off the plates, a second black and a second blue cup on the table, at most two per scene: only relations tell them apart; place-and-stack gets colour distractors instead, since a second loose red cube would make its instruction ambiguous).\n\n{table3}\nMethods: **codegraph** (persistent semantic graph, task memory, clutter-free masked images, subtask language); **markovian** (the same perception, planner code and executor, but the graph is rebuilt from the latest observation and task memory is dropped every step); **no-mask** (codegraph, but the executor sees the raw images). Episode logs are in `logs/` (`codegraph replay LOG` reproduces one).\n{pictures}"
     );
     let settings = serde_json::json!({"episodes": args.episodes, "clutter": args.clutter, "ideal": args.world.ideal, "sim": base.sim, "noise": base.noise, "conditions": conditions, "table3": cells});
     write_report(

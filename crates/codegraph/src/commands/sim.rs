@@ -16,6 +16,7 @@ fn render_task(args: &SimRenderArgs, task: codegraph_sim::TaskKind) -> anyhow::R
         width: args.width,
         height: args.height,
         clutter: args.clutter,
+        distractors: args.distractors,
         ..SimConfig::default()
     };
     let sim = Sim::new(task, args.seed, config)?;
