@@ -18,11 +18,23 @@ pub enum Method {
     Markovian,
     /// The full system, except the executor gets the raw images (no clutter-free visual cue).
     NoMask,
+    /// The Markovian baseline with a frame history (the paper's multi-frame variant): the
+    /// graph is rebuilt every step and task memory dropped, but the planner also sees the last
+    /// [`HISTORY_GRAPHS`] rebuilt graphs, one per step (1 s apart), as `graph.history`.
+    History,
 }
+
+/// Earlier graphs the `history` baseline's planner sees.
+pub const HISTORY_GRAPHS: usize = 4;
 
 impl Method {
     /// All methods.
-    pub const ALL: [Method; 3] = [Method::CodeGraph, Method::Markovian, Method::NoMask];
+    pub const ALL: [Method; 4] = [
+        Method::CodeGraph,
+        Method::Markovian,
+        Method::History,
+        Method::NoMask,
+    ];
 
     /// The CLI name.
     pub fn name(self) -> &'static str {
@@ -30,6 +42,7 @@ impl Method {
             Method::CodeGraph => "codegraph",
             Method::Markovian => "markovian",
             Method::NoMask => "no-mask",
+            Method::History => "history",
         }
     }
 
@@ -40,7 +53,7 @@ impl Method {
             .find(|m| m.name() == name)
             .ok_or_else(|| {
                 EvalError::Invalid(format!(
-                    "unknown method `{name}` (codegraph, markovian, no-mask)"
+                    "unknown method `{name}` (codegraph, markovian, history, no-mask)"
                 ))
             })
     }

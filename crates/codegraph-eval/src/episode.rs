@@ -1,7 +1,7 @@
 //! One episode of the closed loop (BRIEF section 2): observe -> perceive -> graph -> planner ->
 //! clutter-free prompt -> executor -> simulate, with per-stage timings and a JSON-lines log.
 
-use crate::config::{EpisodeConfig, GeometryInput, Method};
+use crate::config::{EpisodeConfig, GeometryInput, Method, HISTORY_GRAPHS};
 use crate::error::Result;
 use crate::executor::{Executor, ExecutorInput};
 use crate::record::{
@@ -13,7 +13,7 @@ use codegraph_core::{
     SemanticGraph, TrackerConfig, ViewDetections, ViewGeometry, ViewId,
 };
 use codegraph_perception::{InstructionRelevance, Segmented, Segmenter};
-use codegraph_planner::{GraphView, PlannerBackend, PlannerLimits, WorkerCommand};
+use codegraph_planner::{GraphView, PastGraph, PlannerBackend, PlannerLimits, WorkerCommand};
 
 /// Planner limits inside `eval`: a CPU-time budget of 50 ms decides (machine load cannot
 /// change an outcome, so the same seed gives the same table and every log replays); wall time
@@ -237,11 +237,20 @@ pub fn run_loop(
     let mut failure = None;
     let mut done = false;
     let mut last_subtask = String::new();
+    // The history baseline's earlier graphs, oldest first.
+    let mut history: std::collections::VecDeque<PastGraph> = std::collections::VecDeque::new();
     for step in 0..config.max_steps as u64 {
         // Task memory lives in the graph: it persists with it, and the Markovian baseline's
         // graph, rebuilt every step, starts with none.
         let mut view = GraphView::of(tracker.graph());
         view.seed = config.seed; // symmetric tie-breaks in planners' present-only fallbacks
+        if config.method == Method::History {
+            view.history = history.iter().cloned().collect();
+            if history.len() == HISTORY_GRAPHS {
+                history.pop_front();
+            }
+            history.push_back(PastGraph::of(&view));
+        }
         let plan = match planner.step(&view) {
             Ok(p) => p,
             Err(e) => {
@@ -343,7 +352,7 @@ pub fn run_loop(
         sim_us = chunk_us + render_us;
         let started = Instant::now();
         match config.method {
-            Method::Markovian => {
+            Method::Markovian | Method::History => {
                 tracker = lp.fresh_graph(&obs)?;
                 tracker.graph_mut().step = codegraph_core::StepIndex(step + 1);
             }

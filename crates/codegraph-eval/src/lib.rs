@@ -23,7 +23,9 @@ mod run;
 mod served;
 
 pub use clutter::{clutter_cells, clutter_markdown, clutter_sweep, ClutterCell, CLUTTER_METHODS};
-pub use config::{EpisodeConfig, ExecutorSpec, GeometryInput, Method, DEFAULT_INIT_FRAMES};
+pub use config::{
+    EpisodeConfig, ExecutorSpec, GeometryInput, Method, DEFAULT_INIT_FRAMES, HISTORY_GRAPHS,
+};
 pub use episode::{initial_graph, run_loop, EVAL_PLANNER_LIMITS};
 pub use error::{EvalError, Result, SpaceError};
 pub use eval::{

@@ -234,3 +234,30 @@ fn every_log_line_validates_against_the_episode_log_schema() {
     let bad = serde_json::json!({"step": 0, "subtask": "pick up the cube", "relevant": [], "done": false, "task_memory": [], "graph": null});
     assert!(!codegraph_test_support::schema_errors(&validator, &bad).is_empty());
 }
+
+#[test]
+fn the_history_baseline_sees_the_last_four_graphs_and_no_memory() {
+    // A planner that reports, in its own task memory, how much history it was shown and how
+    // much memory it was given back.
+    let planner = "def policy(graph):\n    steps = [h.step for h in graph.history]\n    graph.task_memory.append([len(graph.task_memory), steps])\n    cube = graph.find('cube')[0]\n    return ('pick up the ' + cube.name, [cube.id])\n";
+    let mut config = EpisodeConfig::new(TaskKind::PickPlaceTwice, 0, Method::History);
+    config.planner = Some(("history.py".into(), planner.into()));
+    config.max_steps = 7;
+    let r = run_episode(&config, None, None).unwrap();
+    let seen: Vec<serde_json::Value> = r
+        .records
+        .iter()
+        .map(|s| s.task_memory.last().cloned().unwrap_or_default())
+        .collect();
+    let expected: Vec<serde_json::Value> = (0u64..7)
+        .map(|k| serde_json::json!([0, (k.saturating_sub(4)..k).collect::<Vec<u64>>()]))
+        .collect();
+    assert_eq!(seen, expected);
+    // The other methods show none.
+    config.method = Method::Markovian;
+    let r = run_episode(&config, None, None).unwrap();
+    assert!(r
+        .records
+        .iter()
+        .all(|s| s.task_memory.last() == Some(&serde_json::json!([0, []]))));
+}

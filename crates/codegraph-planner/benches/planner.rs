@@ -60,6 +60,7 @@ pub fn swap_graph() -> GraphView {
             serde_json::json!({"done": 0}),
         ],
         seed: 0,
+        history: Vec::new(),
     }
 }
 

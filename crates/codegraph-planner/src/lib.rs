@@ -26,6 +26,6 @@ pub use session::{
 };
 pub use synth::{cache_key, extract_code, prompt, synthesize, SynthOutcome, SynthRequest};
 pub use verify::{verify, Check, Goal, VerifyReport};
-pub use view::{EdgeView, GraphView, ObjView};
+pub use view::{EdgeView, GraphView, ObjView, PastGraph};
 pub use worker::{serve_worker, WorkerCommand, WorkerPlanner};
 pub use world::{Infeasible, SymbolicWorld};

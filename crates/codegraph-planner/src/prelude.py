@@ -13,6 +13,9 @@ graph (read-only; rebuilt for every call):
   graph.edges         list[Edge], their relations
   graph.holding       Obj or None, what the gripper holds
   graph.seed          int, a per-episode seed for symmetric tie-breaks (no randomness here)
+  graph.history       list of earlier graphs, oldest first, each with .step .objects .edges
+                      .holding and the helpers below (ids their own); empty except in the
+                      evaluation's `history` baseline
   graph.task_memory   list, YOURS: append to it (str, int, float, bool, None, list, dict);
                       it persists across calls and is the only state that does
 Obj:   .id (str, stable), .name (e.g. "black cup"), .cls (e.g. "cup"), .attrs (dict, e.g.
@@ -67,6 +70,10 @@ class _CgGraph:
         self.instruction = t[1]
         self.task_memory = t[5]
         self.seed = t[6]
+        self.history = []
+        if len(t) > 7:
+            for h in t[7]:
+                self.history.append(_CgGraph((h[0], t[1], h[1], h[2], h[3], [], t[6])))
         holding = t[4]
         objects = t[2]
         edges = t[3]

@@ -508,6 +508,7 @@ mod tests {
             holding: None,
             task_memory: vec![],
             seed: 0,
+            history: Vec::new(),
         };
         let step = p.step(&view).unwrap();
         assert!(step.done);

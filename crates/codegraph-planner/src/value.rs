@@ -51,10 +51,34 @@ pub(crate) fn json_to_monty(value: &Value) -> MontyObject {
 
 /// The planner input read by the prelude's `_CgGraph`: tuples, which convert faster than
 /// dicts: `(step, instruction, [(id, name, cls, attrs, visible)], [(src, rel, dst)], holding,
-/// task_memory)`.
+/// task_memory, seed, [(step, objects, edges, holding)])`.
 pub(crate) fn view_to_monty(view: &GraphView) -> MontyObject {
-    let objects = view
-        .objects
+    let history = view
+        .history
+        .iter()
+        .map(|h| {
+            MontyObject::Tuple(vec![
+                MontyObject::Int(i64::try_from(h.step).unwrap_or(i64::MAX)),
+                objects_to_monty(&h.objects),
+                edges_to_monty(&h.edges),
+                h.holding.as_deref().map_or(MontyObject::None, str_obj),
+            ])
+        })
+        .collect();
+    MontyObject::Tuple(vec![
+        MontyObject::Int(i64::try_from(view.step).unwrap_or(i64::MAX)),
+        str_obj(&view.instruction),
+        objects_to_monty(&view.objects),
+        edges_to_monty(&view.edges),
+        view.holding.as_deref().map_or(MontyObject::None, str_obj),
+        MontyObject::List(view.task_memory.iter().map(json_to_monty).collect()),
+        MontyObject::Int(i64::try_from(view.seed).unwrap_or(i64::MAX)),
+        MontyObject::List(history),
+    ])
+}
+
+fn objects_to_monty(objects: &[crate::view::ObjView]) -> MontyObject {
+    let objects = objects
         .iter()
         .map(|o| {
             let attrs = o
@@ -71,20 +95,16 @@ pub(crate) fn view_to_monty(view: &GraphView) -> MontyObject {
             ])
         })
         .collect();
-    let edges = view
-        .edges
-        .iter()
-        .map(|e| MontyObject::Tuple(vec![str_obj(&e.src), str_obj(&e.rel), str_obj(&e.dst)]))
-        .collect();
-    MontyObject::Tuple(vec![
-        MontyObject::Int(i64::try_from(view.step).unwrap_or(i64::MAX)),
-        str_obj(&view.instruction),
-        MontyObject::List(objects),
-        MontyObject::List(edges),
-        view.holding.as_deref().map_or(MontyObject::None, str_obj),
-        MontyObject::List(view.task_memory.iter().map(json_to_monty).collect()),
-        MontyObject::Int(i64::try_from(view.seed).unwrap_or(i64::MAX)),
-    ])
+    MontyObject::List(objects)
+}
+
+fn edges_to_monty(edges: &[crate::view::EdgeView]) -> MontyObject {
+    MontyObject::List(
+        edges
+            .iter()
+            .map(|e| MontyObject::Tuple(vec![str_obj(&e.src), str_obj(&e.rel), str_obj(&e.dst)]))
+            .collect(),
+    )
 }
 
 /// The Python type name of a value, for error messages.

@@ -51,6 +51,36 @@ pub struct GraphView {
     /// episode seed, else 0.
     #[serde(default)]
     pub seed: u64,
+    /// Earlier graphs, oldest first (eval's `history` baseline: the last few rebuilt graphs,
+    /// one per step; empty otherwise).
+    #[serde(default, skip_serializing_if = "Vec::is_empty")]
+    pub history: Vec<PastGraph>,
+}
+
+/// An earlier graph as the `history` baseline's planner sees it: no task memory, ids of its own
+/// (a graph rebuilt from one observation does not know which node was which before).
+#[derive(Clone, Debug, PartialEq, Eq, Serialize, Deserialize)]
+pub struct PastGraph {
+    /// Replanning step it was seen at.
+    pub step: u64,
+    /// Objects.
+    pub objects: Vec<ObjView>,
+    /// Edges.
+    pub edges: Vec<EdgeView>,
+    /// Held object id.
+    pub holding: Option<String>,
+}
+
+impl PastGraph {
+    /// What a planner keeps of a view in its history.
+    pub fn of(view: &GraphView) -> Self {
+        Self {
+            step: view.step,
+            objects: view.objects.clone(),
+            edges: view.edges.clone(),
+            holding: view.holding.clone(),
+        }
+    }
 }
 
 impl GraphView {
@@ -82,6 +112,7 @@ impl GraphView {
             holding: graph.robot().holding.as_ref().map(ToString::to_string),
             task_memory: graph.task_memory.clone(),
             seed: 0,
+            history: Vec::new(),
         }
     }
 

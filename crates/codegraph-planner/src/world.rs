@@ -114,6 +114,7 @@ impl SymbolicWorld {
             holding: self.holding.clone(),
             task_memory: self.task_memory.clone(),
             seed: 0,
+            history: Vec::new(),
         }
     }
 

@@ -257,7 +257,7 @@ fn beside(rng: &mut Rng, placed: &[(Vec3, f32)], at: Vec3, at_r: f32, r: f32) ->
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::scene::layout_with;
+    use crate::layout::layout_with;
 
     #[test]
     fn every_kind_shares_what_it_says_with_a_task_object() {

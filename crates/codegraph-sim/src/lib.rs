@@ -9,6 +9,7 @@ mod clutter;
 mod error;
 mod executor;
 mod image;
+mod layout;
 mod mesh;
 mod raster;
 mod rng;
@@ -24,6 +25,7 @@ pub use codegraph_tasks::{TaskFamily, TaskSelection};
 pub use error::{Result, SimError};
 pub use executor::{targets, ExecutorView, ObjectRef, ScriptedExecutor, Targets, CHUNK};
 pub use image::{id_colour, rgb_png};
+pub use layout::{layout, layout_with};
 pub use mesh::{MeshBuilder, Triangle};
 pub use raster::{render, Frame};
 pub use rng::Rng;
@@ -32,8 +34,8 @@ pub use robot::{
     TCP_OFFSET,
 };
 pub use scene::{
-    layout, layout_with, Colour, Shape, SimObject, Support, TaskKind, FINGER_IDS, OBJECT_ID_BASE,
-    ROBOT_ID_BASE, SIM_CLASSES, TABLE_ID, WORKSPACE,
+    Colour, Shape, SimObject, Support, TaskKind, FINGER_IDS, OBJECT_ID_BASE, ROBOT_ID_BASE,
+    SIM_CLASSES, TABLE_ID, WORKSPACE,
 };
 pub use segmenter::{noisy_depth_m, GroundTruthSegmenter, SegmentationNoise};
 pub use sim::{

@@ -4,11 +4,12 @@
 use crate::camera::{Camera, Intrinsics};
 use crate::clutter::DistractorKind;
 use crate::error::{Result, SimError};
+use crate::layout::layout_with;
 use crate::mesh::{MeshBuilder, Triangle};
 use crate::raster::{render, Frame};
 use crate::rng::Rng;
 use crate::robot::{joint_frames, tcp_pose, Arm, GRIPPER_OPEN_WIDTH};
-use crate::scene::{layout_with, Shape, SimObject, Support, TaskKind, OBJECT_ID_BASE, TABLE_ID};
+use crate::scene::{Shape, SimObject, Support, TaskKind, OBJECT_ID_BASE, TABLE_ID};
 use glam::{Mat4, Vec3};
 use serde::{Deserialize, Serialize};
 

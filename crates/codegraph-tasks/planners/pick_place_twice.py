@@ -50,6 +50,16 @@ def bind_plan(graph):
     return plan
 
 
+def last_plate_of_cube(graph):
+    """The name of the plate a cube last rested on in the frame history, or None."""
+    for past in reversed(graph.history):
+        for c in past.find("cube"):
+            p = past.parent(c.id)
+            if p is not None and p.cls == "plate":
+                return p.name
+    return None
+
+
 def completed(graph):
     return [e for e in graph.task_memory if isinstance(e, dict) and "done" in e]
 
@@ -68,7 +78,15 @@ def policy(graph):
         if cube is None or not plates:
             raise ValueError("pick-and-place twice needs a cube and two plates")
         if is_held(graph, cube.id):
-            plate = plates[graph.seed % len(plates)]
+            # A frame history (graph.history) shows where the cube came from: it goes to the
+            # other plate. That is right on the way out and wrong on the way back: a short
+            # history cannot tell the start from the end.
+            came_from = last_plate_of_cube(graph)
+            others = [p for p in plates if came_from is None or p.name != came_from]
+            if came_from is not None and others:
+                plate = others[0]
+            else:
+                plate = plates[graph.seed % len(plates)]
             return ("put the " + cube.name + " on the " + plate.name, [cube.id, plate.id])
         return ("pick up the " + cube.name, [cube.id])
     k = len(completed(graph))

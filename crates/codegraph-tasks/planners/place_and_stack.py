@@ -10,11 +10,25 @@ def placed(graph, obj_id, rel, dst_id):
 
 
 def nearest_cup(graph, cube, cups):
-    """The cup the cube starts near (a near edge); else the first cup."""
+    """The cup the cube is in already (bound from the present alone, mid-task), else the cup
+    it starts near (a near edge), else the first cup."""
+    for cup in cups:
+        if graph.has(cube.id, "in", cup.id):
+            return cup
     for cup in cups:
         if graph.has(cube.id, "near", cup.id):
             return cup
     return cups[0]
+
+
+def cup_the_cube_went_into(graph):
+    """The name of the cup the cube was last in, or held over, in the frame history."""
+    for past in reversed(graph.history):
+        for c in past.find("cube"):
+            p = past.parent(c.id)
+            if p is not None and p.cls == "cup":
+                return p.name
+    return None
 
 
 def bind_plan(graph):
@@ -49,8 +63,15 @@ def policy(graph):
         cups = graph.find("cup")
         if len(cups) < 2:
             raise ValueError("place-and-stack needs a cube and two cups")
-        # Either cup is as likely to hold the cube: the episode's seed picks the base.
-        base, top = (cups[0], cups[1]) if graph.seed % 2 == 0 else (cups[1], cups[0])
+        # A frame history (graph.history) may show the cube going into a cup; else either cup
+        # is as likely to hold it, and the episode's seed picks the base.
+        into = cup_the_cube_went_into(graph)
+        first = [c for c in cups if c.name == into]
+        if first:
+            base = first[0]
+            top = [c for c in cups if c.id != base.id][0]
+        else:
+            base, top = (cups[0], cups[1]) if graph.seed % 2 == 0 else (cups[1], cups[0])
         step = [top.id, "on", base.id, "stack"]
         if placed(graph, top.id, "on", base.id):
             return ("done", [])

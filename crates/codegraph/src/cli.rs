@@ -253,7 +253,7 @@ pub(crate) struct DemoArgs {
     pub(crate) clutter: usize,
     /// Clutter levels of Table 3 (codegraph vs no-mask, the same seeds at every level; the
     /// main run's level is reused); empty skips it.
-    #[arg(long, value_delimiter = ',', default_value = "0,8")]
+    #[arg(long, value_delimiter = ',', default_value = "0")]
     pub(crate) clutter_levels: Vec<usize>,
     /// Table 3's level for one kind of distractor at a time (colour, class; both at most 2);
     /// 0 skips it.
@@ -289,7 +289,7 @@ pub(crate) struct EvalArgs {
     /// Tasks, task groups (swap-cups = both variants) or all; comma-separated lists work too.
     #[arg(long, value_enum, value_delimiter = ',', default_value = "all")]
     pub(crate) task: Vec<TaskSelection>,
-    /// codegraph | markovian | no-mask | all (comma-separated lists work too)
+    /// codegraph | markovian | history | no-mask | all (comma-separated lists work too)
     #[arg(long, default_value = "all")]
     pub(crate) method: String,
     /// Episodes per task and method (swap-cups alternates its two variants).

@@ -40,11 +40,11 @@ fn demo_writes_the_report_and_pictures() {
     );
     let json: serde_json::Value =
         serde_json::from_str(&std::fs::read_to_string(dir.join("report.json")).unwrap()).unwrap();
-    assert_eq!(json["rows"].as_array().map(Vec::len), Some(9));
-    // Table 3: codegraph and no-mask for each task at clutter 0, 4 (the main run) and 8, and
-    // with one kind of distractor at a time (8 of a colour or a class, the 2 identical ones).
+    assert_eq!(json["rows"].as_array().map(Vec::len), Some(12));
+    // Table 3: codegraph and no-mask for each task at clutter 0 and 4 (the main run), and with
+    // one kind of distractor at a time (8 of a colour or a class, the 2 identical ones).
     assert!(
-        stdout.contains("| task | method | episodes | clutter 0 | clutter 4 | clutter 8 | 8 colour only | 8 class only | 2 both only |"),
+        stdout.contains("| task | method | episodes | clutter 0 | clutter 4 | 8 colour only | 8 class only | 2 both only |"),
         "{stdout}"
     );
     assert!(
@@ -52,7 +52,7 @@ fn demo_writes_the_report_and_pictures() {
         "{report}"
     );
     let cells = json["settings"]["table3"].as_array().unwrap();
-    assert_eq!(cells.len(), 3 * 2 * 6);
+    assert_eq!(cells.len(), 3 * 2 * 5);
     assert!(cells.iter().all(|c| c["episodes"] == 1));
     // The headline world is the realistic one, and the conditions say so.
     assert!(
@@ -65,7 +65,7 @@ fn demo_writes_the_report_and_pictures() {
         .unwrap_or(0.0);
     assert!((grasp_failure - 0.05).abs() < 1e-6, "{grasp_failure}");
     let logs = std::fs::read_dir(dir.join("logs")).unwrap().count();
-    assert_eq!(logs, 9);
+    assert_eq!(logs, 12);
     // A logged episode replays step for step.
     let log = dir.join("logs/place-and-stack_codegraph_seed0.jsonl");
     let (stdout, stderr, code) = codegraph(&["replay", &log.to_string_lossy()]);
