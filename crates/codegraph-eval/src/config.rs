@@ -22,6 +22,9 @@ pub enum Method {
     /// graph is rebuilt every step and task memory dropped, but the planner also sees the last
     /// [`HISTORY_GRAPHS`] rebuilt graphs, one per step (1 s apart), as `graph.history`.
     History,
+    /// No planner code: a VLM asked every step over the marked views (the paper's Table 2
+    /// comparison; needs [`EpisodeConfig::vlm`], see [`crate::VlmLoopPlanner`]).
+    VlmLoop,
 }
 
 /// Earlier graphs the `history` baseline's planner sees.
@@ -43,17 +46,19 @@ impl Method {
             Method::Markovian => "markovian",
             Method::NoMask => "no-mask",
             Method::History => "history",
+            Method::VlmLoop => "vlm-loop",
         }
     }
 
-    /// Parses a CLI name.
+    /// Parses a CLI name (`vlm-loop` too, which `ALL` leaves out: it needs an endpoint).
     pub fn parse(name: &str) -> Result<Method> {
         Method::ALL
             .into_iter()
+            .chain([Method::VlmLoop])
             .find(|m| m.name() == name)
             .ok_or_else(|| {
                 EvalError::Invalid(format!(
-                    "unknown method `{name}` (codegraph, markovian, history, no-mask)"
+                    "unknown method `{name}` (codegraph, markovian, history, no-mask, vlm-loop)"
                 ))
             })
     }
@@ -115,6 +120,9 @@ pub struct EpisodeConfig {
     /// the calibrated cameras, or cameras and depth. Old logs without it read as nothing.
     #[serde(default)]
     pub geometry: GeometryInput,
+    /// The `vlm-loop` method's VLM (absent otherwise).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub vlm: Option<crate::VlmLoopSpec>,
 }
 
 /// What perception hands the relation rules besides masks (see `codegraph_core::ViewGeometry`).
@@ -166,6 +174,7 @@ impl EpisodeConfig {
             executor: ExecutorSpec::Scripted,
             init_frames: DEFAULT_INIT_FRAMES,
             geometry: GeometryInput::None,
+            vlm: None,
         }
     }
 }

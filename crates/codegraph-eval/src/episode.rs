@@ -229,6 +229,15 @@ pub fn run_loop(
         (p.file.to_owned(), p.source.to_owned())
     };
     let mut planner = PlannerBackend::start(worker, &source, &file, EVAL_PLANNER_LIMITS)?;
+    let mut vlm = match (config.method, &config.vlm) {
+        (Method::VlmLoop, Some(spec)) => Some(crate::VlmLoopPlanner::http(spec)?),
+        (Method::VlmLoop, None) => {
+            return Err(crate::EvalError::Invalid(
+                "the vlm-loop method needs a VLM: pass --base-url URL (an OpenAI-compatible endpoint) and --model".into(),
+            ))
+        }
+        _ => None,
+    };
     let (mut tracker, [perception_us, render_us, mut graph_us]) =
         lp.initial_tracker(config.init_frames)?;
     let mut perception_us = perception_us;
@@ -251,13 +260,25 @@ pub fn run_loop(
             }
             history.push_back(PastGraph::of(&view));
         }
-        let plan = match planner.step(&view) {
+        let planned = match vlm.as_mut() {
+            Some(vlm) => {
+                let frames = lp
+                    .views
+                    .iter()
+                    .zip(&lp.frames)
+                    .map(|(v, f)| Ok((v.clone(), f.image()?)))
+                    .collect::<Result<Vec<_>>>()?;
+                vlm.step(tracker.graph(), &frames, lp.gripper_closed)
+                    .map_err(|e| ("vlm_error", e.to_string()))
+            }
+            None => planner
+                .step(&view)
+                .map_err(|e| ("planner_error", e.to_string())),
+        };
+        let plan = match planned {
             Ok(p) => p,
-            Err(e) => {
-                failure = Some(format!(
-                    "planner_error: {}",
-                    e.to_string().lines().next().unwrap_or_default()
-                ));
+            Err((kind, e)) => {
+                failure = Some(format!("{kind}: {}", e.lines().next().unwrap_or_default()));
                 break;
             }
         };

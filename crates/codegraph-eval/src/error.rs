@@ -33,6 +33,9 @@ pub enum EvalError {
     /// A bad option.
     #[error("invalid option: {0}")]
     Invalid(String),
+    /// The `vlm-loop` baseline's VLM failed or answered nonsense.
+    #[error("vlm: {0}")]
+    Vlm(String),
     /// Reading or writing logs and reports.
     #[error("{path}: {source}")]
     Io {

@@ -66,6 +66,41 @@ pub struct Row {
     pub failures: BTreeMap<String, usize>,
 }
 
+/// Table 2 of the paper: planning latency per step and method, all tasks pooled: what one
+/// planning call costs (the sandboxed `policy(graph)`, or the `vlm-loop` baseline's VLM call).
+pub fn latency_markdown(results: &[EpisodeResult]) -> String {
+    let mut methods: Vec<Method> = results.iter().map(|r| r.config.method).collect();
+    methods.sort_unstable();
+    methods.dedup();
+    let mut out = String::from(
+        "| method | planning calls | median ms | p95 ms | what is timed |\n|---|---|---|---|---|\n",
+    );
+    for m in methods {
+        let calls: Vec<f64> = results
+            .iter()
+            .filter(|r| r.config.method == m)
+            .flat_map(|r| {
+                r.records
+                    .iter()
+                    .map(|s| s.timings.planner_us as f64 / 1000.0)
+            })
+            .collect();
+        let n = calls.len();
+        let p = percentiles(calls);
+        let what = match m {
+            Method::VlmLoop => "the VLM call (marked views in, subtask out)",
+            _ => "policy(graph) in the sandbox",
+        };
+        out.push_str(&format!(
+            "| {} | {n} | {:.3} | {:.3} | {what} |\n",
+            m.name(),
+            p.median,
+            p.p95
+        ));
+    }
+    out
+}
+
 fn percentiles(mut v: Vec<f64>) -> Percentiles {
     if v.is_empty() {
         return Percentiles::default();

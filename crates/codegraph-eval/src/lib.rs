@@ -21,6 +21,7 @@ mod replay;
 mod report;
 mod run;
 mod served;
+mod vlm_loop;
 
 pub use clutter::{clutter_cells, clutter_markdown, clutter_sweep, ClutterCell, CLUTTER_METHODS};
 pub use config::{
@@ -29,7 +30,8 @@ pub use config::{
 pub use episode::{initial_graph, run_loop, EVAL_PLANNER_LIMITS};
 pub use error::{EvalError, Result, SpaceError};
 pub use eval::{
-    aggregate, configs, log_name, markdown, run_many, table, wilson_ci95, Percentiles, Row, StageMs,
+    aggregate, configs, latency_markdown, log_name, markdown, run_many, table, wilson_ci95,
+    Percentiles, Row, StageMs,
 };
 pub use executor::{Executor, ExecutorInput, Scripted};
 pub use openpi::{
@@ -49,3 +51,4 @@ pub use replay::{replay, ReplayReport};
 pub use report::{contact_sheet_svg, success_chart_svg};
 pub use run::{run_episode, run_episode_with};
 pub use served::run_served_episode;
+pub use vlm_loop::{vlm_loop_schema, VlmLoopPlanner, VlmLoopSpec, VLM_LOOP_SCHEMA_NAME};

@@ -108,7 +108,7 @@ pub struct EndRecord {
 #[serde(untagged)]
 pub enum EpisodeLogLine {
     /// The first line.
-    Header(LogHeader),
+    Header(Box<LogHeader>),
     /// The last line: `{"end": ...}`.
     End {
         /// The outcome.
@@ -145,10 +145,10 @@ fn log_io(e: std::io::Error) -> EvalError {
 /// The log's header line.
 pub(crate) fn write_header(log: &mut Option<&mut dyn Write>, config: &EpisodeConfig) -> Result<()> {
     if let Some(w) = log.as_deref_mut() {
-        let header = EpisodeLogLine::Header(LogHeader {
+        let header = EpisodeLogLine::Header(Box::new(LogHeader {
             codegraph_episode: 1,
             config: config.clone(),
-        });
+        }));
         let line = serde_json::to_string(&header).map_err(|e| log_io(std::io::Error::other(e)))?;
         writeln!(w, "{line}").map_err(log_io)?;
     }

@@ -289,9 +289,17 @@ pub(crate) struct EvalArgs {
     /// Tasks, task groups (swap-cups = both variants) or all; comma-separated lists work too.
     #[arg(long, value_enum, value_delimiter = ',', default_value = "all")]
     pub(crate) task: Vec<TaskSelection>,
-    /// codegraph | markovian | history | no-mask | all (comma-separated lists work too)
+    /// codegraph | markovian | history | no-mask | vlm-loop | all (comma-separated lists work
+    /// too; all includes vlm-loop when --base-url is given)
     #[arg(long, default_value = "all")]
     pub(crate) method: String,
+    /// The vlm-loop baseline's OpenAI-compatible endpoint, e.g. http://localhost:8000/v1 (its
+    /// API key from OPENAI_API_KEY).
+    #[arg(long)]
+    pub(crate) base_url: Option<String>,
+    /// The vlm-loop baseline's model.
+    #[arg(long, default_value = "gpt-5")]
+    pub(crate) model: String,
     /// Episodes per task and method (swap-cups alternates its two variants).
     #[arg(long, default_value_t = 20, value_parser = at_least_one)]
     pub(crate) episodes: usize,

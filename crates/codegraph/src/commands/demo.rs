@@ -63,6 +63,7 @@ pub(crate) fn run(args: &DemoArgs) -> anyhow::Result<()> {
     }
     let table3 = clutter_markdown(&cells);
     let conditions = base.conditions(args.episodes, 0);
+    let table2 = codegraph_eval::latency_markdown(&results);
     let mut pictures =
         String::from("\n## Pictures\n\n![success by method](success_by_method.svg)\n\n");
     std::fs::write(out.join("success_by_method.svg"), success_chart_svg(&rows))?;
@@ -99,7 +100,7 @@ pub(crate) fn run(args: &DemoArgs) -> anyhow::Result<()> {
         );
     }
     let notes = format!(
-        "\n{conditions}\n\n## Table 3: success by clutter level\n\nThe clutter-free cue (codegraph) against raw images (no-mask), same seeds and layouts at every level; the last columns bring one kind of distractor at a time: *colour* (a task object's colour, another class: a red bowl, a disc in a plate's colour), *class* (its class, another colour), *both* (a second red cube off the plates, a second black and a second blue cup on the table, at most two per scene: only relations tell them apart; place-and-stack gets colour distractors instead, since a second loose red cube would make its instruction ambiguous).\n\n{table3}\nMethods: **codegraph** (persistent semantic graph, task memory, clutter-free masked images, subtask language); **markovian** (the same perception, planner code and executor, but the graph is rebuilt from the latest observation and task memory is dropped every step); **history** (markovian, but the planner also sees the last 4 rebuilt graphs, 1 s apart: the paper's multi-frame baseline); **no-mask** (codegraph, but the executor sees the raw images). Episode logs are in `logs/` (`codegraph replay LOG` reproduces one).\n{pictures}"
+        "\n{conditions}\n\n## Table 2: planning latency per step\n\n{table2}\n## Table 3: success by clutter level\n\nThe clutter-free cue (codegraph) against raw images (no-mask), same seeds and layouts at every level; the last columns bring one kind of distractor at a time: *colour* (a task object's colour, another class: a red bowl, a disc in a plate's colour), *class* (its class, another colour), *both* (a second red cube off the plates, a second black and a second blue cup on the table, at most two per scene: only relations tell them apart; place-and-stack gets colour distractors instead, since a second loose red cube would make its instruction ambiguous).\n\n{table3}\nMethods: **codegraph** (persistent semantic graph, task memory, clutter-free masked images, subtask language); **markovian** (the same perception, planner code and executor, but the graph is rebuilt from the latest observation and task memory is dropped every step); **history** (markovian, but the planner also sees the last 4 rebuilt graphs, 1 s apart: the paper's multi-frame baseline); **no-mask** (codegraph, but the executor sees the raw images). Episode logs are in `logs/` (`codegraph replay LOG` reproduces one).\n{pictures}"
     );
     let settings = serde_json::json!({"episodes": args.episodes, "clutter": args.clutter, "ideal": args.world.ideal, "sim": base.sim, "noise": base.noise, "conditions": conditions, "table3": cells});
     write_report(
@@ -110,6 +111,7 @@ pub(crate) fn run(args: &DemoArgs) -> anyhow::Result<()> {
         &settings,
     )?;
     print!("{}", codegraph_eval::markdown(&rows));
+    print!("\nTable 2, planning latency per step:\n\n{table2}");
     if !cells.is_empty() {
         print!("\nTable 3, success by clutter level and distractor kind (codegraph vs no-mask):\n\n{table3}");
     }

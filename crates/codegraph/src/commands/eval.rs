@@ -10,9 +10,13 @@ use codegraph_sim::TaskKind;
 use indicatif::{ProgressBar, ProgressStyle};
 use std::path::Path;
 
-pub(crate) fn methods(name: &str) -> anyhow::Result<Vec<Method>> {
+pub(crate) fn methods(name: &str, with_vlm: bool) -> anyhow::Result<Vec<Method>> {
     if name == "all" {
-        return Ok(Method::ALL.to_vec());
+        let mut all = Method::ALL.to_vec();
+        if with_vlm {
+            all.push(Method::VlmLoop);
+        }
+        return Ok(all);
     }
     name.split(',')
         .map(|m| Method::parse(m.trim()).map_err(Into::into))
@@ -67,8 +71,17 @@ pub(crate) fn write_report(
 }
 
 pub(crate) fn run(args: &EvalArgs) -> anyhow::Result<()> {
-    let methods = methods(&args.method)?;
+    let methods = methods(&args.method, args.base_url.is_some())?;
     let mut base = world_base(&args.world, args.clutter)?;
+    if methods.contains(&Method::VlmLoop) {
+        let Some(base_url) = &args.base_url else {
+            bail!("--method vlm-loop asks a VLM every step: pass --base-url URL (an OpenAI-compatible endpoint, e.g. http://localhost:8000/v1) and --model NAME");
+        };
+        base.vlm = Some(codegraph_eval::VlmLoopSpec {
+            base_url: base_url.clone(),
+            model: args.model.clone(),
+        });
+    }
     base.max_steps = args.max_steps;
     base.init_frames = args.init_frames;
     base.geometry = args.geometry;
@@ -86,6 +99,7 @@ pub(crate) fn run(args: &EvalArgs) -> anyhow::Result<()> {
     let results = run_with_progress(&configs, args.threads, log_dir.as_deref())?;
     let rows = table(&results);
     let conditions = base.conditions(args.episodes, args.seed);
+    let table2 = codegraph_eval::latency_markdown(&results);
     let settings = serde_json::json!({"episodes": args.episodes, "seed": args.seed, "clutter": args.clutter, "ideal": args.world.ideal, "distractors": base.sim.distractors, "sim": base.sim, "noise": base.noise, "max_steps": args.max_steps, "init_frames": args.init_frames, "geometry": args.geometry, "hide_robot": args.hide_robot, "executor": base.executor, "conditions": conditions});
     if let Some(out) = &args.out {
         write_report(
@@ -105,6 +119,7 @@ pub(crate) fn run(args: &EvalArgs) -> anyhow::Result<()> {
         );
     } else {
         print!("{}", markdown(&rows));
+        print!("\nTable 2, planning latency per step:\n\n{table2}");
         println!("\n{conditions}");
     }
     Ok(())
