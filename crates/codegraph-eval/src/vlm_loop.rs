@@ -7,7 +7,7 @@
 
 use crate::error::{EvalError, Result};
 use codegraph_core::{ImageRef, ObjectId, SemanticGraph, Subtask, ViewId};
-use codegraph_llm::{Chat, JsonSchemaFormat, Message, Part};
+use codegraph_llm::{complete_checked, Chat, CheckedError, JsonSchemaFormat, Message, Part};
 use codegraph_perception::{draw_marks, Mark};
 use codegraph_planner::PlanStep;
 use serde::{Deserialize, Serialize};
@@ -196,30 +196,18 @@ impl VlmLoopPlanner {
             schema: vlm_loop_schema(),
             strict: true,
         };
-        let vlm = |e: codegraph_llm::LlmError| EvalError::Vlm(e.reason().to_owned());
-        let reply = self
-            .chat
-            .complete_with(&transcript, Some(&format))
-            .map_err(vlm)?;
-        let (subtask, relevant, done) = match parse_answer(&reply, &marks) {
-            Ok(a) => a,
-            Err(problem) => {
-                transcript.push(Message::new("assistant", reply));
-                transcript.push(Message::new(
-                    "user",
-                    format!("That answer is invalid: {problem}. Answer again with only the JSON object."),
-                ));
-                let reply = self
-                    .chat
-                    .complete_with(&transcript, Some(&format))
-                    .map_err(vlm)?;
-                parse_answer(&reply, &marks).map_err(|p| {
-                    EvalError::Vlm(format!(
-                        "the answer is still invalid after one repair round: {p}"
-                    ))
-                })?
-            }
-        };
+        let (subtask, relevant, done) = complete_checked(
+            self.chat.as_ref(),
+            &mut transcript,
+            Some(&format),
+            |reply| parse_answer(reply, &marks),
+        )
+        .map_err(|e| match e {
+            CheckedError::Chat(e) => EvalError::Vlm(e.reason().to_owned()),
+            CheckedError::Invalid(p) => EvalError::Vlm(format!(
+                "the answer is still invalid after one repair round: {p}"
+            )),
+        })?;
         self.said.push(subtask.clone());
         Ok(PlanStep {
             subtask,

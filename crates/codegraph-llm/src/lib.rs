@@ -165,6 +165,45 @@ pub trait Chat {
     fn model(&self) -> &str;
 }
 
+/// Why [`complete_checked`] got no usable answer.
+#[derive(Debug)]
+pub enum CheckedError {
+    /// The endpoint failed (after its retries).
+    Chat(LlmError),
+    /// The second answer was still invalid: what was wrong with it.
+    Invalid(String),
+}
+
+/// Asks `chat` and checks the answer with `parse`; an invalid answer is shown back with what is
+/// wrong with it, once (one repair round), and the second answer must pass. `transcript` ends
+/// with whatever was exchanged.
+pub fn complete_checked<T>(
+    chat: &dyn Chat,
+    transcript: &mut Vec<Message>,
+    format: Option<&JsonSchemaFormat>,
+    parse: impl Fn(&str) -> std::result::Result<T, String>,
+) -> std::result::Result<T, CheckedError> {
+    let reply = chat
+        .complete_with(transcript, format)
+        .map_err(CheckedError::Chat)?;
+    match parse(&reply) {
+        Ok(found) => Ok(found),
+        Err(problem) => {
+            transcript.push(Message::new("assistant", reply));
+            transcript.push(Message::new(
+                "user",
+                format!(
+                    "That answer is invalid: {problem}. Answer again with only the JSON object."
+                ),
+            ));
+            let reply = chat
+                .complete_with(transcript, format)
+                .map_err(CheckedError::Chat)?;
+            parse(&reply).map_err(CheckedError::Invalid)
+        }
+    }
+}
+
 /// Where and how to reach the model.
 #[derive(Clone, Debug, PartialEq, Eq)]
 pub struct Endpoint {

@@ -245,31 +245,16 @@ impl<'c> VlmRelevance<'c> {
             schema: relevance_schema(),
             strict: false,
         };
-        let vlm = |e: codegraph_llm::LlmError| PerceptionError::Vlm(e.reason().to_owned());
-        let reply = self
-            .chat
-            .complete_with(&transcript, Some(&format))
-            .map_err(vlm)?;
-        let found = match parse_relevance(&reply, &known) {
-            Ok(found) => found,
-            Err(problem) => {
-                tracing::info!("VLM answer rejected ({problem}); one repair round");
-                transcript.push(Message::new("assistant", reply));
-                transcript.push(Message::new(
-                    "user",
-                    format!("That answer is invalid: {problem}. Answer again with only the JSON object."),
-                ));
-                let reply = self
-                    .chat
-                    .complete_with(&transcript, Some(&format))
-                    .map_err(vlm)?;
-                parse_relevance(&reply, &known).map_err(|p| {
-                    PerceptionError::Vlm(format!(
-                        "the VLM's answer is still invalid after one repair round: {p}"
-                    ))
-                })?
-            }
-        };
+        let found =
+            codegraph_llm::complete_checked(self.chat, &mut transcript, Some(&format), |reply| {
+                parse_relevance(reply, &known)
+            })
+            .map_err(|e| match e {
+                codegraph_llm::CheckedError::Chat(e) => PerceptionError::Vlm(e.reason().to_owned()),
+                codegraph_llm::CheckedError::Invalid(p) => PerceptionError::Vlm(format!(
+                    "the VLM's answer is still invalid after one repair round: {p}"
+                )),
+            })?;
         if let Some(path) = &cache {
             let text = serde_json::json!({ "relevant": found }).to_string();
             if let Err(e) = write_atomically(path, text.as_bytes()) {

@@ -1,23 +1,13 @@
 //! The scripted executor on raw (unmasked) renders must not be fooled by the scene itself:
 //! the void, the robot and a bigger object of the same colour are no target.
 
+mod common;
+use common::object;
+
 use codegraph_sim::{
-    Colour, ExecutorView, ObjectRef, ScriptedExecutor, Shape, Sim, SimConfig, SimObject, Support,
-    TaskKind,
+    Colour, ExecutorView, ObjectRef, ScriptedExecutor, Shape, Sim, SimConfig, SimObject, TaskKind,
 };
 use glam::Vec3;
-
-fn object(colour: Colour, shape: Shape, x: f32, y: f32) -> SimObject {
-    SimObject {
-        name: format!("{} {}", colour.word(), shape.class()),
-        colour,
-        shape,
-        position: Vec3::new(x, y, 0.0),
-        yaw: 0.0,
-        support: Support::Table,
-        task_object: true,
-    }
-}
 
 fn locate(objects: Vec<SimObject>, colour: Colour, class: &str) -> Option<Vec3> {
     let sim = Sim::with_objects(TaskKind::PickPlaceTwice, objects, 0, SimConfig::default())

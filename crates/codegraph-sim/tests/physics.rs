@@ -1,22 +1,11 @@
 //! The realistic world's physics (issue 16): a grasp needs the TCP within the grasp tolerance,
 //! and a release is corrected by at most the release tolerance; the ideal world snaps.
 
-use codegraph_sim::{
-    Action, Colour, GripperCommand, Shape, Sim, SimConfig, SimObject, Support, TaskKind,
-};
-use glam::Vec3;
+mod common;
+use common::object;
 
-fn object(colour: Colour, shape: Shape, x: f32, y: f32) -> SimObject {
-    SimObject {
-        name: format!("{} {}", colour.word(), shape.class()),
-        colour,
-        shape,
-        position: Vec3::new(x, y, 0.0),
-        yaw: 0.0,
-        support: Support::Table,
-        task_object: true,
-    }
-}
+use codegraph_sim::{Action, Colour, GripperCommand, Shape, Sim, SimConfig, Support, TaskKind};
+use glam::Vec3;
 
 /// Drives the TCP to `to` with the gripper as given (at most 60 ticks).
 fn go(sim: &mut Sim, to: Vec3, gripper: GripperCommand) {

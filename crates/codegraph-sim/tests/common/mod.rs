@@ -7,6 +7,24 @@ use codegraph_sim::{
     OBJECT_ID_BASE,
 };
 
+/// A task object on the table at `(x, y)`, named `colour class`.
+pub(crate) fn object(
+    colour: codegraph_sim::Colour,
+    shape: Shape,
+    x: f32,
+    y: f32,
+) -> codegraph_sim::SimObject {
+    codegraph_sim::SimObject {
+        name: format!("{} {}", colour.word(), shape.class()),
+        colour,
+        shape,
+        position: glam::Vec3::new(x, y, 0.0),
+        yaw: 0.0,
+        support: Support::Table,
+        task_object: true,
+    }
+}
+
 /// The frame's RGB with everything but `keep` (instance ids) blacked out.
 pub(crate) fn masked(frame: &Frame, keep: &[u32]) -> Vec<u8> {
     let mut rgb = frame.rgb.clone();
