@@ -74,7 +74,8 @@ impl Default for RelationBenchConfig {
 /// Noise of the "noisy" condition, per object and view: the mask is eroded or dilated by up to
 /// [`NOISE_MORPH_PX`] pixels (dilation takes in background pixels, like a real segmenter's
 /// halo, and with them background depth) and shifted by up to one pixel; depth gets
-/// [`noisy_depth_m`] (the simulator's depth-camera noise, as in `eval --noisy --geometry depth`).
+/// [`noisy_depth_m`] (the simulator's depth-camera noise, as in the realistic world's
+/// `eval --geometry depth`).
 pub const NOISE_MORPH_PX: u32 = 1;
 
 /// True, false and missed edges of one relation.
