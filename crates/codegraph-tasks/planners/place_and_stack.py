@@ -47,6 +47,24 @@ def bind_plan(graph):
     return plan
 
 
+def follow_the_hand(graph, plan):
+    """Identical objects can trade ids in the tracker (a lifted cube seen as a new one): when
+    the hand holds an object that looks like one the plan moves, and that one is nowhere to be
+    seen, the held one is it (the plan, kept in task_memory, is rewritten to its id)."""
+    h = graph.holding
+    if h is None:
+        return plan
+    for step in plan:
+        o = graph.get(step[0])
+        if o is not None and o.id != h.id and not o.visible and o.cls == h.cls and o.attrs == h.attrs:
+            old = o.id
+            for s in plan:
+                if s[0] == old:
+                    s[0] = h.id
+            break
+    return plan
+
+
 def phrase(graph, step):
     obj, rel, dst, verb = step
     a, b = graph.get(obj).name, graph.get(dst).name
@@ -78,6 +96,7 @@ def policy(graph):
         if is_held(graph, top.id):
             return (phrase(graph, step), [top.id, base.id])
         return ("pick up the " + top.name, [top.id])
+    plan = follow_the_hand(graph, plan)
     k = len([e for e in graph.task_memory if isinstance(e, dict) and "done" in e])
     while k < len(plan) and placed(graph, plan[k][0], plan[k][1], plan[k][2]):
         graph.task_memory.append({"done": k, "subtask": phrase(graph, plan[k])})
