@@ -139,6 +139,17 @@ pub enum GeometryInput {
     Depth,
 }
 
+impl GeometryInput {
+    /// The CLI and serde name.
+    pub fn name(self) -> &'static str {
+        match self {
+            GeometryInput::None => "none",
+            GeometryInput::Cameras => "cameras",
+            GeometryInput::Depth => "depth",
+        }
+    }
+}
+
 fn one_frame() -> usize {
     1
 }
@@ -209,11 +220,27 @@ impl EpisodeConfig {
             100.0 * sim.grasp_failure,
             1000.0 * sim.placement_noise_m,
             100.0 * sim.grasp_tolerance_m,
-            serde_json::to_value(self.geometry)
-                .ok()
-                .and_then(|v| v.as_str().map(str::to_owned))
-                .unwrap_or_default(),
+            self.geometry.name(),
             crate::EVAL_PLANNER_LIMITS.cpu_ms.unwrap_or(0),
         )
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn geometry_names_are_the_serde_names() {
+        for g in [
+            GeometryInput::None,
+            GeometryInput::Cameras,
+            GeometryInput::Depth,
+        ] {
+            assert_eq!(
+                serde_json::to_value(g).ok(),
+                Some(serde_json::Value::String(g.name().into()))
+            );
+        }
     }
 }

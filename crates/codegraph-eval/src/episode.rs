@@ -228,15 +228,20 @@ pub fn run_loop(
         let p = config.task.reference_planner();
         (p.file.to_owned(), p.source.to_owned())
     };
-    let mut planner = PlannerBackend::start(worker, &source, &file, EVAL_PLANNER_LIMITS)?;
-    let mut vlm = match (config.method, &config.vlm) {
-        (Method::VlmLoop, Some(spec)) => Some(crate::VlmLoopPlanner::http(spec)?),
+    // The planner code, or (vlm-loop) the VLM in its place: only one of them is started.
+    let mut planner = match (config.method, &config.vlm) {
+        (Method::VlmLoop, Some(spec)) => StepPlanner::Vlm(crate::VlmLoopPlanner::http(spec)?),
         (Method::VlmLoop, None) => {
             return Err(crate::EvalError::Invalid(
                 "the vlm-loop method needs a VLM: pass --base-url URL (an OpenAI-compatible endpoint) and --model".into(),
             ))
         }
-        _ => None,
+        _ => StepPlanner::Code(PlannerBackend::start(
+            worker,
+            &source,
+            &file,
+            EVAL_PLANNER_LIMITS,
+        )?),
     };
     let (mut tracker, [perception_us, render_us, mut graph_us]) =
         lp.initial_tracker(config.init_frames)?;
@@ -260,8 +265,8 @@ pub fn run_loop(
             }
             history.push_back(PastGraph::of(&view));
         }
-        let planned = match vlm.as_mut() {
-            Some(vlm) => {
+        let planned = match &mut planner {
+            StepPlanner::Vlm(vlm) => {
                 let frames = lp
                     .views
                     .iter()
@@ -271,7 +276,7 @@ pub fn run_loop(
                 vlm.step(tracker.graph(), &frames, lp.gripper_closed)
                     .map_err(|e| ("vlm_error", e.to_string()))
             }
-            None => planner
+            StepPlanner::Code(planner) => planner
                 .step(&view)
                 .map_err(|e| ("planner_error", e.to_string())),
         };
@@ -401,6 +406,13 @@ pub fn run_loop(
 pub fn initial_graph(task: TaskKind, seed: u64, sim: SimConfig) -> Result<SemanticGraph> {
     let mut lp = Loop::new(task, seed, sim, None, GeometryInput::None)?;
     Ok(lp.initial_tracker(1)?.0.graph().clone())
+}
+
+/// What decides each step's subtask: the planner code (every method but one), or the
+/// `vlm-loop` baseline's VLM.
+enum StepPlanner {
+    Code(PlannerBackend),
+    Vlm(crate::VlmLoopPlanner),
 }
 
 /// The noise steps of the extra frames `G_0` is confirmed over (far from any episode step).

@@ -7,8 +7,8 @@
 
 use crate::error::{EvalError, Result};
 use codegraph_core::{ImageRef, ObjectId, SemanticGraph, Subtask, ViewId};
-use codegraph_llm::{complete_checked, Chat, CheckedError, JsonSchemaFormat, Message, Part};
-use codegraph_perception::{draw_marks, Mark};
+use codegraph_llm::{complete_checked, Chat, JsonSchemaFormat, Message, Part};
+use codegraph_perception::MarkedView;
 use codegraph_planner::PlanStep;
 use serde::{Deserialize, Serialize};
 use std::collections::BTreeMap;
@@ -165,27 +165,20 @@ impl VlmLoopPlanner {
             }
         ))];
         for (view, image) in frames {
-            let drawn: Vec<Mark<'_>> = graph
+            let marks: Vec<(u32, &codegraph_core::Mask, &str)> = graph
                 .nodes()
                 .iter()
                 .enumerate()
                 .filter(|(_, n)| n.visible)
                 .filter_map(|(k, n)| {
-                    n.views.get(view).map(|g| Mark {
-                        id: k as u32 + 1,
-                        mask: g.mask(),
-                    })
+                    n.views
+                        .get(view)
+                        .map(|g| (k as u32 + 1, g.mask(), n.name.as_str()))
                 })
                 .collect();
-            let rgb = draw_marks(*image, &drawn)?;
-            let png = codegraph_core::encode_png(
-                image.width(),
-                image.height(),
-                codegraph_core::PngColour::Rgb,
-                &rgb,
-            )?;
+            let marked = MarkedView::of_marks(view.clone(), &marks, *image)?;
             parts.push(Part::text(format!("View `{}`:", view.as_str())));
-            parts.push(Part::png(&png));
+            parts.push(Part::png(&marked.png));
         }
         let mut transcript = vec![
             Message::new("system", SYSTEM),
@@ -202,12 +195,7 @@ impl VlmLoopPlanner {
             Some(&format),
             |reply| parse_answer(reply, &marks),
         )
-        .map_err(|e| match e {
-            CheckedError::Chat(e) => EvalError::Vlm(e.reason().to_owned()),
-            CheckedError::Invalid(p) => EvalError::Vlm(format!(
-                "the answer is still invalid after one repair round: {p}"
-            )),
-        })?;
+        .map_err(|e| EvalError::Vlm(e.to_string()))?;
         self.said.push(subtask.clone());
         Ok(PlanStep {
             subtask,

@@ -166,11 +166,13 @@ pub trait Chat {
 }
 
 /// Why [`complete_checked`] got no usable answer.
-#[derive(Debug)]
+#[derive(Debug, thiserror::Error)]
 pub enum CheckedError {
     /// The endpoint failed (after its retries).
+    #[error("{}", .0.reason())]
     Chat(LlmError),
     /// The second answer was still invalid: what was wrong with it.
+    #[error("the answer is still invalid after one repair round: {0}")]
     Invalid(String),
 }
 

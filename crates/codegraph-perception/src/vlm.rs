@@ -36,26 +36,38 @@ impl MarkedView {
         ids: &[u32],
         image: codegraph_core::ImageRef<'_>,
     ) -> Result<Self> {
-        let marks: Vec<crate::som::Mark<'_>> = view
+        let marks: Vec<(u32, &codegraph_core::Mask, &str)> = view
             .detections
             .iter()
             .zip(ids)
-            .map(|(d, &id)| crate::som::Mark { id, mask: &d.mask })
+            .map(|(d, &id)| (id, &d.mask, d.label.as_str()))
             .collect();
-        let rgb = crate::som::draw_marks(image, &marks)?;
+        Self::of_marks(view.view.clone(), &marks, image)
+    }
+
+    /// The Set-of-Mark view of any `(mark id, mask, label)`s over `image` (a graph's nodes,
+    /// say), drawn and encoded as [`MarkedView::draw`] does.
+    pub fn of_marks(
+        view: ViewId,
+        marks: &[(u32, &codegraph_core::Mask, &str)],
+        image: codegraph_core::ImageRef<'_>,
+    ) -> Result<Self> {
+        let drawn: Vec<crate::som::Mark<'_>> = marks
+            .iter()
+            .map(|&(id, mask, _)| crate::som::Mark { id, mask })
+            .collect();
+        let rgb = crate::som::draw_marks(image, &drawn)?;
         Ok(Self {
-            view: view.view.clone(),
+            view,
             png: codegraph_core::encode_png(
                 image.width(),
                 image.height(),
                 codegraph_core::PngColour::Rgb,
                 &rgb,
             )?,
-            marks: view
-                .detections
+            marks: marks
                 .iter()
-                .zip(ids)
-                .map(|(d, &id)| (id, d.label.clone()))
+                .map(|&(id, _, label)| (id, label.to_owned()))
                 .collect(),
         })
     }
@@ -249,12 +261,7 @@ impl<'c> VlmRelevance<'c> {
             codegraph_llm::complete_checked(self.chat, &mut transcript, Some(&format), |reply| {
                 parse_relevance(reply, &known)
             })
-            .map_err(|e| match e {
-                codegraph_llm::CheckedError::Chat(e) => PerceptionError::Vlm(e.reason().to_owned()),
-                codegraph_llm::CheckedError::Invalid(p) => PerceptionError::Vlm(format!(
-                    "the VLM's answer is still invalid after one repair round: {p}"
-                )),
-            })?;
+            .map_err(|e| PerceptionError::Vlm(e.to_string()))?;
         if let Some(path) = &cache {
             let text = serde_json::json!({ "relevant": found }).to_string();
             if let Err(e) = write_atomically(path, text.as_bytes()) {

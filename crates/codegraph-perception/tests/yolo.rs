@@ -24,6 +24,7 @@ fn yolov5() -> Option<YoloSegmenter> {
 }
 
 #[test]
+#[ignore = "needs ONNX Runtime (ORT_DYLIB_PATH) and ../shared (.ci/run installs both and runs it)"]
 fn yolov5_finds_the_cup_in_coffee_png_with_a_plausible_mask() {
     let (Some(mut seg), Some((w, h, rgb))) = (yolov5(), image("coffee.png")) else {
         return;
@@ -184,6 +185,7 @@ fn decode_matches_an_independent_numpy_reference() {
 }
 
 #[test]
+#[ignore = "needs ONNX Runtime (ORT_DYLIB_PATH) and ../shared (.ci/run installs both and runs it)"]
 fn the_motorcycle_stereo_pair_associates_across_views_by_crop_embedding() {
     let Some(mut seg) = yolov5() else { return };
     let (Some(left), Some(right)) = (
@@ -242,6 +244,7 @@ fn the_motorcycle_stereo_pair_associates_across_views_by_crop_embedding() {
 }
 
 #[test]
+#[ignore = "needs ONNX Runtime (ORT_DYLIB_PATH) and ../shared (.ci/run installs both and runs it)"]
 fn a_wrong_model_or_input_size_is_a_one_line_error() {
     if onnx_runtime().is_none() {
         return;
@@ -295,6 +298,7 @@ fn a_wrong_model_or_input_size_is_a_one_line_error() {
 }
 
 #[test]
+#[ignore = "needs ONNX Runtime (ORT_DYLIB_PATH) and ../shared (.ci/run installs both and runs it)"]
 fn the_v8_layout_runs_end_to_end_on_a_photo() {
     if onnx_runtime().is_none() {
         return;

@@ -136,7 +136,7 @@ pub fn noisy_depth_m(depth_m: &[f32], rng: &mut Rng) -> Vec<f32> {
 /// Merges touching detections (masks within 2 px), each touching pair with probability `p`:
 /// the union keeps the larger one's label and colour.
 fn merge_neighbours(
-    found: &mut Vec<(String, Option<&'static str>, Mask, f32)>,
+    found: &mut Vec<(String, Option<&'static str>, Mask)>,
     p: f32,
     rng: &mut Rng,
 ) -> codegraph_perception::Result<()> {
@@ -236,8 +236,8 @@ impl Segmenter for GroundTruthSegmenter {
         let mut rng = Rng::new(self.seed ^ input.step.wrapping_mul(0x9E37_79B9) ^ view_hash);
         let mut robot = Mask::new(width, height)?;
         let mut gripper = Mask::new(width, height)?;
-        // (label, colour word or None = from pixels, mask, score)
-        let mut found: Vec<(String, Option<&'static str>, Mask, f32)> = Vec::new();
+        // (label, colour word or None = from pixels, mask)
+        let mut found: Vec<(String, Option<&'static str>, Mask)> = Vec::new();
         for (id, mask) in &masks {
             if *id >= ROBOT_ID_BASE {
                 robot.union_in_place(mask)?;
@@ -274,13 +274,13 @@ impl Segmenter for GroundTruthSegmenter {
             if mask.area() < MIN_AREA_PX {
                 continue;
             }
-            found.push((class.to_owned(), colour, mask, 1.0));
+            found.push((class.to_owned(), colour, mask));
         }
         if let Some(noise) = self.noise.as_ref().filter(|n| n.merge > 0.0) {
             merge_neighbours(&mut found, noise.merge, &mut rng)?;
         }
         let mut detections = Vec::with_capacity(found.len() + 1);
-        for (class, colour, mask, _) in found {
+        for (class, colour, mask) in found {
             let mut d = instance_detection(&class, colour, None, mask, input.image);
             if let Some(noise) = self.noise.as_ref().filter(|n| n.colour_confusion > 0.0) {
                 if rng.unit() < noise.colour_confusion {

@@ -490,10 +490,10 @@ impl Sim {
                 continue;
             }
             let centre = Vec3::new(s.position.x, s.position.y, 0.0);
-            // Outside the container's rim, along the miss (or any side when dead centre).
-            let outside = |extra: f32| {
+            // Just outside the container's rim, along the miss (or any side when dead centre).
+            let outside = || {
                 let dir = offset.try_normalize().unwrap_or(glam::Vec2::X);
-                let xy = s.position.truncate() + dir * (radius + own_r + extra);
+                let xy = s.position.truncate() + dir * (radius + own_r + 0.005);
                 Vec3::new(xy.x, xy.y, 0.0)
             };
             let (z, support, xy) = match (s.shape, tolerance) {
@@ -513,7 +513,7 @@ impl Sim {
                             )
                         }
                         Some(_) => {
-                            fell_off.get_or_insert(outside(0.005));
+                            fell_off.get_or_insert(outside());
                             continue;
                         }
                     }
@@ -527,7 +527,7 @@ impl Sim {
                     if d <= t.max(0.5 * radius) {
                         (s.top_z(), Support::On(j), p)
                     } else {
-                        fell_off.get_or_insert(outside(0.005));
+                        fell_off.get_or_insert(outside());
                         continue;
                     }
                 }

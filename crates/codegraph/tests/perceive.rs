@@ -58,6 +58,7 @@ fn read_json(path: &Path) -> serde_json::Value {
 }
 
 #[test]
+#[ignore = "needs ONNX Runtime (ORT_DYLIB_PATH) and ../shared (.ci/run installs both and runs it)"]
 fn perceive_on_a_real_photo_writes_g0_som_and_every_detection() {
     let Some(m) = models() else { return };
     let dir = TempDir::new("perceive");
@@ -123,6 +124,7 @@ fn perceive_on_a_real_photo_writes_g0_som_and_every_detection() {
 }
 
 #[test]
+#[ignore = "needs ONNX Runtime (ORT_DYLIB_PATH) and ../shared (.ci/run installs both and runs it)"]
 fn perceive_asks_the_vlm_and_keeps_what_it_picked() {
     let Some(m) = models() else { return };
     // Mark 1 is the best detection (the cup): the VLM picks only it, with a colour.
@@ -268,6 +270,7 @@ fn photo_request(photo: &(u32, u32, Vec<u8>), extra: Vec<(String, Value)>) -> Va
 }
 
 #[test]
+#[ignore = "needs ONNX Runtime (ORT_DYLIB_PATH) and ../shared (.ci/run installs both and runs it)"]
 fn serve_with_seg_model_segments_requests_that_carry_no_segmentation() {
     let Some(m) = models() else { return };
     let dir = TempDir::new("serve-seg");
@@ -299,6 +302,7 @@ fn serve_with_seg_model_segments_requests_that_carry_no_segmentation() {
 }
 
 #[test]
+#[ignore = "needs ONNX Runtime (ORT_DYLIB_PATH) and ../shared (.ci/run installs both and runs it)"]
 fn a_robot_that_sends_only_images_and_the_gripper_state_gets_holding_from_the_wrist_view() {
     let Some(m) = models() else { return };
     let dir = TempDir::new("serve-wrist");
