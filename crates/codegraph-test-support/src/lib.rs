@@ -375,3 +375,34 @@ pub fn onnx_runtime() -> Option<PathBuf> {
         None => skip_or_fail("ONNX Runtime is not installed (ORT_DYLIB_PATH is unset)"),
     }
 }
+
+/// A directory of `../shared/` beside the repository, or a printed skip reason.
+pub fn shared_dir(relative: &str) -> Option<PathBuf> {
+    let path = repo().join("../shared").join(relative);
+    if path.is_dir() {
+        Some(path)
+    } else {
+        skip_or_fail(&format!("{} is absent", path.display()))
+    }
+}
+
+/// `Some(())` when `ffmpeg` (or `$CODEGRAPH_FFMPEG`) has libsvtav1 and libdav1d, as lerobot's
+/// AV1 videos need; else a printed skip reason.
+pub fn ffmpeg_av1() -> Option<()> {
+    let bin = std::env::var_os("CODEGRAPH_FFMPEG").unwrap_or_else(|| "ffmpeg".into());
+    let has = |what: &str, codec: &str| {
+        std::process::Command::new(&bin)
+            .args(["-hide_banner", what])
+            .output()
+            .is_ok_and(|o| {
+                String::from_utf8_lossy(&o.stdout)
+                    .split_whitespace()
+                    .any(|w| w == codec)
+            })
+    };
+    if has("-encoders", "libsvtav1") && has("-decoders", "libdav1d") {
+        Some(())
+    } else {
+        skip_or_fail("ffmpeg with libsvtav1 and libdav1d is not installed (apt install ffmpeg)")
+    }
+}
