@@ -211,8 +211,27 @@ pub fn run_loop(
     config: &EpisodeConfig,
     worker: Option<WorkerCommand>,
     executor: &mut dyn Executor,
+    log: Option<&mut dyn Write>,
+    key_frames: Option<&mut Vec<KeyFrame>>,
+) -> Result<EpisodeResult> {
+    run_loop_observed(config, worker, executor, log, key_frames, None)
+}
+
+/// Sees every control tick of an episode: the simulator before the action, and the action
+/// (what a demonstration recorder stores per frame).
+pub trait TickSink {
+    /// Called before `sim.step(action)`.
+    fn tick(&mut self, sim: &codegraph_sim::Sim, action: &codegraph_sim::Action) -> Result<()>;
+}
+
+/// [`run_loop`] with every control tick shown to `ticks`.
+pub fn run_loop_observed(
+    config: &EpisodeConfig,
+    worker: Option<WorkerCommand>,
+    executor: &mut dyn Executor,
     mut log: Option<&mut dyn Write>,
     mut key_frames: Option<&mut Vec<KeyFrame>>,
+    mut ticks: Option<&mut dyn TickSink>,
 ) -> Result<EpisodeResult> {
     write_header(&mut log, config)?;
     let mut lp = Loop::new(
@@ -370,6 +389,9 @@ pub fn run_loop(
         records.push(record);
         let started = Instant::now();
         for action in &actions {
+            if let Some(sink) = ticks.as_deref_mut() {
+                sink.tick(&lp.sim, action)?;
+            }
             lp.sim.step(action);
         }
         let chunk_us = elapsed_us(started);

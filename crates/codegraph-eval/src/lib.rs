@@ -10,6 +10,7 @@
 
 mod clutter;
 mod config;
+mod dataset;
 mod episode;
 mod error;
 mod eval;
@@ -27,7 +28,11 @@ pub use clutter::{clutter_cells, clutter_markdown, clutter_sweep, ClutterCell, C
 pub use config::{
     EpisodeConfig, ExecutorSpec, GeometryInput, Method, DEFAULT_INIT_FRAMES, HISTORY_GRAPHS,
 };
-pub use episode::{initial_graph, run_loop, EVAL_PLANNER_LIMITS};
+pub use dataset::{
+    ids_key, ids_of_rgb, ids_png, objects_key, record_episode, sim_dataset_info, sim_features,
+    IDS_PREFIX, SHOULDER_KEY, SIM_FPS, SIM_ROBOT_TYPE, WRIST_KEY,
+};
+pub use episode::{initial_graph, run_loop, run_loop_observed, TickSink, EVAL_PLANNER_LIMITS};
 pub use error::{EvalError, Result, SpaceError};
 pub use eval::{
     aggregate, configs, latency_markdown, log_name, markdown, run_many, table, wilson_ci95,

@@ -355,8 +355,9 @@ impl DatasetInfo {
     pub fn to_json(&self) -> String {
         let video_keys = self.features.video_keys().len() as u64;
         let splits = serde_json::json!({ "train": format!("0:{}", self.total_episodes) });
-        let mut fields: Vec<(&str, Value)> = Vec::new();
-        let v = |x: &dyn erased::ToValue| x.to_value();
+        use crate::json::Field;
+        let mut fields: Vec<(&str, Field<'_>)> = Vec::new();
+        let v = |x: &dyn erased::ToValue| Field::Json(x.to_value());
         match self.version {
             CodebaseVersion::V2_1 => {
                 let chunks = self.total_episodes.div_ceil(self.chunks_size).max(1);
@@ -370,16 +371,16 @@ impl DatasetInfo {
                     ("total_chunks", v(&chunks)),
                     ("chunks_size", v(&self.chunks_size)),
                     ("fps", v(&self.fps)),
-                    ("splits", splits),
+                    ("splits", Field::Json(splits.clone())),
                     ("data_path", v(&self.data_path)),
                     ("video_path", v(&self.video_path)),
-                    ("features", v(&self.features)),
+                    ("features", Field::Features(&self.features)),
                 ]);
             }
             CodebaseVersion::V3_0 => fields.extend([
                 ("codebase_version", v(&self.version.as_str())),
                 ("fps", v(&self.fps)),
-                ("features", v(&self.features)),
+                ("features", Field::Features(&self.features)),
                 ("total_episodes", v(&self.total_episodes)),
                 ("total_frames", v(&self.total_frames)),
                 ("total_tasks", v(&self.total_tasks)),
@@ -389,10 +390,10 @@ impl DatasetInfo {
                 ("data_path", v(&self.data_path)),
                 ("video_path", v(&self.video_path)),
                 ("robot_type", v(&self.robot_type)),
-                ("splits", splits),
+                ("splits", Field::Json(splits.clone())),
             ]),
         }
-        crate::json::pretty_ordered(&fields)
+        crate::json::pretty_mixed(&fields)
     }
 }
 

@@ -378,6 +378,13 @@ impl CodeGraphTransform {
 
     /// Rewrites one request in place; returns the `codegraph` response entry.
     pub fn rewrite(&mut self, request: &mut Value) -> Result<ServeEntry> {
+        self.rewrite_at(request, true)
+    }
+
+    /// [`rewrite`](Self::rewrite), running the planner only when `replan` (or at a task's first
+    /// frame); otherwise the graph is updated and the frame masked to the last plan's objects
+    /// with its subtask (frames between two replanning steps, as `relabel` writes them).
+    pub fn rewrite_at(&mut self, request: &mut Value, replan: bool) -> Result<ServeEntry> {
         if self.keys.is_none() {
             self.keys = Some(ViewKeys::detect(request).ok_or(RequestError::UnknownViewKeys)?);
         }
@@ -472,7 +479,7 @@ impl CodeGraphTransform {
         let same_task = !reset
             && self.episode.as_ref().is_some_and(|t| {
                 t.instruction() == instruction
-                    && !t.done()
+                    && (!t.done() || !replan)
                     && (episode.is_none() || t.episode == episode)
             });
         if same_task {
@@ -535,7 +542,18 @@ impl CodeGraphTransform {
             return Err(ServeError::Invalid("internal: no task".into()));
         };
 
-        let plan = task.planner.step(task.tracker.graph_mut())?;
+        let plan = if replan || !same_task {
+            task.planner.step(task.tracker.graph_mut())?
+        } else {
+            codegraph_planner::PlanStep {
+                subtask: task.last_subtask.clone(),
+                relevant: task.last_relevant.clone(),
+                done: task.done(),
+                task_memory: task.tracker.graph().task_memory.clone(),
+                elapsed_us: 0,
+                printed: String::new(),
+            }
+        };
         // When the planner says done, the VLA keeps the last working subtask and its objects
         // (the client still needs actions; stopping is its call, told by `done`).
         let subtask_changed = !plan.done && plan.subtask != task.last_subtask;

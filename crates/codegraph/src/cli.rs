@@ -31,6 +31,9 @@ pub(crate) enum Command {
     /// An openpi-compatible policy server in front of a real VLA server: graph, planner,
     /// masked images and the subtask prompt, then the VLA's actions.
     Serve(Box<ServeArgs>),
+    /// Turn recorded LeRobot demonstrations into CodeGraph training data: every camera frame
+    /// masked to the planner's relevant objects, every frame's task its subtask.
+    Relabel(Box<RelabelArgs>),
     /// The built-in simulator.
     #[command(subcommand)]
     Sim(SimCommand),
@@ -362,6 +365,42 @@ pub(crate) enum SimCommand {
     /// The relation benchmark: precision and recall of `on` and `in` on scenes built for the
     /// rules' failure classes, with masks only, with cameras, and with depth, clean and noisy.
     Relations(SimRelationsArgs),
+    /// Record closed-loop demonstrations as a LeRobot dataset (v2.1 or v3.0): state, action,
+    /// both views as AV1 video, the instruction as the task; successful episodes only.
+    Record(SimRecordArgs),
+}
+
+#[derive(Debug, clap::Args)]
+pub(crate) struct SimRecordArgs {
+    /// The task (a group records its variants in turn).
+    #[arg(long, value_enum)]
+    pub(crate) task: TaskSelection,
+    /// Successful episodes to record.
+    #[arg(long, default_value_t = 10)]
+    pub(crate) episodes: usize,
+    /// Give up after this many attempts (default 3 x --episodes).
+    #[arg(long)]
+    pub(crate) max_attempts: Option<usize>,
+    /// First layout seed (attempt k uses seed + k).
+    #[arg(long, default_value_t = 0)]
+    pub(crate) seed: u64,
+    /// The dataset directory (a rerun resumes it).
+    #[arg(long)]
+    pub(crate) out: std::path::PathBuf,
+    /// lerobot-v2.1 (what openpi fine-tunes from) or lerobot-v3.0 (current lerobot).
+    #[arg(long, default_value = "lerobot-v2.1")]
+    pub(crate) format: String,
+    /// Also store each view's instance ids (`observation.ids.<view>`, PNG) and the objects'
+    /// labels (`observation.ids.objects`), so `relabel --segmentation-key observation.ids`
+    /// runs on ground truth.
+    #[arg(long)]
+    pub(crate) with_ids: bool,
+    /// Clutter distractors per scene.
+    #[arg(long, default_value_t = 0)]
+    pub(crate) clutter: usize,
+    /// The simulated world.
+    #[command(flatten)]
+    pub(crate) world: WorldArgs,
 }
 
 #[derive(Debug, clap::Args)]
@@ -470,4 +509,79 @@ fn at_least_one(text: &str) -> Result<usize, String> {
         Ok(n) => Ok(n),
         Err(e) => Err(e.to_string()),
     }
+}
+
+#[derive(Debug, clap::Args)]
+#[command(args_conflicts_with_subcommands = true)]
+pub(crate) struct RelabelArgs {
+    #[command(subcommand)]
+    pub(crate) command: Option<RelabelCommand>,
+    /// The input dataset (LeRobot v2.1 or v3.0; never modified).
+    #[arg(long)]
+    pub(crate) dataset: Option<std::path::PathBuf>,
+    /// The output dataset (same version as the input; a rerun resumes it).
+    #[arg(long)]
+    pub(crate) out: Option<std::path::PathBuf>,
+    /// The planner (Python defining `policy(graph)`) for every instruction; default: the
+    /// built-in tasks' reference planners, else one synthesized per instruction by --base-url.
+    #[arg(long)]
+    pub(crate) planner: Option<std::path::PathBuf>,
+    /// Synthesize planners (one per instruction) with this OpenAI-compatible endpoint.
+    #[arg(long)]
+    pub(crate) base_url: Option<String>,
+    /// Model name for synthesis.
+    #[arg(long)]
+    pub(crate) model: Option<String>,
+    /// Cache directory for synthesized planners.
+    #[arg(long, default_value = ".codegraph-cache/planners")]
+    pub(crate) cache: std::path::PathBuf,
+    /// Ground-truth segmentation from the dataset: image features KEY.<camera> (instance ids)
+    /// and the string column KEY.objects, as `sim record --with-ids` writes them.
+    #[arg(long, conflicts_with = "seg_model")]
+    pub(crate) segmentation_key: Option<String>,
+    /// Segment the recorded frames with this YOLO-seg model (.onnx).
+    #[arg(long, env = crate::env::SEG_MODEL)]
+    pub(crate) seg_model: Option<std::path::PathBuf>,
+    /// Class names for --seg-model when it has no `names` metadata.
+    #[arg(long, requires = "seg_model")]
+    pub(crate) seg_labels: Option<std::path::PathBuf>,
+    /// An ONNX image encoder for crop embeddings of --seg-model's detections.
+    #[arg(long, requires = "seg_model")]
+    pub(crate) embedder: Option<std::path::PathBuf>,
+    #[command(flatten)]
+    pub(crate) onnx: OnnxArgs,
+    /// Camera features to mask, the fixed over-shoulder one first (default: every video).
+    #[arg(long, value_delimiter = ',')]
+    pub(crate) cameras: Option<Vec<String>>,
+    /// Replanning cadence in frames.
+    #[arg(long, default_value_t = 10)]
+    pub(crate) horizon: usize,
+    /// This process's shard (0-based), of --num-shards contiguous episode ranges.
+    #[arg(long, default_value_t = 0)]
+    pub(crate) shard_index: usize,
+    /// Number of shards.
+    #[arg(long, default_value_t = 1)]
+    pub(crate) num_shards: usize,
+    /// `observation.state` index whose value >= 0.5 means the gripper is closed (default for
+    /// datasets recorded by `sim record`: its grasp rule).
+    #[arg(long)]
+    pub(crate) gripper_index: Option<usize>,
+    /// Run planners in this process instead of the sandbox worker.
+    #[arg(long)]
+    pub(crate) in_process: bool,
+}
+
+#[derive(Debug, Subcommand)]
+pub(crate) enum RelabelCommand {
+    /// Merge shards (in order) into one dataset, identical to a single-process run.
+    Merge(RelabelMergeArgs),
+}
+
+#[derive(Debug, clap::Args)]
+pub(crate) struct RelabelMergeArgs {
+    /// The merged dataset.
+    pub(crate) out: std::path::PathBuf,
+    /// The shard datasets, in shard order.
+    #[arg(required = true)]
+    pub(crate) shards: Vec<std::path::PathBuf>,
 }

@@ -5,6 +5,8 @@ mod eval;
 mod perceive;
 mod perception;
 mod plan;
+mod record;
+mod relabel;
 mod serve;
 mod sim;
 mod synth;
@@ -24,9 +26,11 @@ pub(crate) fn run(cli: Cli) -> anyhow::Result<()> {
         Command::Verify(args) => verify::run(&args),
         Command::Synth(args) => synth::run(&args),
         Command::Serve(args) => serve::run(&args),
+        Command::Relabel(args) => relabel::run(&args),
         Command::Sim(SimCommand::Render(args)) => sim::render(&args),
         Command::Sim(SimCommand::Vla(args)) => sim::vla(&args),
         Command::Sim(SimCommand::Relations(args)) => sim::relations(&args),
+        Command::Sim(SimCommand::Record(args)) => record::run(&args),
         Command::PlannerWorker => {
             codegraph_planner::serve_worker(std::io::stdin().lock(), std::io::stdout().lock())?;
             Ok(())

@@ -1,0 +1,126 @@
+//! `codegraph relabel` and `codegraph relabel merge`.
+
+use crate::cli::{RelabelArgs, RelabelCommand};
+use anyhow::{bail, Context};
+use codegraph_planner::Endpoint;
+use codegraph_relabel::{merge, relabel, GripperRule, RelabelConfig, Shard};
+use codegraph_serve::{InstructionPlanner, PlannerSource, ServeConfig, ServePerception};
+use indicatif::{ProgressBar, ProgressStyle};
+use std::sync::Arc;
+
+pub(crate) fn run(args: &RelabelArgs) -> anyhow::Result<()> {
+    if let Some(RelabelCommand::Merge(m)) = &args.command {
+        let info = merge(&m.out, &m.shards)?;
+        eprintln!(
+            "merged {} shards into {}: {} episodes, {} frames, {} tasks",
+            m.shards.len(),
+            m.out.display(),
+            info.total_episodes,
+            info.total_frames,
+            info.total_tasks
+        );
+        return Ok(());
+    }
+    let (Some(dataset), Some(out)) = (&args.dataset, &args.out) else {
+        bail!("relabel needs --dataset IN and --out OUT (or: relabel merge OUT SHARD...)");
+    };
+    let planner = match (&args.planner, &args.base_url) {
+        (Some(path), _) => {
+            let (name, source) = super::read_planner(path)?;
+            codegraph_planner::Planner::compile(
+                &source,
+                &name,
+                codegraph_planner::PlannerLimits::default(),
+            )
+            .with_context(|| format!("the planner {} does not compile", path.display()))?;
+            PlannerSource::File(name, source)
+        }
+        (None, Some(_)) => PlannerSource::Synthesize {
+            endpoint: Endpoint::configure(args.base_url.clone(), args.model.clone())?,
+            cache_dir: Some(args.cache.clone()),
+        },
+        (None, None) => PlannerSource::ByInstruction(
+            codegraph_tasks::TaskKind::ALL
+                .into_iter()
+                .map(|t| InstructionPlanner {
+                    instruction: t.instruction().to_owned(),
+                    file: t.reference_planner().file.to_owned(),
+                    source: t.reference_planner().source.to_owned(),
+                })
+                .collect(),
+        ),
+    };
+    let worker = if args.in_process {
+        None
+    } else {
+        Some(super::worker_command()?)
+    };
+    let mut config = ServeConfig::new(planner, worker);
+    let mut perception = ServePerception::default();
+    if let Some(model) = &args.seg_model {
+        let segmenter = super::perception::load_segmenter(
+            model,
+            args.seg_labels.as_deref(),
+            args.embedder.as_deref(),
+            &args.onnx,
+        )
+        .context("--seg-model")?;
+        perception = perception.with_segmenter(Box::new(segmenter));
+    } else if args.segmentation_key.is_none() {
+        bail!("relabel needs a segmentation: --segmentation-key KEY (ids recorded in the dataset) or --seg-model ONNX");
+    }
+    config.perception = Arc::new(perception);
+    let input = codegraph_lerobot::Dataset::open(dataset)?;
+    let gripper = match (args.gripper_index, input.info.robot_type.as_deref()) {
+        (Some(index), _) => GripperRule::AtLeast {
+            index,
+            threshold: 0.5,
+        },
+        (None, Some(codegraph_eval::SIM_ROBOT_TYPE)) => GripperRule::Grasping {
+            closed: 7,
+            width: 6,
+            min_width: codegraph_sim::Proprio::GRASPED_MIN_WIDTH_M,
+        },
+        (None, _) => GripperRule::Unknown,
+    };
+    let shard = Shard {
+        index: args.shard_index,
+        count: args.num_shards,
+    };
+    let episodes = codegraph_relabel::shard_range(input.episodes.len(), shard).len();
+    let relabel_config = RelabelConfig {
+        input: dataset.clone(),
+        output: out.clone(),
+        serve: config,
+        cameras: args.cameras.clone(),
+        segmentation_key: args.segmentation_key.clone(),
+        horizon: args.horizon,
+        shard,
+        gripper,
+    };
+    let bar = ProgressBar::new(episodes as u64);
+    bar.set_style(
+        ProgressStyle::with_template(
+            "{bar:30} {pos}/{len} episodes {msg} [{elapsed_precise}, eta {eta}]",
+        )
+        .unwrap_or_else(|_| ProgressStyle::default_bar()),
+    );
+    let fps = f64::from(input.info.fps);
+    let report = relabel(&relabel_config, &mut |p| {
+        bar.set_position(p.episodes_done as u64);
+        let rate = p.frames as f64 / p.elapsed_s.max(1e-9);
+        bar.set_message(format!("{rate:.0} frames/s ({:.1}x real time)", rate / fps));
+    })?;
+    bar.finish_and_clear();
+    let rate = report.frames as f64 / report.elapsed_s.max(1e-9);
+    eprintln!(
+        "relabelled {} episodes ({} already done) into {}: {} frames at {rate:.0} frames/s ({:.1}x the dataset's {fps} fps), {} distinct subtasks",
+        report.written,
+        report.skipped,
+        out.display(),
+        report.frames,
+        rate / fps,
+        report.tasks
+    );
+    Ok(())
+}
