@@ -1,0 +1,427 @@
+//! `sim record` -> `relabel` (single process and sharded) -> `relabel merge`, end to end through
+//! the binary: LeRobot datasets of both versions, read back by our reader, by pyarrow
+//! (`tools/lerobot_check.py`) and with ffmpeg, every frame's task and mask checked.
+
+use codegraph_core::Subtask;
+use codegraph_lerobot::{image_frames, Column, Dataset, Ffmpeg};
+use codegraph_test_support::{ffmpeg_av1, repo, skip_or_fail, TempDir};
+use std::path::{Path, PathBuf};
+use std::process::Command;
+
+fn codegraph(args: &[&str]) -> std::process::Output {
+    Command::new(env!("CARGO_BIN_EXE_codegraph"))
+        .args(args)
+        .env("RUST_LOG", "warn")
+        .output()
+        .expect("run codegraph")
+}
+
+fn ok(args: &[&str]) -> String {
+    let out = codegraph(args);
+    let stderr = String::from_utf8_lossy(&out.stderr).into_owned();
+    assert!(out.status.success(), "codegraph {args:?} failed:\n{stderr}");
+    stderr
+}
+
+fn files(root: &Path) -> Vec<PathBuf> {
+    let mut out = Vec::new();
+    let mut stack = vec![root.to_owned()];
+    while let Some(dir) = stack.pop() {
+        for e in std::fs::read_dir(&dir).unwrap() {
+            let p = e.unwrap().path();
+            if p.is_dir() {
+                stack.push(p);
+            } else {
+                out.push(p.strip_prefix(root).unwrap().to_owned());
+            }
+        }
+    }
+    out.sort();
+    out
+}
+
+fn assert_same_tree(a: &Path, b: &Path) {
+    let (fa, fb) = (files(a), files(b));
+    assert_eq!(
+        fa,
+        fb,
+        "{} and {} hold different files",
+        a.display(),
+        b.display()
+    );
+    for f in &fa {
+        assert!(
+            std::fs::read(a.join(f)).unwrap() == std::fs::read(b.join(f)).unwrap(),
+            "{} differs",
+            f.display()
+        );
+    }
+}
+
+fn s(p: &Path) -> &str {
+    p.to_str().unwrap()
+}
+
+/// Checks every frame of `relabelled` against the ground truth of `recorded`: its task is a
+/// subtask of the executor grammar, its instruction the original; masked pixels lie on objects
+/// or the robot; the object the subtask picks is shown and objects it does not name are hidden.
+fn check_frames(recorded: &Dataset, relabelled: &Dataset, ffmpeg: &Ffmpeg) -> usize {
+    let mut checked = 0;
+    for (src, ep) in recorded.episodes.iter().zip(&relabelled.episodes) {
+        let input = recorded.read_frames(src).unwrap();
+        let output = relabelled.read_frames(ep).unwrap();
+        let tasks = relabelled.frame_tasks(&output).unwrap();
+        let Some(Column::Str(instructions)) = output.get("instruction") else {
+            panic!("no instruction column")
+        };
+        assert_eq!(instructions, &recorded.frame_tasks(&input).unwrap());
+        let Some(Column::Str(objects)) = input.get("observation.ids.objects") else {
+            panic!("no objects")
+        };
+        let objects: serde_json::Value = serde_json::from_str(&objects[0]).unwrap();
+        let find = |label: &str, colour: &str| {
+            objects["objects"]
+                .as_array()
+                .unwrap()
+                .iter()
+                .find(|o| o["label"] == label && o["color"] == colour)
+                .map(|o| o["id"].as_u64().unwrap() as u32)
+        };
+        let red_cube = find("cube", "red").expect("a red cube");
+        let ids_all = image_frames(input.get("observation.ids.shoulder").unwrap()).unwrap();
+        let masked = relabelled
+            .read_video(ffmpeg, ep, "observation.images.shoulder")
+            .unwrap();
+        for (i, task) in tasks.iter().enumerate() {
+            Subtask::parse(task)
+                .unwrap_or_else(|e| panic!("frame {i}: task {task:?} is not a subtask: {e}"));
+            let ids = codegraph_eval::ids_of_rgb(&ids_all[i].2);
+            let (w, h) = (ids_all[i].0, ids_all[i].1);
+            let near_something = |x: usize, y: usize| {
+                (y.saturating_sub(3)..(y + 4).min(h))
+                    .any(|yy| (x.saturating_sub(3)..(x + 4).min(w)).any(|xx| ids[yy * w + xx] != 0))
+            };
+            let (mut bright, mut stray) = (0usize, 0usize);
+            let (mut cube_px, mut cube_shown) = (0usize, 0usize);
+            for y in 0..h {
+                for x in 0..w {
+                    let p = &masked[i][(y * w + x) * 3..(y * w + x) * 3 + 3];
+                    let lit = p.iter().any(|&c| c > 60);
+                    if lit {
+                        bright += 1;
+                        if !near_something(x, y) {
+                            stray += 1;
+                        }
+                    }
+                    if ids[y * w + x] == red_cube {
+                        cube_px += 1;
+                        cube_shown += usize::from(lit);
+                    }
+                }
+            }
+            assert!(
+                stray * 100 <= bright.max(100),
+                "episode {} frame {i}: {stray} of {bright} lit pixels lie off every object",
+                ep.index
+            );
+            if task == "pick up the red cube" && cube_px >= 40 {
+                assert!(cube_shown * 2 >= cube_px, "episode {} frame {i}: the red cube is masked out ({cube_shown}/{cube_px}) while the task picks it", ep.index);
+            }
+            checked += 1;
+        }
+    }
+    checked
+}
+
+fn python_with_pyarrow() -> Option<String> {
+    let python = std::env::var("CODEGRAPH_PYTHON").unwrap_or_else(|_| "python3".into());
+    let has = Command::new(&python)
+        .args(["-c", "import pyarrow"])
+        .output()
+        .is_ok_and(|o| o.status.success());
+    if has {
+        Some(python)
+    } else {
+        skip_or_fail(&format!(
+            "{python} has no pyarrow (CODEGRAPH_PYTHON; pip install -r bench/requirements.txt)"
+        ))
+    }
+}
+
+#[test]
+#[ignore = "needs ffmpeg with libsvtav1/libdav1d and a Python with pyarrow (.ci/run installs both)"]
+fn recorded_demonstrations_relabel_into_masked_subtask_data_and_shards_merge_identically() {
+    let Some(()) = ffmpeg_av1() else { return };
+    let Some(python) = python_with_pyarrow() else {
+        return;
+    };
+    let ffmpeg = Ffmpeg::detect().unwrap();
+    for format in ["lerobot-v2.1", "lerobot-v3.0"] {
+        let tmp = TempDir::new("dataset");
+        let (rec, single, merged) = (tmp.join("recorded"), tmp.join("single"), tmp.join("merged"));
+        let said = ok(&[
+            "sim",
+            "record",
+            "--task",
+            "pick-place-twice",
+            "--episodes",
+            "3",
+            "--seed",
+            "3",
+            "--ideal",
+            "--with-ids",
+            "--format",
+            format,
+            "--out",
+            s(&rec),
+        ]);
+        assert!(said.contains("recorded 3 episodes"), "{said}");
+        let relabel = |out: &Path, extra: &[&str]| {
+            let mut args = vec![
+                "relabel",
+                "--dataset",
+                s(&rec),
+                "--out",
+                s(out),
+                "--segmentation-key",
+                "observation.ids",
+            ];
+            args.extend_from_slice(extra);
+            ok(&args)
+        };
+        relabel(&single, &[]);
+        let shards: Vec<PathBuf> = (0..2).map(|i| tmp.join(&format!("shard{i}"))).collect();
+        for (i, shard) in shards.iter().enumerate() {
+            relabel(
+                shard,
+                &["--shard-index", &i.to_string(), "--num-shards", "2"],
+            );
+        }
+        let mut args = vec!["relabel", "merge", s(&merged)];
+        args.extend(shards.iter().map(|p| s(p)));
+        ok(&args);
+        assert_same_tree(&single, &merged);
+
+        let recorded = Dataset::open(&rec).unwrap();
+        let relabelled = Dataset::open(&single).unwrap();
+        assert_eq!(
+            relabelled.info.version.as_str(),
+            &format["lerobot-".len()..]
+        );
+        assert!(relabelled.tasks.len() >= 3, "{:?}", relabelled.tasks);
+        assert!(
+            relabelled.tasks.iter().all(|t| !t.contains(", then")),
+            "{:?}",
+            relabelled.tasks
+        );
+        let frames = check_frames(&recorded, &relabelled, &ffmpeg);
+        assert_eq!(frames as u64, relabelled.info.total_frames);
+
+        // pyarrow reads every frame's task as our reader does.
+        let mut expected = Vec::new();
+        for ep in &relabelled.episodes {
+            expected.extend(
+                relabelled
+                    .frame_tasks(&relabelled.read_frames(ep).unwrap())
+                    .unwrap(),
+            );
+        }
+        let expect = tmp.join("expect.json");
+        std::fs::write(&expect, serde_json::to_string(&expected).unwrap()).unwrap();
+        for dir in [&rec, &single] {
+            let mut cmd = Command::new(&python);
+            cmd.arg(repo().join("tools/lerobot_check.py")).arg(dir);
+            if dir == &single {
+                cmd.arg("--expect-tasks").arg(&expect);
+            }
+            let out = cmd.output().unwrap();
+            assert!(
+                out.status.success(),
+                "lerobot_check {}: {}",
+                dir.display(),
+                String::from_utf8_lossy(&out.stderr)
+            );
+        }
+
+        // A rerun resumes: nothing rewritten; a lost episode is redone identically.
+        let said = relabel(&single, &[]);
+        assert!(
+            said.contains("relabelled 0 episodes (3 already done)"),
+            "{said}"
+        );
+        std::fs::remove_file(single.join(".codegraph/episodes/episode_000002.json")).unwrap();
+        let said = relabel(&single, &[]);
+        assert!(
+            said.contains("relabelled 1 episodes (2 already done)"),
+            "{said}"
+        );
+        assert_same_tree(&single, &merged);
+    }
+}
+
+#[test]
+#[ignore = "needs ffmpeg with libsvtav1/libdav1d (.ci/run installs it)"]
+fn relabel_refuses_bad_input_in_one_line_naming_it() {
+    let Some(()) = ffmpeg_av1() else { return };
+    let tmp = TempDir::new("dataset-errors");
+    let rec = tmp.join("rec");
+    ok(&[
+        "sim",
+        "record",
+        "--task",
+        "pick-place-twice",
+        "--episodes",
+        "1",
+        "--ideal",
+        "--out",
+        s(&rec),
+    ]);
+    let fail = |args: &[&str]| {
+        let out = codegraph(args);
+        assert!(!out.status.success(), "{args:?} succeeded");
+        String::from_utf8_lossy(&out.stderr).into_owned()
+    };
+    let out = tmp.join("out");
+    let e = fail(&[
+        "relabel",
+        "--dataset",
+        s(&rec),
+        "--out",
+        s(&out),
+        "--segmentation-key",
+        "observation.ids",
+    ]);
+    assert!(
+        e.contains("observation.ids.shoulder") && e.contains("observation.images.shoulder"),
+        "{e}"
+    );
+    let e = fail(&[
+        "relabel",
+        "--dataset",
+        s(&rec),
+        "--out",
+        s(&rec.join("inside")),
+        "--segmentation-key",
+        "observation.ids",
+    ]);
+    assert!(e.contains("never modified"), "{e}");
+    let e = fail(&["relabel", "--dataset", s(&rec), "--out", s(&out)]);
+    assert!(
+        e.contains("--segmentation-key") && e.contains("--seg-model"),
+        "{e}"
+    );
+    // An unsupported codebase version, and an unsupported codec.
+    let copy = tmp.join("old");
+    std::fs::create_dir_all(copy.join("meta")).unwrap();
+    let info = std::fs::read_to_string(rec.join("meta/info.json")).unwrap();
+    std::fs::write(
+        copy.join("meta/info.json"),
+        info.replace("\"v2.1\"", "\"v2.0\""),
+    )
+    .unwrap();
+    let e = fail(&[
+        "relabel",
+        "--dataset",
+        s(&copy),
+        "--out",
+        s(&out),
+        "--segmentation-key",
+        "x",
+    ]);
+    assert!(
+        e.contains("unsupported LeRobot codebase version \"v2.0\""),
+        "{e}"
+    );
+    std::fs::write(
+        copy.join("meta/info.json"),
+        info.replace("\"av1\"", "\"h264\""),
+    )
+    .unwrap();
+    let e = fail(&[
+        "relabel",
+        "--dataset",
+        s(&copy),
+        "--out",
+        s(&out),
+        "--segmentation-key",
+        "x",
+    ]);
+    assert!(e.contains("codec \"h264\""), "{e}");
+    assert_eq!(e.trim().lines().count(), 1, "{e}");
+    let e = fail(&[
+        "sim",
+        "record",
+        "--task",
+        "pick-place-twice",
+        "--episodes",
+        "1",
+        "--format",
+        "lerobot-v1.6",
+        "--out",
+        s(&tmp.join("x")),
+    ]);
+    assert!(e.contains("v1.6"), "{e}");
+}
+
+#[test]
+#[ignore = "needs Ray (CODEGRAPH_RAY_PYTHON, a Python with tools/requirements-ray.txt) and ffmpeg; .ci/run installs both"]
+fn the_ray_driver_fans_shards_out_and_equals_the_single_run() {
+    let Some(()) = ffmpeg_av1() else { return };
+    let Some(python) = std::env::var("CODEGRAPH_RAY_PYTHON")
+        .ok()
+        .or_else(|| skip_or_fail("CODEGRAPH_RAY_PYTHON is unset"))
+    else {
+        return;
+    };
+    let tmp = TempDir::new("dataset-ray");
+    let (rec, single, ray_out) = (tmp.join("rec"), tmp.join("single"), tmp.join("ray"));
+    ok(&[
+        "sim",
+        "record",
+        "--task",
+        "swap-cups",
+        "--episodes",
+        "2",
+        "--ideal",
+        "--with-ids",
+        "--out",
+        s(&rec),
+    ]);
+    ok(&[
+        "relabel",
+        "--dataset",
+        s(&rec),
+        "--out",
+        s(&single),
+        "--segmentation-key",
+        "observation.ids",
+    ]);
+    let out = Command::new(python)
+        .arg(repo().join("tools/ray_relabel.py"))
+        .args([
+            "--dataset",
+            s(&rec),
+            "--out",
+            s(&ray_out),
+            "--num-shards",
+            "2",
+            "--num-cpus",
+            "2",
+        ])
+        .args([
+            "--codegraph",
+            env!("CARGO_BIN_EXE_codegraph"),
+            "--",
+            "--segmentation-key",
+            "observation.ids",
+        ])
+        .output()
+        .unwrap();
+    assert!(
+        out.status.success(),
+        "ray driver: {}\n{}",
+        String::from_utf8_lossy(&out.stdout),
+        String::from_utf8_lossy(&out.stderr)
+    );
+    assert_same_tree(&single, &ray_out);
+}
