@@ -132,7 +132,7 @@ impl Dataset {
         let mut tasks: Vec<(i64, String)> = Vec::new();
         for v in jsonl(&tasks_path)? {
             let (Some(i), Some(t)) = (
-                v.get("task_index").and_then(|x| x.as_i64()),
+                v.get("task_index").and_then(serde_json::Value::as_i64),
                 v.get("task").and_then(|x| x.as_str()),
             ) else {
                 return Err(json_err(&tasks_path, "a line without task_index and task"));
@@ -146,7 +146,7 @@ impl Dataset {
         if stats_path.is_file() {
             for v in jsonl(&stats_path)? {
                 if let (Some(i), Some(s)) = (
-                    v.get("episode_index").and_then(|x| x.as_u64()),
+                    v.get("episode_index").and_then(serde_json::Value::as_u64),
                     v.get("stats"),
                 ) {
                     stats.insert(i, DatasetStats::from_json(s));
@@ -158,11 +158,11 @@ impl Dataset {
         for v in jsonl(&episodes_path)? {
             let index = v
                 .get("episode_index")
-                .and_then(|x| x.as_u64())
+                .and_then(serde_json::Value::as_u64)
                 .ok_or_else(|| json_err(&episodes_path, "no episode_index"))?;
             let length =
                 v.get("length")
-                    .and_then(|x| x.as_u64())
+                    .and_then(serde_json::Value::as_u64)
                     .ok_or_else(|| json_err(&episodes_path, "no length"))? as usize;
             let ep_tasks = v
                 .get("tasks")

@@ -2,6 +2,7 @@
 //! the real lerobot writes for each version (json.dump, indent 4).
 
 use crate::error::{LeRobotError, Result};
+use crate::json::Field;
 use serde::de::{MapAccess, Visitor};
 use serde::ser::SerializeMap;
 use serde::{Deserialize, Deserializer, Serialize, Serializer};
@@ -191,6 +192,7 @@ impl Features {
     }
 
     /// Appends the five index columns lerobot adds to every dataset, if absent.
+    #[must_use]
     pub fn with_index_columns(mut self) -> Self {
         for key in INDEX_COLUMNS {
             if self.get(key).is_none() {
@@ -355,7 +357,6 @@ impl DatasetInfo {
     pub fn to_json(&self) -> String {
         let video_keys = self.features.video_keys().len() as u64;
         let splits = serde_json::json!({ "train": format!("0:{}", self.total_episodes) });
-        use crate::json::Field;
         let mut fields: Vec<(&str, Field<'_>)> = Vec::new();
         let v = |x: &dyn erased::ToValue| Field::Json(x.to_value());
         match self.version {

@@ -133,7 +133,9 @@ impl FeatureStats {
                 *m += pm * p.count as f64;
             }
         }
-        mean.iter_mut().for_each(|m| *m /= t);
+        for m in &mut mean {
+            *m /= t;
+        }
         let mut var = vec![0.0; dim];
         for p in parts {
             for d in 0..dim.min(p.mean.len()) {
@@ -225,6 +227,7 @@ impl FeatureStats {
     }
 
     /// The same stats without quantiles (v2.1's form).
+    #[must_use]
     pub fn without_quantiles(mut self) -> Self {
         self.quantiles = None;
         self

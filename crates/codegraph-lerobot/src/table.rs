@@ -80,6 +80,7 @@ impl Column {
     }
 
     /// Rows `start..end` of the column.
+    #[must_use]
     pub fn slice(&self, start: usize, end: usize) -> Self {
         match self {
             Self::F32(v) => Self::F32(v[start..end].to_vec()),
@@ -146,6 +147,7 @@ impl FrameTable {
     }
 
     /// Rows `start..end`.
+    #[must_use]
     pub fn slice(&self, start: usize, end: usize) -> Self {
         Self {
             columns: self
@@ -188,7 +190,7 @@ impl FrameTable {
                 (Column::Bool(a), Column::Bool(b)) => a.extend(b),
                 (Column::Str(a), Column::Str(b)) => a.extend(b),
                 (Column::F32List { values: a, .. }, Column::F32List { values: b, .. }) => {
-                    a.extend(b)
+                    a.extend(b);
                 }
                 (Column::Image(a), Column::Image(b)) => a.extend(b),
                 _ => return Err(format!("column {k:?} changes type between row groups")),

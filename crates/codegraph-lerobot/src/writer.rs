@@ -165,10 +165,20 @@ impl DatasetWriter {
             let path = entry.map_err(io_err(&dir))?.path();
             if path.extension().is_some_and(|e| e == "json") {
                 let text = std::fs::read_to_string(&path).map_err(io_err(&path))?;
-                let record = EpisodeRecord::from_json(&text).ok_or_else(|| LeRobotError::Json {
-                    path: path.clone(),
-                    message: "not an episode record".into(),
-                })?;
+                let mut record =
+                    EpisodeRecord::from_json(&text).ok_or_else(|| LeRobotError::Json {
+                        path: path.clone(),
+                        message: "not an episode record".into(),
+                    })?;
+                // JSON objects come back sorted: restore the feature order.
+                let stats = std::mem::take(&mut record.stats);
+                record.stats = DatasetStats(
+                    info.features
+                        .0
+                        .iter()
+                        .filter_map(|(k, _)| Some((k.clone(), stats.get(k)?.clone())))
+                        .collect(),
+                );
                 records.insert(record.index, record);
             }
         }
@@ -308,12 +318,11 @@ impl DatasetWriter {
         }
         let mut task_index = Vec::with_capacity(n);
         for t in &frame_tasks {
-            let i = match tasks.iter().position(|x| x == t) {
-                Some(i) => i,
-                None => {
-                    tasks.push(t.clone());
-                    tasks.len() - 1
-                }
+            let i = if let Some(i) = tasks.iter().position(|x| x == t) {
+                i
+            } else {
+                tasks.push(t.clone());
+                tasks.len() - 1
             };
             task_index.push(i as i64);
         }

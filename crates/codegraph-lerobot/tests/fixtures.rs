@@ -1,6 +1,8 @@
 //! The datasets the real lerobot wrote (`../shared/fixtures/lerobot`): read, stats recomputed
 //! as lerobot computes them, videos decoded, and written back in both versions.
 
+#![allow(clippy::unwrap_used, clippy::expect_used)]
+
 use codegraph_lerobot::{
     image_frames, CodebaseVersion, Column, Dataset, DatasetInfo, DatasetWriter, FeatureStats,
     Ffmpeg,

@@ -20,3 +20,7 @@ pub(crate) const SEG_MODEL: &str = "CODEGRAPH_SEG_MODEL";
 /// e.g. `.../site-packages/onnxruntime/capi/libonnxruntime.so.1.32.0`.
 #[allow(dead_code)]
 pub(crate) const ORT_DYLIB_PATH: &str = codegraph_perception::ORT_DYLIB_PATH_ENV;
+
+/// `sim record` / `relabel`: the ffmpeg binary (read by the lerobot crate; default `ffmpeg`).
+#[allow(dead_code)]
+pub(crate) const FFMPEG: &str = codegraph_lerobot::FFMPEG_ENV;

@@ -2,6 +2,8 @@
 //! the binary: LeRobot datasets of both versions, read back by our reader, by pyarrow
 //! (`tools/lerobot_check.py`) and with ffmpeg, every frame's task and mask checked.
 
+#![allow(clippy::unwrap_used, clippy::expect_used)]
+
 use codegraph_core::Subtask;
 use codegraph_lerobot::{image_frames, Column, Dataset, Ffmpeg};
 use codegraph_test_support::{ffmpeg_av1, repo, skip_or_fail, TempDir};
@@ -424,4 +426,90 @@ fn the_ray_driver_fans_shards_out_and_equals_the_single_run() {
         String::from_utf8_lossy(&out.stderr)
     );
     assert_same_tree(&single, &ray_out);
+}
+
+/// The real lerobot's `LeRobotDataset` (`tools/lerobot_read.py`) over a dataset: every frame's
+/// task and openpi-style prompt.
+fn lerobot_read(python: &str, dir: &Path) -> serde_json::Value {
+    let out = Command::new(python)
+        .arg(repo().join("tools/lerobot_read.py"))
+        .arg(dir)
+        .output()
+        .unwrap();
+    assert!(
+        out.status.success(),
+        "lerobot_read {}: {}",
+        dir.display(),
+        String::from_utf8_lossy(&out.stderr)
+    );
+    serde_json::from_slice(&out.stdout).unwrap()
+}
+
+#[test]
+#[ignore = "needs the real lerobot (CODEGRAPH_LEROBOT_PYTHON: lerobot 0.3.3 for v2.1, CODEGRAPH_LEROBOT3_PYTHON: lerobot 0.4 for v3.0) and ffmpeg; .ci/run installs them"]
+fn the_real_lerobot_reads_recorded_and_relabelled_datasets_as_openpi_would() {
+    let Some(()) = ffmpeg_av1() else { return };
+    for (env, format) in [
+        ("CODEGRAPH_LEROBOT_PYTHON", "lerobot-v2.1"),
+        ("CODEGRAPH_LEROBOT3_PYTHON", "lerobot-v3.0"),
+    ] {
+        let Some(python) = std::env::var(env)
+            .ok()
+            .or_else(|| skip_or_fail(&format!("{env} is unset")))
+        else {
+            continue;
+        };
+        let tmp = TempDir::new("dataset-lerobot");
+        let (rec, out) = (tmp.join("rec"), tmp.join("out"));
+        ok(&[
+            "sim",
+            "record",
+            "--task",
+            "place-and-stack",
+            "--episodes",
+            "2",
+            "--ideal",
+            "--with-ids",
+            "--format",
+            format,
+            "--out",
+            s(&rec),
+        ]);
+        ok(&[
+            "relabel",
+            "--dataset",
+            s(&rec),
+            "--out",
+            s(&out),
+            "--segmentation-key",
+            "observation.ids",
+        ]);
+        for dir in [&rec, &out] {
+            let ours = Dataset::open(dir).unwrap();
+            let mut tasks = Vec::new();
+            for ep in &ours.episodes {
+                tasks.extend(ours.frame_tasks(&ours.read_frames(ep).unwrap()).unwrap());
+            }
+            let theirs = lerobot_read(&python, dir);
+            assert_eq!(theirs["version"], ours.info.version.as_str(), "{format}");
+            assert_eq!(theirs["frames"], ours.info.total_frames, "{format}");
+            assert_eq!(theirs["episodes"], ours.info.total_episodes, "{format}");
+            assert_eq!(
+                theirs["tasks"],
+                serde_json::json!(tasks),
+                "{format} {}",
+                dir.display()
+            );
+            assert_eq!(
+                theirs["prompts"],
+                serde_json::json!(tasks),
+                "{format} {}",
+                dir.display()
+            );
+            assert_eq!(
+                theirs["image_shapes"]["observation.images.shoulder"],
+                serde_json::json!([3, 240, 320])
+            );
+        }
+    }
 }
