@@ -194,3 +194,41 @@ fn fixture_videos_decode_and_round_trip_through_the_writer_in_both_versions() {
         }
     }
 }
+
+#[test]
+#[ignore = "needs ../shared/fixtures/lerobot"]
+fn aggregating_the_episodes_stats_gives_the_v3_fixtures_stats_json() {
+    let Some(ds) = fixture("v3.0") else { return };
+    let episodes: Vec<&codegraph_lerobot::DatasetStats> = ds
+        .episodes
+        .iter()
+        .map(|e| e.stats.as_ref().unwrap())
+        .collect();
+    let ours = codegraph_lerobot::DatasetStats::aggregate(&episodes);
+    let text = std::fs::read_to_string(ds.root.join("meta/stats.json")).unwrap();
+    let theirs =
+        codegraph_lerobot::DatasetStats::from_json(&serde_json::from_str(&text).unwrap()).unwrap();
+    for (key, t) in &theirs.0 {
+        let o = ours
+            .get(key)
+            .unwrap_or_else(|| panic!("no aggregate of {key}"));
+        assert_eq!(o.count, t.count, "{key}");
+        for (name, a, b) in [
+            ("min", &o.min, &t.min),
+            ("max", &o.max, &t.max),
+            ("mean", &o.mean, &t.mean),
+            ("std", &o.std, &t.std),
+        ] {
+            assert!(close(a, b, 1e-6), "{key} {name}: {a:?} vs {b:?}");
+        }
+        for (qa, qb) in o
+            .quantiles
+            .as_ref()
+            .unwrap()
+            .iter()
+            .zip(t.quantiles.as_ref().unwrap())
+        {
+            assert!(close(qa, qb, 1e-6), "{key} quantiles: {qa:?} vs {qb:?}");
+        }
+    }
+}

@@ -90,6 +90,13 @@ fn check_frames(recorded: &Dataset, relabelled: &Dataset, ffmpeg: &Ffmpeg) -> us
                 .map(|o| o["id"].as_u64().unwrap() as u32)
         };
         let red_cube = find("cube", "red").expect("a red cube");
+        let plates: Vec<u32> = objects["objects"]
+            .as_array()
+            .unwrap()
+            .iter()
+            .filter(|o| o["label"] == "plate")
+            .map(|o| o["id"].as_u64().unwrap() as u32)
+            .collect();
         let ids_all = image_frames(input.get("observation.ids.shoulder").unwrap()).unwrap();
         let masked = relabelled
             .read_video(ffmpeg, ep, "observation.images.shoulder")
@@ -105,6 +112,7 @@ fn check_frames(recorded: &Dataset, relabelled: &Dataset, ffmpeg: &Ffmpeg) -> us
             };
             let (mut bright, mut stray) = (0usize, 0usize);
             let (mut cube_px, mut cube_shown) = (0usize, 0usize);
+            let (mut plate_px, mut plate_shown) = (0usize, 0usize);
             for y in 0..h {
                 for x in 0..w {
                     let p = &masked[i][(y * w + x) * 3..(y * w + x) * 3 + 3];
@@ -114,6 +122,10 @@ fn check_frames(recorded: &Dataset, relabelled: &Dataset, ffmpeg: &Ffmpeg) -> us
                         if !near_something(x, y) {
                             stray += 1;
                         }
+                    }
+                    if plates.contains(&ids[y * w + x]) {
+                        plate_px += 1;
+                        plate_shown += usize::from(lit);
                     }
                     if ids[y * w + x] == red_cube {
                         cube_px += 1;
@@ -126,6 +138,10 @@ fn check_frames(recorded: &Dataset, relabelled: &Dataset, ffmpeg: &Ffmpeg) -> us
                 "episode {} frame {i}: {stray} of {bright} lit pixels lie off every object",
                 ep.index
             );
+            if task == "pick up the red cube" && plate_px >= 200 {
+                // Picking needs the cube only: the plates are blacked out (AV1 bleeds at edges).
+                assert!(plate_shown * 10 <= plate_px, "episode {} frame {i}: {plate_shown}/{plate_px} plate pixels shown while the task only picks the cube", ep.index);
+            }
             if task == "pick up the red cube" && cube_px >= 40 {
                 assert!(cube_shown * 2 >= cube_px, "episode {} frame {i}: the red cube is masked out ({cube_shown}/{cube_px}) while the task picks it", ep.index);
             }
