@@ -10,7 +10,7 @@
 use codegraph_eval::{record_episode, sim_dataset_info, EpisodeConfig, Method};
 use codegraph_lerobot::{CodebaseVersion, DatasetWriter, Ffmpeg};
 use codegraph_relabel::{relabel, GripperRule, RelabelConfig, Shard};
-use codegraph_serve::{InstructionPlanner, PlannerSource, ServeConfig};
+use codegraph_serve::ServeConfig;
 use codegraph_tasks::TaskKind;
 use std::path::{Path, PathBuf};
 use std::sync::OnceLock;
@@ -65,18 +65,10 @@ fn recorded() -> &'static (PathBuf, u64) {
 }
 
 fn config(input: &Path, output: &Path) -> RelabelConfig {
-    let planners = TaskKind::ALL
-        .into_iter()
-        .map(|t| InstructionPlanner {
-            instruction: t.instruction().to_owned(),
-            file: t.reference_planner().file.to_owned(),
-            source: t.reference_planner().source.to_owned(),
-        })
-        .collect();
     RelabelConfig {
         input: input.to_owned(),
         output: output.to_owned(),
-        serve: ServeConfig::new(PlannerSource::ByInstruction(planners), None),
+        serve: ServeConfig::new(codegraph_eval::reference_planners(), None),
         cameras: None,
         segmentation_key: Some("observation.ids".into()),
         horizon: 10,

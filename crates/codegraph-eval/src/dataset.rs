@@ -14,8 +14,7 @@ use codegraph_lerobot::{
     CodebaseVersion, Column, DatasetInfo, DatasetWriter, EpisodeWriter, Feature, Features,
     FrameTable, ImageCell,
 };
-use codegraph_serve::SegmentationObject;
-use codegraph_sim::{Action, GripperCommand, Sim, FINGER_IDS, OBJECT_ID_BASE, ROBOT_ID_BASE};
+use codegraph_sim::{Action, GripperCommand, Sim, FINGER_IDS, ROBOT_ID_BASE};
 use serde_json::json;
 
 /// `robot_type` of recorded simulator datasets.
@@ -184,18 +183,7 @@ impl TickSink for Recorder<'_> {
 
 /// The objects of `sim` as `codegraph/segmentation` lists them.
 fn objects_json(sim: &Sim, robot: &std::collections::BTreeSet<u32>) -> String {
-    let objects: Vec<SegmentationObject> = sim
-        .objects()
-        .iter()
-        .enumerate()
-        .map(|(i, o)| SegmentationObject {
-            id: OBJECT_ID_BASE + i as u32,
-            label: o.shape.class().to_owned(),
-            color: Some(o.colour.word().to_owned()),
-            score: None,
-            embedding: None,
-        })
-        .collect();
+    let objects = crate::openpi::segmentation_objects(sim);
     json!({"objects": objects, "robot": robot, "gripper": FINGER_IDS}).to_string()
 }
 

@@ -41,8 +41,8 @@ pub use eval::{
 pub use executor::{Executor, ExecutorInput, Scripted};
 pub use openpi::{
     action_rows, actions_from_rows, add_geometry, add_ground_truth_segmentation,
-    ground_truth_request, ground_truth_request_with, proprio_from_state, sim_request,
-    RemoteExecutor, ScriptedVla, SIM_ACTION_DIM, SIM_STATE_DIM,
+    ground_truth_request, ground_truth_request_with, proprio_from_state, segmentation_objects,
+    sim_request, RemoteExecutor, ScriptedVla, SIM_ACTION_DIM, SIM_STATE_DIM,
 };
 pub use record::{
     EndRecord, EpisodeLogLine, EpisodeResult, KeyFrame, LogHeader, StageTimings, StepRecord,
@@ -55,5 +55,5 @@ pub use relbench::{
 pub use replay::{replay, ReplayReport};
 pub use report::{contact_sheet_svg, success_chart_svg};
 pub use run::{run_episode, run_episode_with};
-pub use served::run_served_episode;
+pub use served::{reference_planners, run_served_episode};
 pub use vlm_loop::{vlm_loop_schema, VlmLoopPlanner, VlmLoopSpec, VLM_LOOP_SCHEMA_NAME};

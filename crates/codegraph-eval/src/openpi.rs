@@ -73,22 +73,27 @@ pub fn sim_request(
     Value::Map(entries)
 }
 
+/// The simulator's objects as `codegraph/segmentation` lists them (id, class, colour).
+pub fn segmentation_objects(sim: &Sim) -> Vec<SegmentationObject> {
+    sim.objects()
+        .iter()
+        .enumerate()
+        .map(|(i, o)| SegmentationObject {
+            id: OBJECT_ID_BASE + i as u32,
+            label: o.shape.class().to_owned(),
+            color: Some(o.colour.word().to_owned()),
+            score: None,
+            embedding: None,
+        })
+        .collect()
+}
+
 /// Adds the simulator's ground-truth segmentation to a [`sim_request`] (what a robot with its
 /// own segmenter would send to `codegraph serve`).
 pub fn add_ground_truth_segmentation(request: &mut Value, sim: &Sim, frames: [&Frame; 2]) {
-    let objects: Vec<Value> = sim
-        .objects()
+    let objects: Vec<Value> = segmentation_objects(sim)
         .iter()
-        .enumerate()
-        .map(|(i, o)| {
-            codegraph_serve::encode(&SegmentationObject {
-                id: OBJECT_ID_BASE + i as u32,
-                label: o.shape.class().to_owned(),
-                color: Some(o.colour.word().to_owned()),
-                score: None,
-                embedding: None,
-            })
-        })
+        .map(codegraph_serve::encode)
         .collect();
     let entries = ViewKeys::libero()
         .views

@@ -91,3 +91,18 @@ pub fn run_served_episode(
     }
     finish(config, &sim, records, failure, done, log)
 }
+
+/// `codegraph serve`'s planners for the simulator's tasks: each instruction with its reference
+/// planner (`serve --reference-planners`, `relabel` on recorded simulator data).
+pub fn reference_planners() -> codegraph_serve::PlannerSource {
+    codegraph_serve::PlannerSource::ByInstruction(
+        codegraph_sim::TaskKind::ALL
+            .into_iter()
+            .map(|t| codegraph_serve::InstructionPlanner {
+                instruction: t.instruction().to_owned(),
+                file: t.reference_planner().file.to_owned(),
+                source: t.reference_planner().source.to_owned(),
+            })
+            .collect(),
+    )
+}

@@ -5,8 +5,7 @@ use codegraph_core::ViewId;
 use codegraph_planner::Endpoint;
 use codegraph_policy::{NdArray, Value};
 use codegraph_serve::{
-    CodeGraphServe, InstructionPlanner, PlannerSource, ServeConfig, ViewKeys, GRIPPER_KEY,
-    SEGMENTATION_KEY,
+    CodeGraphServe, PlannerSource, ServeConfig, ViewKeys, GRIPPER_KEY, SEGMENTATION_KEY,
 };
 use codegraph_sim::TaskKind;
 use codegraph_test_support::{FakeChat, TempDir};
@@ -297,15 +296,7 @@ fn the_wire_contracts_validate_against_their_schemas() {
 
 #[test]
 fn one_server_serves_each_instruction_with_its_own_planner() {
-    let table = TaskKind::ALL
-        .into_iter()
-        .map(|t| InstructionPlanner {
-            instruction: t.instruction().to_owned(),
-            file: t.reference_planner().file.to_owned(),
-            source: t.reference_planner().source.to_owned(),
-        })
-        .collect();
-    let serve = CodeGraphServe::new(ServeConfig::new(PlannerSource::ByInstruction(table), None));
+    let serve = CodeGraphServe::new(ServeConfig::new(codegraph_eval::reference_planners(), None));
     for (task, first) in [
         (TaskKind::PickPlaceTwice, "pick up the red cube"),
         (TaskKind::SwapCupsBlueFirst, "pick up the blue cup"),

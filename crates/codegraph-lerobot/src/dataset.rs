@@ -2,39 +2,12 @@
 
 use crate::error::{io_err, LeRobotError, Result};
 use crate::info::{CodebaseVersion, DatasetInfo};
+use crate::meta::{fill_template, EpisodeMeta, VideoSpan};
 use crate::stats::DatasetStats;
 use crate::table::{Column, FrameTable};
 use crate::video::Ffmpeg;
 use std::collections::BTreeMap;
 use std::path::{Path, PathBuf};
-
-/// Where one episode's frames of one video feature are.
-#[derive(Clone, Debug, PartialEq)]
-pub struct VideoSpan {
-    /// The mp4 file.
-    pub path: PathBuf,
-    /// First frame's time in the file (seconds).
-    pub from_s: f64,
-    /// End time (seconds).
-    pub to_s: f64,
-}
-
-/// One episode's metadata.
-#[derive(Clone, Debug, PartialEq)]
-pub struct EpisodeMeta {
-    /// `episode_index`.
-    pub index: u64,
-    /// The episode's task strings.
-    pub tasks: Vec<String>,
-    /// Frames.
-    pub length: usize,
-    /// The data parquet holding its rows.
-    pub data_path: PathBuf,
-    /// Its video spans by feature key.
-    pub videos: BTreeMap<String, VideoSpan>,
-    /// Its stats as recorded (`episodes_stats.jsonl` or the v3.0 episodes table).
-    pub stats: Option<DatasetStats>,
-}
 
 /// An opened dataset.
 #[derive(Clone, Debug)]
@@ -69,21 +42,6 @@ fn jsonl(path: &Path) -> Result<Vec<serde_json::Value>> {
             serde_json::from_str(l).map_err(|e| json_err(path, format!("line {}: {e}", i + 1)))
         })
         .collect()
-}
-
-/// Fills lerobot's path templates (`{episode_chunk:03d}`, `{video_key}`, ...).
-pub fn fill_template(template: &str, values: &[(&str, &str)], numbers: &[(&str, u64)]) -> String {
-    let mut out = template.to_owned();
-    for (k, v) in values {
-        out = out.replace(&format!("{{{k}}}"), v);
-    }
-    for (k, n) in numbers {
-        for width in [3usize, 6] {
-            out = out.replace(&format!("{{{k}:0{width}d}}"), &format!("{n:0width$}"));
-        }
-        out = out.replace(&format!("{{{k}}}"), &n.to_string());
-    }
-    out
 }
 
 impl Dataset {

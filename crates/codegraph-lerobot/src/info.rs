@@ -2,7 +2,6 @@
 //! the real lerobot writes for each version (json.dump, indent 4).
 
 use crate::error::{LeRobotError, Result};
-use crate::json::Field;
 use serde::de::{MapAccess, Visitor};
 use serde::ser::SerializeMap;
 use serde::{Deserialize, Deserializer, Serialize, Serializer};
@@ -394,8 +393,40 @@ impl DatasetInfo {
                 ("splits", Field::Json(splits.clone())),
             ]),
         }
-        crate::json::pretty_mixed(&fields)
+        pretty_mixed(&fields)
     }
+}
+
+/// A value of an ordered object: JSON, or the features (whose key order a `Value` would lose).
+enum Field<'a> {
+    /// Plain JSON.
+    Json(Value),
+    /// The features map, in order.
+    Features(&'a Features),
+}
+
+struct OrderedMixed<'a>(&'a [(&'a str, Field<'a>)]);
+
+impl Serialize for OrderedMixed<'_> {
+    fn serialize<S: Serializer>(&self, s: S) -> Result<S::Ok, S::Error> {
+        let mut map = s.serialize_map(Some(self.0.len()))?;
+        for (k, v) in self.0 {
+            match v {
+                Field::Json(v) => map.serialize_entry(k, v)?,
+                Field::Features(f) => map.serialize_entry(k, f)?,
+            }
+        }
+        map.end()
+    }
+}
+
+/// [`pretty_ordered`] with the features kept in order.
+fn pretty_mixed(fields: &[(&str, Field<'_>)]) -> String {
+    let mut out = Vec::new();
+    let fmt = serde_json::ser::PrettyFormatter::with_indent(b"    ");
+    let mut ser = serde_json::Serializer::with_formatter(&mut out, fmt);
+    let _ = OrderedMixed(fields).serialize(&mut ser);
+    String::from_utf8(out).unwrap_or_default()
 }
 
 mod erased {

@@ -17,38 +17,6 @@ impl Serialize for Ordered<'_> {
     }
 }
 
-/// A value of an ordered object: JSON, or the features (whose key order a `Value` would lose).
-pub(crate) enum Field<'a> {
-    /// Plain JSON.
-    Json(Value),
-    /// The features map, in order.
-    Features(&'a crate::info::Features),
-}
-
-struct OrderedMixed<'a>(&'a [(&'a str, Field<'a>)]);
-
-impl Serialize for OrderedMixed<'_> {
-    fn serialize<S: Serializer>(&self, s: S) -> Result<S::Ok, S::Error> {
-        let mut map = s.serialize_map(Some(self.0.len()))?;
-        for (k, v) in self.0 {
-            match v {
-                Field::Json(v) => map.serialize_entry(k, v)?,
-                Field::Features(f) => map.serialize_entry(k, f)?,
-            }
-        }
-        map.end()
-    }
-}
-
-/// [`pretty_ordered`] with the features kept in order.
-pub(crate) fn pretty_mixed(fields: &[(&str, Field<'_>)]) -> String {
-    let mut out = Vec::new();
-    let fmt = serde_json::ser::PrettyFormatter::with_indent(b"    ");
-    let mut ser = serde_json::Serializer::with_formatter(&mut out, fmt);
-    let _ = OrderedMixed(fields).serialize(&mut ser);
-    String::from_utf8(out).unwrap_or_default()
-}
-
 /// An object with `fields` in this order, indented by 4 like Python's `json.dump(indent=4)`.
 pub(crate) fn pretty_ordered(fields: &[(&str, Value)]) -> String {
     let mut out = Vec::new();

@@ -10,15 +10,17 @@ mod error;
 mod fsx;
 mod info;
 mod json;
+mod meta;
 mod stats;
 mod table;
 mod v3;
 mod video;
 mod writer;
 
-pub use dataset::{decode_png, fill_template, image_frames, Dataset, EpisodeMeta, VideoSpan};
+pub use dataset::{decode_png, image_frames, Dataset};
 pub use error::{LeRobotError, Result};
 pub use info::{CodebaseVersion, DatasetInfo, Feature, Features, INDEX_COLUMNS};
+pub use meta::{fill_template, EpisodeMeta, VideoSpan};
 pub use stats::{sample_indices, DatasetStats, FeatureStats, QUANTILES};
 pub use table::{Column, FrameTable, ImageCell};
 pub use video::{Ffmpeg, VideoEncoder, CRF, FFMPEG_ENV, GOP, PRESET};

@@ -1,9 +1,9 @@
 //! Codebase v3.0 metadata: `meta/tasks.parquet` (pandas-indexed by task), the episodes table
 //! `meta/episodes/chunk-*/file-*.parquet` and `meta/stats.json`.
 
-use crate::dataset::{fill_template, EpisodeMeta, VideoSpan};
 use crate::error::{io_err, LeRobotError, Result};
 use crate::info::DatasetInfo;
+use crate::meta::{fill_template, EpisodeMeta, VideoSpan};
 use crate::stats::{DatasetStats, FeatureStats, QUANTILES};
 use arrow_array::builder::{Float64Builder, Int64Builder, ListBuilder, StringBuilder};
 use arrow_array::cast::AsArray;

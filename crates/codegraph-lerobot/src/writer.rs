@@ -5,10 +5,10 @@
 //! Layout: one data file and one video file per episode per camera in both versions (v3.0's
 //! `file_index` counts episodes within a chunk); lerobot reads it like its own packed files.
 
-use crate::dataset::fill_template;
 use crate::error::{io_err, LeRobotError, Result};
 use crate::info::{CodebaseVersion, DatasetInfo, INDEX_COLUMNS};
 use crate::json::{pretty_ordered, python_line, OrderedFields};
+use crate::meta::fill_template;
 use crate::stats::{DatasetStats, FeatureStats};
 use crate::table::{Column, FrameTable};
 use crate::video::{Ffmpeg, VideoEncoder};

@@ -4,7 +4,7 @@ use crate::cli::{RelabelArgs, RelabelCommand};
 use anyhow::{bail, Context};
 use codegraph_planner::Endpoint;
 use codegraph_relabel::{merge, relabel, GripperRule, RelabelConfig, Shard};
-use codegraph_serve::{InstructionPlanner, PlannerSource, ServeConfig, ServePerception};
+use codegraph_serve::{PlannerSource, ServeConfig, ServePerception};
 use indicatif::{ProgressBar, ProgressStyle};
 use std::sync::Arc;
 
@@ -39,16 +39,7 @@ pub(crate) fn run(args: &RelabelArgs) -> anyhow::Result<()> {
             endpoint: Endpoint::configure(args.base_url.clone(), args.model.clone())?,
             cache_dir: Some(args.cache.clone()),
         },
-        (None, None) => PlannerSource::ByInstruction(
-            codegraph_tasks::TaskKind::ALL
-                .into_iter()
-                .map(|t| InstructionPlanner {
-                    instruction: t.instruction().to_owned(),
-                    file: t.reference_planner().file.to_owned(),
-                    source: t.reference_planner().source.to_owned(),
-                })
-                .collect(),
-        ),
+        (None, None) => codegraph_eval::reference_planners(),
     };
     let worker = if args.in_process {
         None

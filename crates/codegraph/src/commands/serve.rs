@@ -5,8 +5,8 @@ use anyhow::Context;
 use codegraph_planner::Endpoint;
 use codegraph_policy::{ClientConfig, Proxy, Server, ServerConfig, Transform};
 use codegraph_serve::{
-    CodeGraphServe, InstructionPlanner, PlannerSource, ServeConfig, ServePerception,
-    StateDirConfig, ViewKeys, VlmSettings, ENTRY_KEY,
+    CodeGraphServe, PlannerSource, ServeConfig, ServePerception, StateDirConfig, ViewKeys,
+    VlmSettings, ENTRY_KEY,
 };
 use std::sync::Arc;
 use std::time::Duration;
@@ -33,16 +33,7 @@ pub(crate) fn run(args: &ServeArgs) -> anyhow::Result<()> {
         );
     }
     let planner = match &args.planner {
-        None if args.reference_planners => PlannerSource::ByInstruction(
-            codegraph_tasks::TaskKind::ALL
-                .into_iter()
-                .map(|t| InstructionPlanner {
-                    instruction: t.instruction().to_owned(),
-                    file: t.reference_planner().file.to_owned(),
-                    source: t.reference_planner().source.to_owned(),
-                })
-                .collect(),
-        ),
+        None if args.reference_planners => codegraph_eval::reference_planners(),
         Some(path) => {
             let (name, source) = super::read_planner(path)?;
             // Compile now, so a broken planner fails at startup rather than at the first request.
