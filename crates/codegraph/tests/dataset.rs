@@ -529,3 +529,77 @@ fn the_real_lerobot_reads_recorded_and_relabelled_datasets_as_openpi_would() {
         }
     }
 }
+
+#[test]
+#[ignore = "needs ../shared (lerobot fixtures, YOLOv5s-seg), ONNX Runtime (ORT_DYLIB_PATH) and ffmpeg; .ci/run installs them"]
+fn the_fixtures_the_real_lerobot_wrote_relabel_with_the_onnx_segmenter_in_their_own_version() {
+    let Some(()) = ffmpeg_av1() else { return };
+    let Some(_) = codegraph_test_support::onnx_runtime() else {
+        return;
+    };
+    let Some(model) = codegraph_test_support::shared_file("models/yolov5s-seg-dyn.onnx") else {
+        return;
+    };
+    let Some(labels) = codegraph_test_support::shared_file("models/yolov5s-seg-dyn.names.json")
+    else {
+        return;
+    };
+    let ffmpeg = Ffmpeg::detect().unwrap();
+    let tmp = TempDir::new("dataset-fixtures");
+    // The fixtures' frames are random pixels: nothing is detected, the planner falls back.
+    let planner = tmp.write(
+        "planner.py",
+        "def policy(graph):\n    cups = graph.find('cup')\n    if cups:\n        return ('pick up the ' + cups[0].name, [cups[0].id])\n    return ('pick up the red cube', [])\n",
+    );
+    for version in ["v2.1", "v3.0"] {
+        let Some(input) =
+            codegraph_test_support::shared_dir(&format!("fixtures/lerobot/{version}"))
+        else {
+            return;
+        };
+        let out = tmp.join(&format!("out-{version}"));
+        ok(&[
+            "relabel",
+            "--dataset",
+            s(&input),
+            "--out",
+            s(&out),
+            "--seg-model",
+            s(&model),
+            "--seg-labels",
+            s(&labels),
+            "--planner",
+            s(&planner),
+        ]);
+        let (src, dst) = (Dataset::open(&input).unwrap(), Dataset::open(&out).unwrap());
+        assert_eq!(dst.info.version.as_str(), version);
+        assert_eq!(dst.info.total_frames, 9);
+        for (a, b) in src.episodes.iter().zip(&dst.episodes) {
+            let (fa, fb) = (src.read_frames(a).unwrap(), dst.read_frames(b).unwrap());
+            assert_eq!(fa.get("observation.state"), fb.get("observation.state"));
+            assert_eq!(
+                fa.get("observation.images.wrist"),
+                fb.get("observation.images.wrist")
+            );
+            assert_eq!(
+                fb.get("instruction"),
+                Some(&Column::Str(src.frame_tasks(&fa).unwrap()))
+            );
+            assert!(dst
+                .frame_tasks(&fb)
+                .unwrap()
+                .iter()
+                .all(|t| t == "pick up the red cube"));
+            // No relevant object: every masked frame is black.
+            for frame in dst
+                .read_video(&ffmpeg, b, "observation.images.front")
+                .unwrap()
+            {
+                assert!(
+                    frame.iter().all(|&v| v < 32),
+                    "{version}: a masked frame shows pixels"
+                );
+            }
+        }
+    }
+}
