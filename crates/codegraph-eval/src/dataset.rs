@@ -9,11 +9,11 @@ use crate::episode::{run_loop_observed, TickSink};
 use crate::error::{EvalError, Result};
 use crate::executor::Scripted;
 use crate::record::EpisodeResult;
-use codegraph_core::{encode_png, PngColour};
 use codegraph_lerobot::{
     CodebaseVersion, Column, DatasetInfo, DatasetWriter, EpisodeWriter, Feature, Features,
     FrameTable, ImageCell,
 };
+use codegraph_relabel::{ids_key, ids_png, objects_key};
 use codegraph_sim::{Action, GripperCommand, Sim, FINGER_IDS, ROBOT_ID_BASE};
 use serde_json::json;
 
@@ -29,18 +29,6 @@ pub const WRIST_KEY: &str = "observation.images.wrist";
 /// R + 256 G + 65536 B) and the string column `observation.ids.objects` (JSON: `objects`, as
 /// `codegraph/segmentation` has them, `robot` and `gripper` ids).
 pub const IDS_PREFIX: &str = "observation.ids";
-
-/// The id image feature of a camera feature (`observation.images.wrist` ->
-/// `observation.ids.wrist`).
-pub fn ids_key(prefix: &str, camera_key: &str) -> String {
-    let camera = camera_key.rsplit('.').next().unwrap_or(camera_key);
-    format!("{prefix}.{camera}")
-}
-
-/// The objects column of an id prefix.
-pub fn objects_key(prefix: &str) -> String {
-    format!("{prefix}.objects")
-}
 
 /// The features of a recorded simulator dataset.
 pub fn sim_features(
@@ -112,22 +100,6 @@ pub fn sim_dataset_info(
     )
 }
 
-/// Instance ids as an RGB PNG (id = R + 256 G + 65536 B): lossless, unlike the videos.
-pub fn ids_png(width: u32, height: u32, ids: &[u32]) -> Result<Vec<u8>> {
-    let rgb: Vec<u8> = ids
-        .iter()
-        .flat_map(|&id| [id as u8, (id >> 8) as u8, (id >> 16) as u8])
-        .collect();
-    Ok(encode_png(width, height, PngColour::Rgb, &rgb)?)
-}
-
-/// Ids back from such a PNG's RGB.
-pub fn ids_of_rgb(rgb: &[u8]) -> Vec<u32> {
-    rgb.chunks_exact(3)
-        .map(|p| u32::from(p[0]) | (u32::from(p[1]) << 8) | (u32::from(p[2]) << 16))
-        .collect()
-}
-
 struct Recorder<'a> {
     episode: &'a mut EpisodeWriter,
     with_ids: bool,
@@ -135,11 +107,16 @@ struct Recorder<'a> {
     action: Vec<f32>,
     ids: [Vec<ImageCell>; 2],
     robot: std::collections::BTreeSet<u32>,
+    /// The objects' segmentation entries (labels and colours do not change during an episode).
+    objects: Vec<codegraph_serve::SegmentationObject>,
     frames: usize,
 }
 
 impl TickSink for Recorder<'_> {
     fn tick(&mut self, sim: &Sim, action: &Action) -> Result<()> {
+        if self.frames == 0 && self.with_ids {
+            self.objects = crate::openpi::segmentation_objects(sim);
+        }
         let obs = sim.observe();
         let p = obs.proprio;
         let j = p.joints;
@@ -164,7 +141,8 @@ impl TickSink for Recorder<'_> {
                 .map_err(|e| EvalError::Invalid(e.to_string()))?;
             if self.with_ids {
                 self.ids[i].push(ImageCell {
-                    bytes: ids_png(frame.width, frame.height, &frame.ids)?,
+                    bytes: ids_png(frame.width, frame.height, &frame.ids)
+                        .map_err(|e| EvalError::Invalid(e.to_string()))?,
                     path: None,
                 });
                 self.robot.extend(
@@ -179,12 +157,6 @@ impl TickSink for Recorder<'_> {
         self.frames += 1;
         Ok(())
     }
-}
-
-/// The objects of `sim` as `codegraph/segmentation` lists them.
-fn objects_json(sim: &Sim, robot: &std::collections::BTreeSet<u32>) -> String {
-    let objects = crate::openpi::segmentation_objects(sim);
-    json!({"objects": objects, "robot": robot, "gripper": FINGER_IDS}).to_string()
 }
 
 /// Runs `config` (scripted executor, planner in process) and writes it as episode `index` when
@@ -204,6 +176,7 @@ pub fn record_episode(
         action: Vec::new(),
         ids: [Vec::new(), Vec::new()],
         robot: std::collections::BTreeSet::new(),
+        objects: Vec::new(),
         frames: 0,
     };
     let result = run_loop_observed(config, None, &mut Scripted, None, None, Some(&mut rec))?;
@@ -212,6 +185,7 @@ pub fn record_episode(
         action,
         ids,
         robot,
+        objects,
         frames,
         ..
     } = rec;
@@ -237,11 +211,9 @@ pub fn record_episode(
         let [shoulder, wrist] = ids;
         table.set(&ids_key(IDS_PREFIX, SHOULDER_KEY), Column::Image(shoulder));
         table.set(&ids_key(IDS_PREFIX, WRIST_KEY), Column::Image(wrist));
-        let sim = Sim::new(config.task, config.seed, config.sim.clone())?;
-        table.set(
-            &objects_key(IDS_PREFIX),
-            Column::Str(vec![objects_json(&sim, &robot); frames]),
-        );
+        let objects =
+            json!({"objects": objects, "robot": robot, "gripper": FINGER_IDS}).to_string();
+        table.set(&objects_key(IDS_PREFIX), Column::Str(vec![objects; frames]));
     }
     episode.table = table;
     episode.frame_tasks = vec![config.task.instruction().to_owned(); frames];

@@ -29,8 +29,8 @@ pub use config::{
     EpisodeConfig, ExecutorSpec, GeometryInput, Method, DEFAULT_INIT_FRAMES, HISTORY_GRAPHS,
 };
 pub use dataset::{
-    ids_key, ids_of_rgb, ids_png, objects_key, record_episode, sim_dataset_info, sim_features,
-    IDS_PREFIX, SHOULDER_KEY, SIM_FPS, SIM_ROBOT_TYPE, WRIST_KEY,
+    record_episode, sim_dataset_info, sim_features, IDS_PREFIX, SHOULDER_KEY, SIM_FPS,
+    SIM_ROBOT_TYPE, WRIST_KEY,
 };
 pub use episode::{initial_graph, run_loop, run_loop_observed, TickSink, EVAL_PLANNER_LIMITS};
 pub use error::{EvalError, Result, SpaceError};

@@ -247,36 +247,15 @@ impl Dataset {
     }
 }
 
-/// Decodes a PNG image cell to RGB (gray and RGBA converted).
+/// The largest side of an image cell this crate decodes (lerobot's images are camera frames).
+pub const MAX_IMAGE_SIDE_PX: u32 = 8192;
+
+/// Decodes a PNG image cell to RGB `(width, height, rgb)` with the workspace's one bounded PNG
+/// decoder (`codegraph_core::decode_png_rgb`).
 pub fn decode_png(bytes: &[u8]) -> Result<(usize, usize, Vec<u8>)> {
-    let bad =
-        |e: String| LeRobotError::Invalid(format!("an image cell is not a readable PNG: {e}"));
-    let mut decoder = png::Decoder::new(std::io::Cursor::new(bytes));
-    decoder.set_transformations(png::Transformations::EXPAND | png::Transformations::STRIP_16);
-    let mut reader = decoder.read_info().map_err(|e| bad(e.to_string()))?;
-    let size = reader
-        .output_buffer_size()
-        .ok_or_else(|| bad("too large".into()))?;
-    let mut buf = vec![0; size];
-    let frame = reader
-        .next_frame(&mut buf)
-        .map_err(|e| bad(e.to_string()))?;
-    let (w, h) = (frame.width as usize, frame.height as usize);
-    let data = &buf[..frame.buffer_size()];
-    let rgb = match frame.color_type {
-        png::ColorType::Rgb => data.to_vec(),
-        png::ColorType::Rgba => data
-            .chunks_exact(4)
-            .flat_map(|p| [p[0], p[1], p[2]])
-            .collect(),
-        png::ColorType::Grayscale => data.iter().flat_map(|&g| [g, g, g]).collect(),
-        png::ColorType::GrayscaleAlpha => data
-            .chunks_exact(2)
-            .flat_map(|p| [p[0], p[0], p[0]])
-            .collect(),
-        png::ColorType::Indexed => return Err(bad("indexed colour after expansion".into())),
-    };
-    Ok((w, h, rgb))
+    let (w, h, rgb) = codegraph_core::decode_png_rgb(bytes, MAX_IMAGE_SIDE_PX)
+        .map_err(|e| LeRobotError::Invalid(format!("an image cell is not a readable PNG: {e}")))?;
+    Ok((w as usize, h as usize, rgb))
 }
 
 /// Image cells of a column decoded to RGB frames.

@@ -17,7 +17,7 @@ mod v3;
 mod video;
 mod writer;
 
-pub use dataset::{decode_png, image_frames, Dataset};
+pub use dataset::{decode_png, image_frames, Dataset, MAX_IMAGE_SIDE_PX};
 pub use error::{LeRobotError, Result};
 pub use info::{CodebaseVersion, DatasetInfo, Feature, Features, INDEX_COLUMNS};
 pub use meta::{fill_template, EpisodeMeta, VideoSpan};

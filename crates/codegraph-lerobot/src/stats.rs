@@ -138,9 +138,10 @@ impl FeatureStats {
         }
         let mut var = vec![0.0; dim];
         for p in parts {
-            for d in 0..dim.min(p.mean.len()) {
-                let delta = p.mean[d] - mean[d];
-                var[d] += (p.std[d] * p.std[d] + delta * delta) * p.count as f64;
+            // Stats read from a file may be short: missing entries count as nothing.
+            for (d, (m, s)) in p.mean.iter().zip(&p.std).take(dim).enumerate() {
+                let delta = m - mean[d];
+                var[d] += (s * s + delta * delta) * p.count as f64;
             }
         }
         let fold = |f: fn(&FeatureStats) -> &Vec<f64>, pick: fn(f64, f64) -> f64| -> Vec<f64> {
@@ -329,6 +330,31 @@ pub fn sample_indices(len: usize) -> Vec<usize> {
         .collect()
 }
 
+/// A frame reduced by lerobot's stats stride (`auto_downsample_height_width`), with its
+/// `(height, width)`: what `of_frames` reads of it, so a writer keeps only this per frame
+/// (the stride of the result is 1, so the stats are the same).
+pub(crate) fn stats_thumbnail(rgb: &[u8], height: usize, width: usize) -> (Vec<u8>, usize, usize) {
+    let step = downsample_factor(height, width);
+    if step == 1 {
+        return (rgb.to_vec(), height, width);
+    }
+    let mut out = Vec::with_capacity(rgb.len() / (step * step) + 3);
+    for y in (0..height).step_by(step) {
+        for x in (0..width).step_by(step) {
+            let o = (y * width + x) * 3;
+            out.extend_from_slice(rgb.get(o..o + 3).unwrap_or(&[0, 0, 0]));
+        }
+    }
+    let (h, w) = thumbnail_size(height, width);
+    (out, h, w)
+}
+
+/// The `(height, width)` of [`stats_thumbnail`]'s result.
+pub(crate) fn thumbnail_size(height: usize, width: usize) -> (usize, usize) {
+    let step = downsample_factor(height, width);
+    (height.div_ceil(step), width.div_ceil(step))
+}
+
 /// lerobot's `auto_downsample_height_width` stride (1 below 300 px).
 fn downsample_factor(height: usize, width: usize) -> usize {
     if height.max(width) < 300 {
@@ -408,6 +434,27 @@ mod tests {
         assert_eq!(s.len(), 177);
         assert_eq!((s[0], s[176]), (0, 999));
         assert_eq!(sample_indices(0), Vec::<usize>::new());
+    }
+
+    #[test]
+    fn stats_of_thumbnails_equal_stats_of_the_frames() {
+        let (h, w) = (480, 640);
+        let frames: Vec<Vec<u8>> = (0..3u32)
+            .map(|k| {
+                (0..h * w * 3)
+                    .map(|i| ((i as u32 * 7 + k * 13) % 251) as u8)
+                    .collect()
+            })
+            .collect();
+        let full: Vec<&[u8]> = frames.iter().map(Vec::as_slice).collect();
+        let thumbs: Vec<Vec<u8>> = frames.iter().map(|f| stats_thumbnail(f, h, w).0).collect();
+        let (th, tw) = thumbnail_size(h, w);
+        assert_eq!(thumbs[0].len(), th * tw * 3);
+        let small: Vec<&[u8]> = thumbs.iter().map(Vec::as_slice).collect();
+        assert_eq!(
+            FeatureStats::of_frames(&full, h, w, true),
+            FeatureStats::of_frames(&small, th, tw, true)
+        );
     }
 
     #[test]

@@ -204,8 +204,7 @@ impl FrameTable {
         let mut columns = Vec::new();
         for (field, array) in schema.fields().iter().zip(batch.columns()) {
             let name = field.name();
-            let col =
-                column_of(array).map_err(|t| format!("column {name:?}: unsupported type {t}"))?;
+            let col = column_of(array).map_err(|why| format!("column {name:?}: {why}"))?;
             columns.push((name.clone(), col));
         }
         Ok(Self { columns })
@@ -246,6 +245,10 @@ impl FrameTable {
 }
 
 fn column_of(array: &ArrayRef) -> std::result::Result<Column, String> {
+    // A null would otherwise read as 0 (or an empty image): refuse it.
+    if array.null_count() > 0 {
+        return Err(format!("{} with null values", array.data_type()));
+    }
     Ok(match array.data_type() {
         DataType::Float32 => Column::F32(array.as_primitive::<Float32Type>().values().to_vec()),
         DataType::Float64 => Column::F64(array.as_primitive::<Float64Type>().values().to_vec()),
@@ -273,6 +276,9 @@ fn column_of(array: &ArrayRef) -> std::result::Result<Column, String> {
         ),
         DataType::FixedSizeList(inner, len) if inner.data_type() == &DataType::Float32 => {
             let list = array.as_fixed_size_list();
+            if list.values().null_count() > 0 {
+                return Err("a vector with null entries".into());
+            }
             let values = list.values().as_primitive::<Float32Type>();
             let (off, n) = (list.offset() * *len as usize, list.len() * *len as usize);
             Column::F32List {
@@ -316,7 +322,7 @@ fn column_of(array: &ArrayRef) -> std::result::Result<Column, String> {
             }
             Column::Image(cells)
         }
-        other => return Err(other.to_string()),
+        other => return Err(format!("unsupported type {other}")),
     })
 }
 

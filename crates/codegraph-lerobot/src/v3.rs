@@ -81,7 +81,9 @@ fn f64_at(batch: &RecordBatch, name: &str, row: usize, path: &Path) -> Result<f6
 fn flat_f64(array: &dyn Array, row: usize) -> Vec<f64> {
     match array.data_type() {
         DataType::List(_) => {
-            let list = array.as_list::<i32>();
+            let Some(list) = array.as_list_opt::<i32>() else {
+                return Vec::new();
+            };
             let inner = list.value(row);
             (0..inner.len())
                 .flat_map(|i| flat_f64(inner.as_ref(), i))
@@ -121,7 +123,7 @@ pub(crate) fn read_meta(
         for batch in read_batches(&path)? {
             let task_lists = batch
                 .column_by_name("tasks")
-                .map(|c| c.as_list::<i32>().clone());
+                .and_then(|c| c.as_list_opt::<i32>().cloned());
             for row in 0..batch.num_rows() {
                 let index = i64_at(&batch, "episode_index", row, &path)? as u64;
                 let length = i64_at(&batch, "length", row, &path)? as usize;

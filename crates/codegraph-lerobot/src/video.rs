@@ -68,7 +68,7 @@ impl Ffmpeg {
         fps: u32,
     ) -> Result<VideoEncoder> {
         crate::fsx::ensure_parent(path)?;
-        let tmp = crate::fsx::tmp_path(path).with_extension("mp4");
+        let tmp = crate::fsx::tmp_path(path);
         let mut child = Command::new(&self.bin)
             .args([
                 "-hide_banner",

@@ -73,6 +73,17 @@ impl EpisodeRecord {
     }
 }
 
+/// One video of an episode being written.
+#[derive(Debug)]
+struct VideoTrack {
+    key: String,
+    encoder: VideoEncoder,
+    height_width: (usize, usize),
+    /// Each frame's stats thumbnail: all lerobot's stats read of a frame (a full-size copy
+    /// would grow with the episode many times faster).
+    thumbnails: Vec<Vec<u8>>,
+}
+
 /// One episode being written: its feature columns (not the index columns), each frame's task
 /// and its video encoders.
 #[derive(Debug)]
@@ -82,7 +93,7 @@ pub struct EpisodeWriter {
     pub table: FrameTable,
     /// Each frame's task string.
     pub frame_tasks: Vec<String>,
-    encoders: Vec<(String, VideoEncoder, Vec<Vec<u8>>)>,
+    encoders: Vec<VideoTrack>,
     copied_videos: Vec<(String, PathBuf)>,
     given_stats: Option<DatasetStats>,
 }
@@ -95,15 +106,18 @@ impl EpisodeWriter {
 
     /// Feeds one RGB frame of video feature `key`.
     pub fn push_video_frame(&mut self, key: &str, rgb: &[u8]) -> Result<()> {
-        let (_, enc, frames) = self
+        let track = self
             .encoders
             .iter_mut()
-            .find(|(k, _, _)| k == key)
+            .find(|t| t.key == key)
             .ok_or_else(|| {
                 LeRobotError::Invalid(format!("no video feature {key:?} being written"))
             })?;
-        enc.push(rgb)?;
-        frames.push(rgb.to_vec());
+        track.encoder.push(rgb)?;
+        let (h, w) = track.height_width;
+        track
+            .thumbnails
+            .push(crate::stats::stats_thumbnail(rgb, h, w).0);
         Ok(())
     }
 
@@ -267,11 +281,12 @@ impl DatasetWriter {
                 .ffmpeg
                 .as_ref()
                 .ok_or_else(|| LeRobotError::Ffmpeg("no ffmpeg".into()))?;
-            encoders.push((
-                key.clone(),
-                ffmpeg.encoder(&self.video_path(index, &key), w, h, self.info.fps)?,
-                Vec::new(),
-            ));
+            encoders.push(VideoTrack {
+                encoder: ffmpeg.encoder(&self.video_path(index, &key), w, h, self.info.fps)?,
+                key,
+                height_width: (h, w),
+                thumbnails: Vec::new(),
+            });
         }
         Ok(EpisodeWriter {
             index,
@@ -358,7 +373,13 @@ impl DatasetWriter {
         let quantiles = self.info.version == CodebaseVersion::V3_0;
         let mut stats = Vec::new();
         let mut video_frames: HashMap<String, Vec<Vec<u8>>> = HashMap::new();
-        for (key, enc, frames) in encoders {
+        for VideoTrack {
+            key,
+            encoder: enc,
+            thumbnails: frames,
+            ..
+        } in encoders
+        {
             let got = enc.finish()?;
             if got != n {
                 return Err(LeRobotError::Invalid(format!(
@@ -381,9 +402,10 @@ impl DatasetWriter {
                 given.get(key).cloned()
             } else if feature.dtype == "video" {
                 let (h, w) = feature.height_width().unwrap_or((0, 0));
+                let (th, tw) = crate::stats::thumbnail_size(h, w);
                 video_frames.get(key).map(|f| {
                     let refs: Vec<&[u8]> = f.iter().map(Vec::as_slice).collect();
-                    FeatureStats::of_frames(&refs, h, w, quantiles)
+                    FeatureStats::of_frames(&refs, th, tw, quantiles)
                 })
             } else if feature.dtype == "image" {
                 let frames = crate::dataset::image_frames(full.require(key)?)?;

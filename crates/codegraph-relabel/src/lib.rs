@@ -8,10 +8,12 @@
 //! [`merge`] joins shards into the dataset one process would have written, byte for byte.
 
 mod error;
+mod ids;
 mod merge;
 mod relabel;
 
 pub use error::{RelabelError, Result};
+pub use ids::{ids_key, ids_of_rgb, ids_png, objects_key};
 pub use merge::merge;
 pub use relabel::{
     relabel, shard_range, GripperRule, Progress, RelabelConfig, RelabelReport, Shard,

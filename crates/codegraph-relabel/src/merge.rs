@@ -13,6 +13,9 @@ pub fn merge(out: &Path, shards: &[PathBuf]) -> Result<DatasetInfo> {
             "merge needs at least one shard".into(),
         ));
     };
+    for shard in shards {
+        crate::relabel::check_output(shard, out)?;
+    }
     let first = Dataset::open(first)?;
     let user = Features(
         first

@@ -1,6 +1,7 @@
 //! Relabelling one dataset (or one shard of it).
 
 use crate::error::{RelabelError, Result};
+use crate::ids::{ids_key, ids_of_rgb, objects_key};
 use codegraph_core::ViewId;
 use codegraph_lerobot::{
     decode_png, Column, Dataset, DatasetInfo, DatasetWriter, Feature, Features, Ffmpeg,
@@ -131,9 +132,15 @@ fn view_keys(cameras: &[String]) -> ViewKeys {
     }
 }
 
-/// The output's features: the input's plus the instruction column.
+/// The output's features: the input's, its videos described as relabel encodes them, plus the
+/// instruction column.
 fn output_info(input: &DatasetInfo) -> DatasetInfo {
     let mut features = input.features.clone();
+    for (_, f) in &mut features.0 {
+        if let (true, Some((h, w))) = (f.dtype == "video", f.height_width()) {
+            *f = Feature::video(input.version, h, w, input.fps);
+        }
+    }
     if features.get(INSTRUCTION_KEY).is_none() {
         features.0.push((
             INSTRUCTION_KEY.to_owned(),
@@ -150,9 +157,30 @@ fn output_info(input: &DatasetInfo) -> DatasetInfo {
     DatasetInfo::new(input.version, input.fps, input.robot_type.clone(), user)
 }
 
-fn check_output(input: &Path, output: &Path) -> Result<()> {
-    let canon = |p: &Path| p.canonicalize().unwrap_or_else(|_| p.to_owned());
-    let (i, o) = (canon(input), canon(output));
+/// `path` made absolute through its nearest existing ancestor (an output need not exist yet).
+fn resolved(path: &Path) -> PathBuf {
+    let absolute = std::path::absolute(path).unwrap_or_else(|_| path.to_owned());
+    let mut existing = absolute.as_path();
+    let mut rest = Vec::new();
+    while !existing.exists() {
+        match (existing.parent(), existing.file_name()) {
+            (Some(parent), Some(name)) => {
+                rest.push(name.to_owned());
+                existing = parent;
+            }
+            _ => break,
+        }
+    }
+    let mut out = existing
+        .canonicalize()
+        .unwrap_or_else(|_| existing.to_owned());
+    out.extend(rest.iter().rev());
+    out
+}
+
+/// Refuses an output that is, holds or lies inside `input` (which is never written).
+pub(crate) fn check_output(input: &Path, output: &Path) -> Result<()> {
+    let (i, o) = (resolved(input), resolved(output));
     if o.starts_with(&i) || i.starts_with(&o) {
         return Err(RelabelError::Invalid(format!(
             "--out {} overlaps the input {}: the input is never modified, write elsewhere",
@@ -205,7 +233,7 @@ pub fn relabel(
         for key in &cameras {
             input.info.features.require(&ids_key(prefix, key))?;
         }
-        input.info.features.require(&format!("{prefix}.objects"))?;
+        input.info.features.require(&objects_key(prefix))?;
     }
     let ffmpeg = Ffmpeg::detect()?;
     let mut writer = DatasetWriter::create(&config.output, output_info(&input.info))?;
@@ -253,11 +281,6 @@ pub fn relabel(
     Ok(report)
 }
 
-fn ids_key(prefix: &str, camera_key: &str) -> String {
-    let camera = camera_key.rsplit('.').next().unwrap_or(camera_key);
-    format!("{prefix}.{camera}")
-}
-
 fn gripper_closed(rule: GripperRule, state: Option<&[f32]>) -> Option<bool> {
     let s = state?;
     match rule {
@@ -282,7 +305,7 @@ fn relabel_episode(
     writer: &mut DatasetWriter,
     out_index: u64,
 ) -> Result<u64> {
-    let mut table = input.read_frames(episode)?;
+    let table = input.read_frames(episode)?;
     let instructions = input.frame_tasks(&table)?;
     let videos: Vec<Vec<Vec<u8>>> = keys
         .views
@@ -301,26 +324,37 @@ fn relabel_episode(
         })
         .collect::<std::result::Result<_, _>>()?;
     let states = match table.get("observation.state") {
-        Some(Column::F32List { len, values }) => Some((*len, values.clone())),
+        Some(Column::F32List { len, values }) => Some((*len, values.as_slice())),
         _ => None,
     };
-    let seg = config.segmentation_key.as_ref().map(|prefix| -> Result<_> {
-        let id_cols: Vec<&Column> = keys
-            .views
-            .iter()
-            .map(|(_, k)| table.require(&ids_key(prefix, k)))
-            .collect::<std::result::Result<_, _>>()?;
-        let objects = match table.require(&format!("{prefix}.objects"))? {
-            Column::Str(v) => v.clone(),
-            _ => {
-                return Err(RelabelError::Invalid(format!(
-                    "{prefix}.objects is not a string column"
-                )))
+    // Borrowed from the table: the id images are decoded frame by frame, never copied whole.
+    let seg = match &config.segmentation_key {
+        None => None,
+        Some(prefix) => {
+            let mut id_cols: Vec<&[codegraph_lerobot::ImageCell]> = Vec::new();
+            for (_, k) in &keys.views {
+                match table.require(&ids_key(prefix, k))? {
+                    Column::Image(cells) => id_cols.push(cells),
+                    _ => {
+                        return Err(RelabelError::Invalid(format!(
+                            "{} is not an image column",
+                            ids_key(prefix, k)
+                        )))
+                    }
+                }
             }
-        };
-        Ok((id_cols.into_iter().cloned().collect::<Vec<_>>(), objects))
-    });
-    let seg = seg.transpose()?;
+            let objects = match table.require(&objects_key(prefix))? {
+                Column::Str(v) => v.as_slice(),
+                _ => {
+                    return Err(RelabelError::Invalid(format!(
+                        "{} is not a string column",
+                        objects_key(prefix)
+                    )))
+                }
+            };
+            Some((id_cols, objects))
+        }
+    };
     let mut transform = serve.transform();
     let mut out = writer.begin(out_index)?;
     let mut subtasks = Vec::with_capacity(episode.length);
@@ -348,19 +382,11 @@ fn relabel_episode(
                 ))
             })?;
             let mut per_view = Vec::new();
-            for ((_, key), col) in keys.views.iter().zip(id_cols) {
-                let Column::Image(cells) = col else {
-                    return Err(RelabelError::Invalid(format!(
-                        "ids of {key} are not an image column"
-                    )));
-                };
+            for ((_, key), cells) in keys.views.iter().zip(id_cols) {
                 let (w, h, rgb) = decode_png(&cells[frame].bytes)?;
-                let ids: Vec<u8> = rgb
-                    .chunks_exact(3)
-                    .flat_map(|p| {
-                        (i32::from(p[0]) | (i32::from(p[1]) << 8) | (i32::from(p[2]) << 16))
-                            .to_le_bytes()
-                    })
+                let ids: Vec<u8> = ids_of_rgb(&rgb)
+                    .into_iter()
+                    .flat_map(|id| (id as i32).to_le_bytes())
                     .collect();
                 let mut m = vec![(
                     "ids".to_owned(),
@@ -406,6 +432,7 @@ fn relabel_episode(
             .to_owned();
         subtasks.push(subtask);
     }
+    let mut table = table;
     table.set(INSTRUCTION_KEY, Column::Str(instructions));
     out.table = table;
     out.frame_tasks = subtasks;

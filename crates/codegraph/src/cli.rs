@@ -135,8 +135,19 @@ pub(crate) struct ServeArgs {
     /// PNG of each masked view whenever the subtask changes.
     #[arg(long)]
     pub(crate) log_dir: Option<std::path::PathBuf>,
-    /// Segment images whose request carries no `codegraph/segmentation` with this YOLO-seg
-    /// model (.onnx); robot-sent segmentation still wins where present.
+    #[command(flatten)]
+    pub(crate) seg: SegModelArgs,
+    #[command(flatten)]
+    pub(crate) vlm: VlmArgs,
+    #[command(flatten)]
+    pub(crate) onnx: OnnxArgs,
+}
+
+/// The YOLO-seg segmenter of `serve` and `relabel`.
+#[derive(Debug, clap::Args)]
+pub(crate) struct SegModelArgs {
+    /// Segment images with this YOLO-seg model (.onnx). In serve: requests without a
+    /// `codegraph/segmentation` (robot-sent segmentation still wins where present).
     #[arg(long, env = crate::env::SEG_MODEL)]
     pub(crate) seg_model: Option<std::path::PathBuf>,
     /// Class names for --seg-model when it has no `names` metadata.
@@ -145,10 +156,6 @@ pub(crate) struct ServeArgs {
     /// An ONNX image encoder for crop embeddings of --seg-model's detections.
     #[arg(long, requires = "seg_model")]
     pub(crate) embedder: Option<std::path::PathBuf>,
-    #[command(flatten)]
-    pub(crate) vlm: VlmArgs,
-    #[command(flatten)]
-    pub(crate) onnx: OnnxArgs,
 }
 
 /// The VLM that picks relevant objects (shared by `perceive` and `serve`).
@@ -539,15 +546,8 @@ pub(crate) struct RelabelArgs {
     /// and the string column KEY.objects, as `sim record --with-ids` writes them.
     #[arg(long, conflicts_with = "seg_model")]
     pub(crate) segmentation_key: Option<String>,
-    /// Segment the recorded frames with this YOLO-seg model (.onnx).
-    #[arg(long, env = crate::env::SEG_MODEL)]
-    pub(crate) seg_model: Option<std::path::PathBuf>,
-    /// Class names for --seg-model when it has no `names` metadata.
-    #[arg(long, requires = "seg_model")]
-    pub(crate) seg_labels: Option<std::path::PathBuf>,
-    /// An ONNX image encoder for crop embeddings of --seg-model's detections.
-    #[arg(long, requires = "seg_model")]
-    pub(crate) embedder: Option<std::path::PathBuf>,
+    #[command(flatten)]
+    pub(crate) seg: SegModelArgs,
     #[command(flatten)]
     pub(crate) onnx: OnnxArgs,
     /// Camera features to mask, the fixed over-shoulder one first (default: every video).

@@ -104,7 +104,7 @@ fn check_frames(recorded: &Dataset, relabelled: &Dataset, ffmpeg: &Ffmpeg) -> us
         for (i, task) in tasks.iter().enumerate() {
             Subtask::parse(task)
                 .unwrap_or_else(|e| panic!("frame {i}: task {task:?} is not a subtask: {e}"));
-            let ids = codegraph_eval::ids_of_rgb(&ids_all[i].2);
+            let ids = codegraph_relabel::ids_of_rgb(&ids_all[i].2);
             let (w, h) = (ids_all[i].0, ids_all[i].1);
             let near_something = |x: usize, y: usize| {
                 (y.saturating_sub(3)..(y + 4).min(h))

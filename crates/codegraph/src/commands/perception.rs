@@ -68,3 +68,34 @@ pub(crate) fn vlm_endpoint(args: &VlmArgs) -> anyhow::Result<Option<codegraph_pl
         .transpose()
         .map_err(Into::into)
 }
+
+/// The segmenter of `--seg-model` (serve, relabel), if given.
+pub(crate) fn seg_model_segmenter(
+    seg: &crate::cli::SegModelArgs,
+    onnx: &OnnxArgs,
+) -> anyhow::Result<Option<YoloSegmenter>> {
+    seg.seg_model
+        .as_deref()
+        .map(|model| {
+            load_segmenter(
+                model,
+                seg.seg_labels.as_deref(),
+                seg.embedder.as_deref(),
+                onnx,
+            )
+            .context("--seg-model")
+        })
+        .transpose()
+}
+
+/// A planner file read and compiled now, so a broken one fails before any work starts.
+pub(crate) fn compiled_planner_file(path: &Path) -> anyhow::Result<codegraph_serve::PlannerSource> {
+    let (name, source) = super::read_planner(path)?;
+    codegraph_planner::Planner::compile(
+        &source,
+        &name,
+        codegraph_planner::PlannerLimits::default(),
+    )
+    .with_context(|| format!("the planner {} does not compile", path.display()))?;
+    Ok(codegraph_serve::PlannerSource::File(name, source))
+}

@@ -1,7 +1,7 @@
 //! `codegraph relabel` and `codegraph relabel merge`.
 
 use crate::cli::{RelabelArgs, RelabelCommand};
-use anyhow::{bail, Context};
+use anyhow::bail;
 use codegraph_planner::Endpoint;
 use codegraph_relabel::{merge, relabel, GripperRule, RelabelConfig, Shard};
 use codegraph_serve::{PlannerSource, ServeConfig, ServePerception};
@@ -25,16 +25,7 @@ pub(crate) fn run(args: &RelabelArgs) -> anyhow::Result<()> {
         bail!("relabel needs --dataset IN and --out OUT (or: relabel merge OUT SHARD...)");
     };
     let planner = match (&args.planner, &args.base_url) {
-        (Some(path), _) => {
-            let (name, source) = super::read_planner(path)?;
-            codegraph_planner::Planner::compile(
-                &source,
-                &name,
-                codegraph_planner::PlannerLimits::default(),
-            )
-            .with_context(|| format!("the planner {} does not compile", path.display()))?;
-            PlannerSource::File(name, source)
-        }
+        (Some(path), _) => super::perception::compiled_planner_file(path)?,
         (None, Some(_)) => PlannerSource::Synthesize {
             endpoint: Endpoint::configure(args.base_url.clone(), args.model.clone())?,
             cache_dir: Some(args.cache.clone()),
@@ -48,14 +39,7 @@ pub(crate) fn run(args: &RelabelArgs) -> anyhow::Result<()> {
     };
     let mut config = ServeConfig::new(planner, worker);
     let mut perception = ServePerception::default();
-    if let Some(model) = &args.seg_model {
-        let segmenter = super::perception::load_segmenter(
-            model,
-            args.seg_labels.as_deref(),
-            args.embedder.as_deref(),
-            &args.onnx,
-        )
-        .context("--seg-model")?;
+    if let Some(segmenter) = super::perception::seg_model_segmenter(&args.seg, &args.onnx)? {
         perception = perception.with_segmenter(Box::new(segmenter));
     } else if args.segmentation_key.is_none() {
         bail!("relabel needs a segmentation: --segmentation-key KEY (ids recorded in the dataset) or --seg-model ONNX");

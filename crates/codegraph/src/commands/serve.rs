@@ -34,17 +34,7 @@ pub(crate) fn run(args: &ServeArgs) -> anyhow::Result<()> {
     }
     let planner = match &args.planner {
         None if args.reference_planners => codegraph_eval::reference_planners(),
-        Some(path) => {
-            let (name, source) = super::read_planner(path)?;
-            // Compile now, so a broken planner fails at startup rather than at the first request.
-            codegraph_planner::Planner::compile(
-                &source,
-                &name,
-                codegraph_planner::PlannerLimits::default(),
-            )
-            .with_context(|| format!("the planner {} does not compile", path.display()))?;
-            PlannerSource::File(name, source)
-        }
+        Some(path) => super::perception::compiled_planner_file(path)?,
         None => PlannerSource::Synthesize {
             endpoint: Endpoint::configure(args.base_url.clone(), args.model.clone()).context(
                 "no --planner given, so planners are synthesized, which needs an LLM endpoint",
@@ -69,14 +59,10 @@ pub(crate) fn run(args: &ServeArgs) -> anyhow::Result<()> {
     }
     config.log_dir.clone_from(&args.log_dir);
     let mut perception = ServePerception::default();
-    if let Some(model) = &args.seg_model {
-        let segmenter = super::perception::load_segmenter(
-            model,
-            args.seg_labels.as_deref(),
-            args.embedder.as_deref(),
-            &args.onnx,
-        )
-        .context("--seg-model")?;
+    if let (Some(model), Some(segmenter)) = (
+        &args.seg.seg_model,
+        super::perception::seg_model_segmenter(&args.seg, &args.onnx)?,
+    ) {
         tracing::info!(
             "segmenting requests without codegraph/segmentation with {} ({} classes)",
             model.display(),
