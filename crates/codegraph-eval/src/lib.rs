@@ -52,7 +52,7 @@ pub use relbench::{
     ConditionReport, Counts, GeometryLevel, GroupErrors, GroupKind, RelationBenchConfig,
     RelationBenchReport, NOISE_MORPH_PX,
 };
-pub use replay::{replay, ReplayReport};
+pub use replay::{replay, replay_with_key_frames, ReplayReport};
 pub use report::{contact_sheet_svg, success_chart_svg};
 pub use run::{run_episode, run_episode_with};
 pub use served::{reference_planners, run_served_episode};

@@ -2,7 +2,7 @@
 
 use crate::config::EpisodeConfig;
 use crate::error::{EvalError, Result};
-use crate::record::{EndRecord, EpisodeLogLine, StepRecord};
+use crate::record::{EndRecord, EpisodeLogLine, KeyFrame, StepRecord};
 use crate::run::run_episode_with;
 use codegraph_planner::WorkerCommand;
 
@@ -23,6 +23,17 @@ pub struct ReplayReport {
 /// given (a log's planner source is as untrusted as any file). Reproduced means every step and
 /// the end record (outcome, steps, failure) match; a log without an end record diverges.
 pub fn replay(log: &str, path: &str, worker: Option<WorkerCommand>) -> Result<ReplayReport> {
+    replay_with_key_frames(log, path, worker, None)
+}
+
+/// [`replay`], collecting the re-run's key frames (every subtask change and the final state:
+/// what `contact_sheet_svg` draws) when `key_frames` is given.
+pub fn replay_with_key_frames(
+    log: &str,
+    path: &str,
+    worker: Option<WorkerCommand>,
+    key_frames: Option<&mut Vec<KeyFrame>>,
+) -> Result<ReplayReport> {
     let bad = |reason: String| EvalError::Log {
         path: path.to_owned(),
         reason,
@@ -54,7 +65,7 @@ pub fn replay(log: &str, path: &str, worker: Option<WorkerCommand>) -> Result<Re
             }
         }
     }
-    let rerun = run_episode_with(&config, worker, None, None)?;
+    let rerun = run_episode_with(&config, worker, None, key_frames)?;
     let mut matching = 0;
     let mut divergence = None;
     for (i, old) in logged.iter().enumerate() {

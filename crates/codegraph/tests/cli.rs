@@ -71,6 +71,30 @@ fn demo_writes_the_report_and_pictures() {
     let (stdout, stderr, code) = codegraph(&["replay", &log.to_string_lossy()]);
     assert_eq!(code, 0, "{stderr}");
     assert!(stdout.starts_with("reproduced:"), "{stdout}");
+    // --key-frames: per subtask change the raw and masked views and the graph, and the sheet.
+    let frames = dir.join("frames");
+    let (stdout, stderr, code) = codegraph(&[
+        "replay",
+        &log.to_string_lossy(),
+        "--key-frames",
+        &frames.to_string_lossy(),
+    ]);
+    assert_eq!(code, 0, "{stderr}");
+    assert!(stdout.contains("reproduced:"), "{stdout}");
+    let names: Vec<String> = std::fs::read_dir(&frames)
+        .unwrap()
+        .map(|e| e.unwrap().file_name().to_string_lossy().into_owned())
+        .collect();
+    let count = |suffix: &str| names.iter().filter(|n| n.ends_with(suffix)).count();
+    assert!(count("_given.png") >= 2, "{names:?}");
+    assert_eq!(count("_raw.png"), count("_given.png") + 1, "{names:?}");
+    assert_eq!(count("_graph.json"), count("_raw.png"), "{names:?}");
+    assert!(names.iter().any(|n| n == "contact_sheet.svg"), "{names:?}");
+    let graph = std::fs::read_to_string(frames.join("step00_graph.json")).unwrap();
+    let graph: serde_json::Value = serde_json::from_str(&graph).unwrap();
+    assert_eq!(graph["schema"], "codegraph.graph/v1", "{graph}");
+    let png = std::fs::read(frames.join("step00_given.png")).unwrap();
+    assert!(png.starts_with(b"\x89PNG"));
 }
 
 #[test]

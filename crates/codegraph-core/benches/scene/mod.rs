@@ -137,6 +137,7 @@ impl SceneMasks {
                     .collect(),
                 gripper: gripper.as_ref(),
                 geometry: None,
+                seen: None,
             })
             .collect()
     }

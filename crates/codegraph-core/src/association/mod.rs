@@ -7,14 +7,18 @@
 //!    objects (two plates, two bowls) are never linked by the embedding alone;
 //! 2. metric, where both views are calibrated: 3D centroid distance (with depth) or the closest
 //!    approach of the rays through the mask centroids (cameras only), under `tau_metric_m`;
-//! 3. geometric: normalized distance signatures to the anchors matched so far (`d / max_a d`)
-//!    under `tau_geo`. Between very different views (top-down and oblique) with few anchors,
-//!    perspective distorts signatures: identical objects may then stay unlinked (a duplicate
-//!    node per view), never swapped;
+//! 3. geometric, relative to the anchors matched so far: with at least 5 anchors seen in both
+//!    views, a plane homography fitted to their centroids (robustly: badly fitting anchors are
+//!    dropped) maps the cluster's centroid into this view, and the pair costs the distance to
+//!    the detection over the image diagonal, under `tau_homography`; with fewer, normalized
+//!    distance signatures (`d / max_a d`) under `tau_geo`. Perspective distorts signatures
+//!    between very different views (top-down and oblique), not the homography: with few
+//!    anchors identical objects may stay unlinked (a duplicate node per view), never swapped;
 //! 4. last resort, for pairs no geometry could judge (no cameras, too few anchors): the
 //!    embedding, as in step 1 but without the uniqueness condition.
 
 pub(crate) mod assign;
+pub(crate) mod homography;
 mod metric;
 
 use crate::error::{CoreError, Result};
@@ -100,6 +104,10 @@ pub struct AssociationConfig {
     /// pass within this many metres. Default 0.06 (the visible parts of one object seen from
     /// two sides have different centroids).
     pub tau_metric_m: f32,
+    /// Geometric matching through the anchors' homography accepts pairs whose mapped centroid
+    /// lands within this fraction of the image diagonal of the detection's. Default 0.06
+    /// (objects stand at different heights over the plane the homography maps).
+    pub tau_homography: f32,
 }
 
 impl Default for AssociationConfig {
@@ -109,6 +117,7 @@ impl Default for AssociationConfig {
             tau_geo: 0.15,
             min_anchors: 2,
             tau_metric_m: 0.06,
+            tau_homography: 0.06,
         }
     }
 }
@@ -120,6 +129,7 @@ impl AssociationConfig {
             ("tau_vis", self.tau_vis),
             ("tau_geo", self.tau_geo),
             ("tau_metric_m", self.tau_metric_m),
+            ("tau_homography", self.tau_homography),
         ] {
             if !value.is_finite() || value <= 0.0 || value > 2.0 {
                 return Err(CoreError::InvalidThreshold {
@@ -254,9 +264,14 @@ pub fn associate_views(
         // 3. Geometric matching of the rest, relative to the anchors matched so far.
         let anchors: Vec<usize> = (0..clusters.len()).filter(|&c| matched[c]).collect();
         if anchors.len() >= config.min_anchors.max(1) {
+            let planes = PlaneMaps::fit(views, &clusters, &summaries, &anchors, v, config);
             let (links, geometric) = step(&matched, &taken, f64::from(config.tau_geo), |c, d| {
                 compatible(&clusters[c], &detections[d])
-                    .then(|| geometric_cost(&clusters, &summaries, &anchors, c, v, d, config))
+                    .then(|| {
+                        planes.cost(&clusters[c], &summaries, v, d).or_else(|| {
+                            geometric_cost(&clusters, &summaries, &anchors, c, v, d, config)
+                        })
+                    })
                     .flatten()
             });
             judged.extend(geometric);
@@ -372,6 +387,81 @@ fn only_unique_under(
                 .collect()
         })
         .collect()
+}
+
+/// The anchors' homographies from each earlier view into view `v` (where at least
+/// [`homography::MIN_HOMOGRAPHY_ANCHORS`] anchors are seen in both and a consistent fit exists).
+struct PlaneMaps {
+    /// Earlier view index -> its map into `v`.
+    maps: BTreeMap<usize, homography::Homography>,
+    /// View `v`'s image diagonal, pixels.
+    diagonal_px: f64,
+    /// `tau_geo / tau_homography`: puts a homography cost on the signature costs' scale (one
+    /// assignment, one rejection threshold).
+    to_geo_scale: f64,
+    /// Rejection threshold of a homography cost, as a fraction of the diagonal.
+    tau: f64,
+}
+
+impl PlaneMaps {
+    fn fit(
+        views: &[ViewDetections],
+        clusters: &[Cluster],
+        summaries: &[Vec<MaskSummary>],
+        anchors: &[usize],
+        v: usize,
+        config: &AssociationConfig,
+    ) -> Self {
+        let diagonal_px = views[v].detections.first().map_or(0.0, |d| {
+            f64::from(d.mask.width()).hypot(f64::from(d.mask.height()))
+        });
+        let tau = f64::from(config.tau_homography);
+        let mut maps = BTreeMap::new();
+        for u in 0..v {
+            let (src, dst): (Vec<_>, Vec<_>) = anchors
+                .iter()
+                .filter_map(|&a| {
+                    let (iu, iv) = (clusters[a].members.get(&u)?, clusters[a].members.get(&v)?);
+                    Some((summaries[u][*iu].centroid, summaries[v][*iv].centroid))
+                })
+                .unzip();
+            if let Some(h) = homography::fit_robust(&src, &dst, tau * diagonal_px) {
+                maps.insert(u, h);
+            }
+        }
+        Self {
+            maps,
+            diagonal_px,
+            to_geo_scale: f64::from(config.tau_geo) / tau,
+            tau,
+        }
+    }
+
+    /// The cost of linking `cluster` to detection `d` of view `v` through the first earlier
+    /// view with a map that sees the cluster; `None` when no map applies.
+    fn cost(
+        &self,
+        cluster: &Cluster,
+        summaries: &[Vec<MaskSummary>],
+        v: usize,
+        d: usize,
+    ) -> Option<f64> {
+        let (u, h) = cluster
+            .members
+            .keys()
+            .find_map(|u| self.maps.get(u).map(|h| (*u, h)))?;
+        let residual = h.residual(
+            summaries[u][cluster.members[&u]].centroid,
+            summaries[v][d].centroid,
+        );
+        // A centroid that maps behind the horizon is far from everything.
+        let fraction = residual.map_or(f64::INFINITY, |r| r / self.diagonal_px.max(1.0));
+        Some(if fraction <= self.tau {
+            fraction * self.to_geo_scale
+        } else {
+            f64::INFINITY
+        })
+    }
 }
 
 /// Signature distance between unmatched cluster `c` (in the first earlier view where it and

@@ -318,3 +318,47 @@ fn identical_objects_stay_apart_with_cameras_or_anchors() {
     let (views, names) = identical_scene(false, true);
     every_cluster_is_one_object(&views, &names, false).unwrap_or_else(|e| panic!("{e}"));
 }
+
+/// No cameras, a top-down and an oblique view, and five distinct objects on the table that
+/// the embedding links (anchors): the anchors' plane homography maps each identical plate and
+/// bowl onto its own detection in the other view, so all are linked, none swapped (distance
+/// signatures, distorted by perspective, left such pairs unlinked).
+#[test]
+fn anchors_on_the_table_link_identical_objects_through_a_homography() {
+    let top = look_at([0.62, 0.0, 0.9], [0.62, 0.0, 0.0], [1.0, 0.0, 0.0]);
+    let side = look_at([-0.1, -0.7, 0.6], [0.62, 0.0, 0.0], [0.0, 0.0, 1.0]);
+    let objects: Vec<(&str, &str, [f64; 3], [f32; 3])> = vec![
+        ("plate", "plate A", [0.55, -0.12, 0.0], [1.0, 0.5, 0.2]),
+        ("plate", "plate B", [0.55, 0.12, 0.0], [1.0, 0.5, 0.2]),
+        ("bowl", "bowl A", [0.72, -0.1, 0.01], [0.2, 0.5, 1.0]),
+        ("bowl", "bowl B", [0.72, 0.1, 0.01], [0.2, 0.5, 1.0]),
+        ("cube", "red cube", [0.45, 0.2, 0.01], [1.0, 0.0, 0.0]),
+        ("cube", "green cube", [0.8, 0.2, 0.01], [0.0, 1.0, 0.0]),
+        ("cube", "blue cube", [0.45, -0.22, 0.01], [0.0, 0.0, 1.0]),
+        ("cube", "yellow cube", [0.82, -0.18, 0.01], [1.0, 1.0, 0.0]),
+        ("cube", "magenta cube", [0.63, 0.0, 0.01], [1.0, 0.0, 1.0]),
+    ];
+    let make = |name: &str, camera: &crate::CameraModel, reverse: bool| {
+        let mut order: Vec<usize> = (0..objects.len()).collect();
+        if reverse {
+            order.reverse();
+        }
+        let dets = order
+            .iter()
+            .map(|&i| {
+                let mut d = seen(objects[i].0, camera, objects[i].2);
+                d.embedding = Some(objects[i].3.to_vec());
+                d
+            })
+            .collect();
+        (view(name, dets), order)
+    };
+    let (a, order_a) = make("top", &top, false);
+    let (b, order_b) = make("side", &side, true);
+    let names: Vec<&str> = order_a
+        .iter()
+        .chain(&order_b)
+        .map(|&i| objects[i].1)
+        .collect();
+    every_cluster_is_one_object(&[a, b], &names, true).unwrap_or_else(|e| panic!("{e}"));
+}

@@ -58,6 +58,9 @@ pub struct ViewScene<'a> {
     pub gripper: Option<&'a Mask>,
     /// Camera, depth and orientation of the view, where known.
     pub geometry: Option<&'a ViewGeometry>,
+    /// Everything the segmenter found in this view, task-relevant or not (the union of its
+    /// masks), where known: what hides a support from this view (default: only `objects`).
+    pub seen: Option<&'a Mask>,
 }
 
 /// The vote behind one candidate edge (for logs, reports and debugging thresholds).
@@ -221,7 +224,14 @@ pub fn induce_relations(
                 }
                 let (ia, ib) = (index[i], index[j]);
                 let inside = rules::inside(a, b, orientation, config);
-                let on = rules::on(a, b, orientation, config);
+                let on = rules::unless_occluded(
+                    rules::on(a, b, orientation, config),
+                    a,
+                    b,
+                    &features,
+                    scene.seen,
+                    orientation,
+                );
                 ballot.cast(ia, Relation::In, ib, rules::unless_truncated(inside, a, b));
                 ballot.cast(ia, Relation::On, ib, rules::unless_truncated(on, a, b));
                 if ia < ib {
@@ -416,5 +426,7 @@ fn resolve(ballot: &Ballot) -> SceneRelations {
     }
 }
 
+#[cfg(test)]
+mod occlusion_tests;
 #[cfg(test)]
 mod tests;

@@ -119,6 +119,41 @@ impl<'a> Features<'a> {
         self.mask.area_within(region) as f32 >= config.abstain_hidden_support * self.area as f32
     }
 
+    /// Whether `other`'s visible pixels surround `self` (in bands of a quarter of `self`'s size
+    /// beyond its box, at least `SURROUND_MIN_PX` each): on all four sides, or on three with
+    /// `self`'s centroid inside `other`'s filled hull (from above, a tall object near the image
+    /// edge leans out over one side of its support), the missing one not below `self` in a
+    /// view that may be a side view. Then `self` stands on `other`: seen from the side, an
+    /// object in front of a support has none below it and one behind has none above it (and
+    /// its centroid off the support); from above, one beside a support has none on its far
+    /// side.
+    fn surrounded_by(&self, other: &Features<'_>, orientation: Orientation) -> bool {
+        let (w, h) = self.mask.size();
+        let b = self.bbox;
+        let band_x = (b.width() / 4).max(self.tolerance_px).max(1);
+        let band_y = (b.height() / 4).max(self.tolerance_px).max(1);
+        // Left, right, above, below.
+        let sides = [
+            PixelBox::new(b.x0.saturating_sub(band_x), b.y0, b.x0, b.y1),
+            PixelBox::new(b.x1, b.y0, (b.x1 + band_x).min(w), b.y1),
+            PixelBox::new(b.x0, b.y0.saturating_sub(band_y), b.x1, b.y0),
+            PixelBox::new(b.x0, b.y1, b.x1, (b.y1 + band_y).min(h)),
+        ]
+        .map(|side| {
+            side.width() > 0 && side.height() > 0 && other.mask.area_within(side) >= SURROUND_MIN_PX
+        });
+        match sides.iter().filter(|s| **s).count() {
+            4 => true,
+            3 => {
+                let below_seen = sides[3];
+                let (cx, cy) = (self.centroid.x.floor(), self.centroid.y.floor());
+                let inside_hull = cx >= 0.0 && cy >= 0.0 && other.hull.get(cx as u32, cy as u32);
+                inside_hull && (orientation == Orientation::TopDown || below_seen)
+            }
+            _ => false,
+        }
+    }
+
     /// Whether the two could be in a support relation at all in this view: their boxes,
     /// grown by the contact tolerance, meet (far-apart objects are a clear no, cut or not).
     fn support_like(&self, other: &Features<'_>) -> bool {
@@ -134,6 +169,9 @@ impl<'a> Features<'a> {
         self.area as f32 <= config.in_max_area_ratio * container.hull_area as f32
     }
 }
+
+/// Fewest pixels of a support on each side of an object for it to surround the object.
+const SURROUND_MIN_PX: u64 = 3;
 
 /// `a in b`: `b` is a container class and encloses most of `a` (its mask or its convex hull,
 /// so contents seen through an opening count), and `a` is smaller than `b`'s extent. A view
@@ -202,6 +240,10 @@ pub(super) fn on(
     let enclosure = a.enclosure_in(b);
     let enclosed =
         !b.container && enclosure >= config.in_min_containment && a.fits_inside(b, config);
+    // A flat support seen all around the object: it stands on it, in any view.
+    if !b.container && a.fits_inside(b, config) && a.surrounded_by(b, orientation) {
+        return Verdict::Yes(contact);
+    }
     if orientation == Orientation::TopDown {
         if enclosed {
             return Verdict::Yes(contact);
@@ -236,6 +278,47 @@ pub(super) fn on(
         _ if enclosed => Verdict::Yes(contact),
         (Verdict::No, _) if b.mostly_hidden_by(a, config) => Verdict::Abstain,
         _ => side,
+    }
+}
+
+/// A side (or unknown) view in which something else hides the support right under `a`'s base
+/// cannot see whether `a` stands on `b`: a `no` becomes an abstention. Hidden: at least a third
+/// of the band under `a`'s box (a quarter of its height, its columns) is covered by other
+/// objects: in `seen` (everything the segmenter found in the view, task-relevant or not) less
+/// `a` and `b`, else by the other objects of the scene.
+pub(super) fn unless_occluded(
+    verdict: Verdict,
+    a: &Features<'_>,
+    b: &Features<'_>,
+    others: &[Features<'_>],
+    seen: Option<&Mask>,
+    orientation: Orientation,
+) -> Verdict {
+    if verdict != Verdict::No || orientation == Orientation::TopDown || !a.support_like(b) {
+        return verdict;
+    }
+    let (_, h) = a.mask.size();
+    let band = (a.bbox.height() / 4).max(a.tolerance_px).max(1);
+    let under = PixelBox::new(a.bbox.x0, a.bbox.y1, a.bbox.x1, (a.bbox.y1 + band).min(h));
+    let room = u64::from(under.width()) * u64::from(under.height());
+    if room == 0 {
+        return verdict;
+    }
+    let covered = match seen {
+        Some(all) => all
+            .area_within(under)
+            .saturating_sub(a.mask.area_within(under))
+            .saturating_sub(b.mask.area_within(under)),
+        None => others
+            .iter()
+            .filter(|c| !std::ptr::eq(*c, a) && !std::ptr::eq(*c, b))
+            .map(|c| c.mask.area_within(under))
+            .sum(),
+    };
+    if 3 * covered >= room {
+        Verdict::Abstain
+    } else {
+        verdict
     }
 }
 

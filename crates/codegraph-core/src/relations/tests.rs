@@ -4,23 +4,23 @@
 use super::*;
 use crate::mask::{PixelBox, PixelPoint};
 
-const W: u32 = 640;
-const H: u32 = 480;
+pub(super) const W: u32 = 640;
+pub(super) const H: u32 = 480;
 
-struct Painter {
+pub(super) struct Painter {
     ids: Vec<u32>,
     names: Vec<(u32, ObjectId, &'static str)>,
 }
 
 impl Painter {
-    fn new() -> Self {
+    pub(super) fn new() -> Self {
         Self {
             ids: vec![0; (W * H) as usize],
             names: Vec::new(),
         }
     }
 
-    fn object(&mut self, name: &str, class: &'static str) -> u32 {
+    pub(super) fn object(&mut self, name: &str, class: &'static str) -> u32 {
         let id = self.names.len() as u32 + 1;
         self.names.push((id, ObjectId::new(name), class));
         id
@@ -32,19 +32,19 @@ impl Painter {
             .unwrap_or_else(|e| panic!("{e}"));
     }
 
-    fn rect(&mut self, id: u32, x0: u32, y0: u32, x1: u32, y1: u32) {
+    pub(super) fn rect(&mut self, id: u32, x0: u32, y0: u32, x1: u32, y1: u32) {
         let mut m = Mask::new(W, H).unwrap_or_else(|e| panic!("{e}"));
         m.fill_box(PixelBox::new(x0, y0, x1, y1));
         self.paint(id, &m);
     }
 
-    fn ellipse(&mut self, id: u32, cx: f32, cy: f32, rx: f32, ry: f32) {
+    pub(super) fn ellipse(&mut self, id: u32, cx: f32, cy: f32, rx: f32, ry: f32) {
         let mut m = Mask::new(W, H).unwrap_or_else(|e| panic!("{e}"));
         m.fill_ellipse(PixelPoint::new(cx, cy), rx, ry);
         self.paint(id, &m);
     }
 
-    fn masks(&self) -> Vec<(ObjectId, &'static str, Mask)> {
+    pub(super) fn masks(&self) -> Vec<(ObjectId, &'static str, Mask)> {
         let split = Mask::split_instance_ids(&self.ids, W, H).unwrap_or_else(|e| panic!("{e}"));
         self.names
             .iter()
@@ -55,7 +55,7 @@ impl Painter {
     }
 }
 
-fn induce(views: &[&Painter], gripper: Option<&Mask>, closed: bool) -> SceneRelations {
+pub(super) fn induce(views: &[&Painter], gripper: Option<&Mask>, closed: bool) -> SceneRelations {
     induce_with(views, gripper, closed, &RelationConfig::default())
 }
 
@@ -80,6 +80,7 @@ fn induce_with(
                 .collect(),
             gripper,
             geometry: None,
+            seen: None,
         })
         .collect();
     induce_relations(&scenes, closed, config).unwrap_or_else(|e| panic!("{e}"))
@@ -103,12 +104,13 @@ fn induce_geometry(views: &[(&Painter, Option<&ViewGeometry>)]) -> SceneRelation
                 .collect(),
             gripper: None,
             geometry: *geometry,
+            seen: None,
         })
         .collect();
     induce_relations(&scenes, false, &RelationConfig::default()).unwrap_or_else(|e| panic!("{e}"))
 }
 
-fn has(rel: &SceneRelations, src: &str, r: Relation, dst: &str) -> bool {
+pub(super) fn has(rel: &SceneRelations, src: &str, r: Relation, dst: &str) -> bool {
     rel.edges.contains(&Edge::new(src, r, dst))
 }
 
@@ -432,6 +434,7 @@ fn holding_without_finger_masks_comes_from_the_wrist_view() {
             .collect(),
         gripper: None,
         geometry,
+        seen: None,
     };
     let config = RelationConfig::default();
     let rel = |geometry, closed| {
@@ -461,6 +464,7 @@ fn holding_without_finger_masks_comes_from_the_wrist_view() {
             .collect(),
         gripper: None,
         geometry: Some(&wrist),
+        seen: None,
     };
     let rel = induce_relations(&[scene], true, &config).unwrap_or_else(|e| panic!("{e}"));
     assert_eq!(rel.holding, None);
@@ -524,6 +528,7 @@ fn bad_input_is_a_typed_error() {
             ],
             gripper: None,
             geometry: None,
+            seen: None,
         };
         induce_relations(&[scene], false, &RelationConfig::default())
     };
@@ -553,6 +558,7 @@ fn bad_input_is_a_typed_error() {
         ],
         gripper: None,
         geometry: None,
+        seen: None,
     };
     assert!(matches!(
         induce_relations(&[dup], false, &RelationConfig::default()),

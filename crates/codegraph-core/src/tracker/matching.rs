@@ -2,7 +2,7 @@
 //! (IoU, motion, appearance; label, attribute and motion gates), and cross-view completion by
 //! distance signatures.
 
-use super::GraphTracker;
+use super::{ego, GraphTracker};
 use crate::association::{
     assign::assign, cosine_distance, signature, signature_distance, ViewDetections,
 };
@@ -84,14 +84,23 @@ pub(super) fn predict<'a>(
             (before != now).then_some((&v.view, (before, now)))
         })
         .collect();
+    // Uncalibrated views (a wrist camera without a pose): their motion from the image.
+    let image_motion: BTreeMap<&ViewId, ego::ImageMotion> = observed
+        .iter()
+        .filter(|v| v.geometry.camera.is_none())
+        .filter_map(|v| Some((&v.view, image_motion(tracker, v, &carried)?)))
+        .collect();
     let mut out = BTreeMap::new();
     for node in tracker.graph.nodes() {
         for (view, grounding) in &node.views {
             let shift = match shifts.get(view).filter(|_| carried.contains(&node.id)) {
                 Some(s) => Some(*s),
-                None => moved
-                    .get(view)
-                    .and_then(|(before, now)| ego_shift(before, now, grounding.centroid())),
+                None => match moved.get(view) {
+                    Some((before, now)) => ego_shift(before, now, grounding.centroid()),
+                    None => image_motion
+                        .get(view)
+                        .and_then(|m| m.shift(grounding.centroid())),
+                },
             };
             let predicted = match shift.as_ref() {
                 Some(&(dx, dy)) => {
@@ -118,6 +127,47 @@ pub(super) fn predict<'a>(
         }
     }
     out
+}
+
+/// Anchors of an uncalibrated view's motion disagree beyond this fraction of its diagonal:
+/// no estimate.
+const IMAGE_MOTION_TOLERANCE: f64 = 0.04;
+
+/// The motion of view `view` since the last step, from the nodes that are unambiguous in it:
+/// not carried, grounded there, the only node of their class and attributes, and matching
+/// exactly one detection by class, attributes and appearance (see [`ego`]).
+fn image_motion(
+    tracker: &GraphTracker,
+    view: &ViewDetections,
+    carried: &BTreeSet<ObjectId>,
+) -> Option<ego::ImageMotion> {
+    let nodes = tracker.graph.nodes();
+    let tau = f64::from(tracker.config.association.tau_vis);
+    let (mut before, mut now) = (Vec::new(), Vec::new());
+    for node in nodes {
+        let Some(grounding) = node.views.get(&view.view) else {
+            continue;
+        };
+        let alike =
+            |n: &crate::graph::Node| n.class == node.class && n.attributes == node.attributes;
+        if carried.contains(&node.id) || nodes.iter().filter(|n| alike(n)).count() != 1 {
+            continue;
+        }
+        let embedding = tracker.embeddings.get(&node.id).map(Vec::as_slice);
+        let mut candidates = view.detections.iter().filter(|d| {
+            d.label == node.class
+                && attributes_agree(&node.attributes, &d.attributes)
+                && cosine_distance(embedding, d.embedding.as_deref()).is_none_or(|x| x <= 2.0 * tau)
+        });
+        if let (Some(d), None) = (candidates.next(), candidates.next()) {
+            if let Some(c) = d.mask.centroid() {
+                before.push(grounding.centroid());
+                now.push(c);
+            }
+        }
+    }
+    let diag = f64::from(diagonal(std::slice::from_ref(view)));
+    ego::estimate(&before, &now, IMAGE_MOTION_TOLERANCE * diag)
 }
 
 /// Height of the plane a moving camera's predictions are made on: a tabletop object's middle.

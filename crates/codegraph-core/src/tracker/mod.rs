@@ -5,6 +5,7 @@
 
 mod config;
 mod confirm;
+mod ego;
 mod matching;
 mod refresh;
 mod state;
@@ -100,12 +101,18 @@ impl GraphTracker {
             provisional: BTreeMap::new(),
         };
         let observed = tracker.accept(observation)?;
-        let relevant: Vec<ViewDetections> = observed
-            .iter()
-            .map(|v| v.filtered(|_, d| relevance.is_relevant(d)))
-            .collect();
-        for cluster in associate_views(&relevant, &tracker.config.association)? {
-            tracker.add_node(&relevant, &cluster, StepIndex(0))?;
+        // Every detection takes part in association, so the irrelevant objects anchor the
+        // geometric step (two identical cups are told apart by where they stand among all the
+        // other objects, not only among the few the task names); a cluster becomes a node when
+        // one of its members is relevant.
+        for cluster in associate_views(&observed, &tracker.config.association)? {
+            let relevant = cluster
+                .members
+                .iter()
+                .any(|(&v, &d)| relevance.is_relevant(&observed[v].detections[d]));
+            if relevant {
+                tracker.add_node(&observed, &cluster, StepIndex(0))?;
+            }
         }
         tracker.finish_step(&observed, observation.gripper_closed, &BTreeMap::new())?;
         Ok(tracker)

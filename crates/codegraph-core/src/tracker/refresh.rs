@@ -6,7 +6,7 @@ use crate::association::ViewDetections;
 use crate::error::Result;
 use crate::graph::{Edge, Grounding, Relation, RobotState, SemanticGraph};
 use crate::ids::{ObjectId, ViewId};
-use crate::mask::PixelPoint;
+use crate::mask::{Mask, PixelPoint};
 use crate::relations::{induce_relations, SceneObject, ViewScene};
 use std::collections::{BTreeMap, BTreeSet};
 
@@ -113,9 +113,22 @@ pub(super) fn refresh_relations(
     gripper_closed: bool,
 ) -> Result<()> {
     let graph = &tracker.graph;
+    // Per view, everything the segmenter found: what may hide a support (relations' `seen`).
+    let seen: Vec<Option<Mask>> = observed
+        .iter()
+        .map(|v| {
+            let mut masks = v.detections.iter().map(|d| &d.mask);
+            let mut all = masks.next()?.clone();
+            for m in masks {
+                all.union_in_place(m).ok()?;
+            }
+            Some(all)
+        })
+        .collect();
     let scenes: Vec<ViewScene<'_>> = observed
         .iter()
-        .map(|v| ViewScene {
+        .zip(&seen)
+        .map(|(v, seen)| ViewScene {
             view: &v.view,
             objects: graph
                 .nodes()
@@ -131,6 +144,7 @@ pub(super) fn refresh_relations(
                 .collect(),
             gripper: v.gripper.as_ref(),
             geometry: Some(&v.geometry),
+            seen: seen.as_ref(),
         })
         .collect();
     let induced = induce_relations(&scenes, gripper_closed, &tracker.config.relations)?;

@@ -33,11 +33,17 @@ pub enum GroupKind {
     Beside,
     /// Two identical plates, each with an identical cube on it.
     IdenticalPairs,
+    /// A cup on a plate, and a tall object on the table just in front of the plate (towards
+    /// the shoulder camera): the plate's near half is hidden in that view.
+    OccludedPlate,
+    /// A cup on the table just behind a plate, as the shoulder camera sees it: its base meets
+    /// the plate's far edge in the image.
+    BehindPlate,
 }
 
 impl GroupKind {
     /// Every kind, in the order scenes cycle through them.
-    pub const ALL: [GroupKind; 11] = [
+    pub const ALL: [GroupKind; 13] = [
         GroupKind::CubeOnPlate,
         GroupKind::CupOnPlate,
         GroupKind::CubeOnBlock,
@@ -49,6 +55,8 @@ impl GroupKind {
         GroupKind::InFront,
         GroupKind::Beside,
         GroupKind::IdenticalPairs,
+        GroupKind::OccludedPlate,
+        GroupKind::BehindPlate,
     ];
 
     /// The kebab-case name.
@@ -65,6 +73,8 @@ impl GroupKind {
             GroupKind::InFront => "in-front",
             GroupKind::Beside => "beside",
             GroupKind::IdenticalPairs => "identical-pairs",
+            GroupKind::OccludedPlate => "occluded-plate",
+            GroupKind::BehindPlate => "behind-plate",
         }
     }
 }
@@ -192,6 +202,33 @@ fn group(kind: GroupKind, c: Vec2, base: usize, rng: &mut Rng, out: &mut Vec<Sim
             out.push(object(colour(rng), tall, on_table(c), Support::Table));
             let at = c + away * gap * sign;
             out.push(object(colour(rng), small, on_table(at), Support::Table));
+        }
+        GroupKind::OccludedPlate | GroupKind::BehindPlate => {
+            let (plate, cup) = (Shape::plate(), Shape::cup());
+            let away = (c - SHOULDER_XY).normalize_or(Vec2::X);
+            out.push(object(colour(rng), plate, on_table(c), Support::Table));
+            if kind == GroupKind::OccludedPlate {
+                let at = (c + jitter(rng, 0.015)).extend(plate.height());
+                out.push(object(colour(rng), cup, at, Support::On(base)));
+                let tall = [Shape::cup(), Shape::block()][rng.below(2)];
+                let gap =
+                    plate.footprint_radius() + tall.footprint_radius() + rng.range(0.003, 0.015);
+                out.push(object(
+                    colour(rng),
+                    tall,
+                    on_table(c - away * gap),
+                    Support::Table,
+                ));
+            } else {
+                let gap =
+                    plate.footprint_radius() + cup.footprint_radius() + rng.range(0.003, 0.015);
+                out.push(object(
+                    colour(rng),
+                    cup,
+                    on_table(c + away * gap),
+                    Support::Table,
+                ));
+            }
         }
         GroupKind::Beside => {
             let a = [Shape::cube(), Shape::block(), Shape::cup()][rng.below(3)];

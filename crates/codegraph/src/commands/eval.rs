@@ -179,15 +179,49 @@ fn executor(args: &EvalArgs) -> anyhow::Result<ExecutorSpec> {
     }
 }
 
+/// `replay --key-frames DIR`: per key frame `step<k>_raw.png` and `step<k>_given.png` (the
+/// shoulder view, raw and as the executor got it) and `step<k>_graph.json` (the graph then: at
+/// the end, the one a failing planner refused), and `contact_sheet.svg` over all of them.
+fn write_key_frames(
+    dir: &std::path::Path,
+    report: &codegraph_eval::ReplayReport,
+    frames: &[codegraph_eval::KeyFrame],
+) -> anyhow::Result<()> {
+    use codegraph_core::{encode_png, PngColour};
+    std::fs::create_dir_all(dir).with_context(|| format!("cannot create {}", dir.display()))?;
+    for f in frames {
+        let (w, h) = (f.raw.width, f.raw.height);
+        let raw = encode_png(w, h, PngColour::Rgb, &f.raw.rgb)?;
+        std::fs::write(dir.join(format!("step{:02}_raw.png", f.step)), raw)?;
+        if let Some(given) = &f.given {
+            let png = encode_png(w, h, PngColour::Rgb, given)?;
+            std::fs::write(dir.join(format!("step{:02}_given.png", f.step)), png)?;
+        }
+        let graph = serde_json::to_string_pretty(&f.graph.to_json_value()?)?;
+        std::fs::write(dir.join(format!("step{:02}_graph.json", f.step)), graph)?;
+    }
+    let c = &report.config;
+    let title = format!("{} {} seed {}", c.task.name(), c.method.name(), c.seed);
+    let svg = codegraph_eval::contact_sheet_svg(&title, frames)?;
+    std::fs::write(dir.join("contact_sheet.svg"), svg)?;
+    println!("wrote {} key frames to {}", frames.len(), dir.display());
+    Ok(())
+}
+
 pub(crate) fn replay(args: &ReplayArgs) -> anyhow::Result<()> {
     let text = std::fs::read_to_string(&args.log)
         .with_context(|| format!("cannot read {}", args.log.display()))?;
     // A log's planner is as untrusted as any file: it runs in the sandbox worker.
-    let report = codegraph_eval::replay(
+    let mut frames = Vec::new();
+    let report = codegraph_eval::replay_with_key_frames(
         &text,
         &args.log.display().to_string(),
         Some(super::worker_command()?),
+        args.key_frames.is_some().then_some(&mut frames),
     )?;
+    if let Some(dir) = &args.key_frames {
+        write_key_frames(dir, &report, &frames)?;
+    }
     match report.divergence {
         None => {
             println!(

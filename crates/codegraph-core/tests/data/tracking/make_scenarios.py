@@ -213,6 +213,27 @@ def missing_frames():
           ["side", "top"], ["cup", "plate"], steps)
 
 
+def moving_wrist_identical_cubes():
+    # An uncalibrated wrist camera moves 60 px a step over two identical cubes 60 px apart, so
+    # each cube appears where the other was. The two plates (unique colours) show the motion.
+    def scene(dx):
+        return {"detections": [
+            top_disk("plate", 70 + dx, 170, 30, [0.0, 0.0, 1.0]) | {"attributes": {"color": "yellow"}},
+            top_disk("plate", 150 + dx, 190, 30, [1.0, 0.0, 1.0]) | {"attributes": {"color": "pink"}},
+            top_square("cube", 60 + dx, 60, 8, [0.0, 1.0, 0.1]),
+            top_square("cube", 120 + dx, 60, 8, [0.0, 1.0, 0.1]),
+        ]}
+    n = ["cube_1", "cube_2", "plate_1", "plate_2"]
+    steps = [step({"top": scene(0)}, nodes=n, centroid={"cube_1": ["top", 60, 60, 1], "cube_2": ["top", 120, 60, 1]})]
+    for k in (1, 2):
+        steps.append(step({"top": scene(60 * k)}, nodes=n,
+                          centroid={"cube_1": ["top", 60 + 60 * k, 60, 1], "cube_2": ["top", 120 + 60 * k, 60, 1]}))
+    write("moving_wrist_identical_cubes",
+          "A moving uncalibrated camera shifts two identical cubes by their spacing; the plates show the motion, ids stay.",
+          ["top"], ["cube", "plate"], steps)
+
+
 if __name__ == "__main__":
-    for f in [cube_into_cup, carry_cup_with_cube, swap_identical_cups, leave_and_return, false_positive, missing_frames]:
+    for f in [cube_into_cup, carry_cup_with_cube, swap_identical_cups, leave_and_return, false_positive, missing_frames,
+              moving_wrist_identical_cubes]:
         f()

@@ -1,0 +1,111 @@
+//! Supports seen only in part: a tall object leaning out over its plate from above, a plate
+//! hidden by something standing in front of it, and the objects beside or behind a plate
+//! that must stay off it.
+
+use super::tests::{has, induce, Painter, H, W};
+use super::*;
+
+/// From above (orientation unknown), a tall cup near the image edge covers its plate's centre
+/// and leans out over the plate's left rim: the plate shows on three sides, around the cup's
+/// centre. It stands on the plate.
+#[test]
+fn a_cup_leaning_out_over_its_plate_from_above_stands_on_it() {
+    let mut p = Painter::new();
+    let plate = p.object("plate", "plate");
+    let cup = p.object("cup", "cup");
+    p.ellipse(plate, 320.0, 240.0, 90.0, 90.0);
+    p.ellipse(cup, 275.0, 235.0, 60.0, 60.0);
+    let rel = induce(&[&p], None, false);
+    assert!(has(&rel, "cup", Relation::On, "plate"), "{rel:#?}");
+}
+
+/// From above, a cup beside a plate that overlaps its rim: the plate is on one side of the cup
+/// only, and the cup's centre is off it. Not on.
+#[test]
+fn a_cup_overlapping_a_plate_rim_from_above_is_not_on_it() {
+    let mut p = Painter::new();
+    let plate = p.object("plate", "plate");
+    let cup = p.object("cup", "cup");
+    p.ellipse(plate, 320.0, 240.0, 80.0, 80.0);
+    p.ellipse(cup, 430.0, 240.0, 45.0, 45.0);
+    let rel = induce(&[&p], None, false);
+    assert!(!has(&rel, "cup", Relation::On, "plate"), "{rel:#?}");
+}
+
+/// From the side, a cup behind a plate: its base meets the plate's far edge. The plate shows
+/// below and beside it, never above: not on.
+#[test]
+fn a_cup_behind_a_plate_from_the_side_is_not_on_it() {
+    let mut p = Painter::new();
+    let cup = p.object("cup", "cup");
+    let plate = p.object("plate", "plate");
+    p.rect(cup, 300, 230, 340, 300);
+    p.ellipse(plate, 320.0, 320.0, 90.0, 22.0);
+    let rel = induce(&[&p], None, false);
+    assert!(!has(&rel, "cup", Relation::On, "plate"), "{rel:#?}");
+}
+
+/// The scene's objects of `masks`, the front object only when `known_front`.
+fn objects<'m>(
+    masks: &'m [(ObjectId, &'static str, Mask)],
+    known_front: bool,
+) -> Vec<SceneObject<'m>> {
+    masks
+        .iter()
+        .filter(|(id, _, _)| known_front || id.as_str() != "front")
+        .map(|(id, class, mask)| SceneObject { id, class, mask })
+        .collect()
+}
+
+/// The side view of a cup on a plate whose front is hidden by a tall object standing in front
+/// (`front`, painted last), and the top view that shows the cup on the plate. `known_front`
+/// makes the front object one of the scene's objects; `seen` passes every detection's union.
+fn occluded(known_front: bool, with_seen: bool) -> SceneRelations {
+    let mut side = Painter::new();
+    let plate = side.object("plate", "plate");
+    let cup = side.object("cup", "cup");
+    let front = side.object("front", "block");
+    side.ellipse(plate, 320.0, 320.0, 90.0, 22.0);
+    side.rect(cup, 300, 240, 340, 318);
+    side.rect(front, 240, 300, 400, 420);
+    let mut top = Painter::new();
+    let plate_t = top.object("plate", "plate");
+    let cup_t = top.object("cup", "cup");
+    top.ellipse(plate_t, 320.0, 240.0, 80.0, 80.0);
+    top.ellipse(cup_t, 320.0, 240.0, 35.0, 35.0);
+    let side_masks = side.masks();
+    let top_masks = top.masks();
+    let mut seen = Mask::new(W, H).unwrap_or_else(|e| panic!("{e}"));
+    for (_, _, m) in &side_masks {
+        seen.union_in_place(m).unwrap_or_else(|e| panic!("{e}"));
+    }
+    let (v0, v1) = (ViewId::new("side"), ViewId::new("top"));
+    let scenes = [
+        ViewScene {
+            view: &v0,
+            objects: objects(&side_masks, known_front),
+            gripper: None,
+            geometry: None,
+            seen: with_seen.then_some(&seen),
+        },
+        ViewScene {
+            view: &v1,
+            objects: objects(&top_masks, known_front),
+            gripper: None,
+            geometry: None,
+            seen: None,
+        },
+    ];
+    induce_relations(&scenes, false, &RelationConfig::default()).unwrap_or_else(|e| panic!("{e}"))
+}
+
+#[test]
+fn a_plate_hidden_by_an_object_in_front_is_no_evidence_against() {
+    // The front object unknown to the scene: the side view sees the cup's base below the
+    // plate's visible part and votes no, against the top view's yes: no majority.
+    assert!(!has(&occluded(false, false), "cup", Relation::On, "plate"));
+    // Known as an object of the scene, or only as something the segmenter found: the side
+    // view abstains and the top view decides.
+    assert!(has(&occluded(true, false), "cup", Relation::On, "plate"));
+    assert!(has(&occluded(false, true), "cup", Relation::On, "plate"));
+}
