@@ -59,7 +59,8 @@ fn objects<'m>(
 
 /// The side view of a cup on a plate whose front is hidden by a tall object standing in front
 /// (`front`, painted last), and the top view that shows the cup on the plate. `known_front`
-/// makes the front object one of the scene's objects; `seen` passes every detection's union.
+/// makes the front object one of the scene's objects; `with_seen` passes every detection's
+/// union and declares the side view a side view.
 fn occluded(known_front: bool, with_seen: bool) -> SceneRelations {
     let mut side = Painter::new();
     let plate = side.object("plate", "plate");
@@ -80,12 +81,17 @@ fn occluded(known_front: bool, with_seen: bool) -> SceneRelations {
         seen.union_in_place(m).unwrap_or_else(|e| panic!("{e}"));
     }
     let (v0, v1) = (ViewId::new("side"), ViewId::new("top"));
+    // Known as a side view: the segmenter's other pixels under the cup count only there.
+    let side_view = crate::ViewGeometry {
+        top_down: Some(false),
+        ..crate::ViewGeometry::default()
+    };
     let scenes = [
         ViewScene {
             view: &v0,
             objects: objects(&side_masks, known_front),
             gripper: None,
-            geometry: None,
+            geometry: with_seen.then_some(&side_view),
             seen: with_seen.then_some(&seen),
         },
         ViewScene {
@@ -104,8 +110,8 @@ fn a_plate_hidden_by_an_object_in_front_is_no_evidence_against() {
     // The front object unknown to the scene: the side view sees the cup's base below the
     // plate's visible part and votes no, against the top view's yes: no majority.
     assert!(!has(&occluded(false, false), "cup", Relation::On, "plate"));
-    // Known as an object of the scene, or only as something the segmenter found: the side
-    // view abstains and the top view decides.
+    // Known as an object of the scene, or only as something the segmenter found in a view
+    // known to be a side view: the side view abstains and the top view decides.
     assert!(has(&occluded(true, false), "cup", Relation::On, "plate"));
     assert!(has(&occluded(false, true), "cup", Relation::On, "plate"));
 }

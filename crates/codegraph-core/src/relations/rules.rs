@@ -285,7 +285,9 @@ pub(super) fn on(
 /// cannot see whether `a` stands on `b`: a `no` becomes an abstention. Hidden: at least a third
 /// of the band under `a`'s box (a quarter of its height, its columns) is covered by other
 /// objects: in `seen` (everything the segmenter found in the view, task-relevant or not) less
-/// `a` and `b`, else by the other objects of the scene.
+/// `a` and `b`, else by the other objects of the scene; or an object of the scene stands in
+/// front of `b` (its bottom edge lower in the image), touching it, across a third of `a`'s
+/// columns.
 pub(super) fn unless_occluded(
     verdict: Verdict,
     a: &Features<'_>,
@@ -315,7 +317,19 @@ pub(super) fn unless_occluded(
             .map(|c| c.mask.area_within(under))
             .sum(),
     };
-    if 3 * covered >= room {
+    // Or an object of the scene stands in front of `b` (its bottom edge lower), touching it,
+    // across at least a third of `a`'s columns: it hides the part of `b` under `a`.
+    let in_front = |c: &&Features<'_>| {
+        !std::ptr::eq(*c, a)
+            && !std::ptr::eq(*c, b)
+            && c.bbox.y1 > b.bbox.y1
+            && c.contact_with(b) > 0.0
+            && 3 * a.bbox.x_overlap(&c.bbox) >= a.bbox.width()
+    };
+    // Other objects' pixels under `a` only count where the view is known to be a side view: a
+    // view that may look down sees the table under `a`'s image box, not under `a`.
+    let band_hidden = orientation == Orientation::Side && 3 * covered >= room;
+    if band_hidden || others.iter().any(|c| in_front(&c)) {
         Verdict::Abstain
     } else {
         verdict
