@@ -6,6 +6,7 @@ use codegraph_core::ViewId;
 use codegraph_lerobot::{
     decode_png, Column, Dataset, DatasetInfo, DatasetWriter, Feature, Features, Ffmpeg,
 };
+use codegraph_planner::PlannerLimits;
 use codegraph_policy::{DType, NdArray, Value};
 use codegraph_serve::{CodeGraphServe, ServeConfig, ViewKeys, GRIPPER_KEY, SEGMENTATION_KEY};
 use std::path::{Path, PathBuf};
@@ -68,8 +69,9 @@ pub struct RelabelConfig {
     pub input: PathBuf,
     /// The output dataset (resumed when it holds an unfinished run with the same settings).
     pub output: PathBuf,
-    /// The transform's settings (planner source, perception, tracker); its view keys are set
-    /// from the cameras. One connection per episode.
+    /// The transform's settings (planner source, perception, tracker; planner limits:
+    /// [`RELABEL_PLANNER_LIMITS`] for a result machine load cannot change); its view keys are
+    /// set from the cameras. One connection per episode.
     pub serve: ServeConfig,
     /// Camera features, the fixed over-shoulder one first; default every video feature.
     pub cameras: Option<Vec<String>>,
@@ -190,6 +192,20 @@ pub(crate) fn check_output(input: &Path, output: &Path) -> Result<()> {
     }
     Ok(())
 }
+
+/// The planner's limits for relabelling (set them as `RelabelConfig::serve.limits`): offline
+/// work, so the CPU time of a call decides (50 ms, as in `eval`), never the wall clock: a
+/// loaded machine (Ray workers, other shards) must neither fail an episode nor change a label.
+/// Wall time is only a backstop against a planner that never returns (10 s).
+pub const RELABEL_PLANNER_LIMITS: PlannerLimits = PlannerLimits {
+    time_ms: 10_000,
+    cpu_ms: Some(50),
+    max_recursion_depth: 100,
+    max_memory_bytes: 64 << 20,
+    max_output_bytes: 4096,
+    max_subtask_chars: 200,
+    max_relevant: 32,
+};
 
 /// Relabels `config.input`'s episodes of `config.shard` into `config.output`; calls
 /// `progress` after each episode.
