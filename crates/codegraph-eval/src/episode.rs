@@ -18,15 +18,7 @@ use codegraph_planner::{GraphView, PastGraph, PlannerBackend, PlannerLimits, Wor
 /// Planner limits inside `eval`: a CPU-time budget of 50 ms decides (machine load cannot
 /// change an outcome, so the same seed gives the same table and every log replays); wall time
 /// is only a 10 s backstop against a planner that never returns.
-pub const EVAL_PLANNER_LIMITS: PlannerLimits = PlannerLimits {
-    time_ms: 10_000,
-    cpu_ms: Some(50),
-    max_recursion_depth: 100,
-    max_memory_bytes: 64 << 20,
-    max_output_bytes: 4096,
-    max_subtask_chars: 200,
-    max_relevant: 32,
-};
+pub const EVAL_PLANNER_LIMITS: PlannerLimits = PlannerLimits::OFFLINE;
 use codegraph_sim::{
     noisy_depth_m, Frame, GroundTruthSegmenter, Rng, SegmentationNoise, Sim, SimConfig, TaskKind,
 };

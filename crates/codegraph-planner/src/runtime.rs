@@ -51,19 +51,31 @@ pub struct PlannerLimits {
 
 impl Default for PlannerLimits {
     fn default() -> Self {
-        Self {
-            time_ms: 50,
-            cpu_ms: None,
-            max_recursion_depth: 100,
-            max_memory_bytes: 64 << 20,
-            max_output_bytes: 4096,
-            max_subtask_chars: 200,
-            max_relevant: 32,
-        }
+        Self::ONLINE
     }
 }
 
 impl PlannerLimits {
+    /// What a robot waits for (`serve`, `plan`): 50 ms of wall time per call.
+    pub const ONLINE: PlannerLimits = PlannerLimits {
+        time_ms: 50,
+        cpu_ms: None,
+        max_recursion_depth: 100,
+        max_memory_bytes: 64 << 20,
+        max_output_bytes: 4096,
+        max_subtask_chars: 200,
+        max_relevant: 32,
+    };
+
+    /// Offline work (`eval`, `relabel`): 50 ms of the call's CPU time decides, so machine load
+    /// can neither fail a call nor change an outcome; wall time is only a 10 s backstop
+    /// against a planner that never returns. The other limits are [`Self::ONLINE`]'s.
+    pub const OFFLINE: PlannerLimits = PlannerLimits {
+        time_ms: 10_000,
+        cpu_ms: Some(50),
+        ..Self::ONLINE
+    };
+
     /// Rejects zero and absurd limits.
     pub fn validate(&self) -> Result<()> {
         let checks = [

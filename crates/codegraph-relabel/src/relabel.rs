@@ -193,19 +193,10 @@ pub(crate) fn check_output(input: &Path, output: &Path) -> Result<()> {
     Ok(())
 }
 
-/// The planner's limits for relabelling (set them as `RelabelConfig::serve.limits`): offline
-/// work, so the CPU time of a call decides (50 ms, as in `eval`), never the wall clock: a
-/// loaded machine (Ray workers, other shards) must neither fail an episode nor change a label.
-/// Wall time is only a backstop against a planner that never returns (10 s).
-pub const RELABEL_PLANNER_LIMITS: PlannerLimits = PlannerLimits {
-    time_ms: 10_000,
-    cpu_ms: Some(50),
-    max_recursion_depth: 100,
-    max_memory_bytes: 64 << 20,
-    max_output_bytes: 4096,
-    max_subtask_chars: 200,
-    max_relevant: 32,
-};
+/// The planner's limits for relabelling (set them as `RelabelConfig::serve.limits`):
+/// [`PlannerLimits::OFFLINE`], so a loaded machine (Ray workers, other shards) can neither
+/// fail an episode nor change a label.
+pub const RELABEL_PLANNER_LIMITS: PlannerLimits = PlannerLimits::OFFLINE;
 
 /// Relabels `config.input`'s episodes of `config.shard` into `config.output`; calls
 /// `progress` after each episode.
