@@ -9,7 +9,7 @@ use crate::mask::MaskSummary;
 
 /// Where a detection is in the world: a 3D point (depth) or a ray (camera only).
 #[derive(Clone, Copy, Debug)]
-pub(super) enum Locus {
+pub(crate) enum Locus {
     Point([f64; 3]),
     Ray {
         origin: [f64; 3],
@@ -38,7 +38,7 @@ fn norm(a: [f64; 3]) -> f64 {
 }
 
 /// The locus of every detection of every view (`None` where the view has no camera).
-pub(super) fn loci(
+pub(crate) fn loci(
     views: &[ViewDetections],
     summaries: &[Vec<MaskSummary>],
 ) -> Vec<Vec<Option<Locus>>> {
@@ -84,7 +84,7 @@ fn locus(
 
 /// Distance in metres between two loci: points, a point and a ray, or two rays (their closest
 /// approach).
-pub(super) fn distance(a: Locus, b: Locus) -> f64 {
+pub(crate) fn distance(a: Locus, b: Locus) -> f64 {
     match (a, b) {
         (Locus::Point(p), Locus::Point(q)) => norm(sub(p, q)),
         (Locus::Point(p), Locus::Ray { origin, direction })
@@ -114,6 +114,38 @@ pub(super) fn distance(a: Locus, b: Locus) -> f64 {
             dot(w, n).abs() / nn
         }
     }
+}
+
+/// Where two rays pass closest to each other: the midpoint of their closest points, `None`
+/// for a point locus, (near-)parallel rays, or a closest point behind either camera.
+pub(crate) fn closest_approach(a: Locus, b: Locus) -> Option<[f64; 3]> {
+    let (
+        Locus::Ray {
+            origin: o1,
+            direction: d1,
+        },
+        Locus::Ray {
+            origin: o2,
+            direction: d2,
+        },
+    ) = (a, b)
+    else {
+        return None;
+    };
+    // Minimise |o1 + s d1 - (o2 + t d2)| over s, t (unit directions).
+    let w = sub(o1, o2);
+    let (b_, d, e) = (dot(d1, d2), dot(d1, w), dot(d2, w));
+    let denom = 1.0 - b_ * b_;
+    if denom < 1e-9 {
+        return None;
+    }
+    let s = (b_ * e - d) / denom;
+    let t = (e - b_ * d) / denom;
+    if s < 0.0 || t < 0.0 {
+        return None;
+    }
+    let p = std::array::from_fn(|k| 0.5 * (o1[k] + s * d1[k] + o2[k] + t * d2[k]));
+    Some(p)
 }
 
 /// The metric cost of linking cluster `c` to detection `d` of view `v`: the smallest distance
@@ -154,5 +186,19 @@ mod tests {
             direction: [1.0, 0.0, 0.0],
         };
         assert!((distance(x, parallel) - 0.2).abs() < 1e-12);
+        // x and y: closest at (0, 0, 0) and (0, 0, 0.5); both from their origins forwards.
+        let p = closest_approach(x, y).unwrap_or_default();
+        assert!(p.iter().zip([0.0, 0.0, 0.25]).all(|(a, b)| (a - b).abs() < 1e-12));
+        assert_eq!(closest_approach(x, parallel), None);
+        let behind = Locus::Ray {
+            origin: [1.0, 0.0, 0.5],
+            direction: [0.0, 1.0, 0.0],
+        };
+        assert!(closest_approach(x, behind).is_some());
+        let backwards = Locus::Ray {
+            origin: [-1.0, 0.0, 0.5],
+            direction: [0.0, 0.0, 1.0],
+        };
+        assert_eq!(closest_approach(x, backwards), None, "behind x's origin");
     }
 }

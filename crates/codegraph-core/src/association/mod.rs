@@ -19,7 +19,7 @@
 
 pub(crate) mod assign;
 pub(crate) mod homography;
-mod metric;
+pub(crate) mod metric;
 
 use crate::error::{CoreError, Result};
 use crate::geometry::ViewGeometry;

@@ -1,11 +1,10 @@
-//! Matching detections to nodes: prediction of carried objects, per-view optimal assignment
-//! (IoU, motion, appearance; label, attribute and motion gates), and cross-view completion by
-//! distance signatures.
+//! Matching detections to nodes: prediction of carried objects and of moving views, and the
+//! per-view optimal assignment (IoU, motion, appearance; label, attribute and motion gates).
+//! Cross-view completion is [`super::completion`].
 
+use super::completion::{metric_gap, Loci};
 use super::{ego, GraphTracker};
-use crate::association::{
-    assign::assign, cosine_distance, signature, signature_distance, ViewDetections,
-};
+use crate::association::{assign::assign, cosine_distance, ViewDetections};
 use crate::geometry::CameraModel;
 use crate::graph::{Relation, SemanticGraph};
 use crate::ids::{ObjectId, ViewId};
@@ -18,8 +17,8 @@ pub(super) type Matches = BTreeMap<(ObjectId, usize), usize>;
 /// A node's expected mask in a view at this step: its last grounding (borrowed, with the
 /// geometry the grounding already caches) or, when carried, that grounding moved.
 pub(super) struct Predicted<'a> {
-    mask: std::borrow::Cow<'a, Mask>,
-    summary: MaskSummary,
+    pub(super) mask: std::borrow::Cow<'a, Mask>,
+    pub(super) summary: MaskSummary,
 }
 
 /// Per view, per detection: area, box and centroid, computed once per update.
@@ -196,12 +195,21 @@ pub(super) fn match_views(
     tracker: &GraphTracker,
     observed: &[ViewDetections],
     summaries: &Summaries,
+    loci: &Loci,
     prediction: &BTreeMap<(ObjectId, ViewId), Predicted<'_>>,
 ) -> Matches {
     let config = &tracker.config;
     let tau = f64::from(config.association.tau_vis);
+    let tau_metric = f64::from(config.association.tau_metric_m);
     let diag = f64::from(diagonal(observed));
     let nodes = tracker.graph.nodes();
+    let one_of_a_kind = |node: &crate::graph::Node| {
+        nodes
+            .iter()
+            .filter(|n| n.class == node.class && n.attributes == node.attributes)
+            .count()
+            == 1
+    };
     let mut matches = Matches::new();
     for (v, view) in observed.iter().enumerate() {
         let costs: Vec<Vec<Option<f64>>> = nodes
@@ -210,15 +218,26 @@ pub(super) fn match_views(
                 view.detections
                     .iter()
                     .zip(&summaries[v])
-                    .map(|(d, s)| {
-                        if node.class != d.label
-                            || !attributes_agree(&node.attributes, &d.attributes)
+                    .enumerate()
+                    .map(|(d, (det, s))| {
+                        if node.class != det.label
+                            || !attributes_agree(&node.attributes, &det.attributes)
                         {
+                            return None;
+                        }
+                        // Calibrated views must agree: a node matched in an earlier view is
+                        // where that view's detection is (identical objects cannot trade
+                        // places in a moving camera that way).
+                        let elsewhere = (0..v).filter_map(|u| {
+                            let du = *matches.get(&(node.id.clone(), u))?;
+                            metric_gap(loci, (u, du), (v, d))
+                        });
+                        if elsewhere.into_iter().any(|gap| gap > tau_metric) {
                             return None;
                         }
                         let appearance = cosine_distance(
                             tracker.embeddings.get(&node.id).map(Vec::as_slice),
-                            d.embedding.as_deref(),
+                            det.embedding.as_deref(),
                         );
                         if appearance.is_some_and(|x| x > 2.0 * tau) {
                             return None;
@@ -240,12 +259,14 @@ pub(super) fn match_views(
                                 if motion > gate {
                                     return None;
                                 }
-                                terms.push(1.0 - iou(&p.mask, &p.summary, &d.mask, s));
+                                terms.push(1.0 - iou(&p.mask, &p.summary, &det.mask, s));
                                 terms.push(motion / gate);
                             }
-                            // Never grounded in this view: appearance alone decides, at a premium;
-                            // without it, cross-view completion may still place it.
-                            None if appearance.is_some() => terms.push(0.5),
+                            // Never grounded in this view: appearance alone decides, at a premium,
+                            // for the only node of its kind (identical objects look alike: the
+                            // embedding would pick one at random); cross-view completion may
+                            // still place the others, by geometry.
+                            None if appearance.is_some() && one_of_a_kind(node) => terms.push(0.5),
                             None => return None,
                         }
                         Some(terms.iter().sum::<f64>() / terms.len() as f64)
@@ -262,102 +283,6 @@ pub(super) fn match_views(
         }
     }
     matches
-}
-
-/// Places nodes matched in some view but not in view `v` onto leftover detections of `v`, by
-/// their distance signatures to nodes matched in both views (the paper's geometric step).
-pub(super) fn complete_across_views(
-    tracker: &GraphTracker,
-    observed: &[ViewDetections],
-    summaries: &Summaries,
-    matches: &mut Matches,
-) {
-    let config = &tracker.config.association;
-    let centroid = |v: usize, d: usize| Some(summaries[v][d].centroid);
-    for v in 0..observed.len() {
-        let taken: BTreeSet<usize> = matches
-            .iter()
-            .filter(|((_, w), _)| *w == v)
-            .map(|(_, d)| *d)
-            .collect();
-        let free: Vec<usize> = (0..observed[v].detections.len())
-            .filter(|d| !taken.contains(d))
-            .collect();
-        let open: Vec<(&crate::graph::Node, usize)> = tracker
-            .graph
-            .nodes()
-            .iter()
-            .filter(|n| !matches.contains_key(&(n.id.clone(), v)))
-            .filter_map(|n| {
-                (0..observed.len())
-                    .find(|&u| u != v && matches.contains_key(&(n.id.clone(), u)))
-                    .map(|u| (n, u))
-            })
-            .collect();
-        if free.is_empty() || open.is_empty() {
-            continue;
-        }
-        // Without enough shared anchors, a node and a detection that are each the only one of
-        // their class and attributes on their side still match when they look alike.
-        let unique_node = |node: &crate::graph::Node| {
-            open.iter()
-                .filter(|(o, _)| o.class == node.class && o.attributes == node.attributes)
-                .count()
-                == 1
-        };
-        let unique_detection = |d: usize| {
-            let det = &observed[v].detections[d];
-            free.iter()
-                .filter(|&&f| {
-                    let other = &observed[v].detections[f];
-                    other.label == det.label && other.attributes == det.attributes
-                })
-                .count()
-                == 1
-        };
-        let costs: Vec<Vec<Option<f64>>> = open
-            .iter()
-            .map(|&(node, u)| {
-                let anchors: Vec<(PixelPoint, PixelPoint)> = tracker
-                    .graph
-                    .nodes()
-                    .iter()
-                    .filter_map(|a| {
-                        let du = *matches.get(&(a.id.clone(), u))?;
-                        let dv = *matches.get(&(a.id.clone(), v))?;
-                        Some((centroid(u, du)?, centroid(v, dv)?))
-                    })
-                    .collect();
-                free.iter()
-                    .map(|&d| {
-                        let det = &observed[v].detections[d];
-                        if det.label != node.class
-                            || !attributes_agree(&node.attributes, &det.attributes)
-                        {
-                            return None;
-                        }
-                        if anchors.len() < config.min_anchors.max(1) {
-                            let looks = cosine_distance(
-                                tracker.embeddings.get(&node.id).map(Vec::as_slice),
-                                det.embedding.as_deref(),
-                            )?;
-                            let unique = unique_node(node) && unique_detection(d);
-                            return (unique && looks < f64::from(config.tau_vis))
-                                .then(|| 0.5 * f64::from(config.tau_geo));
-                        }
-                        let (in_u, in_v): (Vec<_>, Vec<_>) = anchors.iter().copied().unzip();
-                        let own_u = centroid(u, matches[&(node.id.clone(), u)])?;
-                        let sig_u = signature(own_u, &in_u)?;
-                        let sig_v = signature(centroid(v, d)?, &in_v)?;
-                        Some(signature_distance(&sig_u, &sig_v))
-                    })
-                    .collect()
-            })
-            .collect();
-        for (row, col) in assign(&costs, free.len(), f64::from(config.tau_geo)) {
-            matches.insert((open[row].0.id.clone(), v), free[col]);
-        }
-    }
 }
 
 #[cfg(test)]

@@ -3,6 +3,7 @@
 //! relations, confirming new objects, and refreshing relations. The rules are written out in
 //! ARCHITECTURE.md ("Online update").
 
+mod completion;
 mod config;
 mod confirm;
 mod ego;
@@ -158,8 +159,9 @@ impl GraphTracker {
         // Match detections to nodes, per view and then across views.
         let summaries = crate::association::summarize(&observed)?;
         let prediction = matching::predict(self, &observed);
-        let mut matches = matching::match_views(self, &observed, &summaries, &prediction);
-        matching::complete_across_views(self, &observed, &summaries, &mut matches);
+        let loci = crate::association::metric::loci(&observed, &summaries);
+        let mut matches = matching::match_views(self, &observed, &summaries, &loci, &prediction);
+        completion::complete_across_views(self, &observed, &summaries, &loci, &mut matches);
 
         let mut report = UpdateReport {
             step,
@@ -481,5 +483,7 @@ impl GraphTracker {
     }
 }
 
+#[cfg(test)]
+mod calibrated_tests;
 #[cfg(test)]
 mod tests;
