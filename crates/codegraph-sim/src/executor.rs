@@ -285,11 +285,17 @@ pub struct ScriptedExecutor;
 impl ScriptedExecutor {
     /// Locates `target` in the oblique shoulder view, refined by the top-down wrist view when it
     /// shows the object whole and agrees (the gripper or a held object can hide part of it).
+    /// `reaching`: the TCP, when reaching for `target` to grasp it: then a whole wrist sighting
+    /// within [`WRIST_SERVO_RADIUS_M`] of the TCP decides, as a VLA servoing on its wrist camera
+    /// would (right above an object the wrist view is about a centimetre exact, where the
+    /// shoulder's centroid of a cup partly hidden behind another can be 4 cm off). Not for a
+    /// destination: the held object hides the middle of what it is carried over.
     pub fn locate(
         &self,
         shoulder: &ExecutorView<'_>,
         wrist: Option<&ExecutorView<'_>>,
         target: &ObjectRef,
+        reaching: Option<Vec3>,
     ) -> Result<Option<Vec3>> {
         let from_shoulder = locate_in(shoulder, target, true)?.map(|(p, _)| p);
         let from_wrist = match wrist {
@@ -298,6 +304,11 @@ impl ScriptedExecutor {
         };
         Ok(match (from_shoulder, from_wrist) {
             (Some(s), Some(w)) if s.distance(w) < 0.03 => Some(0.5 * (s + w)),
+            (_, Some(w))
+                if reaching.is_some_and(|tcp| horizontal(tcp, w) < WRIST_SERVO_RADIUS_M) =>
+            {
+                Some(w)
+            }
             (Some(s), _) => Some(s),
             (None, w) => w,
         })
@@ -322,7 +333,7 @@ impl ScriptedExecutor {
                 } else if proprio.gripper_closed {
                     plan.gripper(GripperCommand::Open);
                     plan.go(Vec3::new(tcp.x, tcp.y, 0.3), GripperCommand::Open);
-                } else if let Some(base) = self.locate(shoulder, wrist, &target)? {
+                } else if let Some(base) = self.locate(shoulder, wrist, &target, Some(tcp))? {
                     let height = class_height(&target.class);
                     let grasp = base + Vec3::Z * (0.015 + (0.5 * height).min(0.05));
                     let above = Vec3::new(grasp.x, grasp.y, (height + 0.17).max(tcp.z.min(0.35)));
@@ -345,7 +356,7 @@ impl ScriptedExecutor {
             } => {
                 if !holding {
                     plan.go(Vec3::new(tcp.x, tcp.y, 0.3), GripperCommand::Open);
-                } else if let Some(base) = self.locate(shoulder, wrist, &destination)? {
+                } else if let Some(base) = self.locate(shoulder, wrist, &destination, None)? {
                     let held = (0.5 * class_height(&object.class)).min(0.05);
                     let top = class_height(&destination.class)
                         + if destination.class == "plate" {
@@ -375,6 +386,13 @@ impl ScriptedExecutor {
         Ok(plan.finish())
     }
 }
+
+/// Within this horizontal distance of the TCP, a whole wrist sighting of the object being
+/// reached for decides where it is (see [`ScriptedExecutor::locate`]). Measured on 30 seeds at
+/// clutter 8 (ideal world, cameras): wrist median error 1.0 cm (p90 1.1) against the
+/// shoulder's 2.4-5.0 cm for cups; 8 cm lets the arm, once over the shoulder's estimate, see
+/// the cup and correct.
+pub const WRIST_SERVO_RADIUS_M: f32 = 0.08;
 
 /// How close above its target (horizontally) the TCP must be before descending.
 const ALIGNED_M: f32 = 0.02;

@@ -23,7 +23,9 @@ pub use camera::{Camera, Intrinsics};
 pub use clutter::{both_applies, DistractorKind, MAX_IDENTICAL};
 pub use codegraph_tasks::{TaskFamily, TaskSelection};
 pub use error::{Result, SimError};
-pub use executor::{targets, ExecutorView, ObjectRef, ScriptedExecutor, Targets, CHUNK};
+pub use executor::{
+    targets, ExecutorView, ObjectRef, ScriptedExecutor, Targets, CHUNK, WRIST_SERVO_RADIUS_M,
+};
 pub use image::{id_colour, rgb_png};
 pub use layout::{layout, layout_with};
 pub use mesh::{MeshBuilder, Triangle};

@@ -26,7 +26,7 @@ fn locate(objects: Vec<SimObject>, colour: Colour, class: &str) -> Option<Vec3> 
         class: class.to_owned(),
     };
     ScriptedExecutor
-        .locate(&shoulder, Some(&wrist), &target)
+        .locate(&shoulder, Some(&wrist), &target, None)
         .unwrap_or_else(|e| panic!("{e}"))
 }
 
@@ -54,5 +54,61 @@ fn a_big_red_bowl_is_no_red_cube() {
     assert!(
         found.truncate().distance(cube.truncate()) < 0.03,
         "the red cube is at {cube:?}, the executor went to {found:?}"
+    );
+}
+
+/// Where the executor finds `colour class` with the arm at home (TCP at 0.6, 0, 0.42), from
+/// both views and, with `reaching`, as when reaching for it to grasp it.
+fn locate_reaching(objects: Vec<SimObject>, colour: Colour, class: &str) -> [Option<Vec3>; 3] {
+    let sim = Sim::with_objects(TaskKind::PickPlaceTwice, objects, 0, SimConfig::default())
+        .unwrap_or_else(|e| panic!("{e}"));
+    let obs = sim.observe();
+    let tcp = sim.proprio().tcp_position;
+    let shoulder = ExecutorView {
+        rgb: &obs.shoulder.rgb,
+        camera: obs.shoulder_camera,
+    };
+    let wrist = ExecutorView {
+        rgb: &obs.wrist.rgb,
+        camera: obs.wrist_camera,
+    };
+    let target = ObjectRef {
+        colour: Some(colour),
+        class: class.to_owned(),
+    };
+    let at = |wrist: Option<&ExecutorView<'_>>, reaching| {
+        ScriptedExecutor
+            .locate(&shoulder, wrist, &target, reaching)
+            .unwrap_or_else(|e| panic!("{e}"))
+    };
+    [
+        at(None, None),
+        at(Some(&wrist), None),
+        at(Some(&wrist), Some(tcp)),
+    ]
+}
+
+#[test]
+fn reaching_for_a_cup_the_shoulder_sees_in_part_the_wrist_view_decides() {
+    // A blue cup under the arm, half hidden from the shoulder camera (at -0.2, -0.8) by a
+    // pink cup in front of it.
+    let cup = Vec3::new(0.62, 0.03, 0.0);
+    let scene = vec![
+        object(Colour::Blue, Shape::cup(), cup.x, cup.y),
+        object(Colour::Pink, Shape::cup(), cup.x - 0.05, cup.y - 0.07),
+    ];
+    let [shoulder, both, reaching] = locate_reaching(scene, Colour::Blue, "cup");
+    let error =
+        |p: Option<Vec3>| p.map_or(f32::INFINITY, |p| p.truncate().distance(cup.truncate()));
+    assert!(
+        error(shoulder) > 0.025 && error(both) > 0.025,
+        "the scene hides part of the cup from the shoulder: {} m, with the wrist {} m",
+        error(shoulder),
+        error(both)
+    );
+    assert!(
+        error(reaching) < 0.015,
+        "reaching, the wrist view decides: {} m",
+        error(reaching)
     );
 }

@@ -188,7 +188,10 @@ mod tests {
         assert!((distance(x, parallel) - 0.2).abs() < 1e-12);
         // x and y: closest at (0, 0, 0) and (0, 0, 0.5); both from their origins forwards.
         let p = closest_approach(x, y).unwrap_or_default();
-        assert!(p.iter().zip([0.0, 0.0, 0.25]).all(|(a, b)| (a - b).abs() < 1e-12));
+        assert!(p
+            .iter()
+            .zip([0.0, 0.0, 0.25])
+            .all(|(a, b)| (a - b).abs() < 1e-12));
         assert_eq!(closest_approach(x, parallel), None);
         let behind = Locus::Ray {
             origin: [1.0, 0.0, 0.5],

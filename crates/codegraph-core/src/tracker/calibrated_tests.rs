@@ -149,7 +149,11 @@ fn a_wrist_camera_over_one_of_two_identical_cups_grounds_that_cup() {
             ],
             gripper_closed: false,
         };
-        assert_eq!(now.views[1].detections.len(), 1, "the wrist sees cup {i} only");
+        assert_eq!(
+            now.views[1].detections.len(),
+            1,
+            "the wrist sees cup {i} only"
+        );
         tracker.update(&now, &AllRelevant).unwrap();
         let wrist = ViewId::new("wrist");
         let grounded: Vec<&ObjectId> = tracker

@@ -13,8 +13,8 @@
 use super::matching::{attributes_agree, Matches, Summaries};
 use super::GraphTracker;
 use crate::association::homography::{self, MIN_HOMOGRAPHY_ANCHORS};
-use crate::association::{assign::assign, cosine_distance, metric, signature, signature_distance};
 use crate::association::ViewDetections;
+use crate::association::{assign::assign, cosine_distance, metric, signature, signature_distance};
 use crate::graph::Node;
 use crate::mask::PixelPoint;
 use std::collections::BTreeSet;
@@ -62,7 +62,9 @@ pub(super) fn complete_across_views(
         let diagonal_px = observed[v]
             .detections
             .first()
-            .map_or(1.0, |d| f64::from(d.mask.width()).hypot(f64::from(d.mask.height())))
+            .map_or(1.0, |d| {
+                f64::from(d.mask.width()).hypot(f64::from(d.mask.height()))
+            })
             .max(1.0);
         // Without enough shared anchors, a node and a detection that are each the only one of
         // their class and attributes on their side still match when they look alike.
