@@ -483,6 +483,15 @@ impl Sim {
             if subtree.contains(&j) || s.support == Support::Held {
                 continue;
             }
+            // What rests inside a container is out of reach of an object too big to enter it.
+            if let Support::In(k) = s.support {
+                let fits = matches!(self.objects[k].shape,
+                    Shape::Cup { radius, wall, .. } | Shape::Bowl { radius, wall, .. }
+                        if own_r < radius - wall - 0.003);
+                if !fits {
+                    continue;
+                }
+            }
             let offset = (p - s.position).truncate();
             let d = offset.length();
             let radius = s.shape.footprint_radius();

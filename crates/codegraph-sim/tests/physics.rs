@@ -88,3 +88,46 @@ fn a_release_is_corrected_only_within_the_tolerance() {
         Support::In(1)
     );
 }
+
+/// Stacks a green cup onto a blue cup holding a red cube, releasing it `miss_m` off the blue
+/// cup's centre along x; returns where the green cup came to rest.
+fn stack_on_a_filled_cup(miss_m: f32) -> Support {
+    let realistic = SimConfig {
+        grasp_failure: 0.0,
+        placement_noise_m: 0.0,
+        ..SimConfig::realistic()
+    };
+    let bottom = object(Colour::Blue, Shape::cup(), 0.6, 0.15);
+    let mut cube = object(Colour::Red, Shape::cube(), 0.6, 0.15);
+    cube.position.z = 0.006; // on the cup's floor
+    cube.support = Support::In(0);
+    let top = object(Colour::Green, Shape::cup(), 0.6, -0.1);
+    let mut sim = Sim::with_objects(
+        TaskKind::PlaceAndStack,
+        vec![bottom, cube, top],
+        0,
+        realistic,
+    )
+    .unwrap_or_else(|e| panic!("{e}"));
+    let grasp = Vec3::new(0.6, -0.1, 0.065);
+    go(&mut sim, grasp + Vec3::Z * 0.2, GripperCommand::Open);
+    go(&mut sim, grasp, GripperCommand::Open);
+    go(&mut sim, grasp, GripperCommand::Close);
+    assert_eq!(sim.held(), Some(2));
+    let over = Vec3::new(0.6 + miss_m, 0.15, 0.25);
+    go(&mut sim, over, GripperCommand::Close);
+    go(&mut sim, over, GripperCommand::Open);
+    sim.objects()[2].support
+}
+
+#[test]
+fn a_cup_that_tips_off_a_rim_never_lands_on_what_is_inside() {
+    assert_eq!(
+        stack_on_a_filled_cup(0.01),
+        Support::On(0),
+        "balanced on the rim"
+    );
+    // Beyond half the radius (2.25 cm) it tips off: onto the table, not onto the cube inside
+    // the cup (still under its centre at 2.6 cm, but out of reach: the cup does not fit in).
+    assert_eq!(stack_on_a_filled_cup(0.026), Support::Table);
+}
