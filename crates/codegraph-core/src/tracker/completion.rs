@@ -7,7 +7,9 @@
 //!    object's height (not in the air above a nearer object);
 //! 2. at least [`MIN_HOMOGRAPHY_ANCHORS`] nodes matched in both views: their homography maps
 //!    the node's centroid within `tau_homography` of the detection's;
-//! 3. otherwise, distance signatures to the shared anchors (the paper's geometric step), or,
+//! 3. the node's support (its one `on`/`in` edge) matched in `v` with a free detection of the
+//!    node's kind resting on it (the relation rules, in `v` alone): only such detections;
+//! 4. otherwise, distance signatures to the shared anchors (the paper's geometric step), or,
 //!    with too few anchors, the only node and detection of a kind that look alike.
 
 use super::matching::{attributes_agree, Matches, Summaries};
@@ -15,8 +17,10 @@ use super::GraphTracker;
 use crate::association::homography::{self, MIN_HOMOGRAPHY_ANCHORS};
 use crate::association::ViewDetections;
 use crate::association::{assign::assign, cosine_distance, metric, signature, signature_distance};
-use crate::graph::Node;
+use crate::graph::{Node, Relation};
+use crate::ids::ObjectId;
 use crate::mask::PixelPoint;
+use crate::relations::{induce_relations, SceneObject, ViewScene};
 use std::collections::BTreeSet;
 
 /// Places nodes matched in some view but not in view `v` onto leftover detections of `v` (see
@@ -109,6 +113,18 @@ pub(super) fn complete_across_views(
                         )
                     })
                     .flatten();
+                // The node's support, where this view sees it now, when some free detection
+                // of the node's kind rests on it (else the cue is silent).
+                let support_here = supported_by(tracker, node)
+                    .and_then(|(p, class)| Some((class, *matches.get(&(p.clone(), v))?)))
+                    .filter(|&(class, ds)| {
+                        free.iter().any(|&d| {
+                            let det = &observed[v].detections[d];
+                            det.label == node.class
+                                && attributes_agree(&node.attributes, &det.attributes)
+                                && rests_on(tracker, &observed[v], d, ds, class) == Some(true)
+                        })
+                    });
                 free.iter()
                     .map(|&d| {
                         let det = &observed[v].detections[d];
@@ -131,7 +147,21 @@ pub(super) fn complete_across_views(
                             return (fraction <= tau)
                                 .then(|| fraction / tau * f64::from(config.tau_geo));
                         }
-                        // 3. Signatures, or the only ones of their kind.
+                        // 3. What the node rests on, seen here: a detection of its kind resting
+                        //    on that support's detection is the node, one that is not is not
+                        //    (a red cube on its plate, not the identical one on the table).
+                        if let Some(&(support, ds)) = support_here.as_ref() {
+                            if let Some(yes) = rests_on(tracker, &observed[v], d, ds, support) {
+                                if !yes {
+                                    return None;
+                                }
+                                let tie_break = signature(centroid(u, du), &in_u)
+                                    .zip(signature(centroid(v, d), &in_v))
+                                    .map_or(0.0, |(a, b)| signature_distance(&a, &b));
+                                return Some(0.25 * f64::from(config.tau_geo) * tie_break.min(1.0));
+                            }
+                        }
+                        // 4. Signatures, or the only ones of their kind.
                         if anchors.len() < config.min_anchors.max(1) {
                             let looks = cosine_distance(
                                 tracker.embeddings.get(&node.id).map(Vec::as_slice),
@@ -152,6 +182,68 @@ pub(super) fn complete_across_views(
             matches.insert((open[row].0.id.clone(), v), free[col]);
         }
     }
+}
+
+/// The node's support in the graph (`on` or `in`) and its class, when it has exactly one.
+fn supported_by<'a>(tracker: &'a GraphTracker, node: &Node) -> Option<(&'a ObjectId, &'a str)> {
+    let graph = &tracker.graph;
+    let mut supports = graph
+        .edges()
+        .iter()
+        .filter(|e| e.src == node.id && matches!(e.rel, Relation::On | Relation::In));
+    let (Some(edge), None) = (supports.next(), supports.next()) else {
+        return None;
+    };
+    Some((&edge.dst, graph.node(edge.dst.as_str())?.class.as_str()))
+}
+
+/// Whether detection `d` of `view` rests on (or in) detection `ds`, as the relation rules see
+/// it in this view alone; `None` when they cannot tell.
+fn rests_on(
+    tracker: &GraphTracker,
+    view: &ViewDetections,
+    d: usize,
+    ds: usize,
+    support_class: &str,
+) -> Option<bool> {
+    let (subject, support) = (ObjectId::new("subject"), ObjectId::new("support"));
+    let det = &view.detections[d];
+    let scene = ViewScene {
+        view: &view.view,
+        objects: vec![
+            SceneObject {
+                id: &subject,
+                class: &det.label,
+                mask: &det.mask,
+            },
+            SceneObject {
+                id: &support,
+                class: support_class,
+                mask: &view.detections[ds].mask,
+            },
+        ],
+        gripper: None,
+        geometry: Some(&view.geometry),
+        seen: None,
+    };
+    let induced = induce_relations(&[scene], false, &tracker.config.relations).ok()?;
+    // Evidence lists every candidate with a yes-vote or an abstention: none means the rules
+    // looked and said no.
+    let mut verdict = Some(false);
+    for e in &induced.evidence {
+        if e.edge.src == subject
+            && e.edge.dst == support
+            && matches!(e.edge.rel, Relation::On | Relation::In)
+        {
+            if e.yes_views > 0 && e.no_views == 0 {
+                return Some(true);
+            }
+            if e.abstain_views > 0 {
+                verdict = None;
+            }
+        }
+    }
+    verdict
 }
 
 /// How far apart, metres, two calibrated detections are: their 3D centroids' distance (depth)

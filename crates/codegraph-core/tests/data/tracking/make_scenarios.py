@@ -233,7 +233,30 @@ def moving_wrist_identical_cubes():
           ["top"], ["cube", "plate"], steps)
 
 
+def wrist_finds_the_cube_on_its_plate():
+    # A camera that had seen nothing comes over a plate with a cube on it, beside an identical
+    # cube on the table; too few shared anchors for geometry: what the cube rests on decides.
+    plate = [0.0, 0.0, 1.0]
+    side = {"detections": [
+        side_plate(100) | {"attributes": {"color": "yellow"}},
+        side_cube(100, 205, embedding=RED),
+        side_cube(220, 212, embedding=RED),
+    ]}
+    top = {"detections": [
+        top_disk("plate", 150, 120, 40, plate) | {"attributes": {"color": "yellow"}},
+        top_square("cube", 150, 120, 9, RED),
+        top_square("cube", 270, 60, 9, RED),
+    ]}
+    n = ["cube_1", "cube_2", "plate_1"]
+    steps = [step({"side": side, "top": {"detections": []}}, nodes=n, edges=[["cube_1", "on", "plate_1"]]),
+             step({"side": side, "top": top}, nodes=n, edges=[["cube_1", "on", "plate_1"]],
+                  centroid={"cube_1": ["top", 150, 120, 1], "plate_1": ["top", 150, 120, 1]})]
+    write("wrist_finds_the_cube_on_its_plate",
+          "A view new to two identical cubes grounds the one on the plate on the node that is on it.",
+          ["side", "top"], ["cube", "plate"], steps)
+
+
 if __name__ == "__main__":
     for f in [cube_into_cup, carry_cup_with_cube, swap_identical_cups, leave_and_return, false_positive, missing_frames,
-              moving_wrist_identical_cubes]:
+              moving_wrist_identical_cubes, wrist_finds_the_cube_on_its_plate]:
         f()
