@@ -185,7 +185,10 @@ pub(super) fn complete_across_views(
 }
 
 /// The node's support in the graph (`on` or `in`) and its class, when it has exactly one.
-fn supported_by<'a>(tracker: &'a GraphTracker, node: &Node) -> Option<(&'a ObjectId, &'a str)> {
+pub(super) fn supported_by<'a>(
+    tracker: &'a GraphTracker,
+    node: &Node,
+) -> Option<(&'a ObjectId, &'a str)> {
     let graph = &tracker.graph;
     let mut supports = graph
         .edges()
@@ -199,7 +202,7 @@ fn supported_by<'a>(tracker: &'a GraphTracker, node: &Node) -> Option<(&'a Objec
 
 /// Whether detection `d` of `view` rests on (or in) detection `ds`, as the relation rules see
 /// it in this view alone; `None` when they cannot tell.
-fn rests_on(
+pub(super) fn rests_on(
     tracker: &GraphTracker,
     view: &ViewDetections,
     d: usize,

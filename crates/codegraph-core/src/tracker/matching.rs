@@ -2,7 +2,7 @@
 //! per-view optimal assignment (IoU, motion, appearance; label, attribute and motion gates).
 //! Cross-view completion is [`super::completion`].
 
-use super::completion::{metric_gap, Loci};
+use super::completion::{metric_gap, rests_on, supported_by, Loci};
 use super::{ego, GraphTracker};
 use crate::association::{assign::assign, cosine_distance, ViewDetections};
 use crate::geometry::CameraModel;
@@ -59,11 +59,15 @@ pub(super) fn attributes_agree(a: &BTreeMap<String, String>, b: &BTreeMap<String
     a.iter().all(|(k, v)| b.get(k).is_none_or(|w| w == v))
 }
 
-/// Expected masks: the last grounding, moved with the gripper for carried objects.
+/// Expected masks per `(node, view)`.
+pub(super) type Predictions<'a> = BTreeMap<(ObjectId, ViewId), Predicted<'a>>;
+
+/// Expected masks: the last grounding, moved with the gripper for carried objects and with the
+/// camera for moving views.
 pub(super) fn predict<'a>(
     tracker: &'a GraphTracker,
     observed: &[ViewDetections],
-) -> BTreeMap<(ObjectId, ViewId), Predicted<'a>> {
+) -> Predictions<'a> {
     let carried = carried(&tracker.graph);
     // The gripper's displacement per view since the last step.
     let shifts: BTreeMap<&ViewId, (f32, f32)> = observed
@@ -196,7 +200,7 @@ pub(super) fn match_views(
     observed: &[ViewDetections],
     summaries: &Summaries,
     loci: &Loci,
-    prediction: &BTreeMap<(ObjectId, ViewId), Predicted<'_>>,
+    prediction: &Predictions<'_>,
 ) -> Matches {
     let config = &tracker.config;
     let tau = f64::from(config.association.tau_vis);
@@ -274,15 +278,87 @@ pub(super) fn match_views(
                     .collect()
             })
             .collect();
-        for (n, d) in assign(
-            &costs,
-            view.detections.len(),
-            f64::from(config.max_match_cost),
-        ) {
+        // One of a kind first; then identical objects, where what they rest on tells them apart.
+        let unique: Vec<bool> = nodes.iter().map(one_of_a_kind).collect();
+        let first: Vec<Vec<Option<f64>>> = costs
+            .iter()
+            .zip(&unique)
+            .map(|(row, &u)| {
+                if u {
+                    row.clone()
+                } else {
+                    vec![None; row.len()]
+                }
+            })
+            .collect();
+        let max_cost = f64::from(config.max_match_cost);
+        for (n, d) in assign(&first, view.detections.len(), max_cost) {
+            matches.insert((nodes[n].id.clone(), v), d);
+        }
+        let taken: BTreeSet<usize> = matches
+            .iter()
+            .filter(|((_, w), _)| *w == v)
+            .map(|(_, d)| *d)
+            .collect();
+        let allowed = support_gate(tracker, view, v, &matches, &taken);
+        let second: Vec<Vec<Option<f64>>> = costs
+            .iter()
+            .enumerate()
+            .map(|(n, row)| {
+                row.iter()
+                    .enumerate()
+                    .map(|(d, c)| {
+                        c.filter(|_| !unique[n] && !taken.contains(&d) && allowed(&nodes[n], d))
+                    })
+                    .collect()
+            })
+            .collect();
+        for (n, d) in assign(&second, view.detections.len(), max_cost) {
             matches.insert((nodes[n].id.clone(), v), d);
         }
     }
     matches
+}
+
+/// Which detections of `view` (index `v`) an identical object's node may take: a detection of
+/// its kind resting on the detection of a support some node of that kind rests on (matched in
+/// `v` already) is reserved for such nodes, and such a node may take only those when there are
+/// any (a red cube on its plate is never the identical one on the table, and vice versa).
+fn support_gate<'a>(
+    tracker: &'a GraphTracker,
+    view: &'a ViewDetections,
+    v: usize,
+    matches: &Matches,
+    taken: &BTreeSet<usize>,
+) -> impl Fn(&crate::graph::Node, usize) -> bool + 'a {
+    // (class, attributes, support detection) -> free detections of that kind resting on it.
+    let mut reserved: BTreeMap<usize, BTreeSet<usize>> = BTreeMap::new();
+    let mut claims: BTreeMap<ObjectId, usize> = BTreeMap::new();
+    for node in tracker.graph.nodes() {
+        let Some((p, class)) = supported_by(tracker, node) else {
+            continue;
+        };
+        let Some(&dp) = matches.get(&(p.clone(), v)) else {
+            continue;
+        };
+        let resting: BTreeSet<usize> = (0..view.detections.len())
+            .filter(|d| !taken.contains(d))
+            .filter(|&d| {
+                let det = &view.detections[d];
+                det.label == node.class
+                    && attributes_agree(&node.attributes, &det.attributes)
+                    && rests_on(tracker, view, d, dp, class) == Some(true)
+            })
+            .collect();
+        if !resting.is_empty() {
+            reserved.entry(dp).or_default().extend(&resting);
+            claims.insert(node.id.clone(), dp);
+        }
+    }
+    move |node: &crate::graph::Node, d: usize| match claims.get(&node.id) {
+        Some(dp) => reserved[dp].contains(&d),
+        None => !reserved.values().any(|r| r.contains(&d)),
+    }
 }
 
 #[cfg(test)]

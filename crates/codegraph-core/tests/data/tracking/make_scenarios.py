@@ -256,7 +256,28 @@ def wrist_finds_the_cube_on_its_plate():
           ["side", "top"], ["cube", "plate"], steps)
 
 
+def moving_view_cube_stays_on_its_plate():
+    # An uncalibrated camera moves 50 px a step over two identical cubes 50 px apart, one on a
+    # plate; with one unique anchor (the plate) the motion is unknown, and the cube off the
+    # plate appears where the one on it was: what each rests on keeps the ids.
+    def scene(dx):
+        return {"detections": [
+            top_disk("plate", 150 - dx, 120, 30, [0.0, 0.0, 1.0]) | {"attributes": {"color": "yellow"}},
+            top_square("cube", 150 - dx, 120, 8, RED),
+            top_square("cube", 200 - dx, 120, 8, RED),
+        ]}
+    n = ["cube_1", "cube_2", "plate_1"]
+    steps = [step({"top": scene(0)}, nodes=n, edges=[["cube_1", "on", "plate_1"]],
+                  centroid={"cube_1": ["top", 150, 120, 1], "cube_2": ["top", 200, 120, 1]}),
+             step({"top": scene(50)}, nodes=n, edges=[["cube_1", "on", "plate_1"]],
+                  centroid={"cube_1": ["top", 100, 120, 1], "cube_2": ["top", 150, 120, 1]})]
+    write("moving_view_cube_stays_on_its_plate",
+          "A camera moving by the spacing of two identical cubes, one on a plate: the cube on the plate keeps its id.",
+          ["top"], ["cube", "plate"], steps)
+
+
 if __name__ == "__main__":
     for f in [cube_into_cup, carry_cup_with_cube, swap_identical_cups, leave_and_return, false_positive, missing_frames,
-              moving_wrist_identical_cubes, wrist_finds_the_cube_on_its_plate]:
+              moving_wrist_identical_cubes, wrist_finds_the_cube_on_its_plate,
+              moving_view_cube_stays_on_its_plate]:
         f()
