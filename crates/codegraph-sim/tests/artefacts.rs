@@ -9,25 +9,10 @@ use codegraph_sim::{
 };
 use glam::Vec3;
 
+/// Where the executor finds `colour class` from both views (not reaching for it).
 fn locate(objects: Vec<SimObject>, colour: Colour, class: &str) -> Option<Vec3> {
-    let sim = Sim::with_objects(TaskKind::PickPlaceTwice, objects, 0, SimConfig::default())
-        .unwrap_or_else(|e| panic!("{e}"));
-    let obs = sim.observe();
-    let shoulder = ExecutorView {
-        rgb: &obs.shoulder.rgb,
-        camera: obs.shoulder_camera,
-    };
-    let wrist = ExecutorView {
-        rgb: &obs.wrist.rgb,
-        camera: obs.wrist_camera,
-    };
-    let target = ObjectRef {
-        colour: Some(colour),
-        class: class.to_owned(),
-    };
-    ScriptedExecutor
-        .locate(&shoulder, Some(&wrist), &target, None)
-        .unwrap_or_else(|e| panic!("{e}"))
+    let [_, both, _] = locate_reaching(objects, colour, class);
+    both
 }
 
 #[test]

@@ -119,19 +119,11 @@ pub(crate) fn distance(a: Locus, b: Locus) -> f64 {
 /// Where two rays pass closest to each other: the midpoint of their closest points, `None`
 /// for a point locus, (near-)parallel rays, or a closest point behind either camera.
 pub(crate) fn closest_approach(a: Locus, b: Locus) -> Option<[f64; 3]> {
-    let (
-        Locus::Ray {
-            origin: o1,
-            direction: d1,
-        },
-        Locus::Ray {
-            origin: o2,
-            direction: d2,
-        },
-    ) = (a, b)
-    else {
-        return None;
+    let ray = |l: Locus| match l {
+        Locus::Ray { origin, direction } => Some((origin, direction)),
+        Locus::Point(_) => None,
     };
+    let ((o1, d1), (o2, d2)) = (ray(a)?, ray(b)?);
     // Minimise |o1 + s d1 - (o2 + t d2)| over s, t (unit directions).
     let w = sub(o1, o2);
     let (b_, d, e) = (dot(d1, d2), dot(d1, w), dot(d2, w));
