@@ -1,6 +1,8 @@
 //! Matching detections to nodes: prediction of carried objects and of moving views, and the
-//! per-view optimal assignment (IoU, motion, appearance; label, attribute and motion gates).
-//! Cross-view completion is [`super::completion`].
+//! per-view optimal assignment (IoU, motion, appearance; label, attribute, motion and
+//! cross-view metric gates), in two rounds: one-of-a-kind nodes first, then identical objects
+//! gated by what they rest on ([`support_gate`]). Cross-view completion is
+//! [`super::completion`].
 
 use super::completion::{metric_gap, rests_on, supported_by, Loci};
 use super::{ego, GraphTracker};
