@@ -104,7 +104,7 @@ impl GraphTracker {
     /// `G_0` from one frame where no more frames are at hand (a server sees one per request): a
     /// node seen in two or more views is confirmed; one seen in a single view is provisional
     /// and must be seen again in each of the next `confirm_steps - 1` updates, else it is
-    /// removed with its edges and listed in [`UpdateReport::dropped`] (its caller decides what a
+    /// removed with its edges and listed in [`UpdateReport::dropped`](super::UpdateReport::dropped) (its caller decides what a
     /// planner bound to it does; serve starts the planner's task memory over). With a single
     /// view every node is provisional.
     pub fn init_provisional(
