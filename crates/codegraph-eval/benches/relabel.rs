@@ -68,10 +68,7 @@ fn config(input: &Path, output: &Path) -> RelabelConfig {
     RelabelConfig {
         input: input.to_owned(),
         output: output.to_owned(),
-        serve: ServeConfig {
-            limits: codegraph_relabel::RELABEL_PLANNER_LIMITS,
-            ..ServeConfig::new(codegraph_eval::reference_planners(), None)
-        },
+        serve: ServeConfig::new(codegraph_eval::reference_planners(), None),
         cameras: None,
         segmentation_key: Some("observation.ids".into()),
         horizon: 10,

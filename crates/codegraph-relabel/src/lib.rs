@@ -17,5 +17,5 @@ pub use ids::{ids_key, ids_of_rgb, ids_png, objects_key};
 pub use merge::merge;
 pub use relabel::{
     relabel, shard_range, GripperRule, Progress, RelabelConfig, RelabelReport, Shard,
-    DEFAULT_HORIZON, INSTRUCTION_KEY, RELABEL_PLANNER_LIMITS,
+    DEFAULT_HORIZON, INSTRUCTION_KEY,
 };

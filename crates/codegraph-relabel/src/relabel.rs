@@ -69,9 +69,9 @@ pub struct RelabelConfig {
     pub input: PathBuf,
     /// The output dataset (resumed when it holds an unfinished run with the same settings).
     pub output: PathBuf,
-    /// The transform's settings (planner source, perception, tracker; planner limits:
-    /// [`RELABEL_PLANNER_LIMITS`] for a result machine load cannot change); its view keys are
-    /// set from the cameras. One connection per episode.
+    /// The transform's settings (planner source, perception, tracker, planner limits, whose
+    /// time budget relabel always counts in CPU time); its view keys are set from the cameras.
+    /// One connection per episode.
     pub serve: ServeConfig,
     /// Camera features, the fixed over-shoulder one first; default every video feature.
     pub cameras: Option<Vec<String>>,
@@ -193,11 +193,6 @@ pub(crate) fn check_output(input: &Path, output: &Path) -> Result<()> {
     Ok(())
 }
 
-/// The planner's limits for relabelling (set them as `RelabelConfig::serve.limits`):
-/// [`PlannerLimits::OFFLINE`], so a loaded machine (Ray workers, other shards) can neither
-/// fail an episode nor change a label.
-pub const RELABEL_PLANNER_LIMITS: PlannerLimits = PlannerLimits::OFFLINE;
-
 /// Relabels `config.input`'s episodes of `config.shard` into `config.output`; calls
 /// `progress` after each episode.
 pub fn relabel(
@@ -249,6 +244,14 @@ pub fn relabel(
     let keys = view_keys(&cameras);
     let mut serve_config = config.serve.clone();
     serve_config.keys = Some(keys.clone());
+    // Offline work: the planner's time budget is CPU time (`PlannerLimits::OFFLINE`), so a
+    // loaded machine (Ray workers, other shards) can neither fail an episode nor change a
+    // label; the caller's other limits stand.
+    serve_config.limits = PlannerLimits {
+        time_ms: PlannerLimits::OFFLINE.time_ms,
+        cpu_ms: PlannerLimits::OFFLINE.cpu_ms,
+        ..serve_config.limits
+    };
     let serve = CodeGraphServe::new(serve_config);
     let started = Instant::now();
     let mut report = RelabelReport {

@@ -36,6 +36,22 @@ impl Homography {
         let (u, v) = self.map(src)?;
         Some((u - f64::from(dst.x)).hypot(v - f64::from(dst.y)))
     }
+
+    /// The cost of linking `src` (one view) to `dst` (the other) through this map on the
+    /// signature costs' scale (`tau_geo`): the residual as a fraction of the image diagonal,
+    /// over `tau_homography`, times `tau_geo`; `None` beyond `tau_homography` (or behind the
+    /// horizon). One assignment then takes both kinds of cost under one threshold.
+    pub(crate) fn link_cost(
+        &self,
+        src: PixelPoint,
+        dst: PixelPoint,
+        diagonal_px: f64,
+        config: &super::AssociationConfig,
+    ) -> Option<f64> {
+        let tau = f64::from(config.tau_homography);
+        let fraction = self.residual(src, dst)? / diagonal_px.max(1.0);
+        (fraction <= tau).then(|| fraction / tau * f64::from(config.tau_geo))
+    }
 }
 
 /// Fits `src -> dst` robustly: least squares on every pair, then the worst-fitting anchor is
@@ -47,21 +63,42 @@ pub(crate) fn fit_robust(
     dst: &[PixelPoint],
     tolerance_px: f64,
 ) -> Option<Homography> {
+    trimmed(
+        src,
+        dst,
+        tolerance_px,
+        MIN_HOMOGRAPHY_ANCHORS,
+        fit,
+        Homography::residual,
+    )
+}
+
+/// The robust loop every anchor fit shares: `fit` the pairs kept (at first all), and while the
+/// worst-fitting one is off by more than `tolerance_px` (by `residual`; `None` counts as
+/// infinitely off), drop it and fit again, as long as at least `fewest` remain.
+pub(crate) fn trimmed<M>(
+    src: &[PixelPoint],
+    dst: &[PixelPoint],
+    tolerance_px: f64,
+    fewest: usize,
+    fit: impl Fn(&[PixelPoint], &[PixelPoint]) -> Option<M>,
+    residual: impl Fn(&M, PixelPoint, PixelPoint) -> Option<f64>,
+) -> Option<M> {
     let mut keep: Vec<usize> = (0..src.len().min(dst.len())).collect();
     loop {
-        if keep.len() < MIN_HOMOGRAPHY_ANCHORS {
+        if keep.len() < fewest.max(1) {
             return None;
         }
         let s: Vec<PixelPoint> = keep.iter().map(|&i| src[i]).collect();
         let d: Vec<PixelPoint> = keep.iter().map(|&i| dst[i]).collect();
-        let h = fit(&s, &d)?;
+        let model = fit(&s, &d)?;
         let (worst, error) = keep
             .iter()
             .enumerate()
-            .map(|(k, &i)| (k, h.residual(src[i], dst[i]).unwrap_or(f64::INFINITY)))
+            .map(|(k, &i)| (k, residual(&model, src[i], dst[i]).unwrap_or(f64::INFINITY)))
             .max_by(|a, b| a.1.total_cmp(&b.1))?;
         if error <= tolerance_px {
-            return Some(h);
+            return Some(model);
         }
         keep.remove(worst);
     }

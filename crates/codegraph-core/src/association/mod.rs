@@ -70,6 +70,16 @@ pub struct ViewDetections {
 }
 
 impl ViewDetections {
+    /// The image diagonal, pixels, read off the first detection's mask (1 with none).
+    pub(crate) fn diagonal_px(&self) -> f64 {
+        self.detections
+            .first()
+            .map_or(1.0, |d| {
+                f64::from(d.mask.width()).hypot(f64::from(d.mask.height()))
+            })
+            .max(1.0)
+    }
+
     /// The same view with only the detections `keep(index, detection)` accepts (cloning only
     /// those, not the whole view).
     #[must_use]
@@ -391,31 +401,25 @@ fn only_unique_under(
 
 /// The anchors' homographies from each earlier view into view `v` (where at least
 /// [`homography::MIN_HOMOGRAPHY_ANCHORS`] anchors are seen in both and a consistent fit exists).
-struct PlaneMaps {
+struct PlaneMaps<'c> {
     /// Earlier view index -> its map into `v`.
     maps: BTreeMap<usize, homography::Homography>,
     /// View `v`'s image diagonal, pixels.
     diagonal_px: f64,
-    /// `tau_geo / tau_homography`: puts a homography cost on the signature costs' scale (one
-    /// assignment, one rejection threshold).
-    to_geo_scale: f64,
-    /// Rejection threshold of a homography cost, as a fraction of the diagonal.
-    tau: f64,
+    config: &'c AssociationConfig,
 }
 
-impl PlaneMaps {
+impl<'c> PlaneMaps<'c> {
     fn fit(
         views: &[ViewDetections],
         clusters: &[Cluster],
         summaries: &[Vec<MaskSummary>],
         anchors: &[usize],
         v: usize,
-        config: &AssociationConfig,
+        config: &'c AssociationConfig,
     ) -> Self {
-        let diagonal_px = views[v].detections.first().map_or(0.0, |d| {
-            f64::from(d.mask.width()).hypot(f64::from(d.mask.height()))
-        });
-        let tau = f64::from(config.tau_homography);
+        let diagonal_px = views[v].diagonal_px();
+        let tolerance_px = f64::from(config.tau_homography) * diagonal_px;
         let mut maps = BTreeMap::new();
         for u in 0..v {
             let (src, dst): (Vec<_>, Vec<_>) = anchors
@@ -425,20 +429,20 @@ impl PlaneMaps {
                     Some((summaries[u][*iu].centroid, summaries[v][*iv].centroid))
                 })
                 .unzip();
-            if let Some(h) = homography::fit_robust(&src, &dst, tau * diagonal_px) {
+            if let Some(h) = homography::fit_robust(&src, &dst, tolerance_px) {
                 maps.insert(u, h);
             }
         }
         Self {
             maps,
             diagonal_px,
-            to_geo_scale: f64::from(config.tau_geo) / tau,
-            tau,
+            config,
         }
     }
 
     /// The cost of linking `cluster` to detection `d` of view `v` through the first earlier
-    /// view with a map that sees the cluster; `None` when no map applies.
+    /// view with a map that sees the cluster (infinite beyond `tau_homography`); `None` when no
+    /// map applies.
     fn cost(
         &self,
         cluster: &Cluster,
@@ -450,17 +454,13 @@ impl PlaneMaps {
             .members
             .keys()
             .find_map(|u| self.maps.get(u).map(|h| (*u, h)))?;
-        let residual = h.residual(
+        let cost = h.link_cost(
             summaries[u][cluster.members[&u]].centroid,
             summaries[v][d].centroid,
+            self.diagonal_px,
+            self.config,
         );
-        // A centroid that maps behind the horizon is far from everything.
-        let fraction = residual.map_or(f64::INFINITY, |r| r / self.diagonal_px.max(1.0));
-        Some(if fraction <= self.tau {
-            fraction * self.to_geo_scale
-        } else {
-            f64::INFINITY
-        })
+        Some(cost.unwrap_or(f64::INFINITY))
     }
 }
 

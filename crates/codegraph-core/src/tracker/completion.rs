@@ -13,15 +13,14 @@
 //!    with too few anchors, the only node and detection of a kind that look alike.
 
 use super::matching::{attributes_agree, Matches, Summaries};
+use super::support::{resting_on, supported_by};
 use super::GraphTracker;
-use crate::association::homography::{self, MIN_HOMOGRAPHY_ANCHORS};
-use crate::association::ViewDetections;
+use crate::association::homography::{self, Homography, MIN_HOMOGRAPHY_ANCHORS};
 use crate::association::{assign::assign, cosine_distance, metric, signature, signature_distance};
-use crate::graph::{Node, Relation};
-use crate::ids::ObjectId;
+use crate::association::{AssociationConfig, ViewDetections};
+use crate::graph::Node;
 use crate::mask::PixelPoint;
-use crate::relations::{induce_relations, SceneObject, ViewScene};
-use std::collections::BTreeSet;
+use std::collections::{BTreeMap, BTreeSet};
 
 /// Places nodes matched in some view but not in view `v` onto leftover detections of `v` (see
 /// the module docs).
@@ -63,13 +62,15 @@ pub(super) fn complete_across_views(
         if free.is_empty() || open.is_empty() {
             continue;
         }
-        let diagonal_px = observed[v]
-            .detections
-            .first()
-            .map_or(1.0, |d| {
-                f64::from(d.mask.width()).hypot(f64::from(d.mask.height()))
-            })
-            .max(1.0);
+        let diagonal_px = observed[v].diagonal_px();
+        // Per other view u: the nodes matched in both (as centroid pairs) and their
+        // homography, fitted once however many open nodes u serves.
+        let mut pairs: BTreeMap<usize, ViewPair> = BTreeMap::new();
+        for &(_, u) in &open {
+            pairs.entry(u).or_insert_with(|| {
+                ViewPair::new(tracker, matches, summaries, (u, v), diagonal_px, config)
+            });
+        }
         // Without enough shared anchors, a node and a detection that are each the only one of
         // their class and attributes on their side still match when they look alike.
         let unique_node = |node: &Node| {
@@ -92,41 +93,16 @@ pub(super) fn complete_across_views(
             .iter()
             .map(|&(node, u)| {
                 let du = matches[&(node.id.clone(), u)];
-                // Nodes matched in both views, as (centroid in u, centroid in v).
-                let anchors: Vec<(PixelPoint, PixelPoint)> = tracker
-                    .graph
-                    .nodes()
-                    .iter()
-                    .filter_map(|a| {
-                        let au = *matches.get(&(a.id.clone(), u))?;
-                        let av = *matches.get(&(a.id.clone(), v))?;
-                        Some((centroid(u, au), centroid(v, av)))
-                    })
-                    .collect();
-                let (in_u, in_v): (Vec<_>, Vec<_>) = anchors.iter().copied().unzip();
-                let plane = (anchors.len() >= MIN_HOMOGRAPHY_ANCHORS)
-                    .then(|| {
-                        homography::fit_robust(
-                            &in_u,
-                            &in_v,
-                            f64::from(config.tau_homography) * diagonal_px,
-                        )
-                    })
-                    .flatten();
-                // The node's support, where this view sees it now, when some free detection
-                // of the node's kind rests on it (else the cue is silent).
-                let support_here = supported_by(tracker, node)
-                    .and_then(|(p, class)| Some((class, *matches.get(&(p.clone(), v))?)))
-                    .filter(|&(class, ds)| {
-                        free.iter().any(|&d| {
-                            let det = &observed[v].detections[d];
-                            det.label == node.class
-                                && attributes_agree(&node.attributes, &det.attributes)
-                                && rests_on(tracker, &observed[v], d, ds, class) == Some(true)
-                        })
-                    });
+                let ViewPair { in_u, in_v, plane } = &pairs[&u];
+                // The node's support, where this view sees it now, and which free detections
+                // rest on it; the cue speaks only when one of the node's kind does.
+                let resting = supported_by(tracker, node)
+                    .and_then(|(p, class)| Some((*matches.get(&(p.clone(), v))?, class)))
+                    .map(|support| resting_on(tracker, &observed[v], node, &free, support))
+                    .filter(|verdicts| verdicts.contains(&Some(true)));
                 free.iter()
-                    .map(|&d| {
+                    .enumerate()
+                    .map(|(k, &d)| {
                         let det = &observed[v].detections[d];
                         if det.label != node.class
                             || !attributes_agree(&node.attributes, &det.attributes)
@@ -139,30 +115,29 @@ pub(super) fn complete_across_views(
                             return (gap <= tau).then(|| gap / tau * f64::from(config.tau_geo));
                         }
                         // 2. The anchors' homography.
-                        if let Some(h) = &plane {
-                            let tau = f64::from(config.tau_homography);
-                            let fraction = h
-                                .residual(centroid(u, du), centroid(v, d))
-                                .map_or(f64::INFINITY, |r| r / diagonal_px);
-                            return (fraction <= tau)
-                                .then(|| fraction / tau * f64::from(config.tau_geo));
+                        if let Some(h) = plane {
+                            return h.link_cost(
+                                centroid(u, du),
+                                centroid(v, d),
+                                diagonal_px,
+                                config,
+                            );
                         }
                         // 3. What the node rests on, seen here: a detection of its kind resting
                         //    on that support's detection is the node, one that is not is not
                         //    (a red cube on its plate, not the identical one on the table).
-                        if let Some(&(support, ds)) = support_here.as_ref() {
-                            if let Some(yes) = rests_on(tracker, &observed[v], d, ds, support) {
-                                if !yes {
-                                    return None;
-                                }
-                                let tie_break = signature(centroid(u, du), &in_u)
-                                    .zip(signature(centroid(v, d), &in_v))
+                        match resting.as_ref().and_then(|r| r[k]) {
+                            Some(false) => return None,
+                            Some(true) => {
+                                let tie_break = signature(centroid(u, du), in_u)
+                                    .zip(signature(centroid(v, d), in_v))
                                     .map_or(0.0, |(a, b)| signature_distance(&a, &b));
                                 return Some(0.25 * f64::from(config.tau_geo) * tie_break.min(1.0));
                             }
+                            None => {}
                         }
                         // 4. Signatures, or the only ones of their kind.
-                        if anchors.len() < config.min_anchors.max(1) {
+                        if in_u.len() < config.min_anchors.max(1) {
                             let looks = cosine_distance(
                                 tracker.embeddings.get(&node.id).map(Vec::as_slice),
                                 det.embedding.as_deref(),
@@ -171,8 +146,8 @@ pub(super) fn complete_across_views(
                             return (unique && looks < f64::from(config.tau_vis))
                                 .then(|| 0.5 * f64::from(config.tau_geo));
                         }
-                        let sig_u = signature(centroid(u, du), &in_u)?;
-                        let sig_v = signature(centroid(v, d), &in_v)?;
+                        let sig_u = signature(centroid(u, du), in_u)?;
+                        let sig_v = signature(centroid(v, d), in_v)?;
                         Some(signature_distance(&sig_u, &sig_v))
                     })
                     .collect()
@@ -184,69 +159,40 @@ pub(super) fn complete_across_views(
     }
 }
 
-/// The node's support in the graph (`on` or `in`) and its class, when it has exactly one.
-pub(super) fn supported_by<'a>(
-    tracker: &'a GraphTracker,
-    node: &Node,
-) -> Option<(&'a ObjectId, &'a str)> {
-    let graph = &tracker.graph;
-    let mut supports = graph
-        .edges()
-        .iter()
-        .filter(|e| e.src == node.id && matches!(e.rel, Relation::On | Relation::In));
-    let (Some(edge), None) = (supports.next(), supports.next()) else {
-        return None;
-    };
-    Some((&edge.dst, graph.node(edge.dst.as_str())?.class.as_str()))
+/// Two views' shared anchors (nodes matched in both, as centroids in `u` and in `v`) and, with
+/// enough of them, their robust homography `u -> v`.
+struct ViewPair {
+    in_u: Vec<PixelPoint>,
+    in_v: Vec<PixelPoint>,
+    plane: Option<Homography>,
 }
 
-/// Whether detection `d` of `view` rests on (or in) detection `ds`, as the relation rules see
-/// it in this view alone; `None` when they cannot tell.
-pub(super) fn rests_on(
-    tracker: &GraphTracker,
-    view: &ViewDetections,
-    d: usize,
-    ds: usize,
-    support_class: &str,
-) -> Option<bool> {
-    let (subject, support) = (ObjectId::new("subject"), ObjectId::new("support"));
-    let det = &view.detections[d];
-    let scene = ViewScene {
-        view: &view.view,
-        objects: vec![
-            SceneObject {
-                id: &subject,
-                class: &det.label,
-                mask: &det.mask,
-            },
-            SceneObject {
-                id: &support,
-                class: support_class,
-                mask: &view.detections[ds].mask,
-            },
-        ],
-        gripper: None,
-        geometry: Some(&view.geometry),
-        seen: None,
-    };
-    let induced = induce_relations(&[scene], false, &tracker.config.relations).ok()?;
-    // Evidence lists every candidate with a yes-vote or an abstention: none means the rules
-    // looked and said no.
-    let mut verdict = Some(false);
-    for e in &induced.evidence {
-        if e.edge.src == subject
-            && e.edge.dst == support
-            && matches!(e.edge.rel, Relation::On | Relation::In)
-        {
-            if e.yes_views > 0 && e.no_views == 0 {
-                return Some(true);
-            }
-            if e.abstain_views > 0 {
-                verdict = None;
-            }
-        }
+impl ViewPair {
+    fn new(
+        tracker: &GraphTracker,
+        matches: &Matches,
+        summaries: &Summaries,
+        (u, v): (usize, usize),
+        diagonal_px: f64,
+        config: &AssociationConfig,
+    ) -> Self {
+        let (in_u, in_v): (Vec<_>, Vec<_>) = tracker
+            .graph
+            .nodes()
+            .iter()
+            .filter_map(|a| {
+                let au = *matches.get(&(a.id.clone(), u))?;
+                let av = *matches.get(&(a.id.clone(), v))?;
+                Some((summaries[u][au].centroid, summaries[v][av].centroid))
+            })
+            .unzip();
+        let plane = (in_u.len() >= MIN_HOMOGRAPHY_ANCHORS)
+            .then(|| {
+                homography::fit_robust(&in_u, &in_v, f64::from(config.tau_homography) * diagonal_px)
+            })
+            .flatten();
+        Self { in_u, in_v, plane }
     }
-    verdict
 }
 
 /// How far apart, metres, two calibrated detections are: their 3D centroids' distance (depth)

@@ -12,7 +12,7 @@
 //! anchors disagree beyond `tolerance` is no estimate, and objects are then predicted where
 //! they were last seen, as without it. One anchor proves nothing: no estimate.
 
-use crate::association::homography::{fit_robust, Homography};
+use crate::association::homography::{self, fit_robust, Homography};
 use crate::mask::PixelPoint;
 
 /// An estimated image motion.
@@ -73,7 +73,7 @@ pub(super) fn estimate(
 }
 
 /// `fit` on every anchor, dropping the worst-fitting one while some anchor is off by more than
-/// `tolerance_px` and more than `fewest` remain.
+/// `tolerance_px` and at least `fewest` remain.
 fn trimmed(
     before: &[PixelPoint],
     now: &[PixelPoint],
@@ -81,52 +81,24 @@ fn trimmed(
     fewest: usize,
     fit: fn(&[PixelPoint], &[PixelPoint]) -> Option<ImageMotion>,
 ) -> Option<ImageMotion> {
-    let mut keep: Vec<usize> = (0..before.len()).collect();
-    loop {
-        let src: Vec<PixelPoint> = keep.iter().map(|&i| before[i]).collect();
-        let dst: Vec<PixelPoint> = keep.iter().map(|&i| now[i]).collect();
-        let motion = fit(&src, &dst)?;
-        let residual = |i: usize| {
-            let (dx, dy) = motion.shift(before[i]).unwrap_or((f32::INFINITY, 0.0));
-            let (u, v) = (before[i].x + dx, before[i].y + dy);
-            f64::from(u - now[i].x).hypot(f64::from(v - now[i].y))
-        };
-        let (worst, error) = keep
-            .iter()
-            .enumerate()
-            .map(|(k, &i)| (k, residual(i)))
-            .max_by(|a, b| a.1.total_cmp(&b.1))?;
-        if error <= tolerance_px {
-            return Some(motion);
-        }
-        if keep.len() <= fewest {
-            return None;
-        }
-        keep.remove(worst);
-    }
+    homography::trimmed(before, now, tolerance_px, fewest, fit, |motion, p, q| {
+        let (dx, dy) = motion.shift(p)?;
+        Some(f64::from(p.x + dx - q.x).hypot(f64::from(p.y + dy - q.y)))
+    })
 }
 
 /// The mean displacement (`Option` for `trimmed`'s signature: a translation always exists).
 #[allow(clippy::unnecessary_wraps)]
 fn translation(src: &[PixelPoint], dst: &[PixelPoint]) -> Option<ImageMotion> {
     let n = src.len() as f64;
-    let tx = src
-        .iter()
-        .zip(dst)
-        .map(|(p, q)| f64::from(q.x - p.x))
-        .sum::<f64>()
-        / n;
-    let ty = src
-        .iter()
-        .zip(dst)
-        .map(|(p, q)| f64::from(q.y - p.y))
-        .sum::<f64>()
-        / n;
+    let (sx, sy) = src.iter().zip(dst).fold((0.0, 0.0), |(x, y), (p, q)| {
+        (x + f64::from(q.x - p.x), y + f64::from(q.y - p.y))
+    });
     Some(ImageMotion::Similarity {
         a: 1.0,
         b: 0.0,
-        tx,
-        ty,
+        tx: sx / n,
+        ty: sy / n,
     })
 }
 

@@ -4,7 +4,8 @@
 //! gated by what they rest on ([`support_gate`]). Cross-view completion is
 //! [`super::completion`].
 
-use super::completion::{metric_gap, rests_on, supported_by, Loci};
+use super::completion::{metric_gap, Loci};
+use super::support::{resting_on, supported_by};
 use super::{ego, GraphTracker};
 use crate::association::{assign::assign, cosine_distance, ViewDetections};
 use crate::geometry::CameraModel;
@@ -176,7 +177,7 @@ fn image_motion(
 }
 
 /// Height of the plane a moving camera's predictions are made on: a tabletop object's middle.
-pub(super) const EGO_PLANE_Z_M: f64 = 0.02;
+const EGO_PLANE_Z_M: f64 = 0.02;
 
 /// Where a static point seen at `centroid` by camera `before` appears to camera `now`, as a
 /// pixel shift, taking the point on the plane `z = EGO_PLANE_Z_M` (exact for points on it,
@@ -216,11 +217,13 @@ pub(super) fn match_views(
             .count()
             == 1
     };
+    let unique: Vec<bool> = nodes.iter().map(one_of_a_kind).collect();
     let mut matches = Matches::new();
     for (v, view) in observed.iter().enumerate() {
         let costs: Vec<Vec<Option<f64>>> = nodes
             .iter()
-            .map(|node| {
+            .enumerate()
+            .map(|(n, node)| {
                 view.detections
                     .iter()
                     .zip(&summaries[v])
@@ -272,7 +275,7 @@ pub(super) fn match_views(
                             // for the only node of its kind (identical objects look alike: the
                             // embedding would pick one at random); cross-view completion may
                             // still place the others, by geometry.
-                            None if appearance.is_some() && one_of_a_kind(node) => terms.push(0.5),
+                            None if appearance.is_some() && unique[n] => terms.push(0.5),
                             None => return None,
                         }
                         Some(terms.iter().sum::<f64>() / terms.len() as f64)
@@ -281,7 +284,6 @@ pub(super) fn match_views(
             })
             .collect();
         // One of a kind first; then identical objects, where what they rest on tells them apart.
-        let unique: Vec<bool> = nodes.iter().map(one_of_a_kind).collect();
         let first: Vec<Vec<Option<f64>>> = costs
             .iter()
             .zip(&unique)
@@ -297,12 +299,15 @@ pub(super) fn match_views(
         for (n, d) in assign(&first, view.detections.len(), max_cost) {
             matches.insert((nodes[n].id.clone(), v), d);
         }
+        if unique.iter().all(|&u| u) {
+            continue;
+        }
         let taken: BTreeSet<usize> = matches
             .iter()
             .filter(|((_, w), _)| *w == v)
             .map(|(_, d)| *d)
             .collect();
-        let allowed = support_gate(tracker, view, v, &matches, &taken);
+        let allowed = support_gate(tracker, view, v, (&matches, &taken), &unique);
         let second: Vec<Vec<Option<f64>>> = costs
             .iter()
             .enumerate()
@@ -322,35 +327,43 @@ pub(super) fn match_views(
     matches
 }
 
-/// Which detections of `view` (index `v`) an identical object's node may take: a detection of
-/// its kind resting on the detection of a support some node of that kind rests on (matched in
-/// `v` already) is reserved for such nodes, and such a node may take only those when there are
-/// any (a red cube on its plate is never the identical one on the table, and vice versa).
+/// Which detections of `view` (index `v`) an identical object's node (`unique[n]` false) may
+/// take: a detection of its kind resting on the detection of a support some such node rests on
+/// (matched in `v` already) is reserved for such nodes, and such a node may take only those
+/// when there are any (a red cube on its plate is never the identical one on the table, and
+/// vice versa).
 fn support_gate<'a>(
     tracker: &'a GraphTracker,
     view: &'a ViewDetections,
     v: usize,
-    matches: &Matches,
-    taken: &BTreeSet<usize>,
+    (matches, taken): (&Matches, &BTreeSet<usize>),
+    unique: &[bool],
 ) -> impl Fn(&crate::graph::Node, usize) -> bool + 'a {
-    // (class, attributes, support detection) -> free detections of that kind resting on it.
+    // Support detection -> free detections of a claimant's kind resting on it.
     let mut reserved: BTreeMap<usize, BTreeSet<usize>> = BTreeMap::new();
     let mut claims: BTreeMap<ObjectId, usize> = BTreeMap::new();
-    for node in tracker.graph.nodes() {
+    let free: Vec<usize> = (0..view.detections.len())
+        .filter(|d| !taken.contains(d))
+        .collect();
+    for (node, _) in tracker
+        .graph
+        .nodes()
+        .iter()
+        .zip(unique)
+        .filter(|(_, u)| !**u)
+    {
         let Some((p, class)) = supported_by(tracker, node) else {
             continue;
         };
         let Some(&dp) = matches.get(&(p.clone(), v)) else {
             continue;
         };
-        let resting: BTreeSet<usize> = (0..view.detections.len())
-            .filter(|d| !taken.contains(d))
-            .filter(|&d| {
-                let det = &view.detections[d];
-                det.label == node.class
-                    && attributes_agree(&node.attributes, &det.attributes)
-                    && rests_on(tracker, view, d, dp, class) == Some(true)
-            })
+        let verdicts = resting_on(tracker, view, node, &free, (dp, class));
+        let resting: BTreeSet<usize> = free
+            .iter()
+            .zip(verdicts)
+            .filter(|(_, r)| *r == Some(true))
+            .map(|(&d, _)| d)
             .collect();
         if !resting.is_empty() {
             reserved.entry(dp).or_default().extend(&resting);

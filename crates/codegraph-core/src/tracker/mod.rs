@@ -10,6 +10,7 @@ mod ego;
 mod matching;
 mod refresh;
 mod state;
+mod support;
 
 pub use config::{AllRelevant, RelevanceFilter, TrackerConfig};
 pub use state::{TrackerState, TRACKER_STATE_SCHEMA};

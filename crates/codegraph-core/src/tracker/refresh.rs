@@ -113,10 +113,15 @@ pub(super) fn refresh_relations(
     gripper_closed: bool,
 ) -> Result<()> {
     let graph = &tracker.graph;
-    // Per view, everything the segmenter found: what may hide a support (relations' `seen`).
+    // Per view known to be a side view, everything the segmenter found: what may hide a
+    // support (relations' `seen`, which only such views read).
+    let min_cos = tracker.config.relations.top_down_min_cos;
     let seen: Vec<Option<Mask>> = observed
         .iter()
         .map(|v| {
+            if v.geometry.is_top_down(min_cos) != Some(false) {
+                return None;
+            }
             let mut masks = v.detections.iter().map(|d| &d.mask);
             let mut all = masks.next()?.clone();
             for m in masks {

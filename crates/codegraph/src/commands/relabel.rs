@@ -38,8 +38,6 @@ pub(crate) fn run(args: &RelabelArgs) -> anyhow::Result<()> {
         Some(super::worker_command()?)
     };
     let mut config = ServeConfig::new(planner, worker);
-    // Offline: CPU time decides the planner's budget, so load cannot fail an episode.
-    config.limits = codegraph_relabel::RELABEL_PLANNER_LIMITS;
     let mut perception = ServePerception::default();
     if let Some(segmenter) = super::perception::seg_model_segmenter(&args.seg, &args.onnx)? {
         perception = perception.with_segmenter(Box::new(segmenter));
