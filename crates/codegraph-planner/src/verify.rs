@@ -287,7 +287,13 @@ fn run(planner: &mut dyn PolicyStep, g0: &GraphView, budget: usize, fault: Optio
                 } else {
                     "put"
                 };
-                out.effective.push(format!("{kind} {}", ids.join(" ")));
+                // A pick acts on its first id; the rest are context (what it stands on).
+                let acted = if kind == "pick up" {
+                    &ids[..1]
+                } else {
+                    &ids[..]
+                };
+                out.effective.push(format!("{kind} {}", acted.join(" ")));
                 if matches!(fault, Some(Fault::DropBack { at }) if at == i) && kind == "pick up" {
                     // The grasp slips: the object falls back where it was.
                     world.holding = None;

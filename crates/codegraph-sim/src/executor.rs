@@ -123,7 +123,12 @@ const CHROMA_TOLERANCE: f32 = 0.035;
 /// and its brightness in the colour's shaded range. No scene colour (the void, the robot, the
 /// table) passes any colour's test at any shade (`artefact` tests below).
 fn matches_colour(px: [u8; 3], colour: Colour) -> bool {
-    let c = colour.rgb().map(f32::from);
+    is_shade_of(px, colour.rgb())
+}
+
+/// Whether `px` is `rgb` under the renderer's shading (see [`matches_colour`]).
+fn is_shade_of(px: [u8; 3], rgb: [u8; 3]) -> bool {
+    let c = rgb.map(f32::from);
     let p = px.map(f32::from);
     let (sc, sp) = (c.iter().sum::<f32>(), p.iter().sum::<f32>());
     if sp <= 0.0 || sp < crate::raster::MIN_SHADE * sc - 3.0 || sp > sc + 3.0 {
@@ -191,12 +196,82 @@ fn blobs(mask: &[bool], width: usize, height: usize, min_area: usize) -> Vec<Blo
     out
 }
 
+/// Thickness of a flat support (a plate's), metres: what an object seen standing on one is
+/// raised by.
+const FLAT_SUPPORT_M: f32 = 0.015;
+
+/// The support height assumed when the image cannot tell (what is under the object is masked
+/// out): half a plate, so standing on either the table or a plate is off by the same.
+const UNKNOWN_SUPPORT_M: f32 = 0.5 * FLAT_SUPPORT_M;
+
+/// Rows under a blob's bottom edge read for what it stands on.
+const UNDER_BAND_PX: usize = 3;
+
+/// The pixel at `(x, y)` of a row-major RGB image, if inside it.
+fn pixel(rgb: &[u8], width: usize, x: usize, y: usize) -> Option<[u8; 3]> {
+    let i = 3 * (y * width + x);
+    rgb.get(i..i + 3).and_then(|p| <[u8; 3]>::try_from(p).ok())
+}
+
+/// What the object of `blob` stands on, as a height (metres), read off an oblique image the
+/// way a person would: the pixels right under its base (across the middle half of its width)
+/// show the table (0), a flat support ([`FLAT_SUPPORT_M`]), or neither (masked out, or
+/// mixed: [`UNKNOWN_SUPPORT_M`]). A support is wider than what stands on it, so its colour
+/// must also show beside the base on both sides; an object standing in front, hiding the
+/// base, rarely does. In an oblique view a centroid's back-projection is off along the viewing
+/// direction by the height error over the tangent of the elevation: 7.5 mm of unknown support
+/// is about 1.4 cm on the table.
+fn support_top_m(rgb: &[u8], width: usize, height: usize, blob: &Blob) -> f32 {
+    let (x0, _, x1, y1) = blob.bbox;
+    let w = x1 - x0;
+    let quarter = w / 4;
+    let rows = y1..(y1 + UNDER_BAND_PX).min(height);
+    let under: Vec<[u8; 3]> = rows
+        .clone()
+        .flat_map(|y| ((x0 + quarter)..(x1 - quarter).max(x0 + quarter + 1)).map(move |x| (x, y)))
+        .filter(|&(x, _)| x < width)
+        .filter_map(|(x, y)| pixel(rgb, width, x, y))
+        .collect();
+    let n = under.len();
+    let table = under
+        .iter()
+        .filter(|&&p| is_shade_of(p, crate::sim::TABLE_RGB))
+        .count();
+    if n > 0 && 2 * table > n {
+        return 0.0;
+    }
+    let count = |px: &[[u8; 3]], c: Colour| px.iter().filter(|&&p| matches_colour(p, c)).count();
+    let Some(colour) = Colour::ALL
+        .into_iter()
+        .max_by_key(|&c| count(&under, c))
+        .filter(|&c| n > 0 && 2 * count(&under, c) > n)
+    else {
+        return UNKNOWN_SUPPORT_M;
+    };
+    // Beside the base: the rows around its bottom edge, a third of its width out each side.
+    let side = (w / 3).max(2);
+    let beside = |xs: std::ops::Range<usize>| -> Vec<[u8; 3]> {
+        (y1.saturating_sub(UNDER_BAND_PX)..(y1 + UNDER_BAND_PX).min(height))
+            .flat_map(|y| xs.clone().map(move |x| (x, y)))
+            .filter(|&(x, _)| x < width)
+            .filter_map(|(x, y)| pixel(rgb, width, x, y))
+            .collect()
+    };
+    let shows = |px: Vec<[u8; 3]>| !px.is_empty() && 10 * count(&px, colour) >= 3 * px.len();
+    if shows(beside(x0.saturating_sub(side)..x0)) && shows(beside(x1..x1 + side)) {
+        FLAT_SUPPORT_M
+    } else {
+        UNKNOWN_SUPPORT_M
+    }
+}
+
 /// Where an object named `target` is, from one image: the centre of its base on the table
 /// plane (world frame), with a confidence score.
 fn locate_in(
     view: &ExecutorView<'_>,
     target: &ObjectRef,
     oblique: bool,
+    grasping: bool,
 ) -> Result<Option<(Vec3, f32)>> {
     let k = &view.camera.intrinsics;
     let (w, h) = (k.width as usize, k.height as usize);
@@ -245,10 +320,16 @@ fn locate_in(
                 _ => 0.0,
             };
             let score = shape * size * if blob.touches_border { 0.5 } else { 1.0 };
-            // Back-project the blob's centroid onto the plane at the class's mid-height (plus a
-            // plate's thickness, the usual support).
+            // Back-project the blob's centroid onto the plane at the class's mid-height, over
+            // what it stands on (a plate lies on the table).
             let z = 0.5 * class_height(&target.class)
-                + if target.class == "plate" { 0.0 } else { 0.0075 };
+                + if target.class == "plate" {
+                    0.0
+                } else if oblique {
+                    support_top_m(view.rgb, w, h, &blob)
+                } else {
+                    UNKNOWN_SUPPORT_M
+                };
             let Some(p) = view
                 .camera
                 .back_project_to_plane(blob.centroid.0, blob.centroid.1, z)
@@ -256,9 +337,33 @@ fn locate_in(
                 continue;
             };
             let mut base = Vec3::new(p.x, p.y, 0.0);
-            if oblique {
+            let tall = class_height(&target.class) > class_width(&target.class);
+            if oblique && tall && grasping {
+                // A tall object (a cup) seen from above at an angle: its base is what nearby
+                // objects hide, its rim's far side (the blob's top edge) almost never (not so a
+                // destination: the held object, carried over it, hides its top). Measured
+                // on 30 seeds (swap-cups, clutter 8, ideal, cameras): p90 error 1.8 cm from the
+                // rim against 5.8 cm from the centroid, medians 1.0 and 1.1 cm.
+                let support = z - 0.5 * class_height(&target.class);
+                let rim_z = support + class_height(&target.class);
+                if let Some(rim) = view.camera.back_project_to_plane(
+                    blob.centroid.0,
+                    blob.bbox.1 as f32 + 0.5,
+                    rim_z,
+                ) {
+                    let away = (rim - view.camera.eye())
+                        .truncate()
+                        .normalize_or_zero()
+                        .extend(0.0);
+                    base = Vec3::new(rim.x, rim.y, 0.0) - away * 0.5 * class_width(&target.class);
+                    eprintln!(
+                        "RIM bbox={:?} c={:?} rim={rim} base={base} z={z}",
+                        blob.bbox, blob.centroid
+                    );
+                }
+            } else if oblique {
                 // Calibrated per class on the simulator's layouts: a plate's visible part is its
-                // front (cups hide the back); a cup shows its rim's far side.
+                // front (what stands on it hides the back); a cup shows its rim's far side.
                 let away = (base - view.camera.eye())
                     .truncate()
                     .normalize_or_zero()
@@ -297,9 +402,10 @@ impl ScriptedExecutor {
         target: &ObjectRef,
         reaching: Option<Vec3>,
     ) -> Result<Option<Vec3>> {
-        let from_shoulder = locate_in(shoulder, target, true)?.map(|(p, _)| p);
+        let grasping = reaching.is_some();
+        let from_shoulder = locate_in(shoulder, target, true, grasping)?.map(|(p, _)| p);
         let from_wrist = match wrist {
-            Some(w) => locate_in(w, target, false)?.map(|(p, _)| p),
+            Some(w) => locate_in(w, target, false, grasping)?.map(|(p, _)| p),
             None => None,
         };
         Ok(match (from_shoulder, from_wrist) {

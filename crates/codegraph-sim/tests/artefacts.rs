@@ -5,7 +5,8 @@ mod common;
 use common::object;
 
 use codegraph_sim::{
-    Colour, ExecutorView, ObjectRef, ScriptedExecutor, Shape, Sim, SimConfig, SimObject, TaskKind,
+    Colour, ExecutorView, ObjectRef, ScriptedExecutor, Shape, Sim, SimConfig, SimObject, Support,
+    TaskKind, OBJECT_ID_BASE,
 };
 use glam::Vec3;
 
@@ -94,6 +95,98 @@ fn reaching_for_a_cup_the_shoulder_sees_in_part_the_wrist_view_decides() {
     assert!(
         error(reaching) < 0.015,
         "reaching, the wrist view decides: {} m",
+        error(reaching)
+    );
+}
+
+/// Where the executor, reaching from home for `colour class`, finds it in the shoulder view
+/// alone, showing only the objects at `keep` (indices into `objects`; `None`: the raw render).
+fn reach_in_shoulder(
+    objects: Vec<SimObject>,
+    colour: Colour,
+    class: &str,
+    keep: Option<&[usize]>,
+) -> Option<Vec3> {
+    let sim = Sim::with_objects(TaskKind::PickPlaceTwice, objects, 0, SimConfig::default())
+        .unwrap_or_else(|e| panic!("{e}"));
+    let obs = sim.observe();
+    let rgb = match keep {
+        Some(keep) => {
+            let ids: Vec<u32> = keep.iter().map(|&i| OBJECT_ID_BASE + i as u32).collect();
+            common::masked(&obs.shoulder, &ids)
+        }
+        None => obs.shoulder.rgb.clone(),
+    };
+    let shoulder = ExecutorView {
+        rgb: &rgb,
+        camera: obs.shoulder_camera,
+    };
+    let target = ObjectRef {
+        colour: Some(colour),
+        class: class.to_owned(),
+    };
+    ScriptedExecutor
+        .locate(&shoulder, None, &target, Some(sim.proprio().tcp_position))
+        .unwrap_or_else(|e| panic!("{e}"))
+}
+
+#[test]
+fn what_a_cube_stands_on_places_it_in_the_oblique_view() {
+    // A red cube on a green plate, and one on the table. The shoulder camera looks down at
+    // about 30 degrees: a centimetre of unknown support height is ~2 cm along the view.
+    let (on_plate, on_table) = (Vec3::new(0.62, 0.05, 0.0), Vec3::new(0.55, -0.15, 0.0));
+    let plate = Shape::plate();
+    let mut cube = object(Colour::Red, Shape::cube(), on_plate.x, on_plate.y);
+    cube.position.z = plate.height();
+    cube.support = Support::On(0);
+    let raised = vec![object(Colour::Green, plate, on_plate.x, on_plate.y), cube];
+    let error = |p: Option<Vec3>, at: Vec3| {
+        p.map_or(f32::INFINITY, |p| p.truncate().distance(at.truncate()))
+    };
+    let with_plate = error(
+        reach_in_shoulder(raised.clone(), Colour::Red, "cube", Some(&[0, 1])),
+        on_plate,
+    );
+    let alone = error(
+        reach_in_shoulder(raised, Colour::Red, "cube", Some(&[1])),
+        on_plate,
+    );
+    assert!(
+        with_plate < 0.006 && alone > 0.01,
+        "on a plate: {with_plate} m seen with it, {alone} m with it masked out (support unknown)"
+    );
+    let table = vec![object(Colour::Red, Shape::cube(), on_table.x, on_table.y)];
+    let raw = error(
+        reach_in_shoulder(table, Colour::Red, "cube", None),
+        on_table,
+    );
+    assert!(raw < 0.006, "on the table, seen with it: {raw} m");
+}
+
+#[test]
+fn reaching_for_a_cup_half_hidden_from_the_shoulder_its_rim_places_it() {
+    // A blue cup on a white plate, its lower half hidden from the shoulder camera by a pink
+    // cup in front (masked out, as for the clutter-free prompt "pick up the blue cup"):
+    // reaching for it from the shoulder view alone, the rim's far side places it; the
+    // centroid of what is left of it (as for a destination) does not.
+    let cup = Vec3::new(0.62, 0.03, 0.0);
+    let plate = Shape::plate();
+    let mut blue = object(Colour::Blue, Shape::cup(), cup.x, cup.y);
+    blue.position.z = plate.height();
+    blue.support = Support::On(0);
+    let scene = vec![
+        object(Colour::White, plate, cup.x, cup.y),
+        blue,
+        object(Colour::Pink, Shape::cup(), cup.x - 0.05, cup.y - 0.07),
+    ];
+    let [not_reaching, _, _] = locate_reaching(scene.clone(), Colour::Blue, "cup");
+    let reaching = reach_in_shoulder(scene, Colour::Blue, "cup", Some(&[0, 1]));
+    let error =
+        |p: Option<Vec3>| p.map_or(f32::INFINITY, |p| p.truncate().distance(cup.truncate()));
+    assert!(
+        error(not_reaching) > 0.025 && error(reaching) < 0.015,
+        "centroid {} m, rim {} m",
+        error(not_reaching),
         error(reaching)
     );
 }

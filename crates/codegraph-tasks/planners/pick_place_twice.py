@@ -86,6 +86,13 @@ def name(graph, obj_id):
     return graph.get(obj_id).name
 
 
+
+def pick_view(graph, obj_id):
+    """A pick's relevant objects: the object and what it stands on (the executor sees whether
+    it stands on a plate or the table, which places it in an oblique view)."""
+    parent = graph.parent(obj_id)
+    return [obj_id] + ([parent.id] if parent is not None else [])
+
 def policy(graph):
     plan = bind_plan(graph)
     if plan is None:
@@ -106,7 +113,7 @@ def policy(graph):
             else:
                 plate = plates[graph.seed % len(plates)]
             return ("put the " + cube.name + " on the " + plate.name, [cube.id, plate.id])
-        return ("pick up the " + cube.name, [cube.id])
+        return ("pick up the " + cube.name, pick_view(graph, cube.id))
     plan = follow_the_hand(graph, plan)
     k = len(completed(graph))
     while k < len(plan) and placed(graph, plan[k][0], plan[k][1], plan[k][2]):
@@ -117,4 +124,4 @@ def policy(graph):
     obj, rel, dst = plan[k]
     if is_held(graph, obj):
         return ("put the " + name(graph, obj) + " on the " + name(graph, dst), [obj, dst])
-    return ("pick up the " + name(graph, obj), [obj])
+    return ("pick up the " + name(graph, obj), pick_view(graph, obj))

@@ -73,6 +73,13 @@ def phrase(graph, step):
     return "put the " + a + " inside the " + b
 
 
+
+def pick_view(graph, obj_id):
+    """A pick's relevant objects: the object and what it stands on (the executor sees whether
+    it stands on a plate or the table, which places it in an oblique view)."""
+    parent = graph.parent(obj_id)
+    return [obj_id] + ([parent.id] if parent is not None else [])
+
 def policy(graph):
     plan = bind_plan(graph)
     if plan is None:
@@ -95,7 +102,7 @@ def policy(graph):
             return ("done", [])
         if is_held(graph, top.id):
             return (phrase(graph, step), [top.id, base.id])
-        return ("pick up the " + top.name, [top.id])
+        return ("pick up the " + top.name, pick_view(graph, top.id))
     plan = follow_the_hand(graph, plan)
     k = len([e for e in graph.task_memory if isinstance(e, dict) and "done" in e])
     while k < len(plan) and placed(graph, plan[k][0], plan[k][1], plan[k][2]):
@@ -106,4 +113,4 @@ def policy(graph):
     obj, rel, dst, verb = plan[k]
     if is_held(graph, obj):
         return (phrase(graph, plan[k]), [obj, dst])
-    return ("pick up the " + graph.get(obj).name, [obj])
+    return ("pick up the " + graph.get(obj).name, pick_view(graph, obj))

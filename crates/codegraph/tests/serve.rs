@@ -7,7 +7,7 @@
 
 use codegraph_eval::ground_truth_request;
 use codegraph_policy::{encode, ClientConfig, NdArray, PolicyClient, Value};
-use codegraph_sim::{Sim, SimConfig, TaskKind, OBJECT_ID_BASE, ROBOT_ID_BASE, TABLE_ID};
+use codegraph_sim::{Sim, SimConfig, Support, TaskKind, OBJECT_ID_BASE, ROBOT_ID_BASE, TABLE_ID};
 use codegraph_test_support::{dies_after_one, recorder, repo, Listening};
 use std::io::{Read, Write};
 use std::net::{TcpListener, TcpStream};
@@ -60,7 +60,8 @@ fn fast() -> ClientConfig {
 }
 
 /// What the upstream must have seen: the subtask as prompt, no CodeGraph keys, and the
-/// shoulder image blacked out except the relevant objects (and the robot).
+/// shoulder image blacked out except the relevant objects (the cube and the plate it stands
+/// on) and the robot.
 fn assert_forwarded_clean(seen: &Value, obs: &codegraph_sim::Observation, sim: &Sim) {
     let prompt = seen.get("prompt").and_then(Value::as_str).unwrap();
     assert_eq!(prompt, "pick up the red cube");
@@ -83,6 +84,10 @@ fn assert_forwarded_clean(seen: &Value, obs: &codegraph_sim::Observation, sim: &
         .position(|o| o.shape.class() == "cube" && o.colour.word() == "red")
         .map(|i| OBJECT_ID_BASE + i as u32)
         .unwrap();
+    let plate = match sim.objects()[(cube - OBJECT_ID_BASE) as usize].support {
+        Support::On(i) => OBJECT_ID_BASE + i as u32,
+        other => panic!("the cube starts on {other:?}, not a plate"),
+    };
     let (mut cube_px, mut cube_kept, mut other_kept) = (0, 0, 0);
     for (i, id) in raw.ids.iter().enumerate() {
         let (got, was) = (&image.data[3 * i..3 * i + 3], &raw.rgb[3 * i..3 * i + 3]);
@@ -93,7 +98,8 @@ fn assert_forwarded_clean(seen: &Value, obs: &codegraph_sim::Observation, sim: &
         if *id == cube {
             cube_px += 1;
             cube_kept += usize::from(got == was);
-        } else if *id == TABLE_ID || (OBJECT_ID_BASE..ROBOT_ID_BASE).contains(id) {
+        } else if *id == TABLE_ID || (*id != plate && (OBJECT_ID_BASE..ROBOT_ID_BASE).contains(id))
+        {
             other_kept += usize::from(got != [0, 0, 0]);
         }
     }
