@@ -66,7 +66,8 @@ fn s(p: &Path) -> &str {
 
 /// Checks every frame of `relabelled` against the ground truth of `recorded`: its task is a
 /// subtask of the executor grammar, its instruction the original; masked pixels lie on objects
-/// or the robot; the object the subtask picks is shown and objects it does not name are hidden.
+/// or the robot; the object the subtask picks is shown, with at most the plate it stands on, and
+/// the other plates are hidden.
 fn check_frames(recorded: &Dataset, relabelled: &Dataset, ffmpeg: &Ffmpeg) -> usize {
     let mut checked = 0;
     for (src, ep) in recorded.episodes.iter().zip(&relabelled.episodes) {
@@ -112,7 +113,9 @@ fn check_frames(recorded: &Dataset, relabelled: &Dataset, ffmpeg: &Ffmpeg) -> us
             };
             let (mut bright, mut stray) = (0usize, 0usize);
             let (mut cube_px, mut cube_shown) = (0usize, 0usize);
-            let (mut plate_px, mut plate_shown) = (0usize, 0usize);
+            // Per plate: (pixels, lit pixels).
+            let mut plate_px: std::collections::BTreeMap<u32, (usize, usize)> =
+                std::collections::BTreeMap::new();
             for y in 0..h {
                 for x in 0..w {
                     let p = &masked[i][(y * w + x) * 3..(y * w + x) * 3 + 3];
@@ -124,8 +127,9 @@ fn check_frames(recorded: &Dataset, relabelled: &Dataset, ffmpeg: &Ffmpeg) -> us
                         }
                     }
                     if plates.contains(&ids[y * w + x]) {
-                        plate_px += 1;
-                        plate_shown += usize::from(lit);
+                        let e = plate_px.entry(ids[y * w + x]).or_default();
+                        e.0 += 1;
+                        e.1 += usize::from(lit);
                     }
                     if ids[y * w + x] == red_cube {
                         cube_px += 1;
@@ -138,9 +142,14 @@ fn check_frames(recorded: &Dataset, relabelled: &Dataset, ffmpeg: &Ffmpeg) -> us
                 "episode {} frame {i}: {stray} of {bright} lit pixels lie off every object",
                 ep.index
             );
-            if task == "pick up the red cube" && plate_px >= 200 {
-                // Picking needs the cube only: the plates are blacked out (AV1 bleeds at edges).
-                assert!(plate_shown * 10 <= plate_px, "episode {} frame {i}: {plate_shown}/{plate_px} plate pixels shown while the task only picks the cube", ep.index);
+            if task == "pick up the red cube" {
+                // Picking shows the cube and what it stands on: one plate at most, the others
+                // blacked out (AV1 bleeds at edges).
+                let shown: Vec<_> = plate_px
+                    .iter()
+                    .filter(|(_, &(px, lit))| px >= 200 && lit * 10 > px)
+                    .collect();
+                assert!(shown.len() <= 1, "episode {} frame {i}: plates shown (id, pixels, lit) {shown:?} while the task picks the cube", ep.index);
             }
             if task == "pick up the red cube" && cube_px >= 40 {
                 assert!(cube_shown * 2 >= cube_px, "episode {} frame {i}: the red cube is masked out ({cube_shown}/{cube_px}) while the task picks it", ep.index);
