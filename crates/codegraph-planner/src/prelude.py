@@ -33,7 +33,9 @@ Return (subtask, relevant):
   subtask   a short imperative instruction in the executor's grammar:
               "pick up the <name>", "put the <name> on the <name>",
               "put the <name> inside the <name>", "stack the <name> on the <name>"
-  relevant  list of the object ids the subtask needs (the robot sees only these)
+  relevant  list of the object ids the subtask needs (the robot sees only these): the object
+            acted on first, then the destination; a pick may add what the object stands
+            on (graph.parent), which shows the robot how high it stands
 Return ("done", []) when the task is complete.
 
 Pattern: bind roles once and store the plan in graph.task_memory; each call, check with graph
