@@ -391,7 +391,8 @@ impl ScriptedExecutor {
     /// Locates `target` in the oblique shoulder view, refined by the top-down wrist view when it
     /// shows the object whole and agrees (the gripper or a held object can hide part of it).
     /// `reaching`: the TCP, when reaching for `target` to grasp it: then a whole wrist sighting
-    /// within [`WRIST_SERVO_RADIUS_M`] of the TCP decides, as a VLA servoing on its wrist camera
+    /// within [`WRIST_SERVO_RADIUS_M`] of the TCP (and within [`WRIST_AGREE_M`] of the
+    /// shoulder's, if any) decides, as a VLA servoing on its wrist camera
     /// would (right above an object the wrist view is about a centimetre exact, where the
     /// shoulder's centroid of a cup partly hidden behind another can be 4 cm off). Not for a
     /// destination: the held object hides the middle of what it is carried over.
@@ -410,8 +411,9 @@ impl ScriptedExecutor {
         };
         Ok(match (from_shoulder, from_wrist) {
             (Some(s), Some(w)) if s.distance(w) < 0.03 => Some(0.5 * (s + w)),
-            (_, Some(w))
-                if reaching.is_some_and(|tcp| horizontal(tcp, w) < WRIST_SERVO_RADIUS_M) =>
+            (s, Some(w))
+                if reaching.is_some_and(|tcp| horizontal(tcp, w) < WRIST_SERVO_RADIUS_M)
+                    && s.is_none_or(|s| horizontal(s, w) < WRIST_AGREE_M) =>
             {
                 Some(w)
             }
@@ -499,6 +501,16 @@ impl ScriptedExecutor {
 /// shoulder's 2.4-5.0 cm for cups; 8 cm lets the arm, once over the shoulder's estimate, see
 /// the cup and correct.
 pub const WRIST_SERVO_RADIUS_M: f32 = 0.08;
+
+/// A wrist sighting farther than this from the shoulder's sighting of the same target is
+/// another object (the graph grounded the target on an identical one in the moving view), not
+/// a correction: the shoulder's estimate of a cup half hidden behind another is at worst ~6 cm
+/// off by its centroid, ~2 cm by its rim (p90). Measured at 60 episodes per task (clutter 8,
+/// seeds 9700-9759): pick-place-twice 88 -> 93 % (ideal, cameras) and 53 -> 65 % (ideal), the
+/// realistic settings within two episodes. Without it a wrong wrist sighting within
+/// [`WRIST_SERVO_RADIUS_M`] of the TCP held the arm over a distractor for the rest of the
+/// episode.
+pub const WRIST_AGREE_M: f32 = 0.12;
 
 /// How close above its target (horizontally) the TCP must be before descending.
 const ALIGNED_M: f32 = 0.02;

@@ -24,7 +24,8 @@ pub use clutter::{both_applies, DistractorKind, MAX_IDENTICAL};
 pub use codegraph_tasks::{TaskFamily, TaskSelection};
 pub use error::{Result, SimError};
 pub use executor::{
-    targets, ExecutorView, ObjectRef, ScriptedExecutor, Targets, CHUNK, WRIST_SERVO_RADIUS_M,
+    targets, ExecutorView, ObjectRef, ScriptedExecutor, Targets, CHUNK, WRIST_AGREE_M,
+    WRIST_SERVO_RADIUS_M,
 };
 pub use image::{id_colour, rgb_png};
 pub use layout::{layout, layout_with};

@@ -6,7 +6,7 @@ use common::object;
 
 use codegraph_sim::{
     Colour, ExecutorView, ObjectRef, ScriptedExecutor, Shape, Sim, SimConfig, SimObject, Support,
-    TaskKind, OBJECT_ID_BASE,
+    TaskKind, OBJECT_ID_BASE, WRIST_AGREE_M, WRIST_SERVO_RADIUS_M,
 };
 use glam::Vec3;
 
@@ -188,5 +188,51 @@ fn reaching_for_a_cup_half_hidden_from_the_shoulder_its_rim_places_it() {
         "centroid {} m, rim {} m",
         error(not_reaching),
         error(reaching)
+    );
+}
+
+#[test]
+fn a_wrist_sighting_far_from_the_shoulders_is_another_object() {
+    // Two identical red cubes: the task's, far from the arm, and one right under it. The
+    // graph shows the shoulder view the task's cube and the (moving) wrist view the other, as
+    // when it grounds the target on the wrong one of identical objects: reaching, the arm
+    // must not servo onto the one under it.
+    let (task, under) = (Vec3::new(0.55, -0.25, 0.0), Vec3::new(0.61, 0.02, 0.0));
+    let scene = vec![
+        object(Colour::Red, Shape::cube(), task.x, task.y),
+        object(Colour::Red, Shape::cube(), under.x, under.y),
+    ];
+    let sim = Sim::with_objects(TaskKind::PickPlaceTwice, scene, 0, SimConfig::default())
+        .unwrap_or_else(|e| panic!("{e}"));
+    let obs = sim.observe();
+    let (shoulder_rgb, wrist_rgb) = (
+        common::masked(&obs.shoulder, &[OBJECT_ID_BASE]),
+        common::masked(&obs.wrist, &[OBJECT_ID_BASE + 1]),
+    );
+    let shoulder = ExecutorView {
+        rgb: &shoulder_rgb,
+        camera: obs.shoulder_camera,
+    };
+    let wrist = ExecutorView {
+        rgb: &wrist_rgb,
+        camera: obs.wrist_camera,
+    };
+    let target = ObjectRef {
+        colour: Some(Colour::Red),
+        class: "cube".into(),
+    };
+    let tcp = sim.proprio().tcp_position;
+    assert!(
+        tcp.truncate().distance(under.truncate()) < WRIST_SERVO_RADIUS_M,
+        "the other cube must be within the wrist's servo radius of the TCP for this test"
+    );
+    assert!(task.distance(under) > WRIST_AGREE_M);
+    let found = ScriptedExecutor
+        .locate(&shoulder, Some(&wrist), &target, Some(tcp))
+        .unwrap_or_else(|e| panic!("{e}"))
+        .unwrap_or_else(|| panic!("no red cube found"));
+    assert!(
+        found.truncate().distance(task.truncate()) < 0.02,
+        "reaching went to {found:?}, the task's cube is at {task:?}"
     );
 }
