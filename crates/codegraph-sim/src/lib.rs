@@ -16,6 +16,7 @@ mod rng;
 mod robot;
 mod scene;
 mod segmenter;
+mod sight;
 mod sim;
 mod tasks;
 
