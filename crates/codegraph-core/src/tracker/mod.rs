@@ -9,6 +9,7 @@ mod confirm;
 mod ego;
 mod matching;
 mod refresh;
+mod release;
 mod state;
 mod support;
 
@@ -159,6 +160,11 @@ impl GraphTracker {
 
         // Match detections to nodes, per view and then across views.
         let summaries = crate::association::summarize(&observed)?;
+        // The object the gripper held at the last step, if it has let go since.
+        let released = (!observation.gripper_closed)
+            .then(|| self.graph.robot().holding.clone())
+            .flatten();
+        let kin = release::kin_before(self, released.as_ref());
         let prediction = matching::predict(self, &observed);
         let loci = crate::association::metric::loci(&observed, &summaries);
         let mut matches = matching::match_views(self, &observed, &summaries, &loci, &prediction);
@@ -212,6 +218,9 @@ impl GraphTracker {
             }
         }
 
+        if let Some(x) = &released {
+            release::reclaim(self, x, &kin, matching::diagonal(&observed));
+        }
         self.graph.step = step;
         let ids: Vec<ObjectId> = self.graph.nodes().iter().map(|n| n.id.clone()).collect();
         for id in ids {

@@ -1,0 +1,198 @@
+//! The object the gripper has just let go of keeps its identity. Released, it drops onto its
+//! support while the gripper rises, so its last (held) grounding is above where it lands, and
+//! an identical node whose old grounding lies nearer can take the detection. Then the graph
+//! shows the moved object still in the air, "on" a copy of itself, and the planner re-picks and
+//! re-places it forever. When the released node is seen nowhere this step and an identical
+//! node was matched right under its last grounding, having jumped there, that detection is the
+//! released object: the two trade this step's groundings back.
+
+use super::GraphTracker;
+use crate::graph::Node;
+use crate::ids::ObjectId;
+
+/// Nodes of the released object's class and attributes, as they were before this step's
+/// matching (what [`reclaim`] restores the impostor to).
+pub(super) fn kin_before(tracker: &GraphTracker, released: Option<&ObjectId>) -> Vec<Node> {
+    let Some(x) = released.and_then(|id| tracker.graph.node(id.as_str())) else {
+        return Vec::new();
+    };
+    tracker
+        .graph
+        .nodes()
+        .iter()
+        .filter(|n| n.id != x.id && n.class == x.class && n.attributes == x.attributes)
+        .cloned()
+        .collect()
+}
+
+/// Gives the released node `x` the detection an identical node took under it (see the module
+/// doc). `kin` are the identical nodes before matching; `diag` the image diagonal.
+pub(super) fn reclaim(tracker: &mut GraphTracker, x: &ObjectId, kin: &[Node], diag: f32) {
+    if tracker.seen_now.iter().any(|(id, _)| id == x) {
+        return;
+    }
+    let Some(released) = tracker.graph.node(x.as_str()).cloned() else {
+        return;
+    };
+    let jump = tracker.config.max_motion * diag;
+    let margin = 0.05 * diag;
+    let impostor = kin.iter().find(|before| {
+        let Some(now) = tracker.graph.node(before.id.as_str()) else {
+            return false;
+        };
+        now.views.iter().any(|(view, g)| {
+            if !tracker.seen_now.contains(&(now.id.clone(), view.clone())) {
+                return false;
+            }
+            let (Some(held), jumped) = (
+                released.views.get(view),
+                before
+                    .views
+                    .get(view)
+                    .is_none_or(|old| old.centroid().distance(&g.centroid()) > jump),
+            ) else {
+                return false;
+            };
+            // Under the released object's last centroid: its box spans that column and lies
+            // below it (what `refresh::released_onto` calls under).
+            let (c, b) = (held.centroid(), g.bbox());
+            jumped
+                && c.x >= b.x0 as f32 - margin
+                && c.x <= b.x1 as f32 + margin
+                && c.y <= b.y1 as f32 + margin
+                && (b.y0 as f32) >= c.y - margin
+        })
+    });
+    let Some(before) = impostor.cloned() else {
+        return;
+    };
+    let Some(now) = tracker.graph.node(before.id.as_str()).cloned() else {
+        return;
+    };
+    let views: Vec<_> = now
+        .views
+        .keys()
+        .filter(|v| tracker.seen_now.contains(&(now.id.clone(), (*v).clone())))
+        .cloned()
+        .collect();
+    if let Some(node) = tracker.graph.node_mut(x.as_str()) {
+        for view in &views {
+            if let Some(g) = now.views.get(view) {
+                node.views.insert(view.clone(), g.clone());
+            }
+        }
+        node.visible = true;
+        node.last_seen_step = now.last_seen_step;
+    }
+    if let Some(node) = tracker.graph.node_mut(before.id.as_str()) {
+        for view in &views {
+            match before.views.get(view) {
+                Some(g) => node.views.insert(view.clone(), g.clone()),
+                None => node.views.remove(view),
+            };
+        }
+        node.last_seen_step = before.last_seen_step;
+    }
+    for view in views {
+        tracker.seen_now.remove(&(before.id.clone(), view.clone()));
+        tracker.seen_now.insert((x.clone(), view));
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::super::tests::boxed;
+    use super::super::{AllRelevant, GraphTracker, Observation, TrackerConfig};
+    use crate::association::{Detection, ViewDetections};
+    use crate::ids::ViewId;
+    use crate::mask::{Mask, PixelBox};
+
+    /// One side view: plates A (x 20-60) and B (x 70-110) on the table, the detections given,
+    /// and the fingers at `fingers_y` (closed around x 80-90, or open).
+    fn side(detections: Vec<Detection>, fingers_y: u32, closed: bool) -> Observation {
+        let mut all = vec![
+            Detection::new("plate", boxed(20, 70, 40, 8)),
+            Detection::new("plate", boxed(70, 70, 40, 8)),
+        ];
+        all.extend(detections);
+        let mut gripper = Mask::new(160, 120).unwrap();
+        let (l, r) = if closed { (77, 90) } else { (73, 94) };
+        gripper.fill_box(PixelBox::new(l, fingers_y, l + 3, fingers_y + 14));
+        gripper.fill_box(PixelBox::new(r, fingers_y, r + 3, fingers_y + 14));
+        Observation {
+            views: vec![ViewDetections {
+                view: ViewId::new("side"),
+                detections: all,
+                gripper: Some(gripper),
+                geometry: crate::ViewGeometry::default(),
+            }],
+            gripper_closed: closed,
+        }
+    }
+
+    /// A cube; all cubes look alike (one embedding).
+    fn cube(x: u32, y: u32) -> Detection {
+        let mut d = Detection::new("cube", boxed(x, y, 10, 10));
+        d.embedding = Some(vec![1.0, 0.0, 0.0]);
+        d
+    }
+
+    #[test]
+    fn a_released_cube_keeps_its_identity_against_an_identical_one() {
+        // A cube on plate A, an identical cube on the table at the right.
+        let g0 = side(vec![cube(35, 61), cube(135, 70)], 0, false);
+        let mut t = GraphTracker::init(
+            "move the cube",
+            vec![ViewId::new("side")],
+            &g0,
+            &AllRelevant,
+            TrackerConfig::default(),
+        )
+        .unwrap();
+        let id_at = |t: &GraphTracker, x: f32| {
+            t.graph()
+                .nodes()
+                .iter()
+                .filter(|n| n.class == "cube")
+                .min_by(|a, b| {
+                    let d = |n: &crate::graph::Node| {
+                        (n.views[&ViewId::new("side")].centroid().x - x).abs()
+                    };
+                    d(a).total_cmp(&d(b))
+                })
+                .map(|n| n.id.clone())
+                .unwrap()
+        };
+        let (moved, other) = (id_at(&t, 40.0), id_at(&t, 140.0));
+        // Lifted and carried over plate B (the other cube hidden by the arm meanwhile).
+        for y in [40, 28] {
+            t.update(&side(vec![cube(80, y + 2)], y, true), &AllRelevant)
+                .unwrap();
+        }
+        assert_eq!(t.graph().robot().holding.as_ref(), Some(&moved));
+        // Released: it lands on plate B while the gripper rises; the other cube is still hidden.
+        t.update(&side(vec![cube(82, 63)], 0, false), &AllRelevant)
+            .unwrap();
+        let g = t.graph();
+        let landed = &g.node(moved.as_str()).unwrap().views[&ViewId::new("side")];
+        assert!(
+            (landed.centroid().x - 87.0).abs() < 2.0 && (landed.centroid().y - 68.0).abs() < 2.0,
+            "the moved cube is grounded at {:?}, not where it landed",
+            landed.centroid()
+        );
+        assert!(
+            g.edges().iter().any(|e| e.src == moved
+                && e.rel == crate::graph::Relation::On
+                && g.node(e.dst.as_str())
+                    .is_some_and(|p| p.views[&ViewId::new("side")].centroid().x > 80.0)),
+            "the moved cube rests on plate B: {:?}",
+            g.edges()
+        );
+        let kept = &g.node(other.as_str()).unwrap().views[&ViewId::new("side")];
+        assert!(
+            (kept.centroid().x - 140.0).abs() < 2.0,
+            "the other cube moved to {:?}",
+            kept.centroid()
+        );
+    }
+}
