@@ -6,8 +6,7 @@
 
 use crate::error::{Result, SimError};
 use crate::scene::Colour;
-use crate::sight::{class_height, locate_in};
-pub use crate::sight::{ExecutorView, ObjectRef};
+use crate::sight::{class_height, locate_in, ExecutorView, ObjectRef};
 use crate::sim::{Action, GripperCommand, Proprio};
 use codegraph_core::{ObjectPhrase, Placement, Subtask, SubtaskAction};
 use glam::Vec3;

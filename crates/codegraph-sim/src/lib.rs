@@ -25,8 +25,7 @@ pub use clutter::{both_applies, DistractorKind, MAX_IDENTICAL};
 pub use codegraph_tasks::{TaskFamily, TaskSelection};
 pub use error::{Result, SimError};
 pub use executor::{
-    targets, ExecutorView, ObjectRef, ScriptedExecutor, Targets, CHUNK, WRIST_AGREE_M,
-    WRIST_SERVO_RADIUS_M,
+    targets, ScriptedExecutor, Targets, CHUNK, WRIST_AGREE_M, WRIST_SERVO_RADIUS_M,
 };
 pub use image::{id_colour, rgb_png};
 pub use layout::{layout, layout_with};
@@ -42,6 +41,7 @@ pub use scene::{
     SIM_CLASSES, TABLE_ID, WORKSPACE,
 };
 pub use segmenter::{noisy_depth_m, GroundTruthSegmenter, SegmentationNoise};
+pub use sight::{ExecutorView, ObjectRef};
 pub use sim::{
     shoulder_camera, wrist_camera, Action, GripperCommand, Observation, Placement, Proprio, Sim,
     SimConfig, CONTROL_HZ, REALISTIC_GRASP_FAILURE, REALISTIC_GRASP_TOLERANCE_M,

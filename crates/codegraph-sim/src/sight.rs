@@ -232,6 +232,7 @@ pub(crate) fn locate_in(
     let colours: Vec<Colour> = target
         .colour
         .map_or_else(|| Colour::ALL.to_vec(), |c| vec![c]);
+    let tall = class_height(&target.class) > class_width(&target.class);
     let mut best: Option<(Vec3, f32)> = None;
     for colour in colours {
         let mask: Vec<bool> = view
@@ -268,14 +269,14 @@ pub(crate) fn locate_in(
             let score = shape * size * if blob.touches_border { 0.5 } else { 1.0 };
             // Back-project the blob's centroid onto the plane at the class's mid-height, over
             // what it stands on (a plate lies on the table).
-            let z = 0.5 * class_height(&target.class)
-                + if target.class == "plate" {
-                    0.0
-                } else if oblique {
-                    support_top_m(view.rgb, w, h, &blob)
-                } else {
-                    UNKNOWN_SUPPORT_M
-                };
+            let support = if target.class == "plate" {
+                0.0
+            } else if oblique {
+                support_top_m(view.rgb, w, h, &blob)
+            } else {
+                UNKNOWN_SUPPORT_M
+            };
+            let z = support + 0.5 * class_height(&target.class);
             let Some(p) = view
                 .camera
                 .back_project_to_plane(blob.centroid.0, blob.centroid.1, z)
@@ -283,14 +284,12 @@ pub(crate) fn locate_in(
                 continue;
             };
             let mut base = Vec3::new(p.x, p.y, 0.0);
-            let tall = class_height(&target.class) > class_width(&target.class);
             if oblique && tall && grasping {
                 // A tall object (a cup) seen from above at an angle: its base is what nearby
                 // objects hide, its rim's far side (the blob's top edge) almost never (not so a
                 // destination: the held object, carried over it, hides its top). Measured
                 // on 30 seeds (swap-cups, clutter 8, ideal, cameras): p90 error 1.8 cm from the
                 // rim against 5.8 cm from the centroid, medians 1.0 and 1.1 cm.
-                let support = z - 0.5 * class_height(&target.class);
                 let rim_z = support + class_height(&target.class);
                 if let Some(rim) = view.camera.back_project_to_plane(
                     blob.centroid.0,
@@ -302,10 +301,6 @@ pub(crate) fn locate_in(
                         .normalize_or_zero()
                         .extend(0.0);
                     base = Vec3::new(rim.x, rim.y, 0.0) - away * 0.5 * class_width(&target.class);
-                    eprintln!(
-                        "RIM bbox={:?} c={:?} rim={rim} base={base} z={z}",
-                        blob.bbox, blob.centroid
-                    );
                 }
             } else if oblique {
                 // Calibrated per class on the simulator's layouts: a plate's visible part is its

@@ -11,7 +11,7 @@ use codegraph_sim::{
 use glam::Vec3;
 
 /// Where the executor finds `colour class` from both views (not reaching for it).
-fn locate(objects: Vec<SimObject>, colour: Colour, class: &str) -> Option<Vec3> {
+fn locate(objects: &[SimObject], colour: Colour, class: &str) -> Option<Vec3> {
     let [_, both, _] = locate_reaching(objects, colour, class);
     both
 }
@@ -24,9 +24,9 @@ fn the_void_and_the_robot_are_no_black_or_white_object() {
         object(Colour::Blue, Shape::cup(), 0.62, 0.1),
         object(Colour::Pink, Shape::plate(), 0.55, -0.15),
     ];
-    assert_eq!(locate(scene.clone(), Colour::Black, "cup"), None);
-    assert_eq!(locate(scene.clone(), Colour::White, "plate"), None);
-    assert_eq!(locate(scene, Colour::White, "cup"), None);
+    assert_eq!(locate(&scene, Colour::Black, "cup"), None);
+    assert_eq!(locate(&scene, Colour::White, "plate"), None);
+    assert_eq!(locate(&scene, Colour::White, "cup"), None);
 }
 
 #[test]
@@ -36,41 +36,79 @@ fn a_big_red_bowl_is_no_red_cube() {
         object(Colour::Red, Shape::bowl(), 0.62, 0.12),
         object(Colour::Red, Shape::cube(), cube.x, cube.y),
     ];
-    let found = locate(scene, Colour::Red, "cube").unwrap_or_else(|| panic!("no red cube"));
+    let found = locate(&scene, Colour::Red, "cube").unwrap_or_else(|| panic!("no red cube"));
     assert!(
         found.truncate().distance(cube.truncate()) < 0.03,
         "the red cube is at {cube:?}, the executor went to {found:?}"
     );
 }
 
+/// What one view shows the executor: the raw render, or only some of the scene's objects
+/// (indices into it), as a clutter-free prompt does.
+#[derive(Clone, Copy)]
+enum Shown<'a> {
+    Raw,
+    Only(&'a [usize]),
+}
+
 /// Where the executor finds `colour class` with the arm at home (TCP at 0.6, 0, 0.42), from
-/// both views and, with `reaching`, as when reaching for it to grasp it.
-fn locate_reaching(objects: Vec<SimObject>, colour: Colour, class: &str) -> [Option<Vec3>; 3] {
+/// the shoulder view and, if given, the wrist view, each showing what `Shown` says; with
+/// `reaching`, as when reaching for it to grasp it. Also the TCP.
+fn locate_shown(
+    objects: Vec<SimObject>,
+    (colour, class): (Colour, &str),
+    shoulder: Shown<'_>,
+    wrist: Option<Shown<'_>>,
+    reaching: bool,
+) -> (Option<Vec3>, Vec3) {
     let sim = Sim::with_objects(TaskKind::PickPlaceTwice, objects, 0, SimConfig::default())
         .unwrap_or_else(|e| panic!("{e}"));
     let obs = sim.observe();
     let tcp = sim.proprio().tcp_position;
+    let show = |frame: &codegraph_sim::Frame, shown: Shown<'_>| match shown {
+        Shown::Raw => frame.rgb.clone(),
+        Shown::Only(keep) => {
+            let ids: Vec<u32> = keep.iter().map(|&i| OBJECT_ID_BASE + i as u32).collect();
+            common::masked(frame, &ids)
+        }
+    };
+    let shoulder_rgb = show(&obs.shoulder, shoulder);
+    let wrist_rgb = wrist.map(|w| show(&obs.wrist, w));
     let shoulder = ExecutorView {
-        rgb: &obs.shoulder.rgb,
+        rgb: &shoulder_rgb,
         camera: obs.shoulder_camera,
     };
-    let wrist = ExecutorView {
-        rgb: &obs.wrist.rgb,
+    let wrist = wrist_rgb.as_deref().map(|rgb| ExecutorView {
+        rgb,
         camera: obs.wrist_camera,
-    };
+    });
     let target = ObjectRef {
         colour: Some(colour),
         class: class.to_owned(),
     };
-    let at = |wrist: Option<&ExecutorView<'_>>, reaching| {
-        ScriptedExecutor
-            .locate(&shoulder, wrist, &target, reaching)
-            .unwrap_or_else(|e| panic!("{e}"))
+    let found = ScriptedExecutor
+        .locate(&shoulder, wrist.as_ref(), &target, reaching.then_some(tcp))
+        .unwrap_or_else(|e| panic!("{e}"));
+    (found, tcp)
+}
+
+/// [`locate_shown`] on the raw renders: from the shoulder alone, from both views, and from
+/// both when reaching.
+fn locate_reaching(objects: &[SimObject], colour: Colour, class: &str) -> [Option<Vec3>; 3] {
+    let at = |wrist, reaching| {
+        locate_shown(
+            objects.to_vec(),
+            (colour, class),
+            Shown::Raw,
+            wrist,
+            reaching,
+        )
+        .0
     };
     [
-        at(None, None),
-        at(Some(&wrist), None),
-        at(Some(&wrist), Some(tcp)),
+        at(None, false),
+        at(Some(Shown::Raw), false),
+        at(Some(Shown::Raw), true),
     ]
 }
 
@@ -83,7 +121,7 @@ fn reaching_for_a_cup_the_shoulder_sees_in_part_the_wrist_view_decides() {
         object(Colour::Blue, Shape::cup(), cup.x, cup.y),
         object(Colour::Pink, Shape::cup(), cup.x - 0.05, cup.y - 0.07),
     ];
-    let [shoulder, both, reaching] = locate_reaching(scene, Colour::Blue, "cup");
+    let [shoulder, both, reaching] = locate_reaching(&scene, Colour::Blue, "cup");
     let error =
         |p: Option<Vec3>| p.map_or(f32::INFINITY, |p| p.truncate().distance(cup.truncate()));
     assert!(
@@ -107,27 +145,8 @@ fn reach_in_shoulder(
     class: &str,
     keep: Option<&[usize]>,
 ) -> Option<Vec3> {
-    let sim = Sim::with_objects(TaskKind::PickPlaceTwice, objects, 0, SimConfig::default())
-        .unwrap_or_else(|e| panic!("{e}"));
-    let obs = sim.observe();
-    let rgb = match keep {
-        Some(keep) => {
-            let ids: Vec<u32> = keep.iter().map(|&i| OBJECT_ID_BASE + i as u32).collect();
-            common::masked(&obs.shoulder, &ids)
-        }
-        None => obs.shoulder.rgb.clone(),
-    };
-    let shoulder = ExecutorView {
-        rgb: &rgb,
-        camera: obs.shoulder_camera,
-    };
-    let target = ObjectRef {
-        colour: Some(colour),
-        class: class.to_owned(),
-    };
-    ScriptedExecutor
-        .locate(&shoulder, None, &target, Some(sim.proprio().tcp_position))
-        .unwrap_or_else(|e| panic!("{e}"))
+    let shown = keep.map_or(Shown::Raw, Shown::Only);
+    locate_shown(objects, (colour, class), shown, None, true).0
 }
 
 #[test]
@@ -179,7 +198,9 @@ fn reaching_for_a_cup_half_hidden_from_the_shoulder_its_rim_places_it() {
         blue,
         object(Colour::Pink, Shape::cup(), cup.x - 0.05, cup.y - 0.07),
     ];
-    let [not_reaching, _, _] = locate_reaching(scene.clone(), Colour::Blue, "cup");
+    // The same masked shoulder image both times: only the rim rule differs.
+    let shown = Shown::Only(&[0, 1]);
+    let (not_reaching, _) = locate_shown(scene.clone(), (Colour::Blue, "cup"), shown, None, false);
     let reaching = reach_in_shoulder(scene, Colour::Blue, "cup", Some(&[0, 1]));
     let error =
         |p: Option<Vec3>| p.map_or(f32::INFINITY, |p| p.truncate().distance(cup.truncate()));
@@ -202,35 +223,19 @@ fn a_wrist_sighting_far_from_the_shoulders_is_another_object() {
         object(Colour::Red, Shape::cube(), task.x, task.y),
         object(Colour::Red, Shape::cube(), under.x, under.y),
     ];
-    let sim = Sim::with_objects(TaskKind::PickPlaceTwice, scene, 0, SimConfig::default())
-        .unwrap_or_else(|e| panic!("{e}"));
-    let obs = sim.observe();
-    let (shoulder_rgb, wrist_rgb) = (
-        common::masked(&obs.shoulder, &[OBJECT_ID_BASE]),
-        common::masked(&obs.wrist, &[OBJECT_ID_BASE + 1]),
+    let (found, tcp) = locate_shown(
+        scene,
+        (Colour::Red, "cube"),
+        Shown::Only(&[0]),
+        Some(Shown::Only(&[1])),
+        true,
     );
-    let shoulder = ExecutorView {
-        rgb: &shoulder_rgb,
-        camera: obs.shoulder_camera,
-    };
-    let wrist = ExecutorView {
-        rgb: &wrist_rgb,
-        camera: obs.wrist_camera,
-    };
-    let target = ObjectRef {
-        colour: Some(Colour::Red),
-        class: "cube".into(),
-    };
-    let tcp = sim.proprio().tcp_position;
     assert!(
         tcp.truncate().distance(under.truncate()) < WRIST_SERVO_RADIUS_M,
         "the other cube must be within the wrist's servo radius of the TCP for this test"
     );
     assert!(task.distance(under) > WRIST_AGREE_M);
-    let found = ScriptedExecutor
-        .locate(&shoulder, Some(&wrist), &target, Some(tcp))
-        .unwrap_or_else(|e| panic!("{e}"))
-        .unwrap_or_else(|| panic!("no red cube found"));
+    let found = found.unwrap_or_else(|| panic!("no red cube found"));
     assert!(
         found.truncate().distance(task.truncate()) < 0.02,
         "reaching went to {found:?}, the task's cube is at {task:?}"

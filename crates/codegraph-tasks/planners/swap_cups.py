@@ -79,12 +79,12 @@ def follow_the_hand(graph, plan):
     return plan
 
 
-
 def pick_view(graph, obj_id):
     """A pick's relevant objects: the object and what it stands on (the executor sees whether
     it stands on a plate or the table, which places it in an oblique view)."""
     parent = graph.parent(obj_id)
     return [obj_id] + ([parent.id] if parent is not None else [])
+
 
 def policy(graph):
     plan = bind_swap_plan(graph)

@@ -219,7 +219,15 @@ impl GraphTracker {
         }
 
         if let Some(x) = &released {
-            release::reclaim(self, x, &kin, matching::diagonal(&observed));
+            if let Some(impostor) = release::reclaim(self, x, &kin, matching::diagonal(&observed)) {
+                // The report names who was seen: the released object, not its look-alike.
+                report.reappeared.retain(|id| id != &impostor);
+                for id in &mut report.matched {
+                    if id == &impostor {
+                        id.clone_from(x);
+                    }
+                }
+            }
         }
         self.graph.step = step;
         let ids: Vec<ObjectId> = self.graph.nodes().iter().map(|n| n.id.clone()).collect();

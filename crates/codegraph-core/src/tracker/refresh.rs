@@ -6,7 +6,7 @@ use crate::association::ViewDetections;
 use crate::error::Result;
 use crate::graph::{Edge, Grounding, Relation, RobotState, SemanticGraph};
 use crate::ids::{ObjectId, ViewId};
-use crate::mask::{Mask, PixelPoint};
+use crate::mask::{Mask, PixelBox, PixelPoint};
 use crate::relations::{induce_relations, SceneObject, ViewScene};
 use std::collections::{BTreeMap, BTreeSet};
 
@@ -248,6 +248,12 @@ fn contradicted(tracker: &GraphTracker, edge: &Edge, diag: f32) -> bool {
     })
 }
 
+/// Whether box `b` lies under point `c` (a released object's last centroid): it spans `c`'s
+/// column and reaches below it, within `margin` pixels.
+pub(super) fn spans_below(c: PixelPoint, b: PixelBox, margin: f32) -> bool {
+    c.x >= b.x0 as f32 - margin && c.x <= b.x1 as f32 + margin && c.y <= b.y1 as f32 + margin
+}
+
 /// Where a released, unseen object went: the object under its last centroid in some view (its
 /// box, grown by 5 % of the diagonal sideways, spans the centroid's column and reaches below
 /// it); the nearest such box wins, a container takes it `in`, anything else `on`.
@@ -267,10 +273,7 @@ fn released_onto(
                 continue;
             };
             let b = og.bbox();
-            let spans = c.x >= b.x0 as f32 - margin
-                && c.x <= b.x1 as f32 + margin
-                && c.y <= b.y1 as f32 + margin;
-            if !spans {
+            if !spans_below(c, b, margin) {
                 continue;
             }
             // Distance from the drop point down to the box (0 when inside it).

@@ -6,9 +6,10 @@
 //! node was matched right under its last grounding, having jumped there, that detection is the
 //! released object: the two trade this step's groundings back.
 
+use super::refresh::spans_below;
 use super::GraphTracker;
-use crate::graph::Node;
-use crate::ids::ObjectId;
+use crate::graph::{Grounding, Node};
+use crate::ids::{ObjectId, ViewId};
 
 /// Nodes of the released object's class and attributes, as they were before this step's
 /// matching (what [`reclaim`] restores the impostor to).
@@ -26,66 +27,65 @@ pub(super) fn kin_before(tracker: &GraphTracker, released: Option<&ObjectId>) ->
 }
 
 /// Gives the released node `x` the detection an identical node took under it (see the module
-/// doc). `kin` are the identical nodes before matching; `diag` the image diagonal.
-pub(super) fn reclaim(tracker: &mut GraphTracker, x: &ObjectId, kin: &[Node], diag: f32) {
+/// doc). `kin` are the identical nodes before matching; `diag` the image diagonal. Returns the
+/// impostor, if there was one.
+pub(super) fn reclaim(
+    tracker: &mut GraphTracker,
+    x: &ObjectId,
+    kin: &[Node],
+    diag: f32,
+) -> Option<ObjectId> {
     if tracker.seen_now.iter().any(|(id, _)| id == x) {
-        return;
+        return None;
     }
-    let Some(released) = tracker.graph.node(x.as_str()).cloned() else {
-        return;
-    };
+    let released = tracker.graph.node(x.as_str())?.clone();
     let jump = tracker.config.max_motion * diag;
     let margin = 0.05 * diag;
-    let impostor = kin.iter().find(|before| {
-        let Some(now) = tracker.graph.node(before.id.as_str()) else {
-            return false;
-        };
-        now.views.iter().any(|(view, g)| {
-            if !tracker.seen_now.contains(&(now.id.clone(), view.clone())) {
-                return false;
-            }
-            let (Some(held), jumped) = (
-                released.views.get(view),
-                before
+    // This step's groundings of `before`'s node, per view it was matched in now.
+    let matched_now = |before: &Node| -> Vec<(ViewId, Grounding)> {
+        tracker
+            .graph
+            .node(before.id.as_str())
+            .map(|now| {
+                now.views
+                    .iter()
+                    .filter(|(view, _)| {
+                        tracker
+                            .seen_now
+                            .contains(&(now.id.clone(), (*view).clone()))
+                    })
+                    .map(|(view, g)| (view.clone(), g.clone()))
+                    .collect()
+            })
+            .unwrap_or_default()
+    };
+    // An identical node that jumped (or was never seen in the view) to right under the
+    // released one's last grounding, which it did not keep a top above.
+    let (before, now) = kin.iter().find_map(|before| {
+        let now = matched_now(before);
+        now.iter()
+            .any(|(view, g)| {
+                let Some(held) = released.views.get(view) else {
+                    return false;
+                };
+                let jumped = before
                     .views
                     .get(view)
-                    .is_none_or(|old| old.centroid().distance(&g.centroid()) > jump),
-            ) else {
-                return false;
-            };
-            // Under the released object's last centroid: its box spans that column and lies
-            // below it (what `refresh::released_onto` calls under).
-            let (c, b) = (held.centroid(), g.bbox());
-            jumped
-                && c.x >= b.x0 as f32 - margin
-                && c.x <= b.x1 as f32 + margin
-                && c.y <= b.y1 as f32 + margin
-                && (b.y0 as f32) >= c.y - margin
-        })
-    });
-    let Some(before) = impostor.cloned() else {
-        return;
-    };
-    let Some(now) = tracker.graph.node(before.id.as_str()).cloned() else {
-        return;
-    };
-    let views: Vec<_> = now
-        .views
-        .keys()
-        .filter(|v| tracker.seen_now.contains(&(now.id.clone(), (*v).clone())))
-        .cloned()
-        .collect();
+                    .is_none_or(|old| old.centroid().distance(&g.centroid()) > jump);
+                let (c, b) = (held.centroid(), g.bbox());
+                jumped && spans_below(c, b, margin) && b.y0 as f32 >= c.y - margin
+            })
+            .then_some((before, now))
+    })?;
+    // This step, as apply_match stamped it on the impostor.
+    let step = tracker.graph.node(before.id.as_str())?.last_seen_step;
     if let Some(node) = tracker.graph.node_mut(x.as_str()) {
-        for view in &views {
-            if let Some(g) = now.views.get(view) {
-                node.views.insert(view.clone(), g.clone());
-            }
-        }
+        node.views.extend(now.iter().cloned());
         node.visible = true;
-        node.last_seen_step = now.last_seen_step;
+        node.last_seen_step = step;
     }
     if let Some(node) = tracker.graph.node_mut(before.id.as_str()) {
-        for view in &views {
+        for (view, _) in &now {
             match before.views.get(view) {
                 Some(g) => node.views.insert(view.clone(), g.clone()),
                 None => node.views.remove(view),
@@ -93,10 +93,11 @@ pub(super) fn reclaim(tracker: &mut GraphTracker, x: &ObjectId, kin: &[Node], di
         }
         node.last_seen_step = before.last_seen_step;
     }
-    for view in views {
+    for (view, _) in now {
         tracker.seen_now.remove(&(before.id.clone(), view.clone()));
         tracker.seen_now.insert((x.clone(), view));
     }
+    Some(before.id.clone())
 }
 
 #[cfg(test)]
@@ -171,8 +172,14 @@ mod tests {
         }
         assert_eq!(t.graph().robot().holding.as_ref(), Some(&moved));
         // Released: it lands on plate B while the gripper rises; the other cube is still hidden.
-        t.update(&side(vec![cube(82, 63)], 0, false), &AllRelevant)
+        let report = t
+            .update(&side(vec![cube(82, 63)], 0, false), &AllRelevant)
             .unwrap();
+        assert!(
+            report.matched.contains(&moved) && !report.matched.contains(&other),
+            "the report names the released cube as seen: {report:?}"
+        );
+        assert!(!report.reappeared.contains(&other), "{report:?}");
         let g = t.graph();
         let landed = &g.node(moved.as_str()).unwrap().views[&ViewId::new("side")];
         assert!(

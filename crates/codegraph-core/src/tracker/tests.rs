@@ -2,7 +2,7 @@ use super::*;
 use crate::mask::{Mask, PixelBox};
 use proptest::prelude::*;
 
-pub(crate) fn boxed(x: u32, y: u32, w: u32, h: u32) -> Mask {
+pub(super) fn boxed(x: u32, y: u32, w: u32, h: u32) -> Mask {
     let mut m = Mask::new(160, 120).unwrap();
     m.fill_box(PixelBox::new(x, y, x + w, y + h));
     m
