@@ -152,7 +152,11 @@ impl Loop {
     /// View `v`'s geometry at `step`, as `self.geometry` asks (depth noise seeded by the step and
     /// the view, like the segmentation's).
     fn view_geometry(&self, v: usize, frame: &Frame, step: u64) -> Result<ViewGeometry> {
-        let mut g = ViewGeometry::default();
+        let mut g = ViewGeometry {
+            // As `codegraph serve` marks a request's wrist image.
+            wrist: VIEWS.get(v) == Some(&"wrist"),
+            ..ViewGeometry::default()
+        };
         if self.geometry == GeometryInput::None {
             return Ok(g);
         }

@@ -239,38 +239,13 @@ pub fn induce_relations(
                 }
             }
         }
-        let wrist = scene.geometry.is_some_and(|g| g.wrist);
-        match (gripper_closed, scene.gripper) {
-            (true, Some(gripper)) => {
-                let region = rules::GripperRegion::new(gripper, config.holding_tolerance_px);
-                for (i, object) in features.iter().enumerate() {
-                    let verdict = match rules::holding(&region, object, config)? {
-                        Some(score) => Verdict::Yes(score),
-                        None => Verdict::No,
-                    };
-                    ballot.holding[index[i]].cast(verdict);
-                }
+        if gripper_closed {
+            for (i, verdict) in holding_verdicts(scene, &features, config)?
+                .into_iter()
+                .enumerate()
+            {
+                ballot.holding[index[i]].cast(verdict);
             }
-            (true, None) if wrist => {
-                // No finger masks: the wrist camera's grasp region; the object covering most
-                // of it is the held one.
-                if let Some(size) = features.first().map(|f| f.mask.size()) {
-                    let region = rules::wrist_grasp_box(size, config);
-                    let covers: Vec<Option<f32>> = features
-                        .iter()
-                        .map(|f| rules::wrist_holding(region, f, config))
-                        .collect();
-                    let best = covers.iter().flatten().copied().fold(0f32, f32::max);
-                    for (i, cover) in covers.into_iter().enumerate() {
-                        let verdict = match cover {
-                            Some(c) if c >= best => Verdict::Yes(c),
-                            _ => Verdict::No,
-                        };
-                        ballot.holding[index[i]].cast(verdict);
-                    }
-                }
-            }
-            _ => {}
         }
         if let Some((camera, depth)) = scene.geometry.and_then(ViewGeometry::camera_and_depth) {
             for (f, &i) in features.iter().zip(&index) {
@@ -305,6 +280,70 @@ pub fn induce_relations(
         }
     }
     Ok(resolve(&ballot))
+}
+
+/// `holding` votes of one view's objects (gripper closed), in `features` order; empty when the
+/// view can tell nothing (no finger masks and not a wrist view).
+fn holding_verdicts(
+    scene: &ViewScene<'_>,
+    features: &[Features<'_>],
+    config: &RelationConfig,
+) -> Result<Vec<Verdict>> {
+    let wrist = scene.geometry.is_some_and(|g| g.wrist);
+    match scene.gripper {
+        Some(gripper) => {
+            let region = rules::GripperRegion::new(gripper, config.holding_tolerance_px);
+            features
+                .iter()
+                .map(|object| {
+                    Ok(match rules::holding(&region, object, config)? {
+                        Some(score) => Verdict::Yes(score),
+                        None => Verdict::No,
+                    })
+                })
+                .collect()
+        }
+        None if wrist => {
+            // No finger masks: the wrist camera's grasp region; the object covering most of it
+            // is the held one.
+            let Some(size) = features.first().map(|f| f.mask.size()) else {
+                return Ok(Vec::new());
+            };
+            let region = rules::wrist_grasp_box(size, config);
+            let covers: Vec<Option<f32>> = features
+                .iter()
+                .map(|f| rules::wrist_holding(region, f, config))
+                .collect();
+            let best = covers.iter().flatten().copied().fold(0f32, f32::max);
+            Ok(covers
+                .into_iter()
+                .map(|cover| match cover {
+                    Some(c) if c >= best => Verdict::Yes(c),
+                    _ => Verdict::No,
+                })
+                .collect())
+        }
+        None => Ok(Vec::new()),
+    }
+}
+
+/// The object one view alone sees in the closed gripper (the best `holding` vote of
+/// [`induce_relations`]'s rule), if any: `scene.objects` index.
+pub(crate) fn held_in_view(
+    scene: &ViewScene<'_>,
+    config: &RelationConfig,
+) -> Result<Option<usize>> {
+    let features = view_features(scene, config)?;
+    let verdicts = holding_verdicts(scene, &features, config)?;
+    Ok(verdicts
+        .iter()
+        .enumerate()
+        .filter_map(|(i, v)| match v {
+            Verdict::Yes(score) => Some((i, *score)),
+            _ => None,
+        })
+        .max_by(|a, b| a.1.total_cmp(&b.1).then_with(|| b.0.cmp(&a.0)))
+        .map(|(i, _)| i))
 }
 
 fn view_features<'a>(scene: &ViewScene<'a>, config: &RelationConfig) -> Result<Vec<Features<'a>>> {

@@ -17,6 +17,9 @@ use std::collections::{BTreeMap, BTreeSet};
 /// `(node, view index) -> detection index`.
 pub(super) type Matches = BTreeMap<(ObjectId, usize), usize>;
 
+/// Per view, per node (graph order), per detection: the matching cost, `None` when gated out.
+pub(super) type Costs = Vec<Vec<Vec<Option<f64>>>>;
+
 /// A node's expected mask in a view at this step: its last grounding (borrowed, with the
 /// geometry the grounding already caches) or, when carried, that grounding moved.
 pub(super) struct Predicted<'a> {
@@ -204,7 +207,7 @@ pub(super) fn match_views(
     summaries: &Summaries,
     loci: &Loci,
     prediction: &Predictions<'_>,
-) -> Matches {
+) -> (Matches, Costs) {
     let config = &tracker.config;
     let tau = f64::from(config.association.tau_vis);
     let tau_metric = f64::from(config.association.tau_metric_m);
@@ -219,6 +222,7 @@ pub(super) fn match_views(
     };
     let unique: Vec<bool> = nodes.iter().map(one_of_a_kind).collect();
     let mut matches = Matches::new();
+    let mut all_costs = Costs::with_capacity(observed.len());
     for (v, view) in observed.iter().enumerate() {
         let costs: Vec<Vec<Option<f64>>> = nodes
             .iter()
@@ -300,6 +304,7 @@ pub(super) fn match_views(
             matches.insert((nodes[n].id.clone(), v), d);
         }
         if unique.iter().all(|&u| u) {
+            all_costs.push(costs);
             continue;
         }
         let taken: BTreeSet<usize> = matches
@@ -323,8 +328,9 @@ pub(super) fn match_views(
         for (n, d) in assign(&second, view.detections.len(), max_cost) {
             matches.insert((nodes[n].id.clone(), v), d);
         }
+        all_costs.push(costs);
     }
-    matches
+    (matches, all_costs)
 }
 
 /// Which detections of `view` (index `v`) an identical object's node (`unique[n]` false) may

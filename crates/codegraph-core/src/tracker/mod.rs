@@ -7,6 +7,7 @@ mod completion;
 mod config;
 mod confirm;
 mod ego;
+mod grasp;
 mod matching;
 mod refresh;
 mod release;
@@ -167,8 +168,12 @@ impl GraphTracker {
         let kin = release::kin_before(self, released.as_ref());
         let prediction = matching::predict(self, &observed);
         let loci = crate::association::metric::loci(&observed, &summaries);
-        let mut matches = matching::match_views(self, &observed, &summaries, &loci, &prediction);
+        let (mut matches, costs) =
+            matching::match_views(self, &observed, &summaries, &loci, &prediction);
         completion::complete_across_views(self, &observed, &summaries, &loci, &mut matches);
+        if observation.gripper_closed {
+            grasp::agree_on_held(self, &observed, &costs, &mut matches)?;
+        }
 
         let mut report = UpdateReport {
             step,
