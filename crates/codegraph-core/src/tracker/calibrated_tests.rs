@@ -198,7 +198,14 @@ fn a_match_the_other_calibrated_view_contradicts_is_refused() {
             summary: wrong.summary().unwrap(),
         },
     );
-    let (matches, _) = match_views(&tracker, &observed, &summaries, &loci, &prediction);
+    let (matches, _) = match_views(
+        &tracker,
+        &observed,
+        &summaries,
+        &loci,
+        &prediction,
+        &super::matching::AtRest::new(&tracker, &observed, false),
+    );
     assert!(matches.contains_key(&(a.clone(), 0)) && matches.contains_key(&(b, 0)));
     assert_eq!(
         matches.get(&(a, 1)),

@@ -1,13 +1,20 @@
-//! Every view must agree on what the closed gripper holds. Picking up one of two identical
-//! cups, the lifted cup can land nearer the other one's old place in an oblique view (it rises
-//! towards the back of the image) than its own, so that view's matching trades the two ids,
-//! while the wrist camera, which saw the cup it closed on right below it, keeps them. The
-//! graph then holds the wrong cup and the planner asks to pick the held one forever. When the
-//! views' matched detections in the gripper belong to different identical nodes, the views
-//! that disagree trade those two nodes' detections, choosing the node whose trades cost least
-//! (the matching's own costs): a trade a view's gates forbid is never made.
+//! Every view must agree on what the closed gripper holds, among identical objects.
+//!
+//! At the step the gripper closed ([`lifted`]): a static view without a pose sees the lifted
+//! object rise straight up, so the node lifted is the one whose last grounding stood right
+//! under the detection now in the gripper, most nearly in its column; every view's held
+//! detection goes to it ([`give`]). Without this, the lifted cup was matched to the look-alike
+//! behind it (it rises towards that one's old place in an oblique image), and in the wrist
+//! view, where a held object always shows between the fingers, to whichever look-alike was
+//! last seen there: the graph held the wrong cup and the planner asked to pick the held one
+//! forever.
+//!
+//! Otherwise ([`agree_on_held`]: carrying, or no static view could tell), when views' held
+//! detections belong to different identical nodes, the views that disagree trade those two
+//! nodes' detections, for the node whose trades cost least in the matching's own costs (a
+//! trade a gate forbids is never made).
 
-use super::matching::{Costs, Matches};
+use super::matching::{attributes_agree, twins, Costs, Matches};
 use super::GraphTracker;
 use crate::association::ViewDetections;
 use crate::error::Result;
@@ -25,17 +32,13 @@ pub(super) fn agree_on_held(
     matches: &mut Matches,
 ) -> Result<()> {
     let nodes = tracker.graph.nodes();
-    let identical_to_another = |n: &Node| {
-        nodes
-            .iter()
-            .any(|m| m.id != n.id && m.class == n.class && m.attributes == n.attributes)
-    };
+    let twins = twins(&tracker.graph);
     // Per view: the node whose matched detection the gripper holds, among identical objects.
     let mut held: Vec<(usize, ObjectId)> = Vec::new();
     for (v, view) in observed.iter().enumerate() {
         let matched: Vec<(&ObjectId, usize)> = nodes
             .iter()
-            .filter(|n| identical_to_another(n))
+            .filter(|n| twins.contains(&n.id))
             .filter_map(|n| Some((&n.id, *matches.get(&(n.id.clone(), v))?)))
             .collect();
         if matched.is_empty() {
@@ -117,17 +120,132 @@ pub(super) fn agree_on_held(
     Ok(())
 }
 
+/// What [`lifted`] found.
+pub(super) struct Lifted {
+    /// The node lifted.
+    pub(super) node: ObjectId,
+    /// `(view index, detection index)`: the detection in the gripper, per view showing one.
+    pub(super) held: Vec<(usize, usize)>,
+}
+
+/// At the step the gripper closed: the identical object it lifted, per static view (not on the
+/// gripper) that sees a detection in the gripper: the node whose last grounding there stood
+/// right under that detection (its box spans the detection's column and lies below it), the
+/// one most nearly in that column (an object is lifted straight up). `None` unless every such
+/// view names the same node; static views without a pose only.
+pub(super) fn lifted(
+    tracker: &GraphTracker,
+    observed: &[ViewDetections],
+) -> Result<Option<Lifted>> {
+    let twins = twins(&tracker.graph);
+    let identical: Vec<&Node> = tracker
+        .graph
+        .nodes()
+        .iter()
+        .filter(|n| twins.contains(&n.id))
+        .collect();
+    if identical.is_empty() {
+        return Ok(None);
+    }
+    // Scene ids for detections (held_in_view names objects).
+    let most = observed
+        .iter()
+        .map(|v| v.detections.len())
+        .max()
+        .unwrap_or(0);
+    let names: Vec<ObjectId> = (0..most).map(|d| ObjectId::new(format!("d{d}"))).collect();
+    let mut held: Vec<(usize, usize)> = Vec::new();
+    let mut named: Option<ObjectId> = None;
+    for (v, view) in observed.iter().enumerate() {
+        let kind: Vec<usize> = (0..view.detections.len())
+            .filter(|&d| {
+                identical
+                    .iter()
+                    .any(|n| n.class == view.detections[d].label)
+            })
+            .collect();
+        if kind.is_empty() {
+            continue;
+        }
+        let scene = ViewScene {
+            view: &view.view,
+            objects: kind
+                .iter()
+                .map(|&d| SceneObject {
+                    id: &names[d],
+                    class: &view.detections[d].label,
+                    mask: &view.detections[d].mask,
+                })
+                .collect(),
+            gripper: view.gripper.as_ref(),
+            geometry: Some(&view.geometry),
+            seen: None,
+        };
+        let Some(i) = held_in_view(&scene, &tracker.config.relations)? else {
+            continue;
+        };
+        let d = kind[i];
+        held.push((v, d));
+        if view.geometry.wrist || view.geometry.camera.is_some() {
+            continue;
+        }
+        let det = &view.detections[d];
+        let Some(c) = det.mask.centroid() else {
+            continue;
+        };
+        let margin = 0.05 * view.diagonal_px() as f32;
+        let below = identical
+            .iter()
+            .filter(|n| n.class == det.label && attributes_agree(&n.attributes, &det.attributes))
+            .filter_map(|n| {
+                let g = n.views.get(&view.view)?;
+                let b = g.bbox();
+                (super::refresh::spans_below(c, b, margin) && g.centroid().y > c.y)
+                    .then_some(((g.centroid().x - c.x).abs(), &n.id))
+            })
+            .min_by(|a, b| a.0.total_cmp(&b.0))
+            .map(|(_, id)| id.clone());
+        match (below, &named) {
+            (Some(b), Some(n)) if &b != n => return Ok(None),
+            (Some(b), _) => named = Some(b),
+            (None, _) => {}
+        }
+    }
+    Ok(named.map(|node| Lifted { node, held }))
+}
+
+/// Gives `node` the held detection `d` of view `v`; the node that had it takes `node`'s
+/// detection there, if any.
+pub(super) fn give(matches: &mut Matches, node: &ObjectId, v: usize, d: usize) {
+    let holder = matches
+        .iter()
+        .find(|(k, &e)| k.1 == v && e == d)
+        .map(|(k, _)| k.0.clone());
+    if holder.as_ref() == Some(node) {
+        return;
+    }
+    let mine = matches.remove(&(node.clone(), v));
+    if let Some(h) = holder {
+        matches.remove(&(h.clone(), v));
+        if let Some(m) = mine {
+            matches.insert((h, v), m);
+        }
+    }
+    matches.insert((node.clone(), v), d);
+}
+
 #[cfg(test)]
 mod tests {
     use super::super::{AllRelevant, GraphTracker, Observation, TrackerConfig};
     use crate::association::{Detection, ViewDetections};
+    use crate::graph::Node;
     use crate::ids::{ObjectId, ViewId};
-    use crate::mask::{Mask, PixelBox};
+    use crate::mask::{Mask, PixelBox, PixelPoint};
 
     /// A cup; both cups look alike (one embedding).
-    fn cup(b: PixelBox) -> Detection {
+    fn cup(x0: u32, y0: u32, x1: u32, y1: u32) -> Detection {
         let mut m = Mask::new(160, 120).unwrap();
-        m.fill_box(b);
+        m.fill_box(PixelBox::new(x0, y0, x1, y1));
         let mut d = Detection::new("cup", m);
         d.embedding = Some(vec![1.0, 0.0, 0.0]);
         d
@@ -140,107 +258,146 @@ mod tests {
         m
     }
 
-    fn view(name: &str, detections: Vec<Detection>, gripper: Mask) -> ViewDetections {
+    /// A static side view without a pose, fingers at `fingers_y`.
+    fn side(detections: Vec<Detection>, fingers_y: u32) -> ViewDetections {
+        let (y0, y1) = (fingers_y, fingers_y + 14);
         ViewDetections {
-            view: ViewId::new(name),
+            view: ViewId::new("side"),
             detections,
-            gripper: Some(gripper),
+            gripper: Some(fingers(
+                PixelBox::new(57, y0, 59, y1),
+                PixelBox::new(73, y0, 75, y1),
+            )),
             geometry: crate::ViewGeometry::default(),
         }
     }
 
-    #[test]
-    fn a_lifted_cup_is_the_one_the_wrist_saw_below_it_in_every_view() {
-        // Side view: cup A in front (lower in the image), identical cup B right behind it,
-        // partly hidden. Wrist view (on the gripper, right above A): A in the middle, B beyond.
-        let before = Observation {
-            views: vec![
-                view(
-                    "side",
-                    vec![
-                        cup(PixelBox::new(60, 62, 72, 78)),
-                        cup(PixelBox::new(62, 50, 74, 62)),
-                    ],
-                    fingers(PixelBox::new(58, 0, 60, 14), PixelBox::new(74, 0, 76, 14)),
-                ),
-                view(
-                    "wrist",
-                    vec![
-                        cup(PixelBox::new(60, 50, 84, 74)),
-                        cup(PixelBox::new(64, 8, 84, 28)),
-                    ],
-                    fingers(
-                        PixelBox::new(40, 90, 46, 120),
-                        PixelBox::new(98, 90, 104, 120),
-                    ),
-                ),
-            ],
-            gripper_closed: false,
-        };
+    /// A camera on the gripper, its fingers at the bottom of the image.
+    fn wrist(detections: Vec<Detection>) -> ViewDetections {
+        ViewDetections {
+            view: ViewId::new("wrist"),
+            detections,
+            gripper: Some(fingers(
+                PixelBox::new(40, 90, 46, 120),
+                PixelBox::new(98, 90, 104, 120),
+            )),
+            geometry: crate::ViewGeometry {
+                wrist: true,
+                ..crate::ViewGeometry::default()
+            },
+        }
+    }
+
+    fn tracker(before: &Observation) -> GraphTracker {
         let views = vec![ViewId::new("side"), ViewId::new("wrist")];
-        let mut t = GraphTracker::init(
+        GraphTracker::init(
             "swap the cups",
             views,
-            &before,
+            before,
             &AllRelevant,
             TrackerConfig::default(),
         )
-        .unwrap();
-        let at = |t: &GraphTracker, v: &str, y: f32| -> ObjectId {
-            t.graph()
-                .nodes()
-                .iter()
-                .filter(|n| n.class == "cup")
-                .min_by(|a, b| {
-                    let d =
-                        |n: &crate::graph::Node| (n.views[&ViewId::new(v)].centroid().y - y).abs();
-                    d(a).total_cmp(&d(b))
-                })
-                .map(|n| n.id.clone())
-                .unwrap()
+        .unwrap()
+    }
+
+    /// The cup nearest `y` (image row) in `view`.
+    fn at(t: &GraphTracker, view: &str, x: f32, y: f32) -> ObjectId {
+        let d = |n: &Node| {
+            let c = n.views[&ViewId::new(view)].centroid();
+            c.distance(&PixelPoint::new(x, y))
         };
-        let (a, b) = (at(&t, "side", 70.0), at(&t, "side", 56.0));
-        assert_eq!(
-            at(&t, "wrist", 62.0),
-            a,
-            "set-up: the wrist sees A in the middle"
-        );
-        // Grasped and lifted: in the side view A rises towards B's old place while B, no longer
-        // hidden, shows whole; in the wrist view A fills the space between the fingers.
+        t.graph()
+            .nodes()
+            .iter()
+            .filter(|n| n.class == "cup" && n.views.contains_key(&ViewId::new(view)))
+            .min_by(|a, b| d(a).total_cmp(&d(b)))
+            .map(|n| n.id.clone())
+            .unwrap()
+    }
+
+    fn centroid(t: &GraphTracker, id: &ObjectId, view: &str) -> PixelPoint {
+        t.graph().node(id.as_str()).unwrap().views[&ViewId::new(view)].centroid()
+    }
+
+    #[test]
+    fn a_lifted_cup_is_the_one_under_it_not_the_one_behind() {
+        // Side view: cup A in front (lower in the image), identical cup B right behind it,
+        // partly hidden. Wrist view (right above A): A in the middle, B beyond.
+        let before = Observation {
+            views: vec![
+                side(vec![cup(60, 62, 72, 78), cup(62, 50, 74, 62)], 0),
+                wrist(vec![cup(60, 50, 84, 74), cup(64, 8, 84, 28)]),
+            ],
+            gripper_closed: false,
+        };
+        let mut t = tracker(&before);
+        let (a, b) = (at(&t, "side", 66.0, 70.0), at(&t, "side", 68.0, 56.0));
+        // Lifted straight up: in the side view A rises towards B's old place while B, no
+        // longer hidden, shows whole (nearer A's old place than the lifted A is); in the wrist
+        // view A fills the space between the fingers.
         let after = Observation {
             views: vec![
-                view(
-                    "side",
-                    vec![
-                        cup(PixelBox::new(61, 38, 73, 54)),
-                        cup(PixelBox::new(62, 50, 74, 70)),
-                    ],
-                    fingers(PixelBox::new(58, 36, 60, 50), PixelBox::new(74, 36, 76, 50)),
-                ),
-                view(
-                    "wrist",
-                    vec![
-                        cup(PixelBox::new(46, 60, 98, 118)),
-                        cup(PixelBox::new(64, 4, 84, 22)),
-                    ],
-                    fingers(
-                        PixelBox::new(40, 90, 46, 120),
-                        PixelBox::new(98, 90, 104, 120),
-                    ),
-                ),
+                side(vec![cup(60, 38, 72, 54), cup(62, 50, 74, 70)], 36),
+                wrist(vec![cup(46, 60, 98, 118), cup(64, 4, 84, 22)]),
             ],
             gripper_closed: true,
         };
         t.update(&after, &AllRelevant).unwrap();
-        let g = t.graph();
-        assert_eq!(g.robot().holding.as_ref(), Some(&a), "the lifted cup is A");
-        let side =
-            |id: &ObjectId| g.node(id.as_str()).unwrap().views[&ViewId::new("side")].centroid();
-        assert!(
-            side(&a).y < 50.0,
-            "A is grounded in the air in the side view: {:?}",
-            side(&a)
+        assert_eq!(
+            t.graph().robot().holding.as_ref(),
+            Some(&a),
+            "the lifted cup is A"
         );
-        assert!(side(&b).y > 55.0, "B stays where it stood: {:?}", side(&b));
+        assert!(
+            centroid(&t, &a, "side").y < 50.0,
+            "A is in the air: {:?}",
+            centroid(&t, &a, "side")
+        );
+        assert!(
+            centroid(&t, &b, "side").y > 55.0,
+            "B stays: {:?}",
+            centroid(&t, &b, "side")
+        );
+    }
+
+    #[test]
+    fn the_wrist_view_holds_the_cup_the_side_view_saw_lifted() {
+        // Side view: A, and B well to its right. Wrist view (right above A): A up in the image,
+        // B by the fingers.
+        let before = Observation {
+            views: vec![
+                side(vec![cup(60, 62, 72, 78), cup(90, 62, 102, 78)], 0),
+                wrist(vec![cup(110, 20, 130, 40), cup(40, 90, 56, 106)]),
+            ],
+            gripper_closed: false,
+        };
+        let mut t = tracker(&before);
+        let (a, b) = (at(&t, "side", 66.0, 70.0), at(&t, "side", 96.0, 70.0));
+        assert_eq!(
+            at(&t, "wrist", 120.0, 30.0),
+            a,
+            "set-up: A is up in the wrist view"
+        );
+        // A lifted: it shows between the fingers in the wrist view, where B's last sighting
+        // was nearest; B is out of the wrist's sight.
+        let after = Observation {
+            views: vec![
+                side(vec![cup(60, 42, 72, 58), cup(90, 62, 102, 78)], 40),
+                wrist(vec![cup(46, 60, 98, 118)]),
+            ],
+            gripper_closed: true,
+        };
+        t.update(&after, &AllRelevant).unwrap();
+        assert_eq!(
+            t.graph().robot().holding.as_ref(),
+            Some(&a),
+            "the lifted cup is A"
+        );
+        let held = centroid(&t, &a, "wrist");
+        assert!(
+            held.distance(&PixelPoint::new(72.0, 89.0)) < 2.0,
+            "A is between the fingers: {held:?}"
+        );
+        assert!(!t.is_seen_in(&b, &ViewId::new("wrist")), "B is not");
     }
 }

@@ -46,6 +46,66 @@ pub(super) fn carried(graph: &SemanticGraph) -> BTreeSet<ObjectId> {
     }
 }
 
+/// Nodes that have a look-alike in the graph (same class and attributes): their ids are what
+/// matching can trade.
+pub(super) fn twins(graph: &SemanticGraph) -> BTreeSet<ObjectId> {
+    let nodes = graph.nodes();
+    nodes
+        .iter()
+        .filter(|n| {
+            nodes
+                .iter()
+                .any(|m| m.id != n.id && m.class == n.class && m.attributes == n.attributes)
+        })
+        .map(|n| n.id.clone())
+        .collect()
+}
+
+/// Which objects stay put this step. A still camera (not on the gripper, no pose, its
+/// unambiguous objects where they were: [`looks_still`]) sees an object at rest (not carried)
+/// where it was: when its own detection is missing (the arm hides it, the detector dropped it)
+/// a look-alike nearby must not take its id, nor may it take a look-alike's that landed or
+/// stood elsewhere. Such a node matches only a detection overlapping its prediction, and
+/// cross-view completion does not place it; except at the step the gripper closed, when it may
+/// just have been lifted ([`super::grasp::lifted`] decides). Calibrated views have their
+/// metric gates instead.
+pub(super) struct AtRest {
+    twins: BTreeSet<ObjectId>,
+    carried: BTreeSet<ObjectId>,
+    still: BTreeSet<ViewId>,
+    grasped: bool,
+}
+
+impl AtRest {
+    /// `grasped`: the gripper closed since the last step.
+    pub(super) fn new(tracker: &GraphTracker, observed: &[ViewDetections], grasped: bool) -> Self {
+        let carried = carried(&tracker.graph);
+        let still = if grasped {
+            BTreeSet::new()
+        } else {
+            observed
+                .iter()
+                .filter(|v| looks_still(tracker, v, &carried))
+                .map(|v| v.view.clone())
+                .collect()
+        };
+        Self {
+            twins: twins(&tracker.graph),
+            carried,
+            still,
+            grasped,
+        }
+    }
+
+    /// Whether `node`, grounded in `view` before, may only be found where it was there.
+    pub(super) fn stays_put(&self, node: &ObjectId, view: &ViewDetections) -> bool {
+        !self.grasped
+            && self.still.contains(&view.view)
+            && self.twins.contains(node)
+            && !self.carried.contains(node)
+    }
+}
+
 /// The image diagonal of the first mask found (1 when there is none).
 pub(super) fn diagonal(views: &[ViewDetections]) -> f32 {
     views
@@ -142,14 +202,14 @@ pub(super) fn predict<'a>(
 /// no estimate.
 const IMAGE_MOTION_TOLERANCE: f64 = 0.04;
 
-/// The motion of view `view` since the last step, from the nodes that are unambiguous in it:
-/// not carried, grounded there, the only node of their class and attributes, and matching
-/// exactly one detection by class, attributes and appearance (see [`ego`]).
-fn image_motion(
+/// The nodes that are unambiguous in `view`: not carried, grounded there, the only node of
+/// their class and attributes, and matching exactly one detection by class, attributes and
+/// appearance; as (last centroid, centroid now) pairs.
+fn anchors(
     tracker: &GraphTracker,
     view: &ViewDetections,
     carried: &BTreeSet<ObjectId>,
-) -> Option<ego::ImageMotion> {
+) -> (Vec<PixelPoint>, Vec<PixelPoint>) {
     let nodes = tracker.graph.nodes();
     let tau = f64::from(tracker.config.association.tau_vis);
     let (mut before, mut now) = (Vec::new(), Vec::new());
@@ -175,8 +235,38 @@ fn image_motion(
             }
         }
     }
+    (before, now)
+}
+
+/// The motion of view `view` since the last step, from its [`anchors`] (see [`ego`]).
+fn image_motion(
+    tracker: &GraphTracker,
+    view: &ViewDetections,
+    carried: &BTreeSet<ObjectId>,
+) -> Option<ego::ImageMotion> {
+    let (before, now) = anchors(tracker, view, carried);
     let diag = f64::from(diagonal(std::slice::from_ref(view)));
     ego::estimate(&before, &now, IMAGE_MOTION_TOLERANCE * diag)
+}
+
+/// Whether a view without a pose shows a still camera this step: it is not on the gripper,
+/// has at least one anchor, and every anchor is where it was (within the image-motion
+/// tolerance). One moved anchor (a plate pushed, or the camera moving) is enough to doubt it.
+fn looks_still(
+    tracker: &GraphTracker,
+    view: &ViewDetections,
+    carried: &BTreeSet<ObjectId>,
+) -> bool {
+    if view.geometry.wrist || view.geometry.camera.is_some() {
+        return false;
+    }
+    let (before, now) = anchors(tracker, view, carried);
+    let tolerance = IMAGE_MOTION_TOLERANCE as f32 * diagonal(std::slice::from_ref(view));
+    !before.is_empty()
+        && before
+            .iter()
+            .zip(&now)
+            .all(|(b, n)| b.distance(n) <= tolerance)
 }
 
 /// Height of the plane a moving camera's predictions are made on: a tabletop object's middle.
@@ -207,6 +297,7 @@ pub(super) fn match_views(
     summaries: &Summaries,
     loci: &Loci,
     prediction: &Predictions<'_>,
+    at_rest: &AtRest,
 ) -> (Matches, Costs) {
     let config = &tracker.config;
     let tau = f64::from(config.association.tau_vis);
@@ -272,7 +363,11 @@ pub(super) fn match_views(
                                 if motion > gate {
                                     return None;
                                 }
-                                terms.push(1.0 - iou(&p.mask, &p.summary, &det.mask, s));
+                                let overlap = iou(&p.mask, &p.summary, &det.mask, s);
+                                if overlap <= 0.0 && at_rest.stays_put(&node.id, view) {
+                                    return None;
+                                }
+                                terms.push(1.0 - overlap);
                                 terms.push(motion / gate);
                             }
                             // Never grounded in this view: appearance alone decides, at a premium,

@@ -168,11 +168,39 @@ impl GraphTracker {
         let kin = release::kin_before(self, released.as_ref());
         let prediction = matching::predict(self, &observed);
         let loci = crate::association::metric::loci(&observed, &summaries);
+        // The gripper closed since the last step: something may just have been lifted.
+        let grasped = observation.gripper_closed && !self.graph.robot().gripper_closed;
+        let at_rest = matching::AtRest::new(self, &observed, grasped);
         let (mut matches, costs) =
-            matching::match_views(self, &observed, &summaries, &loci, &prediction);
-        completion::complete_across_views(self, &observed, &summaries, &loci, &mut matches);
-        if observation.gripper_closed {
+            matching::match_views(self, &observed, &summaries, &loci, &prediction, &at_rest);
+        completion::complete_across_views(
+            self,
+            &observed,
+            &summaries,
+            &loci,
+            &mut matches,
+            &at_rest,
+        );
+        let lifted = if grasped {
+            grasp::lifted(self, &observed)?
+        } else {
+            None
+        };
+        if let Some(grasp::Lifted { node, held }) = lifted {
+            for (v, d) in held {
+                grasp::give(&mut matches, &node, v, d);
+            }
+        } else if observation.gripper_closed {
             grasp::agree_on_held(self, &observed, &costs, &mut matches)?;
+        }
+        if let Some(x) = &released {
+            release::land(
+                self,
+                x,
+                &observed,
+                &mut matches,
+                matching::diagonal(&observed),
+            );
         }
 
         let mut report = UpdateReport {

@@ -4,12 +4,15 @@
 //! shows the moved object still in the air, "on" a copy of itself, and the planner re-picks and
 //! re-places it forever. When the released node is seen nowhere this step and an identical
 //! node was matched right under its last grounding, having jumped there, that detection is the
-//! released object: the two trade this step's groundings back.
+//! released object: the two trade this step's groundings back ([`reclaim`]). When no view
+//! matched it, in a static view without a pose it takes the free detection of its kind right
+//! under where it was let go ([`land`]).
 
 use super::refresh::spans_below;
 use super::GraphTracker;
 use crate::graph::{Grounding, Node};
 use crate::ids::{ObjectId, ViewId};
+use crate::mask::{PixelBox, PixelPoint};
 
 /// Nodes of the released object's class and attributes, as they were before this step's
 /// matching (what [`reclaim`] restores the impostor to).
@@ -72,8 +75,7 @@ pub(super) fn reclaim(
                     .views
                     .get(view)
                     .is_none_or(|old| old.centroid().distance(&g.centroid()) > jump);
-                let (c, b) = (held.centroid(), g.bbox());
-                jumped && spans_below(c, b, margin) && b.y0 as f32 >= c.y - margin
+                jumped && lies_under(held.centroid(), g.bbox(), margin)
             })
             .then_some((before, now))
     })?;
@@ -98,6 +100,67 @@ pub(super) fn reclaim(
         tracker.seen_now.insert((x.clone(), view));
     }
     Some(before.id.clone())
+}
+
+/// Box `b` lies right under point `c` (a released object's last centroid): it spans `c`'s
+/// column, within `margin` pixels, and its top is not above `c`.
+fn lies_under(c: PixelPoint, b: PixelBox, margin: f32) -> bool {
+    spans_below(c, b, margin) && b.y0 as f32 >= c.y - margin
+}
+
+/// The released object lands under where it was let go: in each static view without a pose
+/// (not on the gripper) that matched it nowhere this step, it takes the nearest free detection
+/// of its kind lying right under its last (held) grounding. Its held grounding moved up with
+/// the rising gripper while it dropped, so matching finds it too far from its prediction.
+pub(super) fn land(
+    tracker: &GraphTracker,
+    x: &ObjectId,
+    observed: &[crate::association::ViewDetections],
+    matches: &mut super::matching::Matches,
+    diag: f32,
+) {
+    let Some(node) = tracker.graph.node(x.as_str()) else {
+        return;
+    };
+    let margin = 0.05 * diag;
+    let tau = f64::from(tracker.config.association.tau_vis);
+    let embedding = tracker.embeddings.get(x).map(Vec::as_slice);
+    for (v, view) in observed.iter().enumerate() {
+        if view.geometry.wrist || view.geometry.camera.is_some() {
+            continue;
+        }
+        if matches.contains_key(&(x.clone(), v)) {
+            continue;
+        }
+        let Some(held) = node.views.get(&view.view) else {
+            continue;
+        };
+        let taken: std::collections::BTreeSet<usize> = matches
+            .iter()
+            .filter(|((_, w), _)| *w == v)
+            .map(|(_, d)| *d)
+            .collect();
+        let c = held.centroid();
+        let best = view
+            .detections
+            .iter()
+            .enumerate()
+            .filter(|(d, det)| {
+                !taken.contains(d)
+                    && det.label == node.class
+                    && super::matching::attributes_agree(&node.attributes, &det.attributes)
+                    && crate::association::cosine_distance(embedding, det.embedding.as_deref())
+                        .is_none_or(|a| a <= 2.0 * tau)
+            })
+            .filter_map(|(d, det)| {
+                let s = det.mask.summary()?;
+                lies_under(c, s.bbox, margin).then_some((d, s.centroid.distance(&c)))
+            })
+            .min_by(|a, b| a.1.total_cmp(&b.1));
+        if let Some((d, _)) = best {
+            matches.insert((x.clone(), v), d);
+        }
+    }
 }
 
 #[cfg(test)]
@@ -201,5 +264,50 @@ mod tests {
             "the other cube moved to {:?}",
             kept.centroid()
         );
+    }
+
+    #[test]
+    fn a_released_cube_lands_under_where_it_was_let_go() {
+        // A cube on plate A, an identical cube on the table at the right, in sight throughout.
+        let g0 = side(vec![cube(35, 61), cube(135, 70)], 0, false);
+        let mut t = GraphTracker::init(
+            "move the cube",
+            vec![ViewId::new("side")],
+            &g0,
+            &AllRelevant,
+            TrackerConfig::default(),
+        )
+        .unwrap();
+        let moved = t
+            .graph()
+            .nodes()
+            .iter()
+            .find(|n| n.class == "cube" && n.views[&ViewId::new("side")].centroid().x < 60.0)
+            .map(|n| n.id.clone())
+            .unwrap();
+        // Lifted and carried high over plate B.
+        for y in [30, 10] {
+            t.update(
+                &side(vec![cube(80, y + 2), cube(135, 70)], y, true),
+                &AllRelevant,
+            )
+            .unwrap();
+        }
+        assert_eq!(t.graph().robot().holding.as_ref(), Some(&moved));
+        // Released from there: it lands on plate B, far below its held grounding, while the
+        // gripper stays up.
+        let report = t
+            .update(
+                &side(vec![cube(82, 63), cube(135, 70)], 10, false),
+                &AllRelevant,
+            )
+            .unwrap();
+        assert!(report.matched.contains(&moved), "{report:?}");
+        let landed = t.graph().node(moved.as_str()).unwrap().views[&ViewId::new("side")].centroid();
+        assert!(
+            (landed.x - 87.0).abs() < 2.0 && (landed.y - 68.0).abs() < 2.0,
+            "the moved cube is grounded at {landed:?}, not where it landed"
+        );
+        assert!(report.added.is_empty(), "no new cube: {report:?}");
     }
 }

@@ -158,3 +158,45 @@ proptest! {
         prop_assert_eq!(a.graph().to_json().unwrap(), b.graph().to_json().unwrap());
     }
 }
+
+/// A cube; all cubes look alike (one embedding).
+fn twin_cube(x: u32, y: u32) -> Detection {
+    let mut d = Detection::new("cube", boxed(x, y, 10, 10));
+    d.embedding = Some(vec![1.0, 0.0, 0.0]);
+    d
+}
+
+#[test]
+fn a_resting_cube_unseen_for_a_step_keeps_its_id_against_a_look_alike_nearby() {
+    // A still side view without a pose (the plate stays where it is): cubes A and B,
+    // identical.
+    let plate = || Detection::new("plate", boxed(70, 90, 40, 8));
+    let mut t = GraphTracker::init(
+        "move the cube",
+        vec![ViewId::new("side")],
+        &obs(vec![twin_cube(40, 50), twin_cube(120, 50), plate()]),
+        &AllRelevant,
+        TrackerConfig::default(),
+    )
+    .unwrap();
+    let a = t
+        .graph()
+        .nodes()
+        .iter()
+        .find(|n| n.views[&ViewId::new("side")].centroid().x < 60.0)
+        .map(|n| n.id.clone())
+        .unwrap();
+    // A is hidden (the arm passes in front of it); a look-alike shows just beside it.
+    t.update(
+        &obs(vec![twin_cube(53, 50), twin_cube(120, 50), plate()]),
+        &AllRelevant,
+    )
+    .unwrap();
+    let g = t.graph().node(a.as_str()).unwrap();
+    assert!(!g.visible, "A was not seen");
+    let c = g.views[&ViewId::new("side")].centroid();
+    assert!(
+        (c.x - 45.0).abs() < 1.0,
+        "A stays where it was, not at the look-alike: {c:?}"
+    );
+}
