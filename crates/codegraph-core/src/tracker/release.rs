@@ -310,4 +310,53 @@ mod tests {
         );
         assert!(report.added.is_empty(), "no new cube: {report:?}");
     }
+
+    #[test]
+    fn a_cube_landing_beside_its_look_alike_on_a_plate_takes_the_landing_not_its_place() {
+        // Plate B with cube Y on its right half; an identical cube held above its left half.
+        let g0 = side(vec![cube(80, 32), cube(95, 61)], 30, true);
+        let mut t = GraphTracker::init(
+            "move the cube",
+            vec![ViewId::new("side")],
+            &g0,
+            &AllRelevant,
+            TrackerConfig::default(),
+        )
+        .unwrap();
+        let at = |t: &GraphTracker, x: f32| {
+            t.graph()
+                .nodes()
+                .iter()
+                .find(|n| {
+                    n.class == "cube"
+                        && (n.views[&ViewId::new("side")].centroid().x - x).abs() < 3.0
+                })
+                .map(|n| n.id.clone())
+                .unwrap()
+        };
+        let (moved, y) = (at(&t, 85.0), at(&t, 100.0));
+        t.update(
+            &side(vec![cube(80, 30), cube(95, 61)], 28, true),
+            &AllRelevant,
+        )
+        .unwrap();
+        assert_eq!(t.graph().robot().holding.as_ref(), Some(&moved));
+        // Released onto the plate's left half while the arm hides its right half: there Y no
+        // longer looks as if it rested on the plate, the landed cube does.
+        let mut landing = side(vec![cube(72, 61), cube(95, 61)], 28, false);
+        let plate_b = &mut landing.views[0].detections[1];
+        plate_b.mask = crate::tracker::tests::boxed(70, 70, 20, 8);
+        t.update(&landing, &AllRelevant).unwrap();
+        assert!(
+            t.is_seen_in(&y, &ViewId::new("side")),
+            "Y is seen where it stands"
+        );
+        let c = t.graph().node(y.as_str()).unwrap().views[&ViewId::new("side")].centroid();
+        assert!((c.x - 100.0).abs() < 1.0, "Y stays at its place: {c:?}");
+        let c = t.graph().node(moved.as_str()).unwrap().views[&ViewId::new("side")].centroid();
+        assert!(
+            (c.x - 77.0).abs() < 1.0,
+            "the moved cube is where it landed: {c:?}"
+        );
+    }
 }
