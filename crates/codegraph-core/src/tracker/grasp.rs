@@ -288,6 +288,13 @@ mod tests {
         }
     }
 
+    fn both(side: ViewDetections, wrist: ViewDetections, gripper_closed: bool) -> Observation {
+        Observation {
+            views: vec![side, wrist],
+            gripper_closed,
+        }
+    }
+
     fn tracker(before: &Observation) -> GraphTracker {
         let views = vec![ViewId::new("side"), ViewId::new("wrist")];
         GraphTracker::init(
@@ -323,25 +330,21 @@ mod tests {
     fn a_lifted_cup_is_the_one_under_it_not_the_one_behind() {
         // Side view: cup A in front (lower in the image), identical cup B right behind it,
         // partly hidden. Wrist view (right above A): A in the middle, B beyond.
-        let before = Observation {
-            views: vec![
-                side(vec![cup(60, 62, 72, 78), cup(62, 50, 74, 62)], 0),
-                wrist(vec![cup(60, 50, 84, 74), cup(64, 8, 84, 28)]),
-            ],
-            gripper_closed: false,
-        };
+        let before = both(
+            side(vec![cup(60, 62, 72, 78), cup(62, 50, 74, 62)], 0),
+            wrist(vec![cup(60, 50, 84, 74), cup(64, 8, 84, 28)]),
+            false,
+        );
         let mut t = tracker(&before);
         let (a, b) = (at(&t, "side", 66.0, 70.0), at(&t, "side", 68.0, 56.0));
         // Lifted straight up: in the side view A rises towards B's old place while B, no
         // longer hidden, shows whole (nearer A's old place than the lifted A is); in the wrist
         // view A fills the space between the fingers.
-        let after = Observation {
-            views: vec![
-                side(vec![cup(60, 38, 72, 54), cup(62, 50, 74, 70)], 36),
-                wrist(vec![cup(46, 60, 98, 118), cup(64, 4, 84, 22)]),
-            ],
-            gripper_closed: true,
-        };
+        let after = both(
+            side(vec![cup(60, 38, 72, 54), cup(62, 50, 74, 70)], 36),
+            wrist(vec![cup(46, 60, 98, 118), cup(64, 4, 84, 22)]),
+            true,
+        );
         t.update(&after, &AllRelevant).unwrap();
         assert_eq!(
             t.graph().robot().holding.as_ref(),
@@ -364,13 +367,11 @@ mod tests {
     fn the_wrist_view_holds_the_cup_the_side_view_saw_lifted() {
         // Side view: A, and B well to its right. Wrist view (right above A): A up in the image,
         // B by the fingers.
-        let before = Observation {
-            views: vec![
-                side(vec![cup(60, 62, 72, 78), cup(90, 62, 102, 78)], 0),
-                wrist(vec![cup(110, 20, 130, 40), cup(40, 90, 56, 106)]),
-            ],
-            gripper_closed: false,
-        };
+        let before = both(
+            side(vec![cup(60, 62, 72, 78), cup(90, 62, 102, 78)], 0),
+            wrist(vec![cup(110, 20, 130, 40), cup(40, 90, 56, 106)]),
+            false,
+        );
         let mut t = tracker(&before);
         let (a, b) = (at(&t, "side", 66.0, 70.0), at(&t, "side", 96.0, 70.0));
         assert_eq!(
@@ -380,13 +381,11 @@ mod tests {
         );
         // A lifted: it shows between the fingers in the wrist view, where B's last sighting
         // was nearest; B is out of the wrist's sight.
-        let after = Observation {
-            views: vec![
-                side(vec![cup(60, 42, 72, 58), cup(90, 62, 102, 78)], 40),
-                wrist(vec![cup(46, 60, 98, 118)]),
-            ],
-            gripper_closed: true,
-        };
+        let after = both(
+            side(vec![cup(60, 42, 72, 58), cup(90, 62, 102, 78)], 40),
+            wrist(vec![cup(46, 60, 98, 118)]),
+            true,
+        );
         t.update(&after, &AllRelevant).unwrap();
         assert_eq!(
             t.graph().robot().holding.as_ref(),

@@ -194,6 +194,29 @@ mod tests {
         }
     }
 
+    fn tracker(g0: &Observation) -> GraphTracker {
+        GraphTracker::init(
+            "move the cube",
+            vec![ViewId::new("side")],
+            g0,
+            &AllRelevant,
+            TrackerConfig::default(),
+        )
+        .unwrap()
+    }
+
+    /// The cube whose side-view centroid is nearest column `x`.
+    fn id_at(t: &GraphTracker, x: f32) -> crate::ids::ObjectId {
+        let d = |n: &crate::graph::Node| (n.views[&ViewId::new("side")].centroid().x - x).abs();
+        t.graph()
+            .nodes()
+            .iter()
+            .filter(|n| n.class == "cube")
+            .min_by(|a, b| d(a).total_cmp(&d(b)))
+            .map(|n| n.id.clone())
+            .unwrap()
+    }
+
     /// A cube; all cubes look alike (one embedding).
     fn cube(x: u32, y: u32) -> Detection {
         let mut d = Detection::new("cube", boxed(x, y, 10, 10));
@@ -205,28 +228,7 @@ mod tests {
     fn a_released_cube_keeps_its_identity_against_an_identical_one() {
         // A cube on plate A, an identical cube on the table at the right.
         let g0 = side(vec![cube(35, 61), cube(135, 70)], 0, false);
-        let mut t = GraphTracker::init(
-            "move the cube",
-            vec![ViewId::new("side")],
-            &g0,
-            &AllRelevant,
-            TrackerConfig::default(),
-        )
-        .unwrap();
-        let id_at = |t: &GraphTracker, x: f32| {
-            t.graph()
-                .nodes()
-                .iter()
-                .filter(|n| n.class == "cube")
-                .min_by(|a, b| {
-                    let d = |n: &crate::graph::Node| {
-                        (n.views[&ViewId::new("side")].centroid().x - x).abs()
-                    };
-                    d(a).total_cmp(&d(b))
-                })
-                .map(|n| n.id.clone())
-                .unwrap()
-        };
+        let mut t = tracker(&g0);
         let (moved, other) = (id_at(&t, 40.0), id_at(&t, 140.0));
         // Lifted and carried over plate B (the other cube hidden by the arm meanwhile).
         for y in [40, 28] {
@@ -270,21 +272,8 @@ mod tests {
     fn a_released_cube_lands_under_where_it_was_let_go() {
         // A cube on plate A, an identical cube on the table at the right, in sight throughout.
         let g0 = side(vec![cube(35, 61), cube(135, 70)], 0, false);
-        let mut t = GraphTracker::init(
-            "move the cube",
-            vec![ViewId::new("side")],
-            &g0,
-            &AllRelevant,
-            TrackerConfig::default(),
-        )
-        .unwrap();
-        let moved = t
-            .graph()
-            .nodes()
-            .iter()
-            .find(|n| n.class == "cube" && n.views[&ViewId::new("side")].centroid().x < 60.0)
-            .map(|n| n.id.clone())
-            .unwrap();
+        let mut t = tracker(&g0);
+        let moved = id_at(&t, 40.0);
         // Lifted and carried high over plate B.
         for y in [30, 10] {
             t.update(
@@ -315,26 +304,8 @@ mod tests {
     fn a_cube_landing_beside_its_look_alike_on_a_plate_takes_the_landing_not_its_place() {
         // Plate B with cube Y on its right half; an identical cube held above its left half.
         let g0 = side(vec![cube(80, 32), cube(95, 61)], 30, true);
-        let mut t = GraphTracker::init(
-            "move the cube",
-            vec![ViewId::new("side")],
-            &g0,
-            &AllRelevant,
-            TrackerConfig::default(),
-        )
-        .unwrap();
-        let at = |t: &GraphTracker, x: f32| {
-            t.graph()
-                .nodes()
-                .iter()
-                .find(|n| {
-                    n.class == "cube"
-                        && (n.views[&ViewId::new("side")].centroid().x - x).abs() < 3.0
-                })
-                .map(|n| n.id.clone())
-                .unwrap()
-        };
-        let (moved, y) = (at(&t, 85.0), at(&t, 100.0));
+        let mut t = tracker(&g0);
+        let (moved, y) = (id_at(&t, 85.0), id_at(&t, 100.0));
         t.update(
             &side(vec![cube(80, 30), cube(95, 61)], 28, true),
             &AllRelevant,
