@@ -188,6 +188,7 @@ fn a_match_the_other_calibrated_view_contradicts_is_refused() {
             Predicted {
                 mask: Cow::Borrowed(grounding.mask()),
                 summary: grounding.mask().summary().unwrap(),
+                stale: false,
             },
         );
     }
@@ -196,6 +197,7 @@ fn a_match_the_other_calibrated_view_contradicts_is_refused() {
         Predicted {
             mask: Cow::Borrowed(wrong),
             summary: wrong.summary().unwrap(),
+            stale: false,
         },
     );
     let (matches, _) = match_views(

@@ -25,6 +25,11 @@ pub(super) type Costs = Vec<Vec<Vec<Option<f64>>>>;
 pub(super) struct Predicted<'a> {
     pub(super) mask: std::borrow::Cow<'a, Mask>,
     pub(super) summary: MaskSummary,
+    /// The last grounding in an uncalibrated camera on the gripper whose motion since is
+    /// unknown: where the object was seen, not where it will be. A node with a look-alike is
+    /// not matched by it (the look-alike may show there now); cross-view completion can still
+    /// place it.
+    pub(super) stale: bool,
 }
 
 /// Per view, per detection: area, box and centroid, computed once per update.
@@ -159,6 +164,13 @@ pub(super) fn predict<'a>(
         .filter(|v| v.geometry.camera.is_none())
         .filter_map(|v| Some((&v.view, image_motion(tracker, v, &carried)?)))
         .collect();
+    // Uncalibrated cameras on the gripper whose motion the image does not tell this step.
+    let riding: BTreeSet<&ViewId> = observed
+        .iter()
+        .filter(|v| v.geometry.wrist && v.geometry.camera.is_none())
+        .map(|v| &v.view)
+        .filter(|v| !image_motion.contains_key(v))
+        .collect();
     let mut out = BTreeMap::new();
     for node in tracker.graph.nodes() {
         for (view, grounding) in &node.views {
@@ -179,9 +191,11 @@ pub(super) fn predict<'a>(
                     mask.summary().map(|summary| Predicted {
                         mask: std::borrow::Cow::Owned(mask),
                         summary,
+                        stale: false,
                     })
                 }
                 None => Some(Predicted {
+                    stale: riding.contains(view),
                     mask: std::borrow::Cow::Borrowed(grounding.mask()),
                     summary: MaskSummary {
                         area: grounding.area(),
@@ -360,7 +374,7 @@ pub(super) fn match_views(
                                 });
                                 let motion =
                                     f64::from(p.summary.centroid.distance(&s.centroid)) / diag;
-                                if motion > gate {
+                                if motion > gate || (p.stale && !unique[n]) {
                                     return None;
                                 }
                                 let overlap = iou(&p.mask, &p.summary, &det.mask, s);

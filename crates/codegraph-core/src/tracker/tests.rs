@@ -200,3 +200,39 @@ fn a_resting_cube_unseen_for_a_step_keeps_its_id_against_a_look_alike_nearby() {
         "A stays where it was, not at the look-alike: {c:?}"
     );
 }
+
+/// A wrist view without a pose (a camera on the gripper).
+fn wrist_only(detections: Vec<Detection>) -> Observation {
+    let mut o = obs(detections);
+    o.views[0].view = ViewId::new("wrist");
+    o.views[0].geometry.wrist = true;
+    o
+}
+
+#[test]
+fn where_a_wrist_camera_went_unknown_a_look_alike_at_a_cubes_old_place_is_not_that_cube() {
+    // The wrist camera sees cubes A and B, identical, and nothing else.
+    let mut t = GraphTracker::init(
+        "move the cube",
+        vec![ViewId::new("wrist")],
+        &wrist_only(vec![twin_cube(40, 50), twin_cube(120, 50)]),
+        &AllRelevant,
+        TrackerConfig::default(),
+    )
+    .unwrap();
+    let a = t
+        .graph()
+        .nodes()
+        .iter()
+        .find(|n| n.views[&ViewId::new("wrist")].centroid().x < 60.0)
+        .map(|n| n.id.clone())
+        .unwrap();
+    // The arm moved: one cube in sight, where A was. Nothing in the image tells how far the
+    // camera went, so it may as well be B.
+    t.update(&wrist_only(vec![twin_cube(41, 50)]), &AllRelevant)
+        .unwrap();
+    assert!(
+        !t.is_seen_in(&a, &ViewId::new("wrist")),
+        "a look-alike's old place is no evidence of which one this is"
+    );
+}
