@@ -206,7 +206,7 @@ fn a_match_the_other_calibrated_view_contradicts_is_refused() {
         &summaries,
         &loci,
         &prediction,
-        &super::matching::AtRest::new(&tracker, &observed, false),
+        &super::context::StepContext::new(&tracker, &observed, false),
     );
     assert!(matches.contains_key(&(a.clone(), 0)) && matches.contains_key(&(b, 0)));
     assert_eq!(

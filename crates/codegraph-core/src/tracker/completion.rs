@@ -12,7 +12,9 @@
 //! 4. otherwise, distance signatures to the shared anchors (the paper's geometric step), or,
 //!    with too few anchors, the only node and detection of a kind that look alike.
 
-use super::matching::{attributes_agree, AtRest, Matches, Summaries};
+use super::context::attributes_agree;
+use super::context::StepContext;
+use super::matching::{Matches, Summaries};
 use super::support::{resting_on, supported_by};
 use super::GraphTracker;
 use crate::association::homography::{self, Homography, MIN_HOMOGRAPHY_ANCHORS};
@@ -30,7 +32,7 @@ pub(super) fn complete_across_views(
     summaries: &Summaries,
     loci: &Loci,
     matches: &mut Matches,
-    at_rest: &AtRest,
+    step: &StepContext,
 ) {
     let config = &tracker.config.association;
     let centroid = |v: usize, d: usize| summaries[v][d].centroid;
@@ -51,7 +53,7 @@ pub(super) fn complete_across_views(
             .iter()
             .filter(|n| !matches.contains_key(&(n.id.clone(), v)))
             .filter(|n| {
-                !(n.views.contains_key(&observed[v].view) && at_rest.stays_put(&n.id, &observed[v]))
+                !(n.views.contains_key(&observed[v].view) && step.stays_put(&n.id, &observed[v]))
             })
             .filter_map(|n| {
                 let mut seen = (0..observed.len())

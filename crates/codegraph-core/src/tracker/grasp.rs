@@ -14,7 +14,9 @@
 //! nodes' detections, for the node whose trades cost least in the matching's own costs (a
 //! trade a gate forbids is never made).
 
-use super::matching::{attributes_agree, twins, Costs, Matches};
+use super::context::{attributes_agree, fixed_without_pose};
+use super::matching::{Costs, Matches};
+use super::refresh::{spans_below, UNDER_MARGIN};
 use super::GraphTracker;
 use crate::association::ViewDetections;
 use crate::error::Result;
@@ -28,11 +30,11 @@ use std::collections::BTreeSet;
 pub(super) fn agree_on_held(
     tracker: &GraphTracker,
     observed: &[ViewDetections],
+    twins: &BTreeSet<ObjectId>,
     costs: &Costs,
     matches: &mut Matches,
 ) -> Result<()> {
     let nodes = tracker.graph.nodes();
-    let twins = twins(&tracker.graph);
     // Per view: the node whose matched detection the gripper holds, among identical objects.
     let mut held: Vec<(usize, ObjectId)> = Vec::new();
     for (v, view) in observed.iter().enumerate() {
@@ -41,24 +43,8 @@ pub(super) fn agree_on_held(
             .filter(|n| twins.contains(&n.id))
             .filter_map(|n| Some((&n.id, *matches.get(&(n.id.clone(), v))?)))
             .collect();
-        if matched.is_empty() {
-            continue;
-        }
-        let scene = ViewScene {
-            view: &view.view,
-            objects: matched
-                .iter()
-                .map(|&(id, d)| SceneObject {
-                    id,
-                    class: &view.detections[d].label,
-                    mask: &view.detections[d].mask,
-                })
-                .collect(),
-            gripper: view.gripper.as_ref(),
-            geometry: Some(&view.geometry),
-            seen: None,
-        };
-        if let Some(i) = held_in_view(&scene, &tracker.config.relations)? {
+        let dets: Vec<usize> = matched.iter().map(|&(_, d)| d).collect();
+        if let Some(i) = held_among(tracker, view, &dets)? {
             held.push((v, matched[i].0.clone()));
         }
     }
@@ -136,8 +122,8 @@ pub(super) struct Lifted {
 pub(super) fn lifted(
     tracker: &GraphTracker,
     observed: &[ViewDetections],
+    twins: &BTreeSet<ObjectId>,
 ) -> Result<Option<Lifted>> {
-    let twins = twins(&tracker.graph);
     let identical: Vec<&Node> = tracker
         .graph
         .nodes()
@@ -147,13 +133,6 @@ pub(super) fn lifted(
     if identical.is_empty() {
         return Ok(None);
     }
-    // Scene ids for detections (held_in_view names objects).
-    let most = observed
-        .iter()
-        .map(|v| v.detections.len())
-        .max()
-        .unwrap_or(0);
-    let names: Vec<ObjectId> = (0..most).map(|d| ObjectId::new(format!("d{d}"))).collect();
     let mut held: Vec<(usize, usize)> = Vec::new();
     let mut named: Option<ObjectId> = None;
     for (v, view) in observed.iter().enumerate() {
@@ -164,43 +143,25 @@ pub(super) fn lifted(
                     .any(|n| n.class == view.detections[d].label)
             })
             .collect();
-        if kind.is_empty() {
-            continue;
-        }
-        let scene = ViewScene {
-            view: &view.view,
-            objects: kind
-                .iter()
-                .map(|&d| SceneObject {
-                    id: &names[d],
-                    class: &view.detections[d].label,
-                    mask: &view.detections[d].mask,
-                })
-                .collect(),
-            gripper: view.gripper.as_ref(),
-            geometry: Some(&view.geometry),
-            seen: None,
-        };
-        let Some(i) = held_in_view(&scene, &tracker.config.relations)? else {
+        let Some(i) = held_among(tracker, view, &kind)? else {
             continue;
         };
         let d = kind[i];
         held.push((v, d));
-        if view.geometry.wrist || view.geometry.camera.is_some() {
+        if !fixed_without_pose(view) {
             continue;
         }
         let det = &view.detections[d];
         let Some(c) = det.mask.centroid() else {
             continue;
         };
-        let margin = 0.05 * view.diagonal_px() as f32;
+        let margin = UNDER_MARGIN * view.diagonal_px() as f32;
         let below = identical
             .iter()
             .filter(|n| n.class == det.label && attributes_agree(&n.attributes, &det.attributes))
             .filter_map(|n| {
                 let g = n.views.get(&view.view)?;
-                let b = g.bbox();
-                (super::refresh::spans_below(c, b, margin) && g.centroid().y > c.y)
+                (spans_below(c, g.bbox(), margin) && g.centroid().y > c.y)
                     .then_some(((g.centroid().x - c.x).abs(), &n.id))
             })
             .min_by(|a, b| a.0.total_cmp(&b.0))
@@ -212,6 +173,38 @@ pub(super) fn lifted(
         }
     }
     Ok(named.map(|node| Lifted { node, held }))
+}
+
+/// Which of `view`'s detections `dets` the closed gripper holds, by the relation rules'
+/// `holding` vote in this view alone: an index into `dets`.
+fn held_among(
+    tracker: &GraphTracker,
+    view: &ViewDetections,
+    dets: &[usize],
+) -> Result<Option<usize>> {
+    if dets.is_empty() {
+        return Ok(None);
+    }
+    // The rules name their objects; detections have no ids yet.
+    let names: Vec<ObjectId> = (0..dets.len())
+        .map(|i| ObjectId::new(format!("d{i}")))
+        .collect();
+    let scene = ViewScene {
+        view: &view.view,
+        objects: dets
+            .iter()
+            .zip(&names)
+            .map(|(&d, id)| SceneObject {
+                id,
+                class: &view.detections[d].label,
+                mask: &view.detections[d].mask,
+            })
+            .collect(),
+        gripper: view.gripper.as_ref(),
+        geometry: Some(&view.geometry),
+        seen: None,
+    };
+    held_in_view(&scene, &tracker.config.relations)
 }
 
 /// Gives `node` the held detection `d` of view `v`; the node that had it takes `node`'s

@@ -2,14 +2,14 @@
 //! per-view optimal assignment (IoU, motion, appearance; label, attribute, motion and
 //! cross-view metric gates), in two rounds: one-of-a-kind nodes first, then identical objects
 //! gated by what they rest on ([`support_gate`]). Cross-view completion is
-//! [`super::completion`].
+//! [`super::completion`]. What the update knows before matching is [`super::context`].
 
 use super::completion::{metric_gap, Loci};
+use super::context::{diagonal, may_be, StepContext};
 use super::support::{resting_on, supported_by};
-use super::{ego, GraphTracker};
-use crate::association::{assign::assign, cosine_distance, ViewDetections};
+use super::GraphTracker;
+use crate::association::{assign::assign, ViewDetections};
 use crate::geometry::CameraModel;
-use crate::graph::{Relation, SemanticGraph};
 use crate::ids::{ObjectId, ViewId};
 use crate::mask::{Mask, MaskSummary, PixelPoint};
 use std::collections::{BTreeMap, BTreeSet};
@@ -35,101 +35,6 @@ pub(super) struct Predicted<'a> {
 /// Per view, per detection: area, box and centroid, computed once per update.
 pub(super) type Summaries = [Vec<MaskSummary>];
 
-/// The held object and everything resting in or on it, transitively.
-pub(super) fn carried(graph: &SemanticGraph) -> BTreeSet<ObjectId> {
-    let mut carried: BTreeSet<ObjectId> = graph.robot().holding.iter().cloned().collect();
-    loop {
-        let before = carried.len();
-        for e in graph.edges() {
-            if e.rel != Relation::Near && carried.contains(&e.dst) {
-                carried.insert(e.src.clone());
-            }
-        }
-        if carried.len() == before {
-            return carried;
-        }
-    }
-}
-
-/// Nodes that have a look-alike in the graph (same class and attributes): their ids are what
-/// matching can trade.
-pub(super) fn twins(graph: &SemanticGraph) -> BTreeSet<ObjectId> {
-    let nodes = graph.nodes();
-    nodes
-        .iter()
-        .filter(|n| {
-            nodes
-                .iter()
-                .any(|m| m.id != n.id && m.class == n.class && m.attributes == n.attributes)
-        })
-        .map(|n| n.id.clone())
-        .collect()
-}
-
-/// Which objects stay put this step. A still camera (not on the gripper, no pose, its
-/// unambiguous objects where they were: [`looks_still`]) sees an object at rest (not carried)
-/// where it was: when its own detection is missing (the arm hides it, the detector dropped it)
-/// a look-alike nearby must not take its id, nor may it take a look-alike's that landed or
-/// stood elsewhere. Such a node matches only a detection overlapping its prediction, and
-/// cross-view completion does not place it; except at the step the gripper closed, when it may
-/// just have been lifted ([`super::grasp::lifted`] decides). Calibrated views have their
-/// metric gates instead.
-pub(super) struct AtRest {
-    twins: BTreeSet<ObjectId>,
-    carried: BTreeSet<ObjectId>,
-    still: BTreeSet<ViewId>,
-    grasped: bool,
-}
-
-impl AtRest {
-    /// `grasped`: the gripper closed since the last step.
-    pub(super) fn new(tracker: &GraphTracker, observed: &[ViewDetections], grasped: bool) -> Self {
-        let carried = carried(&tracker.graph);
-        let still = if grasped {
-            BTreeSet::new()
-        } else {
-            observed
-                .iter()
-                .filter(|v| looks_still(tracker, v, &carried))
-                .map(|v| v.view.clone())
-                .collect()
-        };
-        Self {
-            twins: twins(&tracker.graph),
-            carried,
-            still,
-            grasped,
-        }
-    }
-
-    /// Whether `node`, grounded in `view` before, may only be found where it was there.
-    pub(super) fn stays_put(&self, node: &ObjectId, view: &ViewDetections) -> bool {
-        !self.grasped
-            && self.still.contains(&view.view)
-            && self.twins.contains(node)
-            && !self.carried.contains(node)
-    }
-}
-
-/// The image diagonal of the first mask found (1 when there is none).
-pub(super) fn diagonal(views: &[ViewDetections]) -> f32 {
-    views
-        .iter()
-        .flat_map(|v| {
-            v.detections
-                .iter()
-                .map(|d| d.mask.size())
-                .chain(v.gripper.iter().map(Mask::size))
-        })
-        .next()
-        .map_or(1.0, |(w, h)| (w as f32).hypot(h as f32).max(1.0))
-}
-
-/// Attributes present on both sides must agree (`color = black` never matches `blue`).
-pub(super) fn attributes_agree(a: &BTreeMap<String, String>, b: &BTreeMap<String, String>) -> bool {
-    a.iter().all(|(k, v)| b.get(k).is_none_or(|w| w == v))
-}
-
 /// Expected masks per `(node, view)`.
 pub(super) type Predictions<'a> = BTreeMap<(ObjectId, ViewId), Predicted<'a>>;
 
@@ -138,8 +43,9 @@ pub(super) type Predictions<'a> = BTreeMap<(ObjectId, ViewId), Predicted<'a>>;
 pub(super) fn predict<'a>(
     tracker: &'a GraphTracker,
     observed: &[ViewDetections],
+    step: &StepContext,
 ) -> Predictions<'a> {
-    let carried = carried(&tracker.graph);
+    let carried = &step.carried;
     // The gripper's displacement per view since the last step.
     let shifts: BTreeMap<&ViewId, (f32, f32)> = observed
         .iter()
@@ -158,18 +64,12 @@ pub(super) fn predict<'a>(
             (before != now).then_some((&v.view, (before, now)))
         })
         .collect();
-    // Uncalibrated views (a wrist camera without a pose): their motion from the image.
-    let image_motion: BTreeMap<&ViewId, ego::ImageMotion> = observed
-        .iter()
-        .filter(|v| v.geometry.camera.is_none())
-        .filter_map(|v| Some((&v.view, image_motion(tracker, v, &carried)?)))
-        .collect();
     // Uncalibrated cameras on the gripper whose motion the image does not tell this step.
     let riding: BTreeSet<&ViewId> = observed
         .iter()
         .filter(|v| v.geometry.wrist && v.geometry.camera.is_none())
         .map(|v| &v.view)
-        .filter(|v| !image_motion.contains_key(v))
+        .filter(|v| !step.image_motion.contains_key(*v))
         .collect();
     let mut out = BTreeMap::new();
     for node in tracker.graph.nodes() {
@@ -178,7 +78,8 @@ pub(super) fn predict<'a>(
                 Some(s) => Some(*s),
                 None => match moved.get(view) {
                     Some((before, now)) => ego_shift(before, now, grounding.centroid()),
-                    None => image_motion
+                    None => step
+                        .image_motion
                         .get(view)
                         .and_then(|m| m.shift(grounding.centroid())),
                 },
@@ -212,77 +113,6 @@ pub(super) fn predict<'a>(
     out
 }
 
-/// Anchors of an uncalibrated view's motion disagree beyond this fraction of its diagonal:
-/// no estimate.
-const IMAGE_MOTION_TOLERANCE: f64 = 0.04;
-
-/// The nodes that are unambiguous in `view`: not carried, grounded there, the only node of
-/// their class and attributes, and matching exactly one detection by class, attributes and
-/// appearance; as (last centroid, centroid now) pairs.
-fn anchors(
-    tracker: &GraphTracker,
-    view: &ViewDetections,
-    carried: &BTreeSet<ObjectId>,
-) -> (Vec<PixelPoint>, Vec<PixelPoint>) {
-    let nodes = tracker.graph.nodes();
-    let tau = f64::from(tracker.config.association.tau_vis);
-    let (mut before, mut now) = (Vec::new(), Vec::new());
-    for node in nodes {
-        let Some(grounding) = node.views.get(&view.view) else {
-            continue;
-        };
-        let alike =
-            |n: &crate::graph::Node| n.class == node.class && n.attributes == node.attributes;
-        if carried.contains(&node.id) || nodes.iter().filter(|n| alike(n)).count() != 1 {
-            continue;
-        }
-        let embedding = tracker.embeddings.get(&node.id).map(Vec::as_slice);
-        let mut candidates = view.detections.iter().filter(|d| {
-            d.label == node.class
-                && attributes_agree(&node.attributes, &d.attributes)
-                && cosine_distance(embedding, d.embedding.as_deref()).is_none_or(|x| x <= 2.0 * tau)
-        });
-        if let (Some(d), None) = (candidates.next(), candidates.next()) {
-            if let Some(c) = d.mask.centroid() {
-                before.push(grounding.centroid());
-                now.push(c);
-            }
-        }
-    }
-    (before, now)
-}
-
-/// The motion of view `view` since the last step, from its [`anchors`] (see [`ego`]).
-fn image_motion(
-    tracker: &GraphTracker,
-    view: &ViewDetections,
-    carried: &BTreeSet<ObjectId>,
-) -> Option<ego::ImageMotion> {
-    let (before, now) = anchors(tracker, view, carried);
-    let diag = f64::from(diagonal(std::slice::from_ref(view)));
-    ego::estimate(&before, &now, IMAGE_MOTION_TOLERANCE * diag)
-}
-
-/// Whether a view without a pose shows a still camera this step: it is not on the gripper,
-/// has at least one anchor, and every anchor is where it was (within the image-motion
-/// tolerance). One moved anchor (a plate pushed, or the camera moving) is enough to doubt it.
-fn looks_still(
-    tracker: &GraphTracker,
-    view: &ViewDetections,
-    carried: &BTreeSet<ObjectId>,
-) -> bool {
-    if view.geometry.wrist || view.geometry.camera.is_some() {
-        return false;
-    }
-    let (before, now) = anchors(tracker, view, carried);
-    let tolerance = IMAGE_MOTION_TOLERANCE as f32 * diagonal(std::slice::from_ref(view));
-    !before.is_empty()
-        && before
-            .iter()
-            .zip(&now)
-            .all(|(b, n)| b.distance(n) <= tolerance)
-}
-
 /// Height of the plane a moving camera's predictions are made on: a tabletop object's middle.
 const EGO_PLANE_Z_M: f64 = 0.02;
 
@@ -311,21 +141,14 @@ pub(super) fn match_views(
     summaries: &Summaries,
     loci: &Loci,
     prediction: &Predictions<'_>,
-    at_rest: &AtRest,
+    step: &StepContext,
 ) -> (Matches, Costs) {
     let config = &tracker.config;
     let tau = f64::from(config.association.tau_vis);
     let tau_metric = f64::from(config.association.tau_metric_m);
     let diag = f64::from(diagonal(observed));
     let nodes = tracker.graph.nodes();
-    let one_of_a_kind = |node: &crate::graph::Node| {
-        nodes
-            .iter()
-            .filter(|n| n.class == node.class && n.attributes == node.attributes)
-            .count()
-            == 1
-    };
-    let unique: Vec<bool> = nodes.iter().map(one_of_a_kind).collect();
+    let unique: Vec<bool> = nodes.iter().map(|n| !step.twins.contains(&n.id)).collect();
     let mut matches = Matches::new();
     let mut all_costs = Costs::with_capacity(observed.len());
     for (v, view) in observed.iter().enumerate() {
@@ -338,11 +161,7 @@ pub(super) fn match_views(
                     .zip(&summaries[v])
                     .enumerate()
                     .map(|(d, (det, s))| {
-                        if node.class != det.label
-                            || !attributes_agree(&node.attributes, &det.attributes)
-                        {
-                            return None;
-                        }
+                        let appearance = may_be(tracker, node, det)?.appearance;
                         // Calibrated views must agree: a node matched in an earlier view is
                         // where that view's detection is (identical objects cannot trade
                         // places in a moving camera that way).
@@ -351,13 +170,6 @@ pub(super) fn match_views(
                             metric_gap(loci, (u, du), (v, d))
                         });
                         if elsewhere.into_iter().any(|gap| gap > tau_metric) {
-                            return None;
-                        }
-                        let appearance = cosine_distance(
-                            tracker.embeddings.get(&node.id).map(Vec::as_slice),
-                            det.embedding.as_deref(),
-                        );
-                        if appearance.is_some_and(|x| x > 2.0 * tau) {
                             return None;
                         }
                         let mut terms: Vec<f64> =
@@ -378,7 +190,7 @@ pub(super) fn match_views(
                                     return None;
                                 }
                                 let overlap = iou(&p.mask, &p.summary, &det.mask, s);
-                                if overlap <= 0.0 && at_rest.stays_put(&node.id, view) {
+                                if overlap <= 0.0 && step.stays_put(&node.id, view) {
                                     return None;
                                 }
                                 terms.push(1.0 - overlap);

@@ -6,6 +6,7 @@
 mod completion;
 mod config;
 mod confirm;
+mod context;
 mod ego;
 mod grasp;
 mod matching;
@@ -166,23 +167,24 @@ impl GraphTracker {
             .then(|| self.graph.robot().holding.clone())
             .flatten();
         let kin = release::kin_before(self, released.as_ref());
-        let prediction = matching::predict(self, &observed);
-        let loci = crate::association::metric::loci(&observed, &summaries);
         // The gripper closed since the last step: something may just have been lifted.
         let grasped = observation.gripper_closed && !self.graph.robot().gripper_closed;
-        let at_rest = matching::AtRest::new(self, &observed, grasped);
+        let context = context::StepContext::new(self, &observed, grasped);
+        let prediction = matching::predict(self, &observed, &context);
+        let loci = crate::association::metric::loci(&observed, &summaries);
+        let diag = context::diagonal(&observed);
         let (mut matches, costs) =
-            matching::match_views(self, &observed, &summaries, &loci, &prediction, &at_rest);
+            matching::match_views(self, &observed, &summaries, &loci, &prediction, &context);
         completion::complete_across_views(
             self,
             &observed,
             &summaries,
             &loci,
             &mut matches,
-            &at_rest,
+            &context,
         );
         let lifted = if grasped {
-            grasp::lifted(self, &observed)?
+            grasp::lifted(self, &observed, &context.twins)?
         } else {
             None
         };
@@ -191,16 +193,10 @@ impl GraphTracker {
                 grasp::give(&mut matches, &node, v, d);
             }
         } else if observation.gripper_closed {
-            grasp::agree_on_held(self, &observed, &costs, &mut matches)?;
+            grasp::agree_on_held(self, &observed, &context.twins, &costs, &mut matches)?;
         }
         if let Some(x) = &released {
-            release::land(
-                self,
-                x,
-                &observed,
-                &mut matches,
-                matching::diagonal(&observed),
-            );
+            release::land(self, x, &observed, &mut matches, diag);
         }
 
         let mut report = UpdateReport {
@@ -252,7 +248,7 @@ impl GraphTracker {
         }
 
         if let Some(x) = &released {
-            if let Some(impostor) = release::reclaim(self, x, &kin, matching::diagonal(&observed)) {
+            if let Some(impostor) = release::reclaim(self, x, &kin, diag) {
                 // The report names who was seen: the released object, not its look-alike.
                 report.reappeared.retain(|id| id != &impostor);
                 for id in &mut report.matched {
@@ -429,7 +425,7 @@ impl GraphTracker {
         views: &[ViewDetections],
         clusters: &[Cluster],
     ) -> (Vec<Cluster>, usize) {
-        let diag = matching::diagonal(views);
+        let diag = context::diagonal(views);
         let mut next = Vec::new();
         let mut confirmed = Vec::new();
         let mut unconfirmed = 0;
@@ -494,7 +490,7 @@ impl GraphTracker {
             .filter(|n| {
                 !n.visible
                     && n.class == first.label
-                    && matching::attributes_agree(&n.attributes, &first.attributes)
+                    && context::attributes_agree(&n.attributes, &first.attributes)
             })
             .filter_map(|n| {
                 let distance = cosine_distance(

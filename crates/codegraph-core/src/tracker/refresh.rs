@@ -183,7 +183,7 @@ pub(super) fn refresh_relations(
         .filter(|e| e.no_views == 0)
         .map(|e| &e.edge)
         .collect();
-    let diag = super::matching::diagonal(observed);
+    let diag = super::context::diagonal(observed);
     for edge in graph.edges().iter().filter(|e| e.rel != Relation::Near) {
         if Some(&edge.src) == holding.as_ref()
             || has_support(&supports, &edge.src)
@@ -248,6 +248,10 @@ fn contradicted(tracker: &GraphTracker, edge: &Edge, diag: f32) -> bool {
     })
 }
 
+/// How far, as a fraction of the image diagonal, a box may miss the column under a point and
+/// still count as under it ([`spans_below`]).
+pub(super) const UNDER_MARGIN: f32 = 0.05;
+
 /// Whether box `b` lies under point `c` (a released object's last centroid): it spans `c`'s
 /// column and reaches below it, within `margin` pixels.
 pub(super) fn spans_below(c: PixelPoint, b: PixelBox, margin: f32) -> bool {
@@ -267,7 +271,7 @@ fn released_onto(
     for (view, g) in &node.views {
         let c = g.centroid();
         let (w, h) = g.mask().size();
-        let margin = 0.05 * (w as f32).hypot(h as f32);
+        let margin = UNDER_MARGIN * (w as f32).hypot(h as f32);
         for other in graph.nodes().iter().filter(|o| &o.id != id) {
             let Some(og) = other.views.get(view) else {
                 continue;

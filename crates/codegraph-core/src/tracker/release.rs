@@ -8,7 +8,9 @@
 //! matched it, in a static view without a pose it takes the free detection of its kind right
 //! under where it was let go ([`land`]).
 
-use super::refresh::spans_below;
+use super::context::{fixed_without_pose, may_be};
+use super::matching::Matches;
+use super::refresh::{spans_below, UNDER_MARGIN};
 use super::GraphTracker;
 use crate::graph::{Grounding, Node};
 use crate::ids::{ObjectId, ViewId};
@@ -43,7 +45,7 @@ pub(super) fn reclaim(
     }
     let released = tracker.graph.node(x.as_str())?.clone();
     let jump = tracker.config.max_motion * diag;
-    let margin = 0.05 * diag;
+    let margin = UNDER_MARGIN * diag;
     // This step's groundings of `before`'s node, per view it was matched in now.
     let matched_now = |before: &Node| -> Vec<(ViewId, Grounding)> {
         tracker
@@ -116,20 +118,15 @@ pub(super) fn land(
     tracker: &GraphTracker,
     x: &ObjectId,
     observed: &[crate::association::ViewDetections],
-    matches: &mut super::matching::Matches,
+    matches: &mut Matches,
     diag: f32,
 ) {
     let Some(node) = tracker.graph.node(x.as_str()) else {
         return;
     };
-    let margin = 0.05 * diag;
-    let tau = f64::from(tracker.config.association.tau_vis);
-    let embedding = tracker.embeddings.get(x).map(Vec::as_slice);
+    let margin = UNDER_MARGIN * diag;
     for (v, view) in observed.iter().enumerate() {
-        if view.geometry.wrist || view.geometry.camera.is_some() {
-            continue;
-        }
-        if matches.contains_key(&(x.clone(), v)) {
+        if !fixed_without_pose(view) || matches.contains_key(&(x.clone(), v)) {
             continue;
         }
         let Some(held) = node.views.get(&view.view) else {
@@ -145,13 +142,7 @@ pub(super) fn land(
             .detections
             .iter()
             .enumerate()
-            .filter(|(d, det)| {
-                !taken.contains(d)
-                    && det.label == node.class
-                    && super::matching::attributes_agree(&node.attributes, &det.attributes)
-                    && crate::association::cosine_distance(embedding, det.embedding.as_deref())
-                        .is_none_or(|a| a <= 2.0 * tau)
-            })
+            .filter(|(d, det)| !taken.contains(d) && may_be(tracker, node, det).is_some())
             .filter_map(|(d, det)| {
                 let s = det.mask.summary()?;
                 lies_under(c, s.bbox, margin).then_some((d, s.centroid.distance(&c)))

@@ -3,7 +3,7 @@
 //! rules on that pair alone). Per-view matching ([`super::matching`]) and cross-view
 //! completion ([`super::completion`]) both ask it.
 
-use super::matching::attributes_agree;
+use super::context::attributes_agree;
 use super::GraphTracker;
 use crate::association::ViewDetections;
 use crate::graph::{Node, Relation};

@@ -166,26 +166,33 @@ fn twin_cube(x: u32, y: u32) -> Detection {
     d
 }
 
+/// A tracker over the single view of `first`, and its node seen left of x = 60 there.
+fn with_left_cube(first: &Observation) -> (GraphTracker, ObjectId) {
+    let view = first.views[0].view.clone();
+    let t = GraphTracker::init(
+        "move the cube",
+        vec![view.clone()],
+        first,
+        &AllRelevant,
+        TrackerConfig::default(),
+    )
+    .unwrap();
+    let left = t
+        .graph()
+        .nodes()
+        .iter()
+        .find(|n| n.views[&view].centroid().x < 60.0)
+        .map(|n| n.id.clone())
+        .unwrap();
+    (t, left)
+}
+
 #[test]
 fn a_resting_cube_unseen_for_a_step_keeps_its_id_against_a_look_alike_nearby() {
     // A still side view without a pose (the plate stays where it is): cubes A and B,
     // identical.
     let plate = || Detection::new("plate", boxed(70, 90, 40, 8));
-    let mut t = GraphTracker::init(
-        "move the cube",
-        vec![ViewId::new("side")],
-        &obs(vec![twin_cube(40, 50), twin_cube(120, 50), plate()]),
-        &AllRelevant,
-        TrackerConfig::default(),
-    )
-    .unwrap();
-    let a = t
-        .graph()
-        .nodes()
-        .iter()
-        .find(|n| n.views[&ViewId::new("side")].centroid().x < 60.0)
-        .map(|n| n.id.clone())
-        .unwrap();
+    let (mut t, a) = with_left_cube(&obs(vec![twin_cube(40, 50), twin_cube(120, 50), plate()]));
     // A is hidden (the arm passes in front of it); a look-alike shows just beside it.
     t.update(
         &obs(vec![twin_cube(53, 50), twin_cube(120, 50), plate()]),
@@ -212,21 +219,7 @@ fn wrist_only(detections: Vec<Detection>) -> Observation {
 #[test]
 fn where_a_wrist_camera_went_unknown_a_look_alike_at_a_cubes_old_place_is_not_that_cube() {
     // The wrist camera sees cubes A and B, identical, and nothing else.
-    let mut t = GraphTracker::init(
-        "move the cube",
-        vec![ViewId::new("wrist")],
-        &wrist_only(vec![twin_cube(40, 50), twin_cube(120, 50)]),
-        &AllRelevant,
-        TrackerConfig::default(),
-    )
-    .unwrap();
-    let a = t
-        .graph()
-        .nodes()
-        .iter()
-        .find(|n| n.views[&ViewId::new("wrist")].centroid().x < 60.0)
-        .map(|n| n.id.clone())
-        .unwrap();
+    let (mut t, a) = with_left_cube(&wrist_only(vec![twin_cube(40, 50), twin_cube(120, 50)]));
     // The arm moved: one cube in sight, where A was. Nothing in the image tells how far the
     // camera went, so it may as well be B.
     t.update(&wrist_only(vec![twin_cube(41, 50)]), &AllRelevant)
