@@ -177,6 +177,12 @@ pub(super) fn lifted(
 
 /// Which of `view`'s detections `dets` the closed gripper holds, by the relation rules'
 /// `holding` vote in this view alone: an index into `dets`.
+///
+/// The gripper reports a grasp (closed on something), so the question is not whether anything
+/// is held but which of these is: the bar on the share of a candidate lying between the fingers
+/// is halved. A cup grasped at its rim hangs mostly below the fingertips, and in an oblique
+/// view the far finger hides behind it (the grasp region, the fingers' hull, is then one
+/// finger wide): 17 % of a held cup lay in it where the rule asks 20 %.
 fn held_among(
     tracker: &GraphTracker,
     view: &ViewDetections,
@@ -204,7 +210,11 @@ fn held_among(
         geometry: Some(&view.geometry),
         seen: None,
     };
-    held_in_view(&scene, &tracker.config.relations)
+    let relaxed = crate::relations::RelationConfig {
+        holding_min_fraction: tracker.config.relations.holding_min_fraction / 2.0,
+        ..tracker.config.relations.clone()
+    };
+    held_in_view(&scene, &relaxed)
 }
 
 /// Gives `node` the held detection `d` of view `v`; the node that had it takes `node`'s
@@ -354,6 +364,37 @@ mod tests {
             "B stays: {:?}",
             centroid(&t, &b, "side")
         );
+    }
+
+    #[test]
+    fn a_cup_held_by_its_rim_with_the_far_finger_hidden_is_still_the_lifted_one() {
+        // As below, but the side view shows one finger (the far one hides behind the cup) and
+        // the cup, grasped at its rim, hangs below the fingertips: 12 % of it lies in the
+        // fingers' hull, under the relation rule's 20 %.
+        let before = both(
+            side(vec![cup(60, 62, 72, 78), cup(90, 62, 102, 78)], 0),
+            wrist(vec![cup(110, 20, 130, 40), cup(40, 90, 56, 106)]),
+            false,
+        );
+        let mut t = tracker(&before);
+        let (a, b) = (at(&t, "side", 66.0, 70.0), at(&t, "side", 96.0, 70.0));
+        let mut lifted = side(vec![cup(60, 40, 72, 60), cup(90, 62, 102, 78)], 0);
+        let mut one_finger = Mask::new(160, 120).unwrap();
+        one_finger.fill_box(PixelBox::new(58, 30, 61, 44));
+        lifted.gripper = Some(one_finger);
+        let after = both(lifted, wrist(vec![cup(46, 60, 98, 118)]), true);
+        t.update(&after, &AllRelevant).unwrap();
+        assert_eq!(
+            t.graph().robot().holding.as_ref(),
+            Some(&a),
+            "the lifted cup is A"
+        );
+        let held = centroid(&t, &a, "wrist");
+        assert!(
+            held.distance(&PixelPoint::new(72.0, 89.0)) < 2.0,
+            "A is between the fingers: {held:?}"
+        );
+        assert!(!t.is_seen_in(&b, &ViewId::new("wrist")), "B is not");
     }
 
     #[test]
