@@ -185,10 +185,12 @@ def rule_on_view(a, b, cfg):
         inset = a.bbox[3] - b.bbox[1]
         if inset < max(cfg["on_min_base_inset"] * a.width, cfg["on_min_base_inset_px"]):
             side = ABSTAIN
-        elif inset <= cfg["on_top_region"] * (b.bbox[3] - b.bbox[1]) + a.tol:
-            side = c
-        else:
+        elif inset > cfg["on_top_region"] * (b.bbox[3] - b.bbox[1]) + a.tol:
             side = None
+        elif b.container and inset > cfg["on_rim_region"] * (b.bbox[3] - b.bbox[1]) + a.tol:
+            side = ABSTAIN
+        else:
+            side = c
     if side is not None and side != ABSTAIN:
         return side
     return c if enclosed else side

@@ -151,6 +151,40 @@ fn swap_cups_both_variants() {
 }
 
 #[test]
+fn swap_cups_binds_the_plate_under_a_cup_that_also_looks_on_its_look_alike() {
+    // Perception gave the blue cup two supports: its look-alike in front of it (listed first)
+    // and its plate. The plate is the one the swap needs.
+    let mut world = swap_world("swap the cups, start with the black cup");
+    world
+        .objects
+        .push(obj("cup_3", "blue cup", "cup", Some("blue")));
+    let mut view = world.view();
+    view.edges.insert(
+        0,
+        codegraph_planner::EdgeView {
+            src: "cup_2".into(),
+            rel: "on".into(),
+            dst: "cup_3".into(),
+        },
+    );
+    let step = planner("swap_cups.py").step(&view).unwrap();
+    assert_eq!(step.subtask, "pick up the black cup");
+    let plan = step
+        .task_memory
+        .iter()
+        .find_map(|m| m.get("swap_plan"))
+        .unwrap();
+    assert_eq!(
+        plan,
+        &serde_json::json!([
+            ["cup_1", "plate_2"],
+            ["cup_2", "plate_1"],
+            ["cup_1", "plate_3"]
+        ])
+    );
+}
+
+#[test]
 fn swap_cups_recovers_from_a_dropped_cup() {
     // The third subtask (pick the second cup) fails twice: re-issued, no completed step repeated.
     let (world, subtasks) = drive(

@@ -1,13 +1,25 @@
 # Swap Cups: swap the plates of the black and the blue cup using the empty plate as a buffer,
 # starting with the cup the instruction names ("start with the black cup" / "... blue cup").
 
+def plate_under(graph, obj_id):
+    """The plate the object stands on, if any. Perception can give an object more than one
+    support (a cup standing behind another one also looks "on" it); the plate is the one that
+    counts here, whichever edge came first."""
+    for e in graph.edges:
+        if e.src == obj_id and e.rel == "on":
+            dst = graph.get(e.dst)
+            if dst is not None and dst.cls == "plate":
+                return dst
+    return None
+
+
 def cup(graph, color):
     """The cup of that colour the task means: the one in the hand, else one on a plate (a cup
     of the same colour standing on the table is clutter; only the relation tells them apart)."""
     if graph.holding is not None and graph.holding.cls == "cup" and graph.holding.attrs.get("color") == color:
         return graph.holding
     found = graph.find("cup", color=color)
-    on_plates = [c for c in found if graph.parent(c.id) is not None and graph.parent(c.id).cls == "plate"]
+    on_plates = [c for c in found if plate_under(graph, c.id) is not None]
     if on_plates:
         return on_plates[0]
     return found[0] if found else None
@@ -52,7 +64,7 @@ def bind_swap_plan(graph):
     first, second = cup(graph, first_c), cup(graph, second_c)
     if first is None or second is None:
         return None
-    first_plate, second_plate = graph.parent(first.id), graph.parent(second.id)
+    first_plate, second_plate = plate_under(graph, first.id), plate_under(graph, second.id)
     buffer = empty_plate(graph, graph.find("plate"))
     if first_plate is None or second_plate is None or buffer is None:
         return None

@@ -72,6 +72,11 @@ pub struct RelationConfig {
     /// `on` (side views): the subject's bottom edge must lie in this top fraction of the
     /// support's visible height (lower, and it stands in front of it). Default 0.9.
     pub on_top_region: f32,
+    /// `on` a container (side views): a stacked object rests on the rim, so its bottom edge
+    /// lies in this top fraction of the container's visible height. Deeper, and it more likely
+    /// stands behind the container, its base hidden by it (a cup behind its look-alike): the
+    /// view abstains. Default 0.35.
+    pub on_rim_region: f32,
     /// `in`, and `on` from above: a view abstains instead of voting no when at least this
     /// fraction of the subject lies over the container or support without meeting the full
     /// threshold (contents seen over a rim, an object overhanging an edge). Default 0.3.
@@ -137,6 +142,7 @@ impl Default for RelationConfig {
             on_min_base_inset: 0.08,
             on_min_base_inset_px: 2.0,
             on_top_region: 0.9,
+            on_rim_region: 0.35,
             abstain_min_overlap: 0.3,
             abstain_hidden_support: 0.6,
             top_down_min_cos: 0.866,
@@ -203,6 +209,7 @@ impl RelationConfig {
                 true,
             ),
             ("on_top_region", self.on_top_region, 0.0, 1.0, false),
+            ("on_rim_region", self.on_rim_region, 0.0, 1.0, false),
             (
                 "abstain_min_overlap",
                 self.abstain_min_overlap,

@@ -115,3 +115,22 @@ fn a_plate_hidden_by_an_object_in_front_is_no_evidence_against() {
     assert!(has(&occluded(true, false), "cup", Relation::On, "plate"));
     assert!(has(&occluded(false, true), "cup", Relation::On, "plate"));
 }
+
+/// From the side, a cup standing on its plate right behind an identical cup: the front cup
+/// hides the back one's base but for a sliver beside it, where the back cup's base meets the
+/// plate. The back cup's visible bottom lies deep in the front cup's box, far below its rim:
+/// it stands behind that cup, not on it, and on the plate.
+#[test]
+fn a_cup_behind_its_look_alike_stands_on_its_plate_not_on_the_cup() {
+    let mut p = Painter::new();
+    let plate = p.object("plate", "plate");
+    let back = p.object("back", "cup");
+    let front = p.object("front", "cup");
+    p.ellipse(plate, 320.0, 300.0, 70.0, 16.0);
+    p.rect(back, 290, 200, 350, 300);
+    p.rect(front, 280, 240, 345, 380);
+    p.ellipse(front, 312.0, 240.0, 32.0, 10.0);
+    let rel = induce(&[&p], None, false);
+    assert!(!has(&rel, "back", Relation::On, "front"), "{rel:#?}");
+    assert!(has(&rel, "back", Relation::On, "plate"), "{rel:#?}");
+}

@@ -17,16 +17,6 @@ pub(super) enum Verdict {
     Abstain,
 }
 
-impl Verdict {
-    fn yes_if(condition: bool, score: f32) -> Self {
-        if condition {
-            Verdict::Yes(score)
-        } else {
-            Verdict::No
-        }
-    }
-}
-
 /// How a view looks at the scene, which decides the rules it may apply.
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
 pub(super) enum Orientation {
@@ -219,6 +209,8 @@ pub(super) fn inside(
 ///   `1 - on_top_region` of `b`, and inset into `b` by at least `on_min_base_inset` of `a`'s
 ///   width, i.e. `b`'s surface shows behind `a`'s base. A bottom edge *at* `b`'s top edge is
 ///   what an object standing behind `b`, partly hidden by it, looks like: the view abstains;
+///   so does one below a container's rim region (`on_rim_region`: a stacked object rests on
+///   the rim; deeper, its base is more likely hidden by the container in front of it);
 /// - **unknown**: the side rule, or the top-down enclosure of a flat support.
 ///
 /// From above (or not knowing), a support seen mostly as a rim around `a` (at least
@@ -267,10 +259,15 @@ pub(super) fn on(
         if inset < min_inset {
             Verdict::Abstain
         } else {
-            Verdict::yes_if(
-                inset <= config.on_top_region * b.bbox.height() as f32 + a.tolerance_px as f32,
-                contact,
-            )
+            let within_top =
+                |region: f32| inset <= region * b.bbox.height() as f32 + a.tolerance_px as f32;
+            if !within_top(config.on_top_region) {
+                Verdict::No
+            } else if b.container && !within_top(config.on_rim_region) {
+                Verdict::Abstain
+            } else {
+                Verdict::Yes(contact)
+            }
         }
     };
     match (side, orientation) {

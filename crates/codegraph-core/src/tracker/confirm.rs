@@ -10,7 +10,9 @@ use std::collections::BTreeMap;
 
 impl GraphTracker {
     /// `G_0` from `frames`, the first k frames of a scene that has not moved yet (k >= 1):
-    /// the frames are tracked in order, then a node is kept when it was seen in a strict
+    /// each view's detections are linked across the frames by where they are and labelled by
+    /// vote (objects seen in a minority of frames are left out; see `still`), the frames are
+    /// tracked in order, then a node is kept when it was seen in a strict
     /// majority of the k frames, and an edge when it held in a strict majority of the frames in
     /// which both its ends were seen. The result is at step 0. With one frame this is
     /// [`GraphTracker::init`].
@@ -21,6 +23,9 @@ impl GraphTracker {
         relevance: &dyn RelevanceFilter,
         config: TrackerConfig,
     ) -> Result<Self> {
+        // Nothing moves yet: each view's detections are first linked across the frames by
+        // where they are, and labelled by vote (`still`).
+        let frames = super::still::consensus(frames);
         let Some((first, rest)) = frames.split_first() else {
             return Err(CoreError::InvalidGraph(
                 "a confirmed G_0 needs at least one frame".into(),

@@ -13,6 +13,7 @@ mod matching;
 mod refresh;
 mod release;
 mod state;
+mod still;
 mod support;
 
 pub use config::{AllRelevant, RelevanceFilter, TrackerConfig};

@@ -1,0 +1,229 @@
+//! The still scene's consensus, for a confirmed `G_0`: before the first action nothing moves,
+//! so each view's detections in the k frames are linked by where they are (mask overlap),
+//! whatever their labels say, and each object seen in a strict majority of the frames gets one
+//! label and one set of attributes by vote.
+//!
+//! Tracking the frames one after another instead let one frame's noise decide identities: a
+//! look-alike labelled "bowl" in frame 0, then the cup beside it dropped in frame 1, and the
+//! look-alike, now "cup", took the dropped cup's node (their masks overlap a little, and no
+//! other cup was in sight); in frame 2 the real cup came back as a new node, seen in one frame
+//! of three, and `G_0` lost it.
+
+use super::Observation;
+use crate::association::assign::assign;
+use crate::association::Detection;
+use std::collections::BTreeMap;
+
+/// Least mask IoU for two frames' detections to be one object of the still scene. Masks of one
+/// object differ by the segmenter's jitter (a 16 x 25 px cup eroded by 2 px in one frame and
+/// dilated by 2 px in another overlaps itself by 0.43); two objects' visible parts hardly
+/// overlap at all.
+pub(crate) const STILL_MIN_IOU: f64 = 0.3;
+
+/// `frames` rewritten so that every view lists the same objects in every frame: one detection
+/// per object seen in a strict majority of the frames (its own detection of that frame, or, in
+/// a frame that missed it, the one of the earliest frame that has it), with the label and the
+/// attributes most of its detections carry (a tie goes to the earliest frame's). Objects seen
+/// in too few frames are left out. Frames whose views differ (names or order) are returned
+/// unchanged: they are not one still scene.
+pub(crate) fn consensus(frames: &[Observation]) -> Vec<Observation> {
+    let Some(first) = frames.first() else {
+        return Vec::new();
+    };
+    let same_views = frames.iter().all(|f| {
+        f.views.len() == first.views.len()
+            && f.views
+                .iter()
+                .zip(&first.views)
+                .all(|(a, b)| a.view == b.view)
+    });
+    if frames.len() < 2 || !same_views {
+        return frames.to_vec();
+    }
+    let mut out = frames.to_vec();
+    for v in 0..first.views.len() {
+        let per_frame: Vec<&[Detection]> = frames
+            .iter()
+            .map(|f| f.views[v].detections.as_slice())
+            .collect();
+        let objects = link(&per_frame);
+        for (f, frame) in out.iter_mut().enumerate() {
+            frame.views[v].detections = objects
+                .iter()
+                .filter_map(|members| agreed(&per_frame, members, f))
+                .collect();
+        }
+    }
+    out
+}
+
+/// Per object of the still scene: its detection index in each frame, if any. Each frame's
+/// detections are assigned to the objects found so far (optimally, by mask IoU of at least
+/// [`STILL_MIN_IOU`] with the object's earliest detection); the rest are new objects. Only
+/// objects seen in a strict majority of the frames are returned.
+fn link(per_frame: &[&[Detection]]) -> Vec<Vec<Option<usize>>> {
+    let k = per_frame.len();
+    let mut objects: Vec<Vec<Option<usize>>> = Vec::new();
+    for (f, detections) in per_frame.iter().enumerate() {
+        let earliest = |members: &[Option<usize>]| {
+            members
+                .iter()
+                .enumerate()
+                .find_map(|(g, d)| d.map(|d| &per_frame[g][d]))
+        };
+        let costs: Vec<Vec<Option<f64>>> = objects
+            .iter()
+            .map(|members| {
+                let Some(reference) = earliest(members) else {
+                    return vec![None; detections.len()];
+                };
+                detections
+                    .iter()
+                    .map(|d| reference.mask.iou(&d.mask).ok().map(|iou| 1.0 - iou))
+                    .collect()
+            })
+            .collect();
+        let pairs = assign(&costs, detections.len(), 1.0 - STILL_MIN_IOU);
+        let mut taken = vec![false; detections.len()];
+        for (object, d) in pairs {
+            objects[object][f] = Some(d);
+            taken[d] = true;
+        }
+        for (d, _) in taken.iter().enumerate().filter(|(_, t)| !**t) {
+            let mut members = vec![None; k];
+            members[f] = Some(d);
+            objects.push(members);
+        }
+    }
+    objects.retain(|members| members.iter().flatten().count() * 2 > k);
+    objects
+}
+
+/// The object's detection for frame `f`: that frame's own (or the earliest frame's), with the
+/// label and attributes voted over all its detections.
+fn agreed(per_frame: &[&[Detection]], members: &[Option<usize>], f: usize) -> Option<Detection> {
+    let all: Vec<&Detection> = members
+        .iter()
+        .enumerate()
+        .filter_map(|(g, d)| d.map(|d| &per_frame[g][d]))
+        .collect();
+    let own = members[f].map(|d| &per_frame[f][d]);
+    let mut out = own.or_else(|| all.first().copied())?.clone();
+    if let Some(label) = vote(all.iter().map(|d| d.label.as_str())) {
+        out.label = label.to_string();
+    }
+    let keys: Vec<&String> = {
+        let mut keys: Vec<&String> = all.iter().flat_map(|d| d.attributes.keys()).collect();
+        keys.sort();
+        keys.dedup();
+        keys
+    };
+    let mut attributes = BTreeMap::new();
+    for key in keys {
+        if let Some(value) = vote(
+            all.iter()
+                .filter_map(|d| d.attributes.get(key).map(String::as_str)),
+        ) {
+            attributes.insert(key.clone(), value.to_string());
+        }
+    }
+    out.attributes = attributes;
+    Some(out)
+}
+
+/// The most frequent value, ties going to the one that came first.
+fn vote<'a>(values: impl Iterator<Item = &'a str>) -> Option<&'a str> {
+    let mut counts: Vec<(&str, usize)> = Vec::new();
+    for value in values {
+        match counts.iter_mut().find(|(v, _)| *v == value) {
+            Some((_, n)) => *n += 1,
+            None => counts.push((value, 1)),
+        }
+    }
+    // `max_by_key` keeps the last maximum; the first one seen must win a tie.
+    counts.iter().rev().max_by_key(|(_, n)| *n).map(|(v, _)| *v)
+}
+
+#[cfg(test)]
+mod tests {
+    #![allow(clippy::unwrap_used)]
+    use super::*;
+    use crate::tracker::tests::{boxed, obs};
+
+    fn det(label: &str, x: u32, y: u32, colour: Option<&str>) -> Detection {
+        let mut d = Detection::new(label, boxed(x, y, 16, 24));
+        if let Some(c) = colour {
+            d.attributes.insert("color".into(), c.into());
+        }
+        d
+    }
+
+    fn labels(o: &Observation) -> Vec<(String, Option<String>, u32)> {
+        o.views[0]
+            .detections
+            .iter()
+            .map(|d| {
+                (
+                    d.label.clone(),
+                    d.attributes.get("color").cloned(),
+                    d.mask.bbox().unwrap().x0,
+                )
+            })
+            .collect()
+    }
+
+    #[test]
+    fn votes_labels_and_colours_and_fills_a_missed_frame() {
+        let frames = [
+            obs(vec![
+                det("cup", 40, 40, Some("black")),
+                det("bowl", 30, 36, Some("black")),
+            ]),
+            obs(vec![det("cup", 31, 37, Some("black"))]),
+            obs(vec![
+                det("cup", 41, 40, Some("blue")),
+                det("cup", 29, 36, None),
+            ]),
+        ];
+        let out = consensus(&frames);
+        assert_eq!(out.len(), 3);
+        for (f, o) in out.iter().enumerate() {
+            let l = labels(o);
+            assert_eq!(l.len(), 2, "frame {f}: {l:?}");
+            // The cup at x 40: black by 2 votes to 1; missed in frame 1, it keeps frame 0's mask.
+            assert_eq!(l[0].0, "cup");
+            assert_eq!(l[0].1.as_deref(), Some("black"));
+            assert_eq!(l[0].2, if f == 2 { 41 } else { 40 });
+            // The look-alike at x 30: "bowl" once, "cup" twice; black (one frame says nothing).
+            assert_eq!(l[1].0, "cup");
+            assert_eq!(l[1].1.as_deref(), Some("black"));
+        }
+    }
+
+    #[test]
+    fn drops_what_a_minority_of_frames_shows() {
+        let frames = [
+            obs(vec![det("cup", 40, 40, None), det("plate", 100, 80, None)]),
+            obs(vec![det("cup", 40, 40, None)]),
+            obs(vec![det("cup", 40, 40, None)]),
+        ];
+        for o in consensus(&frames) {
+            assert_eq!(labels(&o).len(), 1);
+        }
+        // A tie of labels goes to the earliest frame's.
+        let frames = [
+            obs(vec![det("cup", 40, 40, None)]),
+            obs(vec![det("mug", 40, 40, None)]),
+        ];
+        assert!(consensus(&frames).iter().all(|o| labels(o)[0].0 == "cup"));
+    }
+
+    #[test]
+    fn frames_of_different_views_are_left_alone() {
+        let mut other = obs(vec![det("cup", 40, 40, None)]);
+        other.views[0].view = crate::ids::ViewId::new("top");
+        let frames = [obs(vec![]), other];
+        assert_eq!(consensus(&frames), frames.to_vec());
+        assert!(consensus(&[]).is_empty());
+    }
+}
