@@ -329,6 +329,34 @@ mod tests {
         t.graph().node(id.as_str()).unwrap().views[&ViewId::new(view)].centroid()
     }
 
+    /// Side view: cup A, and B well to its right. Wrist view (right above A): A up in the
+    /// image, B by the fingers. Returns the tracker, A and B.
+    fn cups_apart() -> (GraphTracker, ObjectId, ObjectId) {
+        let before = both(
+            side(vec![cup(60, 62, 72, 78), cup(90, 62, 102, 78)], 0),
+            wrist(vec![cup(110, 20, 130, 40), cup(40, 90, 56, 106)]),
+            false,
+        );
+        let t = tracker(&before);
+        let (a, b) = (at(&t, "side", 66.0, 70.0), at(&t, "side", 96.0, 70.0));
+        (t, a, b)
+    }
+
+    /// The graph holds A, seen between the wrist view's fingers; B is not seen there.
+    fn held_between_the_wrists_fingers(t: &GraphTracker, a: &ObjectId, b: &ObjectId) {
+        assert_eq!(
+            t.graph().robot().holding.as_ref(),
+            Some(a),
+            "the lifted cup is A"
+        );
+        let held = centroid(t, a, "wrist");
+        assert!(
+            held.distance(&PixelPoint::new(72.0, 89.0)) < 2.0,
+            "A is between the fingers: {held:?}"
+        );
+        assert!(!t.is_seen_in(b, &ViewId::new("wrist")), "B is not");
+    }
+
     #[test]
     fn a_lifted_cup_is_the_one_under_it_not_the_one_behind() {
         // Side view: cup A in front (lower in the image), identical cup B right behind it,
@@ -368,46 +396,22 @@ mod tests {
 
     #[test]
     fn a_cup_held_by_its_rim_with_the_far_finger_hidden_is_still_the_lifted_one() {
-        // As below, but the side view shows one finger (the far one hides behind the cup) and
+        // As `cups_apart`, lifted, but the side view shows one finger (the far one hides behind the cup) and
         // the cup, grasped at its rim, hangs below the fingertips: 12 % of it lies in the
         // fingers' hull, under the relation rule's 20 %.
-        let before = both(
-            side(vec![cup(60, 62, 72, 78), cup(90, 62, 102, 78)], 0),
-            wrist(vec![cup(110, 20, 130, 40), cup(40, 90, 56, 106)]),
-            false,
-        );
-        let mut t = tracker(&before);
-        let (a, b) = (at(&t, "side", 66.0, 70.0), at(&t, "side", 96.0, 70.0));
+        let (mut t, a, b) = cups_apart();
         let mut lifted = side(vec![cup(60, 40, 72, 60), cup(90, 62, 102, 78)], 0);
         let mut one_finger = Mask::new(160, 120).unwrap();
         one_finger.fill_box(PixelBox::new(58, 30, 61, 44));
         lifted.gripper = Some(one_finger);
         let after = both(lifted, wrist(vec![cup(46, 60, 98, 118)]), true);
         t.update(&after, &AllRelevant).unwrap();
-        assert_eq!(
-            t.graph().robot().holding.as_ref(),
-            Some(&a),
-            "the lifted cup is A"
-        );
-        let held = centroid(&t, &a, "wrist");
-        assert!(
-            held.distance(&PixelPoint::new(72.0, 89.0)) < 2.0,
-            "A is between the fingers: {held:?}"
-        );
-        assert!(!t.is_seen_in(&b, &ViewId::new("wrist")), "B is not");
+        held_between_the_wrists_fingers(&t, &a, &b);
     }
 
     #[test]
     fn the_wrist_view_holds_the_cup_the_side_view_saw_lifted() {
-        // Side view: A, and B well to its right. Wrist view (right above A): A up in the image,
-        // B by the fingers.
-        let before = both(
-            side(vec![cup(60, 62, 72, 78), cup(90, 62, 102, 78)], 0),
-            wrist(vec![cup(110, 20, 130, 40), cup(40, 90, 56, 106)]),
-            false,
-        );
-        let mut t = tracker(&before);
-        let (a, b) = (at(&t, "side", 66.0, 70.0), at(&t, "side", 96.0, 70.0));
+        let (mut t, a, b) = cups_apart();
         assert_eq!(
             at(&t, "wrist", 120.0, 30.0),
             a,
@@ -421,16 +425,6 @@ mod tests {
             true,
         );
         t.update(&after, &AllRelevant).unwrap();
-        assert_eq!(
-            t.graph().robot().holding.as_ref(),
-            Some(&a),
-            "the lifted cup is A"
-        );
-        let held = centroid(&t, &a, "wrist");
-        assert!(
-            held.distance(&PixelPoint::new(72.0, 89.0)) < 2.0,
-            "A is between the fingers: {held:?}"
-        );
-        assert!(!t.is_seen_in(&b, &ViewId::new("wrist")), "B is not");
+        held_between_the_wrists_fingers(&t, &a, &b);
     }
 }
