@@ -2,7 +2,9 @@
 //!
 //! At the step the gripper closed ([`lifted`]): a static view without a pose sees the lifted
 //! object rise straight up, so the node lifted is the one whose last grounding stood right
-//! under the detection now in the gripper, most nearly in its column; every view's held
+//! under the detection now in the gripper and whose place no look-alike still fills (one
+//! behind it, uncovered, often lines up with the lifted one better), most nearly in its
+//! column; every view's held
 //! detection goes to it ([`give`]). Without this, the lifted cup was matched to the look-alike
 //! behind it (it rises towards that one's old place in an oblique image), and in the wrist
 //! view, where a held object always shows between the fingers, to whichever look-alike was
@@ -116,8 +118,10 @@ pub(super) struct Lifted {
 
 /// At the step the gripper closed: the identical object it lifted, per static view (not on the
 /// gripper) that sees a detection in the gripper: the node whose last grounding there stood
-/// right under that detection (its box spans the detection's column and lies below it), the
-/// one most nearly in that column (an object is lifted straight up). `None` unless every such
+/// right under that detection (its box spans the detection's column and lies below it) whose
+/// old place no other detection now covers (more than the least covered one's, by
+/// `STILL_THERE_MARGIN`), the one most nearly in that column (an object is lifted straight
+/// up). `None` unless every such
 /// view names the same node; static views without a pose only.
 pub(super) fn lifted(
     tracker: &GraphTracker,
@@ -156,16 +160,31 @@ pub(super) fn lifted(
             continue;
         };
         let margin = UNDER_MARGIN * view.diagonal_px() as f32;
-        let below = identical
+        // (|dx| to the held detection's column, how much of the old grounding another
+        // detection of the kind covers now, id) per node standing under it.
+        let under: Vec<(f32, f32, &ObjectId)> = identical
             .iter()
             .filter(|n| n.class == det.label && attributes_agree(&n.attributes, &det.attributes))
             .filter_map(|n| {
                 let g = n.views.get(&view.view)?;
-                (spans_below(c, g.bbox(), margin) && g.centroid().y > c.y)
-                    .then_some(((g.centroid().x - c.x).abs(), &n.id))
+                (spans_below(c, g.bbox(), margin) && g.centroid().y > c.y).then(|| {
+                    let still_there = kind
+                        .iter()
+                        .filter(|&&o| o != d)
+                        .map(|&o| covered(g.mask(), &view.detections[o].mask))
+                        .fold(0.0, f32::max);
+                    ((g.centroid().x - c.x).abs(), still_there, &n.id)
+                })
             })
+            .collect();
+        // The one lifted left its place: a look-alike still seen where it stood (often more
+        // of it, no longer hidden by the lifted one) stayed, however well it lines up.
+        let least = under.iter().map(|u| u.1).fold(f32::INFINITY, f32::min);
+        let below = under
+            .iter()
+            .filter(|u| u.1 <= least + STILL_THERE_MARGIN)
             .min_by(|a, b| a.0.total_cmp(&b.0))
-            .map(|(_, id)| id.clone());
+            .map(|u| u.2.clone());
         match (below, &named) {
             (Some(b), Some(n)) if &b != n => return Ok(None),
             (Some(b), _) => named = Some(b),
@@ -173,6 +192,20 @@ pub(super) fn lifted(
         }
     }
     Ok(named.map(|node| Lifted { node, held }))
+}
+
+/// How much more of a candidate's old place a detection may still cover than the least
+/// covered candidate's, and the candidate still count as the one lifted (mask jitter).
+const STILL_THERE_MARGIN: f32 = 0.25;
+
+/// The share of `old` that `now` covers (0 for masks of different sizes).
+fn covered(old: &crate::mask::Mask, now: &crate::mask::Mask) -> f32 {
+    let area = old.area();
+    if area == 0 {
+        return 0.0;
+    }
+    old.intersection_area(now)
+        .map_or(0.0, |i| i as f32 / area as f32)
 }
 
 /// Which of `view`'s detections `dets` the closed gripper holds, by the relation rules'
@@ -392,6 +425,34 @@ mod tests {
             "B stays: {:?}",
             centroid(&t, &b, "side")
         );
+    }
+
+    #[test]
+    fn a_lifted_cup_is_the_one_that_left_its_place_not_the_look_alike_in_its_column() {
+        // Side view: A in front, B right behind it, mostly hidden: B's visible sliver lines
+        // up with A's column better than A's own box does.
+        let before = both(
+            side(vec![cup(60, 62, 72, 78), cup(63, 52, 71, 62)], 0),
+            wrist(vec![cup(60, 50, 84, 74), cup(64, 8, 84, 28)]),
+            false,
+        );
+        let mut t = tracker(&before);
+        let (a, b) = (at(&t, "side", 66.0, 70.0), at(&t, "side", 67.0, 57.0));
+        // A lifted a little off-centre, right over B's sliver; B, uncovered, still stands
+        // where it stood.
+        let after = both(
+            side(vec![cup(61, 30, 73, 46), cup(63, 52, 71, 66)], 30),
+            wrist(vec![cup(46, 60, 98, 118), cup(64, 4, 84, 22)]),
+            true,
+        );
+        t.update(&after, &AllRelevant).unwrap();
+        assert_eq!(
+            t.graph().robot().holding.as_ref(),
+            Some(&a),
+            "the lifted cup is A"
+        );
+        assert!(centroid(&t, &a, "side").y < 50.0, "A is in the air");
+        assert!(centroid(&t, &b, "side").y > 50.0, "B stays");
     }
 
     #[test]
