@@ -185,6 +185,49 @@ fn swap_cups_binds_the_plate_under_a_cup_that_also_looks_on_its_look_alike() {
 }
 
 #[test]
+fn swap_cups_starts_towards_the_first_cup_before_it_knows_its_plate() {
+    // The black cup's plate is hidden from every camera at the start (its look-alike stands in
+    // front of it): no roles yet, but its pick needs none. The arm sets off towards it, and the
+    // roles are bound as soon as a step shows what it stands on.
+    let p = planner("swap_cups.py");
+    let world = swap_world("swap the cups, start with the black cup");
+    let mut view = world.view();
+    view.edges.retain(|e| e.src != "cup_1");
+    let step = p.step(&view).unwrap();
+    assert_eq!(step.subtask, "pick up the black cup");
+    assert_eq!(step.relevant.len(), 1);
+    assert_eq!(step.relevant[0].as_str(), "cup_1");
+    assert!(
+        !step.task_memory.iter().any(|m| m.get("swap_plan").is_some()),
+        "bound without the plate: {:?}",
+        step.task_memory
+    );
+    let mut view = world.view();
+    view.task_memory = step.task_memory;
+    let step = p.step(&view).unwrap();
+    assert_eq!(step.subtask, "pick up the black cup");
+    let plan = step
+        .task_memory
+        .iter()
+        .find_map(|m| m.get("swap_plan"))
+        .unwrap();
+    assert_eq!(
+        plan,
+        &serde_json::json!([
+            ["cup_1", "plate_2"],
+            ["cup_2", "plate_1"],
+            ["cup_1", "plate_3"]
+        ])
+    );
+    // With no cup of the first colour at all there is nothing to start with: a loud error.
+    let mut view = world.view();
+    view.objects.retain(|o| o.id != "cup_1");
+    view.edges.retain(|e| e.src != "cup_1");
+    let err = p.step(&view).unwrap_err().to_string();
+    assert!(err.contains("swap cups needs"), "{err}");
+}
+
+#[test]
 fn swap_cups_recovers_from_a_dropped_cup() {
     // The third subtask (pick the second cup) fails twice: re-issued, no completed step repeated.
     let (world, subtasks) = drive(

@@ -106,6 +106,13 @@ def policy(graph):
         buffer = empty_plate(graph, graph.find("plate"))
         if graph.holding is not None and buffer is not None:
             return ("put the " + graph.holding.name + " on the " + buffer.name, [graph.holding.id, buffer.id])
+        # Not yet known which plate a cup stands on (hidden behind its look-alike from here):
+        # start towards the cup the swap moves first. Its pick needs no plate, and the arm's
+        # camera, coming over the cup, sees the plate under it; the roles are bound at the
+        # next step that shows it.
+        first = cup(graph, first_color(graph.instruction))
+        if graph.holding is None and first is not None:
+            return ("pick up the " + first.name, pick_view(graph, first.id))
         raise ValueError("swap cups needs a black and a blue cup on two plates and an empty plate")
     plan = follow_the_hand(graph, plan)
     k = len([e for e in graph.task_memory if isinstance(e, dict) and "done" in e])
