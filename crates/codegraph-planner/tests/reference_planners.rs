@@ -150,6 +150,24 @@ fn swap_cups_both_variants() {
     }
 }
 
+/// The swap plan bound in `swap_world` with the black cup first: to the empty plate, the blue
+/// cup onto its plate, then onto the blue cup's.
+fn assert_black_first_swap_plan(step: &codegraph_planner::PlanStep) {
+    let plan = step
+        .task_memory
+        .iter()
+        .find_map(|m| m.get("swap_plan"))
+        .unwrap();
+    assert_eq!(
+        plan,
+        &serde_json::json!([
+            ["cup_1", "plate_2"],
+            ["cup_2", "plate_1"],
+            ["cup_1", "plate_3"]
+        ])
+    );
+}
+
 #[test]
 fn swap_cups_binds_the_plate_under_a_cup_that_also_looks_on_its_look_alike() {
     // Perception gave the blue cup two supports: its look-alike in front of it (listed first)
@@ -169,19 +187,7 @@ fn swap_cups_binds_the_plate_under_a_cup_that_also_looks_on_its_look_alike() {
     );
     let step = planner("swap_cups.py").step(&view).unwrap();
     assert_eq!(step.subtask, "pick up the black cup");
-    let plan = step
-        .task_memory
-        .iter()
-        .find_map(|m| m.get("swap_plan"))
-        .unwrap();
-    assert_eq!(
-        plan,
-        &serde_json::json!([
-            ["cup_1", "plate_2"],
-            ["cup_2", "plate_1"],
-            ["cup_1", "plate_3"]
-        ])
-    );
+    assert_black_first_swap_plan(&step);
 }
 
 #[test]
@@ -198,7 +204,10 @@ fn swap_cups_starts_towards_the_first_cup_before_it_knows_its_plate() {
     assert_eq!(step.relevant.len(), 1);
     assert_eq!(step.relevant[0].as_str(), "cup_1");
     assert!(
-        !step.task_memory.iter().any(|m| m.get("swap_plan").is_some()),
+        !step
+            .task_memory
+            .iter()
+            .any(|m| m.get("swap_plan").is_some()),
         "bound without the plate: {:?}",
         step.task_memory
     );
@@ -206,19 +215,7 @@ fn swap_cups_starts_towards_the_first_cup_before_it_knows_its_plate() {
     view.task_memory = step.task_memory;
     let step = p.step(&view).unwrap();
     assert_eq!(step.subtask, "pick up the black cup");
-    let plan = step
-        .task_memory
-        .iter()
-        .find_map(|m| m.get("swap_plan"))
-        .unwrap();
-    assert_eq!(
-        plan,
-        &serde_json::json!([
-            ["cup_1", "plate_2"],
-            ["cup_2", "plate_1"],
-            ["cup_1", "plate_3"]
-        ])
-    );
+    assert_black_first_swap_plan(&step);
     // With no cup of the first colour at all there is nothing to start with: a loud error.
     let mut view = world.view();
     view.objects.retain(|o| o.id != "cup_1");
