@@ -153,7 +153,6 @@ pub(super) fn refresh_relations(
         })
         .collect();
     let induced = induce_relations(&scenes, gripper_closed, &tracker.config.relations)?;
-    let visible = |id: &ObjectId| tracker.seen_now.iter().any(|(n, _)| n == id);
     let previous_holding = graph.robot().holding.clone();
 
     let holding = if gripper_closed {
@@ -196,12 +195,22 @@ pub(super) fn refresh_relations(
         }
         supports.push(edge.clone());
     }
-    // Released out of sight: the object went into (or onto) what was under the gripper.
-    if let Some(x) =
-        previous_holding.filter(|x| holding.is_none() && !visible(x) && !has_support(&supports, x))
-    {
+    // Released, and resting on nothing the rules found: it went into (or onto) what was under
+    // the gripper, unless a view that sees both votes against that. Out of sight none can; in
+    // sight, an object set down on a plate hides the plate's surface behind its base, and the
+    // views may only abstain.
+    if let Some(x) = previous_holding.filter(|x| holding.is_none() && !has_support(&supports, x)) {
         if let Some(edge) = released_onto(graph, &x, &tracker.config.relations) {
-            supports.push(edge);
+            let both_seen = scenes.iter().any(|s| {
+                s.objects.iter().any(|o| o.id == &x) && s.objects.iter().any(|o| o.id == &edge.dst)
+            });
+            let undecided = induced
+                .evidence
+                .iter()
+                .any(|e| e.edge == edge && e.no_views == 0);
+            if !both_seen || undecided {
+                supports.push(edge);
+            }
         }
     }
     let related: BTreeSet<(ObjectId, ObjectId)> = supports

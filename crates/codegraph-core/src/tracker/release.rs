@@ -259,6 +259,50 @@ mod tests {
         );
     }
 
+    /// The support edges of the cube nearest column `x`, as the x of their supports' centroids.
+    fn supports_of(t: &GraphTracker, x: f32) -> Vec<f32> {
+        let (g, id) = (t.graph(), id_at(t, x));
+        g.edges()
+            .iter()
+            .filter(|e| e.src == id && e.rel != crate::graph::Relation::Near)
+            .filter_map(|e| {
+                Some(
+                    g.node(e.dst.as_str())?.views[&ViewId::new("side")]
+                        .centroid()
+                        .x,
+                )
+            })
+            .collect()
+    }
+
+    #[test]
+    fn a_cube_set_down_where_the_view_cannot_tell_rests_on_what_was_under_the_gripper() {
+        for (landing, on_b) in [
+            // Its base at plate B's top edge: the view abstains (it might stand behind it).
+            (cube(82, 61), true),
+            // On the table in front of plate B, touching it: the view says it is not on it.
+            (cube(82, 79), false),
+        ] {
+            let mut t = tracker(&side(vec![cube(35, 61)], 0, false));
+            for y in [40, 28] {
+                t.update(&side(vec![cube(80, y + 2)], y, true), &AllRelevant)
+                    .unwrap();
+            }
+            assert!(t.graph().robot().holding.is_some());
+            t.update(&side(vec![landing], 0, false), &AllRelevant)
+                .unwrap();
+            let supports = supports_of(&t, 87.0);
+            if on_b {
+                assert!(
+                    supports.len() == 1 && supports[0] > 80.0,
+                    "let go over plate B, nothing against it: on plate B, not {supports:?}"
+                );
+            } else {
+                assert!(supports.is_empty(), "seen off the plate: {supports:?}");
+            }
+        }
+    }
+
     #[test]
     fn a_released_cube_lands_under_where_it_was_let_go() {
         // A cube on plate A, an identical cube on the table at the right, in sight throughout.
