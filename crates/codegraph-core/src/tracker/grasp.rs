@@ -410,21 +410,20 @@ mod tests {
             true,
         );
         t.update(&after, &AllRelevant).unwrap();
+        assert_lifted_and_stayed(&t, &a, &b, 55.0);
+    }
+
+    /// The gripper holds `a`, in the air in the side view (centroid above row 50), and `b`
+    /// stayed on the table (centroid below row `b_below_y`).
+    fn assert_lifted_and_stayed(t: &GraphTracker, a: &ObjectId, b: &ObjectId, b_below_y: f32) {
         assert_eq!(
             t.graph().robot().holding.as_ref(),
-            Some(&a),
+            Some(a),
             "the lifted cup is A"
         );
-        assert!(
-            centroid(&t, &a, "side").y < 50.0,
-            "A is in the air: {:?}",
-            centroid(&t, &a, "side")
-        );
-        assert!(
-            centroid(&t, &b, "side").y > 55.0,
-            "B stays: {:?}",
-            centroid(&t, &b, "side")
-        );
+        let (ca, cb) = (centroid(t, a, "side"), centroid(t, b, "side"));
+        assert!(ca.y < 50.0, "A is in the air: {ca:?}");
+        assert!(cb.y > b_below_y, "B stays: {cb:?}");
     }
 
     #[test]
@@ -446,13 +445,7 @@ mod tests {
             true,
         );
         t.update(&after, &AllRelevant).unwrap();
-        assert_eq!(
-            t.graph().robot().holding.as_ref(),
-            Some(&a),
-            "the lifted cup is A"
-        );
-        assert!(centroid(&t, &a, "side").y < 50.0, "A is in the air");
-        assert!(centroid(&t, &b, "side").y > 50.0, "B stays");
+        assert_lifted_and_stayed(&t, &a, &b, 50.0);
     }
 
     #[test]
