@@ -240,9 +240,10 @@ pub fn induce_relations(
             }
         }
         if gripper_closed {
-            for (i, verdict) in holding_verdicts(scene, &features, config)?
-                .into_iter()
-                .enumerate()
+            for (i, verdict) in
+                holding_verdicts(scene, &features, config, config.holding_min_fraction)?
+                    .into_iter()
+                    .enumerate()
             {
                 ballot.holding[index[i]].cast(verdict);
             }
@@ -284,10 +285,13 @@ pub fn induce_relations(
 
 /// `holding` votes of one view's objects (gripper closed), in `features` order; empty when the
 /// view can tell nothing (no finger masks and not a wrist view).
+/// Each object's `holding` vote in one view; with finger masks, at least `min_fraction` of an
+/// object must lie between the fingers.
 fn holding_verdicts(
     scene: &ViewScene<'_>,
     features: &[Features<'_>],
     config: &RelationConfig,
+    min_fraction: f32,
 ) -> Result<Vec<Verdict>> {
     let wrist = scene.geometry.is_some_and(|g| g.wrist);
     match scene.gripper {
@@ -296,7 +300,7 @@ fn holding_verdicts(
             features
                 .iter()
                 .map(|object| {
-                    Ok(match rules::holding(&region, object, config)? {
+                    Ok(match rules::holding(&region, object, min_fraction)? {
                         Some(score) => Verdict::Yes(score),
                         None => Verdict::No,
                     })
@@ -329,12 +333,18 @@ fn holding_verdicts(
 
 /// The object one view alone sees in the closed gripper (the best `holding` vote of
 /// [`induce_relations`]'s rule), if any: `scene.objects` index.
+///
+/// The gripper reports a grasp (closed on something), so the question is not whether anything
+/// is held but which of these is: the share of an object that must lie between the fingers is
+/// half `holding_min_fraction`. A cup grasped at its rim hangs mostly below the fingertips,
+/// and in an oblique view the far finger hides behind it (the grasp region, the fingers' hull,
+/// is then one finger wide): 17 % of a held cup lay in it where the rule asks 20 %.
 pub(crate) fn held_in_view(
     scene: &ViewScene<'_>,
     config: &RelationConfig,
 ) -> Result<Option<usize>> {
     let features = view_features(scene, config)?;
-    let verdicts = holding_verdicts(scene, &features, config)?;
+    let verdicts = holding_verdicts(scene, &features, config, config.holding_min_fraction / 2.0)?;
     Ok(verdicts
         .iter()
         .enumerate()

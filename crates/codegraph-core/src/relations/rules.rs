@@ -378,8 +378,8 @@ impl GripperRegion {
     }
 }
 
-/// `holding a`: `a` touches the fingers and at least `holding_min_fraction` of its pixels lie in
-/// the grasp region between them (called only while the gripper is closed). The score is that
+/// `holding a`: `a` touches the fingers and at least `min_fraction` of its pixels lie in the
+/// grasp region between them (called only while the gripper is closed). The score is that
 /// fraction times the share of the grasp region `a` fills: the object between the fingers
 /// beats both a support mostly hidden behind it (a plate behind a held cup: a high fraction,
 /// little of the region) and one spreading under it (a plate under a held cube: much of the
@@ -387,7 +387,7 @@ impl GripperRegion {
 pub(super) fn holding(
     gripper: &GripperRegion,
     a: &Features<'_>,
-    config: &RelationConfig,
+    min_fraction: f32,
 ) -> Result<Option<f32>> {
     gripper.band.check_same_size(a.mask)?;
     let Some(region) = gripper.bbox.and_then(|b| b.intersect(&a.bbox)) else {
@@ -399,7 +399,7 @@ pub(super) fn holding(
     let overlap = a.mask.intersection_area_within(&gripper.grasp, region) as f32;
     let inside = overlap / a.area as f32;
     let fills = overlap / (gripper.grasp.area() as f32).max(1.0);
-    Ok((inside >= config.holding_min_fraction).then_some(inside * fills))
+    Ok((inside >= min_fraction).then_some(inside * fills))
 }
 
 /// The grasp region of a wrist view without finger masks, in pixels.

@@ -25,7 +25,7 @@ impl GraphTracker {
     ) -> Result<Self> {
         // Nothing moves yet: each view's detections are first linked across the frames by
         // where they are, and labelled by vote (`still`).
-        let frames = super::still::consensus(frames);
+        let frames = super::still::consensus(frames, config.max_detections_per_view);
         let Some((first, rest)) = frames.split_first() else {
             return Err(CoreError::InvalidGraph(
                 "a confirmed G_0 needs at least one frame".into(),

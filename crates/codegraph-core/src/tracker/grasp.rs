@@ -4,8 +4,7 @@
 //! object rise straight up, so the node lifted is the one whose last grounding stood right
 //! under the detection now in the gripper and whose place no look-alike still fills (one
 //! behind it, uncovered, often lines up with the lifted one better), most nearly in its
-//! column; every view's held
-//! detection goes to it ([`give`]). Without this, the lifted cup was matched to the look-alike
+//! column; every view's held detection goes to it ([`give`]). Without this, the lifted cup was matched to the look-alike
 //! behind it (it rises towards that one's old place in an oblique image), and in the wrist
 //! view, where a held object always shows between the fingers, to whichever look-alike was
 //! last seen there: the graph held the wrong cup and the planner asked to pick the held one
@@ -121,8 +120,7 @@ pub(super) struct Lifted {
 /// right under that detection (its box spans the detection's column and lies below it) whose
 /// old place no other detection now covers (more than the least covered one's, by
 /// `STILL_THERE_MARGIN`), the one most nearly in that column (an object is lifted straight
-/// up). `None` unless every such
-/// view names the same node; static views without a pose only.
+/// up). `None` unless every such view names the same node; static views without a pose only.
 pub(super) fn lifted(
     tracker: &GraphTracker,
     observed: &[ViewDetections],
@@ -171,7 +169,10 @@ pub(super) fn lifted(
                     let still_there = kind
                         .iter()
                         .filter(|&&o| o != d)
-                        .map(|&o| covered(g.mask(), &view.detections[o].mask))
+                        .map(|&o| {
+                            let now = &view.detections[o].mask;
+                            g.mask().containment_in(now).map_or(0.0, |x| x as f32)
+                        })
                         .fold(0.0, f32::max);
                     ((g.centroid().x - c.x).abs(), still_there, &n.id)
                 })
@@ -198,24 +199,8 @@ pub(super) fn lifted(
 /// covered candidate's, and the candidate still count as the one lifted (mask jitter).
 const STILL_THERE_MARGIN: f32 = 0.25;
 
-/// The share of `old` that `now` covers (0 for masks of different sizes).
-fn covered(old: &crate::mask::Mask, now: &crate::mask::Mask) -> f32 {
-    let area = old.area();
-    if area == 0 {
-        return 0.0;
-    }
-    old.intersection_area(now)
-        .map_or(0.0, |i| i as f32 / area as f32)
-}
-
 /// Which of `view`'s detections `dets` the closed gripper holds, by the relation rules'
-/// `holding` vote in this view alone: an index into `dets`.
-///
-/// The gripper reports a grasp (closed on something), so the question is not whether anything
-/// is held but which of these is: the bar on the share of a candidate lying between the fingers
-/// is halved. A cup grasped at its rim hangs mostly below the fingertips, and in an oblique
-/// view the far finger hides behind it (the grasp region, the fingers' hull, is then one
-/// finger wide): 17 % of a held cup lay in it where the rule asks 20 %.
+/// `holding` vote in this view alone ([`held_in_view`]): an index into `dets`.
 fn held_among(
     tracker: &GraphTracker,
     view: &ViewDetections,
@@ -243,11 +228,7 @@ fn held_among(
         geometry: Some(&view.geometry),
         seen: None,
     };
-    let relaxed = crate::relations::RelationConfig {
-        holding_min_fraction: tracker.config.relations.holding_min_fraction / 2.0,
-        ..tracker.config.relations.clone()
-    };
-    held_in_view(&scene, &relaxed)
+    held_in_view(&scene, &tracker.config.relations)
 }
 
 /// Gives `node` the held detection `d` of view `v`; the node that had it takes `node`'s

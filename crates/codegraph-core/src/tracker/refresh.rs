@@ -204,11 +204,7 @@ pub(super) fn refresh_relations(
             let both_seen = scenes.iter().any(|s| {
                 s.objects.iter().any(|o| o.id == &x) && s.objects.iter().any(|o| o.id == &edge.dst)
             });
-            let undecided = induced
-                .evidence
-                .iter()
-                .any(|e| e.edge == edge && e.no_views == 0);
-            if !both_seen || undecided {
+            if !both_seen || undecided.contains(&edge) {
                 supports.push(edge);
             }
         }

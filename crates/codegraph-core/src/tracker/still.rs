@@ -12,7 +12,7 @@
 use super::Observation;
 use crate::association::assign::assign;
 use crate::association::Detection;
-use std::collections::BTreeMap;
+use std::collections::{BTreeMap, BTreeSet};
 
 /// Least mask IoU for two frames' detections to be one object of the still scene. Masks of one
 /// object differ by the segmenter's jitter (a 16 x 25 px cup eroded by 2 px in one frame and
@@ -24,9 +24,10 @@ pub(crate) const STILL_MIN_IOU: f64 = 0.3;
 /// per object seen in a strict majority of the frames (its own detection of that frame, or, in
 /// a frame that missed it, the one of the earliest frame that has it), with the label and the
 /// attributes most of its detections carry (a tie goes to the earliest frame's). Objects seen
-/// in too few frames are left out. Frames whose views differ (names or order) are returned
-/// unchanged: they are not one still scene.
-pub(crate) fn consensus(frames: &[Observation]) -> Vec<Observation> {
+/// in too few frames are left out. Frames whose views differ (names or order), or with a view
+/// of more than `max_detections` detections (the tracker refuses those anyway, and the
+/// assignment must stay bounded), are returned unchanged.
+pub(crate) fn consensus(frames: &[Observation], max_detections: usize) -> Vec<Observation> {
     let Some(first) = frames.first() else {
         return Vec::new();
     };
@@ -37,7 +38,10 @@ pub(crate) fn consensus(frames: &[Observation]) -> Vec<Observation> {
                 .zip(&first.views)
                 .all(|(a, b)| a.view == b.view)
     });
-    if frames.len() < 2 || !same_views {
+    let bounded = frames
+        .iter()
+        .all(|f| f.views.iter().all(|v| v.detections.len() <= max_detections));
+    if frames.len() < 2 || !same_views || !bounded {
         return frames.to_vec();
     }
     let mut out = frames.to_vec();
@@ -112,12 +116,7 @@ fn agreed(per_frame: &[&[Detection]], members: &[Option<usize>], f: usize) -> Op
     if let Some(label) = vote(all.iter().map(|d| d.label.as_str())) {
         out.label = label.to_string();
     }
-    let keys: Vec<&String> = {
-        let mut keys: Vec<&String> = all.iter().flat_map(|d| d.attributes.keys()).collect();
-        keys.sort();
-        keys.dedup();
-        keys
-    };
+    let keys: BTreeSet<&String> = all.iter().flat_map(|d| d.attributes.keys()).collect();
     let mut attributes = BTreeMap::new();
     for key in keys {
         if let Some(value) = vote(
@@ -185,7 +184,7 @@ mod tests {
                 det("cup", 29, 36, None),
             ]),
         ];
-        let out = consensus(&frames);
+        let out = consensus(&frames, 256);
         assert_eq!(out.len(), 3);
         for (f, o) in out.iter().enumerate() {
             let l = labels(o);
@@ -207,7 +206,7 @@ mod tests {
             obs(vec![det("cup", 40, 40, None)]),
             obs(vec![det("cup", 40, 40, None)]),
         ];
-        for o in consensus(&frames) {
+        for o in consensus(&frames, 256) {
             assert_eq!(labels(&o).len(), 1);
         }
         // A tie of labels goes to the earliest frame's.
@@ -215,7 +214,9 @@ mod tests {
             obs(vec![det("cup", 40, 40, None)]),
             obs(vec![det("mug", 40, 40, None)]),
         ];
-        assert!(consensus(&frames).iter().all(|o| labels(o)[0].0 == "cup"));
+        assert!(consensus(&frames, 256)
+            .iter()
+            .all(|o| labels(o)[0].0 == "cup"));
     }
 
     #[test]
@@ -223,7 +224,13 @@ mod tests {
         let mut other = obs(vec![det("cup", 40, 40, None)]);
         other.views[0].view = crate::ids::ViewId::new("top");
         let frames = [obs(vec![]), other];
-        assert_eq!(consensus(&frames), frames.to_vec());
-        assert!(consensus(&[]).is_empty());
+        assert_eq!(consensus(&frames, 256), frames.to_vec());
+        assert!(consensus(&[], 256).is_empty());
+        // More detections in a view than the tracker accepts: left for it to refuse.
+        let crowded = [
+            obs(vec![det("cup", 40, 40, None), det("cup", 80, 40, None)]),
+            obs(vec![det("cup", 40, 40, None)]),
+        ];
+        assert_eq!(consensus(&crowded, 1), crowded.to_vec());
     }
 }
