@@ -347,6 +347,7 @@ pub fn run_loop_observed(
                     step,
                     subtask: plan.subtask.clone(),
                     raw: lp.frames[0].clone(),
+                    wrist: lp.frames.get(1).cloned(),
                     given: Some(given[0].clone()),
                     graph: tracker.graph().clone(),
                 });
@@ -412,6 +413,7 @@ pub fn run_loop_observed(
             step: records.len() as u64,
             subtask: if done { "done" } else { "(episode ended)" }.into(),
             raw: lp.frames[0].clone(),
+            wrist: lp.frames.get(1).cloned(),
             given: None,
             graph: tracker.graph().clone(),
         });

@@ -55,6 +55,8 @@ pub struct KeyFrame {
     pub subtask: String,
     /// Raw shoulder view.
     pub raw: Frame,
+    /// Raw wrist view, when the step has one.
+    pub wrist: Option<Frame>,
     /// What the executor was given of the shoulder view (`None` for the final state).
     pub given: Option<Vec<u8>>,
     /// The graph at that step.

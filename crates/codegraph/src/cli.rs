@@ -362,7 +362,8 @@ pub(crate) struct ReplayArgs {
     /// An episode log (JSON lines) written by `eval --out` or `demo`.
     pub(crate) log: std::path::PathBuf,
     /// Also write the re-run's key frames here (every subtask change and the end): the raw and
-    /// the masked shoulder view as PNG and the graph as JSON per frame, and `contact_sheet.svg`.
+    /// the masked shoulder view and the raw wrist view as PNG and the graph as JSON per frame,
+    /// and `contact_sheet.svg`.
     #[arg(long, value_name = "DIR")]
     pub(crate) key_frames: Option<std::path::PathBuf>,
 }

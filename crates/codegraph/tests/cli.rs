@@ -71,7 +71,8 @@ fn demo_writes_the_report_and_pictures() {
     let (stdout, stderr, code) = codegraph(&["replay", &log.to_string_lossy()]);
     assert_eq!(code, 0, "{stderr}");
     assert!(stdout.starts_with("reproduced:"), "{stdout}");
-    // --key-frames: per subtask change the raw and masked views and the graph, and the sheet.
+    // --key-frames: per subtask change the raw and masked shoulder views, the raw wrist view
+    // and the graph, and the sheet.
     let frames = dir.join("frames");
     let (stdout, stderr, code) = codegraph(&[
         "replay",
@@ -89,6 +90,7 @@ fn demo_writes_the_report_and_pictures() {
     assert!(count("_given.png") >= 2, "{names:?}");
     assert_eq!(count("_raw.png"), count("_given.png") + 1, "{names:?}");
     assert_eq!(count("_graph.json"), count("_raw.png"), "{names:?}");
+    assert_eq!(count("_wrist.png"), count("_raw.png"), "{names:?}");
     assert!(names.iter().any(|n| n == "contact_sheet.svg"), "{names:?}");
     let graph = std::fs::read_to_string(frames.join("step00_graph.json")).unwrap();
     let graph: serde_json::Value = serde_json::from_str(&graph).unwrap();

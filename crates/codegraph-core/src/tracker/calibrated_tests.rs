@@ -189,6 +189,7 @@ fn a_match_the_other_calibrated_view_contradicts_is_refused() {
                 mask: Cow::Borrowed(grounding.mask()),
                 summary: grounding.mask().summary().unwrap(),
                 stale: false,
+                left_behind: false,
             },
         );
     }
@@ -198,6 +199,7 @@ fn a_match_the_other_calibrated_view_contradicts_is_refused() {
             mask: Cow::Borrowed(wrong),
             summary: wrong.summary().unwrap(),
             stale: false,
+            left_behind: false,
         },
     );
     let (matches, _) = match_views(
@@ -206,7 +208,7 @@ fn a_match_the_other_calibrated_view_contradicts_is_refused() {
         &summaries,
         &loci,
         &prediction,
-        &super::context::StepContext::new(&tracker, &observed, false),
+        &super::context::StepContext::new(&tracker, &observed, false, None),
     );
     assert!(matches.contains_key(&(a.clone(), 0)) && matches.contains_key(&(b, 0)));
     assert_eq!(

@@ -30,13 +30,20 @@ pub(super) struct StepContext {
     pub(super) twins: BTreeSet<ObjectId>,
     /// Uncalibrated views' image motion since the last step, where their anchors tell it.
     pub(super) image_motion: BTreeMap<ViewId, ego::ImageMotion>,
+    /// The object the gripper let go of since the last step, if any.
+    pub(super) released: Option<ObjectId>,
     /// Views showing a still camera this step (none at a grasp).
     still: BTreeSet<ViewId>,
 }
 
 impl StepContext {
-    /// `grasped`: the gripper closed since the last step.
-    pub(super) fn new(tracker: &GraphTracker, observed: &[ViewDetections], grasped: bool) -> Self {
+    /// `grasped`: the gripper closed since the last step; `released`: what it let go of since.
+    pub(super) fn new(
+        tracker: &GraphTracker,
+        observed: &[ViewDetections],
+        grasped: bool,
+        released: Option<&ObjectId>,
+    ) -> Self {
         let carried = carried(&tracker.graph);
         let twins = twins(&tracker.graph);
         let (mut image_motion, mut still) = (BTreeMap::new(), BTreeSet::new());
@@ -61,6 +68,7 @@ impl StepContext {
             carried,
             twins,
             image_motion,
+            released: released.cloned(),
             still,
         }
     }

@@ -170,7 +170,7 @@ impl GraphTracker {
         let kin = release::kin_before(self, released.as_ref());
         // The gripper closed since the last step: something may just have been lifted.
         let grasped = observation.gripper_closed && !self.graph.robot().gripper_closed;
-        let context = context::StepContext::new(self, &observed, grasped);
+        let context = context::StepContext::new(self, &observed, grasped, released.as_ref());
         let prediction = matching::predict(self, &observed, &context);
         let loci = crate::association::metric::loci(&observed, &summaries);
         let diag = context::diagonal(&observed);

@@ -365,4 +365,108 @@ mod tests {
             "the moved cube is where it landed: {c:?}"
         );
     }
+
+    /// A side view as [`side`] and a wrist camera (160 x 120, fingers at its left edge) looking
+    /// down at plate A (green, left) and plate B (yellow, under it), with `wrist` detections too.
+    fn side_and_wrist(
+        detections: Vec<Detection>,
+        wrist: Vec<Detection>,
+        fingers_y: u32,
+        closed: bool,
+    ) -> Observation {
+        let coloured = |mut d: Detection, colour: &str| {
+            d.attributes.insert("color".into(), colour.into());
+            let green = colour == "green";
+            d.embedding = Some(vec![
+                0.0,
+                f32::from(u8::from(green)),
+                f32::from(u8::from(!green)),
+            ]);
+            d
+        };
+        let mut o = side(detections, fingers_y, closed);
+        for (d, colour) in o.views[0].detections.iter_mut().zip(["green", "yellow"]) {
+            *d = coloured(d.clone(), colour);
+        }
+        let mut all = vec![
+            coloured(Detection::new("plate", boxed(0, 20, 30, 30)), "green"),
+            coloured(Detection::new("plate", boxed(60, 30, 60, 60)), "yellow"),
+        ];
+        all.extend(wrist);
+        let mut fingers = Mask::new(160, 120).unwrap();
+        fingers.fill_box(PixelBox::new(0, 52, 40, 60));
+        fingers.fill_box(PixelBox::new(0, 102, 40, 110));
+        o.views.push(ViewDetections {
+            view: ViewId::new("wrist"),
+            detections: all,
+            gripper: Some(fingers),
+            geometry: crate::ViewGeometry {
+                wrist: true,
+                ..crate::ViewGeometry::default()
+            },
+        });
+        o
+    }
+
+    #[test]
+    fn a_look_alikes_corner_by_the_fingers_is_not_the_cube_just_let_go() {
+        // A cube on plate B, an identical one on the table at the right, out of the wrist
+        // camera's sight.
+        let wrist = ViewId::new("wrist");
+        let g0 = side_and_wrist(
+            vec![cube(82, 61), cube(135, 70)],
+            vec![cube(80, 55)],
+            0,
+            false,
+        );
+        let mut t = GraphTracker::init(
+            "move the cube",
+            vec![ViewId::new("side"), wrist.clone()],
+            &g0,
+            &AllRelevant,
+            TrackerConfig::default(),
+        )
+        .unwrap();
+        let moved = id_at(&t, 87.0);
+        // Lifted straight up: in the wrist camera it hangs between the fingers.
+        let held = || {
+            let mut d = Detection::new("cube", boxed(8, 62, 30, 38));
+            d.embedding = Some(vec![1.0, 0.0, 0.0]);
+            d
+        };
+        for y in [40, 28] {
+            t.update(
+                &side_and_wrist(vec![cube(80, y + 2), cube(135, 70)], vec![held()], y, true),
+                &AllRelevant,
+            )
+            .unwrap();
+        }
+        assert_eq!(t.graph().robot().holding.as_ref(), Some(&moved));
+        assert!(t.is_seen_in(&moved, &wrist));
+        // Set down on plate B again; the camera rose: the cube lies in the middle of the view,
+        // and a corner of some look-alike shows by the fingers, where the cube was held.
+        let mut corner = Detection::new("cube", boxed(30, 84, 6, 8));
+        corner.embedding = Some(vec![1.0, 0.0, 0.0]);
+        t.update(
+            &side_and_wrist(
+                vec![cube(82, 61), cube(135, 70)],
+                vec![cube(80, 60), corner],
+                0,
+                false,
+            ),
+            &AllRelevant,
+        )
+        .unwrap();
+        let in_wrist = t.graph().node(moved.as_str()).unwrap().views[&wrist].bbox();
+        assert_ne!(
+            in_wrist,
+            PixelBox::new(30, 84, 36, 92),
+            "the released cube took the look-alike's corner by the fingers"
+        );
+        let supports = supports_of(&t, 87.0);
+        assert!(
+            supports.len() == 1 && supports[0] > 80.0,
+            "the released cube rests on plate B, not {supports:?}"
+        );
+    }
 }

@@ -180,7 +180,7 @@ fn executor(args: &EvalArgs) -> anyhow::Result<ExecutorSpec> {
 }
 
 /// `replay --key-frames DIR`: per key frame `step<k>_raw.png` and `step<k>_given.png` (the
-/// shoulder view, raw and as the executor got it) and `step<k>_graph.json` (the graph then: at
+/// shoulder view, raw and as the executor got it), `step<k>_wrist.png` (the raw wrist view) and `step<k>_graph.json` (the graph then: at
 /// the end, the one a failing planner refused), and `contact_sheet.svg` over all of them.
 fn write_key_frames(
     dir: &std::path::Path,
@@ -193,6 +193,10 @@ fn write_key_frames(
         let (w, h) = (f.raw.width, f.raw.height);
         let raw = encode_png(w, h, PngColour::Rgb, &f.raw.rgb)?;
         std::fs::write(dir.join(format!("step{:02}_raw.png", f.step)), raw)?;
+        if let Some(wrist) = &f.wrist {
+            let png = encode_png(wrist.width, wrist.height, PngColour::Rgb, &wrist.rgb)?;
+            std::fs::write(dir.join(format!("step{:02}_wrist.png", f.step)), png)?;
+        }
         if let Some(given) = &f.given {
             let png = encode_png(w, h, PngColour::Rgb, given)?;
             std::fs::write(dir.join(format!("step{:02}_given.png", f.step)), png)?;
