@@ -225,6 +225,34 @@ fn swap_cups_starts_towards_the_first_cup_before_it_knows_its_plate() {
 }
 
 #[test]
+fn swap_cups_remembers_the_first_cups_plate_when_the_seconds_shows_only_later() {
+    // The blue cup's plate is hidden at the start (behind a look-alike): the black cup is
+    // picked and staged on a free plate before any step shows it. The roles bound then must
+    // use the plate the black cup started on, not the one it was staged on.
+    let p = planner("swap_cups.py");
+    let mut world = swap_world("swap the cups, start with the black cup");
+    let mut subtasks = Vec::new();
+    for i in 0..12 {
+        let mut view = world.view();
+        if i < 2 {
+            view.edges.retain(|e| e.src != "cup_2");
+        }
+        let step = p.step(&view).unwrap_or_else(|e| panic!("step {i}: {e}"));
+        if step.done {
+            break;
+        }
+        subtasks.push(step.subtask.clone());
+        world.apply_ok(&step, false);
+    }
+    assert_eq!(subtasks.len(), 6, "{subtasks:#?}");
+    assert!(
+        world.rests("cup_1", "on", "plate_3") && world.rests("cup_2", "on", "plate_1"),
+        "swapped: {:?} after {subtasks:#?}",
+        world.parents
+    );
+}
+
+#[test]
 fn swap_cups_recovers_from_a_dropped_cup() {
     // The third subtask (pick the second cup) fails twice: re-issued, no completed step repeated.
     let (world, subtasks) = drive(

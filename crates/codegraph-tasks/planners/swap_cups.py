@@ -53,20 +53,55 @@ def empty_plate(graph, plates):
     return None
 
 
+def memory_entry(graph, key):
+    """The task-memory dict stored under `key`, created empty the first time."""
+    for entry in graph.task_memory:
+        if isinstance(entry, dict) and key in entry:
+            return entry[key]
+    entry = {key: {}}
+    graph.task_memory.append(entry)
+    return entry[key]
+
+
+def remember_starts(graph, cups):
+    """Each cup's start plate, from the first step that shows it: perception may see what a
+    cup stands on only later (hidden behind its look-alike at the start), and by the time the
+    other cup's plate shows, the first may have moved. A cup this planner has moved (staged)
+    is not at its start any more."""
+    starts = memory_entry(graph, "starts")
+    staged = memory_entry(graph, "staged")
+    for c in cups:
+        if c is None or c.id in starts or c.id in staged or is_held(graph, c.id):
+            continue
+        p = plate_under(graph, c.id)
+        if p is not None:
+            starts[c.id] = p.id
+    return starts, staged
+
+
 def bind_swap_plan(graph):
     """Role binding, once: the two cups, their start plates and the buffer; the three transfers
-    respect container exclusivity (one cup per plate)."""
+    respect container exclusivity (one cup per plate). Until every role is known, what is known
+    is remembered (remember_starts)."""
     for entry in graph.task_memory:
         if isinstance(entry, dict) and "swap_plan" in entry:
             return entry["swap_plan"]
     first_c = first_color(graph.instruction)
     second_c = "blue" if first_c == "black" else "black"
     first, second = cup(graph, first_c), cup(graph, second_c)
+    starts, staged = remember_starts(graph, [first, second])
     if first is None or second is None:
         return None
-    first_plate, second_plate = plate_under(graph, first.id), plate_under(graph, second.id)
-    buffer = empty_plate(graph, graph.find("plate"))
-    if first_plate is None or second_plate is None or buffer is None:
+    first_plate, second_plate = graph.get(starts.get(first.id)), graph.get(starts.get(second.id))
+    if first_plate is None or second_plate is None or first_plate.id == second_plate.id:
+        return None
+    if first.id in staged:
+        # Already set down on a free plate while the roles were unknown: that is the buffer.
+        buffer = None if is_held(graph, first.id) else plate_under(graph, first.id)
+    else:
+        others = [p for p in graph.find("plate") if p.id not in (first_plate.id, second_plate.id)]
+        buffer = empty_plate(graph, others)
+    if buffer is None or buffer.id in (first_plate.id, second_plate.id):
         return None
     plan = [[first.id, buffer.id], [second.id, first_plate.id], [first.id, second_plate.id]]
     graph.task_memory.append({"swap_plan": plan})
@@ -103,9 +138,13 @@ def policy(graph):
     if plan is None:
         # Roles cannot be bound from this state (a cup is in the hand and no memory says where
         # it came from): best effort from the present alone, stage the held cup on a free plate.
-        buffer = empty_plate(graph, graph.find("plate"))
-        if graph.holding is not None and buffer is not None:
-            return ("put the " + graph.holding.name + " on the " + buffer.name, [graph.holding.id, buffer.id])
+        held = graph.holding
+        starts = memory_entry(graph, "starts")
+        buffer = empty_plate(graph, [p for p in graph.find("plate") if p.id != starts.get(held.id if held else None)])
+        if held is not None and buffer is not None:
+            # Remembered as moved: where it stands next is not where it started.
+            memory_entry(graph, "staged")[held.id] = True
+            return ("put the " + held.name + " on the " + buffer.name, [held.id, buffer.id])
         # Not yet known which plate a cup stands on (hidden behind its look-alike from here):
         # start towards the cup the swap moves first. Its pick needs no plate, and the arm's
         # camera, coming over the cup, sees the plate under it; the roles are bound at the
