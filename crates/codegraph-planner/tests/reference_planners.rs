@@ -265,6 +265,27 @@ fn swap_cups_recovers_from_a_dropped_cup() {
 }
 
 #[test]
+fn pick_place_twice_is_not_done_while_the_hand_holds_the_cubes_look_alike() {
+    // Back on its start plate, as far as the graph knows, while the hand holds a cube just like
+    // it: one of the two is a look-alike the tracker swapped ids with. The task ends with the
+    // cube on that plate and the hand empty: the held one goes there before "done".
+    let p = planner("pick_place_twice.py");
+    let (mut world, subtasks) = drive(&p, pnp_world(), |_| false);
+    assert_eq!(subtasks.len(), 4, "{subtasks:#?}");
+    world.objects.push(obj("cube_2", "cube", "cube", None));
+    world.holding = Some("cube_2".into());
+    let step = p.step(&world.view()).unwrap();
+    assert!(!step.done, "done while holding a cube: {step:?}");
+    assert_eq!(step.subtask, "put the cube on the plate");
+    assert_eq!(step.relevant, ["cube_2".into(), "plate_2".into()]);
+    // Set down (beside it, or the graph's cube there was the look-alike): the hand is empty.
+    world.holding = None;
+    let mut view = world.view();
+    view.task_memory = step.task_memory;
+    assert!(p.step(&view).unwrap().done);
+}
+
+#[test]
 fn the_present_only_fallback_picks_a_plate_by_the_seed_not_by_order() {
     // The cube in the hand and no memory of where it came from (the markovian baseline):
     // either plate is as likely to be right, so the seed picks, not the sorted order.

@@ -120,6 +120,13 @@ def policy(graph):
         graph.task_memory.append({"done": k, "subtask": "put the cube on the plate"})
         k += 1
     if k >= len(plan):
+        h = graph.holding
+        last_obj, _, last_dst = plan[-1]
+        if h is not None and h.id != last_dst and h.cls == graph.get(last_obj).cls:
+            # The plan's cube looks back on its plate, yet the hand holds one just like it:
+            # one of the two is the look-alike (identical cubes can trade ids). The task ends
+            # with the cube on that plate and the hand empty, so the held one goes there too.
+            return ("put the " + h.name + " on the " + name(graph, last_dst), [h.id, last_dst])
         return ("done", [])
     obj, rel, dst = plan[k]
     if is_held(graph, obj):
