@@ -104,6 +104,14 @@ def bind_swap_plan(graph):
     if buffer is None or buffer.id in (first_plate.id, second_plate.id):
         return None
     plan = [[first.id, buffer.id], [second.id, first_plate.id], [first.id, second_plate.id]]
+    # Bound: what was remembered to bind it is no longer needed.
+    i = 0
+    while i < len(graph.task_memory):
+        e = graph.task_memory[i]
+        if isinstance(e, dict) and ("starts" in e or "staged" in e):
+            graph.task_memory.pop(i)
+        else:
+            i += 1
     graph.task_memory.append({"swap_plan": plan})
     return plan
 
