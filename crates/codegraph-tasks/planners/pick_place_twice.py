@@ -120,9 +120,9 @@ def policy(graph):
         graph.task_memory.append({"done": k, "subtask": "put the cube on the plate"})
         k += 1
     if k >= len(plan):
-        h = graph.holding
-        last_obj, _, last_dst = plan[-1]
-        if h is not None and h.id != last_dst and h.cls == graph.get(last_obj).cls:
+        h, (last_obj, _, last_dst) = graph.holding, plan[-1]
+        moved = graph.get(last_obj)
+        if h is not None and moved is not None and h.id != last_dst and h.cls == moved.cls:
             # The plan's cube looks back on its plate, yet the hand holds one just like it:
             # one of the two is the look-alike (identical cubes can trade ids). The task ends
             # with the cube on that plate and the hand empty, so the held one goes there too.

@@ -63,6 +63,14 @@ def memory_entry(graph, key):
     return entry[key]
 
 
+def forget(graph, key):
+    """Drops the task-memory entry stored under `key` (memory_entry's), if any."""
+    for i, entry in enumerate(graph.task_memory):
+        if isinstance(entry, dict) and key in entry:
+            graph.task_memory.pop(i)
+            return
+
+
 def remember_starts(graph, cups):
     """Each cup's start plate, from the first step that shows it: perception may see what a
     cup stands on only later (hidden behind its look-alike at the start), and by the time the
@@ -105,13 +113,8 @@ def bind_swap_plan(graph):
         return None
     plan = [[first.id, buffer.id], [second.id, first_plate.id], [first.id, second_plate.id]]
     # Bound: what was remembered to bind it is no longer needed.
-    i = 0
-    while i < len(graph.task_memory):
-        e = graph.task_memory[i]
-        if isinstance(e, dict) and ("starts" in e or "staged" in e):
-            graph.task_memory.pop(i)
-        else:
-            i += 1
+    for key in ("starts", "staged"):
+        forget(graph, key)
     graph.task_memory.append({"swap_plan": plan})
     return plan
 
@@ -147,12 +150,13 @@ def policy(graph):
         # Roles cannot be bound from this state (a cup is in the hand and no memory says where
         # it came from): best effort from the present alone, stage the held cup on a free plate.
         held = graph.holding
-        starts = memory_entry(graph, "starts")
-        buffer = empty_plate(graph, [p for p in graph.find("plate") if p.id != starts.get(held.id if held else None)])
-        if held is not None and buffer is not None:
-            # Remembered as moved: where it stands next is not where it started.
-            memory_entry(graph, "staged")[held.id] = True
-            return ("put the " + held.name + " on the " + buffer.name, [held.id, buffer.id])
+        if held is not None:
+            start = memory_entry(graph, "starts").get(held.id)
+            buffer = empty_plate(graph, [p for p in graph.find("plate") if p.id != start])
+            if buffer is not None:
+                # Remembered as moved: where it stands next is not where it started.
+                memory_entry(graph, "staged")[held.id] = True
+                return ("put the " + held.name + " on the " + buffer.name, [held.id, buffer.id])
         # Not yet known which plate a cup stands on (hidden behind its look-alike from here):
         # start towards the cup the swap moves first. Its pick needs no plate, and the arm's
         # camera, coming over the cup, sees the plate under it; the roles are bound at the

@@ -189,7 +189,6 @@ fn a_match_the_other_calibrated_view_contradicts_is_refused() {
                 mask: Cow::Borrowed(grounding.mask()),
                 summary: grounding.mask().summary().unwrap(),
                 stale: false,
-                left_behind: false,
             },
         );
     }
@@ -199,7 +198,6 @@ fn a_match_the_other_calibrated_view_contradicts_is_refused() {
             mask: Cow::Borrowed(wrong),
             summary: wrong.summary().unwrap(),
             stale: false,
-            left_behind: false,
         },
     );
     let (matches, _) = match_views(

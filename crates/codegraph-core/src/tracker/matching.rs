@@ -30,13 +30,6 @@ pub(super) struct Predicted<'a> {
     /// not matched by it (the look-alike may show there now); cross-view completion can still
     /// place it.
     pub(super) stale: bool,
-    /// The last grounding, between the fingers, of an object let go of since, in a camera on
-    /// the gripper: the camera has risen from it since, so the object now looks smaller, but
-    /// not by much. A node with a look-alike matches only a detection of at least
-    /// [`LEFT_BEHIND_MIN_AREA`] of its area: the corner of a look-alike showing by the
-    /// fingers, where a cube was held, is not that cube, now lying farther down the view
-    /// (matched to it, it voted the cube off the plate it had just been set down on).
-    pub(super) left_behind: bool,
 }
 
 /// Per view, per detection: area, box and centroid, computed once per update.
@@ -78,18 +71,9 @@ pub(super) fn predict<'a>(
         .map(|v| &v.view)
         .filter(|v| !step.image_motion.contains_key(*v))
         .collect();
-    // Cameras on the gripper: an object let go of since the last step was last seen there
-    // between the fingers, moving with the camera ([`Predicted::left_behind`]).
-    let on_gripper: BTreeSet<&ViewId> = observed
-        .iter()
-        .filter(|v| v.geometry.wrist)
-        .map(|v| &v.view)
-        .collect();
     let mut out = BTreeMap::new();
     for node in tracker.graph.nodes() {
-        let let_go = step.released.as_ref() == Some(&node.id);
         for (view, grounding) in &node.views {
-            let left_behind = let_go && on_gripper.contains(view);
             let shift = match shifts.get(view).filter(|_| carried.contains(&node.id)) {
                 Some(s) => Some(*s),
                 None => match moved.get(view) {
@@ -109,12 +93,10 @@ pub(super) fn predict<'a>(
                         mask: std::borrow::Cow::Owned(mask),
                         summary,
                         stale: false,
-                        left_behind,
                     })
                 }
                 None => Some(Predicted {
                     stale: riding.contains(view),
-                    left_behind,
                     mask: std::borrow::Cow::Borrowed(grounding.mask()),
                     summary: MaskSummary {
                         area: grounding.area(),
@@ -131,8 +113,12 @@ pub(super) fn predict<'a>(
     out
 }
 
-/// A released object's detection in a camera on the gripper, when it has a look-alike, covers
-/// at least this fraction of its last (held) grounding's area ([`Predicted::left_behind`]).
+/// In a camera on the gripper, an object let go of since the last step was last seen between
+/// the fingers; the camera has risen from it since, so it now looks smaller, but not by much.
+/// With a look-alike, it matches only a detection of at least this fraction of that
+/// grounding's area: the corner of a look-alike showing by the fingers, where a cube was held,
+/// is not that cube, now lying farther down the view (matched to it, it voted the cube off the
+/// plate it had just been set down on).
 const LEFT_BEHIND_MIN_AREA: f64 = 0.2;
 
 /// Height of the plane a moving camera's predictions are made on: a tabletop object's middle.
@@ -215,7 +201,9 @@ pub(super) fn match_views(
                                 if overlap <= 0.0 && step.stays_put(&node.id, view) {
                                     return None;
                                 }
-                                if p.left_behind
+                                let left_behind =
+                                    view.geometry.wrist && step.released.as_ref() == Some(&node.id);
+                                if left_behind
                                     && !unique[n]
                                     && (s.area as f64)
                                         < LEFT_BEHIND_MIN_AREA * p.summary.area as f64

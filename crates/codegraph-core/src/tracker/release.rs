@@ -374,7 +374,7 @@ mod tests {
         fingers_y: u32,
         closed: bool,
     ) -> Observation {
-        let coloured = |mut d: Detection, colour: &str| {
+        let colour = |d: &mut Detection, colour: &str| {
             d.attributes.insert("color".into(), colour.into());
             let green = colour == "green";
             d.embedding = Some(vec![
@@ -382,16 +382,17 @@ mod tests {
                 f32::from(u8::from(green)),
                 f32::from(u8::from(!green)),
             ]);
-            d
         };
         let mut o = side(detections, fingers_y, closed);
-        for (d, colour) in o.views[0].detections.iter_mut().zip(["green", "yellow"]) {
-            *d = coloured(d.clone(), colour);
-        }
         let mut all = vec![
-            coloured(Detection::new("plate", boxed(0, 20, 30, 30)), "green"),
-            coloured(Detection::new("plate", boxed(60, 30, 60, 60)), "yellow"),
+            Detection::new("plate", boxed(0, 20, 30, 30)),
+            Detection::new("plate", boxed(60, 30, 60, 60)),
         ];
+        for plates in [&mut o.views[0].detections, &mut all] {
+            for (d, c) in plates.iter_mut().zip(["green", "yellow"]) {
+                colour(d, c);
+            }
+        }
         all.extend(wrist);
         let mut fingers = Mask::new(160, 120).unwrap();
         fingers.fill_box(PixelBox::new(0, 52, 40, 60));

@@ -180,8 +180,9 @@ fn executor(args: &EvalArgs) -> anyhow::Result<ExecutorSpec> {
 }
 
 /// `replay --key-frames DIR`: per key frame `step<k>_raw.png` and `step<k>_given.png` (the
-/// shoulder view, raw and as the executor got it), `step<k>_wrist.png` (the raw wrist view) and `step<k>_graph.json` (the graph then: at
-/// the end, the one a failing planner refused), and `contact_sheet.svg` over all of them.
+/// shoulder view, raw and as the executor got it), `step<k>_wrist.png` (the raw wrist view)
+/// and `step<k>_graph.json` (the graph then: at the end, the one a failing planner refused),
+/// and `contact_sheet.svg` over all of them.
 fn write_key_frames(
     dir: &std::path::Path,
     report: &codegraph_eval::ReplayReport,
