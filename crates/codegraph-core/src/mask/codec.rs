@@ -105,7 +105,7 @@ impl Mask {
     }
 
     /// Splits a row-major instance-id buffer into one mask per non-zero id, in one pass
-    /// (0 is background).
+    /// (0 is background). A run of equal ids in a row costs one lookup and one span fill.
     pub fn split_instance_ids(ids: &[u32], width: u32, height: u32) -> Result<BTreeMap<u32, Mask>> {
         check_buffer(ids.len(), width, height)?;
         let empty = Mask::new(width, height)?;
@@ -115,13 +115,17 @@ impl Mask {
             .enumerate()
             .take(height as usize)
         {
-            for (x, &value) in row.iter().enumerate() {
+            let mut x0 = 0;
+            while x0 < row.len() {
+                let value = row[x0];
+                let run = row[x0..].iter().take_while(|&&v| v == value).count();
                 if value != 0 {
                     masks
                         .entry(value)
                         .or_insert_with(|| empty.clone())
-                        .set_unchecked(x as u32, y as u32);
+                        .fill_row_span(y as u32, x0 as u32, (x0 + run) as u32);
                 }
+                x0 += run;
             }
         }
         Ok(masks)

@@ -47,7 +47,23 @@ impl Mask {
         if radius_px == 0 {
             return self.clone();
         }
-        self.complement().dilate(radius_px).complement()
+        let Some(bbox) = self.bbox() else {
+            return self.clone();
+        };
+        // Only background within `radius_px` of the mask can erode it, so the complement is
+        // taken in the box around the mask (cost of the box, not of the image) and its
+        // dilation cut out; the same as `complement().dilate(r).complement()`.
+        let mut background = self.empty_like();
+        background.fill_box(bbox.expand(radius_px, self.width, self.height));
+        for (b, m) in background.words.iter_mut().zip(&self.words) {
+            *b &= !*m;
+        }
+        let grown = background.dilate(radius_px);
+        let mut out = self.clone();
+        for (o, g) in out.words.iter_mut().zip(&grown.words) {
+            *o &= !*g;
+        }
+        out
     }
 
     /// The mask moved by `(dx_px, dy_px)`; pixels moved outside the image are dropped.

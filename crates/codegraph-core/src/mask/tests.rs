@@ -89,6 +89,7 @@ proptest! {
     #[test]
     fn erosion_is_inside_and_closing_covers(m in blob_mask(), r in 0u32..3) {
         prop_assert!(m.erode(r).difference(&m).unwrap().is_empty());
+        prop_assert_eq!(m.erode(r), m.complement().dilate(r).complement());
         prop_assert!(m.difference(&m.dilate(r).erode(r)).unwrap().is_empty());
     }
 
@@ -104,7 +105,7 @@ proptest! {
     }
 
     #[test]
-    fn instance_ids_round_trip(ids in prop::collection::vec(0u32..4, 1..600), width in 1u32..30) {
+    fn instance_ids_round_trip(ids in prop::collection::vec(0u32..4, 1..2000), width in 1u32..150) {
         let height = (ids.len() as u32) / width;
         prop_assume!(height > 0);
         let ids = &ids[..(width * height) as usize];
