@@ -55,6 +55,16 @@ impl<'a> MeshBuilder<'a> {
 
     /// An axis-aligned box `[-sx/2, sx/2] x [-sy/2, sy/2] x [z0, z1]`.
     pub fn cuboid(&mut self, sx: f32, sy: f32, z0: f32, z1: f32) {
+        self.box_faces(sx, sy, z0, z1, true);
+    }
+
+    /// A box seen only from above (the table: every camera is over it), without its bottom
+    /// face, which its top hides in every view (a full screen of fill saved per view).
+    pub fn slab(&mut self, sx: f32, sy: f32, z0: f32, z1: f32) {
+        self.box_faces(sx, sy, z0, z1, false);
+    }
+
+    fn box_faces(&mut self, sx: f32, sy: f32, z0: f32, z1: f32, bottom: bool) {
         let (hx, hy) = (0.5 * sx, 0.5 * sy);
         let p = |x: f32, y: f32, z: f32| Vec3::new(x, y, z);
         let c = [
@@ -67,8 +77,10 @@ impl<'a> MeshBuilder<'a> {
             p(hx, hy, z1),
             p(-hx, hy, z1),
         ];
+        if bottom {
+            self.quad(c[0], c[1], c[2], c[3]);
+        }
         for [a, b, cc, d] in [
-            [0, 1, 2, 3],
             [4, 5, 6, 7],
             [0, 1, 5, 4],
             [1, 2, 6, 5],

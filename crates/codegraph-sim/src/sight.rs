@@ -235,10 +235,22 @@ pub(crate) fn locate_in(
     let tall = class_height(&target.class) > class_width(&target.class);
     let mut best: Option<(Vec3, f32)> = None;
     for colour in colours {
+        // Flat shading paints runs of one colour: a pixel like the last one reuses its answer.
+        let mut last: Option<([u8; 3], bool)> = None;
         let mask: Vec<bool> = view
             .rgb
             .chunks_exact(3)
-            .map(|p| matches_colour([p[0], p[1], p[2]], colour))
+            .map(|p| {
+                let px = [p[0], p[1], p[2]];
+                match last {
+                    Some((prev, yes)) if prev == px => yes,
+                    _ => {
+                        let yes = matches_colour(px, colour);
+                        last = Some((px, yes));
+                        yes
+                    }
+                }
+            })
             .collect();
         for blob in blobs(&mask, w, h, 12) {
             // A top-down view only counts when it shows the object whole.

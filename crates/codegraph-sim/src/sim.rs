@@ -338,8 +338,7 @@ impl Sim {
     /// Every triangle of the scene (table, objects, arm).
     pub fn triangles(&self) -> Vec<Triangle> {
         let mut out = Vec::with_capacity(2048);
-        MeshBuilder::new(&mut out, Mat4::IDENTITY, TABLE_ID, TABLE_RGB)
-            .cuboid(2.4, 2.4, -0.04, 0.0);
+        MeshBuilder::new(&mut out, Mat4::IDENTITY, TABLE_ID, TABLE_RGB).slab(2.4, 2.4, -0.04, 0.0);
         for (i, o) in self.objects.iter().enumerate() {
             let m = Mat4::from_rotation_translation(glam::Quat::from_rotation_z(o.yaw), o.position);
             let mut b = MeshBuilder::new(&mut out, m, OBJECT_ID_BASE + i as u32, o.colour.rgb());
