@@ -176,6 +176,9 @@ impl GraphTracker {
         let diag = context::diagonal(&observed);
         let (mut matches, costs) =
             matching::match_views(self, &observed, &summaries, &loci, &prediction, &context);
+        if let Some(x) = &released {
+            release::land_among_twins(self, x, &observed, &mut matches, &costs, diag);
+        }
         completion::complete_across_views(
             self,
             &observed,

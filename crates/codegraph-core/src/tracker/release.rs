@@ -6,7 +6,9 @@
 //! node was matched right under its last grounding, having jumped there, that detection is the
 //! released object: the two trade this step's groundings back ([`reclaim`]). When no view
 //! matched it, in a static view without a pose it takes the free detection of its kind right
-//! under where it was let go ([`land`]).
+//! under where it was let go ([`land`]); with a look-alike it does so before cross-view
+//! completion, and also when matching gave it a detection beside the landing
+//! ([`land_among_twins`]).
 
 use super::context::{fixed_without_pose, may_be};
 use super::matching::Matches;
@@ -110,6 +112,110 @@ fn lies_under(c: PixelPoint, b: PixelBox, margin: f32) -> bool {
     spans_below(c, b, margin) && b.y0 as f32 >= c.y - margin
 }
 
+/// A detection whose area lies by more than this share in a look-alike's last grounding shows
+/// that look-alike where it stood, not the object just let go ([`land_among_twins`]).
+const STOOD_THERE: f64 = 0.3;
+
+/// The released object that has a look-alike lands under where it was let go: in each static
+/// view without a pose (not on the gripper) it takes the detection of its kind lying right
+/// under its last (held) grounding: preferably not where a look-alike stood at the last step (that is the
+/// look-alike, seen again), then the one most nearly straight below (least horizontal offset:
+/// it fell, and a look-alike just behind the support stands higher in the image, nearer the
+/// held grounding).
+/// Its held grounding moved up with the rising gripper while it dropped, so matching finds it
+/// too far from its prediction and may give it a look-alike beside the landing, and the landing
+/// to that look-alike. A detection taken by an identical node is traded: that node gets the
+/// released one's match, where its costs admit it (`costs`, matching's), else nothing here.
+pub(super) fn land_among_twins(
+    tracker: &GraphTracker,
+    x: &ObjectId,
+    observed: &[crate::association::ViewDetections],
+    matches: &mut Matches,
+    costs: &super::matching::Costs,
+    diag: f32,
+) {
+    let nodes = tracker.graph.nodes();
+    let Some(node) = tracker.graph.node(x.as_str()) else {
+        return;
+    };
+    let twin = |id: &ObjectId| {
+        id != x
+            && tracker
+                .graph
+                .node(id.as_str())
+                .is_some_and(|n| n.class == node.class && n.attributes == node.attributes)
+    };
+    if !nodes.iter().any(|n| twin(&n.id)) {
+        return;
+    }
+    let margin = UNDER_MARGIN * diag;
+    for (v, view) in observed.iter().enumerate() {
+        if !fixed_without_pose(view) {
+            continue;
+        }
+        let Some(held) = node.views.get(&view.view) else {
+            continue;
+        };
+        let owner: std::collections::BTreeMap<usize, ObjectId> = matches
+            .iter()
+            .filter(|((_, w), _)| *w == v)
+            .map(|((id, _), d)| (*d, id.clone()))
+            .collect();
+        let c = held.centroid();
+        let current = matches.get(&(x.clone(), v)).copied();
+        let best = view
+            .detections
+            .iter()
+            .enumerate()
+            .filter(|(d, det)| {
+                owner.get(d).is_none_or(|o| o == x || twin(o))
+                    && may_be(tracker, node, det).is_some()
+            })
+            .filter_map(|(d, det)| {
+                let s = det.mask.summary()?;
+                if !lies_under(c, s.bbox, margin) {
+                    return None;
+                }
+                // A look-alike standing where it stood is not the landing.
+                let stood = nodes.iter().filter(|n| twin(&n.id)).any(|n| {
+                    n.views.get(&view.view).is_some_and(|g| {
+                        let inter = g.mask().intersection_area(&det.mask).unwrap_or(0);
+                        inter as f64 > STOOD_THERE * s.area as f64
+                    })
+                });
+                // Ties keep the current match.
+                let rank = (
+                    u8::from(stood),
+                    (s.centroid.x - c.x).abs(),
+                    u8::from(Some(d) != current),
+                );
+                Some((d, rank))
+            })
+            .min_by(|a, b| {
+                (a.1 .0.cmp(&b.1 .0))
+                    .then(a.1 .1.total_cmp(&b.1 .1))
+                    .then(a.1 .2.cmp(&b.1 .2))
+            });
+        let Some((d, _)) = best else {
+            continue;
+        };
+        if current == Some(d) {
+            continue;
+        }
+        if let Some(other) = owner.get(&d) {
+            let admitted = |c: usize| {
+                let n = nodes.iter().position(|n| &n.id == other)?;
+                costs.get(v)?.get(n)?.get(c)?.map(|_| c)
+            };
+            match current.and_then(admitted) {
+                Some(c) => matches.insert((other.clone(), v), c),
+                None => matches.remove(&(other.clone(), v)),
+            };
+        }
+        matches.insert((x.clone(), v), d);
+    }
+}
+
 /// The released object lands under where it was let go: in each static view without a pose
 /// (not on the gripper) that matched it nowhere this step, it takes the nearest free detection
 /// of its kind lying right under its last (held) grounding. Its held grounding moved up with
@@ -155,319 +261,5 @@ pub(super) fn land(
 }
 
 #[cfg(test)]
-mod tests {
-    use super::super::tests::boxed;
-    use super::super::{AllRelevant, GraphTracker, Observation, TrackerConfig};
-    use crate::association::{Detection, ViewDetections};
-    use crate::ids::ViewId;
-    use crate::mask::{Mask, PixelBox};
-
-    /// One side view: plates A (x 20-60) and B (x 70-110) on the table, the detections given,
-    /// and the fingers at `fingers_y` (closed around x 80-90, or open).
-    fn side(detections: Vec<Detection>, fingers_y: u32, closed: bool) -> Observation {
-        let mut all = vec![
-            Detection::new("plate", boxed(20, 70, 40, 8)),
-            Detection::new("plate", boxed(70, 70, 40, 8)),
-        ];
-        all.extend(detections);
-        let mut gripper = Mask::new(160, 120).unwrap();
-        let (l, r) = if closed { (77, 90) } else { (73, 94) };
-        gripper.fill_box(PixelBox::new(l, fingers_y, l + 3, fingers_y + 14));
-        gripper.fill_box(PixelBox::new(r, fingers_y, r + 3, fingers_y + 14));
-        Observation {
-            views: vec![ViewDetections {
-                view: ViewId::new("side"),
-                detections: all,
-                gripper: Some(gripper),
-                geometry: crate::ViewGeometry::default(),
-            }],
-            gripper_closed: closed,
-        }
-    }
-
-    fn tracker(g0: &Observation) -> GraphTracker {
-        GraphTracker::init(
-            "move the cube",
-            vec![ViewId::new("side")],
-            g0,
-            &AllRelevant,
-            TrackerConfig::default(),
-        )
-        .unwrap()
-    }
-
-    /// The cube whose side-view centroid is nearest column `x`.
-    fn id_at(t: &GraphTracker, x: f32) -> crate::ids::ObjectId {
-        let d = |n: &crate::graph::Node| (n.views[&ViewId::new("side")].centroid().x - x).abs();
-        t.graph()
-            .nodes()
-            .iter()
-            .filter(|n| n.class == "cube")
-            .min_by(|a, b| d(a).total_cmp(&d(b)))
-            .map(|n| n.id.clone())
-            .unwrap()
-    }
-
-    /// A cube; all cubes look alike (one embedding).
-    fn cube(x: u32, y: u32) -> Detection {
-        let mut d = Detection::new("cube", boxed(x, y, 10, 10));
-        d.embedding = Some(vec![1.0, 0.0, 0.0]);
-        d
-    }
-
-    #[test]
-    fn a_released_cube_keeps_its_identity_against_an_identical_one() {
-        // A cube on plate A, an identical cube on the table at the right.
-        let g0 = side(vec![cube(35, 61), cube(135, 70)], 0, false);
-        let mut t = tracker(&g0);
-        let (moved, other) = (id_at(&t, 40.0), id_at(&t, 140.0));
-        // Lifted and carried over plate B (the other cube hidden by the arm meanwhile).
-        for y in [40, 28] {
-            t.update(&side(vec![cube(80, y + 2)], y, true), &AllRelevant)
-                .unwrap();
-        }
-        assert_eq!(t.graph().robot().holding.as_ref(), Some(&moved));
-        // Released: it lands on plate B while the gripper rises; the other cube is still hidden.
-        let report = t
-            .update(&side(vec![cube(82, 63)], 0, false), &AllRelevant)
-            .unwrap();
-        assert!(
-            report.matched.contains(&moved) && !report.matched.contains(&other),
-            "the report names the released cube as seen: {report:?}"
-        );
-        assert!(!report.reappeared.contains(&other), "{report:?}");
-        let g = t.graph();
-        let landed = &g.node(moved.as_str()).unwrap().views[&ViewId::new("side")];
-        assert!(
-            (landed.centroid().x - 87.0).abs() < 2.0 && (landed.centroid().y - 68.0).abs() < 2.0,
-            "the moved cube is grounded at {:?}, not where it landed",
-            landed.centroid()
-        );
-        assert!(
-            g.edges().iter().any(|e| e.src == moved
-                && e.rel == crate::graph::Relation::On
-                && g.node(e.dst.as_str())
-                    .is_some_and(|p| p.views[&ViewId::new("side")].centroid().x > 80.0)),
-            "the moved cube rests on plate B: {:?}",
-            g.edges()
-        );
-        let kept = &g.node(other.as_str()).unwrap().views[&ViewId::new("side")];
-        assert!(
-            (kept.centroid().x - 140.0).abs() < 2.0,
-            "the other cube moved to {:?}",
-            kept.centroid()
-        );
-    }
-
-    /// The support edges of the cube nearest column `x`, as the x of their supports' centroids.
-    fn supports_of(t: &GraphTracker, x: f32) -> Vec<f32> {
-        let (g, id) = (t.graph(), id_at(t, x));
-        g.edges()
-            .iter()
-            .filter(|e| e.src == id && e.rel != crate::graph::Relation::Near)
-            .filter_map(|e| {
-                Some(
-                    g.node(e.dst.as_str())?.views[&ViewId::new("side")]
-                        .centroid()
-                        .x,
-                )
-            })
-            .collect()
-    }
-
-    #[test]
-    fn a_cube_set_down_where_the_view_cannot_tell_rests_on_what_was_under_the_gripper() {
-        for (landing, on_b) in [
-            // Its base at plate B's top edge: the view abstains (it might stand behind it).
-            (cube(82, 61), true),
-            // On the table in front of plate B, touching it: the view says it is not on it.
-            (cube(82, 79), false),
-        ] {
-            let mut t = tracker(&side(vec![cube(35, 61)], 0, false));
-            for y in [40, 28] {
-                t.update(&side(vec![cube(80, y + 2)], y, true), &AllRelevant)
-                    .unwrap();
-            }
-            assert!(t.graph().robot().holding.is_some());
-            t.update(&side(vec![landing], 0, false), &AllRelevant)
-                .unwrap();
-            let supports = supports_of(&t, 87.0);
-            if on_b {
-                assert!(
-                    supports.len() == 1 && supports[0] > 80.0,
-                    "let go over plate B, nothing against it: on plate B, not {supports:?}"
-                );
-            } else {
-                assert!(supports.is_empty(), "seen off the plate: {supports:?}");
-            }
-        }
-    }
-
-    #[test]
-    fn a_released_cube_lands_under_where_it_was_let_go() {
-        // A cube on plate A, an identical cube on the table at the right, in sight throughout.
-        let g0 = side(vec![cube(35, 61), cube(135, 70)], 0, false);
-        let mut t = tracker(&g0);
-        let moved = id_at(&t, 40.0);
-        // Lifted and carried high over plate B.
-        for y in [30, 10] {
-            t.update(
-                &side(vec![cube(80, y + 2), cube(135, 70)], y, true),
-                &AllRelevant,
-            )
-            .unwrap();
-        }
-        assert_eq!(t.graph().robot().holding.as_ref(), Some(&moved));
-        // Released from there: it lands on plate B, far below its held grounding, while the
-        // gripper stays up.
-        let report = t
-            .update(
-                &side(vec![cube(82, 63), cube(135, 70)], 10, false),
-                &AllRelevant,
-            )
-            .unwrap();
-        assert!(report.matched.contains(&moved), "{report:?}");
-        let landed = t.graph().node(moved.as_str()).unwrap().views[&ViewId::new("side")].centroid();
-        assert!(
-            (landed.x - 87.0).abs() < 2.0 && (landed.y - 68.0).abs() < 2.0,
-            "the moved cube is grounded at {landed:?}, not where it landed"
-        );
-        assert!(report.added.is_empty(), "no new cube: {report:?}");
-    }
-
-    #[test]
-    fn a_cube_landing_beside_its_look_alike_on_a_plate_takes_the_landing_not_its_place() {
-        // Plate B with cube Y on its right half; an identical cube held above its left half.
-        let g0 = side(vec![cube(80, 32), cube(95, 61)], 30, true);
-        let mut t = tracker(&g0);
-        let (moved, y) = (id_at(&t, 85.0), id_at(&t, 100.0));
-        t.update(
-            &side(vec![cube(80, 30), cube(95, 61)], 28, true),
-            &AllRelevant,
-        )
-        .unwrap();
-        assert_eq!(t.graph().robot().holding.as_ref(), Some(&moved));
-        // Released onto the plate's left half while the arm hides its right half: there Y no
-        // longer looks as if it rested on the plate, the landed cube does.
-        let mut landing = side(vec![cube(72, 61), cube(95, 61)], 28, false);
-        let plate_b = &mut landing.views[0].detections[1];
-        plate_b.mask = crate::tracker::tests::boxed(70, 70, 20, 8);
-        t.update(&landing, &AllRelevant).unwrap();
-        assert!(
-            t.is_seen_in(&y, &ViewId::new("side")),
-            "Y is seen where it stands"
-        );
-        let c = t.graph().node(y.as_str()).unwrap().views[&ViewId::new("side")].centroid();
-        assert!((c.x - 100.0).abs() < 1.0, "Y stays at its place: {c:?}");
-        let c = t.graph().node(moved.as_str()).unwrap().views[&ViewId::new("side")].centroid();
-        assert!(
-            (c.x - 77.0).abs() < 1.0,
-            "the moved cube is where it landed: {c:?}"
-        );
-    }
-
-    /// A side view as [`side`] and a wrist camera (160 x 120, fingers at its left edge) looking
-    /// down at plate A (green, left) and plate B (yellow, under it), with `wrist` detections too.
-    fn side_and_wrist(
-        detections: Vec<Detection>,
-        wrist: Vec<Detection>,
-        fingers_y: u32,
-        closed: bool,
-    ) -> Observation {
-        let colour = |d: &mut Detection, colour: &str| {
-            d.attributes.insert("color".into(), colour.into());
-            let green = colour == "green";
-            d.embedding = Some(vec![
-                0.0,
-                f32::from(u8::from(green)),
-                f32::from(u8::from(!green)),
-            ]);
-        };
-        let mut o = side(detections, fingers_y, closed);
-        let mut all = vec![
-            Detection::new("plate", boxed(0, 20, 30, 30)),
-            Detection::new("plate", boxed(60, 30, 60, 60)),
-        ];
-        for plates in [&mut o.views[0].detections, &mut all] {
-            for (d, c) in plates.iter_mut().zip(["green", "yellow"]) {
-                colour(d, c);
-            }
-        }
-        all.extend(wrist);
-        let mut fingers = Mask::new(160, 120).unwrap();
-        fingers.fill_box(PixelBox::new(0, 52, 40, 60));
-        fingers.fill_box(PixelBox::new(0, 102, 40, 110));
-        o.views.push(ViewDetections {
-            view: ViewId::new("wrist"),
-            detections: all,
-            gripper: Some(fingers),
-            geometry: crate::ViewGeometry {
-                wrist: true,
-                ..crate::ViewGeometry::default()
-            },
-        });
-        o
-    }
-
-    #[test]
-    fn a_look_alikes_corner_by_the_fingers_is_not_the_cube_just_let_go() {
-        // A cube on plate B, an identical one on the table at the right, out of the wrist
-        // camera's sight.
-        let wrist = ViewId::new("wrist");
-        let g0 = side_and_wrist(
-            vec![cube(82, 61), cube(135, 70)],
-            vec![cube(80, 55)],
-            0,
-            false,
-        );
-        let mut t = GraphTracker::init(
-            "move the cube",
-            vec![ViewId::new("side"), wrist.clone()],
-            &g0,
-            &AllRelevant,
-            TrackerConfig::default(),
-        )
-        .unwrap();
-        let moved = id_at(&t, 87.0);
-        // Lifted straight up: in the wrist camera it hangs between the fingers.
-        let held = || {
-            let mut d = Detection::new("cube", boxed(8, 62, 30, 38));
-            d.embedding = Some(vec![1.0, 0.0, 0.0]);
-            d
-        };
-        for y in [40, 28] {
-            t.update(
-                &side_and_wrist(vec![cube(80, y + 2), cube(135, 70)], vec![held()], y, true),
-                &AllRelevant,
-            )
-            .unwrap();
-        }
-        assert_eq!(t.graph().robot().holding.as_ref(), Some(&moved));
-        assert!(t.is_seen_in(&moved, &wrist));
-        // Set down on plate B again; the camera rose: the cube lies in the middle of the view,
-        // and a corner of some look-alike shows by the fingers, where the cube was held.
-        let mut corner = Detection::new("cube", boxed(30, 84, 6, 8));
-        corner.embedding = Some(vec![1.0, 0.0, 0.0]);
-        t.update(
-            &side_and_wrist(
-                vec![cube(82, 61), cube(135, 70)],
-                vec![cube(80, 60), corner],
-                0,
-                false,
-            ),
-            &AllRelevant,
-        )
-        .unwrap();
-        let in_wrist = t.graph().node(moved.as_str()).unwrap().views[&wrist].bbox();
-        assert_ne!(
-            in_wrist,
-            PixelBox::new(30, 84, 36, 92),
-            "the released cube took the look-alike's corner by the fingers"
-        );
-        let supports = supports_of(&t, 87.0);
-        assert!(
-            supports.len() == 1 && supports[0] > 80.0,
-            "the released cube rests on plate B, not {supports:?}"
-        );
-    }
-}
+#[path = "release_tests.rs"]
+mod tests;
