@@ -14,6 +14,7 @@ use super::context::{fixed_without_pose, may_be};
 use super::matching::Matches;
 use super::refresh::{spans_below, UNDER_MARGIN};
 use super::GraphTracker;
+use crate::association::Detection;
 use crate::graph::{Grounding, Node};
 use crate::ids::{ObjectId, ViewId};
 use crate::mask::{PixelBox, PixelPoint};
@@ -113,15 +114,30 @@ fn lies_under(c: PixelPoint, b: PixelBox, margin: f32) -> bool {
 }
 
 /// A detection whose area lies by more than this share in a look-alike's last grounding shows
-/// that look-alike where it stood, not the object just let go ([`land_among_twins`]).
+/// that look-alike where it stood, not the object just let go ([`stood_there`]).
 const STOOD_THERE: f64 = 0.3;
+
+/// Whether `det` in `view` shows a look-alike of `released` (same class and attributes) where
+/// it stood at the last step: not where the released object landed.
+fn stood_there(tracker: &GraphTracker, released: &Node, view: &ViewId, det: &Detection) -> bool {
+    let area = det.mask.area() as f64;
+    tracker
+        .graph
+        .nodes()
+        .iter()
+        .filter(|n| {
+            n.id != released.id && n.class == released.class && n.attributes == released.attributes
+        })
+        .filter_map(|n| n.views.get(view))
+        .any(|g| g.mask().intersection_area(&det.mask).unwrap_or(0) as f64 > STOOD_THERE * area)
+}
 
 /// The released object that has a look-alike lands under where it was let go: in each static
 /// view without a pose (not on the gripper) it takes the detection of its kind lying right
-/// under its last (held) grounding: preferably not where a look-alike stood at the last step (that is the
-/// look-alike, seen again), then the one most nearly straight below (least horizontal offset:
-/// it fell, and a look-alike just behind the support stands higher in the image, nearer the
-/// held grounding).
+/// under its last (held) grounding, not where a look-alike stood at the last step (that is the
+/// look-alike, seen again), the one most nearly straight below (least horizontal offset: it
+/// fell, and a look-alike just behind the support stands higher in the image, nearer the held
+/// grounding).
 /// Its held grounding moved up with the rising gripper while it dropped, so matching finds it
 /// too far from its prediction and may give it a look-alike beside the landing, and the landing
 /// to that look-alike. A detection taken by an identical node is traded: that node gets the
@@ -176,26 +192,11 @@ pub(super) fn land_among_twins(
                 if !lies_under(c, s.bbox, margin) {
                     return None;
                 }
-                // A look-alike standing where it stood is not the landing.
-                let stood = nodes.iter().filter(|n| twin(&n.id)).any(|n| {
-                    n.views.get(&view.view).is_some_and(|g| {
-                        let inter = g.mask().intersection_area(&det.mask).unwrap_or(0);
-                        inter as f64 > STOOD_THERE * s.area as f64
-                    })
-                });
                 // Ties keep the current match.
-                let rank = (
-                    u8::from(stood),
-                    (s.centroid.x - c.x).abs(),
-                    u8::from(Some(d) != current),
-                );
-                Some((d, rank))
+                let rank = ((s.centroid.x - c.x).abs(), u8::from(Some(d) != current));
+                (!stood_there(tracker, node, &view.view, det)).then_some((d, rank))
             })
-            .min_by(|a, b| {
-                (a.1 .0.cmp(&b.1 .0))
-                    .then(a.1 .1.total_cmp(&b.1 .1))
-                    .then(a.1 .2.cmp(&b.1 .2))
-            });
+            .min_by(|a, b| a.1 .0.total_cmp(&b.1 .0).then(a.1 .1.cmp(&b.1 .1)));
         let Some((d, _)) = best else {
             continue;
         };
@@ -248,7 +249,11 @@ pub(super) fn land(
             .detections
             .iter()
             .enumerate()
-            .filter(|(d, det)| !taken.contains(d) && may_be(tracker, node, det).is_some())
+            .filter(|(d, det)| {
+                !taken.contains(d)
+                    && may_be(tracker, node, det).is_some()
+                    && !stood_there(tracker, node, &view.view, det)
+            })
             .filter_map(|(d, det)| {
                 let s = det.mask.summary()?;
                 lies_under(c, s.bbox, margin).then_some((d, s.centroid.distance(&c)))

@@ -224,6 +224,36 @@ fn a_look_alike_read_off_its_plate_is_not_the_cube_just_let_go() {
 }
 
 #[test]
+fn a_look_alike_where_it_stood_is_not_taken_for_a_landing_no_view_shows() {
+    // As above, but the landing is not detected: under the held cube there is only Y, a few
+    // pixels up from where it stood. It is Y; the released cube stays unseen.
+    let side = |cubes, fingers_y, closed| {
+        let mut o = side(cubes, fingers_y, closed);
+        for (plate, colour) in o.views[0].detections.iter_mut().zip(["green", "yellow"]) {
+            plate.attributes.insert("color".into(), colour.into());
+        }
+        o
+    };
+    let g0 = side(vec![cube(80, 32), cube(95, 62)], 30, true);
+    let mut t = tracker(&g0);
+    let (moved, y) = (id_at(&t, 85.0), id_at(&t, 100.0));
+    t.update(
+        &side(vec![cube(80, 32), cube(95, 62)], 30, true),
+        &AllRelevant,
+    )
+    .unwrap();
+    assert_eq!(t.graph().robot().holding.as_ref(), Some(&moved));
+    t.update(&side(vec![cube(95, 57)], 30, false), &AllRelevant)
+        .unwrap();
+    let side_view = ViewId::new("side");
+    assert!(t.is_seen_in(&y, &side_view), "Y is seen where it stands");
+    assert!(
+        !t.is_seen_in(&moved, &side_view),
+        "the released cube is not Y"
+    );
+}
+
+#[test]
 fn a_cube_landing_beside_its_look_alike_on_a_plate_takes_the_landing_not_its_place() {
     // Plate B with cube Y on its right half; an identical cube held above its left half.
     let g0 = side(vec![cube(80, 32), cube(95, 61)], 30, true);
