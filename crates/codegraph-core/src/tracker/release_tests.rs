@@ -179,32 +179,35 @@ fn a_released_cube_lands_under_where_it_was_let_go() {
     assert!(report.added.is_empty(), "no new cube: {report:?}");
 }
 
+/// [`side`] with plate A green and plate B yellow (told apart, so matched first).
+fn coloured_side(cubes: Vec<Detection>, fingers_y: u32, closed: bool) -> Observation {
+    let mut o = side(cubes, fingers_y, closed);
+    for (plate, colour) in o.views[0].detections.iter_mut().zip(["green", "yellow"]) {
+        plate.attributes.insert("color".into(), colour.into());
+    }
+    o
+}
+
+/// Cube Y on plate B's right half and an identical cube X held above its left half:
+/// the tracker, X and Y.
+fn held_beside_a_look_alike() -> (GraphTracker, crate::ids::ObjectId, crate::ids::ObjectId) {
+    let still = coloured_side(vec![cube(80, 32), cube(95, 62)], 30, true);
+    let mut t = tracker(&still);
+    let (moved, y) = (id_at(&t, 85.0), id_at(&t, 100.0));
+    t.update(&still, &AllRelevant).unwrap();
+    assert_eq!(t.graph().robot().holding.as_ref(), Some(&moved));
+    (t, moved, y)
+}
+
 #[test]
 fn a_look_alike_read_off_its_plate_is_not_the_cube_just_let_go() {
-    // Plate B (told apart from plate A by colour, so matched first) with cube Y on its
-    // right half; an identical cube X held above its left half.
-    let side = |cubes, fingers_y, closed| {
-        let mut o = side(cubes, fingers_y, closed);
-        for (plate, colour) in o.views[0].detections.iter_mut().zip(["green", "yellow"]) {
-            plate.attributes.insert("color".into(), colour.into());
-        }
-        o
-    };
-    let g0 = side(vec![cube(80, 32), cube(95, 62)], 30, true);
-    let mut t = tracker(&g0);
-    let (moved, y) = (id_at(&t, 85.0), id_at(&t, 100.0));
-    t.update(
-        &side(vec![cube(80, 32), cube(95, 62)], 30, true),
-        &AllRelevant,
-    )
-    .unwrap();
-    assert_eq!(t.graph().robot().holding.as_ref(), Some(&moved));
+    let (mut t, moved, y) = held_beside_a_look_alike();
     // Let go, the gripper still: X lands straight below, just beyond the motion gate from
     // its held grounding, while Y's detection rides up a few pixels (no longer reading as
     // on the plate) within the gate. Matching alone gives Y the landing (Y rests on plate
     // B, and the landing is the one cube seen on it) and X Y's detection.
     t.update(
-        &side(vec![cube(80, 63), cube(95, 57)], 30, false),
+        &coloured_side(vec![cube(80, 63), cube(95, 57)], 30, false),
         &AllRelevant,
     )
     .unwrap();
@@ -225,25 +228,10 @@ fn a_look_alike_read_off_its_plate_is_not_the_cube_just_let_go() {
 
 #[test]
 fn a_look_alike_where_it_stood_is_not_taken_for_a_landing_no_view_shows() {
+    let (mut t, moved, y) = held_beside_a_look_alike();
     // As above, but the landing is not detected: under the held cube there is only Y, a few
     // pixels up from where it stood. It is Y; the released cube stays unseen.
-    let side = |cubes, fingers_y, closed| {
-        let mut o = side(cubes, fingers_y, closed);
-        for (plate, colour) in o.views[0].detections.iter_mut().zip(["green", "yellow"]) {
-            plate.attributes.insert("color".into(), colour.into());
-        }
-        o
-    };
-    let g0 = side(vec![cube(80, 32), cube(95, 62)], 30, true);
-    let mut t = tracker(&g0);
-    let (moved, y) = (id_at(&t, 85.0), id_at(&t, 100.0));
-    t.update(
-        &side(vec![cube(80, 32), cube(95, 62)], 30, true),
-        &AllRelevant,
-    )
-    .unwrap();
-    assert_eq!(t.graph().robot().holding.as_ref(), Some(&moved));
-    t.update(&side(vec![cube(95, 57)], 30, false), &AllRelevant)
+    t.update(&coloured_side(vec![cube(95, 57)], 30, false), &AllRelevant)
         .unwrap();
     let side_view = ViewId::new("side");
     assert!(t.is_seen_in(&y, &side_view), "Y is seen where it stands");
