@@ -177,7 +177,14 @@ impl GraphTracker {
         let (mut matches, costs) =
             matching::match_views(self, &observed, &summaries, &loci, &prediction, &context);
         if let Some(x) = &released {
-            release::land_among_twins(self, x, &observed, &mut matches, &costs, diag);
+            release::land_among_twins(
+                self,
+                (x, &kin),
+                (&observed, &summaries),
+                &mut matches,
+                &costs,
+                diag,
+            );
         }
         completion::complete_across_views(
             self,
@@ -200,7 +207,7 @@ impl GraphTracker {
             grasp::agree_on_held(self, &observed, &context.twins, &costs, &mut matches)?;
         }
         if let Some(x) = &released {
-            release::land(self, x, &observed, &mut matches, diag);
+            release::land(self, (x, &kin), (&observed, &summaries), &mut matches, diag);
         }
 
         let mut report = UpdateReport {

@@ -7,17 +7,17 @@
 //! released object: the two trade this step's groundings back ([`reclaim`]). When no view
 //! matched it, in a static view without a pose it takes the free detection of its kind right
 //! under where it was let go ([`land`]); with a look-alike it does so before cross-view
-//! completion, and also when matching gave it a detection beside the landing
-//! ([`land_among_twins`]).
+//! completion, also when matching gave it a detection beside the landing, and never on a
+//! look-alike where it stood ([`land_among_twins`]).
 
 use super::context::{fixed_without_pose, may_be};
-use super::matching::Matches;
+use super::matching::{Matches, Summaries};
 use super::refresh::{spans_below, UNDER_MARGIN};
 use super::GraphTracker;
 use crate::association::Detection;
 use crate::graph::{Grounding, Node};
 use crate::ids::{ObjectId, ViewId};
-use crate::mask::{PixelBox, PixelPoint};
+use crate::mask::{Mask, MaskSummary, PixelBox, PixelPoint};
 
 /// Nodes of the released object's class and attributes, as they were before this step's
 /// matching (what [`reclaim`] restores the impostor to).
@@ -113,23 +113,36 @@ fn lies_under(c: PixelPoint, b: PixelBox, margin: f32) -> bool {
     spans_below(c, b, margin) && b.y0 as f32 >= c.y - margin
 }
 
+/// The detections of `view` (with their `summaries`) that may be `node` and lie right under
+/// point `c` (its held grounding's centroid) within `margin` pixels: where it may have landed.
+fn under<'a>(
+    tracker: &'a GraphTracker,
+    node: &'a Node,
+    view: &'a crate::association::ViewDetections,
+    summaries: &'a [MaskSummary],
+    (c, margin): (PixelPoint, f32),
+) -> impl Iterator<Item = (usize, &'a Detection, &'a MaskSummary)> + 'a {
+    view.detections
+        .iter()
+        .zip(summaries)
+        .enumerate()
+        .filter(move |(_, (det, s))| {
+            may_be(tracker, node, det).is_some() && lies_under(c, s.bbox, margin)
+        })
+        .map(|(d, (det, s))| (d, det, s))
+}
+
 /// A detection whose area lies by more than this share in a look-alike's last grounding shows
 /// that look-alike where it stood, not the object just let go ([`stood_there`]).
 const STOOD_THERE: f64 = 0.3;
 
-/// Whether `det` in `view` shows a look-alike of `released` (same class and attributes) where
-/// it stood at the last step: not where the released object landed.
-fn stood_there(tracker: &GraphTracker, released: &Node, view: &ViewId, det: &Detection) -> bool {
-    let area = det.mask.area() as f64;
-    tracker
-        .graph
-        .nodes()
-        .iter()
-        .filter(|n| {
-            n.id != released.id && n.class == released.class && n.attributes == released.attributes
-        })
+/// Whether detection `det` (its mask and summary) in `view` shows one of `kin` (the released
+/// object's look-alikes, [`kin_before`]) where it stood at the last step: not where the
+/// released object landed.
+fn stood_there(kin: &[Node], view: &ViewId, mask: &Mask, s: &MaskSummary) -> bool {
+    kin.iter()
         .filter_map(|n| n.views.get(view))
-        .any(|g| g.mask().intersection_area(&det.mask).unwrap_or(0) as f64 > STOOD_THERE * area)
+        .any(|g| g.mask().intersection_area(mask).unwrap_or(0) as f64 > STOOD_THERE * s.area as f64)
 }
 
 /// The released object that has a look-alike lands under where it was let go: in each static
@@ -144,28 +157,22 @@ fn stood_there(tracker: &GraphTracker, released: &Node, view: &ViewId, det: &Det
 /// released one's match, where its costs admit it (`costs`, matching's), else nothing here.
 pub(super) fn land_among_twins(
     tracker: &GraphTracker,
-    x: &ObjectId,
-    observed: &[crate::association::ViewDetections],
+    (x, kin): (&ObjectId, &[Node]),
+    (observed, summaries): (&[crate::association::ViewDetections], &Summaries),
     matches: &mut Matches,
     costs: &super::matching::Costs,
     diag: f32,
 ) {
-    let nodes = tracker.graph.nodes();
     let Some(node) = tracker.graph.node(x.as_str()) else {
         return;
     };
-    let twin = |id: &ObjectId| {
-        id != x
-            && tracker
-                .graph
-                .node(id.as_str())
-                .is_some_and(|n| n.class == node.class && n.attributes == node.attributes)
-    };
-    if !nodes.iter().any(|n| twin(&n.id)) {
+    if kin.is_empty() {
         return;
     }
+    let twin = |id: &ObjectId| kin.iter().any(|n| &n.id == id);
+    let nodes = tracker.graph.nodes();
     let margin = UNDER_MARGIN * diag;
-    for (v, view) in observed.iter().enumerate() {
+    for (v, (view, summaries)) in observed.iter().zip(summaries).enumerate() {
         if !fixed_without_pose(view) {
             continue;
         }
@@ -179,22 +186,17 @@ pub(super) fn land_among_twins(
             .collect();
         let c = held.centroid();
         let current = matches.get(&(x.clone(), v)).copied();
-        let best = view
-            .detections
-            .iter()
-            .enumerate()
-            .filter(|(d, det)| {
+        let best = under(tracker, node, view, summaries, (c, margin))
+            .filter(|(d, det, s)| {
                 owner.get(d).is_none_or(|o| o == x || twin(o))
-                    && may_be(tracker, node, det).is_some()
+                    && !stood_there(kin, &view.view, &det.mask, s)
             })
-            .filter_map(|(d, det)| {
-                let s = det.mask.summary()?;
-                if !lies_under(c, s.bbox, margin) {
-                    return None;
-                }
+            .map(|(d, _, s)| {
                 // Ties keep the current match.
-                let rank = ((s.centroid.x - c.x).abs(), u8::from(Some(d) != current));
-                (!stood_there(tracker, node, &view.view, det)).then_some((d, rank))
+                (
+                    d,
+                    ((s.centroid.x - c.x).abs(), u8::from(Some(d) != current)),
+                )
             })
             .min_by(|a, b| a.1 .0.total_cmp(&b.1 .0).then(a.1 .1.cmp(&b.1 .1)));
         let Some((d, _)) = best else {
@@ -220,19 +222,24 @@ pub(super) fn land_among_twins(
 /// The released object lands under where it was let go: in each static view without a pose
 /// (not on the gripper) that matched it nowhere this step, it takes the nearest free detection
 /// of its kind lying right under its last (held) grounding. Its held grounding moved up with
-/// the rising gripper while it dropped, so matching finds it too far from its prediction.
+/// the rising gripper while it dropped, so matching finds it too far from its prediction. An
+/// object with look-alikes (`kin`) was placed by [`land_among_twins`] already, which offered
+/// it every such detection.
 pub(super) fn land(
     tracker: &GraphTracker,
-    x: &ObjectId,
-    observed: &[crate::association::ViewDetections],
+    (x, kin): (&ObjectId, &[Node]),
+    (observed, summaries): (&[crate::association::ViewDetections], &Summaries),
     matches: &mut Matches,
     diag: f32,
 ) {
     let Some(node) = tracker.graph.node(x.as_str()) else {
         return;
     };
+    if !kin.is_empty() {
+        return;
+    }
     let margin = UNDER_MARGIN * diag;
-    for (v, view) in observed.iter().enumerate() {
+    for (v, (view, summaries)) in observed.iter().zip(summaries).enumerate() {
         if !fixed_without_pose(view) || matches.contains_key(&(x.clone(), v)) {
             continue;
         }
@@ -245,19 +252,9 @@ pub(super) fn land(
             .map(|(_, d)| *d)
             .collect();
         let c = held.centroid();
-        let best = view
-            .detections
-            .iter()
-            .enumerate()
-            .filter(|(d, det)| {
-                !taken.contains(d)
-                    && may_be(tracker, node, det).is_some()
-                    && !stood_there(tracker, node, &view.view, det)
-            })
-            .filter_map(|(d, det)| {
-                let s = det.mask.summary()?;
-                lies_under(c, s.bbox, margin).then_some((d, s.centroid.distance(&c)))
-            })
+        let best = under(tracker, node, view, summaries, (c, margin))
+            .filter(|(d, _, _)| !taken.contains(d))
+            .map(|(d, _, s)| (d, s.centroid.distance(&c)))
             .min_by(|a, b| a.1.total_cmp(&b.1));
         if let Some((d, _)) = best {
             matches.insert((x.clone(), v), d);
