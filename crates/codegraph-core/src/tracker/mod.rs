@@ -83,6 +83,9 @@ pub struct GraphTracker {
     next_index: BTreeMap<String, u32>,
     /// `G_0` nodes seen in one view only, with the further consecutive sightings they need.
     provisional: BTreeMap<ObjectId, u32>,
+    /// The object let go of that no static view has found where it landed yet, with the
+    /// further steps it is looked for there ([`release`]).
+    landing: Option<(ObjectId, u32)>,
 }
 
 impl GraphTracker {
@@ -105,6 +108,7 @@ impl GraphTracker {
             pending: Vec::new(),
             next_index: BTreeMap::new(),
             provisional: BTreeMap::new(),
+            landing: None,
         };
         let observed = tracker.accept(observation)?;
         // Every detection takes part in association, so the irrelevant objects anchor the
@@ -167,7 +171,16 @@ impl GraphTracker {
         let released = (!observation.gripper_closed)
             .then(|| self.graph.robot().holding.clone())
             .flatten();
-        let kin = release::kin_before(self, released.as_ref());
+        // What is looked for where it was let go: the object just released, or one released
+        // at an earlier step that no static view has found since (the detector missed it).
+        let landing = if observation.gripper_closed {
+            None
+        } else {
+            released
+                .clone()
+                .or_else(|| self.landing.as_ref().map(|(id, _)| id.clone()))
+        };
+        let kin = release::kin_before(self, landing.as_ref());
         // The gripper closed since the last step: something may just have been lifted.
         let grasped = observation.gripper_closed && !self.graph.robot().gripper_closed;
         let context = context::StepContext::new(self, &observed, grasped, released.as_ref());
@@ -176,7 +189,7 @@ impl GraphTracker {
         let diag = context::diagonal(&observed);
         let (mut matches, costs) =
             matching::match_views(self, &observed, &summaries, &loci, &prediction, &context);
-        if let Some(x) = &released {
+        if let Some(x) = &landing {
             release::land_among_twins(
                 self,
                 (x, &kin),
@@ -206,7 +219,7 @@ impl GraphTracker {
         } else if observation.gripper_closed {
             grasp::agree_on_held(self, &observed, &context.twins, &costs, &mut matches)?;
         }
-        if let Some(x) = &released {
+        if let Some(x) = &landing {
             release::land(self, (x, &kin), (&observed, &summaries), &mut matches, diag);
         }
 
@@ -258,7 +271,7 @@ impl GraphTracker {
             }
         }
 
-        if let Some(x) = &released {
+        if let Some(x) = &landing {
             if let Some(impostor) = release::reclaim(self, x, &kin, diag) {
                 // The report names who was seen: the released object, not its look-alike.
                 report.reappeared.retain(|id| id != &impostor);
@@ -269,6 +282,7 @@ impl GraphTracker {
                 }
             }
         }
+        self.landing = release::still_landing(self, landing, released.is_some(), &observed);
         self.graph.step = step;
         let ids: Vec<ObjectId> = self.graph.nodes().iter().map(|n| n.id.clone()).collect();
         for id in ids {

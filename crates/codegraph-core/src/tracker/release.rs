@@ -8,7 +8,8 @@
 //! matched it, in a static view without a pose it takes the free detection of its kind right
 //! under where it was let go ([`land`]); with a look-alike it does so before cross-view
 //! completion, also when matching gave it a detection beside the landing, and never on a
-//! look-alike where it stood ([`land_among_twins`]).
+//! look-alike where it stood ([`land_among_twins`]). A landing no static view matched (the
+//! detector missed it) is looked for the same way at the next steps ([`still_landing`]).
 
 use super::context::{fixed_without_pose, may_be};
 use super::matching::{Matches, Summaries};
@@ -260,6 +261,32 @@ pub(super) fn land(
             matches.insert((x.clone(), v), d);
         }
     }
+}
+
+/// Steps after the release during which an object let go of that no static view has found is
+/// still looked for where it was let go: the detector may miss it at the release step.
+pub(super) const LANDING_STEPS: u32 = 3;
+
+/// What is still looked for where it was let go after this step: `landing` (the object looked
+/// for this step; `just_released` when let go of since the last step), unless some static view
+/// without a pose matched it this step or its steps are used up.
+pub(super) fn still_landing(
+    tracker: &GraphTracker,
+    landing: Option<ObjectId>,
+    just_released: bool,
+    observed: &[crate::association::ViewDetections],
+) -> Option<(ObjectId, u32)> {
+    let x = landing?;
+    let left = if just_released {
+        LANDING_STEPS
+    } else {
+        tracker.landing.as_ref().map_or(0, |(_, n)| *n)
+    };
+    let found = observed
+        .iter()
+        .filter(|v| fixed_without_pose(v))
+        .any(|v| tracker.seen_now.contains(&(x.clone(), v.view.clone())));
+    (!found && left > 1).then(|| (x, left - 1))
 }
 
 #[cfg(test)]

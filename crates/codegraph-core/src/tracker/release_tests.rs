@@ -242,6 +242,36 @@ fn a_look_alike_where_it_stood_is_not_taken_for_a_landing_no_view_shows() {
 }
 
 #[test]
+fn a_landing_the_detector_missed_at_the_release_is_found_at_the_next_step() {
+    let (mut t, moved, y) = held_beside_a_look_alike();
+    // Let go, and the detector misses the landing: only Y is seen.
+    t.update(&coloured_side(vec![cube(95, 62)], 30, false), &AllRelevant)
+        .unwrap();
+    let side_view = ViewId::new("side");
+    assert!(!t.is_seen_in(&moved, &side_view));
+    // A frozen tracker goes on looking for it too.
+    let mut t = GraphTracker::thaw(t.freeze().unwrap()).unwrap();
+    // The next step shows it straight under where it was let go. Without looking there
+    // still, the released cube (a look-alike, in a still view) may only match where its
+    // held grounding was, and the landing waits to be confirmed as a new cube.
+    t.update(
+        &coloured_side(vec![cube(80, 63), cube(95, 62)], 30, false),
+        &AllRelevant,
+    )
+    .unwrap();
+    assert!(
+        t.is_seen_in(&moved, &side_view),
+        "the released cube is found"
+    );
+    let c = t.graph().node(moved.as_str()).unwrap().views[&side_view].centroid();
+    assert!(
+        (c.x - 85.0).abs() < 1.0 && (c.y - 68.0).abs() < 1.0,
+        "{c:?}"
+    );
+    assert!(t.is_seen_in(&y, &side_view), "Y is where it stands");
+}
+
+#[test]
 fn a_cube_landing_beside_its_look_alike_on_a_plate_takes_the_landing_not_its_place() {
     // Plate B with cube Y on its right half; an identical cube held above its left half.
     let g0 = side(vec![cube(80, 32), cube(95, 61)], 30, true);

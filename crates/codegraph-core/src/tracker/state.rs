@@ -35,6 +35,10 @@ pub struct TrackerState {
     /// Each calibrated view's camera at the latest step (absent: none).
     #[serde(default)]
     cameras: BTreeMap<ViewId, CameraModel>,
+    /// The object let go of and not yet found where it landed, with the further steps it is
+    /// looked for there (absent: none).
+    #[serde(default)]
+    landing: Option<(ObjectId, u32)>,
 }
 
 impl GraphTracker {
@@ -51,6 +55,7 @@ impl GraphTracker {
             next_index: self.next_index.clone(),
             provisional: self.provisional.clone(),
             cameras: self.cameras.clone(),
+            landing: self.landing.clone(),
         })
     }
 
@@ -109,6 +114,13 @@ impl GraphTracker {
             }
             camera.validate()?;
         }
+        if let Some((id, _)) = state
+            .landing
+            .as_ref()
+            .filter(|(id, _)| graph.node(id.as_str()).is_none())
+        {
+            return Err(bad(format!("the unknown landing node `{id}`")));
+        }
         Ok(Self {
             graph,
             config: state.config,
@@ -119,6 +131,7 @@ impl GraphTracker {
             next_index: state.next_index,
             provisional: state.provisional,
             cameras: state.cameras,
+            landing: state.landing,
         })
     }
 }
