@@ -7,24 +7,28 @@
 //!    objects (two plates, two bowls) are never linked by the embedding alone;
 //! 2. metric, where both views are calibrated: 3D centroid distance (with depth) or the closest
 //!    approach of the rays through the mask centroids (cameras only), under `tau_metric_m`;
-//! 3. geometric, relative to the anchors matched so far: with at least 5 anchors seen in both
-//!    views, a plane homography fitted to their centroids (robustly: badly fitting anchors are
-//!    dropped) maps the cluster's centroid into this view, and the pair costs the distance to
-//!    the detection over the image diagonal, under `tau_homography`; with fewer, normalized
-//!    distance signatures (`d / max_a d`) under `tau_geo`. Perspective distorts signatures
-//!    between very different views (top-down and oblique), not the homography: with few
-//!    anchors identical objects may stay unlinked (a duplicate node per view), never swapped;
+//! 3. geometric, relative to the anchors matched so far, through the objects' footprints
+//!    ([`footprint`]: where they meet the table): the plane homography from each earlier view
+//!    that most candidate pairs (the anchors and every pairing still open) agree on
+//!    ([`consensus`]) maps the cluster's footprint into this view, and the pair costs the
+//!    distance to the detection's over the image diagonal, under `tau_homography`; with no such
+//!    map, normalized distance signatures (`d / max_a d`) under `tau_geo`. Perspective distorts
+//!    signatures between very different views (top-down and oblique), not the homography:
+//!    identical objects no map pairs may stay unlinked (a duplicate node per view), never
+//!    swapped;
 //! 4. last resort, for pairs no geometry could judge (no cameras, too few anchors): the
 //!    embedding, as in step 1 but without the uniqueness condition.
 
 pub(crate) mod assign;
+mod consensus;
+pub(crate) mod footprint;
 pub(crate) mod homography;
 pub(crate) mod metric;
 
 use crate::error::{CoreError, Result};
 use crate::geometry::ViewGeometry;
 use crate::ids::ViewId;
-use crate::mask::{Mask, MaskSummary};
+use crate::mask::{Mask, MaskSummary, PixelPoint};
 use serde::{Deserialize, Serialize};
 use std::collections::{BTreeMap, BTreeSet};
 
@@ -114,9 +118,10 @@ pub struct AssociationConfig {
     /// pass within this many metres. Default 0.06 (the visible parts of one object seen from
     /// two sides have different centroids).
     pub tau_metric_m: f32,
-    /// Geometric matching through the anchors' homography accepts pairs whose mapped centroid
-    /// lands within this fraction of the image diagonal of the detection's. Default 0.06
-    /// (objects stand at different heights over the plane the homography maps).
+    /// Geometric matching through the table-plane homography accepts pairs whose mapped
+    /// footprint lands within this fraction of the image diagonal of the detection's, and the
+    /// map is fitted to the pairs that agree within it. Default 0.08 (footprints are read off
+    /// masks, a few centimetres from where objects truly stand).
     pub tau_homography: f32,
 }
 
@@ -127,7 +132,7 @@ impl Default for AssociationConfig {
             tau_geo: 0.15,
             min_anchors: 2,
             tau_metric_m: 0.06,
-            tau_homography: 0.06,
+            tau_homography: 0.08,
         }
     }
 }
@@ -228,6 +233,7 @@ pub fn associate_views(
     config.validate()?;
     let summaries = summarize(views)?;
     let loci = metric::loci(views, &summaries);
+    let feet = footprints(views, &summaries);
     let mut clusters: Vec<Cluster> = Vec::new();
     for (v, view) in views.iter().enumerate() {
         let detections = &view.detections;
@@ -274,11 +280,17 @@ pub fn associate_views(
         // 3. Geometric matching of the rest, relative to the anchors matched so far.
         let anchors: Vec<usize> = (0..clusters.len()).filter(|&c| matched[c]).collect();
         if anchors.len() >= config.min_anchors.max(1) {
-            let planes = PlaneMaps::fit(views, &clusters, &summaries, &anchors, v, config);
+            let planes = PlaneMaps::fit(
+                (views, &clusters, &feet),
+                &anchors,
+                v,
+                &|c, d| !matched[c] && !taken[d] && compatible(&clusters[c], &detections[d]),
+                config,
+            );
             let (links, geometric) = step(&matched, &taken, f64::from(config.tau_geo), |c, d| {
                 compatible(&clusters[c], &detections[d])
                     .then(|| {
-                        planes.cost(&clusters[c], &summaries, v, d).or_else(|| {
+                        planes.cost(&clusters[c], &feet, v, d).or_else(|| {
                             geometric_cost(&clusters, &summaries, &anchors, c, v, d, config)
                         })
                     })
@@ -399,8 +411,29 @@ fn only_unique_under(
         .collect()
 }
 
-/// The anchors' homographies from each earlier view into view `v` (where at least
-/// [`homography::MIN_HOMOGRAPHY_ANCHORS`] anchors are seen in both and a consistent fit exists).
+/// Each detection's footprint ([`footprint`]): where it meets the table, in a top-down view
+/// (a wrist camera) or an oblique one.
+pub(crate) fn footprints(
+    views: &[ViewDetections],
+    summaries: &[Vec<MaskSummary>],
+) -> Vec<Vec<PixelPoint>> {
+    views
+        .iter()
+        .zip(summaries)
+        .map(|(view, s)| {
+            view.detections
+                .iter()
+                .zip(s)
+                .map(|(d, s)| footprint::footprint(&d.mask, s, view.geometry.wrist))
+                .collect()
+        })
+        .collect()
+}
+
+/// The table-plane homographies from each earlier view into view `v`, through the objects'
+/// footprints: the map most candidate pairs agree on ([`consensus::fit_consensus`]), the
+/// candidates being the anchors and every pairing still open (`open(cluster, detection)`), so
+/// identical objects help fit the map that then pairs them.
 struct PlaneMaps<'c> {
     /// Earlier view index -> its map into `v`.
     maps: BTreeMap<usize, homography::Homography>,
@@ -411,25 +444,42 @@ struct PlaneMaps<'c> {
 
 impl<'c> PlaneMaps<'c> {
     fn fit(
-        views: &[ViewDetections],
-        clusters: &[Cluster],
-        summaries: &[Vec<MaskSummary>],
+        (views, clusters, feet): (&[ViewDetections], &[Cluster], &[Vec<PixelPoint>]),
         anchors: &[usize],
         v: usize,
+        open: &dyn Fn(usize, usize) -> bool,
         config: &'c AssociationConfig,
     ) -> Self {
         let diagonal_px = views[v].diagonal_px();
         let tolerance_px = f64::from(config.tau_homography) * diagonal_px;
         let mut maps = BTreeMap::new();
         for u in 0..v {
-            let (src, dst): (Vec<_>, Vec<_>) = anchors
+            let mut candidates: Vec<consensus::Candidate> = anchors
                 .iter()
                 .filter_map(|&a| {
                     let (iu, iv) = (clusters[a].members.get(&u)?, clusters[a].members.get(&v)?);
-                    Some((summaries[u][*iu].centroid, summaries[v][*iv].centroid))
+                    Some(consensus::Candidate {
+                        src: feet[u][*iu],
+                        dst: feet[v][*iv],
+                        src_id: a,
+                        dst_id: *iv,
+                    })
                 })
-                .unzip();
-            if let Some(h) = homography::fit_robust(&src, &dst, tolerance_px) {
+                .collect();
+            for (c, cluster) in clusters.iter().enumerate() {
+                let Some(&iu) = cluster.members.get(&u) else {
+                    continue;
+                };
+                candidates.extend((0..views[v].detections.len()).filter(|&d| open(c, d)).map(
+                    |d| consensus::Candidate {
+                        src: feet[u][iu],
+                        dst: feet[v][d],
+                        src_id: c,
+                        dst_id: d,
+                    },
+                ));
+            }
+            if let Some(h) = consensus::fit_consensus(&candidates, tolerance_px) {
                 maps.insert(u, h);
             }
         }
@@ -440,23 +490,17 @@ impl<'c> PlaneMaps<'c> {
         }
     }
 
-    /// The cost of linking `cluster` to detection `d` of view `v` through the first earlier
-    /// view with a map that sees the cluster (infinite beyond `tau_homography`); `None` when no
-    /// map applies.
-    fn cost(
-        &self,
-        cluster: &Cluster,
-        summaries: &[Vec<MaskSummary>],
-        v: usize,
-        d: usize,
-    ) -> Option<f64> {
+    /// The cost of linking `cluster` to detection `d` of view `v` (their footprints `feet`)
+    /// through the first earlier view with a map that sees the cluster (infinite beyond
+    /// `tau_homography`); `None` when no map applies.
+    fn cost(&self, cluster: &Cluster, feet: &[Vec<PixelPoint>], v: usize, d: usize) -> Option<f64> {
         let (u, h) = cluster
             .members
             .keys()
             .find_map(|u| self.maps.get(u).map(|h| (*u, h)))?;
         let cost = h.link_cost(
-            summaries[u][cluster.members[&u]].centroid,
-            summaries[v][d].centroid,
+            feet[u][cluster.members[&u]],
+            feet[v][d],
             self.diagonal_px,
             self.config,
         );

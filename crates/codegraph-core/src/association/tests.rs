@@ -362,3 +362,97 @@ fn anchors_on_the_table_link_identical_objects_through_a_homography() {
         .collect();
     every_cluster_is_one_object(&[a, b], &names, true).unwrap_or_else(|e| panic!("{e}"));
 }
+
+/// `camera`'s view of an upright cylinder (a cup, or a plate when flat) standing at `base`:
+/// its side and top, sampled densely and projected, as a mask.
+fn cylinder(
+    label: &str,
+    camera: &crate::CameraModel,
+    base: [f64; 2],
+    radius_m: f64,
+    height_m: f64,
+) -> Detection {
+    let mut mask = Mask::new(320, 240).unwrap();
+    let mut put = |p: [f64; 3]| {
+        if let Some((u, v)) = camera.project(p) {
+            if (0.0..320.0).contains(&u) && (0.0..240.0).contains(&v) {
+                mask.set(u as u32, v as u32, true).unwrap();
+            }
+        }
+    };
+    for i in 0..720 {
+        let a = f64::from(i) / 720.0 * std::f64::consts::TAU;
+        for k in 0..=60 {
+            let f = f64::from(k) / 60.0;
+            // The side, and the top disc (rings).
+            put([
+                base[0] + radius_m * a.cos(),
+                base[1] + radius_m * a.sin(),
+                height_m * f,
+            ]);
+            put([
+                base[0] + f * radius_m * a.cos(),
+                base[1] + f * radius_m * a.sin(),
+                height_m,
+            ]);
+        }
+    }
+    Detection::new(label, mask)
+}
+
+/// An upright cylinder: label, colour, name, base centre (m), radius (m), height (m).
+type Upright = (&'static str, &'static str, &'static str, [f64; 2], f64, f64);
+
+/// No cameras; an oblique view and a top-down wrist view; three distinct plates (the only
+/// anchors, too few for a homography of their own) and two pairs of identical tall cups. The
+/// cups' centroids sit off the table plane by different amounts in the two views; their
+/// footprints do not, and the one plane map that the anchors and the right pairing of the cups
+/// agree on links every cup to itself.
+#[test]
+fn identical_tall_objects_are_paired_by_the_plane_their_footprints_and_the_anchors_share() {
+    let top = look_at([0.62, 0.0, 0.65], [0.62, 0.0, 0.0], [1.0, 0.0, 0.0]);
+    let side = look_at([-0.1, -0.5, 0.6], [0.62, 0.0, 0.0], [0.0, 0.0, 1.0]);
+    let objects: Vec<Upright> = vec![
+        ("plate", "green", "green plate", [0.5, -0.15], 0.08, 0.015),
+        ("plate", "white", "white plate", [0.55, 0.15], 0.08, 0.015),
+        ("plate", "yellow", "yellow plate", [0.75, 0.02], 0.08, 0.015),
+        ("cup", "black", "black cup A", [0.5, -0.15], 0.04, 0.12),
+        ("cup", "black", "black cup B", [0.66, -0.2], 0.04, 0.12),
+        ("cup", "blue", "blue cup A", [0.55, 0.15], 0.04, 0.12),
+        ("cup", "blue", "blue cup B", [0.72, 0.2], 0.04, 0.12),
+    ];
+    let make = |name: &str, camera: &crate::CameraModel, wrist: bool, reverse: bool| {
+        let mut order: Vec<usize> = (0..objects.len()).collect();
+        if reverse {
+            order.reverse();
+        }
+        let dets = order
+            .iter()
+            .map(|&i| {
+                let (label, colour, _, base, r, h) = objects[i];
+                let mut d = cylinder(label, camera, base, r, h);
+                d.attributes.insert("color".into(), colour.into());
+                // A crop embedding: its colour (identical cups look alike).
+                d.embedding = Some(match colour {
+                    "green" => vec![0.1, 1.0, 0.1],
+                    "white" => vec![1.0, 1.0, 1.0],
+                    "yellow" => vec![1.0, 1.0, 0.1],
+                    "black" => vec![0.1, 0.1, 0.2],
+                    _ => vec![0.1, 0.1, 1.0],
+                });
+                d
+            })
+            .collect();
+        let mut v = view(name, dets);
+        v.geometry.wrist = wrist;
+        (v, order)
+    };
+    let (a, order_a) = make("side", &side, false, false);
+    let (b, order_b) = make("wrist", &top, true, true);
+    let names: Vec<&str> = order_a
+        .iter()
+        .chain(&order_b)
+        .map(|&i| objects[i].2)
+        .collect();
+    every_cluster_is_one_object(&[a, b], &names, true).unwrap_or_else(|e| panic!("{e}"));
+}

@@ -6,7 +6,8 @@
 //!    (3D centroids with depth), and where they pass closest is between the tabletop and an
 //!    object's height (not in the air above a nearer object);
 //! 2. at least [`MIN_HOMOGRAPHY_ANCHORS`] nodes matched in both views: their homography maps
-//!    the node's centroid within `tau_homography` of the detection's;
+//!    the node's footprint (where it meets the table, `association::footprint`) within
+//!    `tau_homography` of the detection's;
 //! 3. the node's support (its one `on`/`in` edge) matched in `v` with a free detection of the
 //!    node's kind resting on it (the relation rules, in `v` alone): only such detections;
 //! 4. otherwise, distance signatures to the shared anchors (the paper's geometric step), or,
@@ -35,7 +36,8 @@ pub(super) fn complete_across_views(
     step: &StepContext,
 ) {
     let config = &tracker.config.association;
-    let centroid = |v: usize, d: usize| summaries[v][d].centroid;
+    let feet = crate::association::footprints(observed, summaries);
+    let foot = |v: usize, d: usize| feet[v][d];
     for v in 0..observed.len() {
         let taken: BTreeSet<usize> = matches
             .iter()
@@ -69,12 +71,12 @@ pub(super) fn complete_across_views(
             continue;
         }
         let diagonal_px = observed[v].diagonal_px();
-        // Per other view u: the nodes matched in both (as centroid pairs) and their
+        // Per other view u: the nodes matched in both (as footprint pairs) and their
         // homography, fitted once however many open nodes u serves.
         let mut pairs: BTreeMap<usize, ViewPair> = BTreeMap::new();
         for &(_, u) in &open {
             pairs.entry(u).or_insert_with(|| {
-                ViewPair::new(tracker, matches, summaries, (u, v), diagonal_px, config)
+                ViewPair::new(tracker, matches, &feet, (u, v), diagonal_px, config)
             });
         }
         // Without enough shared anchors, a node and a detection that are each the only one of
@@ -122,12 +124,7 @@ pub(super) fn complete_across_views(
                         }
                         // 2. The anchors' homography.
                         if let Some(h) = plane {
-                            return h.link_cost(
-                                centroid(u, du),
-                                centroid(v, d),
-                                diagonal_px,
-                                config,
-                            );
+                            return h.link_cost(foot(u, du), foot(v, d), diagonal_px, config);
                         }
                         // 3. What the node rests on, seen here: a detection of its kind resting
                         //    on that support's detection is the node, one that is not is not
@@ -135,8 +132,8 @@ pub(super) fn complete_across_views(
                         match resting.as_ref().and_then(|r| r[k]) {
                             Some(false) => return None,
                             Some(true) => {
-                                let tie_break = signature(centroid(u, du), in_u)
-                                    .zip(signature(centroid(v, d), in_v))
+                                let tie_break = signature(foot(u, du), in_u)
+                                    .zip(signature(foot(v, d), in_v))
                                     .map_or(0.0, |(a, b)| signature_distance(&a, &b));
                                 return Some(0.25 * f64::from(config.tau_geo) * tie_break.min(1.0));
                             }
@@ -152,8 +149,8 @@ pub(super) fn complete_across_views(
                             return (unique && looks < f64::from(config.tau_vis))
                                 .then(|| 0.5 * f64::from(config.tau_geo));
                         }
-                        let sig_u = signature(centroid(u, du), in_u)?;
-                        let sig_v = signature(centroid(v, d), in_v)?;
+                        let sig_u = signature(foot(u, du), in_u)?;
+                        let sig_v = signature(foot(v, d), in_v)?;
                         Some(signature_distance(&sig_u, &sig_v))
                     })
                     .collect()
@@ -165,7 +162,7 @@ pub(super) fn complete_across_views(
     }
 }
 
-/// Two views' shared anchors (nodes matched in both, as centroids in `u` and in `v`) and, with
+/// Two views' shared anchors (nodes matched in both, as footprints in `u` and in `v`) and, with
 /// enough of them, their robust homography `u -> v`.
 struct ViewPair {
     in_u: Vec<PixelPoint>,
@@ -177,7 +174,7 @@ impl ViewPair {
     fn new(
         tracker: &GraphTracker,
         matches: &Matches,
-        summaries: &Summaries,
+        feet: &[Vec<PixelPoint>],
         (u, v): (usize, usize),
         diagonal_px: f64,
         config: &AssociationConfig,
@@ -189,7 +186,7 @@ impl ViewPair {
             .filter_map(|a| {
                 let au = *matches.get(&(a.id.clone(), u))?;
                 let av = *matches.get(&(a.id.clone(), v))?;
-                Some((summaries[u][au].centroid, summaries[v][av].centroid))
+                Some((feet[u][au], feet[v][av]))
             })
             .unzip();
         let plane = (in_u.len() >= MIN_HOMOGRAPHY_ANCHORS)
