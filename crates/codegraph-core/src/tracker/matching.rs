@@ -170,6 +170,15 @@ pub(super) fn match_views(
                     .enumerate()
                     .map(|(d, (det, s))| {
                         let appearance = may_be(tracker, node, det)?.appearance;
+                        // The object just let go of, in a static view: only a detection that
+                        // shows its attributes (it may have fallen out of sight, into a cup; an
+                        // uncoloured blob nearby is something else).
+                        if step.released.as_ref() == Some(&node.id)
+                            && super::context::fixed_without_pose(view)
+                            && !super::release::shows_attributes(node, det)
+                        {
+                            return None;
+                        }
                         // Calibrated views must agree: a node matched in an earlier view is
                         // where that view's detection is (identical objects cannot trade
                         // places in a moving camera that way).

@@ -114,7 +114,17 @@ fn lies_under(c: PixelPoint, b: PixelBox, margin: f32) -> bool {
     spans_below(c, b, margin) && b.y0 as f32 >= c.y - margin
 }
 
-/// The detections of `view` (with their `summaries`) that may be `node` and lie right under
+/// Whether `det` shows every attribute of `node` (a colour it lacks is not agreement): what
+/// re-finds an object just let go of, which may have fallen out of sight (into a cup) beside
+/// a blob of unknown colour.
+pub(super) fn shows_attributes(node: &Node, det: &Detection) -> bool {
+    node.attributes
+        .iter()
+        .all(|(k, v)| det.attributes.get(k) == Some(v))
+}
+
+/// The detections of `view` (with their `summaries`) that may be `node`, show its attributes
+/// ([`shows_attributes`]) and lie right under
 /// point `c` (its held grounding's centroid) within `margin` pixels: where it may have landed.
 fn under<'a>(
     tracker: &'a GraphTracker,
@@ -128,7 +138,9 @@ fn under<'a>(
         .zip(summaries)
         .enumerate()
         .filter(move |(_, (det, s))| {
-            may_be(tracker, node, det).is_some() && lies_under(c, s.bbox, margin)
+            may_be(tracker, node, det).is_some()
+                && shows_attributes(node, det)
+                && lies_under(c, s.bbox, margin)
         })
         .map(|(d, (det, s))| (d, det, s))
 }

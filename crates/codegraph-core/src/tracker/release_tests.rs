@@ -406,3 +406,30 @@ fn a_look_alikes_corner_by_the_fingers_is_not_the_cube_just_let_go() {
         "the released cube rests on plate B, not {supports:?}"
     );
 }
+
+#[test]
+fn an_uncoloured_blob_below_is_not_the_cube_just_let_go() {
+    // A red cube held above plate B; let go, it falls out of sight (into a cup, say), and the
+    // detector reports a cube of unknown colour just below, within the motion gate: something
+    // else. The released cube is not re-found in it (it stays unseen where the relation rules
+    // place it), though a cube of its colour there would be.
+    let red = |x: u32, y: u32| {
+        let mut d = cube(x, y);
+        d.attributes.insert("color".into(), "red".into());
+        d
+    };
+    let held = coloured_side(vec![red(80, 32)], 30, true);
+    let mut t = tracker(&held);
+    t.update(&held, &AllRelevant).unwrap();
+    let x = id_at(&t, 85.0);
+    assert_eq!(t.graph().robot().holding.as_ref(), Some(&x));
+    let side_view = ViewId::new("side");
+    let mut uncoloured = t.clone();
+    uncoloured
+        .update(&coloured_side(vec![cube(80, 44)], 30, false), &AllRelevant)
+        .unwrap();
+    assert!(!uncoloured.is_seen_in(&x, &side_view), "an uncoloured cube is not it");
+    t.update(&coloured_side(vec![red(80, 44)], 30, false), &AllRelevant)
+        .unwrap();
+    assert!(t.is_seen_in(&x, &side_view), "a red cube there is");
+}
