@@ -428,7 +428,10 @@ fn an_uncoloured_blob_below_is_not_the_cube_just_let_go() {
     uncoloured
         .update(&coloured_side(vec![cube(80, 44)], 30, false), &AllRelevant)
         .unwrap();
-    assert!(!uncoloured.is_seen_in(&x, &side_view), "an uncoloured cube is not it");
+    assert!(
+        !uncoloured.is_seen_in(&x, &side_view),
+        "an uncoloured cube is not it"
+    );
     t.update(&coloured_side(vec![red(80, 44)], 30, false), &AllRelevant)
         .unwrap();
     assert!(t.is_seen_in(&x, &side_view), "a red cube there is");
