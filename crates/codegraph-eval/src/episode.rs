@@ -330,14 +330,13 @@ pub fn run_loop_observed(
         }
         let started = Instant::now();
         let given: Vec<Vec<u8>> = (0..lp.views.len())
-            .map(|v| match config.method {
-                Method::NoMask => Ok(lp.frames[v].rgb.clone()),
-                _ => lp.prompt(
-                    tracker.graph(),
-                    &plan.relevant,
-                    v,
-                    config.keep_robot_visible,
-                ),
+            .map(|v| {
+                if config.method == Method::NoMask {
+                    return Ok(lp.frames[v].rgb.clone());
+                }
+                let on_gripper = VIEWS.get(v) == Some(&"wrist");
+                let shown = tracker.shown_in(&lp.views[v], &plan.relevant, on_gripper);
+                lp.prompt(tracker.graph(), &shown, v, config.keep_robot_visible)
             })
             .collect::<Result<_>>()?;
         timings.prompt_us = elapsed_us(started);

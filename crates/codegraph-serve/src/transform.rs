@@ -567,14 +567,10 @@ impl CodeGraphTransform {
             let keep_robot = self.serve.config.keep_robot_visible.then_some(robot);
             if let Some(Value::NdArray(image)) = request.get_mut(key) {
                 let (h, w) = (image.shape[0] as u32, image.shape[1] as u32);
-                let keep = relevant_mask(
-                    task.tracker.graph(),
-                    view,
-                    &task.last_relevant,
-                    keep_robot,
-                    w,
-                    h,
-                )?;
+                // As the segmentation marks it: the view named `wrist` rides on the gripper.
+                let on_gripper = view.as_str() == "wrist";
+                let shown = task.tracker.shown_in(view, &task.last_relevant, on_gripper);
+                let keep = relevant_mask(task.tracker.graph(), view, &shown, keep_robot, w, h)?;
                 // A fresh masked copy: the received image stays a slice of the request frame.
                 let masked = ImageRef::new(w, h, &image.data)?.masked(&keep)?;
                 image.data = masked.into();

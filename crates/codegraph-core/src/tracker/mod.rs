@@ -148,6 +148,25 @@ impl GraphTracker {
         self.seen_now.contains(&(id.clone(), view.clone()))
     }
 
+    /// Which of `relevant` a prompt's image of `view` shows (for
+    /// [`relevant_mask`](crate::relevant_mask)): all of them in a still camera, where an object
+    /// not seen now is most likely where it was last seen; in a camera on the gripper
+    /// (`on_gripper`), only those it saw at the latest step. Its last grounding of an object it
+    /// no longer sees was taken from another pose and would show whatever is there now (a
+    /// look-alike, the table), which the policy would take for the object.
+    pub fn shown_in(
+        &self,
+        view: &ViewId,
+        relevant: &[ObjectId],
+        on_gripper: bool,
+    ) -> Vec<ObjectId> {
+        relevant
+            .iter()
+            .filter(|id| !on_gripper || self.is_seen_in(id, view))
+            .cloned()
+            .collect()
+    }
+
     /// Advances the graph by one observation.
     pub fn update(
         &mut self,

@@ -229,3 +229,41 @@ fn where_a_wrist_camera_went_unknown_a_look_alike_at_a_cubes_old_place_is_not_th
         "a look-alike's old place is no evidence of which one this is"
     );
 }
+
+#[test]
+fn a_prompt_of_the_gripper_camera_shows_only_what_it_sees_now() {
+    // A cup seen by both views; then the wrist camera moves on and no longer sees it.
+    let wrist = |detections: Vec<Detection>| ViewDetections {
+        view: ViewId::new("top"),
+        detections,
+        gripper: None,
+        geometry: crate::ViewGeometry {
+            wrist: true,
+            ..crate::ViewGeometry::default()
+        },
+    };
+    let cup = || {
+        let mut d = Detection::new("cup", boxed(10, 10, 10, 10));
+        d.embedding = Some(vec![1.0, 0.0]);
+        d
+    };
+    let mut both = obs(vec![cup()]);
+    both.views.push(wrist(vec![cup()]));
+    let mut t =
+        GraphTracker::init("t", views(), &both, &AllRelevant, TrackerConfig::default()).unwrap();
+    assert_eq!(t.graph().nodes().len(), 1, "one cup, seen by both views");
+    let relevant = vec![t.graph().nodes()[0].id.clone()];
+    let top = ViewId::new("top");
+    assert_eq!(t.shown_in(&top, &relevant, true), relevant);
+    let mut side_only = obs(vec![cup()]);
+    side_only.views.push(wrist(vec![]));
+    t.update(&side_only, &AllRelevant).unwrap();
+    assert!(
+        t.graph().nodes()[0].views.contains_key(&top),
+        "grounding kept"
+    );
+    assert!(t.shown_in(&top, &relevant, true).is_empty());
+    // A still camera keeps showing where it last saw an object it does not see now.
+    assert_eq!(t.shown_in(&top, &relevant, false), relevant);
+    assert_eq!(t.shown_in(&ViewId::new("side"), &relevant, true), relevant);
+}
