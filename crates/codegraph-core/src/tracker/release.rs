@@ -18,7 +18,7 @@ use super::GraphTracker;
 use crate::association::Detection;
 use crate::graph::{Grounding, Node};
 use crate::ids::{ObjectId, ViewId};
-use crate::mask::{Mask, MaskSummary, PixelBox, PixelPoint};
+use crate::mask::{MaskSummary, PixelBox, PixelPoint};
 
 /// Nodes of the released object's class and attributes, as they were before this step's
 /// matching (what [`reclaim`] restores the impostor to).
@@ -145,17 +145,42 @@ fn under<'a>(
         .map(|(d, (det, s))| (d, det, s))
 }
 
-/// A detection whose area lies by more than this share in a look-alike's last grounding shows
-/// that look-alike where it stood, not the object just let go ([`stood_there`]).
+/// A detection whose area lies by more than this share in a look-alike's last grounding may
+/// show that look-alike where it stood, not the object just let go ([`stood_there`]).
 const STOOD_THERE: f64 = 0.3;
 
-/// Whether detection `det` (its mask and summary) in `view` shows one of `kin` (the released
-/// object's look-alikes, [`kin_before`]) where it stood at the last step: not where the
-/// released object landed.
-fn stood_there(kin: &[Node], view: &ViewId, mask: &Mask, s: &MaskSummary) -> bool {
+/// Whether detection `d` of `view` shows one of `kin` (the released object's look-alikes,
+/// [`kin_before`]) where it stood at the last step, not where the released object landed: more
+/// than [`STOOD_THERE`] of its area lies in that look-alike's last grounding, and of the view's
+/// detections of its class it is the one that overlaps that grounding most (IoU). An object
+/// set down just in front of its look-alike hides the look-alike's lower part, and both
+/// detections lie largely in the look-alike's last, whole grounding; the look-alike is the one
+/// that still fills it.
+fn stood_there(
+    kin: &[Node],
+    view: &crate::association::ViewDetections,
+    summaries: &[MaskSummary],
+    d: usize,
+) -> bool {
+    let (Some(det), Some(s)) = (view.detections.get(d), summaries.get(d)) else {
+        return false;
+    };
+    let iou = |g: &Grounding, e: &Detection| g.mask().iou(&e.mask).unwrap_or(0.0);
     kin.iter()
-        .filter_map(|n| n.views.get(view))
-        .any(|g| g.mask().intersection_area(mask).unwrap_or(0) as f64 > STOOD_THERE * s.area as f64)
+        .filter_map(|n| n.views.get(&view.view).map(|g| (n, g)))
+        .any(|(n, g)| {
+            let share = g.mask().intersection_area(&det.mask).unwrap_or(0) as f64;
+            if share <= STOOD_THERE * s.area as f64 {
+                return false;
+            }
+            let own = iou(g, det);
+            // Ties count as the look-alike's (the old rule's answer).
+            view.detections
+                .iter()
+                .enumerate()
+                .filter(|(e, other)| *e != d && other.label == n.class)
+                .all(|(_, other)| iou(g, other) <= own)
+        })
 }
 
 /// The released object that has a look-alike lands under where it was let go: in each static
@@ -200,9 +225,9 @@ pub(super) fn land_among_twins(
         let c = held.centroid();
         let current = matches.get(&(x.clone(), v)).copied();
         let best = under(tracker, node, view, summaries, (c, margin))
-            .filter(|(d, det, s)| {
+            .filter(|(d, _, _)| {
                 owner.get(d).is_none_or(|o| o == x || twin(o))
-                    && !stood_there(kin, &view.view, &det.mask, s)
+                    && !stood_there(kin, view, summaries, *d)
             })
             .map(|(d, _, s)| {
                 // Ties keep the current match.

@@ -436,3 +436,53 @@ fn an_uncoloured_blob_below_is_not_the_cube_just_let_go() {
         .unwrap();
     assert!(t.is_seen_in(&x, &side_view), "a red cube there is");
 }
+
+/// A tall cup-like object (`w` x `h` box at `x`, `y`); all of them look alike.
+fn tall(x: u32, y: u32, w: u32, h: u32) -> Detection {
+    let mut d = Detection::new("cube", boxed(x, y, w, h));
+    d.embedding = Some(vec![1.0, 0.0, 0.0]);
+    d
+}
+
+#[test]
+fn a_cup_set_down_in_front_of_its_look_alike_is_the_landing_not_the_look_alike() {
+    // Look-alike Y stands behind plate B (its base above the plate's top edge); X, identical,
+    // is held above it.
+    let still = coloured_side(vec![tall(80, 6, 10, 24), tall(81, 40, 10, 24)], 10, true);
+    let mut t = tracker(&still);
+    let nearest_row = |t: &GraphTracker, row: f32| {
+        let d = |n: &crate::graph::Node| (n.views[&ViewId::new("side")].centroid().y - row).abs();
+        let cubes = t.graph().nodes().iter().filter(|n| n.class == "cube");
+        cubes
+            .min_by(|a, b| d(a).total_cmp(&d(b)))
+            .map(|n| n.id.clone())
+            .unwrap()
+    };
+    let (moved, y) = (nearest_row(&t, 18.0), nearest_row(&t, 52.0));
+    assert_ne!(moved, y);
+    t.update(&still, &AllRelevant).unwrap();
+    assert_eq!(t.graph().robot().holding.as_ref(), Some(&moved));
+    // Let go: X lands on plate B in front of Y and hides Y's lower part. Both detections lie
+    // largely in Y's last grounding; by distance alone X takes what is left of Y (nearer its
+    // held grounding) and Y the landing (nearer Y's centroid of old). Y is the detection that
+    // still fills Y's place.
+    t.update(
+        &coloured_side(vec![tall(81, 50, 10, 24), tall(81, 40, 10, 10)], 10, false),
+        &AllRelevant,
+    )
+    .unwrap();
+    let side_view = ViewId::new("side");
+    let at = |id: &crate::ids::ObjectId| {
+        t.graph().node(id.as_str()).unwrap().views[&side_view].centroid()
+    };
+    assert!(
+        (at(&moved).y - 62.0).abs() < 1.0,
+        "X is where it landed: {:?}",
+        at(&moved)
+    );
+    assert!(
+        (at(&y).y - 45.0).abs() < 1.0,
+        "Y is what is left of it: {:?}",
+        at(&y)
+    );
+}
