@@ -259,7 +259,7 @@ pub(super) fn match_views(
             .filter(|((_, w), _)| *w == v)
             .map(|(_, d)| *d)
             .collect();
-        let allowed = support_gate(tracker, view, v, (&matches, &taken), &unique);
+        let allowed = support_gate(tracker, view, v, (&matches, &taken), (&unique, &costs));
         let second: Vec<Vec<Option<f64>>> = costs
             .iter()
             .enumerate()
@@ -284,13 +284,16 @@ pub(super) fn match_views(
 /// take: a detection of its kind resting on the detection of a support some such node rests on
 /// (matched in `v` already) is reserved for such nodes, and such a node may take only those
 /// when there are any (a red cube on its plate is never the identical one on the table, and
-/// vice versa).
+/// vice versa). A node claims a support only when its `costs` admit one of the detections
+/// resting there: a claim it cannot take up (an edge read wrongly at the last step, its
+/// detection far from where the object stands now) reserves nothing, else the look-alike
+/// that does stand there is kept off it and takes the claimant's place elsewhere.
 fn support_gate<'a>(
     tracker: &'a GraphTracker,
     view: &'a ViewDetections,
     v: usize,
     (matches, taken): (&Matches, &BTreeSet<usize>),
-    unique: &[bool],
+    (unique, costs): (&[bool], &[Vec<Option<f64>>]),
 ) -> impl Fn(&crate::graph::Node, usize) -> bool + 'a {
     // Support detection -> free detections of a claimant's kind resting on it.
     let mut reserved: BTreeMap<usize, BTreeSet<usize>> = BTreeMap::new();
@@ -298,12 +301,12 @@ fn support_gate<'a>(
     let free: Vec<usize> = (0..view.detections.len())
         .filter(|d| !taken.contains(d))
         .collect();
-    for (node, _) in tracker
+    for (n, node) in tracker
         .graph
         .nodes()
         .iter()
-        .zip(unique)
-        .filter(|(_, u)| !**u)
+        .enumerate()
+        .filter(|(n, _)| unique.get(*n) == Some(&false))
     {
         let Some((p, class)) = supported_by(tracker, node) else {
             continue;
@@ -318,7 +321,13 @@ fn support_gate<'a>(
             .filter(|(_, r)| *r == Some(true))
             .map(|(&d, _)| d)
             .collect();
-        if !resting.is_empty() {
+        let reachable = resting.iter().any(|&d| {
+            costs
+                .get(n)
+                .and_then(|row| row.get(d))
+                .is_some_and(Option::is_some)
+        });
+        if reachable {
             reserved.entry(dp).or_default().extend(&resting);
             claims.insert(node.id.clone(), dp);
         }

@@ -267,3 +267,69 @@ fn a_prompt_of_the_gripper_camera_shows_only_what_it_sees_now() {
     assert_eq!(t.shown_in(&top, &relevant, false), relevant);
     assert_eq!(t.shown_in(&ViewId::new("side"), &relevant, true), relevant);
 }
+
+#[test]
+fn a_support_claim_the_claimant_cannot_take_up_does_not_keep_its_look_alike_off_it() {
+    // Plate A with cube X on it (its base inset into the plate's top); cube Y, identical, on
+    // the table far to the right.
+    let cube = |x: u32, y: u32| {
+        let mut d = Detection::new("cube", boxed(x, y, 10, 10));
+        d.embedding = Some(vec![1.0, 0.0, 0.0]);
+        d
+    };
+    let scene = || {
+        obs(vec![
+            Detection::new("plate", boxed(20, 70, 40, 8)),
+            cube(35, 63),
+            cube(135, 70),
+        ])
+    };
+    let side = ViewId::new("side");
+    let t = GraphTracker::init(
+        "t",
+        vec![side.clone()],
+        &scene(),
+        &AllRelevant,
+        TrackerConfig::default(),
+    )
+    .unwrap();
+    let at = |t: &GraphTracker, x: f32| {
+        let d = |n: &Node| (n.views[&side].centroid().x - x).abs();
+        let cubes = t.graph().nodes().iter().filter(|n| n.class == "cube");
+        cubes
+            .min_by(|a, b| d(a).total_cmp(&d(b)))
+            .unwrap()
+            .id
+            .clone()
+    };
+    let (x, y) = (at(&t, 40.0), at(&t, 140.0));
+    let plate = t
+        .graph()
+        .nodes()
+        .iter()
+        .find(|n| n.class == "plate")
+        .unwrap()
+        .id
+        .clone();
+    // The graph says Y rests on plate A (read wrongly at the last step, by another view).
+    let mut state = serde_json::to_value(t.freeze().unwrap()).unwrap();
+    state["graph"]["edges"] = serde_json::json!([
+        {"src": y.as_str(), "rel": "on", "dst": plate.as_str()}
+    ]);
+    let mut t = GraphTracker::thaw(serde_json::from_value(state).unwrap()).unwrap();
+    // Nothing moved. Y cannot take the cube on the plate (beyond its motion gate); claiming it
+    // anyway kept X, the cube that stands there, off its own detection.
+    t.update(&scene(), &AllRelevant).unwrap();
+    assert!(t.is_seen_in(&x, &side), "X is seen where it stands");
+    assert!(t.is_seen_in(&y, &side), "Y is seen where it stands");
+    let c = t.graph().node(x.as_str()).unwrap().views[&side].centroid();
+    assert!((c.x - 40.0).abs() < 1.0, "X stays on its plate: {c:?}");
+    assert!(
+        t.graph()
+            .edges()
+            .iter()
+            .any(|e| e.src == x && e.rel == crate::graph::Relation::On && e.dst == plate),
+        "X rests on the plate again: {:?}",
+        t.graph().edges()
+    );
+}
