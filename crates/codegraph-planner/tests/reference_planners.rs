@@ -253,6 +253,44 @@ fn swap_cups_remembers_the_first_cups_plate_when_the_seconds_shows_only_later() 
 }
 
 #[test]
+fn swap_cups_takes_the_plate_next_to_a_cup_lifted_before_its_plate_showed() {
+    // No step shows what the black cup stands on while it stands there (its base hidden from
+    // every camera); the graph only has it next to its plate, and next to the blue cup's.
+    // The arm lifts it: no later step can show its start, so the one free plate next to it
+    // is taken for that (the blue cup's plate is not free).
+    let p = planner("swap_cups.py");
+    let mut world = swap_world("swap the cups, start with the black cup");
+    let near = |a: &str, b: &str| codegraph_planner::EdgeView {
+        src: a.into(),
+        rel: "near".into(),
+        dst: b.into(),
+    };
+    let mut subtasks = Vec::new();
+    for i in 0..12 {
+        let mut view = world.view();
+        if world.rests("cup_1", "on", "plate_1") {
+            view.edges.retain(|e| e.src != "cup_1");
+            for plate in ["plate_1", "plate_3"] {
+                view.edges.push(near("cup_1", plate));
+                view.edges.push(near(plate, "cup_1"));
+            }
+        }
+        let step = p.step(&view).unwrap_or_else(|e| panic!("step {i}: {e}"));
+        if step.done {
+            break;
+        }
+        subtasks.push(step.subtask.clone());
+        world.apply_ok(&step, false);
+    }
+    assert_eq!(subtasks.len(), 6, "{subtasks:#?}");
+    assert!(
+        world.rests("cup_1", "on", "plate_3") && world.rests("cup_2", "on", "plate_1"),
+        "swapped: {:?} after {subtasks:#?}",
+        world.parents
+    );
+}
+
+#[test]
 fn swap_cups_recovers_from_a_dropped_cup() {
     // The third subtask (pick the second cup) fails twice: re-issued, no completed step repeated.
     let (world, subtasks) = drive(

@@ -71,20 +71,48 @@ def forget(graph, key):
             return
 
 
+def near_plate(graph, c, taken):
+    """The one plate next to cup `c` with nothing on it, other than `taken`, if exactly one is:
+    where the cup most likely stands when perception cannot tell (its base hidden from the
+    oblique view, the plate out of the arm camera's sight)."""
+    plates = [
+        p for p in graph.find("plate")
+        if p.id not in taken and not graph.children(p.id) and graph.has(c.id, "near", p.id)
+    ]
+    return plates[0] if len(plates) == 1 else None
+
+
 def remember_starts(graph, cups):
     """Each cup's start plate, from the first step that shows it: perception may see what a
     cup stands on only later (hidden behind its look-alike at the start), and by the time the
     other cup's plate shows, the first may have moved. A cup this planner has moved (staged)
-    is not at its start any more."""
+    is not at its start any more. Where no step has shown it yet, the latest guess from the
+    plates next to it (near_plate) is kept too, for a cup lifted before its plate showed."""
     starts = memory_entry(graph, "starts")
     staged = memory_entry(graph, "staged")
+    guesses = memory_entry(graph, "near_starts")
     for c in cups:
         if c is None or c.id in starts or c.id in staged or is_held(graph, c.id):
             continue
         p = plate_under(graph, c.id)
         if p is not None:
             starts[c.id] = p.id
+            continue
+        others = [v for k, v in starts.items() if k != c.id]
+        guess = near_plate(graph, c, others)
+        if guess is not None:
+            guesses[c.id] = guess.id
     return starts, staged
+
+
+def start_of(graph, c, starts):
+    """Cup `c`'s start plate: as seen, else (once it has been lifted, so no step will show it)
+    the latest guess from the plates next to it."""
+    if c.id in starts:
+        return graph.get(starts[c.id])
+    moved = is_held(graph, c.id) or c.id in memory_entry(graph, "staged")
+    guess = memory_entry(graph, "near_starts").get(c.id)
+    return graph.get(guess) if moved and guess is not None else None
 
 
 def bind_swap_plan(graph):
@@ -100,7 +128,7 @@ def bind_swap_plan(graph):
     starts, staged = remember_starts(graph, [first, second])
     if first is None or second is None:
         return None
-    first_plate, second_plate = graph.get(starts.get(first.id)), graph.get(starts.get(second.id))
+    first_plate, second_plate = start_of(graph, first, starts), start_of(graph, second, starts)
     if first_plate is None or second_plate is None or first_plate.id == second_plate.id:
         return None
     if first.id in staged:
@@ -113,7 +141,7 @@ def bind_swap_plan(graph):
         return None
     plan = [[first.id, buffer.id], [second.id, first_plate.id], [first.id, second_plate.id]]
     # Bound: what was remembered to bind it is no longer needed.
-    for key in ("starts", "staged"):
+    for key in ("starts", "staged", "near_starts"):
         forget(graph, key)
     graph.task_memory.append({"swap_plan": plan})
     return plan
