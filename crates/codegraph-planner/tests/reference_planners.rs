@@ -224,19 +224,15 @@ fn swap_cups_starts_towards_the_first_cup_before_it_knows_its_plate() {
     assert!(err.contains("swap cups needs"), "{err}");
 }
 
-#[test]
-fn swap_cups_remembers_the_first_cups_plate_when_the_seconds_shows_only_later() {
-    // The blue cup's plate is hidden at the start (behind a look-alike): the black cup is
-    // picked and staged on a free plate before any step shows it. The roles bound then must
-    // use the plate the black cup started on, not the one it was staged on.
+/// Drives Swap Cups (black cup first) for up to 12 steps with perception edited by `seen` (step
+/// index, world, the view it gives) and checks the cups end up swapped in 6 subtasks.
+fn swap_seen_through(seen: impl Fn(usize, &World, &mut codegraph_planner::GraphView)) {
     let p = planner("swap_cups.py");
     let mut world = swap_world("swap the cups, start with the black cup");
     let mut subtasks = Vec::new();
     for i in 0..12 {
         let mut view = world.view();
-        if i < 2 {
-            view.edges.retain(|e| e.src != "cup_2");
-        }
+        seen(i, &world, &mut view);
         let step = p.step(&view).unwrap_or_else(|e| panic!("step {i}: {e}"));
         if step.done {
             break;
@@ -253,21 +249,29 @@ fn swap_cups_remembers_the_first_cups_plate_when_the_seconds_shows_only_later() 
 }
 
 #[test]
+fn swap_cups_remembers_the_first_cups_plate_when_the_seconds_shows_only_later() {
+    // The blue cup's plate is hidden at the start (behind a look-alike): the black cup is
+    // picked and staged on a free plate before any step shows it. The roles bound then must
+    // use the plate the black cup started on, not the one it was staged on.
+    swap_seen_through(|i, _, view| {
+        if i < 2 {
+            view.edges.retain(|e| e.src != "cup_2");
+        }
+    });
+}
+
+#[test]
 fn swap_cups_takes_the_plate_next_to_a_cup_lifted_before_its_plate_showed() {
     // No step shows what the black cup stands on while it stands there (its base hidden from
     // every camera); the graph only has it next to its plate, and next to the blue cup's.
     // The arm lifts it: no later step can show its start, so the one free plate next to it
     // is taken for that (the blue cup's plate is not free).
-    let p = planner("swap_cups.py");
-    let mut world = swap_world("swap the cups, start with the black cup");
     let near = |a: &str, b: &str| codegraph_planner::EdgeView {
         src: a.into(),
         rel: "near".into(),
         dst: b.into(),
     };
-    let mut subtasks = Vec::new();
-    for i in 0..12 {
-        let mut view = world.view();
+    swap_seen_through(|_, world, view| {
         if world.rests("cup_1", "on", "plate_1") {
             view.edges.retain(|e| e.src != "cup_1");
             for plate in ["plate_1", "plate_3"] {
@@ -275,19 +279,7 @@ fn swap_cups_takes_the_plate_next_to_a_cup_lifted_before_its_plate_showed() {
                 view.edges.push(near(plate, "cup_1"));
             }
         }
-        let step = p.step(&view).unwrap_or_else(|e| panic!("step {i}: {e}"));
-        if step.done {
-            break;
-        }
-        subtasks.push(step.subtask.clone());
-        world.apply_ok(&step, false);
-    }
-    assert_eq!(subtasks.len(), 6, "{subtasks:#?}");
-    assert!(
-        world.rests("cup_1", "on", "plate_3") && world.rests("cup_2", "on", "plate_1"),
-        "swapped: {:?} after {subtasks:#?}",
-        world.parents
-    );
+    });
 }
 
 #[test]
