@@ -27,6 +27,12 @@ use std::time::Instant;
 
 const VIEWS: [&str; 2] = ["shoulder", "wrist"];
 
+/// Whether view `v` is the camera on the gripper (as `codegraph serve` marks a request's wrist
+/// image): what its detections' geometry says and which objects its prompt shows.
+fn on_gripper(v: usize) -> bool {
+    VIEWS.get(v) == Some(&"wrist")
+}
+
 struct Loop {
     sim: Sim,
     segmenter: GroundTruthSegmenter,
@@ -153,8 +159,7 @@ impl Loop {
     /// the view, like the segmentation's).
     fn view_geometry(&self, v: usize, frame: &Frame, step: u64) -> Result<ViewGeometry> {
         let mut g = ViewGeometry {
-            // As `codegraph serve` marks a request's wrist image.
-            wrist: VIEWS.get(v) == Some(&"wrist"),
+            wrist: on_gripper(v),
             ..ViewGeometry::default()
         };
         if self.geometry == GeometryInput::None {
@@ -334,8 +339,7 @@ pub fn run_loop_observed(
                 if config.method == Method::NoMask {
                     return Ok(lp.frames[v].rgb.clone());
                 }
-                let on_gripper = VIEWS.get(v) == Some(&"wrist");
-                let shown = tracker.shown_in(&lp.views[v], &plan.relevant, on_gripper);
+                let shown = tracker.shown_in(&lp.views[v], &plan.relevant, on_gripper(v));
                 lp.prompt(tracker.graph(), &shown, v, config.keep_robot_visible)
             })
             .collect::<Result<_>>()?;

@@ -454,7 +454,7 @@ impl CodeGraphTransform {
                 depth.as_ref().and_then(|d| d.get(key)),
                 cameras.as_ref().and_then(|c| c.get(key)),
             )?;
-            segmented.detections.geometry.wrist = view.as_str() == "wrist";
+            segmented.detections.geometry.wrist = on_gripper(view);
             views.push(segmented.detections);
             robots.push(segmented.robot);
         }
@@ -567,9 +567,9 @@ impl CodeGraphTransform {
             let keep_robot = self.serve.config.keep_robot_visible.then_some(robot);
             if let Some(Value::NdArray(image)) = request.get_mut(key) {
                 let (h, w) = (image.shape[0] as u32, image.shape[1] as u32);
-                // As the segmentation marks it: the view named `wrist` rides on the gripper.
-                let on_gripper = view.as_str() == "wrist";
-                let shown = task.tracker.shown_in(view, &task.last_relevant, on_gripper);
+                let shown = task
+                    .tracker
+                    .shown_in(view, &task.last_relevant, on_gripper(view));
                 let keep = relevant_mask(task.tracker.graph(), view, &shown, keep_robot, w, h)?;
                 // A fresh masked copy: the received image stays a slice of the request frame.
                 let masked = ImageRef::new(w, h, &image.data)?.masked(&keep)?;
@@ -609,4 +609,10 @@ impl CodeGraphTransform {
             },
         })
     }
+}
+
+/// Whether `view` is the camera on the gripper: the view named `wrist` (what its detections'
+/// geometry says and which objects its masked image shows).
+fn on_gripper(view: &codegraph_core::ViewId) -> bool {
+    view.as_str() == "wrist"
 }

@@ -165,7 +165,13 @@ fn stood_there(
     let (Some(det), Some(s)) = (view.detections.get(d), summaries.get(d)) else {
         return false;
     };
-    let iou = |g: &Grounding, e: &Detection| g.mask().iou(&e.mask).unwrap_or(0.0);
+    // Detections whose boxes miss the grounding's overlap it not at all: no mask pass for them.
+    let iou = |g: &Grounding, e: usize| match (view.detections.get(e), summaries.get(e)) {
+        (Some(det), Some(se)) if g.bbox().intersect(&se.bbox).is_some() => {
+            g.mask().iou(&det.mask).unwrap_or(0.0)
+        }
+        _ => 0.0,
+    };
     kin.iter()
         .filter_map(|n| n.views.get(&view.view).map(|g| (n, g)))
         .any(|(n, g)| {
@@ -173,13 +179,13 @@ fn stood_there(
             if share <= STOOD_THERE * s.area as f64 {
                 return false;
             }
-            let own = iou(g, det);
+            let own = iou(g, d);
             // Ties count as the look-alike's (the old rule's answer).
             view.detections
                 .iter()
                 .enumerate()
                 .filter(|(e, other)| *e != d && other.label == n.class)
-                .all(|(_, other)| iou(g, other) <= own)
+                .all(|(e, _)| iou(g, e) <= own)
         })
 }
 
