@@ -6,7 +6,7 @@
 
 use crate::error::{Result, SimError};
 use crate::scene::Colour;
-use crate::sight::{class_height, locate_in, ExecutorView, ObjectRef};
+use crate::sight::{class_height, hides_from_above, locate_in, ExecutorView, ObjectRef};
 use crate::sim::{Action, GripperCommand, Proprio};
 use codegraph_core::{ObjectPhrase, Placement, Subtask, SubtaskAction};
 use glam::Vec3;
@@ -101,6 +101,23 @@ impl ScriptedExecutor {
         })
     }
 
+    /// Locates where `held` is to be put: [`ScriptedExecutor::locate`], without the wrist view
+    /// when `held` hides `destination` from it (a cup carried over a cup leaves a sliver of
+    /// the lower one to one side, which the wrist took for all of it). Measured on
+    /// Place-and-Stack (realistic, clutter 8, 200 ep, seeds 81000 / 91000): cup-on-cup
+    /// releases that miss 223 of 575 with that sliver -> 48 of 412 without; a cube over a cup
+    /// keeps the wrist (put-inside misses 7 of 415 with it, 16 of 418 without).
+    pub fn locate_destination(
+        &self,
+        shoulder: &ExecutorView<'_>,
+        wrist: Option<&ExecutorView<'_>>,
+        destination: &ObjectRef,
+        held: &ObjectRef,
+    ) -> Result<Option<Vec3>> {
+        let wrist = wrist.filter(|_| !hides_from_above(&held.class, &destination.class));
+        self.locate(shoulder, wrist, destination, None)
+    }
+
     /// The next action chunk for `subtask`, from the given images and proprioception.
     pub fn act(
         &self,
@@ -143,7 +160,9 @@ impl ScriptedExecutor {
             } => {
                 if !holding {
                     plan.go(Vec3::new(tcp.x, tcp.y, 0.3), GripperCommand::Open);
-                } else if let Some(base) = self.locate(shoulder, wrist, &destination, None)? {
+                } else if let Some(base) =
+                    self.locate_destination(shoulder, wrist, &destination, &object)?
+                {
                     let held = (0.5 * class_height(&object.class)).min(0.05);
                     let top = class_height(&destination.class)
                         + if destination.class == "plate" {

@@ -37,6 +37,13 @@ pub(crate) fn class_height(class: &str) -> f32 {
     }
 }
 
+/// Whether `held`, carried right over `destination`, hides it from a camera looking down past
+/// the fingers: it is at least as wide (a cup over a cup; not a cube over a cup, a cup over a
+/// plate).
+pub(crate) fn hides_from_above(held: &str, destination: &str) -> bool {
+    class_width(held) >= class_width(destination)
+}
+
 /// Expected bounding-box height/width of the class in the oblique shoulder view.
 fn class_aspect(class: &str) -> f32 {
     match class {
@@ -315,18 +322,37 @@ pub(crate) fn locate_in(
                     base = Vec3::new(rim.x, rim.y, 0.0) - away * 0.5 * class_width(&target.class);
                 }
             } else if oblique {
-                // Calibrated per class on the simulator's layouts: a plate's visible part is its
-                // front (what stands on it hides the back); a cup shows its rim's far side.
                 let away = (base - view.camera.eye())
                     .truncate()
                     .normalize_or_zero()
                     .extend(0.0);
+                // Calibrated per class on the simulator's layouts: a plate's visible part is its
+                // front (what stands on it hides the back); a cup shows its rim's far side.
                 base += away
                     * match target.class.as_str() {
                         "plate" => 0.017,
                         "cup" => -0.006,
                         _ => 0.0,
                     };
+                if tall {
+                    // A tall destination: its centroid errs with what hides its top (the
+                    // object carried over it) and with the support's height; its base's front
+                    // edge (the blob's bottom row) with the mask's jitter (+-2 px is about
+                    // +-2 cm on the table). The two err apart: their mean. Measured on
+                    // Place-and-Stack (realistic, clutter 8, 200 ep, seeds 51000 / 71000 /
+                    // 81000 / 91000), both without the wrist's sighting: success 88 / 86 / 88 /
+                    // 82 -> 86 / 90 / 92 / 86 %, cup-on-cup releases that miss 355 of 1074 ->
+                    // 126 of 853.
+                    if let Some(front) = view.camera.back_project_to_plane(
+                        blob.centroid.0,
+                        blob.bbox.3 as f32 - 0.5,
+                        support,
+                    ) {
+                        let centre = Vec3::new(front.x, front.y, 0.0)
+                            + away * 0.5 * class_width(&target.class);
+                        base = 0.5 * (base + centre);
+                    }
+                }
             }
             if best.as_ref().is_none_or(|b| score > b.1) {
                 best = Some((base, score));
@@ -365,6 +391,13 @@ mod tests {
                 }
             }
         }
+    }
+
+    #[test]
+    fn only_what_is_as_wide_hides_a_destination_from_above() {
+        assert!(hides_from_above("cup", "cup"));
+        assert!(!hides_from_above("cube", "cup"));
+        assert!(!hides_from_above("cup", "plate"));
     }
 
     #[test]

@@ -121,14 +121,13 @@ fn reaching_for_a_cup_the_shoulder_sees_in_part_the_wrist_view_decides() {
         object(Colour::Blue, Shape::cup(), cup.x, cup.y),
         object(Colour::Pink, Shape::cup(), cup.x - 0.05, cup.y - 0.07),
     ];
-    let [shoulder, both, reaching] = locate_reaching(&scene, Colour::Blue, "cup");
+    let [shoulder, _, reaching] = locate_reaching(&scene, Colour::Blue, "cup");
     let error =
         |p: Option<Vec3>| p.map_or(f32::INFINITY, |p| p.truncate().distance(cup.truncate()));
     assert!(
-        error(shoulder) > 0.025 && error(both) > 0.025,
-        "the scene hides part of the cup from the shoulder: {} m, with the wrist {} m",
+        error(shoulder) > 0.025,
+        "the scene hides part of the cup from the shoulder: {} m",
         error(shoulder),
-        error(both)
     );
     assert!(
         error(reaching) < 0.015,
@@ -240,4 +239,28 @@ fn a_wrist_sighting_far_from_the_shoulders_is_another_object() {
         found.truncate().distance(task.truncate()) < 0.02,
         "reaching went to {found:?}, the task's cube is at {task:?}"
     );
+}
+
+#[test]
+fn a_cup_carried_over_a_cup_is_aimed_at_its_middle() {
+    // Stacking: a green cup carried 13 cm above the rim of a blue cup on the table, where the
+    // executor decides to descend and let go (the prompt shows both, the table is masked
+    // out). A cup let go more than half its radius (2.25 cm) off the middle of another tips
+    // off it, and grasp offset and placement noise add up to 2 cm more. The blue cup's
+    // centroid alone put it 2.2 cm off at (0.62, 0.1); the mean with its base's front edge
+    // 1.5 cm.
+    for at in [Vec3::new(0.62, 0.1, 0.0), Vec3::new(0.55, -0.2, 0.0)] {
+        let mut held = object(Colour::Green, Shape::cup(), at.x, at.y);
+        held.position.z = Shape::cup().height() + 0.012 + 0.12;
+        let scene = vec![object(Colour::Blue, Shape::cup(), at.x, at.y), held];
+        let (found, _) = locate_shown(
+            scene,
+            (Colour::Blue, "cup"),
+            Shown::Only(&[0, 1]),
+            None,
+            false,
+        );
+        let error = found.map_or(f32::INFINITY, |p| p.truncate().distance(at.truncate()));
+        assert!(error < 0.018, "the blue cup at {at:?} is {error} m off");
+    }
 }
