@@ -183,7 +183,11 @@ def rule_on_view(a, b, cfg):
         side = None
     else:
         inset = a.bbox[3] - b.bbox[1]
-        if inset < max(cfg["on_min_base_inset"] * a.width, cfg["on_min_base_inset_px"]):
+        flat = (not b.container and b.bbox[3] - b.bbox[1] < b_width
+                and 2 * b_width >= 3 * a.width)
+        min_inset = max(cfg["on_min_base_inset"] * a.width, cfg["on_min_base_inset_px"],
+                        cfg["on_min_flat_inset_px"] if flat else 0.0)
+        if inset < min_inset:
             side = ABSTAIN
         elif inset > cfg["on_top_region"] * (b.bbox[3] - b.bbox[1]) + a.tol:
             side = None

@@ -2,7 +2,7 @@
 //! hidden by something standing in front of it, and the objects beside or behind a plate
 //! that must stay off it.
 
-use super::tests::{has, induce, Painter, H, W};
+use super::tests::{has, induce, induce_with, Painter, H, W};
 use super::*;
 
 /// From above (orientation unknown), a tall cup near the image edge covers its plate's centre
@@ -133,4 +133,34 @@ fn a_cup_behind_its_look_alike_stands_on_its_plate_not_on_the_cup() {
     let rel = induce(&[&p], None, false);
     assert!(!has(&rel, "back", Relation::On, "front"), "{rel:#?}");
     assert!(has(&rel, "back", Relation::On, "plate"), "{rel:#?}");
+}
+
+/// From the side, a cube whose base shows 4 px below a plate's far edge: as much as two
+/// masks' jitter (2 px each) makes of a cube standing just behind the plate. Not on it
+/// (`on_min_flat_inset_px`); 6 px below, it stands on the plate's far part.
+#[test]
+fn a_base_just_over_a_plates_far_edge_is_not_on_the_plate() {
+    let scene = |bottom: u32| {
+        let mut p = Painter::new();
+        let plate = p.object("plate", "plate");
+        let cube = p.object("cube", "cube");
+        p.ellipse(plate, 320.0, 320.0, 90.0, 22.0);
+        p.rect(cube, 305, bottom - 40, 335, bottom);
+        p
+    };
+    let edge = scene(302);
+    assert!(!has(
+        &induce(&[&edge], None, false),
+        "cube",
+        Relation::On,
+        "plate"
+    ));
+    let before = RelationConfig {
+        on_min_flat_inset_px: 0.0,
+        ..RelationConfig::default()
+    };
+    let rel = induce_with(&[&edge], None, false, &before);
+    assert!(has(&rel, "cube", Relation::On, "plate"), "{rel:#?}");
+    let rel = induce(&[&scene(304)], None, false);
+    assert!(has(&rel, "cube", Relation::On, "plate"), "{rel:#?}");
 }

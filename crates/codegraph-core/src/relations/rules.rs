@@ -254,8 +254,16 @@ pub(super) fn on(
         Verdict::No
     } else {
         let inset = a.bbox.y1 as f32 - b.bbox.y0 as f32;
-        let min_inset =
-            (config.on_min_base_inset * a.bbox.width() as f32).max(config.on_min_base_inset_px);
+        let flat = !b.container
+            && b.bbox.height() < b.bbox.width()
+            && 2 * b.bbox.width() >= 3 * a.bbox.width();
+        let min_inset = (config.on_min_base_inset * a.bbox.width() as f32)
+            .max(config.on_min_base_inset_px)
+            .max(if flat {
+                config.on_min_flat_inset_px
+            } else {
+                0.0
+            });
         if inset < min_inset {
             Verdict::Abstain
         } else {

@@ -59,7 +59,7 @@ pub(super) fn induce(views: &[&Painter], gripper: Option<&Mask>, closed: bool) -
     induce_with(views, gripper, closed, &RelationConfig::default())
 }
 
-fn induce_with(
+pub(super) fn induce_with(
     views: &[&Painter],
     gripper: Option<&Mask>,
     closed: bool,

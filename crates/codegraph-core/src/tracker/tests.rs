@@ -280,7 +280,7 @@ fn a_support_claim_the_claimant_cannot_take_up_does_not_keep_its_look_alike_off_
     let scene = || {
         obs(vec![
             Detection::new("plate", boxed(20, 70, 40, 8)),
-            cube(35, 63),
+            cube(35, 66),
             cube(135, 70),
         ])
     };
