@@ -56,6 +56,17 @@ string_id!(
     ViewId
 );
 
+impl ViewId {
+    /// The name of the camera on the gripper, in eval, `serve` and `perceive` alike.
+    pub const WRIST: &'static str = "wrist";
+
+    /// Whether this is the camera on the gripper (the view named [`ViewId::WRIST`]): what its
+    /// detections' geometry says (`ViewGeometry::wrist`) and which objects its prompt shows.
+    pub fn is_wrist(&self) -> bool {
+        self.0 == Self::WRIST
+    }
+}
+
 /// A replanning step (one action chunk) since the start of the episode.
 #[derive(
     Clone, Copy, Debug, Default, PartialEq, Eq, PartialOrd, Ord, Hash, Serialize, Deserialize,

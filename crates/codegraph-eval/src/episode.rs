@@ -25,13 +25,7 @@ use codegraph_sim::{
 use std::io::Write;
 use std::time::Instant;
 
-const VIEWS: [&str; 2] = ["shoulder", "wrist"];
-
-/// Whether view `v` is the camera on the gripper (as `codegraph serve` marks a request's wrist
-/// image): what its detections' geometry says and which objects its prompt shows.
-fn on_gripper(v: usize) -> bool {
-    VIEWS.get(v) == Some(&"wrist")
-}
+const VIEWS: [&str; 2] = ["shoulder", ViewId::WRIST];
 
 struct Loop {
     sim: Sim,
@@ -159,7 +153,7 @@ impl Loop {
     /// the view, like the segmentation's).
     fn view_geometry(&self, v: usize, frame: &Frame, step: u64) -> Result<ViewGeometry> {
         let mut g = ViewGeometry {
-            wrist: on_gripper(v),
+            wrist: self.views.get(v).is_some_and(ViewId::is_wrist),
             ..ViewGeometry::default()
         };
         if self.geometry == GeometryInput::None {
@@ -339,7 +333,8 @@ pub fn run_loop_observed(
                 if config.method == Method::NoMask {
                     return Ok(lp.frames[v].rgb.clone());
                 }
-                let shown = tracker.shown_in(&lp.views[v], &plan.relevant, on_gripper(v));
+                let view = &lp.views[v];
+                let shown = tracker.shown_in(view, &plan.relevant, view.is_wrist());
                 lp.prompt(tracker.graph(), &shown, v, config.keep_robot_visible)
             })
             .collect::<Result<_>>()?;

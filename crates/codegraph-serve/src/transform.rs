@@ -454,7 +454,7 @@ impl CodeGraphTransform {
                 depth.as_ref().and_then(|d| d.get(key)),
                 cameras.as_ref().and_then(|c| c.get(key)),
             )?;
-            segmented.detections.geometry.wrist = on_gripper(view);
+            segmented.detections.geometry.wrist = view.is_wrist();
             views.push(segmented.detections);
             robots.push(segmented.robot);
         }
@@ -569,7 +569,7 @@ impl CodeGraphTransform {
                 let (h, w) = (image.shape[0] as u32, image.shape[1] as u32);
                 let shown = task
                     .tracker
-                    .shown_in(view, &task.last_relevant, on_gripper(view));
+                    .shown_in(view, &task.last_relevant, view.is_wrist());
                 let keep = relevant_mask(task.tracker.graph(), view, &shown, keep_robot, w, h)?;
                 // A fresh masked copy: the received image stays a slice of the request frame.
                 let masked = ImageRef::new(w, h, &image.data)?.masked(&keep)?;
@@ -609,10 +609,4 @@ impl CodeGraphTransform {
             },
         })
     }
-}
-
-/// Whether `view` is the camera on the gripper: the view named `wrist` (what its detections'
-/// geometry says and which objects its masked image shows).
-fn on_gripper(view: &codegraph_core::ViewId) -> bool {
-    view.as_str() == "wrist"
 }

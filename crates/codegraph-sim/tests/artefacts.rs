@@ -121,13 +121,17 @@ fn reaching_for_a_cup_the_shoulder_sees_in_part_the_wrist_view_decides() {
         object(Colour::Blue, Shape::cup(), cup.x, cup.y),
         object(Colour::Pink, Shape::cup(), cup.x - 0.05, cup.y - 0.07),
     ];
-    let [shoulder, _, reaching] = locate_reaching(&scene, Colour::Blue, "cup");
+    let [shoulder, both, reaching] = locate_reaching(&scene, Colour::Blue, "cup");
     let error =
         |p: Option<Vec3>| p.map_or(f32::INFINITY, |p| p.truncate().distance(cup.truncate()));
+    // Not reaching (as for a destination), the wrist's sighting is averaged in when it agrees:
+    // 2.25 cm off since a tall destination's estimate takes its base's front edge into
+    // account (3.6 cm from the shoulder alone), still more than reaching's bound below.
     assert!(
-        error(shoulder) > 0.025,
-        "the scene hides part of the cup from the shoulder: {} m",
+        error(shoulder) > 0.025 && error(both) > 0.02,
+        "the scene hides part of the cup from the shoulder: {} m, with the wrist {} m",
         error(shoulder),
+        error(both)
     );
     assert!(
         error(reaching) < 0.015,

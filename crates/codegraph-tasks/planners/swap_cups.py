@@ -105,12 +105,12 @@ def remember_starts(graph, cups):
     return starts, staged
 
 
-def start_of(graph, c, starts):
+def start_of(graph, c, starts, staged):
     """Cup `c`'s start plate: as seen, else (once it has been lifted, so no step will show it)
     the latest guess from the plates next to it."""
     if c.id in starts:
         return graph.get(starts[c.id])
-    moved = is_held(graph, c.id) or c.id in memory_entry(graph, "staged")
+    moved = is_held(graph, c.id) or c.id in staged
     guess = memory_entry(graph, "near_starts").get(c.id)
     return graph.get(guess) if moved and guess is not None else None
 
@@ -128,7 +128,8 @@ def bind_swap_plan(graph):
     starts, staged = remember_starts(graph, [first, second])
     if first is None or second is None:
         return None
-    first_plate, second_plate = start_of(graph, first, starts), start_of(graph, second, starts)
+    first_plate = start_of(graph, first, starts, staged)
+    second_plate = start_of(graph, second, starts, staged)
     if first_plate is None or second_plate is None or first_plate.id == second_plate.id:
         return None
     if first.id in staged:

@@ -76,7 +76,7 @@ pub(crate) fn run(args: &PerceiveArgs) -> anyhow::Result<()> {
                 given: None,
             })
             .with_context(|| format!("segmenting {}", v.path.display()))?;
-        segmented.detections.geometry.wrist = v.id.as_str() == "wrist";
+        segmented.detections.geometry.wrist = v.id.is_wrist();
         let t = segmenter.timings();
         timings.push(serde_json::json!({
             "view": v.id.as_str(),
