@@ -209,6 +209,7 @@ impl GraphTracker {
         let (mut matches, costs) =
             matching::match_views(self, &observed, &summaries, &loci, &prediction, &context);
         if let Some(x) = &landing {
+            release::fell_straight(self, x, (&observed, &summaries), &mut matches, diag);
             release::land_among_twins(
                 self,
                 (x, &kin),

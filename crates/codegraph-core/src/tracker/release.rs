@@ -263,6 +263,92 @@ pub(super) fn land_among_twins(
     }
 }
 
+/// The released object fell into the container under it, not in front of it: in each static
+/// view without a pose (not on the gripper), a detection matching gave it that lies right
+/// under its last (held) grounding but reaches below the front edge of the container there
+/// ([`support_front`]) is something standing in front; the match is dropped, and [`land`]
+/// looks under the gripper again. (A detection away from that column is not judged: a policy
+/// may move and let go within one chunk, so the last held grounding need not be above the
+/// landing.) A cube let go into a cup is hidden by the cup's wall, and matching gave
+/// it a red block standing in front of the cup; the graph then showed the cube on the table
+/// and the planner asked to pick it up again until the step cap. Place-and-Stack, realistic,
+/// clutter 8, 200 episodes at seeds 111000 / 91000 / 81000: 175 -> 178, 175 -> 177,
+/// 181 -> 183 successes.
+pub(super) fn fell_straight(
+    tracker: &GraphTracker,
+    x: &ObjectId,
+    (observed, summaries): (&[crate::association::ViewDetections], &Summaries),
+    matches: &mut Matches,
+    diag: f32,
+) {
+    let Some(node) = tracker.graph.node(x.as_str()) else {
+        return;
+    };
+    let margin = UNDER_MARGIN * diag;
+    for (v, (view, summaries)) in observed.iter().zip(summaries).enumerate() {
+        if !fixed_without_pose(view) {
+            continue;
+        }
+        let (Some(held), Some(&d)) = (node.views.get(&view.view), matches.get(&(x.clone(), v)))
+        else {
+            continue;
+        };
+        let c = held.centroid();
+        let front = support_front(tracker, x, &view.view, c, margin);
+        if summaries.get(d).is_some_and(|s| {
+            lies_under(c, s.bbox, margin) && front.is_some_and(|y| s.bbox.y1 as f32 > y)
+        }) {
+            matches.remove(&(x.clone(), v));
+        }
+    }
+}
+
+/// How far below its support's front edge, as a fraction of the image diagonal, an object let
+/// go of may reach in a side view ([`support_front`]).
+const FRONT_MARGIN: f32 = 0.02;
+
+/// In `view`, the lowest image row an object let go of at `c` (its held grounding's centroid)
+/// over a container can reach: the front (bottom) edge of the node right under `c` (the
+/// nearest whose box spans below it, as [`super::refresh`] finds where an unseen one went),
+/// plus [`FRONT_MARGIN`], when that node is a container. Dropped into it, the object is hidden
+/// by its wall or seen within it; a detection farther down is something standing in front.
+/// `None` with nothing under `c` or something else under it: a cube that misses a plate may
+/// rest on the table just in front of it, and the relation rules must see that (a cube that
+/// misses a cup and rests that far in front of it is taken for being in it).
+fn support_front(
+    tracker: &GraphTracker,
+    x: &ObjectId,
+    view: &ViewId,
+    c: PixelPoint,
+    margin: f32,
+) -> Option<f32> {
+    let (best, _, container) = tracker
+        .graph
+        .nodes()
+        .iter()
+        .filter(|n| &n.id != x)
+        .filter_map(|n| Some((n.views.get(view)?.bbox(), n)))
+        .filter(|(b, _)| super::refresh::spans_below(c, *b, margin))
+        .map(|(b, n)| {
+            let gap = (b.y0 as f32 - c.y).max(0.0)
+                + (b.x0 as f32 - c.x).max(0.0)
+                + (c.x - b.x1 as f32).max(0.0);
+            (b, gap, tracker.config.relations.is_container(&n.class))
+        })
+        .min_by(|a, b| a.1.total_cmp(&b.1))?;
+    if !container {
+        return None;
+    }
+    let (w, h) = tracker
+        .graph
+        .node(x.as_str())?
+        .views
+        .get(view)?
+        .mask()
+        .size();
+    Some(best.y1 as f32 + FRONT_MARGIN * (w as f32).hypot(h as f32))
+}
+
 /// The released object lands under where it was let go: in each static view without a pose
 /// (not on the gripper) that matched it nowhere this step, it takes the nearest free detection
 /// of its kind lying right under its last (held) grounding. Its held grounding moved up with
@@ -296,8 +382,9 @@ pub(super) fn land(
             .map(|(_, d)| *d)
             .collect();
         let c = held.centroid();
+        let front = support_front(tracker, x, &view.view, c, margin);
         let best = under(tracker, node, view, summaries, (c, margin))
-            .filter(|(d, _, _)| !taken.contains(d))
+            .filter(|(d, _, s)| !taken.contains(d) && front.is_none_or(|y| s.bbox.y1 as f32 <= y))
             .map(|(d, _, s)| (d, s.centroid.distance(&c)))
             .min_by(|a, b| a.1.total_cmp(&b.1));
         if let Some((d, _)) = best {

@@ -486,3 +486,39 @@ fn a_cup_set_down_in_front_of_its_look_alike_is_the_landing_not_the_look_alike()
         at(&y)
     );
 }
+
+#[test]
+fn a_cube_let_go_into_a_cup_is_in_it_not_the_cube_standing_in_front() {
+    // A cup on plate B (x 78-98, its base at row 78), the cube on plate A.
+    let cup = || Detection::new("cup", boxed(78, 48, 20, 30));
+    let mut t = tracker(&side(vec![cup(), cube(35, 61)], 0, false));
+    let moved = id_at(&t, 40.0);
+    // Lifted and carried over the cup.
+    for y in [30, 20] {
+        t.update(&side(vec![cup(), cube(80, y + 2)], y, true), &AllRelevant)
+            .unwrap();
+    }
+    assert_eq!(t.graph().robot().holding.as_ref(), Some(&moved));
+    // Let go: it drops into the cup, whose wall hides it. Another cube, hidden by the arm
+    // until now, stands on the table in front of the cup, in the column under the gripper.
+    t.update(&side(vec![cup(), cube(83, 84)], 0, false), &AllRelevant)
+        .unwrap();
+    let g = t.graph();
+    let cup_id = g
+        .nodes()
+        .iter()
+        .find(|n| n.class == "cup")
+        .map(|n| n.id.clone())
+        .unwrap();
+    assert!(
+        g.edges_from(moved.as_str(), crate::graph::Relation::In)
+            .any(|e| e.dst == cup_id),
+        "the released cube is in the cup: {:?}",
+        g.edges()
+    );
+    let grounded = g.node(moved.as_str()).unwrap().views[&ViewId::new("side")].centroid();
+    assert!(
+        grounded.y < 60.0,
+        "the released cube took the one in front, at {grounded:?}"
+    );
+}
