@@ -227,6 +227,10 @@ impl GraphTracker {
             &mut matches,
             &context,
         );
+        if let Some(x) = &landing {
+            // Again: completion may have given it a detection in a static view through another.
+            release::fell_straight(self, x, (&observed, &summaries), &mut matches, diag);
+        }
         let lifted = if grasped {
             grasp::lifted(self, &observed, &context.twins)?
         } else {

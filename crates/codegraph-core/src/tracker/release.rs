@@ -16,7 +16,7 @@ use super::matching::{Matches, Summaries};
 use super::refresh::{spans_below, UNDER_MARGIN};
 use super::GraphTracker;
 use crate::association::Detection;
-use crate::graph::{Grounding, Node};
+use crate::graph::{Grounding, Node, Relation};
 use crate::ids::{ObjectId, ViewId};
 use crate::mask::{MaskSummary, PixelBox, PixelPoint};
 
@@ -267,13 +267,14 @@ pub(super) fn land_among_twins(
 /// view without a pose (not on the gripper), a detection matching gave it that lies right
 /// under its last (held) grounding but reaches below the front edge of the container there
 /// ([`support_front`]) is something standing in front; the match is dropped, and [`land`]
-/// looks under the gripper again. (A detection away from that column is not judged: a policy
-/// may move and let go within one chunk, so the last held grounding need not be above the
-/// landing.) A cube let go into a cup is hidden by the cup's wall, and matching gave
+/// looks under the gripper again. Run after matching and again after cross-view completion
+/// (which gave it such a detection through the wrist's sighting in the cup). A detection away
+/// from that column is not judged: a policy may move and let go within one chunk, so the last
+/// held grounding need not be above the landing. A cube let go into a cup is hidden by the cup's wall, and matching gave
 /// it a red block standing in front of the cup; the graph then showed the cube on the table
 /// and the planner asked to pick it up again until the step cap. Place-and-Stack, realistic,
-/// clutter 8, 200 episodes at seeds 111000 / 91000 / 81000: 175 -> 178, 175 -> 177,
-/// 181 -> 183 successes.
+/// clutter 8, 200 episodes at seeds 111000 / 91000 / 81000: 175 -> 179, 175 -> 177,
+/// 181 -> 184 successes.
 pub(super) fn fell_straight(
     tracker: &GraphTracker,
     x: &ObjectId,
@@ -312,9 +313,11 @@ const FRONT_MARGIN: f32 = 0.02;
 /// nearest whose box spans below it, as [`super::refresh`] finds where an unseen one went),
 /// plus [`FRONT_MARGIN`], when that node is a container. Dropped into it, the object is hidden
 /// by its wall or seen within it; a detection farther down is something standing in front.
-/// `None` with nothing under `c` or something else under it: a cube that misses a plate may
-/// rest on the table just in front of it, and the relation rules must see that (a cube that
-/// misses a cup and rests that far in front of it is taken for being in it).
+/// `None` with no container under `c`, or with something else in that column that the
+/// container does not stand on: a cube that misses a plate may rest on the table just in front
+/// of it, and the relation rules must see that; one set down on a plate in front of a cup is
+/// not in that cup (a cube that misses a cup and rests that far in front of it is taken for
+/// being in it).
 fn support_front(
     tracker: &GraphTracker,
     x: &ObjectId,
@@ -322,8 +325,8 @@ fn support_front(
     c: PixelPoint,
     margin: f32,
 ) -> Option<f32> {
-    let (best, _, container) = tracker
-        .graph
+    let graph = &tracker.graph;
+    let below: Vec<(PixelBox, f32, &Node)> = graph
         .nodes()
         .iter()
         .filter(|n| &n.id != x)
@@ -333,10 +336,26 @@ fn support_front(
             let gap = (b.y0 as f32 - c.y).max(0.0)
                 + (b.x0 as f32 - c.x).max(0.0)
                 + (c.x - b.x1 as f32).max(0.0);
-            (b, gap, tracker.config.relations.is_container(&n.class))
+            (b, gap, n)
         })
+        .collect();
+    let is_container = |n: &Node| tracker.config.relations.is_container(&n.class);
+    let (best, _, container) = below
+        .iter()
+        .filter(|(_, _, n)| is_container(n))
         .min_by(|a, b| a.1.total_cmp(&b.1))?;
-    if !container {
+    // Anything else in that column (a plate) may be where it went, unless the container
+    // stands on it: then nothing is judged.
+    let stands_on = |n: &Node| {
+        graph
+            .edges()
+            .iter()
+            .any(|e| e.src == container.id && e.dst == n.id && e.rel != Relation::Near)
+    };
+    if below
+        .iter()
+        .any(|(_, _, n)| !is_container(n) && !stands_on(n))
+    {
         return None;
     }
     let (w, h) = tracker

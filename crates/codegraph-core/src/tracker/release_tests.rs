@@ -522,3 +522,32 @@ fn a_cube_let_go_into_a_cup_is_in_it_not_the_cube_standing_in_front() {
         "the released cube took the one in front, at {grounded:?}"
     );
 }
+
+#[test]
+fn a_cube_set_down_on_a_plate_in_front_of_a_cup_is_on_the_plate_not_in_the_cup() {
+    // A cup standing behind plate B (its base at row 66, the plate's top edge at 70): in the
+    // side view it is the first box under the gripper, before the plate.
+    let cup = || Detection::new("cup", boxed(80, 40, 14, 26));
+    let mut t = tracker(&side(vec![cup(), cube(35, 61)], 0, false));
+    let moved = id_at(&t, 40.0);
+    for y in [30, 20] {
+        t.update(&side(vec![cup(), cube(80, y + 2)], y, true), &AllRelevant)
+            .unwrap();
+    }
+    assert_eq!(t.graph().robot().holding.as_ref(), Some(&moved));
+    // Set down on plate B, in front of the cup (hiding its base).
+    t.update(&side(vec![cup(), cube(82, 63)], 0, false), &AllRelevant)
+        .unwrap();
+    let g = t.graph();
+    let landed = g.node(moved.as_str()).unwrap().views[&ViewId::new("side")].centroid();
+    assert!(
+        (landed.y - 68.0).abs() < 2.0,
+        "the cube is grounded at {landed:?}, not where it was set down"
+    );
+    assert!(
+        !g.edges_from(moved.as_str(), crate::graph::Relation::In)
+            .any(|_| true),
+        "the cube set down in front of the cup is not in it: {:?}",
+        g.edges()
+    );
+}
