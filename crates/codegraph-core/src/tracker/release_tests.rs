@@ -487,18 +487,24 @@ fn a_cup_set_down_in_front_of_its_look_alike_is_the_landing_not_the_look_alike()
     );
 }
 
-#[test]
-fn a_cube_let_go_into_a_cup_is_in_it_not_the_cube_standing_in_front() {
-    // A cup on plate B (x 78-98, its base at row 78), the cube on plate A.
-    let cup = || Detection::new("cup", boxed(78, 48, 20, 30));
+/// The cube on plate A lifted and carried over plate B, with `cup` (a detection) in every
+/// frame: the tracker and the cube's id.
+fn carried_past(cup: fn() -> Detection) -> (GraphTracker, crate::ids::ObjectId) {
     let mut t = tracker(&side(vec![cup(), cube(35, 61)], 0, false));
     let moved = id_at(&t, 40.0);
-    // Lifted and carried over the cup.
     for y in [30, 20] {
         t.update(&side(vec![cup(), cube(80, y + 2)], y, true), &AllRelevant)
             .unwrap();
     }
     assert_eq!(t.graph().robot().holding.as_ref(), Some(&moved));
+    (t, moved)
+}
+
+#[test]
+fn a_cube_let_go_into_a_cup_is_in_it_not_the_cube_standing_in_front() {
+    // A cup on plate B (x 78-98, its base at row 78).
+    let cup = || Detection::new("cup", boxed(78, 48, 20, 30));
+    let (mut t, moved) = carried_past(cup);
     // Let go: it drops into the cup, whose wall hides it. Another cube, hidden by the arm
     // until now, stands on the table in front of the cup, in the column under the gripper.
     t.update(&side(vec![cup(), cube(83, 84)], 0, false), &AllRelevant)
@@ -528,13 +534,7 @@ fn a_cube_set_down_on_a_plate_in_front_of_a_cup_is_on_the_plate_not_in_the_cup()
     // A cup standing behind plate B (its base at row 66, the plate's top edge at 70): in the
     // side view it is the first box under the gripper, before the plate.
     let cup = || Detection::new("cup", boxed(80, 40, 14, 26));
-    let mut t = tracker(&side(vec![cup(), cube(35, 61)], 0, false));
-    let moved = id_at(&t, 40.0);
-    for y in [30, 20] {
-        t.update(&side(vec![cup(), cube(80, y + 2)], y, true), &AllRelevant)
-            .unwrap();
-    }
-    assert_eq!(t.graph().robot().holding.as_ref(), Some(&moved));
+    let (mut t, moved) = carried_past(cup);
     // Set down on plate B, in front of the cup (hiding its base).
     t.update(&side(vec![cup(), cube(82, 63)], 0, false), &AllRelevant)
         .unwrap();
