@@ -263,6 +263,13 @@ pub(super) fn spans_below(c: PixelPoint, b: PixelBox, margin: f32) -> bool {
     c.x >= b.x0 as f32 - margin && c.x <= b.x1 as f32 + margin && c.y <= b.y1 as f32 + margin
 }
 
+/// How far an object dropped from `c` falls before it meets box `b` (which spans below it):
+/// the distance down to the box's top plus how far it lies to either side, 0 when `c` is
+/// inside it. The nearest such box is what it lands in or on.
+pub(super) fn drop_gap(c: PixelPoint, b: PixelBox) -> f32 {
+    (b.y0 as f32 - c.y).max(0.0) + (b.x0 as f32 - c.x).max(0.0) + (c.x - b.x1 as f32).max(0.0)
+}
+
 /// Where a released, unseen object went: the object under its last centroid in some view (its
 /// box, grown by 5 % of the diagonal sideways, spans the centroid's column and reaches below
 /// it); the nearest such box wins, a container takes it `in`, anything else `on`.
@@ -285,11 +292,11 @@ fn released_onto(
             if !spans_below(c, b, margin) {
                 continue;
             }
-            // Distance from the drop point down to the box (0 when inside it).
-            let gap = (b.y0 as f32 - c.y).max(0.0)
-                + (b.x0 as f32 - c.x).max(0.0)
-                + (c.x - b.x1 as f32).max(0.0);
-            let candidate = (!config.is_container(&other.class), gap, other.id.clone());
+            let candidate = (
+                !config.is_container(&other.class),
+                drop_gap(c, b),
+                other.id.clone(),
+            );
             if best
                 .as_ref()
                 .is_none_or(|b| (candidate.0, candidate.1) < (b.0, b.1))

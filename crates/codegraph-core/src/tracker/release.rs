@@ -13,7 +13,7 @@
 
 use super::context::{fixed_without_pose, may_be};
 use super::matching::{Matches, Summaries};
-use super::refresh::{spans_below, UNDER_MARGIN};
+use super::refresh::{drop_gap, spans_below, UNDER_MARGIN};
 use super::GraphTracker;
 use crate::association::Detection;
 use crate::graph::{Grounding, Node, Relation};
@@ -270,11 +270,11 @@ pub(super) fn land_among_twins(
 /// looks under the gripper again. Run after matching and again after cross-view completion
 /// (which gave it such a detection through the wrist's sighting in the cup). A detection away
 /// from that column is not judged: a policy may move and let go within one chunk, so the last
-/// held grounding need not be above the landing. A cube let go into a cup is hidden by the cup's wall, and matching gave
-/// it a red block standing in front of the cup; the graph then showed the cube on the table
-/// and the planner asked to pick it up again until the step cap. Place-and-Stack, realistic,
-/// clutter 8, 200 episodes at seeds 111000 / 91000 / 81000: 175 -> 179, 175 -> 177,
-/// 181 -> 184 successes.
+/// held grounding need not be above the landing. A cube let go into a cup is hidden by the
+/// cup's wall, and matching gave it a red block standing in front of the cup; the graph then
+/// showed the cube on the table and the planner asked to pick it up again until the step cap.
+/// Place-and-Stack, realistic, clutter 8, 200 episodes at seeds 111000 / 91000 / 81000:
+/// 175 -> 179, 175 -> 177, 181 -> 184 successes.
 pub(super) fn fell_straight(
     tracker: &GraphTracker,
     x: &ObjectId,
@@ -295,7 +295,7 @@ pub(super) fn fell_straight(
             continue;
         };
         let c = held.centroid();
-        let front = support_front(tracker, x, &view.view, c, margin);
+        let front = support_front(tracker, x, &view.view, c, diag);
         if summaries.get(d).is_some_and(|s| {
             lies_under(c, s.bbox, margin) && front.is_some_and(|y| s.bbox.y1 as f32 > y)
         }) {
@@ -323,21 +323,17 @@ fn support_front(
     x: &ObjectId,
     view: &ViewId,
     c: PixelPoint,
-    margin: f32,
+    diag: f32,
 ) -> Option<f32> {
     let graph = &tracker.graph;
+    let margin = UNDER_MARGIN * diag;
     let below: Vec<(PixelBox, f32, &Node)> = graph
         .nodes()
         .iter()
         .filter(|n| &n.id != x)
         .filter_map(|n| Some((n.views.get(view)?.bbox(), n)))
-        .filter(|(b, _)| super::refresh::spans_below(c, *b, margin))
-        .map(|(b, n)| {
-            let gap = (b.y0 as f32 - c.y).max(0.0)
-                + (b.x0 as f32 - c.x).max(0.0)
-                + (c.x - b.x1 as f32).max(0.0);
-            (b, gap, n)
-        })
+        .filter(|(b, _)| spans_below(c, *b, margin))
+        .map(|(b, n)| (b, drop_gap(c, b), n))
         .collect();
     let is_container = |n: &Node| tracker.config.relations.is_container(&n.class);
     let (best, _, container) = below
@@ -345,7 +341,8 @@ fn support_front(
         .filter(|(_, _, n)| is_container(n))
         .min_by(|a, b| a.1.total_cmp(&b.1))?;
     // Anything else in that column (a plate) may be where it went, unless the container
-    // stands on it: then nothing is judged.
+    // stands on it: then nothing is judged. (Any support edge counts, not only the first one
+    // `refresh::parent_of` reads: perception may give a cup two.)
     let stands_on = |n: &Node| {
         graph
             .edges()
@@ -358,14 +355,7 @@ fn support_front(
     {
         return None;
     }
-    let (w, h) = tracker
-        .graph
-        .node(x.as_str())?
-        .views
-        .get(view)?
-        .mask()
-        .size();
-    Some(best.y1 as f32 + FRONT_MARGIN * (w as f32).hypot(h as f32))
+    Some(best.y1 as f32 + FRONT_MARGIN * diag)
 }
 
 /// The released object lands under where it was let go: in each static view without a pose
@@ -401,7 +391,7 @@ pub(super) fn land(
             .map(|(_, d)| *d)
             .collect();
         let c = held.centroid();
-        let front = support_front(tracker, x, &view.view, c, margin);
+        let front = support_front(tracker, x, &view.view, c, diag);
         let best = under(tracker, node, view, summaries, (c, margin))
             .filter(|(d, _, s)| !taken.contains(d) && front.is_none_or(|y| s.bbox.y1 as f32 <= y))
             .map(|(d, _, s)| (d, s.centroid.distance(&c)))

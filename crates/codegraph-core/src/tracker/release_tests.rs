@@ -545,8 +545,9 @@ fn a_cube_set_down_on_a_plate_in_front_of_a_cup_is_on_the_plate_not_in_the_cup()
         "the cube is grounded at {landed:?}, not where it was set down"
     );
     assert!(
-        !g.edges_from(moved.as_str(), crate::graph::Relation::In)
-            .any(|_| true),
+        g.edges_from(moved.as_str(), crate::graph::Relation::In)
+            .next()
+            .is_none(),
         "the cube set down in front of the cup is not in it: {:?}",
         g.edges()
     );
