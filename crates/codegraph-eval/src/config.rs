@@ -120,6 +120,10 @@ pub struct EpisodeConfig {
     /// the calibrated cameras, or cameras and depth. Old logs without it read as nothing.
     #[serde(default)]
     pub geometry: GeometryInput,
+    /// Write the simulator's ground truth into every step record (`StepRecord::truth`), to
+    /// audit a run; nothing the method sees changes. Old logs without it read as false.
+    #[serde(default, skip_serializing_if = "is_false")]
+    pub truth: bool,
     /// The `vlm-loop` method's VLM (absent otherwise).
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub vlm: Option<crate::VlmLoopSpec>,
@@ -148,6 +152,11 @@ impl GeometryInput {
             GeometryInput::Depth => "depth",
         }
     }
+}
+
+#[allow(clippy::trivially_copy_pass_by_ref)] // serde's skip_serializing_if passes a reference
+fn is_false(b: &bool) -> bool {
+    !*b
 }
 
 fn one_frame() -> usize {
@@ -185,6 +194,7 @@ impl EpisodeConfig {
             executor: ExecutorSpec::Scripted,
             init_frames: DEFAULT_INIT_FRAMES,
             geometry: GeometryInput::None,
+            truth: false,
             vlm: None,
         }
     }

@@ -6,7 +6,7 @@ use crate::error::Result;
 use crate::executor::{Executor, ExecutorInput};
 use crate::record::{
     elapsed_us, finish, write_header, write_record, EpisodeResult, KeyFrame, StageTimings,
-    StepRecord,
+    StepRecord, StepTruth,
 };
 use codegraph_core::{
     relevant_mask, CameraModel, DepthMap, GraphTracker, ImageRef, Mask, ObjectId, Observation,
@@ -20,7 +20,8 @@ use codegraph_planner::{GraphView, PastGraph, PlannerBackend, PlannerLimits, Wor
 /// is only a 10 s backstop against a planner that never returns.
 pub const EVAL_PLANNER_LIMITS: PlannerLimits = PlannerLimits::OFFLINE;
 use codegraph_sim::{
-    noisy_depth_m, Frame, GroundTruthSegmenter, Rng, SegmentationNoise, Sim, SimConfig, TaskKind,
+    noisy_depth_m, Frame, GroundTruthSegmenter, Rng, SegmentationNoise, Sim, SimConfig, Support,
+    TaskKind, OBJECT_ID_BASE, ROBOT_ID_BASE,
 };
 use std::io::Write;
 use std::time::Instant;
@@ -174,6 +175,38 @@ impl Loop {
         Ok(g)
     }
 
+    /// The simulator's ground truth for `graph` (`EpisodeConfig::truth`): what `frames`
+    /// show under each node's groundings, and what the gripper holds.
+    fn truth(&self, graph: &SemanticGraph) -> StepTruth {
+        let objects = self.sim.objects();
+        let held = objects
+            .iter()
+            .find(|o| o.support == Support::Held)
+            .map(|o| o.name.clone());
+        let nodes = graph
+            .nodes()
+            .iter()
+            .map(|n| {
+                let seen = n
+                    .views
+                    .iter()
+                    .map(|(view, g)| {
+                        let who = self
+                            .views
+                            .iter()
+                            .position(|v| v == view)
+                            .and_then(|v| majority_object(&self.frames[v], g.mask()))
+                            .and_then(|i| objects.get(i))
+                            .map(|o| o.name.clone());
+                        (view.to_string(), who)
+                    })
+                    .collect();
+                (n.id.clone(), seen)
+            })
+            .collect();
+        StepTruth { held, nodes }
+    }
+
     /// The executor's view of `frame`: masked to the relevant objects' masks in `G_t`.
     fn prompt(
         &self,
@@ -194,6 +227,29 @@ impl Loop {
         )?;
         Ok(frame.image()?.masked(&keep)?)
     }
+}
+
+/// The index of the simulator object most of `mask`'s pixels show in `frame`'s id buffer
+/// (ties to the lower id), `None` when most show none (the table, the robot, the void).
+fn majority_object(frame: &Frame, mask: &Mask) -> Option<usize> {
+    let mut count: std::collections::BTreeMap<u32, u64> = std::collections::BTreeMap::new();
+    let width = frame.width.min(mask.width());
+    for y in 0..frame.height.min(mask.height()) {
+        for x in (0..width).filter(|&x| mask.get(x, y)) {
+            let id = frame
+                .ids
+                .get((y * frame.width + x) as usize)
+                .copied()
+                .unwrap_or(0);
+            *count.entry(id).or_default() += 1;
+        }
+    }
+    let (id, _) = count
+        .into_iter()
+        .max_by(|a, b| a.1.cmp(&b.1).then(b.0.cmp(&a.0)))?;
+    (OBJECT_ID_BASE..ROBOT_ID_BASE)
+        .contains(&id)
+        .then(|| (id - OBJECT_ID_BASE) as usize)
 }
 
 /// Runs one episode in process with `executor`; writes a JSON-lines log (header line, then one
@@ -320,6 +376,7 @@ pub fn run_loop_observed(
             task_memory: plan.task_memory.clone(),
             graph: tracker.graph().to_json_value()?,
             timings,
+            truth: config.truth.then(|| lp.truth(tracker.graph())),
         };
         if plan.done {
             done = true;

@@ -46,6 +46,7 @@ pub use openpi::{
 };
 pub use record::{
     EndRecord, EpisodeLogLine, EpisodeResult, KeyFrame, LogHeader, StageTimings, StepRecord,
+    StepTruth,
 };
 pub use relbench::{
     relation_bench_table, run_relation_benchmark, scene as relation_bench_scene, BenchScene,

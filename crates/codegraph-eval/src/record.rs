@@ -44,6 +44,24 @@ pub struct StepRecord {
     pub graph: serde_json::Value,
     /// Stage timings.
     pub timings: StageTimings,
+    /// What the simulator knows of the step, for auditing a run (`eval --truth`); the method
+    /// never sees it. Absent unless asked for.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub truth: Option<StepTruth>,
+}
+
+/// The simulator's ground truth at one step (`EpisodeConfig::truth`): who the graph's nodes
+/// really are, and what the gripper really holds.
+#[derive(Clone, Debug, Default, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct StepTruth {
+    /// The object in the gripper (its unique simulator name, e.g. `black cup 2`), if any.
+    pub held: Option<String>,
+    /// Per node, per view it is grounded in: the object most of its grounding's pixels show in
+    /// the frame the graph was updated from (`None`: the table, the robot or nothing). For a
+    /// node not seen at this step that is its last grounding, so whatever stands there now.
+    pub nodes:
+        std::collections::BTreeMap<ObjectId, std::collections::BTreeMap<String, Option<String>>>,
 }
 
 /// Pictures of a step, for contact sheets.

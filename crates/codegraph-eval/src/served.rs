@@ -64,6 +64,8 @@ pub fn run_served_episode(
             // The task memory and the graph live in the server (see its --log-dir).
             task_memory: Vec::new(),
             graph: serde_json::Value::Null,
+            // `eval --truth` audits the graph, which lives in the server here.
+            truth: None,
             timings: StageTimings {
                 perception_us: us(t.perception),
                 graph_us: us(t.graph),

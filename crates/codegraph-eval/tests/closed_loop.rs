@@ -220,6 +220,8 @@ fn every_log_line_validates_against_the_episode_log_schema() {
         let mut config = EpisodeConfig::new(task, 3, method);
         config.noise = Some(codegraph_sim::SegmentationNoise::default());
         config.max_steps = 6;
+        // The audit's fields too.
+        config.truth = method == Method::CodeGraph;
         run_episode(&config, Some(&mut log), None).unwrap();
         let text = String::from_utf8(log).unwrap();
         for line in text.lines() {
@@ -260,4 +262,71 @@ fn the_history_baseline_sees_the_last_four_graphs_and_no_memory() {
         .records
         .iter()
         .all(|s| s.task_memory.last() == Some(&serde_json::json!([0, []]))));
+}
+
+#[test]
+fn the_truth_audit_names_who_each_node_is_and_changes_nothing_else() {
+    let run = |truth: bool| {
+        let mut config = EpisodeConfig::new(TaskKind::SwapCupsBlackFirst, 5, Method::CodeGraph);
+        config.truth = truth;
+        let mut log = Vec::new();
+        let r = run_episode(&config, Some(&mut log), None).unwrap();
+        (r, String::from_utf8(log).unwrap())
+    };
+    let (plain, plain_log) = run(false);
+    let (audited, audited_log) = run(true);
+    assert!(audited.success, "{:?}", audited.failure);
+    assert!(!plain_log.contains("\"truth\""));
+    // Every line but the audit's own fields (and the clock) is the same.
+    let strip = |text: &str| -> Vec<serde_json::Value> {
+        text.lines()
+            .map(|l| {
+                let mut v: serde_json::Value = serde_json::from_str(l).unwrap();
+                if let Some(o) = v.as_object_mut() {
+                    o.remove("truth");
+                    o.remove("timings");
+                    if let Some(c) = o.get_mut("config").and_then(|c| c.as_object_mut()) {
+                        c.remove("truth");
+                    }
+                }
+                v
+            })
+            .collect()
+    };
+    assert_eq!(strip(&plain_log), strip(&audited_log));
+    assert_eq!(plain.records.len(), audited.records.len());
+    // In the ideal world every G_0 node is one object of its class, no two nodes are one object,
+    // and the graph always holds what the gripper holds.
+    let mut held_steps = 0;
+    for record in &audited.records {
+        let truth = record.truth.as_ref().expect("every step audited");
+        let graph = codegraph_core::SemanticGraph::from_json_value(record.graph.clone()).unwrap();
+        let mut seen = std::collections::BTreeSet::new();
+        for node in graph.nodes() {
+            let views = &truth.nodes[&node.id];
+            assert_eq!(views.len(), node.views.len(), "{}", node.id);
+            // (A grounding is the last one seen: only at step 0 is every one of them current.)
+            for (view, who) in views.iter().filter(|_| record.step == 0) {
+                let who = who
+                    .as_deref()
+                    .unwrap_or_else(|| panic!("{} in {view}", node.id));
+                assert!(who.contains(&node.class), "{} is {who}", node.id);
+                assert!(
+                    seen.insert((view.clone(), who.to_owned())),
+                    "{who} twice in {view}"
+                );
+            }
+        }
+        if let Some(held) = &truth.held {
+            if let Some(h) = &graph.robot().holding {
+                let views = &truth.nodes[h];
+                assert!(views.values().any(|w| w.as_deref() == Some(held.as_str())));
+                held_steps += 1;
+            }
+        }
+    }
+    assert!(
+        held_steps >= 2,
+        "the episode carried something: {held_steps}"
+    );
 }

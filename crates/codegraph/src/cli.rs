@@ -336,6 +336,11 @@ pub(crate) struct EvalArgs {
     /// relations decided in 3D).
     #[arg(long, value_enum, default_value = "none")]
     pub(crate) geometry: codegraph_eval::GeometryInput,
+    /// Write the simulator's ground truth into every step of the episode logs (which object
+    /// each node's groundings really show, what the gripper really holds) to audit a run; the
+    /// method sees none of it.
+    #[arg(long)]
+    pub(crate) truth: bool,
     /// Worker threads.
     #[arg(long, default_value_t = 2, value_parser = at_least_one)]
     pub(crate) threads: usize,

@@ -85,6 +85,7 @@ pub(crate) fn run(args: &EvalArgs) -> anyhow::Result<()> {
     base.max_steps = args.max_steps;
     base.init_frames = args.init_frames;
     base.geometry = args.geometry;
+    base.truth = args.truth;
     base.keep_robot_visible = !args.hide_robot;
     base.executor = executor(args)?;
     if matches!(base.executor, ExecutorSpec::Serve { .. }) {
@@ -100,7 +101,7 @@ pub(crate) fn run(args: &EvalArgs) -> anyhow::Result<()> {
     let rows = table(&results);
     let conditions = base.conditions(args.episodes, args.seed);
     let table2 = codegraph_eval::latency_markdown(&results);
-    let settings = serde_json::json!({"episodes": args.episodes, "seed": args.seed, "clutter": args.clutter, "ideal": args.world.ideal, "distractors": base.sim.distractors, "sim": base.sim, "noise": base.noise, "max_steps": args.max_steps, "init_frames": args.init_frames, "geometry": args.geometry, "hide_robot": args.hide_robot, "executor": base.executor, "conditions": conditions});
+    let settings = serde_json::json!({"episodes": args.episodes, "seed": args.seed, "clutter": args.clutter, "ideal": args.world.ideal, "distractors": base.sim.distractors, "sim": base.sim, "noise": base.noise, "max_steps": args.max_steps, "init_frames": args.init_frames, "geometry": args.geometry, "truth": args.truth, "hide_robot": args.hide_robot, "executor": base.executor, "conditions": conditions});
     if let Some(out) = &args.out {
         write_report(
             out,
