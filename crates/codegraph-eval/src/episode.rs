@@ -204,7 +204,24 @@ impl Loop {
                 (n.id.clone(), seen)
             })
             .collect();
-        StepTruth { held, nodes }
+        let name = |i: usize| objects.get(i).map_or("?", |o| o.name.as_str());
+        let supports = objects
+            .iter()
+            .map(|o| {
+                let on = match o.support {
+                    Support::Table => "table".to_owned(),
+                    Support::Held => "held".to_owned(),
+                    Support::On(i) => format!("on {}", name(i)),
+                    Support::In(i) => format!("in {}", name(i)),
+                };
+                (o.name.clone(), on)
+            })
+            .collect();
+        StepTruth {
+            held,
+            supports,
+            nodes,
+        }
     }
 
     /// The executor's view of `frame`: masked to the relevant objects' masks in `G_t`.

@@ -51,12 +51,14 @@ pub struct StepRecord {
 }
 
 /// The simulator's ground truth at one step (`EpisodeConfig::truth`): who the graph's nodes
-/// really are, and what the gripper really holds.
+/// really are, what the gripper really holds and what rests on what.
 #[derive(Clone, Debug, Default, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct StepTruth {
     /// The object in the gripper (its unique simulator name, e.g. `black cup 2`), if any.
     pub held: Option<String>,
+    /// What each object rests on: `table`, `held`, `on <name>` or `in <name>`.
+    pub supports: std::collections::BTreeMap<String, String>,
     /// Per node, per view it is grounded in: the object most of its grounding's pixels show in
     /// the frame the graph was updated from (`None`: the table, the robot or nothing). For a
     /// node not seen at this step that is its last grounding, so whatever stands there now.

@@ -318,6 +318,7 @@ fn the_truth_audit_names_who_each_node_is_and_changes_nothing_else() {
             }
         }
         if let Some(held) = &truth.held {
+            assert_eq!(truth.supports[held], "held");
             if let Some(h) = &graph.robot().holding {
                 let views = &truth.nodes[h];
                 assert!(views.values().any(|w| w.as_deref() == Some(held.as_str())));
