@@ -84,6 +84,12 @@ pub struct RelationConfig {
     /// stands behind the container, its base hidden by it (a cup behind its look-alike): the
     /// view abstains. Default 0.35.
     pub on_rim_region: f32,
+    /// In a side or unknown view, `a on b` for a container `b` abstains when `a`'s base bulges
+    /// up in the middle by more than this fraction of `a`'s width (middle fifth of its columns
+    /// against the outer fifths): its own base is an arc that sags; an edge that bulges is the
+    /// top of something in front hiding it (a cup just behind another looks stacked on it).
+    /// Default 0.05.
+    pub on_max_base_bulge: f32,
     /// `in`, and `on` from above: a view abstains instead of voting no when at least this
     /// fraction of the subject lies over the container or support without meeting the full
     /// threshold (contents seen over a rim, an object overhanging an edge). Default 0.3.
@@ -151,6 +157,7 @@ impl Default for RelationConfig {
             on_min_flat_inset_px: 5.0,
             on_top_region: 0.9,
             on_rim_region: 0.35,
+            on_max_base_bulge: 0.05,
             abstain_min_overlap: 0.3,
             abstain_hidden_support: 0.6,
             top_down_min_cos: 0.866,
@@ -225,6 +232,7 @@ impl RelationConfig {
             ),
             ("on_top_region", self.on_top_region, 0.0, 1.0, false),
             ("on_rim_region", self.on_rim_region, 0.0, 1.0, false),
+            ("on_max_base_bulge", self.on_max_base_bulge, 0.0, 1.0, false),
             (
                 "abstain_min_overlap",
                 self.abstain_min_overlap,

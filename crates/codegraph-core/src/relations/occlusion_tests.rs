@@ -164,3 +164,57 @@ fn a_base_just_over_a_plates_far_edge_is_not_on_the_plate() {
     let rel = induce(&[&scene(304)], None, false);
     assert!(has(&rel, "cube", Relation::On, "plate"), "{rel:#?}");
 }
+
+/// From the side, a cup just behind its look-alike: the front cup's rim hides the back cup's
+/// base, so the back cup's lowest edge follows that rim's arc, rising in the middle, and it
+/// looks stacked on the front one. Its own base would sag: not on (`on_max_base_bulge`; with
+/// the rule off, it is).
+#[test]
+fn a_cup_just_behind_its_look_alike_from_the_side_is_not_stacked_on_it() {
+    let mut p = Painter::new();
+    let back = p.object("back", "cup");
+    let front = p.object("front", "cup");
+    p.rect(back, 300, 190, 340, 300);
+    p.rect(front, 295, 260, 345, 360);
+    p.ellipse(front, 320.0, 260.0, 25.0, 14.0);
+    let rel = induce(&[&p], None, false);
+    assert!(!has(&rel, "back", Relation::On, "front"), "{rel:#?}");
+    let off = RelationConfig {
+        on_max_base_bulge: 1.0,
+        ..RelationConfig::default()
+    };
+    let rel = induce_with(&[&p], None, false, &off);
+    assert!(has(&rel, "back", Relation::On, "front"), "{rel:#?}");
+}
+
+/// From the side, a cup stacked on a cup: its base is its own arc, sagging in the middle over
+/// the lower cup's rim. On.
+#[test]
+fn a_cup_stacked_on_a_cup_from_the_side_is_on_it() {
+    let mut p = Painter::new();
+    let lower = p.object("lower", "cup");
+    let upper = p.object("upper", "cup");
+    p.rect(lower, 295, 250, 345, 350);
+    p.ellipse(lower, 320.0, 250.0, 25.0, 8.0);
+    p.rect(upper, 300, 180, 340, 252);
+    p.ellipse(upper, 320.0, 252.0, 20.0, 7.0);
+    let rel = induce(&[&p], None, false);
+    assert!(has(&rel, "upper", Relation::On, "lower"), "{rel:#?}");
+}
+
+proptest::proptest! {
+    /// The bulge of any mask is finite and within [-1, 1] of its box's height over its width.
+    #[test]
+    fn the_base_bulge_is_bounded(
+        boxes in proptest::collection::vec((0u32..60, 0u32..60, 1u32..30, 1u32..30), 1..5)
+    ) {
+        let mut m = Mask::new(64, 64).unwrap_or_else(|e| panic!("{e}"));
+        for (x, y, w, h) in boxes {
+            m.fill_box(crate::mask::PixelBox::new(x, y, (x + w).min(64), (y + h).min(64)));
+        }
+        let bbox = m.bbox().unwrap_or_else(|| panic!("non-empty"));
+        let b = rules::base_bulge(&m, bbox);
+        proptest::prop_assert!(b.is_finite());
+        proptest::prop_assert!(b.abs() <= bbox.height() as f32 / bbox.width() as f32 + 1e-6);
+    }
+}

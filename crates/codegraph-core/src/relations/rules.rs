@@ -46,6 +46,9 @@ pub(super) struct Features<'a> {
     tolerance_px: u32,
     /// The mask touches the image border: the object may extend beyond the view.
     truncated: bool,
+    /// How far the middle of the base rises above its sides, over the box width
+    /// ([`base_bulge`]).
+    base_bulge: f32,
 }
 
 impl<'a> Features<'a> {
@@ -72,6 +75,7 @@ impl<'a> Features<'a> {
             dilated_bbox: bbox.expand(tolerance_px, w, h),
             tolerance_px,
             truncated: bbox.x0 == 0 || bbox.y0 == 0 || bbox.x1 >= w || bbox.y1 >= h,
+            base_bulge: base_bulge(mask, bbox),
         })
     }
 
@@ -273,6 +277,9 @@ pub(super) fn on(
                 Verdict::No
             } else if b.container && !within_top(config.on_rim_region) {
                 Verdict::Abstain
+            } else if b.container && a.base_bulge > config.on_max_base_bulge {
+                // Its base is cut off by the rim of `b` in front of it, not resting on it.
+                Verdict::Abstain
             } else {
                 Verdict::Yes(contact)
             }
@@ -284,6 +291,33 @@ pub(super) fn on(
         (Verdict::No, _) if b.mostly_hidden_by(a, config) => Verdict::Abstain,
         _ => side,
     }
+}
+
+/// How far the middle fifth of `mask`'s columns ends above the outer fifths (mean lowest row),
+/// over the box width: below 0 for an object's own base (an arc that sags in an oblique view,
+/// or a flat edge), above 0 where the top of something in front cuts it off. 0 for boxes
+/// under 5 columns wide.
+pub(super) fn base_bulge(mask: &Mask, bbox: PixelBox) -> f32 {
+    let width = bbox.width();
+    if width < 5 {
+        return 0.0;
+    }
+    let lowest = |x: u32| (bbox.y0..bbox.y1).rev().find(|&y| mask.get(x, y));
+    let mean = |xs: std::ops::Range<u32>| {
+        let rows: Vec<f32> = xs.filter_map(|x| lowest(x).map(|y| y as f32)).collect();
+        (!rows.is_empty()).then(|| rows.iter().sum::<f32>() / rows.len() as f32)
+    };
+    let fifth = (width / 5).max(1);
+    let (x0, x1) = (bbox.x0, bbox.x1);
+    let middle = x0 + (width - fifth) / 2;
+    let (Some(left), Some(mid), Some(right)) = (
+        mean(x0..x0 + fifth),
+        mean(middle..middle + fifth),
+        mean(x1 - fifth..x1),
+    ) else {
+        return 0.0;
+    };
+    (f32::midpoint(left, right) - mid) / width as f32
 }
 
 /// A side (or unknown) view in which something else hides the support right under `a`'s base
