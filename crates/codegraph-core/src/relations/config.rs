@@ -88,7 +88,7 @@ pub struct RelationConfig {
     /// up in the middle by more than this fraction of `a`'s width (middle fifth of its columns
     /// against the outer fifths): its own base is an arc that sags; an edge that bulges is the
     /// top of something in front hiding it (a cup just behind another looks stacked on it).
-    /// Default 0.05.
+    /// Default 0.03 (0.015 and 0.05 gave Swap Cups the same, within 6 of 1200 episodes).
     pub on_max_base_bulge: f32,
     /// `in`, and `on` from above: a view abstains instead of voting no when at least this
     /// fraction of the subject lies over the container or support without meeting the full
@@ -157,7 +157,7 @@ impl Default for RelationConfig {
             on_min_flat_inset_px: 5.0,
             on_top_region: 0.9,
             on_rim_region: 0.35,
-            on_max_base_bulge: 0.05,
+            on_max_base_bulge: 0.03,
             abstain_min_overlap: 0.3,
             abstain_hidden_support: 0.6,
             top_down_min_cos: 0.866,
