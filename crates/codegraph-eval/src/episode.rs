@@ -21,7 +21,7 @@ use codegraph_planner::{GraphView, PastGraph, PlannerBackend, PlannerLimits, Wor
 pub const EVAL_PLANNER_LIMITS: PlannerLimits = PlannerLimits::OFFLINE;
 use codegraph_sim::{
     noisy_depth_m, Frame, GroundTruthSegmenter, Rng, SegmentationNoise, Sim, SimConfig, Support,
-    TaskKind, OBJECT_ID_BASE, ROBOT_ID_BASE,
+    TaskKind,
 };
 use std::io::Write;
 use std::time::Instant;
@@ -195,7 +195,7 @@ impl Loop {
                             .views
                             .iter()
                             .position(|v| v == view)
-                            .and_then(|v| majority_object(&self.frames[v], g.mask()))
+                            .and_then(|v| self.frames[v].object_under(g.mask()))
                             .and_then(|i| objects.get(i))
                             .map(|o| o.name.clone());
                         (view.to_string(), who)
@@ -244,29 +244,6 @@ impl Loop {
         )?;
         Ok(frame.image()?.masked(&keep)?)
     }
-}
-
-/// The index of the simulator object most of `mask`'s pixels show in `frame`'s id buffer
-/// (ties to the lower id), `None` when most show none (the table, the robot, the void).
-fn majority_object(frame: &Frame, mask: &Mask) -> Option<usize> {
-    let mut count: std::collections::BTreeMap<u32, u64> = std::collections::BTreeMap::new();
-    let width = frame.width.min(mask.width());
-    for y in 0..frame.height.min(mask.height()) {
-        for x in (0..width).filter(|&x| mask.get(x, y)) {
-            let id = frame
-                .ids
-                .get((y * frame.width + x) as usize)
-                .copied()
-                .unwrap_or(0);
-            *count.entry(id).or_default() += 1;
-        }
-    }
-    let (id, _) = count
-        .into_iter()
-        .max_by(|a, b| a.1.cmp(&b.1).then(b.0.cmp(&a.0)))?;
-    (OBJECT_ID_BASE..ROBOT_ID_BASE)
-        .contains(&id)
-        .then(|| (id - OBJECT_ID_BASE) as usize)
 }
 
 /// Runs one episode in process with `executor`; writes a JSON-lines log (header line, then one

@@ -203,7 +203,7 @@ fn a_cup_stacked_on_a_cup_from_the_side_is_on_it() {
 }
 
 proptest::proptest! {
-    /// The bulge of any mask is finite and within [-1, 1] of its box's height over its width.
+    /// The bulge of any mask is finite and at most its box's height over its width in size.
     #[test]
     fn the_base_bulge_is_bounded(
         boxes in proptest::collection::vec((0u32..60, 0u32..60, 1u32..30, 1u32..30), 1..5)
