@@ -38,5 +38,5 @@ pub use subtask::{
 };
 pub use tracker::{
     AllRelevant, GraphTracker, Observation, RelevanceFilter, TrackerConfig, TrackerState,
-    UpdateReport, TRACKER_STATE_SCHEMA,
+    UpdateReport, RECOLOUR_MIN_OVERLAP, RECOLOUR_STEPS, TRACKER_STATE_SCHEMA,
 };

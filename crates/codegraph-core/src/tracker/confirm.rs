@@ -159,6 +159,7 @@ impl GraphTracker {
         self.embeddings.remove(id);
         self.seen_now.retain(|(n, _)| n != id);
         self.provisional.remove(id);
+        self.recolour.remove(id);
     }
 }
 

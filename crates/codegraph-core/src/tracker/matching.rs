@@ -134,6 +134,15 @@ fn ego_shift(before: &CameraModel, now: &CameraModel, centroid: PixelPoint) -> O
     (dx.is_finite() && dy.is_finite()).then_some((dx as f32, dy as f32))
 }
 
+/// Intersection over the smaller of the two masks: 1 when one lies within the other.
+pub(super) fn overlap_of_smaller(a: &Mask, sa: &MaskSummary, b: &Mask, sb: &MaskSummary) -> f64 {
+    let Some(region) = sa.bbox.intersect(&sb.bbox) else {
+        return 0.0;
+    };
+    let inter = a.intersection_area_within(b, region);
+    inter as f64 / sa.area.min(sb.area).max(1) as f64
+}
+
 fn iou(a: &Mask, sa: &MaskSummary, b: &Mask, sb: &MaskSummary) -> f64 {
     let Some(region) = sa.bbox.intersect(&sb.bbox) else {
         return 0.0;

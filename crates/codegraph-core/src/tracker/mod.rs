@@ -10,6 +10,7 @@ mod context;
 mod ego;
 mod grasp;
 mod matching;
+mod recolour;
 mod refresh;
 mod release;
 mod state;
@@ -17,6 +18,7 @@ mod still;
 mod support;
 
 pub use config::{AllRelevant, RelevanceFilter, TrackerConfig};
+pub use recolour::{RECOLOUR_MIN_OVERLAP, RECOLOUR_STEPS};
 pub use state::{TrackerState, TRACKER_STATE_SCHEMA};
 
 use crate::association::{associate_views, cosine_distance, Cluster, Detection, ViewDetections};
@@ -86,6 +88,9 @@ pub struct GraphTracker {
     /// The object let go of that no static view has found where it landed yet, with the
     /// further steps it is looked for there ([`release`]).
     landing: Option<(ObjectId, u32)>,
+    /// Nodes seen only in another colour at the latest steps: that colour and for how many
+    /// steps in a row ([`recolour`]).
+    recolour: BTreeMap<ObjectId, (String, u32)>,
 }
 
 impl GraphTracker {
@@ -109,6 +114,7 @@ impl GraphTracker {
             next_index: BTreeMap::new(),
             provisional: BTreeMap::new(),
             landing: None,
+            recolour: BTreeMap::new(),
         };
         let observed = tracker.accept(observation)?;
         // Every detection takes part in association, so the irrelevant objects anchor the
@@ -246,6 +252,16 @@ impl GraphTracker {
         if let Some(x) = &landing {
             release::land(self, (x, &kin), (&observed, &summaries), &mut matches, diag);
         }
+        // Last, what nothing else claimed: a node whose colour was read wrong, seen again.
+        let recoloured = recolour::rematch(
+            self,
+            &observed,
+            &summaries,
+            &prediction,
+            &context,
+            relevance,
+            &mut matches,
+        );
 
         let mut report = UpdateReport {
             step,
@@ -256,6 +272,7 @@ impl GraphTracker {
             let detection = &observed[*v].detections[*d];
             self.apply_match(id, &observed[*v].view, detection, step)?;
         }
+        self.settle_colours(&recoloured);
         report.matched = matches
             .keys()
             .map(|(id, _)| id.clone())

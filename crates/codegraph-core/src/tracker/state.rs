@@ -39,6 +39,10 @@ pub struct TrackerState {
     /// looked for there (absent: none).
     #[serde(default)]
     landing: Option<(ObjectId, u32)>,
+    /// Nodes seen only in another colour at the latest steps, with that colour and the steps
+    /// in a row (absent: none).
+    #[serde(default)]
+    recolour: BTreeMap<ObjectId, (String, u32)>,
 }
 
 impl GraphTracker {
@@ -56,6 +60,7 @@ impl GraphTracker {
             provisional: self.provisional.clone(),
             cameras: self.cameras.clone(),
             landing: self.landing.clone(),
+            recolour: self.recolour.clone(),
         })
     }
 
@@ -121,6 +126,13 @@ impl GraphTracker {
         {
             return Err(bad(format!("the unknown landing node `{id}`")));
         }
+        if let Some(id) = state
+            .recolour
+            .keys()
+            .find(|id| graph.node(id.as_str()).is_none())
+        {
+            return Err(bad(format!("a colour count for the unknown node `{id}`")));
+        }
         Ok(Self {
             graph,
             config: state.config,
@@ -132,6 +144,7 @@ impl GraphTracker {
             provisional: state.provisional,
             cameras: state.cameras,
             landing: state.landing,
+            recolour: state.recolour,
         })
     }
 }
