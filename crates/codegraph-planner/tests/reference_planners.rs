@@ -283,6 +283,51 @@ fn swap_cups_takes_the_plate_next_to_a_cup_lifted_before_its_plate_showed() {
 }
 
 #[test]
+fn swap_cups_follows_the_first_cup_to_a_new_id_on_the_buffer() {
+    // Set down on the buffer, the black cup comes back as a new node (cup_9); its old node is
+    // left unseen where it last was. The last transfer takes the one black cup on the buffer.
+    let p = planner("swap_cups.py");
+    let mut world = swap_world("swap the cups, start with the black cup");
+    let mut subtasks = Vec::new();
+    let mut renamed = false;
+    for i in 0..12 {
+        if world.holding.is_none() && world.rests("cup_1", "on", "plate_2") {
+            renamed = true;
+            for o in &mut world.objects {
+                if o.id == "cup_1" {
+                    o.id = "cup_9".into();
+                }
+            }
+            let rest = world.parents.remove("cup_1").unwrap();
+            world.parents.insert("cup_9".into(), rest);
+            world
+                .objects
+                .push(obj("cup_1", "black cup", "cup", Some("black")));
+        }
+        let mut view = world.view();
+        for o in view
+            .objects
+            .iter_mut()
+            .filter(|o| renamed && o.id == "cup_1")
+        {
+            o.visible = false;
+        }
+        let step = p.step(&view).unwrap_or_else(|e| panic!("step {i}: {e}"));
+        if step.done {
+            break;
+        }
+        subtasks.push(step.subtask.clone());
+        world.apply_ok(&step, false);
+    }
+    assert_eq!(subtasks.len(), 6, "{subtasks:#?}");
+    assert!(
+        world.rests("cup_9", "on", "plate_3") && world.rests("cup_2", "on", "plate_1"),
+        "swapped: {:?} after {subtasks:#?}",
+        world.parents
+    );
+}
+
+#[test]
 fn swap_cups_recovers_from_a_dropped_cup() {
     // The third subtask (pick the second cup) fails twice: re-issued, no completed step repeated.
     let (world, subtasks) = drive(

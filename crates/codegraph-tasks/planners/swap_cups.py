@@ -166,6 +166,29 @@ def follow_the_hand(graph, plan):
     return plan
 
 
+def follow_the_plate(graph, plan, k):
+    """The cup transfer `k` moves, when the one bound is nowhere to be seen (the tracker lost
+    its node, left unseen where it was last seen; the cup came back as a new one) and the hand
+    is empty: the one cup just like it standing on the transfer's destination (the transfer is
+    done), else on the plate it starts from (the one the previous transfer freed, or the
+    buffer), if exactly one does. The plan, kept in task_memory, is rewritten to its id."""
+    obj = plan[k][0]
+    o = graph.get(obj)
+    if o is None or o.visible or graph.holding is not None:
+        return plan
+    for plate in (plan[k][1], plan[(k + 1) % len(plan)][1]):
+        there = [
+            c for c in graph.find(o.cls)
+            if c.id != obj and c.visible and c.attrs == o.attrs and graph.has(c.id, "on", plate)
+        ]
+        if len(there) == 1:
+            for s in plan:
+                if s[0] == obj:
+                    s[0] = there[0].id
+            return plan
+    return plan
+
+
 def pick_view(graph, obj_id):
     """A pick's relevant objects: the object and what it stands on (the executor sees whether
     it stands on a plate or the table, which places it in an oblique view)."""
@@ -196,7 +219,10 @@ def policy(graph):
         raise ValueError("swap cups needs a black and a blue cup on two plates and an empty plate")
     plan = follow_the_hand(graph, plan)
     k = len([e for e in graph.task_memory if isinstance(e, dict) and "done" in e])
-    while k < len(plan) and placed(graph, plan[k][0], plan[k][1]):
+    while k < len(plan):
+        plan = follow_the_plate(graph, plan, k)
+        if not placed(graph, plan[k][0], plan[k][1]):
+            break
         graph.task_memory.append({"done": k})
         k += 1
     if k >= len(plan):
