@@ -167,16 +167,25 @@ def follow_the_hand(graph, plan):
 
 
 def follow_the_plate(graph, plan, k):
-    """The cup transfer `k` moves, when the one bound is nowhere to be seen (the tracker lost
-    its node, left unseen where it was last seen; the cup came back as a new one) and the hand
-    is empty: the one cup just like it standing on the transfer's destination (the transfer is
-    done), else on the plate it starts from (the one the previous transfer freed, or the
-    buffer), if exactly one does. The plan, kept in task_memory, is rewritten to its id."""
+    """The cup transfer `k` moves, when the one bound is not where the plan has it and the hand
+    is empty. Unseen (the tracker lost its node, left stale where it was last seen; the cup came
+    back as a new one): the one cup just like it standing on the transfer's destination (the
+    transfer is done), else on the plate it starts from (the one the previous transfer freed,
+    or the buffer). Seen, but off that plate (its node has drifted onto a look-alike on the
+    table): the one just like it on the plate it starts from. The plan, kept in task_memory,
+    is rewritten to its id."""
     obj = plan[k][0]
     o = graph.get(obj)
-    if o is None or o.visible or graph.holding is not None:
+    if o is None or graph.holding is not None:
         return plan
-    for plate in (plan[k][1], plan[(k + 1) % len(plan)][1]):
+    src = plan[(k + 1) % len(plan)][1]
+    if o.visible:
+        if graph.has(obj, "on", src) or graph.has(obj, "on", plan[k][1]):
+            return plan
+        plates = (src,)
+    else:
+        plates = (plan[k][1], src)
+    for plate in plates:
         there = [
             c for c in graph.find(o.cls)
             if c.id != obj and c.visible and c.attrs == o.attrs and graph.has(c.id, "on", plate)
