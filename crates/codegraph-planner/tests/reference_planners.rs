@@ -328,6 +328,33 @@ fn swap_cups_follows_the_first_cup_to_a_new_id_on_the_buffer() {
 }
 
 #[test]
+fn swap_cups_takes_the_cup_on_the_plate_when_its_node_drifts_onto_the_look_alike() {
+    // Bound to cup_1 on plate_1; at the next step cup_1's node shows the look-alike on the
+    // table (no support) and a new node, cup_9, stands on plate_1: that one is picked.
+    let p = planner("swap_cups.py");
+    let world = swap_world("swap the cups, start with the black cup");
+    let bound = p.step(&world.view()).unwrap();
+    assert_black_first_swap_plan(&bound);
+    let mut view = world.view();
+    view.task_memory = bound.task_memory.clone();
+    view.objects
+        .push(obj("cup_9", "black cup", "cup", Some("black")));
+    for e in view.edges.iter_mut().filter(|e| e.src == "cup_1") {
+        e.src = "cup_9".into();
+    }
+    let step = p.step(&view).unwrap();
+    assert_eq!(step.subtask, "pick up the black cup");
+    assert_eq!(step.relevant[0].as_str(), "cup_9");
+    // With cup_1 still on its plate and a look-alike on the table, nothing changes.
+    let mut view = world.view();
+    view.task_memory = bound.task_memory;
+    view.objects
+        .push(obj("cup_9", "black cup", "cup", Some("black")));
+    let step = p.step(&view).unwrap();
+    assert_eq!(step.relevant[0].as_str(), "cup_1");
+}
+
+#[test]
 fn swap_cups_recovers_from_a_dropped_cup() {
     // The third subtask (pick the second cup) fails twice: re-issued, no completed step repeated.
     let (world, subtasks) = drive(
