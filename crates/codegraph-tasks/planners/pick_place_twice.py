@@ -78,6 +78,37 @@ def follow_the_hand(graph, plan):
     return plan
 
 
+def follow_the_plate(graph, plan, k):
+    """The cube move `k` carries, when the one bound is not where the plan has it and the hand
+    is empty. Unseen (the tracker lost its node; the cube came back as a new one): the one cube
+    just like it on the move's destination (the move is done), else on the plate it starts
+    from. Seen, but on neither (its node drifted onto a look-alike elsewhere on the table): the
+    one just like it on the plate it starts from. The plan, kept in task_memory, is rewritten
+    to its id."""
+    obj, dst = plan[k][0], plan[k][2]
+    o = graph.get(obj)
+    if o is None or graph.holding is not None:
+        return plan
+    src = plan[(k + 1) % len(plan)][2]
+    if o.visible:
+        if graph.has(obj, "on", src) or graph.has(obj, "on", dst):
+            return plan
+        plates = (src,)
+    else:
+        plates = (dst, src)
+    for plate in plates:
+        there = [
+            c for c in graph.find(o.cls)
+            if c.id != obj and c.visible and c.attrs == o.attrs and graph.has(c.id, "on", plate)
+        ]
+        if len(there) == 1:
+            for s in plan:
+                if s[0] == obj:
+                    s[0] = there[0].id
+            return plan
+    return plan
+
+
 def completed(graph):
     return [e for e in graph.task_memory if isinstance(e, dict) and "done" in e]
 
@@ -116,7 +147,10 @@ def policy(graph):
         return ("pick up the " + cube.name, pick_view(graph, cube.id))
     plan = follow_the_hand(graph, plan)
     k = len(completed(graph))
-    while k < len(plan) and placed(graph, plan[k][0], plan[k][1], plan[k][2]):
+    while k < len(plan):
+        plan = follow_the_plate(graph, plan, k)
+        if not placed(graph, plan[k][0], plan[k][1], plan[k][2]):
+            break
         graph.task_memory.append({"done": k, "subtask": "put the cube on the plate"})
         k += 1
     if k >= len(plan):
