@@ -69,6 +69,25 @@ fn pick_place_twice_goes_there_and_back() {
 }
 
 #[test]
+fn pick_place_twice_takes_the_cube_on_its_plate_when_its_node_drifts() {
+    // Bound to cube_1 on plate_2; then cube_1's node shows a look-alike on the table and a new
+    // node, cube_9, stands on plate_2: that one is picked.
+    let p = planner("pick_place_twice.py");
+    let world = pnp_world();
+    let bound = p.step(&world.view()).unwrap();
+    assert_eq!(bound.relevant[0].as_str(), "cube_1");
+    let mut view = world.view();
+    view.task_memory = bound.task_memory;
+    view.objects.push(obj("cube_9", "cube", "cube", None));
+    for e in view.edges.iter_mut().filter(|e| e.src == "cube_1") {
+        e.src = "cube_9".into();
+    }
+    let step = p.step(&view).unwrap();
+    assert_eq!(step.subtask, "pick up the cube");
+    assert_eq!(step.relevant[0].as_str(), "cube_9");
+}
+
+#[test]
 fn pick_place_twice_retries_failed_subtasks() {
     let (world, subtasks) = drive(&planner("pick_place_twice.py"), pnp_world(), |i| i % 2 == 0);
     assert_eq!(subtasks.len(), 8, "{subtasks:#?}");
