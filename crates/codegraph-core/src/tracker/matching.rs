@@ -134,6 +134,15 @@ fn ego_shift(before: &CameraModel, now: &CameraModel, centroid: PixelPoint) -> O
     (dx.is_finite() && dy.is_finite()).then_some((dx as f32, dy as f32))
 }
 
+/// The detections of view `v` that `matches` has given to some node.
+pub(super) fn taken_in(matches: &Matches, v: usize) -> BTreeSet<usize> {
+    matches
+        .iter()
+        .filter(|((_, w), _)| *w == v)
+        .map(|(_, d)| *d)
+        .collect()
+}
+
 /// Intersection over the smaller of the two masks: 1 when one lies within the other.
 pub(super) fn overlap_of_smaller(a: &Mask, sa: &MaskSummary, b: &Mask, sb: &MaskSummary) -> f64 {
     let Some(region) = sa.bbox.intersect(&sb.bbox) else {
@@ -263,11 +272,7 @@ pub(super) fn match_views(
             all_costs.push(costs);
             continue;
         }
-        let taken: BTreeSet<usize> = matches
-            .iter()
-            .filter(|((_, w), _)| *w == v)
-            .map(|(_, d)| *d)
-            .collect();
+        let taken = taken_in(&matches, v);
         let allowed = support_gate(tracker, view, v, (&matches, &taken), (&unique, &costs));
         let second: Vec<Vec<Option<f64>>> = costs
             .iter()

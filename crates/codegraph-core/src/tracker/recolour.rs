@@ -11,7 +11,7 @@
 //! [`RECOLOUR_STEPS`] steps in a row takes the colour seen.
 
 use super::context::{attributes_agree, StepContext};
-use super::matching::{overlap_of_smaller, Matches, Predictions, Summaries};
+use super::matching::{overlap_of_smaller, taken_in, Matches, Predictions, Summaries};
 use super::{GraphTracker, RelevanceFilter};
 use crate::association::ViewDetections;
 use crate::ids::ObjectId;
@@ -50,11 +50,7 @@ pub(super) fn rematch(
         if view.geometry.wrist {
             continue;
         }
-        let taken: BTreeSet<usize> = matches
-            .iter()
-            .filter(|((_, w), _)| *w == v)
-            .map(|(_, d)| *d)
-            .collect();
+        let taken = taken_in(matches, v);
         // (overlap, node index, detection index), best first.
         let mut pairs: Vec<(f64, usize, usize)> = Vec::new();
         for (n, node) in nodes.iter().enumerate() {
