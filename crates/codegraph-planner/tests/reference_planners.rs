@@ -123,6 +123,31 @@ fn place_and_stack_uses_the_cup_that_holds_the_hidden_cube() {
     assert!(world.rests("cup_1", "on", "cup_2"));
 }
 
+#[test]
+fn place_and_stack_starts_with_the_cube_while_a_cup_is_missing() {
+    // The red cup is missed for the first three steps: the cube is picked and held (no error),
+    // and once both cups show the task goes on as usual.
+    let p = planner("place_and_stack.py");
+    let mut world = stack_world();
+    let mut subtasks = Vec::new();
+    for i in 0..12 {
+        let mut view = world.view();
+        if i < 3 {
+            view.objects.retain(|o| o.id != "cup_1");
+            view.edges.retain(|e| e.src != "cup_1" && e.dst != "cup_1");
+        }
+        let step = p.step(&view).unwrap_or_else(|e| panic!("step {i}: {e}"));
+        if step.done {
+            break;
+        }
+        subtasks.push(step.subtask.clone());
+        world.apply_ok(&step, false);
+    }
+    assert_eq!(&subtasks[..3], ["pick up the cube"; 3], "{subtasks:#?}");
+    assert!(world.rests("cube_1", "in", "cup_2"), "{subtasks:#?}");
+    assert!(world.rests("cup_1", "on", "cup_2"), "{subtasks:#?}");
+}
+
 fn swap_world(instruction: &str) -> World {
     World::new(
         instruction,

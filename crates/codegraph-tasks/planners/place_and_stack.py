@@ -87,6 +87,14 @@ def policy(graph):
         # stack the second cup on the first.
         cups = graph.find("cup")
         if len(cups) < 2:
+            # A cup missed so far (perception may find it at a later step): start with the
+            # cube, whose pick needs no cup, and hold it while the roles cannot be bound.
+            held = graph.holding
+            if held is not None and held.cls == "cube":
+                return ("pick up the " + held.name, [held.id])
+            cubes = graph.find("cube")
+            if held is None and cubes:
+                return ("pick up the " + cubes[0].name, pick_view(graph, cubes[0].id))
             raise ValueError("place-and-stack needs a cube and two cups")
         # A frame history (graph.history) may show the cube going into a cup; else either cup
         # is as likely to hold it, and the episode's seed picks the base.
