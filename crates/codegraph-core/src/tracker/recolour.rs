@@ -116,7 +116,8 @@ impl GraphTracker {
         let streaks = std::mem::take(&mut self.recolour);
         for (id, colour) in seen {
             let count = match streaks.get(id) {
-                Some((c, k)) if c == colour => k + 1,
+                // Saturating: a thawed state's count is outside data.
+                Some((c, k)) if c == colour => k.saturating_add(1),
                 _ => 1,
             };
             if count < RECOLOUR_STEPS {
