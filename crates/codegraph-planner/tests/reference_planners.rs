@@ -35,6 +35,29 @@ fn drive(
     panic!("not done after 40 steps: {subtasks:#?}");
 }
 
+/// Runs up to `steps` steps (or until done), the planner shown what `seen` makes of the world
+/// at each (step index, the world, which it may also change: a tracker's id swap).
+fn drive_seen(
+    planner: &Planner,
+    mut world: World,
+    steps: usize,
+    mut seen: impl FnMut(usize, &mut World) -> codegraph_planner::GraphView,
+) -> (World, Vec<String>) {
+    let mut subtasks = Vec::new();
+    for i in 0..steps {
+        let view = seen(i, &mut world);
+        let step = planner
+            .step(&view)
+            .unwrap_or_else(|e| panic!("step {i}: {e}"));
+        if step.done {
+            break;
+        }
+        subtasks.push(step.subtask.clone());
+        world.apply_ok(&step, false);
+    }
+    (world, subtasks)
+}
+
 fn pnp_world() -> World {
     World::new(
         "pick up the cube, place it on the other plate, then put it back",
@@ -127,22 +150,15 @@ fn place_and_stack_uses_the_cup_that_holds_the_hidden_cube() {
 fn place_and_stack_starts_with_the_cube_while_a_cup_is_missing() {
     // The red cup is missed for the first three steps: the cube is picked and held (no error),
     // and once both cups show the task goes on as usual.
-    let p = planner("place_and_stack.py");
-    let mut world = stack_world();
-    let mut subtasks = Vec::new();
-    for i in 0..12 {
-        let mut view = world.view();
-        if i < 3 {
-            view.objects.retain(|o| o.id != "cup_1");
-            view.edges.retain(|e| e.src != "cup_1" && e.dst != "cup_1");
-        }
-        let step = p.step(&view).unwrap_or_else(|e| panic!("step {i}: {e}"));
-        if step.done {
-            break;
-        }
-        subtasks.push(step.subtask.clone());
-        world.apply_ok(&step, false);
-    }
+    let (world, subtasks) =
+        drive_seen(&planner("place_and_stack.py"), stack_world(), 12, |i, w| {
+            let mut view = w.view();
+            if i < 3 {
+                view.objects.retain(|o| o.id != "cup_1");
+                view.edges.retain(|e| e.src != "cup_1" && e.dst != "cup_1");
+            }
+            view
+        });
     assert_eq!(&subtasks[..3], ["pick up the cube"; 3], "{subtasks:#?}");
     assert!(world.rests("cube_1", "in", "cup_2"), "{subtasks:#?}");
     assert!(world.rests("cup_1", "on", "cup_2"), "{subtasks:#?}");
@@ -271,19 +287,12 @@ fn swap_cups_starts_towards_the_first_cup_before_it_knows_its_plate() {
 /// Drives Swap Cups (black cup first) for up to 12 steps with perception edited by `seen` (step
 /// index, world, the view it gives) and checks the cups end up swapped in 6 subtasks.
 fn swap_seen_through(seen: impl Fn(usize, &World, &mut codegraph_planner::GraphView)) {
-    let p = planner("swap_cups.py");
-    let mut world = swap_world("swap the cups, start with the black cup");
-    let mut subtasks = Vec::new();
-    for i in 0..12 {
-        let mut view = world.view();
-        seen(i, &world, &mut view);
-        let step = p.step(&view).unwrap_or_else(|e| panic!("step {i}: {e}"));
-        if step.done {
-            break;
-        }
-        subtasks.push(step.subtask.clone());
-        world.apply_ok(&step, false);
-    }
+    let world = swap_world("swap the cups, start with the black cup");
+    let (world, subtasks) = drive_seen(&planner("swap_cups.py"), world, 12, |i, w| {
+        let mut view = w.view();
+        seen(i, w, &mut view);
+        view
+    });
     assert_eq!(subtasks.len(), 6, "{subtasks:#?}");
     assert!(
         world.rests("cup_1", "on", "plate_3") && world.rests("cup_2", "on", "plate_1"),
@@ -330,25 +339,22 @@ fn swap_cups_takes_the_plate_next_to_a_cup_lifted_before_its_plate_showed() {
 fn swap_cups_follows_the_first_cup_to_a_new_id_on_the_buffer() {
     // Set down on the buffer, the black cup comes back as a new node (cup_9); its old node is
     // left unseen where it last was. The last transfer takes the one black cup on the buffer.
-    let p = planner("swap_cups.py");
-    let mut world = swap_world("swap the cups, start with the black cup");
-    let mut subtasks = Vec::new();
+    let world = swap_world("swap the cups, start with the black cup");
     let mut renamed = false;
-    for i in 0..12 {
-        if world.holding.is_none() && world.rests("cup_1", "on", "plate_2") {
+    let (world, subtasks) = drive_seen(&planner("swap_cups.py"), world, 12, |_, w| {
+        if w.holding.is_none() && w.rests("cup_1", "on", "plate_2") {
             renamed = true;
-            for o in &mut world.objects {
+            for o in &mut w.objects {
                 if o.id == "cup_1" {
                     o.id = "cup_9".into();
                 }
             }
-            let rest = world.parents.remove("cup_1").unwrap();
-            world.parents.insert("cup_9".into(), rest);
-            world
-                .objects
+            let rest = w.parents.remove("cup_1").unwrap();
+            w.parents.insert("cup_9".into(), rest);
+            w.objects
                 .push(obj("cup_1", "black cup", "cup", Some("black")));
         }
-        let mut view = world.view();
+        let mut view = w.view();
         for o in view
             .objects
             .iter_mut()
@@ -356,13 +362,8 @@ fn swap_cups_follows_the_first_cup_to_a_new_id_on_the_buffer() {
         {
             o.visible = false;
         }
-        let step = p.step(&view).unwrap_or_else(|e| panic!("step {i}: {e}"));
-        if step.done {
-            break;
-        }
-        subtasks.push(step.subtask.clone());
-        world.apply_ok(&step, false);
-    }
+        view
+    });
     assert_eq!(subtasks.len(), 6, "{subtasks:#?}");
     assert!(
         world.rests("cup_9", "on", "plate_3") && world.rests("cup_2", "on", "plate_1"),

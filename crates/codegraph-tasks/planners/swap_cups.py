@@ -148,6 +148,14 @@ def bind_swap_plan(graph):
     return plan
 
 
+def rename(plan, old, new):
+    """Every step of `plan` that moves `old` moves `new` instead (the tracker's id for the
+    object changed)."""
+    for step in plan:
+        if step[0] == old:
+            step[0] = new
+
+
 def follow_the_hand(graph, plan):
     """Identical objects can trade ids in the tracker (a lifted cube seen as a new one): when
     the hand holds an object that looks like one the plan moves, and that one is nowhere to be
@@ -158,10 +166,7 @@ def follow_the_hand(graph, plan):
     for step in plan:
         o = graph.get(step[0])
         if o is not None and o.id != h.id and not o.visible and o.cls == h.cls and o.attrs == h.attrs:
-            old = o.id
-            for s in plan:
-                if s[0] == old:
-                    s[0] = h.id
+            rename(plan, o.id, h.id)
             break
     return plan
 
@@ -191,9 +196,7 @@ def follow_the_plate(graph, plan, k):
             if c.id != obj and c.visible and c.attrs == o.attrs and graph.has(c.id, "on", plate)
         ]
         if len(there) == 1:
-            for s in plan:
-                if s[0] == obj:
-                    s[0] = there[0].id
+            rename(plan, obj, there[0].id)
             return plan
     return plan
 

@@ -1,5 +1,5 @@
-//! A node whose colour was read wrong: the colour head (or a colour read from pixels that a
-//! neighbour's spill or a shadow tinted) named it once and the name stuck, because matching
+//! A node whose colour was read wrong: the colour head (or a colour read from its pixels) named
+//! it once and the name stuck, because matching
 //! never lets a detection of another colour join a node. Every later detection of the object,
 //! in its true colour, was then turned away, the node went stale at its first grounding, and
 //! the true colour became a second node (a pink plate named "purple" in `G_0`, seen "pink"
@@ -60,12 +60,10 @@ pub(super) fn rematch(
             if step.carried.contains(&node.id) || matches.contains_key(&(node.id.clone(), v)) {
                 continue;
             }
+            // (Views off the gripper are never `Predicted::stale`.)
             let Some(p) = prediction.get(&(node.id.clone(), view.view.clone())) else {
                 continue;
             };
-            if p.stale {
-                continue;
-            }
             for (d, (det, s)) in view.detections.iter().zip(&summaries[v]).enumerate() {
                 let other = det.attributes.get(COLOUR).filter(|c| *c != colour);
                 if taken.contains(&d)
@@ -75,17 +73,17 @@ pub(super) fn rematch(
                 {
                     continue;
                 }
-                let overlap = overlap_of_smaller(&p.mask, &p.summary, &det.mask, s);
-                if overlap < RECOLOUR_MIN_OVERLAP {
-                    continue;
-                }
                 // Another node may be this detection's object: then it is not this one.
                 let claimed = nodes.iter().any(|m| {
                     m.id != node.id
                         && m.class == det.label
                         && attributes_agree(&m.attributes, &det.attributes)
                 });
-                if !claimed {
+                if claimed {
+                    continue;
+                }
+                let overlap = overlap_of_smaller(&p.mask, &p.summary, &det.mask, s);
+                if overlap >= RECOLOUR_MIN_OVERLAP {
                     pairs.push((overlap, n, d));
                 }
             }
