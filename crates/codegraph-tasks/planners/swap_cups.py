@@ -176,7 +176,7 @@ def follow_the_plate(graph, plan, k):
     is empty. Unseen (the tracker lost its node, left stale where it was last seen; the cup came
     back as a new one): the one cup just like it standing on the transfer's destination (the
     transfer is done), else on the plate it starts from (the one the previous transfer freed,
-    or the buffer). Seen, but off that plate (its node has drifted onto a look-alike on the
+    or the buffer). Seen, but on neither plate (its node has drifted onto a look-alike on the
     table): the one just like it on the plate it starts from. The plan, kept in task_memory,
     is rewritten to its id."""
     obj = plan[k][0]
