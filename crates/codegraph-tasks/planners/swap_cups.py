@@ -115,6 +115,38 @@ def start_of(graph, c, starts, staged):
     return graph.get(guess) if moved and guess is not None else None
 
 
+def staging_plate(graph, held):
+    """Where to set the held cup down while the roles are unknown: a free plate other than its
+    own start, preferring one where no other cup was seen or guessed to stand (a cup seen
+    from the side hides the plate under it, so that plate looks free)."""
+    starts = memory_entry(graph, "starts")
+    guesses = memory_entry(graph, "near_starts")
+    own = starts.get(held.id)
+    taken = [v for k, v in starts.items() if k != held.id] + [v for k, v in guesses.items() if k != held.id]
+    free = [p for p in graph.find("plate") if p.id != own and not graph.children(p.id)]
+    clear = [p for p in free if p.id not in taken]
+    return (clear or free or [None])[0]
+
+
+def by_elimination(graph, first, second, first_plate, staged):
+    """The second cup's start plate when no step showed it, once the first cup stands staged
+    on the buffer: the plate that is neither (the one left, else the one guessed or seen next
+    to the second cup among those left)."""
+    if first.id not in staged or is_held(graph, first.id):
+        return None
+    buffer = plate_under(graph, first.id)
+    if buffer is None:
+        return None
+    rest = [p for p in graph.find("plate") if p.id not in (first_plate.id, buffer.id)]
+    if len(rest) == 1:
+        return rest[0]
+    guess = memory_entry(graph, "near_starts").get(second.id)
+    if guess in [p.id for p in rest]:
+        return graph.get(guess)
+    near = [p for p in rest if graph.has(second.id, "near", p.id)]
+    return near[0] if len(near) == 1 else None
+
+
 def bind_swap_plan(graph):
     """Role binding, once: the two cups, their start plates and the buffer; the three transfers
     respect container exclusivity (one cup per plate). Until every role is known, what is known
@@ -130,6 +162,8 @@ def bind_swap_plan(graph):
         return None
     first_plate = start_of(graph, first, starts, staged)
     second_plate = start_of(graph, second, starts, staged)
+    if second_plate is None and first_plate is not None:
+        second_plate = by_elimination(graph, first, second, first_plate, staged)
     if first_plate is None or second_plate is None or first_plate.id == second_plate.id:
         return None
     if first.id in staged:
@@ -215,8 +249,7 @@ def policy(graph):
         # it came from): best effort from the present alone, stage the held cup on a free plate.
         held = graph.holding
         if held is not None:
-            start = memory_entry(graph, "starts").get(held.id)
-            buffer = empty_plate(graph, [p for p in graph.find("plate") if p.id != start])
+            buffer = staging_plate(graph, held)
             if buffer is not None:
                 # Remembered as moved: where it stands next is not where it started.
                 memory_entry(graph, "staged")[held.id] = True
