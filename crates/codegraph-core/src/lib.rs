@@ -37,6 +37,7 @@ pub use subtask::{
     ObjectPhrase, Placement, Subtask, SubtaskAction, DONE as SUBTASK_DONE, MAX_SUBTASK_CHARS,
 };
 pub use tracker::{
-    AllRelevant, GraphTracker, Observation, RelevanceFilter, TrackerConfig, TrackerState,
-    UpdateReport, RECOLOUR_MIN_OVERLAP, RECOLOUR_STEPS, TRACKER_STATE_SCHEMA,
+    rename_in_memory, AllRelevant, GraphTracker, Observation, RelevanceFilter, TrackerConfig,
+    TrackerState, UpdateReport, MERGE_MIN_OVERLAP, MERGE_STEPS, RECOLOUR_MIN_OVERLAP,
+    RECOLOUR_STEPS, TRACKER_STATE_SCHEMA,
 };

@@ -18,9 +18,10 @@ graph (read-only; rebuilt for every call):
                       evaluation's `history` baseline
   graph.task_memory   list, YOURS: append to it (str, int, float, bool, None, list, dict);
                       it persists across calls and is the only state that does
-Obj:   .id (str, stable), .name (e.g. "black cup"), .cls (e.g. "cup"), .attrs (dict, e.g.
-       {"color": "black"}), .visible (bool: seen now; an occluded object keeps its node and
-       its last relations)
+Obj:   .id (str, stable; when two nodes turn out to be one object, the younger id is
+       retired and task_memory is rewritten to name the older), .name (e.g. "black cup"),
+       .cls (e.g. "cup"), .attrs (dict, e.g. {"color": "black"}), .visible (bool: seen now;
+       an occluded object keeps its node and its last relations)
 Edge:  .src, .rel ("in" | "on" | "near"), .dst (object ids); "near" appears in both directions
 Helpers:
   graph.get(id) -> Obj or None

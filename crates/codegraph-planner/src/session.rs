@@ -5,7 +5,7 @@ use crate::error::{PlannerError, Result};
 use crate::runtime::{PlanStep, Planner, PlannerLimits};
 use crate::view::GraphView;
 use crate::worker::{WorkerCommand, WorkerPlanner};
-use codegraph_core::SemanticGraph;
+use codegraph_core::{ObjectId, SemanticGraph};
 use serde::{Deserialize, Serialize};
 use std::path::{Path, PathBuf};
 
@@ -206,6 +206,30 @@ impl PlannerSession {
     pub fn reset_memory(&mut self) -> Result<()> {
         self.snapshot.task_memory.clear();
         self.snapshot.last = None;
+        if let Some(path) = &self.snapshot_path {
+            self.snapshot.save(path)?;
+        }
+        Ok(())
+    }
+
+    /// Follows the tracker's merges (`UpdateReport::merged`, `(retired, survivor)` pairs):
+    /// the task memory and the last step name each survivor wherever they named the retired
+    /// node ([`codegraph_core::rename_in_memory`]); saves.
+    pub fn rename_in_memory(&mut self, merged: &[(ObjectId, ObjectId)]) -> Result<()> {
+        if merged.is_empty() {
+            return Ok(());
+        }
+        for (retired, survivor) in merged {
+            codegraph_core::rename_in_memory(&mut self.snapshot.task_memory, retired, survivor);
+            if let Some(last) = &mut self.snapshot.last {
+                codegraph_core::rename_in_memory(&mut last.task_memory, retired, survivor);
+                for id in &mut last.relevant {
+                    if id == retired {
+                        id.clone_from(survivor);
+                    }
+                }
+            }
+        }
         if let Some(path) = &self.snapshot_path {
             self.snapshot.save(path)?;
         }

@@ -188,3 +188,36 @@ fn a_snapshot_of_another_planner_is_refused() {
     assert!(err.to_string().contains("snapshot"), "{err}");
     let _ = std::fs::remove_dir_all(&dir);
 }
+
+#[test]
+fn a_merge_renames_the_bound_plate_in_memory_and_snapshot() {
+    let dir = std::env::temp_dir().join(format!("codegraph-resume-merge-{}", std::process::id()));
+    std::fs::create_dir_all(&dir).unwrap();
+    let path = dir.join("s.json");
+    let source = source();
+    let planner = Planner::compile(&source, "swap_cups.py", PlannerLimits::default()).unwrap();
+    let mut session = PlannerSession::new(
+        PlannerBackend::InProcess(Box::new(planner)),
+        &source,
+        Some(path.clone()),
+    )
+    .unwrap();
+    let step = session.step_view(initial_world().view()).unwrap();
+    let memory = serde_json::to_string(&step.task_memory).unwrap();
+    assert!(memory.contains("plate_3"), "the buffer is bound: {memory}");
+    let merged = [(
+        codegraph_core::ObjectId::new("plate_3"),
+        codegraph_core::ObjectId::new("plate_9"),
+    )];
+    session.rename_in_memory(&merged).unwrap();
+    for text in [
+        serde_json::to_string(&session.snapshot().task_memory).unwrap(),
+        std::fs::read_to_string(&path).unwrap(),
+    ] {
+        assert!(
+            text.contains("plate_9") && !text.contains("plate_3"),
+            "{text}"
+        );
+    }
+    let _ = std::fs::remove_dir_all(&dir);
+}

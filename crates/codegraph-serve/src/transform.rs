@@ -485,6 +485,16 @@ impl CodeGraphTransform {
         if same_task {
             if let Some(task) = &mut self.episode {
                 let report = task.tracker.update(&obs, &task.relevance)?;
+                if !report.merged.is_empty() {
+                    // Two nodes were one object: the planner's memory follows the survivor.
+                    tracing::info!("objects merged (retired, survivor): {:?}", report.merged);
+                    task.planner.rename_in_memory(&report.merged)?;
+                    for id in &mut task.last_relevant {
+                        if let Some((_, survivor)) = report.merged.iter().find(|(r, _)| r == id) {
+                            id.clone_from(survivor);
+                        }
+                    }
+                }
                 if !report.dropped.is_empty() {
                     // A G_0 object seen once in one view was not seen again: the planner may
                     // have bound a role to it, so it binds its roles again on what remains.

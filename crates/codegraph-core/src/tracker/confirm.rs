@@ -160,6 +160,8 @@ impl GraphTracker {
         self.seen_now.retain(|(n, _)| n != id);
         self.provisional.remove(id);
         self.recolour.remove(id);
+        self.moved.remove(id);
+        self.merging.retain(|a, (b, _)| a != id && b != id);
     }
 }
 

@@ -10,6 +10,7 @@ mod context;
 mod ego;
 mod grasp;
 mod matching;
+mod merge;
 mod recolour;
 mod refresh;
 mod release;
@@ -18,6 +19,7 @@ mod still;
 mod support;
 
 pub use config::{AllRelevant, RelevanceFilter, TrackerConfig};
+pub use merge::{rename_in_memory, MERGE_MIN_OVERLAP, MERGE_STEPS};
 pub use recolour::{RECOLOUR_MIN_OVERLAP, RECOLOUR_STEPS};
 pub use state::{TrackerState, TRACKER_STATE_SCHEMA};
 
@@ -56,6 +58,10 @@ pub struct UpdateReport {
     /// Provisional `G_0` nodes that were not seen again and are gone (see
     /// [`GraphTracker::init_provisional`]), with their edges.
     pub dropped: Vec<ObjectId>,
+    /// `(retired, survivor)`: two nodes found to be one object, now the survivor ([`merge`]);
+    /// the graph's task memory already names the survivor, a caller's own copy must follow
+    /// ([`rename_in_memory`]).
+    pub merged: Vec<(ObjectId, ObjectId)>,
 }
 
 /// A candidate object seen in consecutive steps but not yet confirmed.
@@ -91,6 +97,10 @@ pub struct GraphTracker {
     /// Nodes seen only in another colour at the latest steps: that colour and for how many
     /// steps in a row ([`recolour`]).
     recolour: BTreeMap<ObjectId, (String, u32)>,
+    /// Nodes ever carried (never [`merge`]d), and stale nodes that look like another one
+    /// ([`merge`]) with it and the steps in a row.
+    moved: BTreeSet<ObjectId>,
+    merging: BTreeMap<ObjectId, (ObjectId, u32)>,
 }
 
 impl GraphTracker {
@@ -115,6 +125,8 @@ impl GraphTracker {
             provisional: BTreeMap::new(),
             landing: None,
             recolour: BTreeMap::new(),
+            moved: BTreeSet::new(),
+            merging: BTreeMap::new(),
         };
         let observed = tracker.accept(observation)?;
         // Every detection takes part in association, so the irrelevant objects anchor the
@@ -209,6 +221,7 @@ impl GraphTracker {
         // The gripper closed since the last step: something may just have been lifted.
         let grasped = observation.gripper_closed && !self.graph.robot().gripper_closed;
         let context = context::StepContext::new(self, &observed, grasped, released.as_ref());
+        self.moved.extend(context.carried.iter().cloned());
         let prediction = matching::predict(self, &observed, &context);
         let loci = crate::association::metric::loci(&observed, &summaries);
         let diag = context::diagonal(&observed);
@@ -324,6 +337,7 @@ impl GraphTracker {
             }
         }
         self.landing = release::still_landing(self, landing, released.is_some(), &observed);
+        self.merge_split(&observed, &mut report)?;
         self.graph.step = step;
         let ids: Vec<ObjectId> = self.graph.nodes().iter().map(|n| n.id.clone()).collect();
         for id in ids {

@@ -9,7 +9,7 @@ use crate::graph::SemanticGraph;
 use crate::ids::{ObjectId, ViewId};
 use crate::mask::PixelPoint;
 use serde::{Deserialize, Serialize};
-use std::collections::BTreeMap;
+use std::collections::{BTreeMap, BTreeSet};
 
 /// The `schema` of a frozen tracker this build reads and writes.
 pub const TRACKER_STATE_SCHEMA: &str = "codegraph.tracker-state/v1";
@@ -43,6 +43,12 @@ pub struct TrackerState {
     /// in a row (absent: none).
     #[serde(default)]
     recolour: BTreeMap<ObjectId, (String, u32)>,
+    /// Nodes ever carried (absent: none).
+    #[serde(default)]
+    moved: BTreeSet<ObjectId>,
+    /// Stale nodes that look like another node, with it and the steps in a row (absent: none).
+    #[serde(default)]
+    merging: BTreeMap<ObjectId, (ObjectId, u32)>,
 }
 
 impl GraphTracker {
@@ -61,6 +67,8 @@ impl GraphTracker {
             cameras: self.cameras.clone(),
             landing: self.landing.clone(),
             recolour: self.recolour.clone(),
+            moved: self.moved.clone(),
+            merging: self.merging.clone(),
         })
     }
 
@@ -133,6 +141,17 @@ impl GraphTracker {
         {
             return Err(bad(format!("a colour count for the unknown node `{id}`")));
         }
+        let known = |id: &ObjectId| graph.node(id.as_str()).is_some();
+        if let Some(id) = state.moved.iter().find(|id| !known(id)) {
+            return Err(bad(format!("the unknown carried node `{id}`")));
+        }
+        if let Some((a, (b, _))) = state
+            .merging
+            .iter()
+            .find(|(a, (b, _))| !known(a) || !known(b) || a.as_str() == b.as_str())
+        {
+            return Err(bad(format!("a merge count for `{a}` and `{b}`")));
+        }
         Ok(Self {
             graph,
             config: state.config,
@@ -145,6 +164,8 @@ impl GraphTracker {
             cameras: state.cameras,
             landing: state.landing,
             recolour: state.recolour,
+            moved: state.moved,
+            merging: state.merging,
         })
     }
 }
