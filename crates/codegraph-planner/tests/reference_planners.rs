@@ -399,6 +399,79 @@ fn swap_cups_takes_the_cup_on_the_plate_when_its_node_drifts_onto_the_look_alike
     assert_eq!(step.relevant[0].as_str(), "cup_1");
 }
 
+/// Swap Cups (black cup first) with the blue cup's base hidden from every camera while it
+/// stands on `blue_on`: no step shows what it stands on until it is lifted; with `near`, the
+/// graph has it next to that plate.
+fn swap_with_the_blue_cups_plate_hidden(blue_on: &str, near: bool) -> (World, Vec<String>) {
+    let mut world = World::new(
+        "swap the cups, start with the black cup",
+        vec![
+            obj("cup_1", "black cup", "cup", Some("black")),
+            obj("cup_2", "blue cup", "cup", Some("blue")),
+            obj("plate_1", "plate", "plate", None),
+            obj("plate_2", "plate", "plate", None),
+            obj("plate_3", "plate", "plate", None),
+        ],
+    )
+    .place("cup_1", "on", "plate_1")
+    .place("cup_2", "on", blue_on);
+    world.task_memory.clear();
+    let edge = |a: &str, b: &str| codegraph_planner::EdgeView {
+        src: a.into(),
+        rel: "near".into(),
+        dst: b.into(),
+    };
+    drive_seen(&planner("swap_cups.py"), world, 12, |_, w| {
+        let mut view = w.view();
+        if w.rests("cup_2", "on", blue_on) {
+            view.edges.retain(|e| e.src != "cup_2");
+            if near {
+                view.edges.push(edge("cup_2", blue_on));
+                view.edges.push(edge(blue_on, "cup_2"));
+            }
+        }
+        view
+    })
+}
+
+#[test]
+fn swap_cups_stages_the_first_cup_off_the_plate_the_other_was_seen_next_to() {
+    // The blue cup stands on plate_2, which therefore looks free, and comes first: staging
+    // the black cup on the first free plate put it on the blue cup. The plate next to the
+    // blue cup is avoided; once the black cup stands staged, the blue cup's plate is the one
+    // left.
+    let (world, subtasks) = swap_with_the_blue_cups_plate_hidden("plate_2", true);
+    assert_eq!(subtasks.len(), 6, "{subtasks:#?}");
+    assert!(
+        world.rests("cup_1", "on", "plate_2") && world.rests("cup_2", "on", "plate_1"),
+        "swapped: {:?} after {subtasks:#?}",
+        world.parents
+    );
+    let plan = world.task_memory.iter().find_map(|m| m.get("swap_plan"));
+    assert_eq!(
+        plan,
+        Some(&serde_json::json!([
+            ["cup_1", "plate_3"],
+            ["cup_2", "plate_1"],
+            ["cup_1", "plate_2"]
+        ]))
+    );
+}
+
+#[test]
+fn swap_cups_binds_the_second_cups_plate_by_elimination_once_the_first_is_staged() {
+    // Nothing at all tells where the blue cup stands: the black cup is staged on a free plate
+    // (plate_2), and then the blue cup's must be plate_3. Before, the roles stayed unbound and
+    // the black cup was picked up and staged again until the step cap.
+    let (world, subtasks) = swap_with_the_blue_cups_plate_hidden("plate_3", false);
+    assert_eq!(subtasks.len(), 6, "{subtasks:#?}");
+    assert!(
+        world.rests("cup_1", "on", "plate_3") && world.rests("cup_2", "on", "plate_1"),
+        "swapped: {:?} after {subtasks:#?}",
+        world.parents
+    );
+}
+
 #[test]
 fn swap_cups_recovers_from_a_dropped_cup() {
     // The third subtask (pick the second cup) fails twice: re-issued, no completed step repeated.
