@@ -5,6 +5,8 @@
 //! scripted executor and the symbolic verifier:
 //! - `pick up [the] [colour] class`
 //! - `put [the] X on|inside|into [the] Y`, `stack [the] X on [the] Y`
+//! - `put down [the] X`: set the held object down right where it is (after a lift, back where
+//!   it was picked up): how a planner lets go of something it did not mean to hold
 //!
 //! Free-form subtasks ("open the drawer") are valid prompts with no [`SubtaskAction`]: a VLA may
 //! understand them, the scripted executor and the verifier do not. The single parser is
@@ -53,6 +55,8 @@ pub enum SubtaskAction {
         /// Said as `stack`: the destination may already carry something.
         stack: bool,
     },
+    /// `put down the X`: the held object, set down straight below.
+    PutDown(ObjectPhrase),
 }
 
 /// A validated subtask: its text (trimmed) and, when in the grammar, its action.
@@ -87,6 +91,14 @@ fn action(t: &str) -> Option<SubtaskAction> {
     } else {
         (t.strip_prefix("put ")?, false)
     };
+    if let Some(held) = rest.strip_prefix("down ") {
+        let placed = [" on ", " inside ", " into "]
+            .iter()
+            .any(|s| held.contains(s));
+        if !stack && !placed {
+            return phrase(held).map(SubtaskAction::PutDown);
+        }
+    }
     let separators: &[(&str, Placement)] = if stack {
         &[(" on ", Placement::On)]
     } else {
@@ -139,7 +151,7 @@ impl Subtask {
         if s.action.is_none() && !s.is_done() {
             return Err(bad(
                 text,
-                "not in the executor grammar (`pick up the X`, `put the X on|inside the Y`, `stack the X on the Y`)",
+                "not in the executor grammar (`pick up the X`, `put the X on|inside the Y`, `stack the X on the Y`, `put down the X`)",
             ));
         }
         Ok(s)
@@ -221,6 +233,17 @@ mod tests {
         assert!(Subtask::parse_action("open the drawer").is_err());
         assert!(Subtask::parse_action("put the cube").is_err());
         assert!(Subtask::parse_action("done").is_ok_and(|s| s.is_done()));
+        let down = |t: &str| Subtask::parse(t).ok().and_then(|s| s.action().cloned());
+        assert_eq!(
+            down("Put down the black cup"),
+            Some(SubtaskAction::PutDown(ObjectPhrase {
+                modifiers: vec!["black".into()],
+                class: "cup".into()
+            }))
+        );
+        // "put down the X on the Y" is a placement of X.
+        assert_eq!(place("put down the cube on the plate").1.class, "plate");
+        assert!(Subtask::parse_action("put down the").is_err());
     }
 
     #[test]

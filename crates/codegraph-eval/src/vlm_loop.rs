@@ -33,7 +33,8 @@ const MAX_REMINDED: usize = 12;
 const SYSTEM: &str = "You control a robot arm, one short subtask at a time. Each image shows the \
 scene with the task's objects outlined and numbered. Give the next subtask in exactly one of \
 these forms, using the objects' names as listed: \"pick up the NAME\", \"put the NAME on the \
-NAME\", \"put the NAME inside the NAME\", \"stack the NAME on the NAME\"; list the numbers of \
+NAME\", \"put the NAME inside the NAME\", \"stack the NAME on the NAME\", \"put down the NAME\" \
+(set the held object down where it was picked up); list the numbers of \
 the objects it involves in `relevant`; set `done` (and subtask \"done\") when the whole task is \
 complete. Answer with the JSON object only.";
 

@@ -33,7 +33,8 @@ Helpers:
 Return (subtask, relevant):
   subtask   a short imperative instruction in the executor's grammar:
               "pick up the <name>", "put the <name> on the <name>",
-              "put the <name> inside the <name>", "stack the <name> on the <name>"
+              "put the <name> inside the <name>", "stack the <name> on the <name>",
+              "put down the <name>" (the held object, set down where it was picked up)
   relevant  list of the object ids the subtask needs (the robot sees only these): the object
             acted on first, then the destination; a pick may add what the object stands
             on (graph.parent), which shows the robot how high it stands

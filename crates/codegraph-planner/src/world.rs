@@ -167,6 +167,15 @@ impl SymbolicWorld {
             SubtaskAction::Place {
                 placement, stack, ..
             } => (placement, stack),
+            SubtaskAction::PutDown(_) => {
+                if self.holding.as_deref() != Some(first.as_str()) {
+                    return Err(Infeasible::NotHeld(step.subtask.clone()));
+                }
+                // Set down on the table.
+                self.parents.remove(&first);
+                self.holding = None;
+                return Ok(true);
+            }
         };
         let Some(dst) = ids.get(1).cloned() else {
             return Err(Infeasible::Malformed(step.subtask.clone()));

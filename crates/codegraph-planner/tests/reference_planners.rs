@@ -473,6 +473,45 @@ fn swap_cups_binds_the_second_cups_plate_by_elimination_once_the_first_is_staged
 }
 
 #[test]
+fn swap_cups_sets_down_a_look_alike_grasped_after_the_first_transfer() {
+    // Reaching for the blue cup, the arm closes on the black cup's look-alike (cup_9) on the
+    // table; the graph sees it held. No pick can follow while the hand is full: after a few
+    // steps the planner sets it down (back on the table) and the swap goes on. Before, it
+    // asked for the blue cup until the step cap.
+    let p = planner("swap_cups.py");
+    let mut world = swap_world("swap the cups, start with the black cup");
+    world
+        .objects
+        .push(obj("cup_9", "black cup", "cup", Some("black")));
+    let (mut subtasks, mut grasped_wrong) = (Vec::new(), false);
+    for _ in 0..20 {
+        let step = p.step(&world.view()).unwrap();
+        if step.done {
+            break;
+        }
+        subtasks.push(step.subtask.clone());
+        if step.subtask == "pick up the blue cup" && !grasped_wrong {
+            grasped_wrong = true;
+            world.holding = Some("cup_9".into());
+            continue;
+        }
+        let hand_full = world.holding.is_some() && step.subtask.starts_with("pick up");
+        world.apply_ok(&step, hand_full);
+    }
+    assert!(
+        subtasks.iter().any(|s| s == "put down the black cup"),
+        "{subtasks:#?}"
+    );
+    assert!(
+        world.rests("cup_1", "on", "plate_3") && world.rests("cup_2", "on", "plate_1"),
+        "swapped: {:?} after {subtasks:#?}",
+        world.parents
+    );
+    assert!(!world.parents.contains_key("cup_9") && world.holding.is_none());
+    assert!(subtasks.len() <= 11, "{subtasks:#?}");
+}
+
+#[test]
 fn swap_cups_recovers_from_a_dropped_cup() {
     // The third subtask (pick the second cup) fails twice: re-issued, no completed step repeated.
     let (world, subtasks) = drive(

@@ -99,10 +99,9 @@ fn a_syntax_error_is_repaired_with_its_traceback() {
 
 #[test]
 fn a_planner_that_never_passes_fails_after_k_rounds() {
-    let broken = reference().replace(
-        "    if k >= len(plan):\n        return (\"done\", [])",
-        "    if k >= len(plan) - 1:\n        return (\"done\", [])",
-    );
+    // Declares the swap done one transfer early.
+    let broken = reference().replace("    if k >= len(plan):\n", "    if k >= len(plan) - 1:\n");
+    assert_ne!(broken, reference(), "the breakage must apply");
     let (url, seen) = serve(vec![completion(&fenced(&broken))]);
     let err = synthesize(&client(&url, 5), &request(), None).unwrap_err();
     assert!(

@@ -10,7 +10,7 @@ pub enum SimError {
     #[error("invalid simulator config: {0}")]
     InvalidConfig(String),
     /// A subtask outside the executor's grammar.
-    #[error("cannot parse subtask `{0}` (grammar: pick up the X | put the X on the Y | put the X inside the Y | stack the X on the Y)")]
+    #[error("cannot parse subtask `{0}` (grammar: pick up the X | put the X on the Y | put the X inside the Y | stack the X on the Y | put down the X)")]
     BadSubtask(String),
     /// An image of the wrong size handed to the executor.
     #[error("image of {got} bytes, expected {expected} ({width}x{height} RGB)")]

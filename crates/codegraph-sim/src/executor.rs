@@ -28,6 +28,8 @@ pub enum Targets {
         /// `inside` rather than `on`.
         inside: bool,
     },
+    /// `put down the X`: the held object, set down straight below.
+    PutDown(ObjectRef),
 }
 
 fn object_ref(p: &ObjectPhrase) -> ObjectRef {
@@ -58,6 +60,7 @@ pub fn targets(text: &str) -> Result<Targets> {
             destination: object_ref(destination),
             inside: *placement == Placement::Inside,
         }),
+        Some(SubtaskAction::PutDown(p)) => Ok(Targets::PutDown(object_ref(p))),
         None => Err(SimError::BadSubtask(text.to_owned())),
     }
 }
@@ -186,6 +189,20 @@ impl ScriptedExecutor {
                     }
                 } else {
                     plan.go(Vec3::new(tcp.x, tcp.y, 0.35), GripperCommand::Close);
+                }
+            }
+            Targets::PutDown(object) => {
+                if holding {
+                    // Straight down to just above the table, let go, back up: after a lift,
+                    // the object goes back where it was picked up (whatever stands below
+                    // decides where it rests).
+                    let held = (0.5 * class_height(&object.class)).min(0.05);
+                    let release = Vec3::new(tcp.x, tcp.y, held + 0.012);
+                    plan.go(release, GripperCommand::Close);
+                    plan.gripper(GripperCommand::Open);
+                    plan.go(Vec3::new(tcp.x, tcp.y, 0.32), GripperCommand::Open);
+                } else {
+                    plan.go(Vec3::new(tcp.x, tcp.y, 0.3), GripperCommand::Open);
                 }
             }
         }

@@ -182,6 +182,9 @@ def bind_swap_plan(graph):
     return plan
 
 
+WRONG_HAND_STEPS = 3
+
+
 def rename(plan, old, new):
     """Every step of `plan` that moves `old` moves `new` instead (the tracker's id for the
     object changed)."""
@@ -203,6 +206,22 @@ def follow_the_hand(graph, plan):
             rename(plan, o.id, h.id)
             break
     return plan
+
+
+def holds_another(graph, obj):
+    """Whether the hand has held a cup other than `obj` for `WRONG_HAND_STEPS` steps in a row
+    (counted in task_memory). The tracker may name the held cup wrongly for a step or two
+    around a grasp; for longer, the hand holds a look-alike grasped by mistake, or a cup whose
+    transfer is done, and no pick can follow until it is set down."""
+    count = memory_entry(graph, "wrong_hand")
+    h = graph.holding
+    if h is None or h.cls != "cup" or h.id == obj:
+        count.clear()
+        return False
+    count[h.id] = count.get(h.id, 0) + 1
+    for other in [i for i in count if i != h.id]:
+        count.pop(other)
+    return count[h.id] >= WRONG_HAND_STEPS
 
 
 def follow_the_plate(graph, plan, k):
@@ -273,6 +292,12 @@ def policy(graph):
     if k >= len(plan):
         return ("done", [])
     obj, dst = plan[k]
+    if k > 0 and holds_another(graph, obj):
+        # Set down where it was picked up, then go on. Not in the first transfer: the held cup
+        # is then most often the first cup under a stale name (it resolves within steps), and
+        # setting it down anywhere but the buffer would break the swap's first move.
+        held = graph.holding
+        return ("put down the " + held.name, [held.id])
     name, dst_name = graph.get(obj).name, graph.get(dst).name
     if is_held(graph, obj):
         return ("put the " + name + " on the " + dst_name, [obj, dst])
