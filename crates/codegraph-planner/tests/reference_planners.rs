@@ -472,32 +472,54 @@ fn swap_cups_binds_the_second_cups_plate_by_elimination_once_the_first_is_staged
     );
 }
 
+/// Drives `world` (up to 20 steps) where the `nth` (0-based) `grasp` subtask closes the hand
+/// on `wrong` instead (an object standing on the table); a pick with the hand full has no
+/// effect. Returns the world (the hand empty) and the subtasks.
+fn drive_with_a_wrong_grasp(
+    planner: &Planner,
+    mut world: World,
+    grasp: &str,
+    nth: usize,
+    wrong: &str,
+) -> (World, Vec<String>) {
+    let (mut subtasks, mut seen) = (Vec::new(), 0);
+    for _ in 0..20 {
+        let step = planner.step(&world.view()).unwrap();
+        if step.done {
+            break;
+        }
+        subtasks.push(step.subtask.clone());
+        if step.subtask == grasp && world.holding.is_none() {
+            seen += 1;
+            if seen == nth + 1 {
+                world.holding = Some(wrong.into());
+                continue;
+            }
+        }
+        let hand_full = world.holding.is_some() && step.subtask.starts_with("pick up");
+        world.apply_ok(&step, hand_full);
+    }
+    assert!(world.holding.is_none(), "{subtasks:#?}");
+    (world, subtasks)
+}
+
 #[test]
 fn swap_cups_sets_down_a_look_alike_grasped_after_the_first_transfer() {
     // Reaching for the blue cup, the arm closes on the black cup's look-alike (cup_9) on the
     // table; the graph sees it held. No pick can follow while the hand is full: after a few
     // steps the planner sets it down (back on the table) and the swap goes on. Before, it
     // asked for the blue cup until the step cap.
-    let p = planner("swap_cups.py");
     let mut world = swap_world("swap the cups, start with the black cup");
     world
         .objects
         .push(obj("cup_9", "black cup", "cup", Some("black")));
-    let (mut subtasks, mut grasped_wrong) = (Vec::new(), false);
-    for _ in 0..20 {
-        let step = p.step(&world.view()).unwrap();
-        if step.done {
-            break;
-        }
-        subtasks.push(step.subtask.clone());
-        if step.subtask == "pick up the blue cup" && !grasped_wrong {
-            grasped_wrong = true;
-            world.holding = Some("cup_9".into());
-            continue;
-        }
-        let hand_full = world.holding.is_some() && step.subtask.starts_with("pick up");
-        world.apply_ok(&step, hand_full);
-    }
+    let (world, subtasks) = drive_with_a_wrong_grasp(
+        &planner("swap_cups.py"),
+        world,
+        "pick up the blue cup",
+        0,
+        "cup_9",
+    );
     assert!(
         subtasks.iter().any(|s| s == "put down the black cup"),
         "{subtasks:#?}"
@@ -507,8 +529,49 @@ fn swap_cups_sets_down_a_look_alike_grasped_after_the_first_transfer() {
         "swapped: {:?} after {subtasks:#?}",
         world.parents
     );
-    assert!(!world.parents.contains_key("cup_9") && world.holding.is_none());
+    assert!(!world.parents.contains_key("cup_9"), "back on the table");
     assert!(subtasks.len() <= 11, "{subtasks:#?}");
+}
+
+#[test]
+fn pick_place_twice_sets_down_a_look_alike_grasped_on_the_way_back() {
+    let mut world = pnp_world();
+    world.objects.push(obj("cube_9", "cube", "cube", None));
+    let (world, subtasks) = drive_with_a_wrong_grasp(
+        &planner("pick_place_twice.py"),
+        world,
+        "pick up the cube",
+        1,
+        "cube_9",
+    );
+    assert!(
+        subtasks.iter().any(|s| s == "put down the cube"),
+        "{subtasks:#?}"
+    );
+    assert!(
+        world.rests("cube_1", "on", "plate_2"),
+        "{:?}",
+        world.parents
+    );
+    assert!(!world.parents.contains_key("cube_9"), "back on the table");
+    assert!(subtasks.len() <= 9, "{subtasks:#?}");
+}
+
+#[test]
+fn place_and_stack_sets_down_a_cup_grasped_instead_of_the_cube() {
+    let (world, subtasks) = drive_with_a_wrong_grasp(
+        &planner("place_and_stack.py"),
+        stack_world(),
+        "pick up the cube",
+        0,
+        "cup_1",
+    );
+    assert!(
+        subtasks.iter().any(|s| s == "put down the red cup"),
+        "{subtasks:#?}"
+    );
+    assert!(world.rests("cube_1", "in", "cup_2"), "{:?}", world.parents);
+    assert!(world.rests("cup_1", "on", "cup_2"), "{:?}", world.parents);
 }
 
 #[test]

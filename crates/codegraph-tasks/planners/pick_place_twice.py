@@ -112,6 +112,31 @@ def follow_the_plate(graph, plan, k):
     return plan
 
 
+WRONG_HAND_STEPS = 3
+
+
+def holds_another(graph, obj, classes):
+    """Whether the hand has held an object of one of `classes` other than `obj` for
+    `WRONG_HAND_STEPS` steps in a row (counted in task_memory). The tracker may name the held
+    object wrongly for a step or two around a grasp; for longer, the hand holds a look-alike
+    grasped by mistake, and no pick can follow until it is set down."""
+    count = None
+    for entry in graph.task_memory:
+        if isinstance(entry, dict) and "wrong_hand" in entry:
+            count = entry["wrong_hand"]
+    if count is None:
+        count = {}
+        graph.task_memory.append({"wrong_hand": count})
+    h = graph.holding
+    if h is None or h.cls not in classes or h.id == obj:
+        count.clear()
+        return False
+    n = count.get(h.id, 0) + 1
+    count.clear()
+    count[h.id] = n
+    return n >= WRONG_HAND_STEPS
+
+
 def completed(graph):
     return [e for e in graph.task_memory if isinstance(e, dict) and "done" in e]
 
@@ -166,6 +191,9 @@ def policy(graph):
             return ("put the " + h.name + " on the " + name(graph, last_dst), [h.id, last_dst])
         return ("done", [])
     obj, rel, dst = plan[k]
+    if holds_another(graph, obj, ("cube",)):
+        # A cube like it, held instead: set it down where it was picked up, then go on.
+        return ("put down the " + graph.holding.name, [graph.holding.id])
     if is_held(graph, obj):
         return ("put the " + name(graph, obj) + " on the " + name(graph, dst), [obj, dst])
     return ("pick up the " + name(graph, obj), pick_view(graph, obj))
