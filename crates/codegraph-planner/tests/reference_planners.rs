@@ -575,6 +575,54 @@ fn place_and_stack_sets_down_a_cup_grasped_instead_of_the_cube() {
 }
 
 #[test]
+fn swap_cups_does_not_count_a_transfer_done_without_a_lift() {
+    // Perception shows the black cup "on" the empty plate as well (it stands behind it): with
+    // no lift yet, the first transfer is not done, and the black cup is still the one picked.
+    let p = planner("swap_cups.py");
+    let world = swap_world("swap the cups, start with the black cup");
+    let bound = p.step(&world.view()).unwrap();
+    assert_black_first_swap_plan(&bound);
+    let mut view = world.view();
+    view.task_memory = bound.task_memory;
+    view.edges.push(codegraph_planner::EdgeView {
+        src: "cup_1".into(),
+        rel: "on".into(),
+        dst: "plate_2".into(),
+    });
+    let step = p.step(&view).unwrap();
+    assert_eq!(step.subtask, "pick up the black cup");
+    assert!(
+        !step.task_memory.iter().any(|m| m.get("done").is_some()),
+        "{:?}",
+        step.task_memory
+    );
+}
+
+#[test]
+fn swap_cups_sets_down_a_look_alike_held_when_the_swap_is_done() {
+    // The cups are swapped, but the hand closed on a look-alike on the way: not done until it
+    // is set down (the task ends with the hand empty).
+    let mut world = swap_world("swap the cups, start with the black cup");
+    world
+        .objects
+        .push(obj("cup_9", "blue cup", "cup", Some("blue")));
+    let mut grasped_wrong = false;
+    let (world, subtasks) = drive_seen(&planner("swap_cups.py"), world, 12, |_, w| {
+        if w.rests("cup_1", "on", "plate_3") && w.holding.is_none() && !grasped_wrong {
+            grasped_wrong = true;
+            w.holding = Some("cup_9".into());
+        }
+        w.view()
+    });
+    assert_eq!(
+        subtasks.last().map(String::as_str),
+        Some("put down the blue cup"),
+        "{subtasks:#?}"
+    );
+    assert!(world.holding.is_none() && world.rests("cup_2", "on", "plate_1"));
+}
+
+#[test]
 fn swap_cups_recovers_from_a_dropped_cup() {
     // The third subtask (pick the second cup) fails twice: re-issued, no completed step repeated.
     let (world, subtasks) = drive(

@@ -110,10 +110,8 @@ fn reference_planners_pass_every_check() {
 
 #[test]
 fn an_off_by_one_in_the_swap_plan_misses_the_goal() {
-    let broken = source("swap_cups.py").replace(
-        "    if k >= len(plan):\n        return (\"done\", [])",
-        "    if k >= len(plan) - 1:\n        return (\"done\", [])",
-    );
+    let broken =
+        source("swap_cups.py").replace("    if k >= len(plan):\n", "    if k >= len(plan) - 1:\n");
     assert_ne!(broken, source("swap_cups.py"));
     let report = check(
         &broken,

@@ -261,7 +261,18 @@ def pick_view(graph, obj_id):
     return [obj_id] + ([parent.id] if parent is not None else [])
 
 
+def note_a_lift(graph):
+    """Remembers (until the next transfer completes) that the hand has held a cup: no transfer
+    is done without one, whatever perception says (a cup standing behind a plate can look
+    "on" it)."""
+    lifted = memory_entry(graph, "lifted")
+    if graph.holding is not None and graph.holding.cls == "cup":
+        lifted["cup"] = True
+    return lifted
+
+
 def policy(graph):
+    lifted = note_a_lift(graph)
     plan = bind_swap_plan(graph)
     if plan is None:
         # Roles cannot be bound from this state (a cup is in the hand and no memory says where
@@ -285,11 +296,17 @@ def policy(graph):
     k = len([e for e in graph.task_memory if isinstance(e, dict) and "done" in e])
     while k < len(plan):
         plan = follow_the_plate(graph, plan, k)
-        if not placed(graph, plan[k][0], plan[k][1]):
+        if not lifted or not placed(graph, plan[k][0], plan[k][1]):
             break
         graph.task_memory.append({"done": k})
+        lifted.clear()
         k += 1
     if k >= len(plan):
+        held = graph.holding
+        if held is not None and held.cls == "cup":
+            # Every cup is where it goes, yet the hand holds one (a look-alike): the task ends
+            # with the hand empty.
+            return ("put down the " + held.name, [held.id])
         return ("done", [])
     obj, dst = plan[k]
     if k > 0 and holds_another(graph, obj):
