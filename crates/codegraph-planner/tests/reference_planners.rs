@@ -623,6 +623,28 @@ fn swap_cups_sets_down_a_look_alike_held_when_the_swap_is_done() {
 }
 
 #[test]
+fn swap_cups_keeps_holding_the_first_cup_while_no_plate_looks_free() {
+    // The black cup is in the hand before any role is bound, and every plate looks taken
+    // (look-alikes read "on" them): no plate to stage it on. It is held on (the pick is the
+    // executor's hold) rather than set down anywhere or given up on with an error.
+    let mut world = swap_world("swap the cups, start with the black cup");
+    world.parents.remove("cup_1");
+    world.holding = Some("cup_1".into());
+    world
+        .objects
+        .push(obj("cup_8", "red cup", "cup", Some("red")));
+    world
+        .objects
+        .push(obj("cup_9", "red cup", "cup", Some("red")));
+    let world = world
+        .place("cup_8", "on", "plate_1")
+        .place("cup_9", "on", "plate_2");
+    let step = planner("swap_cups.py").step(&world.view()).unwrap();
+    assert_eq!(step.subtask, "pick up the black cup");
+    assert_eq!(step.relevant.len(), 1);
+}
+
+#[test]
 fn swap_cups_recovers_from_a_dropped_cup() {
     // The third subtask (pick the second cup) fails twice: re-issued, no completed step repeated.
     let (world, subtasks) = drive(

@@ -118,14 +118,19 @@ def start_of(graph, c, starts, staged):
 def staging_plate(graph, held):
     """Where to set the held cup down while the roles are unknown: a free plate other than its
     own start, preferring one where no other cup was seen or guessed to stand (a cup seen
-    from the side hides the plate under it, so that plate looks free)."""
+    from the side hides the plate under it, so that plate looks free), and then one seen now
+    (a plate node no view shows may be a detector's phantom the arm cannot find)."""
     starts = memory_entry(graph, "starts")
     guesses = memory_entry(graph, "near_starts")
     own = starts.get(held.id)
     taken = [v for k, v in starts.items() if k != held.id] + [v for k, v in guesses.items() if k != held.id]
     free = [p for p in graph.find("plate") if p.id != own and not graph.children(p.id)]
     clear = [p for p in free if p.id not in taken]
-    return (clear or free or [None])[0]
+    for group in (clear, free):
+        seen = [p for p in group if p.visible]
+        if seen or group:
+            return (seen or group)[0]
+    return None
 
 
 def by_elimination(graph, first, second, first_plate, staged):
@@ -284,6 +289,9 @@ def policy(graph):
                 # Remembered as moved: where it stands next is not where it started.
                 memory_entry(graph, "staged")[held.id] = True
                 return ("put the " + held.name + " on the " + buffer.name, [held.id, buffer.id])
+            # No free plate to be seen: keep holding it and look again (set down anywhere but
+            # the buffer, the first cup would break the swap's first move).
+            return ("pick up the " + held.name, [held.id])
         # Not yet known which plate a cup stands on (hidden behind its look-alike from here):
         # start towards the cup the swap moves first. Its pick needs no plate, and the arm's
         # camera, coming over the cup, sees the plate under it; the roles are bound at the
