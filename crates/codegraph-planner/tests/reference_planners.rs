@@ -645,6 +645,35 @@ fn swap_cups_keeps_holding_the_first_cup_while_no_plate_looks_free() {
 }
 
 #[test]
+fn swap_cups_follows_the_hand_holding_a_cup_like_the_first_for_steps() {
+    // Bound to cup_1; the arm lifted the black cup, but the graph calls the held one cup_9
+    // while cup_1's node still shows a black cup on its plate (it drifted onto the look-alike
+    // standing there). For two steps the planner waits for the names to settle; at the third
+    // it follows the hand and puts the held cup on the buffer.
+    let p = planner("swap_cups.py");
+    let world = swap_world("swap the cups, start with the black cup");
+    let mut memory = p.step(&world.view()).unwrap().task_memory;
+    let mut subtasks = Vec::new();
+    for _ in 0..3 {
+        let mut view = world.view();
+        view.task_memory = memory;
+        view.objects
+            .push(obj("cup_9", "black cup", "cup", Some("black")));
+        view.holding = Some("cup_9".into());
+        let step = p.step(&view).unwrap();
+        subtasks.push((step.subtask.clone(), step.relevant.clone()));
+        memory = step.task_memory;
+    }
+    assert_eq!(subtasks[0].0, "pick up the black cup", "{subtasks:#?}");
+    assert_eq!(
+        subtasks[2].0, "put the black cup on the plate",
+        "{subtasks:#?}"
+    );
+    let ids: Vec<&str> = subtasks[2].1.iter().map(|i| i.as_str()).collect();
+    assert_eq!(ids, ["cup_9", "plate_2"]);
+}
+
+#[test]
 fn swap_cups_recovers_from_a_dropped_cup() {
     // The third subtask (pick the second cup) fails twice: re-issued, no completed step repeated.
     let (world, subtasks) = drive(

@@ -317,12 +317,17 @@ def policy(graph):
             return ("put down the " + held.name, [held.id])
         return ("done", [])
     obj, dst = plan[k]
-    if k > 0 and holds_another(graph, obj):
-        # Set down where it was picked up, then go on. Not in the first transfer: the held cup
-        # is then most often the first cup under a stale name (it resolves within steps), and
-        # setting it down anywhere but the buffer would break the swap's first move.
-        held = graph.holding
-        return ("put down the " + held.name, [held.id])
+    if holds_another(graph, obj):
+        held, o = graph.holding, graph.get(obj)
+        if k > 0 or o is None or held.attrs != o.attrs:
+            # Set down where it was picked up, then go on.
+            return ("put down the " + held.name, [held.id])
+        # In the first transfer, a cup like the first one held for steps is most often that
+        # one under another node's name (its node drifted onto the look-alike), and setting
+        # the first cup down anywhere but the buffer would break the swap's first move: the
+        # hand is followed.
+        rename(plan, obj, held.id)
+        obj = held.id
     name, dst_name = graph.get(obj).name, graph.get(dst).name
     if is_held(graph, obj):
         return ("put the " + name + " on the " + dst_name, [obj, dst])
