@@ -674,6 +674,39 @@ fn swap_cups_follows_the_hand_holding_a_cup_like_the_first_for_steps() {
 }
 
 #[test]
+fn swap_cups_binds_the_first_cups_plate_by_elimination_once_it_is_staged() {
+    // No step shows what the black cup stands on before it is lifted (nor a plate next to
+    // it); the blue cup's plate shows. Staged on the free plate, the black cup must have come
+    // from the plate that is neither. Before, the roles stayed unbound and the black cup was
+    // picked up and staged again until the step cap.
+    let world = World::new(
+        "swap the cups, start with the black cup",
+        vec![
+            obj("cup_1", "black cup", "cup", Some("black")),
+            obj("cup_2", "blue cup", "cup", Some("blue")),
+            obj("plate_1", "plate", "plate", None),
+            obj("plate_2", "plate", "plate", None),
+            obj("plate_3", "plate", "plate", None),
+        ],
+    )
+    .place("cup_1", "on", "plate_3")
+    .place("cup_2", "on", "plate_2");
+    let (world, subtasks) = drive_seen(&planner("swap_cups.py"), world, 12, |_, w| {
+        let mut view = w.view();
+        if w.rests("cup_1", "on", "plate_3") {
+            view.edges.retain(|e| e.src != "cup_1");
+        }
+        view
+    });
+    assert_eq!(subtasks.len(), 6, "{subtasks:#?}");
+    assert!(
+        world.rests("cup_1", "on", "plate_2") && world.rests("cup_2", "on", "plate_3"),
+        "swapped: {:?} after {subtasks:#?}",
+        world.parents
+    );
+}
+
+#[test]
 fn swap_cups_recovers_from_a_dropped_cup() {
     // The third subtask (pick the second cup) fails twice: re-issued, no completed step repeated.
     let (world, subtasks) = drive(

@@ -133,22 +133,25 @@ def staging_plate(graph, held):
     return None
 
 
-def by_elimination(graph, first, second, first_plate, staged):
-    """The second cup's start plate when no step showed it, once the first cup stands staged
-    on the buffer: the plate that is neither (the one left, else the one guessed or seen next
-    to the second cup among those left)."""
+def by_elimination(graph, first, c, known, staged):
+    """The start plate of cup `c` (either cup) when no step showed it, once the first cup
+    stands staged on the buffer and the other cup's start (`known`) is known: the plate that is
+    neither (the one left, else the one guessed or, for the second cup, seen next to it among
+    those left; the staged first cup stands next to where it was staged)."""
     if first.id not in staged or is_held(graph, first.id):
         return None
     buffer = plate_under(graph, first.id)
     if buffer is None:
         return None
-    rest = [p for p in graph.find("plate") if p.id not in (first_plate.id, buffer.id)]
+    rest = [p for p in graph.find("plate") if p.id not in (known.id, buffer.id)]
     if len(rest) == 1:
         return rest[0]
-    guess = memory_entry(graph, "near_starts").get(second.id)
+    guess = memory_entry(graph, "near_starts").get(c.id)
     if guess in [p.id for p in rest]:
         return graph.get(guess)
-    near = [p for p in rest if graph.has(second.id, "near", p.id)]
+    if c.id == first.id:
+        return None
+    near = [p for p in rest if graph.has(c.id, "near", p.id)]
     return near[0] if len(near) == 1 else None
 
 
@@ -169,6 +172,8 @@ def bind_swap_plan(graph):
     second_plate = start_of(graph, second, starts, staged)
     if second_plate is None and first_plate is not None:
         second_plate = by_elimination(graph, first, second, first_plate, staged)
+    elif first_plate is None and second_plate is not None:
+        first_plate = by_elimination(graph, first, first, second_plate, staged)
     if first_plate is None or second_plate is None or first_plate.id == second_plate.id:
         return None
     if first.id in staged:
