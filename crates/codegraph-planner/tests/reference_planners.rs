@@ -111,6 +111,31 @@ fn pick_place_twice_takes_the_cube_on_its_plate_when_its_node_drifts() {
 }
 
 #[test]
+fn pick_place_twice_does_not_count_a_move_done_without_a_lift() {
+    // After the first step, perception also shows the cube "on" the other plate (it stands
+    // behind it): with no lift yet, the first move is not done. A memoryless call (the
+    // markovian baseline's) has nothing to check against and goes by the present alone.
+    let p = planner("pick_place_twice.py");
+    let world = pnp_world();
+    let first = p.step(&world.view()).unwrap();
+    let false_on = codegraph_planner::EdgeView {
+        src: "cube_1".into(),
+        rel: "on".into(),
+        dst: "plate_1".into(),
+    };
+    let mut view = world.view();
+    view.task_memory = first.task_memory;
+    view.edges.push(false_on.clone());
+    let step = p.step(&view).unwrap();
+    assert_eq!(step.subtask, "pick up the cube");
+    assert!(!step.task_memory.iter().any(|m| m.get("done").is_some()));
+    let mut view = world.view();
+    view.edges.push(false_on);
+    let step = p.step(&view).unwrap();
+    assert!(step.task_memory.iter().any(|m| m.get("done").is_some()));
+}
+
+#[test]
 fn pick_place_twice_retries_failed_subtasks() {
     let (world, subtasks) = drive(&planner("pick_place_twice.py"), pnp_world(), |i| i % 2 == 0);
     assert_eq!(subtasks.len(), 8, "{subtasks:#?}");

@@ -137,6 +137,26 @@ def holds_another(graph, obj, classes):
     return n >= WRONG_HAND_STEPS
 
 
+def note_a_lift(graph, classes):
+    """Remembers (until the next move completes) that the hand has held an object of one of
+    `classes`: no move is done without one, whatever perception says (an object standing
+    behind its destination can look "on" or "in" it). With no memory from an earlier step
+    (the first step, or a baseline whose memory starts empty every step) there is nothing to
+    check against: the present decides alone."""
+    lifted = None
+    for entry in graph.task_memory:
+        if isinstance(entry, dict) and "lifted" in entry:
+            lifted = entry["lifted"]
+    fresh = lifted is None
+    if fresh:
+        lifted = {}
+        graph.task_memory.append({"lifted": lifted})
+    if graph.holding is not None and graph.holding.cls in classes:
+        lifted["yes"] = True
+    # Not stored: it holds for this call only.
+    return {"fresh": True} if fresh else lifted
+
+
 def completed(graph):
     return [e for e in graph.task_memory if isinstance(e, dict) and "done" in e]
 
@@ -174,12 +194,14 @@ def policy(graph):
             return ("put the " + cube.name + " on the " + plate.name, [cube.id, plate.id])
         return ("pick up the " + cube.name, pick_view(graph, cube.id))
     plan = follow_the_hand(graph, plan)
+    lifted = note_a_lift(graph, ("cube",))
     k = len(completed(graph))
     while k < len(plan):
         plan = follow_the_plate(graph, plan, k)
-        if not placed(graph, plan[k][0], plan[k][1], plan[k][2]):
+        if not lifted or not placed(graph, plan[k][0], plan[k][1], plan[k][2]):
             break
         graph.task_memory.append({"done": k, "subtask": "put the cube on the plate"})
+        lifted.clear()
         k += 1
     if k >= len(plan):
         h, (last_obj, _, last_dst) = graph.holding, plan[-1]

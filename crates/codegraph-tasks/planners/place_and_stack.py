@@ -90,6 +90,26 @@ def holds_another(graph, obj, classes):
     return n >= WRONG_HAND_STEPS
 
 
+def note_a_lift(graph, classes):
+    """Remembers (until the next move completes) that the hand has held an object of one of
+    `classes`: no move is done without one, whatever perception says (an object standing
+    behind its destination can look "on" or "in" it). With no memory from an earlier step
+    (the first step, or a baseline whose memory starts empty every step) there is nothing to
+    check against: the present decides alone."""
+    lifted = None
+    for entry in graph.task_memory:
+        if isinstance(entry, dict) and "lifted" in entry:
+            lifted = entry["lifted"]
+    fresh = lifted is None
+    if fresh:
+        lifted = {}
+        graph.task_memory.append({"lifted": lifted})
+    if graph.holding is not None and graph.holding.cls in classes:
+        lifted["yes"] = True
+    # Not stored: it holds for this call only.
+    return {"fresh": True} if fresh else lifted
+
+
 def phrase(graph, step):
     obj, rel, dst, verb = step
     a, b = graph.get(obj).name, graph.get(dst).name
@@ -137,9 +157,11 @@ def policy(graph):
             return (phrase(graph, step), [top.id, base.id])
         return ("pick up the " + top.name, pick_view(graph, top.id))
     plan = follow_the_hand(graph, plan)
+    lifted = note_a_lift(graph, ("cube", "cup"))
     k = len([e for e in graph.task_memory if isinstance(e, dict) and "done" in e])
-    while k < len(plan) and placed(graph, plan[k][0], plan[k][1], plan[k][2]):
+    while k < len(plan) and lifted and placed(graph, plan[k][0], plan[k][1], plan[k][2]):
         graph.task_memory.append({"done": k, "subtask": phrase(graph, plan[k])})
+        lifted.clear()
         k += 1
     if k >= len(plan):
         return ("done", [])

@@ -274,11 +274,14 @@ def pick_view(graph, obj_id):
 def note_a_lift(graph):
     """Remembers (until the next transfer completes) that the hand has held a cup: no transfer
     is done without one, whatever perception says (a cup standing behind a plate can look
-    "on" it)."""
+    "on" it). With no memory from an earlier step (the first step, or a baseline whose memory
+    starts empty every step) there is nothing to check against: the present decides alone."""
+    fresh = not any(isinstance(e, dict) and "lifted" in e for e in graph.task_memory)
     lifted = memory_entry(graph, "lifted")
     if graph.holding is not None and graph.holding.cls == "cup":
         lifted["cup"] = True
-    return lifted
+    # Not stored: it holds for this call only.
+    return {"fresh": True} if fresh else lifted
 
 
 def policy(graph):
