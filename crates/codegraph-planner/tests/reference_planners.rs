@@ -694,7 +694,11 @@ fn swap_cups_follows_the_hand_holding_a_cup_like_the_first_for_steps() {
         subtasks[2].0, "put the black cup on the plate",
         "{subtasks:#?}"
     );
-    let ids: Vec<&str> = subtasks[2].1.iter().map(|i| i.as_str()).collect();
+    let ids: Vec<&str> = subtasks[2]
+        .1
+        .iter()
+        .map(codegraph_core::ObjectId::as_str)
+        .collect();
     assert_eq!(ids, ["cup_9", "plate_2"]);
 }
 
