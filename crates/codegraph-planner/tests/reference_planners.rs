@@ -189,6 +189,16 @@ fn place_and_stack_starts_with_the_cube_while_a_cup_is_missing() {
     assert!(world.rests("cup_1", "on", "cup_2"), "{subtasks:#?}");
 }
 
+/// The swap ended with each cup on its `(cup, plate)` after exactly the six subtasks it takes.
+fn assert_swapped_in_six(world: &World, subtasks: &[String], a: (&str, &str), b: (&str, &str)) {
+    assert_eq!(subtasks.len(), 6, "{subtasks:#?}");
+    assert!(
+        world.rests(a.0, "on", a.1) && world.rests(b.0, "on", b.1),
+        "swapped: {:?} after {subtasks:#?}",
+        world.parents
+    );
+}
+
 fn swap_world(instruction: &str) -> World {
     World::new(
         instruction,
@@ -318,11 +328,11 @@ fn swap_seen_through(seen: impl Fn(usize, &World, &mut codegraph_planner::GraphV
         seen(i, w, &mut view);
         view
     });
-    assert_eq!(subtasks.len(), 6, "{subtasks:#?}");
-    assert!(
-        world.rests("cup_1", "on", "plate_3") && world.rests("cup_2", "on", "plate_1"),
-        "swapped: {:?} after {subtasks:#?}",
-        world.parents
+    assert_swapped_in_six(
+        &world,
+        &subtasks,
+        ("cup_1", "plate_3"),
+        ("cup_2", "plate_1"),
     );
 }
 
@@ -389,11 +399,11 @@ fn swap_cups_follows_the_first_cup_to_a_new_id_on_the_buffer() {
         }
         view
     });
-    assert_eq!(subtasks.len(), 6, "{subtasks:#?}");
-    assert!(
-        world.rests("cup_9", "on", "plate_3") && world.rests("cup_2", "on", "plate_1"),
-        "swapped: {:?} after {subtasks:#?}",
-        world.parents
+    assert_swapped_in_six(
+        &world,
+        &subtasks,
+        ("cup_9", "plate_3"),
+        ("cup_2", "plate_1"),
     );
 }
 
@@ -466,11 +476,11 @@ fn swap_cups_stages_the_first_cup_off_the_plate_the_other_was_seen_next_to() {
     // blue cup is avoided; once the black cup stands staged, the blue cup's plate is the one
     // left.
     let (world, subtasks) = swap_with_the_blue_cups_plate_hidden("plate_2", true);
-    assert_eq!(subtasks.len(), 6, "{subtasks:#?}");
-    assert!(
-        world.rests("cup_1", "on", "plate_2") && world.rests("cup_2", "on", "plate_1"),
-        "swapped: {:?} after {subtasks:#?}",
-        world.parents
+    assert_swapped_in_six(
+        &world,
+        &subtasks,
+        ("cup_1", "plate_2"),
+        ("cup_2", "plate_1"),
     );
     let plan = world.task_memory.iter().find_map(|m| m.get("swap_plan"));
     assert_eq!(
@@ -489,11 +499,11 @@ fn swap_cups_binds_the_second_cups_plate_by_elimination_once_the_first_is_staged
     // (plate_2), and then the blue cup's must be plate_3. Before, the roles stayed unbound and
     // the black cup was picked up and staged again until the step cap.
     let (world, subtasks) = swap_with_the_blue_cups_plate_hidden("plate_3", false);
-    assert_eq!(subtasks.len(), 6, "{subtasks:#?}");
-    assert!(
-        world.rests("cup_1", "on", "plate_3") && world.rests("cup_2", "on", "plate_1"),
-        "swapped: {:?} after {subtasks:#?}",
-        world.parents
+    assert_swapped_in_six(
+        &world,
+        &subtasks,
+        ("cup_1", "plate_3"),
+        ("cup_2", "plate_1"),
     );
 }
 
@@ -727,11 +737,11 @@ fn swap_cups_binds_the_first_cups_plate_by_elimination_once_it_is_staged() {
         }
         view
     });
-    assert_eq!(subtasks.len(), 6, "{subtasks:#?}");
-    assert!(
-        world.rests("cup_1", "on", "plate_2") && world.rests("cup_2", "on", "plate_3"),
-        "swapped: {:?} after {subtasks:#?}",
-        world.parents
+    assert_swapped_in_six(
+        &world,
+        &subtasks,
+        ("cup_1", "plate_2"),
+        ("cup_2", "plate_3"),
     );
 }
 

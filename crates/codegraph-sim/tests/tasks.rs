@@ -25,7 +25,7 @@ fn every_task_is_solved_by_its_ground_truth_subtasks_for_20_seeds() {
 
 #[test]
 fn a_cup_put_down_after_its_lift_goes_back_where_it_was_picked_up() {
-    use codegraph_sim::{ExecutorView, ScriptedExecutor, OBJECT_ID_BASE};
+    use codegraph_sim::OBJECT_ID_BASE;
     for seed in 0..5 {
         let task = TaskKind::SwapCupsBlackFirst;
         let (mut sim, _) = common::solve_steps(task, seed, SimConfig::default(), 1).unwrap();
@@ -36,30 +36,7 @@ fn a_cup_put_down_after_its_lift_goes_back_where_it_was_picked_up() {
             if sim.held().is_none() {
                 break;
             }
-            let obs = sim.observe();
-            let (s, w) = (
-                common::masked(&obs.shoulder, &keep),
-                common::masked(&obs.wrist, &keep),
-            );
-            let shoulder = ExecutorView {
-                rgb: &s,
-                camera: obs.shoulder_camera,
-            };
-            let wrist = ExecutorView {
-                rgb: &w,
-                camera: obs.wrist_camera,
-            };
-            for action in ScriptedExecutor
-                .act(
-                    "put down the black cup",
-                    &shoulder,
-                    Some(&wrist),
-                    &obs.proprio,
-                )
-                .unwrap()
-            {
-                sim.step(&action);
-            }
+            common::act(&mut sim, "put down the black cup", &keep);
         }
         assert_eq!(sim.held(), None, "seed {seed}: still held");
         assert_eq!(sim.objects()[cup].support, start, "seed {seed}");

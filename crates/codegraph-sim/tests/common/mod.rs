@@ -127,6 +127,26 @@ pub(crate) fn ground_truth(sim: &Sim) -> Vec<Goal> {
     }
 }
 
+/// One chunk of the scripted executor on `subtask`, both views masked to the ids in `keep`.
+pub(crate) fn act(sim: &mut Sim, subtask: &str, keep: &[u32]) {
+    let obs = sim.observe();
+    let (s, w) = (masked(&obs.shoulder, keep), masked(&obs.wrist, keep));
+    let shoulder = ExecutorView {
+        rgb: &s,
+        camera: obs.shoulder_camera,
+    };
+    let wrist = ExecutorView {
+        rgb: &w,
+        camera: obs.wrist_camera,
+    };
+    for action in ScriptedExecutor
+        .act(subtask, &shoulder, Some(&wrist), &obs.proprio)
+        .unwrap()
+    {
+        sim.step(&action);
+    }
+}
+
 /// Runs the ground-truth sequence; returns the number of chunks used, or the failing subtask.
 pub(crate) fn solve(task: TaskKind, seed: u64, config: SimConfig) -> Result<usize, String> {
     solve_steps(task, seed, config, usize::MAX).map(|(_, chunks)| chunks)
@@ -140,7 +160,6 @@ pub(crate) fn solve_steps(
     steps: usize,
 ) -> Result<(Sim, usize), String> {
     let mut sim = Sim::new(task, seed, config).unwrap();
-    let executor = ScriptedExecutor;
     let mut chunks = 0;
     let goals = ground_truth(&sim);
     let all = steps >= goals.len();
@@ -158,22 +177,7 @@ pub(crate) fn solve_steps(
                     task.name()
                 ));
             }
-            let obs = sim.observe();
-            let (s, w) = (masked(&obs.shoulder, &keep), masked(&obs.wrist, &keep));
-            let shoulder = ExecutorView {
-                rgb: &s,
-                camera: obs.shoulder_camera,
-            };
-            let wrist = ExecutorView {
-                rgb: &w,
-                camera: obs.wrist_camera,
-            };
-            for action in executor
-                .act(&subtask, &shoulder, Some(&wrist), &obs.proprio)
-                .unwrap()
-            {
-                sim.step(&action);
-            }
+            act(&mut sim, &subtask, &keep);
             chunks += 1;
         }
     }
