@@ -112,6 +112,16 @@ def follow_the_plate(graph, plan, k):
     return plan
 
 
+def memory_entry(graph, key):
+    """The task-memory dict stored under `key`, created empty the first time."""
+    for entry in graph.task_memory:
+        if isinstance(entry, dict) and key in entry:
+            return entry[key]
+    entry = {key: {}}
+    graph.task_memory.append(entry)
+    return entry[key]
+
+
 WRONG_HAND_STEPS = 3
 
 
@@ -120,13 +130,7 @@ def holds_another(graph, obj, classes):
     `WRONG_HAND_STEPS` steps in a row (counted in task_memory). The tracker may name the held
     object wrongly for a step or two around a grasp; for longer, the hand holds a look-alike
     grasped by mistake, and no pick can follow until it is set down."""
-    count = None
-    for entry in graph.task_memory:
-        if isinstance(entry, dict) and "wrong_hand" in entry:
-            count = entry["wrong_hand"]
-    if count is None:
-        count = {}
-        graph.task_memory.append({"wrong_hand": count})
+    count = memory_entry(graph, "wrong_hand")
     h = graph.holding
     if h is None or h.cls not in classes or h.id == obj:
         count.clear()
@@ -143,14 +147,8 @@ def note_a_lift(graph, classes):
     behind its destination can look "on" or "in" it). With no memory from an earlier step
     (the first step, or a baseline whose memory starts empty every step) there is nothing to
     check against: the present decides alone."""
-    lifted = None
-    for entry in graph.task_memory:
-        if isinstance(entry, dict) and "lifted" in entry:
-            lifted = entry["lifted"]
-    fresh = lifted is None
-    if fresh:
-        lifted = {}
-        graph.task_memory.append({"lifted": lifted})
+    fresh = not any(isinstance(e, dict) and "lifted" in e for e in graph.task_memory)
+    lifted = memory_entry(graph, "lifted")
     if graph.holding is not None and graph.holding.cls in classes:
         lifted["yes"] = True
     # Not stored: it holds for this call only.

@@ -192,9 +192,6 @@ def bind_swap_plan(graph):
     return plan
 
 
-WRONG_HAND_STEPS = 3
-
-
 def rename(plan, old, new):
     """Every step of `plan` that moves `old` moves `new` instead (the tracker's id for the
     object changed)."""
@@ -218,6 +215,9 @@ def follow_the_hand(graph, plan):
     return plan
 
 
+WRONG_HAND_STEPS = 3
+
+
 def holds_another(graph, obj):
     """Whether the hand has held a cup other than `obj` for `WRONG_HAND_STEPS` steps in a row
     (counted in task_memory). The tracker may name the held cup wrongly for a step or two
@@ -228,10 +228,10 @@ def holds_another(graph, obj):
     if h is None or h.cls != "cup" or h.id == obj:
         count.clear()
         return False
-    count[h.id] = count.get(h.id, 0) + 1
-    for other in [i for i in count if i != h.id]:
-        count.pop(other)
-    return count[h.id] >= WRONG_HAND_STEPS
+    n = count.get(h.id, 0) + 1
+    count.clear()
+    count[h.id] = n
+    return n >= WRONG_HAND_STEPS
 
 
 def follow_the_plate(graph, plan, k):

@@ -8,7 +8,7 @@ pub use json::GRAPH_SCHEMA;
 
 use crate::error::{CoreError, Result};
 use crate::ids::{ObjectId, StepIndex, ViewId};
-use crate::mask::{Mask, PixelBox, PixelPoint};
+use crate::mask::{Mask, MaskSummary, PixelBox, PixelPoint};
 use serde::{Deserialize, Serialize};
 use std::collections::{BTreeMap, HashMap};
 use std::fmt;
@@ -121,6 +121,15 @@ impl Grounding {
     /// Pixel count.
     pub fn area(&self) -> u64 {
         self.area
+    }
+
+    /// Area, box and centroid together (cached, not recomputed from the mask).
+    pub fn summary(&self) -> MaskSummary {
+        MaskSummary {
+            area: self.area,
+            bbox: self.bbox,
+            centroid: self.centroid,
+        }
     }
 }
 

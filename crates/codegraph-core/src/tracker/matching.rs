@@ -98,11 +98,7 @@ pub(super) fn predict<'a>(
                 None => Some(Predicted {
                     stale: riding.contains(view),
                     mask: std::borrow::Cow::Borrowed(grounding.mask()),
-                    summary: MaskSummary {
-                        area: grounding.area(),
-                        bbox: grounding.bbox(),
-                        centroid: grounding.centroid(),
-                    },
+                    summary: grounding.summary(),
                 }),
             };
             if let Some(p) = predicted {

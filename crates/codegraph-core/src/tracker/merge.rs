@@ -24,9 +24,8 @@ use super::matching::overlap_of_smaller;
 use super::{GraphTracker, UpdateReport};
 use crate::association::ViewDetections;
 use crate::error::{CoreError, Result};
-use crate::graph::{Edge, Grounding, Relation};
+use crate::graph::{Edge, Node, Relation};
 use crate::ids::{ObjectId, ViewId};
-use crate::mask::MaskSummary;
 use std::collections::BTreeSet;
 
 /// Least overlap (intersection over the smaller mask) of a stale node's last mask and another
@@ -38,23 +37,28 @@ pub const MERGE_MIN_OVERLAP: f64 = 0.6;
 /// that merges two neighbours into one detection does so in one frame, not three in a row).
 pub const MERGE_STEPS: u32 = 3;
 
-fn summary(g: &Grounding) -> MaskSummary {
-    MaskSummary {
-        area: g.area(),
-        bbox: g.bbox(),
-        centroid: g.centroid(),
-    }
-}
-
-/// This step's `(stale, live)` pairs (module docs), one to one.
+/// This step's `(stale, live)` pairs (module docs), one to one. Runs every step: the cheap
+/// tests (seen, carried, class) come first, masks are compared only for the pairs left, and
+/// edges are looked at only for pairs that overlap.
 fn pairs(tracker: &GraphTracker, observed: &[ViewDetections]) -> Vec<(ObjectId, ObjectId)> {
     let nodes = tracker.graph.nodes();
     let seen: BTreeSet<&ObjectId> = tracker.seen_now.iter().map(|(id, _)| id).collect();
+    let seen_in: BTreeSet<(&ObjectId, &ViewId)> =
+        tracker.seen_now.iter().map(|(id, v)| (id, v)).collect();
     let views: Vec<&ViewId> = observed
         .iter()
         .filter(|v| !v.geometry.wrist)
         .map(|v| &v.view)
         .collect();
+    let still = |n: &&Node| !tracker.moved.contains(&n.id);
+    let stale: Vec<&Node> = nodes
+        .iter()
+        .filter(still)
+        .filter(|n| !seen.contains(&n.id))
+        .collect();
+    if stale.is_empty() {
+        return Vec::new();
+    }
     let joined = |a: &ObjectId, b: &ObjectId| {
         tracker.graph.edges().iter().any(|e| {
             e.rel != Relation::Near
@@ -62,29 +66,22 @@ fn pairs(tracker: &GraphTracker, observed: &[ViewDetections]) -> Vec<(ObjectId, 
         })
     };
     let mut found: Vec<(ObjectId, ObjectId)> = Vec::new();
-    for stale in nodes {
-        if seen.contains(&stale.id) || tracker.moved.contains(&stale.id) {
-            continue;
-        }
-        for live in nodes {
-            if live.id == stale.id
-                || live.class != stale.class
-                || tracker.moved.contains(&live.id)
-                || joined(&stale.id, &live.id)
-            {
+    for stale in stale {
+        for live in nodes.iter().filter(still) {
+            if live.class != stale.class || !seen.contains(&live.id) {
                 continue;
             }
             let one = views.iter().any(|&view| {
-                if !tracker.seen_now.contains(&(live.id.clone(), view.clone())) {
+                if !seen_in.contains(&(&live.id, view)) {
                     return false;
                 }
                 let (Some(a), Some(b)) = (stale.views.get(view), live.views.get(view)) else {
                     return false;
                 };
-                overlap_of_smaller(a.mask(), &summary(a), b.mask(), &summary(b))
+                overlap_of_smaller(a.mask(), &a.summary(), b.mask(), &b.summary())
                     >= MERGE_MIN_OVERLAP
             });
-            if one {
+            if one && !joined(&stale.id, &live.id) {
                 found.push((stale.id.clone(), live.id.clone()));
             }
         }
