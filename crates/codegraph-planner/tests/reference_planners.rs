@@ -804,3 +804,110 @@ fn the_present_only_fallback_picks_a_plate_by_the_seed_not_by_order() {
         "both plates are chosen over seeds: {targets:?}"
     );
 }
+
+/// Drives `world` for up to 12 steps; while the hand holds `carried`, the node of `plate` goes
+/// stale (unseen where it was) and the plate comes back as a new node, `plate_9`, just like it
+/// (as a tracker that lost it makes one). A put onto a plate no view shows does nothing.
+fn drive_with_a_plate_renamed(
+    planner: &Planner,
+    mut world: World,
+    carried: &str,
+    plate: &str,
+    after_steps: usize,
+) -> (World, Vec<String>) {
+    let mut subtasks = Vec::new();
+    for i in 0..12 {
+        if i >= after_steps
+            && world.holding.as_deref() == Some(carried)
+            && !world.objects.iter().any(|o| o.id == "plate_9")
+        {
+            let old = world
+                .objects
+                .iter()
+                .find(|o| o.id == plate)
+                .unwrap()
+                .clone();
+            let mut new = old.clone();
+            new.id = "plate_9".into();
+            world.objects.push(new);
+            for parent in world.parents.values_mut() {
+                if parent.1 == plate {
+                    parent.1 = "plate_9".into();
+                }
+            }
+        }
+        let mut view = world.view();
+        for o in view
+            .objects
+            .iter_mut()
+            .filter(|o| o.id == plate && world.objects.iter().any(|p| p.id == "plate_9"))
+        {
+            o.visible = false;
+        }
+        let step = planner
+            .step(&view)
+            .unwrap_or_else(|e| panic!("step {i}: {e}"));
+        if step.done {
+            break;
+        }
+        subtasks.push(step.subtask.clone());
+        let unseen = step
+            .relevant
+            .iter()
+            .any(|r| view.objects.iter().any(|o| o.id == r.as_str() && !o.visible));
+        world.apply_ok(&step, unseen);
+    }
+    (world, subtasks)
+}
+
+fn coloured_plates(world: World) -> World {
+    let mut world = world;
+    for (o, colour) in world
+        .objects
+        .iter_mut()
+        .filter(|o| o.cls == "plate")
+        .zip(["green", "pink", "white"])
+    {
+        o.name = format!("{colour} plate");
+        o.attrs.insert("color".into(), colour.into());
+    }
+    world
+}
+
+#[test]
+fn swap_cups_follows_a_destination_plate_to_a_new_node() {
+    // Carrying the black cup on its last transfer, to the blue cup's plate (plate_3), that
+    // plate's node goes stale and a new one (plate_9) takes it: after two steps of waiting
+    // over a plate no view shows, the cup goes onto the one plate just like it.
+    let world = coloured_plates(swap_world("swap the cups, start with the black cup"));
+    let (world, subtasks) =
+        drive_with_a_plate_renamed(&planner("swap_cups.py"), world, "cup_1", "plate_3", 4);
+    assert_eq!(subtasks.len(), 7, "{subtasks:#?}");
+    assert_eq!(subtasks[6], subtasks[5], "{subtasks:#?}");
+    assert!(
+        world.rests("cup_1", "on", "plate_9"),
+        "{:?} after {subtasks:#?}",
+        world.parents
+    );
+    assert!(world.rests("cup_2", "on", "plate_1"), "{:?}", world.parents);
+}
+
+#[test]
+fn pick_place_twice_follows_a_destination_plate_to_a_new_node() {
+    // On the way back to its start plate (plate_2), that plate's node goes stale and a new
+    // one (plate_9) takes it: the cube goes onto the plate just like it.
+    let world = coloured_plates(pnp_world());
+    let (world, subtasks) = drive_with_a_plate_renamed(
+        &planner("pick_place_twice.py"),
+        world,
+        "cube_1",
+        "plate_2",
+        2,
+    );
+    assert_eq!(subtasks.len(), 5, "{subtasks:#?}");
+    assert!(
+        world.rests("cube_1", "on", "plate_9"),
+        "{:?} after {subtasks:#?}",
+        world.parents
+    );
+}

@@ -112,6 +112,40 @@ def follow_the_plate(graph, plan, k):
     return plan
 
 
+UNSEEN_DESTINATION_STEPS = 2
+
+
+def follow_the_destination(graph, plan, k):
+    """The plate move `k` goes to, when the hand holds its cube and the plate bound has been
+    seen in no view for `UNSEEN_DESTINATION_STEPS` steps in a row (counted in task_memory): the
+    tracker lost its node and a new one took the plate's sightings, and the arm waits over a
+    plate no view shows. Then the one plate seen now just like it (its colour) that the plan
+    does not use and nothing stands on is it; the plan, kept in task_memory, is rewritten to
+    its id."""
+    count = memory_entry(graph, "unseen_plate")
+    obj, _, dst = plan[k]
+    d = graph.get(dst)
+    if d is None or d.visible or not d.attrs or not is_held(graph, obj):
+        count.clear()
+        return plan
+    n = count.get(dst, 0) + 1
+    count.clear()
+    count[dst] = n
+    if n < UNSEEN_DESTINATION_STEPS:
+        return plan
+    used = [step[2] for step in plan]
+    like = [
+        p for p in graph.find(d.cls)
+        if p.visible and p.attrs == d.attrs and p.id not in used and not graph.children(p.id)
+    ]
+    if len(like) == 1:
+        for step in plan:
+            if step[2] == dst:
+                step[2] = like[0].id
+        count.clear()
+    return plan
+
+
 def memory_entry(graph, key):
     """The task-memory dict stored under `key`, created empty the first time."""
     for entry in graph.task_memory:
@@ -210,6 +244,7 @@ def policy(graph):
             # with the cube on that plate and the hand empty, so the held one goes there too.
             return ("put the " + h.name + " on the " + name(graph, last_dst), [h.id, last_dst])
         return ("done", [])
+    plan = follow_the_destination(graph, plan, k)
     obj, rel, dst = plan[k]
     if holds_another(graph, obj, ("cube",)):
         # A cube like it, held instead: set it down where it was picked up, then go on.

@@ -264,6 +264,40 @@ def follow_the_plate(graph, plan, k):
     return plan
 
 
+UNSEEN_DESTINATION_STEPS = 2
+
+
+def follow_the_destination(graph, plan, k):
+    """The plate transfer `k` goes to, when the hand holds its cup and the plate bound has been
+    seen in no view for `UNSEEN_DESTINATION_STEPS` steps in a row (counted in task_memory): the
+    tracker lost its node and a new one took the plate's sightings, and the arm waits over a
+    plate no view shows. Then the one plate seen now just like it (its colour) that the plan
+    does not use and nothing stands on is it; the plan, kept in task_memory, is rewritten to
+    its id."""
+    count = memory_entry(graph, "unseen_plate")
+    obj, dst = plan[k]
+    d = graph.get(dst)
+    if d is None or d.visible or not d.attrs or not is_held(graph, obj):
+        count.clear()
+        return plan
+    n = count.get(dst, 0) + 1
+    count.clear()
+    count[dst] = n
+    if n < UNSEEN_DESTINATION_STEPS:
+        return plan
+    used = [step[1] for step in plan]
+    like = [
+        p for p in graph.find(d.cls)
+        if p.visible and p.attrs == d.attrs and p.id not in used and not graph.children(p.id)
+    ]
+    if len(like) == 1:
+        for step in plan:
+            if step[1] == dst:
+                step[1] = like[0].id
+        count.clear()
+    return plan
+
+
 def pick_view(graph, obj_id):
     """A pick's relevant objects: the object and what it stands on (the executor sees whether
     it stands on a plate or the table, which places it in an oblique view)."""
@@ -324,6 +358,7 @@ def policy(graph):
             # with the hand empty.
             return ("put down the " + held.name, [held.id])
         return ("done", [])
+    plan = follow_the_destination(graph, plan, k)
     obj, dst = plan[k]
     if holds_another(graph, obj):
         held, o = graph.holding, graph.get(obj)
