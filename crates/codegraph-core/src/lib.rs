@@ -31,7 +31,7 @@ pub use mask::{CocoRle, IdBuffer, Mask, MaskSummary, PixelBox, PixelPoint, MAX_M
 pub use png::{decode_png_rgb, encode_png, fnv1a64, PngColour};
 pub use relations::{
     induce_relations, RelationConfig, RelationEvidence, SceneObject, SceneRelations, ViewScene,
-    DEFAULT_CLASS_ALIASES, DEFAULT_CONTAINER_CLASSES,
+    DEFAULT_CLASS_ALIASES, DEFAULT_CONTAINER_CLASSES, DEFAULT_FLAT_SUPPORT_CLASSES,
 };
 pub use subtask::{
     ObjectPhrase, Placement, Subtask, SubtaskAction, DONE as SUBTASK_DONE, MAX_SUBTASK_CHARS,

@@ -851,10 +851,11 @@ fn drive_with_a_plate_renamed(
             break;
         }
         subtasks.push(step.subtask.clone());
-        let unseen = step
-            .relevant
-            .iter()
-            .any(|r| view.objects.iter().any(|o| o.id == r.as_str() && !o.visible));
+        let unseen = step.relevant.iter().any(|r| {
+            view.objects
+                .iter()
+                .any(|o| o.id == r.as_str() && !o.visible)
+        });
         world.apply_ok(&step, unseen);
     }
     (world, subtasks)

@@ -83,8 +83,8 @@ pub(crate) struct ServeArgs {
     #[arg(long)]
     pub(crate) hide_robot: bool,
     /// Relation settings as JSON (any fields of RelationConfig: thresholds, and the vocabulary
-    /// `container_classes`, `support_classes`, `class_aliases` mapping your segmenter's labels
-    /// onto them); absent fields keep their defaults.
+    /// `container_classes`, `support_classes`, `flat_support_classes`, `class_aliases` mapping
+    /// your segmenter's labels onto them); absent fields keep their defaults.
     #[arg(long)]
     pub(crate) relations: Option<std::path::PathBuf>,
     /// Most concurrent robot clients.

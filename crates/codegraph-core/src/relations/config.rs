@@ -9,6 +9,11 @@ pub const DEFAULT_CONTAINER_CLASSES: [&str; 12] = [
     "cup", "mug", "bowl", "basket", "box", "tray", "drawer", "pot", "pan", "caddy", "bin", "jar",
 ];
 
+/// The default flat support classes: what may show only as a sliver under what stands on it.
+pub const DEFAULT_FLAT_SUPPORT_CLASSES: [&str; 7] = [
+    "plate", "saucer", "dish", "platter", "coaster", "mat", "board",
+];
+
 /// The default table from labels real segmenters say to the classes above (label -> class).
 /// A label not in the table that has several words is read by its last word ("storage bin" is
 /// a bin, "coffee mug" a mug), so only synonyms need an entry.
@@ -135,6 +140,11 @@ pub struct RelationConfig {
     /// Classes that can support things (`on` needs one of them as support). Empty (the
     /// default) = every class.
     pub support_classes: Vec<String>,
+    /// Flat supports (a plate): seen from the side, such a support almost hidden under an
+    /// object, showing only as a sliver at its base, is what it stands on (a box or a cube
+    /// behind an object shows so too, so not every support qualifies). Empty = none. Default
+    /// [`DEFAULT_FLAT_SUPPORT_CLASSES`].
+    pub flat_support_classes: Vec<String>,
     /// A segmenter's labels mapped onto the classes above (lower-case label -> class), looked up
     /// before the container and support checks; see [`RelationConfig::class_of`]. Default
     /// [`DEFAULT_CLASS_ALIASES`].
@@ -172,6 +182,7 @@ impl Default for RelationConfig {
             wrist_grasp_min_cover: 0.25,
             container_classes: DEFAULT_CONTAINER_CLASSES.map(String::from).to_vec(),
             support_classes: Vec::new(),
+            flat_support_classes: DEFAULT_FLAT_SUPPORT_CLASSES.map(String::from).to_vec(),
             class_aliases: DEFAULT_CLASS_ALIASES
                 .iter()
                 .map(|(label, class)| ((*label).to_owned(), (*class).to_owned()))
@@ -326,6 +337,11 @@ impl RelationConfig {
     /// Whether a `label` can support other objects.
     pub fn is_support(&self, label: &str) -> bool {
         self.support_classes.is_empty() || self.class_of(label, &self.support_classes).is_some()
+    }
+
+    /// Whether a `label` is a flat support (see `flat_support_classes`).
+    pub fn is_flat_support(&self, label: &str) -> bool {
+        self.class_of(label, &self.flat_support_classes).is_some()
     }
 
     /// Which of `classes` a segmenter's `label` is: the label itself (lower-cased, trimmed),

@@ -26,7 +26,9 @@ mod config;
 mod rules;
 mod solid;
 
-pub use config::{RelationConfig, DEFAULT_CLASS_ALIASES, DEFAULT_CONTAINER_CLASSES};
+pub use config::{
+    RelationConfig, DEFAULT_CLASS_ALIASES, DEFAULT_CONTAINER_CLASSES, DEFAULT_FLAT_SUPPORT_CLASSES,
+};
 
 use crate::error::{CoreError, Result};
 use crate::geometry::{world_points, ViewGeometry};

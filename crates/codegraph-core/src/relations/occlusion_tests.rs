@@ -218,3 +218,43 @@ proptest::proptest! {
         proptest::prop_assert!(b.abs() <= bbox.height() as f32 / bbox.width() as f32 + 1e-6);
     }
 }
+
+/// A side view of a plate under a cup (its base at row 300) that the objects standing left
+/// and right of the cup hide but for a sliver: `front` makes the sliver a piece of the plate's
+/// front rim at the cup's right corner, below and beside its base (the plate under it, too
+/// little of it seen for the side rule); otherwise the plate lies behind the cup and
+/// shows only beside it, above its base.
+fn sliver(front: bool, config: &RelationConfig) -> SceneRelations {
+    let mut p = Painter::new();
+    let plate = p.object("plate", "plate");
+    let cup = p.object("cup", "cup");
+    let left = p.object("left", "block");
+    let right = p.object("right", "block");
+    let cy = if front { 300.0 } else { 270.0 };
+    p.ellipse(plate, 320.0, cy, 70.0, 16.0);
+    p.rect(cup, 290, 200, 350, 300);
+    p.rect(left, 230, 250, if front { 335 } else { 280 }, 420);
+    p.rect(right, if front { 362 } else { 350 }, 250, 420, 420);
+    induce_with(&[&p], None, false, config)
+}
+
+/// A plate under a cup, hidden by what stands beside the cup but for its front rim right
+/// below the cup's base: the cup stands on it, by the sliver rule alone (not with no flat
+/// support classes). A plate behind the cup that shows only beside it, above its base, is
+/// not under it.
+#[test]
+fn a_plate_seen_only_as_a_sliver_at_a_cups_base_is_under_it() {
+    // Only plates support: the cup stands on nothing else here.
+    let config = RelationConfig {
+        support_classes: vec!["plate".into()],
+        ..RelationConfig::default()
+    };
+    let rel = sliver(true, &config);
+    assert!(has(&rel, "cup", Relation::On, "plate"), "{rel:#?}");
+    let no_flat = RelationConfig {
+        flat_support_classes: Vec::new(),
+        ..config.clone()
+    };
+    assert!(!has(&sliver(true, &no_flat), "cup", Relation::On, "plate"));
+    assert!(!has(&sliver(false, &config), "cup", Relation::On, "plate"));
+}

@@ -34,6 +34,8 @@ pub(super) struct Features<'a> {
     pub(super) mask: &'a Mask,
     pub(super) container: bool,
     pub(super) support: bool,
+    /// The object's class (a segmenter's label).
+    class: &'a str,
     area: u64,
     bbox: PixelBox,
     centroid: PixelPoint,
@@ -65,6 +67,7 @@ impl<'a> Features<'a> {
             mask,
             container: config.is_container(object.class),
             support: config.is_support(object.class),
+            class: object.class,
             area: summary.area,
             bbox,
             centroid: summary.centroid,
@@ -111,6 +114,33 @@ impl<'a> Features<'a> {
             return false;
         };
         self.mask.area_within(region) as f32 >= config.abstain_hidden_support * self.area as f32
+    }
+
+    /// Whether `self`, a flat support class, shows only as a sliver at `other`'s base: at most
+    /// [`SLIVER_MAX_AREA_RATIO`] of `other`'s area, mostly within a quarter of `other`'s width
+    /// of its box ([`Features::mostly_hidden_by`]), its centroid in `other`'s lowest quarter or
+    /// below, and at least [`SURROUND_MIN_PX`] of its pixels right under `other`'s bottom edge
+    /// (a quarter of `other`'s height, its columns). That is a support mostly hidden under the
+    /// object standing on it, the rest hidden by what stands in front: a support behind the
+    /// object shows nothing below its base, and one beside or in front of it shows far more of
+    /// itself.
+    fn sliver_under(&self, other: &Features<'_>, config: &RelationConfig) -> bool {
+        if !config.is_flat_support(self.class)
+            || self.container
+            || self.area as f32 > SLIVER_MAX_AREA_RATIO * other.area as f32
+            || !self.mostly_hidden_by(other, config)
+        {
+            return false;
+        }
+        let (_, h) = self.mask.size();
+        let b = other.bbox;
+        let lowest_quarter = b.y1 as f32 - 0.25 * b.height() as f32;
+        let band = (b.height() / 4).max(other.tolerance_px).max(1);
+        let under = PixelBox::new(b.x0, b.y1, b.x1, (b.y1 + band).min(h));
+        self.centroid.y >= lowest_quarter
+            && under.width() > 0
+            && under.height() > 0
+            && self.mask.area_within(under) >= SURROUND_MIN_PX
     }
 
     /// Whether `other`'s visible pixels surround `self` (in bands of a quarter of `self`'s size
@@ -166,6 +196,12 @@ impl<'a> Features<'a> {
 
 /// Fewest pixels of a support on each side of an object for it to surround the object.
 const SURROUND_MIN_PX: u64 = 3;
+
+/// Largest visible area of a flat support, as a fraction of an object's, for a sliver of it at
+/// the object's base to be read as the support hidden under it ([`Features::sliver_under`]).
+/// Swap Cups (realistic, clutter 8): a plate under a cup and behind its look-alike shows 20-80
+/// px next to a 300-600 px cup; a free plate beside one shows 100-900.
+const SLIVER_MAX_AREA_RATIO: f32 = 0.25;
 
 /// `a in b`: `b` is a container class and encloses most of `a` (its mask or its convex hull,
 /// so contents seen through an opening count), and `a` is smaller than `b`'s extent. A view
@@ -230,6 +266,9 @@ pub(super) fn on(
         return Verdict::No;
     }
     let contact = a.contact_with(b);
+    if orientation != Orientation::TopDown && b.sliver_under(a, config) {
+        return Verdict::Yes(contact);
+    }
     if contact < config.on_min_contact {
         return Verdict::No;
     }
