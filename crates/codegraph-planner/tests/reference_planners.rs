@@ -807,13 +807,15 @@ fn the_present_only_fallback_picks_a_plate_by_the_seed_not_by_order() {
 
 /// Drives `world` for up to 12 steps; while the hand holds `carried`, the node of `plate` goes
 /// stale (unseen where it was) and the plate comes back as a new node, `plate_9`, just like it
-/// (as a tracker that lost it makes one). A put onto a plate no view shows does nothing.
+/// (as a tracker that lost it makes one) or, with `colour`, named that colour (its own, where
+/// the old node's was misread). A put onto a plate no view shows does nothing.
 fn drive_with_a_plate_renamed(
     planner: &Planner,
     mut world: World,
     carried: &str,
     plate: &str,
     after_steps: usize,
+    colour: Option<&str>,
 ) -> (World, Vec<String>) {
     let mut subtasks = Vec::new();
     for i in 0..12 {
@@ -829,6 +831,10 @@ fn drive_with_a_plate_renamed(
                 .clone();
             let mut new = old.clone();
             new.id = "plate_9".into();
+            if let Some(c) = colour {
+                new.name = format!("{c} plate");
+                new.attrs.insert("color".into(), c.into());
+            }
             world.objects.push(new);
             for parent in world.parents.values_mut() {
                 if parent.1 == plate {
@@ -882,7 +888,7 @@ fn swap_cups_follows_a_destination_plate_to_a_new_node() {
     // over a plate no view shows, the cup goes onto the one plate just like it.
     let world = coloured_plates(swap_world("swap the cups, start with the black cup"));
     let (world, subtasks) =
-        drive_with_a_plate_renamed(&planner("swap_cups.py"), world, "cup_1", "plate_3", 4);
+        drive_with_a_plate_renamed(&planner("swap_cups.py"), world, "cup_1", "plate_3", 4, None);
     assert_eq!(subtasks.len(), 7, "{subtasks:#?}");
     assert_eq!(subtasks[6], subtasks[5], "{subtasks:#?}");
     assert!(
@@ -904,6 +910,7 @@ fn pick_place_twice_follows_a_destination_plate_to_a_new_node() {
         "cube_1",
         "plate_2",
         2,
+        None,
     );
     assert_eq!(subtasks.len(), 5, "{subtasks:#?}");
     assert!(
@@ -911,4 +918,30 @@ fn pick_place_twice_follows_a_destination_plate_to_a_new_node() {
         "{:?} after {subtasks:#?}",
         world.parents
     );
+}
+
+#[test]
+fn swap_cups_follows_a_destination_plate_to_a_new_node_of_another_colour() {
+    // As above, but the new node has another colour (the old one's was misread): after twice
+    // the wait, the one free plate the plan does not use is it.
+    let world = coloured_plates(swap_world("swap the cups, start with the black cup"));
+    let (world, subtasks) = drive_with_a_plate_renamed(
+        &planner("swap_cups.py"),
+        world,
+        "cup_1",
+        "plate_3",
+        4,
+        Some("red"),
+    );
+    assert_eq!(subtasks.len(), 9, "{subtasks:#?}");
+    assert_eq!(
+        subtasks[8], "put the black cup on the red plate",
+        "{subtasks:#?}"
+    );
+    assert!(
+        world.rests("cup_1", "on", "plate_9"),
+        "{:?} after {subtasks:#?}",
+        world.parents
+    );
+    assert!(world.rests("cup_2", "on", "plate_1"), "{:?}", world.parents);
 }

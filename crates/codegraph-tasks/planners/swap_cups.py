@@ -272,12 +272,13 @@ def follow_the_destination(graph, plan, k):
     seen in no view for `UNSEEN_DESTINATION_STEPS` steps in a row (counted in task_memory): the
     tracker lost its node and a new one took the plate's sightings, and the arm waits over a
     plate no view shows. Then the one plate seen now just like it (its colour) that the plan
-    does not use and nothing stands on is it; the plan, kept in task_memory, is rewritten to
-    its id."""
+    does not use and nothing stands on is it; after twice as many steps, the one such plate of
+    any colour (the plate's colour was misread when its node was made, the new node has it
+    right). The plan, kept in task_memory, is rewritten to its id."""
     count = memory_entry(graph, "unseen_plate")
     obj, dst = plan[k]
     d = graph.get(dst)
-    if d is None or d.visible or not d.attrs or not is_held(graph, obj):
+    if d is None or d.visible or not is_held(graph, obj):
         count.clear()
         return plan
     n = count.get(dst, 0) + 1
@@ -286,10 +287,10 @@ def follow_the_destination(graph, plan, k):
     if n < UNSEEN_DESTINATION_STEPS:
         return plan
     used = [step[1] for step in plan]
-    like = [
-        p for p in graph.find(d.cls)
-        if p.visible and p.attrs == d.attrs and p.id not in used and not graph.children(p.id)
-    ]
+    free = [p for p in graph.find(d.cls) if p.visible and p.id not in used and not graph.children(p.id)]
+    like = [p for p in free if p.attrs == d.attrs]
+    if len(like) != 1 and n >= 2 * UNSEEN_DESTINATION_STEPS:
+        like = free
     if len(like) == 1:
         for step in plan:
             if step[1] == dst:
