@@ -11,6 +11,7 @@ mod ego;
 mod grasp;
 mod matching;
 mod merge;
+mod pending;
 mod recolour;
 mod refresh;
 mod release;
@@ -20,10 +21,11 @@ mod support;
 
 pub use config::{AllRelevant, RelevanceFilter, TrackerConfig};
 pub use merge::{rename_in_memory, MERGE_MIN_OVERLAP, MERGE_STEPS};
+use pending::Pending;
 pub use recolour::{RECOLOUR_MIN_OVERLAP, RECOLOUR_STEPS};
 pub use state::{TrackerState, TRACKER_STATE_SCHEMA};
 
-use crate::association::{associate_views, cosine_distance, Cluster, Detection, ViewDetections};
+use crate::association::{associate_views, Cluster, Detection, ViewDetections};
 use crate::error::{CoreError, Result};
 use crate::geometry::CameraModel;
 use crate::graph::{Grounding, Node, SemanticGraph};
@@ -62,17 +64,6 @@ pub struct UpdateReport {
     /// the graph's task memory already names the survivor, a caller's own copy must follow
     /// ([`rename_in_memory`]).
     pub merged: Vec<(ObjectId, ObjectId)>,
-}
-
-/// A candidate object seen in consecutive steps but not yet confirmed.
-#[derive(Clone, Debug, PartialEq, serde::Serialize, serde::Deserialize)]
-#[serde(deny_unknown_fields)]
-struct Pending {
-    label: String,
-    attributes: BTreeMap<String, String>,
-    embedding: Option<Vec<f32>>,
-    centroids: BTreeMap<ViewId, PixelPoint>,
-    seen_steps: u32,
 }
 
 /// Owns `G_t` and the state needed to update it.
@@ -496,95 +487,6 @@ impl GraphTracker {
         }
         self.seen_now.insert((id.clone(), view.clone()));
         Ok(())
-    }
-
-    /// Matches leftover clusters to pending candidates; returns the clusters confirmed this step
-    /// and the number of leftover detections still unconfirmed.
-    fn track_pending(
-        &mut self,
-        views: &[ViewDetections],
-        clusters: &[Cluster],
-    ) -> (Vec<Cluster>, usize) {
-        let diag = context::diagonal(views);
-        let mut next = Vec::new();
-        let mut confirmed = Vec::new();
-        let mut unconfirmed = 0;
-        let mut used = vec![false; self.pending.len()];
-        for cluster in clusters {
-            let Some((&v0, &d0)) = cluster.members.iter().next() else {
-                continue;
-            };
-            let first = &views[v0].detections[d0];
-            let centroids: BTreeMap<ViewId, PixelPoint> = cluster
-                .members
-                .iter()
-                .filter_map(|(&v, &d)| {
-                    Some((
-                        views[v].view.clone(),
-                        views[v].detections[d].mask.centroid()?,
-                    ))
-                })
-                .collect();
-            let previous = self.pending.iter().enumerate().find(|(i, p)| {
-                !used[*i]
-                    && p.label == first.label
-                    && centroids.iter().any(|(view, c)| {
-                        p.centroids
-                            .get(view)
-                            .is_some_and(|pc| pc.distance(c) / diag <= self.config.max_motion)
-                    })
-            });
-            let seen_steps = match previous {
-                Some((i, p)) => {
-                    used[i] = true;
-                    p.seen_steps + 1
-                }
-                None => 1,
-            };
-            if seen_steps >= self.config.confirm_steps {
-                confirmed.push(cluster.clone());
-            } else {
-                unconfirmed += cluster.members.len();
-                next.push(Pending {
-                    label: first.label.clone(),
-                    attributes: first.attributes.clone(),
-                    embedding: first.embedding.clone(),
-                    centroids,
-                    seen_steps,
-                });
-            }
-        }
-        self.pending = next;
-        (confirmed, unconfirmed)
-    }
-
-    /// An invisible node of the same class and attributes (and, when both have one, a close
-    /// embedding) that a confirmed candidate is taken to be.
-    fn reidentify(&self, views: &[ViewDetections], cluster: &Cluster) -> Option<ObjectId> {
-        let (&v0, &d0) = cluster.members.iter().next()?;
-        let first = &views[v0].detections[d0];
-        let tau = f64::from(self.config.association.tau_vis);
-        self.graph
-            .nodes()
-            .iter()
-            .filter(|n| {
-                !n.visible
-                    && n.class == first.label
-                    && context::attributes_agree(&n.attributes, &first.attributes)
-            })
-            .filter_map(|n| {
-                let distance = cosine_distance(
-                    self.embeddings.get(&n.id).map(Vec::as_slice),
-                    first.embedding.as_deref(),
-                );
-                match distance {
-                    Some(d) if d < tau => Some((d, n.id.clone())),
-                    Some(_) => None,
-                    None => Some((tau, n.id.clone())),
-                }
-            })
-            .min_by(|a, b| a.0.total_cmp(&b.0).then_with(|| a.1.cmp(&b.1)))
-            .map(|(_, id)| id)
     }
 
     /// Carries unseen contents with their containers, refreshes relations and the robot state,

@@ -2,7 +2,8 @@
 //! serde value, so a task can be snapshotted after every step and resumed after a crash with
 //! the same graph and the same next update.
 
-use super::{GraphTracker, Pending, TrackerConfig};
+use super::pending::Pending;
+use super::{GraphTracker, TrackerConfig};
 use crate::error::{CoreError, Result};
 use crate::geometry::CameraModel;
 use crate::graph::SemanticGraph;
