@@ -490,13 +490,13 @@ mod tests {
         assert_eq!(kinds.len(), GroupKind::ALL.len());
     }
 
-    /// 52 scenes: every group kind 8 times. The goals of issue 13 on clean masks, and the
+    /// 56 scenes: every group kind 8 times. The goals of issue 13 on clean masks, and the
     /// occlusion classes (objects behind or in front of another, 16 pairs): no false `on` with
     /// depth, at most one with cameras (the 2D rules' known residue, see the full table).
     #[test]
     fn a_small_benchmark_meets_the_clean_goals() {
         let report = run_relation_benchmark(&RelationBenchConfig {
-            scenes: 52,
+            scenes: 56,
             ..RelationBenchConfig::default()
         })
         .unwrap_or_else(|e| panic!("{e}"));

@@ -39,11 +39,16 @@ pub enum GroupKind {
     /// A cup on the table just behind a plate, as the shoulder camera sees it: its base meets
     /// the plate's far edge in the image.
     BehindPlate,
+    /// A cup on a plate and its look-alike on the table right in front of the plate (towards
+    /// the shoulder camera, up to 25 degrees to one side), as Swap Cups starts: from the
+    /// shoulder, the plate shows only around the front cup, often as a sliver at the top
+    /// cup's base.
+    HiddenPlate,
 }
 
 impl GroupKind {
     /// Every kind, in the order scenes cycle through them.
-    pub const ALL: [GroupKind; 13] = [
+    pub const ALL: [GroupKind; 14] = [
         GroupKind::CubeOnPlate,
         GroupKind::CupOnPlate,
         GroupKind::CubeOnBlock,
@@ -57,6 +62,7 @@ impl GroupKind {
         GroupKind::IdenticalPairs,
         GroupKind::OccludedPlate,
         GroupKind::BehindPlate,
+        GroupKind::HiddenPlate,
     ];
 
     /// The kebab-case name.
@@ -75,6 +81,7 @@ impl GroupKind {
             GroupKind::IdenticalPairs => "identical-pairs",
             GroupKind::OccludedPlate => "occluded-plate",
             GroupKind::BehindPlate => "behind-plate",
+            GroupKind::HiddenPlate => "hidden-plate",
         }
     }
 }
@@ -229,6 +236,17 @@ fn group(kind: GroupKind, c: Vec2, base: usize, rng: &mut Rng, out: &mut Vec<Sim
                     Support::Table,
                 ));
             }
+        }
+        GroupKind::HiddenPlate => {
+            let (plate, cup, cup_colour) = (Shape::plate(), Shape::cup(), colour(rng));
+            out.push(object(colour(rng), plate, on_table(c), Support::Table));
+            let at = (c + jitter(rng, 0.01)).extend(plate.height());
+            out.push(object(cup_colour, cup, at, Support::On(base)));
+            let towards = (SHOULDER_XY - c).normalize_or(Vec2::NEG_Y);
+            let side = rng.range(-25.0_f32, 25.0).to_radians();
+            let gap = plate.footprint_radius() + cup.footprint_radius() + rng.range(0.002, 0.01);
+            let front = c + Vec2::from_angle(side).rotate(towards) * gap;
+            out.push(object(cup_colour, cup, on_table(front), Support::Table));
         }
         GroupKind::Beside => {
             let a = [Shape::cube(), Shape::block(), Shape::cup()][rng.below(3)];
