@@ -36,7 +36,8 @@ fn drive(
 }
 
 /// Runs up to `steps` steps (or until done), the planner shown what `seen` makes of the world
-/// at each (step index, the world, which it may also change: a tracker's id swap).
+/// at each (step index, the world, which it may also change: a tracker's id swap). A subtask
+/// naming an object that view shows unseen does nothing (no camera shows the arm where it is).
 fn drive_seen(
     planner: &Planner,
     mut world: World,
@@ -53,7 +54,12 @@ fn drive_seen(
             break;
         }
         subtasks.push(step.subtask.clone());
-        world.apply_ok(&step, false);
+        let unseen = step.relevant.iter().any(|r| {
+            view.objects
+                .iter()
+                .any(|o| o.id == r.as_str() && !o.visible)
+        });
+        world.apply_ok(&step, unseen);
     }
     (world, subtasks)
 }
@@ -808,63 +814,41 @@ fn the_present_only_fallback_picks_a_plate_by_the_seed_not_by_order() {
 /// Drives `world` for up to 12 steps; while the hand holds `carried`, the node of `plate` goes
 /// stale (unseen where it was) and the plate comes back as a new node, `plate_9`, just like it
 /// (as a tracker that lost it makes one) or, with `colour`, named that colour (its own, where
-/// the old node's was misread). A put onto a plate no view shows does nothing.
+/// the old node's was misread). A put onto a plate no view shows does nothing ([`drive_seen`]).
 fn drive_with_a_plate_renamed(
     planner: &Planner,
-    mut world: World,
+    world: World,
     carried: &str,
     plate: &str,
     after_steps: usize,
     colour: Option<&str>,
 ) -> (World, Vec<String>) {
-    let mut subtasks = Vec::new();
-    for i in 0..12 {
-        if i >= after_steps
-            && world.holding.as_deref() == Some(carried)
-            && !world.objects.iter().any(|o| o.id == "plate_9")
-        {
-            let old = world
-                .objects
-                .iter()
-                .find(|o| o.id == plate)
-                .unwrap()
-                .clone();
-            let mut new = old.clone();
+    let renamed = |w: &World| w.objects.iter().any(|o| o.id == "plate_9");
+    drive_seen(planner, world, 12, |i, w| {
+        if i >= after_steps && w.holding.as_deref() == Some(carried) && !renamed(w) {
+            let mut new = w.objects.iter().find(|o| o.id == plate).unwrap().clone();
             new.id = "plate_9".into();
             if let Some(c) = colour {
                 new.name = format!("{c} plate");
                 new.attrs.insert("color".into(), c.into());
             }
-            world.objects.push(new);
-            for parent in world.parents.values_mut() {
+            w.objects.push(new);
+            for parent in w.parents.values_mut() {
                 if parent.1 == plate {
                     parent.1 = "plate_9".into();
                 }
             }
         }
-        let mut view = world.view();
+        let mut view = w.view();
         for o in view
             .objects
             .iter_mut()
-            .filter(|o| o.id == plate && world.objects.iter().any(|p| p.id == "plate_9"))
+            .filter(|o| o.id == plate && renamed(w))
         {
             o.visible = false;
         }
-        let step = planner
-            .step(&view)
-            .unwrap_or_else(|e| panic!("step {i}: {e}"));
-        if step.done {
-            break;
-        }
-        subtasks.push(step.subtask.clone());
-        let unseen = step.relevant.iter().any(|r| {
-            view.objects
-                .iter()
-                .any(|o| o.id == r.as_str() && !o.visible)
-        });
-        world.apply_ok(&step, unseen);
-    }
-    (world, subtasks)
+        view
+    })
 }
 
 fn coloured_plates(world: World) -> World {

@@ -34,8 +34,9 @@ pub(super) struct Features<'a> {
     pub(super) mask: &'a Mask,
     pub(super) container: bool,
     pub(super) support: bool,
-    /// The object's class (a segmenter's label).
-    class: &'a str,
+    /// A flat support class ([`RelationConfig::is_flat_support`]), so it may show only as a
+    /// sliver under what stands on it ([`Features::sliver_under`]).
+    flat: bool,
     area: u64,
     bbox: PixelBox,
     centroid: PixelPoint,
@@ -46,8 +47,6 @@ pub(super) struct Features<'a> {
     dilated: Mask,
     dilated_bbox: PixelBox,
     tolerance_px: u32,
-    /// The mask touches the image border: the object may extend beyond the view.
-    truncated: bool,
     /// How far the middle of the base rises above its sides, over the box width
     /// ([`base_bulge`]).
     base_bulge: f32,
@@ -67,7 +66,7 @@ impl<'a> Features<'a> {
             mask,
             container: config.is_container(object.class),
             support: config.is_support(object.class),
-            class: object.class,
+            flat: config.is_support(object.class) && config.is_flat_support(object.class),
             area: summary.area,
             bbox,
             centroid: summary.centroid,
@@ -77,9 +76,15 @@ impl<'a> Features<'a> {
             dilated: mask.dilate(tolerance_px),
             dilated_bbox: bbox.expand(tolerance_px, w, h),
             tolerance_px,
-            truncated: bbox.x0 == 0 || bbox.y0 == 0 || bbox.x1 >= w || bbox.y1 >= h,
             base_bulge: base_bulge(mask, bbox),
         })
+    }
+
+    /// The mask touches the image border: the object may extend beyond the view.
+    fn truncated(&self) -> bool {
+        let (w, h) = self.mask.size();
+        let b = self.bbox;
+        b.x0 == 0 || b.y0 == 0 || b.x1 >= w || b.y1 >= h
     }
 
     /// Fraction of `self`'s pixels inside `other`'s mask or filled hull.
@@ -125,7 +130,7 @@ impl<'a> Features<'a> {
     /// object shows nothing below its base, and one beside or in front of it shows far more of
     /// itself.
     fn sliver_under(&self, other: &Features<'_>, config: &RelationConfig) -> bool {
-        if !config.is_flat_support(self.class)
+        if !self.flat
             || self.container
             || self.area as f32 > SLIVER_MAX_AREA_RATIO * other.area as f32
             || !self.mostly_hidden_by(other, config)
@@ -252,6 +257,10 @@ pub(super) fn inside(
 ///   so does one below a container's rim region (`on_rim_region`: a stacked object rests on
 ///   the rim; deeper, its base is more likely hidden by the container in front of it);
 /// - **unknown**: the side rule, or the top-down enclosure of a flat support.
+///
+/// First, in a side or unknown view, a flat support class seen only as a sliver at `a`'s base
+/// ([`Features::sliver_under`]) is under `a`: yes, whatever the contact (a plate under a cup,
+/// hidden by the cup's look-alike in front).
 ///
 /// From above (or not knowing), a support seen mostly as a rim around `a` (at least
 /// `abstain_hidden_support` of its pixels within a quarter of `a`'s width of `a`) is mostly
@@ -417,7 +426,7 @@ pub(super) fn unless_occluded(
 /// A view that cuts `a` or `b` at the image border sees only part of it: on `in` and `on` it
 /// abstains rather than vote no (its yes still counts).
 pub(super) fn unless_truncated(verdict: Verdict, a: &Features<'_>, b: &Features<'_>) -> Verdict {
-    if verdict == Verdict::No && (a.truncated || b.truncated) && a.support_like(b) {
+    if verdict == Verdict::No && (a.truncated() || b.truncated()) && a.support_like(b) {
         Verdict::Abstain
     } else {
         verdict
