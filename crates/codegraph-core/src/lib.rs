@@ -37,7 +37,7 @@ pub use subtask::{
     ObjectPhrase, Placement, Subtask, SubtaskAction, DONE as SUBTASK_DONE, MAX_SUBTASK_CHARS,
 };
 pub use tracker::{
-    rename_in_memory, AllRelevant, GraphTracker, Observation, RelevanceFilter, TrackerConfig,
-    TrackerState, UpdateReport, MERGE_MIN_OVERLAP, MERGE_STEPS, RECOLOUR_MIN_OVERLAP,
-    RECOLOUR_STEPS, TRACKER_STATE_SCHEMA,
+    handled_object, rename_in_memory, AllRelevant, GraphTracker, Observation, RelevanceFilter,
+    TrackerConfig, TrackerState, UpdateReport, MERGE_MIN_OVERLAP, MERGE_STEPS,
+    RECOLOUR_MIN_OVERLAP, RECOLOUR_STEPS, TRACKER_STATE_SCHEMA,
 };

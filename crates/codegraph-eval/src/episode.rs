@@ -13,7 +13,9 @@ use codegraph_core::{
     SemanticGraph, TrackerConfig, ViewDetections, ViewGeometry, ViewId,
 };
 use codegraph_perception::{InstructionRelevance, Segmented, Segmenter};
-use codegraph_planner::{GraphView, PastGraph, PlannerBackend, PlannerLimits, WorkerCommand};
+use codegraph_planner::{
+    GraphView, PastGraph, Planned, PlannerBackend, PlannerLimits, RaiseStreak, WorkerCommand,
+};
 
 /// Planner limits inside `eval`: a CPU-time budget of 50 ms decides (machine load cannot
 /// change an outcome, so the same seed gives the same table and every log replays); wall time
@@ -315,6 +317,7 @@ pub fn run_loop_observed(
     let mut failure = None;
     let mut done = false;
     let mut last_subtask = String::new();
+    let mut raises = RaiseStreak::default();
     // The history baseline's earlier graphs, oldest first.
     let mut history: std::collections::VecDeque<PastGraph> = std::collections::VecDeque::new();
     for step in 0..config.max_steps as u64 {
@@ -340,14 +343,39 @@ pub fn run_loop_observed(
                 vlm.step(tracker.graph(), &frames, lp.gripper_closed)
                     .map_err(|e| ("vlm_error", e.to_string()))
             }
-            StepPlanner::Code(planner) => planner
-                .step(&view)
-                .map_err(|e| ("planner_error", e.to_string())),
+            StepPlanner::Code(planner) => match raises.absorb(planner.step(&view)) {
+                Ok(Planned::Plan(p)) => Ok(p),
+                Ok(Planned::Hold { error, .. }) => {
+                    // The robot holds and looks again (codegraph_planner::RaiseStreak).
+                    let record = StepRecord {
+                        step,
+                        subtask: String::new(),
+                        relevant: Vec::new(),
+                        done: false,
+                        task_memory: tracker.graph().task_memory.clone(),
+                        graph: tracker.graph().to_json_value()?,
+                        timings: StageTimings {
+                            perception_us,
+                            graph_us,
+                            sim_us,
+                            ..StageTimings::default()
+                        },
+                        planner_error: Some(first_line(&error.to_string())),
+                        truth: config.truth.then(|| lp.truth(tracker.graph())),
+                    };
+                    write_record(&mut log, &record)?;
+                    records.push(record);
+                    [perception_us, sim_us, graph_us] =
+                        observe_next(&mut lp, &mut tracker, config, (step, None), 0)?;
+                    continue;
+                }
+                Err(e) => Err(("planner_error", e.to_string())),
+            },
         };
         let plan = match planned {
             Ok(p) => p,
             Err((kind, e)) => {
-                failure = Some(format!("{kind}: {}", e.lines().next().unwrap_or_default()));
+                failure = Some(format!("{kind}: {}", first_line(&e)));
                 break;
             }
         };
@@ -370,6 +398,7 @@ pub fn run_loop_observed(
             task_memory: plan.task_memory.clone(),
             graph: tracker.graph().to_json_value()?,
             timings,
+            planner_error: None,
             truth: config.truth.then(|| lp.truth(tracker.graph())),
         };
         if plan.done {
@@ -441,20 +470,9 @@ pub fn run_loop_observed(
             lp.sim.step(action);
         }
         let chunk_us = elapsed_us(started);
-        let (obs, p_us, render_us) = lp.perceive(step + 1)?;
-        perception_us = p_us;
-        sim_us = chunk_us + render_us;
-        let started = Instant::now();
-        match config.method {
-            Method::Markovian | Method::History => {
-                tracker = lp.fresh_graph(&obs)?;
-                tracker.graph_mut().step = codegraph_core::StepIndex(step + 1);
-            }
-            _ => {
-                tracker.update(&obs, &lp.relevance)?;
-            }
-        }
-        graph_us = elapsed_us(started);
+        let handled = codegraph_core::handled_object(&plan.subtask, &plan.relevant);
+        [perception_us, sim_us, graph_us] =
+            observe_next(&mut lp, &mut tracker, config, (step, handled), chunk_us)?;
     }
     if let Some(frames) = key_frames {
         // The final state, so a contact sheet ends where the episode ended.
@@ -470,11 +488,56 @@ pub fn run_loop_observed(
     finish(config, &lp.sim, records, failure, done, log)
 }
 
+/// The observation after `step` and the graph it gives (`G_{step+1}`): updated, or rebuilt
+/// for the baselines without memory. A kept graph follows the hand when the step's subtask
+/// `handled` an object ([`GraphTracker::identify_held`]). Returns `[perception_us, sim_us,
+/// graph_us]`, `sim_us` with the `chunk_us` the action chunk took.
+fn observe_next(
+    lp: &mut Loop,
+    tracker: &mut GraphTracker,
+    config: &EpisodeConfig,
+    (step, handled): (u64, Option<&ObjectId>),
+    chunk_us: u64,
+) -> Result<[u64; 3]> {
+    let (obs, perception_us, render_us) = lp.perceive(step + 1)?;
+    let started = Instant::now();
+    match config.method {
+        Method::Markovian | Method::History => {
+            *tracker = lp.fresh_graph(&obs)?;
+            tracker.graph_mut().step = codegraph_core::StepIndex(step + 1);
+        }
+        _ => {
+            tracker.update(&obs, &lp.relevance)?;
+            if let Some(x) = handled {
+                tracker.identify_held(x)?;
+            }
+        }
+    }
+    Ok([perception_us, chunk_us + render_us, elapsed_us(started)])
+}
+
+fn first_line(text: &str) -> String {
+    text.lines().next().unwrap_or_default().to_owned()
+}
+
 /// `G_0` of a task as the loop would build it: the first frame of a seeded episode, segmented
 /// (exactly), filtered by the instruction and associated across views.
 pub fn initial_graph(task: TaskKind, seed: u64, sim: SimConfig) -> Result<SemanticGraph> {
     let mut lp = Loop::new(task, seed, sim, None, GeometryInput::None)?;
     Ok(lp.initial_tracker(1)?.0.graph().clone())
+}
+
+/// `G_0` exactly as the episode `config` starts from it: its world, perception (noise and
+/// geometry) and confirmation frames (what `eval --synth` writes a planner from).
+pub fn initial_graph_of(config: &EpisodeConfig) -> Result<SemanticGraph> {
+    let mut lp = Loop::new(
+        config.task,
+        config.seed,
+        config.sim.clone(),
+        config.noise.clone(),
+        config.geometry,
+    )?;
+    Ok(lp.initial_tracker(config.init_frames)?.0.graph().clone())
 }
 
 /// What decides each step's subtask: the planner code (every method but one), or the

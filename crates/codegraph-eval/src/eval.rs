@@ -4,7 +4,8 @@
 use crate::config::{EpisodeConfig, Method};
 use crate::error::Result;
 use crate::record::{EpisodeResult, StageTimings};
-use crate::run::run_episode;
+use crate::run::run_episode_with;
+use codegraph_planner::WorkerCommand;
 use codegraph_sim::{TaskFamily, TaskSelection};
 use serde::Serialize;
 use std::collections::BTreeMap;
@@ -64,6 +65,8 @@ pub struct Row {
     pub step_ms: StageMs,
     /// Failure causes and their counts.
     pub failures: BTreeMap<String, usize>,
+    /// The planners its episodes ran (one per variant at most), by file and content hash.
+    pub planners: Vec<crate::PlannerName>,
 }
 
 /// Table 2 of the paper: planning latency per step and method, all tasks pooled: what one
@@ -165,6 +168,12 @@ pub fn aggregate(task: TaskFamily, method: Method, results: &[&EpisodeResult]) -
             sim: mean(&|t| t.sim_us),
         },
         failures,
+        planners: results
+            .iter()
+            .map(|r| crate::PlannerName::of(&r.config))
+            .collect::<std::collections::BTreeSet<_>>()
+            .into_iter()
+            .collect(),
     }
 }
 
@@ -222,6 +231,20 @@ pub fn run_many(
     log_dir: Option<&std::path::Path>,
     on_done: &(dyn Fn(&EpisodeResult) + Sync),
 ) -> Result<Vec<EpisodeResult>> {
+    run_many_with(configs, threads, log_dir, None, on_done)
+}
+
+/// [`run_many`], with every planner a config names itself (a user's file, a synthesized one:
+/// untrusted code) run in the sandbox `worker` when given; the built-in reference planners
+/// run in process.
+pub fn run_many_with(
+    configs: &[EpisodeConfig],
+    threads: usize,
+    log_dir: Option<&std::path::Path>,
+    worker: Option<&WorkerCommand>,
+    on_done: &(dyn Fn(&EpisodeResult) + Sync),
+) -> Result<Vec<EpisodeResult>> {
+    let worker_for = |c: &EpisodeConfig| c.planner.as_ref().and(worker).cloned();
     let next = AtomicUsize::new(0);
     let slots: Mutex<Vec<Option<Result<EpisodeResult>>>> =
         Mutex::new((0..configs.len()).map(|_| None).collect());
@@ -231,13 +254,13 @@ pub fn run_many(
                 let i = next.fetch_add(1, Ordering::Relaxed);
                 let Some(config) = configs.get(i) else { return };
                 let result = match log_dir {
-                    None => run_episode(config, None, None),
+                    None => run_episode_with(config, worker_for(config), None, None),
                     Some(dir) => {
                         let path = dir.join(log_name(config));
                         match std::fs::File::create(&path) {
                             Ok(file) => {
                                 let mut w = std::io::BufWriter::new(file);
-                                run_episode(config, Some(&mut w), None)
+                                run_episode_with(config, worker_for(config), Some(&mut w), None)
                             }
                             Err(source) => Err(crate::EvalError::Io {
                                 path: path.display().to_string(),
@@ -317,6 +340,28 @@ pub fn markdown(rows: &[Row]) -> String {
             t.sim,
             if failures.is_empty() { "-".into() } else { failures.join(", ") },
         ));
+    }
+    // Which planner each task ran: tables are comparable only when these agree.
+    let mut named: BTreeMap<&str, std::collections::BTreeSet<String>> = BTreeMap::new();
+    for r in rows {
+        if r.method != Method::VlmLoop.name() {
+            let names = named.entry(&r.task).or_default();
+            names.extend(r.planners.iter().map(ToString::to_string));
+        }
+    }
+    if !named.is_empty() {
+        out.push_str("\nPlanners: ");
+        let each: Vec<String> = named
+            .iter()
+            .map(|(task, names)| {
+                format!(
+                    "{task}: {}",
+                    names.iter().cloned().collect::<Vec<_>>().join(", ")
+                )
+            })
+            .collect();
+        out.push_str(&each.join("; "));
+        out.push('\n');
     }
     out
 }

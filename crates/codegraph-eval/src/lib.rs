@@ -6,7 +6,8 @@
 //! that reproduces the paper's Tables 1 and 3.
 //!
 //! Modules depend one way: `config` <- `record` <- `executor` <- `openpi` <- `episode`,
-//! `served` <- `run` <- `eval`, `replay`, `report`.
+//! `served` <- `run` <- `eval`, `replay`, `report`; `planners` (which planner an episode runs)
+//! builds on `config` and `episode`.
 
 mod clutter;
 mod config;
@@ -16,6 +17,7 @@ mod error;
 mod eval;
 mod executor;
 mod openpi;
+mod planners;
 mod record;
 mod relbench;
 mod replay;
@@ -32,17 +34,23 @@ pub use dataset::{
     record_episode, sim_dataset_info, sim_features, IDS_PREFIX, SHOULDER_KEY, SIM_FPS,
     SIM_ROBOT_TYPE, WRIST_KEY,
 };
-pub use episode::{initial_graph, run_loop, run_loop_observed, TickSink, EVAL_PLANNER_LIMITS};
+pub use episode::{
+    initial_graph, initial_graph_of, run_loop, run_loop_observed, TickSink, EVAL_PLANNER_LIMITS,
+};
 pub use error::{EvalError, Result, SpaceError};
 pub use eval::{
-    aggregate, configs, latency_markdown, log_name, markdown, run_many, table, wilson_ci95,
-    Percentiles, Row, StageMs,
+    aggregate, configs, latency_markdown, log_name, markdown, run_many, run_many_with, table,
+    wilson_ci95, Percentiles, Row, StageMs,
 };
 pub use executor::{Executor, ExecutorInput, Scripted};
 pub use openpi::{
     action_rows, actions_from_rows, add_geometry, add_ground_truth_segmentation,
     ground_truth_request, ground_truth_request_with, proprio_from_state, segmentation_objects,
     sim_request, RemoteExecutor, ScriptedVla, SIM_ACTION_DIM, SIM_STATE_DIM,
+};
+pub use planners::{
+    assign_planners, runs_a_planner, synthesize_planners, PlannerName, PlannerOverride,
+    SynthSettings, SynthesizedPlanner, MAX_PLANNER_BYTES,
 };
 pub use record::{
     EndRecord, EpisodeLogLine, EpisodeResult, KeyFrame, LogHeader, StageTimings, StepRecord,

@@ -44,6 +44,10 @@ pub struct StepRecord {
     pub graph: serde_json::Value,
     /// Stage timings.
     pub timings: StageTimings,
+    /// The planner raised at this step (its error's first line) and the robot held: no
+    /// subtask, no action; the scene was observed again ([`codegraph_planner::RaiseStreak`]).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub planner_error: Option<String>,
     /// What the simulator knows of the step, for auditing a run (`eval --truth`); the method
     /// never sees it. Absent unless asked for.
     #[serde(default, skip_serializing_if = "Option::is_none")]
@@ -109,6 +113,10 @@ pub struct LogHeader {
     pub codegraph_episode: u32,
     /// The episode's configuration.
     pub config: EpisodeConfig,
+    /// The planner it runs, by file and content hash (absent in logs older than the field,
+    /// and in `vlm-loop` episodes, which run none).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub planner: Option<crate::PlannerName>,
 }
 
 /// How an episode ended, as its log's last line says.
@@ -170,6 +178,7 @@ pub(crate) fn write_header(log: &mut Option<&mut dyn Write>, config: &EpisodeCon
         let header = EpisodeLogLine::Header(Box::new(LogHeader {
             codegraph_episode: 1,
             config: config.clone(),
+            planner: crate::runs_a_planner(config.method).then(|| crate::PlannerName::of(config)),
         }));
         let line = serde_json::to_string(&header).map_err(|e| log_io(std::io::Error::other(e)))?;
         writeln!(w, "{line}").map_err(log_io)?;

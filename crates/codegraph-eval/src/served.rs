@@ -65,6 +65,7 @@ pub fn run_served_episode(
             task_memory: Vec::new(),
             graph: serde_json::Value::Null,
             // `eval --truth` audits the graph, which lives in the server here.
+            planner_error: None,
             truth: None,
             timings: StageTimings {
                 perception_us: us(t.perception),

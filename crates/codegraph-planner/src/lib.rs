@@ -5,6 +5,7 @@
 //! step so a crashed runtime resumes without repeating completed subtasks.
 
 mod error;
+mod retry;
 mod runtime;
 mod session;
 mod synth;
@@ -19,6 +20,7 @@ pub use codegraph_llm::{
 };
 pub use codegraph_tasks::{TaskFamily, TaskKind, REFERENCE_PLANNERS};
 pub use error::{PlannerError, Result};
+pub use retry::{Planned, RaiseStreak, PLANNER_RETRY_STEPS};
 pub use runtime::{graph_api_doc, GoalCheck, PlanStep, Planner, PlannerLimits, PRELUDE};
 pub use session::{
     fingerprint, write_atomically, PlannerBackend, PlannerSession, PlannerSnapshot, PolicyStep,

@@ -43,6 +43,12 @@ Return ("done", []) when the task is complete.
 Pattern: bind roles once and store the plan in graph.task_memory; each call, check with graph
 predicates (holding, in, on) whether the current subtask is satisfied; if so record it as
 completed in task_memory and move on; otherwise re-issue it. Never repeat a completed subtask.
+
+When the graph lacks what the task needs (no object fits a role), raise an exception that says
+what is missing (e.g. raise ValueError("no black cup on a plate")). Then no new subtask is given
+(the robot holds, or keeps its last subtask), the scene is observed again and policy is called
+on the updated graph, up to 3 steps in a row; task_memory keeps what the last call that
+returned stored. A 4th raise in a row ends the task with that error.
 """
 
 

@@ -14,12 +14,13 @@ use crate::state::{
     episode_json, now_unix_ms, StateDirConfig, StateStore, TaskFile, TASK_STATE_SCHEMA,
 };
 use codegraph_core::{
-    relevant_mask, GraphTracker, ImageRef, Observation, SemanticGraph, TrackerConfig,
+    handled_object, relevant_mask, GraphTracker, ImageRef, Observation, SemanticGraph,
+    TrackerConfig,
 };
 use codegraph_perception::{InstructionRelevance, Relevance};
 use codegraph_planner::{
-    synthesize, Endpoint, GraphView, HttpChat, PlannerBackend, PlannerLimits, PlannerSession,
-    SynthRequest, WorkerCommand,
+    synthesize, Endpoint, GraphView, HttpChat, Planned, PlannerBackend, PlannerLimits,
+    PlannerSession, RaiseStreak, SynthRequest, WorkerCommand,
 };
 use codegraph_policy::{HandlerError, Transform, Value};
 use std::collections::BTreeMap;
@@ -212,6 +213,7 @@ impl CodeGraphServe {
             last_relevant: file.last_relevant,
             planner_file: file.planner_file,
             planner_source: source,
+            raises: RaiseStreak::default(),
         })
     }
 
@@ -276,6 +278,8 @@ struct Task {
     last_relevant: Vec<codegraph_core::ObjectId>,
     planner_file: String,
     planner_source: String,
+    /// The planner's raises in a row (in memory: a resumed task starts a new streak).
+    raises: RaiseStreak,
 }
 
 impl Task {
@@ -485,6 +489,10 @@ impl CodeGraphTransform {
         if same_task {
             if let Some(task) = &mut self.episode {
                 let report = task.tracker.update(&obs, &task.relevance)?;
+                // The hand holds what the last subtask handled (GraphTracker::identify_held).
+                if let Some(x) = handled_object(&task.last_subtask, &task.last_relevant).cloned() {
+                    task.tracker.identify_held(&x)?;
+                }
                 if !report.merged.is_empty() {
                     // Two nodes were one object: the planner's memory follows the survivor.
                     tracing::info!("objects merged (retired, survivor): {:?}", report.merged);
@@ -545,6 +553,7 @@ impl CodeGraphTransform {
                 last_relevant: Vec::new(),
                 planner_file: name,
                 planner_source: source,
+                raises: RaiseStreak::default(),
             });
         }
         let graph_us = elapsed_us(started);
@@ -552,17 +561,32 @@ impl CodeGraphTransform {
             return Err(ServeError::Invalid("internal: no task".into()));
         };
 
+        let keep_last = |task: &Task| codegraph_planner::PlanStep {
+            subtask: task.last_subtask.clone(),
+            relevant: task.last_relevant.clone(),
+            done: task.done(),
+            task_memory: task.tracker.graph().task_memory.clone(),
+            elapsed_us: 0,
+            printed: String::new(),
+        };
         let plan = if replan || !same_task {
-            task.planner.step(task.tracker.graph_mut())?
-        } else {
-            codegraph_planner::PlanStep {
-                subtask: task.last_subtask.clone(),
-                relevant: task.last_relevant.clone(),
-                done: task.done(),
-                task_memory: task.tracker.graph().task_memory.clone(),
-                elapsed_us: 0,
-                printed: String::new(),
+            let outcome = task.planner.step(task.tracker.graph_mut());
+            match task.raises.absorb(outcome)? {
+                Planned::Plan(plan) => plan,
+                // The planner raised on a graph that may still be incomplete: the VLA keeps the
+                // last subtask and the planner is asked again at the next frame (RaiseStreak).
+                Planned::Hold {
+                    error,
+                    retries_left,
+                } if !task.last_subtask.is_empty() => {
+                    tracing::warn!("planner raised ({retries_left} retries left): {error}");
+                    keep_last(task)
+                }
+                // Nothing to keep doing yet: the robot is told, and the next frame retries.
+                Planned::Hold { error, .. } => return Err(error.into()),
             }
+        } else {
+            keep_last(task)
         };
         // When the planner says done, the VLA keeps the last working subtask and its objects
         // (the client still needs actions; stopping is its call, told by `done`).

@@ -300,14 +300,30 @@ pub(crate) struct EvalArgs {
     #[arg(long, value_enum, value_delimiter = ',', default_value = "all")]
     pub(crate) task: Vec<TaskSelection>,
     /// codegraph | markovian | history | no-mask | vlm-loop | all (comma-separated lists work
-    /// too; all includes vlm-loop when --base-url is given)
+    /// too; all includes vlm-loop when --base-url is given without --synth)
     #[arg(long, default_value = "all")]
     pub(crate) method: String,
-    /// The vlm-loop baseline's OpenAI-compatible endpoint, e.g. http://localhost:8000/v1 (its
-    /// API key from OPENAI_API_KEY).
+    /// The planner every method but vlm-loop runs, instead of the reference planner: FILE
+    /// (when --task selects one task family) or TASK=FILE (a task, a family or all;
+    /// repeatable, a later one wins). It runs in the sandbox worker.
+    #[arg(long, value_name = "[TASK=]FILE")]
+    pub(crate) planner: Vec<String>,
+    /// Synthesize one planner per task instruction (those --planner does not set) from the
+    /// G_0 of its first episode, verified and repaired, with the LLM at --base-url / --model,
+    /// cached in --synth-cache; every method but vlm-loop runs it.
+    #[arg(long)]
+    pub(crate) synth: bool,
+    /// Most synthesis rounds per planner (the first attempt plus repairs).
+    #[arg(long, default_value_t = 4, value_parser = at_least_one)]
+    pub(crate) synth_rounds: usize,
+    /// Cache directory for synthesized planners.
+    #[arg(long, default_value = ".codegraph-cache/planners")]
+    pub(crate) synth_cache: std::path::PathBuf,
+    /// The OpenAI-compatible endpoint of the vlm-loop baseline and of --synth, e.g.
+    /// http://localhost:8000/v1 (its API key from OPENAI_API_KEY).
     #[arg(long)]
     pub(crate) base_url: Option<String>,
-    /// The vlm-loop baseline's model.
+    /// The model of the vlm-loop baseline and of --synth.
     #[arg(long, default_value = "gpt-5")]
     pub(crate) model: String,
     /// Episodes per task and method (swap-cups alternates its two variants).

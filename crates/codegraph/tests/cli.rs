@@ -497,3 +497,221 @@ fn serve_refuses_bad_options_before_listening() {
     }
     insta::assert_snapshot!(report);
 }
+
+/// The plain place-and-stack planner (a test fixture of codegraph-eval).
+fn plain_planner(file: &str) -> String {
+    repo(&format!(
+        "crates/codegraph-eval/tests/plain_planners/{file}"
+    ))
+}
+
+fn read_json(path: &std::path::Path) -> serde_json::Value {
+    serde_json::from_str(&std::fs::read_to_string(path).unwrap()).unwrap()
+}
+
+/// The episode log's header line.
+fn log_header(path: &std::path::Path) -> serde_json::Value {
+    let text = std::fs::read_to_string(path).unwrap();
+    serde_json::from_str(text.lines().next().unwrap()).unwrap()
+}
+
+#[test]
+fn eval_runs_the_planner_it_is_given_and_names_it() {
+    let tmp = TempDir::new("eval-planner");
+    let planner = plain_planner("place_and_stack.py");
+    let source = std::fs::read_to_string(&planner).unwrap();
+    let out = tmp.join("out");
+    let (_, stderr, code) = codegraph(&[
+        "eval",
+        "--task",
+        "place-and-stack",
+        "--method",
+        "codegraph,vlm-loop",
+        "--episodes",
+        "1",
+        "--planner",
+        &planner,
+        "--out",
+        &out.to_string_lossy(),
+    ]);
+    // vlm-loop needs an endpoint; the error says so before any episode runs.
+    assert_eq!(code, 1, "{stderr}");
+    assert!(stderr.contains("--base-url"), "{stderr}");
+    let (_, stderr, code) = codegraph(&[
+        "eval",
+        "--task",
+        "place-and-stack",
+        "--method",
+        "codegraph,markovian",
+        "--episodes",
+        "2",
+        "--planner",
+        &planner,
+        "--out",
+        &out.to_string_lossy(),
+    ]);
+    assert_eq!(code, 0, "{stderr}");
+    let hash = {
+        // FNV-1a 64, as codegraph_planner::fingerprint computes it.
+        let mut h: u64 = 0xcbf2_9ce4_8422_2325;
+        for b in source.bytes() {
+            h = (h ^ u64::from(b)).wrapping_mul(0x0100_0000_01b3);
+        }
+        format!("fnv1a64:{h:016x}")
+    };
+    let report = read_json(&out.join("report.json"));
+    for row in report["rows"].as_array().unwrap() {
+        assert_eq!(
+            row["planners"],
+            serde_json::json!([{"file": planner, "fingerprint": hash}]),
+            "{row}"
+        );
+    }
+    let md = std::fs::read_to_string(out.join("report.md")).unwrap();
+    assert!(md.contains(&format!("{planner} ({hash})")), "{md}");
+    let header = log_header(&out.join("logs/place-and-stack_codegraph_seed0.jsonl"));
+    assert_eq!(header["planner"]["file"], planner.as_str(), "{header}");
+    assert_eq!(header["planner"]["fingerprint"], hash.as_str());
+    let errors = codegraph_test_support::schema_errors(
+        &codegraph_test_support::schema("episode-log.v1.schema.json"),
+        &header,
+    );
+    assert!(errors.is_empty(), "{errors:?}");
+    // The reference planner is named too, by its path in the repository.
+    let (stdout, stderr, code) = codegraph(&[
+        "eval",
+        "--task",
+        "place-and-stack",
+        "--method",
+        "codegraph",
+        "--episodes",
+        "1",
+        "--json",
+    ]);
+    assert_eq!(code, 0, "{stderr}");
+    let doc: serde_json::Value = serde_json::from_str(&stdout).unwrap();
+    assert_eq!(
+        doc["rows"][0]["planners"][0]["file"],
+        "planners/place_and_stack.py"
+    );
+    // Misuse is a one-line error naming the fix.
+    let (_, stderr, code) = codegraph(&["eval", "--episodes", "1", "--planner", &planner]);
+    assert_eq!(code, 1);
+    assert!(stderr.contains("--planner TASK="), "{stderr}");
+    let (_, stderr, code) = codegraph(&[
+        "eval",
+        "--task",
+        "swap-cups",
+        "--episodes",
+        "1",
+        "--planner",
+        &format!("place-and-stack={planner}"),
+    ]);
+    assert_eq!(code, 1);
+    assert!(stderr.contains("no selected task runs it"), "{stderr}");
+    let (_, stderr, code) = codegraph(&[
+        "eval",
+        "--task",
+        "swap-cups",
+        "--planner",
+        "/nonexistent/planner.py",
+    ]);
+    assert_eq!(code, 1);
+    assert!(stderr.contains("/nonexistent/planner.py"), "{stderr}");
+    // A planner that fails ends its episodes with the planner's error, not the run.
+    let broken = tmp.write("broken.py", "def policy(graph):\n    return 1 / 0\n");
+    let (stdout, stderr, code) = codegraph(&[
+        "eval",
+        "--task",
+        "pick-place-twice",
+        "--method",
+        "codegraph",
+        "--episodes",
+        "1",
+        "--planner",
+        &broken.to_string_lossy(),
+        "--json",
+    ]);
+    assert_eq!(code, 0, "{stderr}");
+    let doc: serde_json::Value = serde_json::from_str(&stdout).unwrap();
+    assert_eq!(doc["rows"][0]["success_rate"], 0.0, "{doc}");
+    assert!(
+        doc["rows"][0]["failures"]
+            .to_string()
+            .contains("planner_error"),
+        "{doc}"
+    );
+}
+
+#[test]
+fn eval_synth_writes_one_planner_per_instruction_and_runs_it() {
+    let planner = std::fs::read_to_string(plain_planner("place_and_stack.py")).unwrap();
+    let chat = FakeChat::answering(&codegraph_test_support::fenced(&planner));
+    let url = chat.url.clone();
+    let tmp = TempDir::new("eval-synth");
+    let (out, cache) = (tmp.join("out"), tmp.join("cache"));
+    let args = |out: &std::path::Path| {
+        vec![
+            "eval".to_owned(),
+            "--task".into(),
+            "place-and-stack".into(),
+            "--method".into(),
+            "codegraph".into(),
+            "--episodes".into(),
+            "2".into(),
+            "--synth".into(),
+            "--base-url".into(),
+            url.clone(),
+            "--model".into(),
+            "replay".into(),
+            "--synth-cache".into(),
+            cache.to_string_lossy().into_owned(),
+            "--out".into(),
+            out.to_string_lossy().into_owned(),
+        ]
+    };
+    let first: Vec<String> = args(&out);
+    let (_, stderr, code) = codegraph(&first.iter().map(String::as_str).collect::<Vec<_>>());
+    assert_eq!(code, 0, "{stderr}");
+    assert!(
+        stderr.contains("synthesizing the place-and-stack planner"),
+        "{stderr}"
+    );
+    assert_eq!(chat.calls(), 1, "one planner, verified in the first round");
+    assert!(
+        chat.requests()[0].contains("put the red cube into the cup nearest to it"),
+        "the LLM is given the task's instruction"
+    );
+    let report = read_json(&out.join("report.json"));
+    let synthesized = &report["settings"]["synthesized"];
+    assert_eq!(synthesized.as_array().unwrap().len(), 1, "{synthesized}");
+    assert_eq!(synthesized[0]["task"], "place-and-stack");
+    assert_eq!(synthesized[0]["g0_seed"], 0);
+    assert_eq!(synthesized[0]["rounds"], 1);
+    let file = synthesized[0]["planner"]["file"]
+        .as_str()
+        .unwrap()
+        .to_owned();
+    assert!(file.starts_with(&*cache.to_string_lossy()), "{file}");
+    assert_eq!(std::fs::read_to_string(&file).unwrap(), planner);
+    assert_eq!(report["rows"][0]["planners"][0], synthesized[0]["planner"]);
+    assert_eq!(report["rows"][0]["episodes"], 2);
+    let header = log_header(&out.join("logs/place-and-stack_codegraph_seed1.jsonl"));
+    assert_eq!(header["planner"], synthesized[0]["planner"]);
+    // A second run takes the planner from the cache: no LLM call.
+    let again = tmp.join("again");
+    let second = args(&again);
+    let (_, stderr, code) = codegraph(&second.iter().map(String::as_str).collect::<Vec<_>>());
+    assert_eq!(code, 0, "{stderr}");
+    assert_eq!(chat.calls(), 1, "{stderr}");
+    let report = read_json(&again.join("report.json"));
+    assert_eq!(report["settings"]["synthesized"][0]["rounds"], 0);
+    // Without an endpoint --synth says how to give one.
+    let out = Command::new(env!("CARGO_BIN_EXE_codegraph"))
+        .args(["eval", "--task", "place-and-stack", "--synth"])
+        .env_remove("OPENAI_BASE_URL")
+        .output()
+        .unwrap();
+    assert_eq!(out.status.code(), Some(1));
+    assert!(String::from_utf8_lossy(&out.stderr).contains("--base-url"));
+}

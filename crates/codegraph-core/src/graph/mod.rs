@@ -318,6 +318,40 @@ impl SemanticGraph {
         Some(node)
     }
 
+    /// Swaps the ids of two nodes, in the nodes, the edges and `holding` (the two objects keep
+    /// their groundings, attributes and relations; only which id names which changes). Task
+    /// memory is not touched: it goes on naming the same ids. Errors if either id is unknown.
+    pub fn swap_ids(&mut self, a: &ObjectId, b: &ObjectId) -> Result<()> {
+        for id in [a, b] {
+            if !self.contains(id.as_str()) {
+                return Err(CoreError::UnknownObject {
+                    id: id.to_string(),
+                    context: "swap_ids".into(),
+                });
+            }
+        }
+        let other = |id: &mut ObjectId| {
+            if id == a {
+                id.clone_from(b);
+            } else if id == b {
+                id.clone_from(a);
+            }
+        };
+        for node in &mut self.nodes {
+            other(&mut node.id);
+        }
+        for edge in &mut self.edges {
+            other(&mut edge.src);
+            other(&mut edge.dst);
+        }
+        self.edges.sort();
+        if let Some(held) = &mut self.robot.holding {
+            other(held);
+        }
+        self.rebuild_index();
+        Ok(())
+    }
+
     fn rebuild_index(&mut self) {
         self.index = self
             .nodes

@@ -32,6 +32,10 @@ pub struct TrackerConfig {
     pub max_nodes: usize,
     /// Most detections per view per step. Default 256.
     pub max_detections_per_view: usize,
+    /// The rule "the hand holds what it was told to handle"
+    /// ([`GraphTracker::identify_held`](super::GraphTracker::identify_held)): after a pick or
+    /// place of X, a held look-alike of X takes X's id. Default on.
+    pub identify_held: bool,
 }
 
 impl Default for TrackerConfig {
@@ -47,6 +51,7 @@ impl Default for TrackerConfig {
             embedding_momentum: 0.8,
             max_nodes: 128,
             max_detections_per_view: 256,
+            identify_held: true,
         }
     }
 }

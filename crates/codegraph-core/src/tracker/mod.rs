@@ -9,6 +9,7 @@ mod confirm;
 mod context;
 mod ego;
 mod grasp;
+mod intent;
 mod matching;
 mod merge;
 mod pending;
@@ -20,6 +21,7 @@ mod still;
 mod support;
 
 pub use config::{AllRelevant, RelevanceFilter, TrackerConfig};
+pub use intent::handled_object;
 pub use merge::{rename_in_memory, MERGE_MIN_OVERLAP, MERGE_STEPS};
 use pending::Pending;
 pub use recolour::{RECOLOUR_MIN_OVERLAP, RECOLOUR_STEPS};

@@ -3,8 +3,10 @@
 use crate::cli::{EvalArgs, ReplayArgs, WorldArgs};
 use anyhow::{bail, Context};
 use codegraph_eval::{
-    configs, markdown, run_many, table, EpisodeConfig, EpisodeResult, ExecutorSpec, Method, Row,
+    assign_planners, configs, markdown, run_many_with, synthesize_planners, table, EpisodeConfig,
+    EpisodeResult, ExecutorSpec, Method, PlannerOverride, Row, SynthSettings, SynthesizedPlanner,
 };
+use codegraph_planner::{Endpoint, HttpChat};
 use codegraph_policy::{ClientConfig, PolicyClient};
 use codegraph_sim::TaskKind;
 use indicatif::{ProgressBar, ProgressStyle};
@@ -23,6 +25,56 @@ pub(crate) fn methods(name: &str, with_vlm: bool) -> anyhow::Result<Vec<Method>>
         .collect()
 }
 
+/// Gives the episodes the planners `--planner` names, then (`--synth`) synthesizes one per
+/// task instruction for the rest; returns what was synthesized.
+fn choose_planners(
+    args: &EvalArgs,
+    configs: &mut [EpisodeConfig],
+) -> anyhow::Result<Vec<SynthesizedPlanner>> {
+    let overrides = args
+        .planner
+        .iter()
+        .map(|p| PlannerOverride::parse(p, &args.task))
+        .collect::<Result<Vec<_>, _>>()?;
+    assign_planners(configs, &overrides)?;
+    if !args.synth {
+        return Ok(Vec::new());
+    }
+    if args.base_url.is_none() && std::env::var_os(codegraph_planner::BASE_URL_ENV).is_none() {
+        bail!("--synth writes planners with an LLM: pass --base-url URL (an OpenAI-compatible endpoint, e.g. http://localhost:8000/v1) and --model NAME");
+    }
+    let endpoint = Endpoint::configure(args.base_url.clone(), Some(args.model.clone()))?;
+    let settings = SynthSettings {
+        max_rounds: args.synth_rounds,
+        trials: 12,
+        cache_dir: args.synth_cache.clone(),
+        worker: Some(super::worker_command()?),
+    };
+    let chat = HttpChat::new(endpoint);
+    let done = synthesize_planners(configs, &chat, &settings, &|kind| {
+        eprintln!(
+            "synthesizing the {} planner with {} (up to {} rounds)",
+            kind.name(),
+            args.model,
+            args.synth_rounds
+        );
+    })?;
+    for s in &done {
+        let how = if s.rounds == 0 {
+            "from the cache".to_owned()
+        } else {
+            format!("in {} round(s)", s.rounds)
+        };
+        eprintln!(
+            "{}: {} ({how}, from G_0 of seed {})",
+            s.task.name(),
+            s.planner,
+            s.g0_seed
+        );
+    }
+    Ok(done)
+}
+
 /// Runs episodes with a progress bar on stderr.
 pub(crate) fn run_with_progress(
     configs: &[EpisodeConfig],
@@ -36,7 +88,13 @@ pub(crate) fn run_with_progress(
         )
         .unwrap_or_else(|_| ProgressStyle::default_bar()),
     );
-    let results = run_many(configs, threads, log_dir, &|r| {
+    // A planner a config names (a user's file, a synthesized one) is untrusted: the sandbox.
+    let worker = configs
+        .iter()
+        .any(|c| c.planner.is_some())
+        .then(super::worker_command)
+        .transpose()?;
+    let results = run_many_with(configs, threads, log_dir, worker.as_ref(), &|r| {
         bar.set_message(format!(
             "last: {} {} {}",
             r.config.task.family().name(),
@@ -71,7 +129,7 @@ pub(crate) fn write_report(
 }
 
 pub(crate) fn run(args: &EvalArgs) -> anyhow::Result<()> {
-    let methods = methods(&args.method, args.base_url.is_some())?;
+    let methods = methods(&args.method, args.base_url.is_some() && !args.synth)?;
     let mut base = world_base(&args.world, args.clutter)?;
     if methods.contains(&Method::VlmLoop) {
         let Some(base_url) = &args.base_url else {
@@ -92,16 +150,17 @@ pub(crate) fn run(args: &EvalArgs) -> anyhow::Result<()> {
         // The server segments what the robot sends: here the simulator's id buffer.
         base.noise = None;
     }
-    let configs = configs(&args.task, &methods, args.episodes, args.seed, &base);
+    let mut configs = configs(&args.task, &methods, args.episodes, args.seed, &base);
     let log_dir = args.out.as_ref().map(|o| o.join("logs"));
     if let Some(dir) = &log_dir {
         super::ensure_writable_dir(dir)?;
     }
+    let synthesized = choose_planners(args, &mut configs)?;
     let results = run_with_progress(&configs, args.threads, log_dir.as_deref())?;
     let rows = table(&results);
     let conditions = base.conditions(args.episodes, args.seed);
     let table2 = codegraph_eval::latency_markdown(&results);
-    let settings = serde_json::json!({"episodes": args.episodes, "seed": args.seed, "clutter": args.clutter, "ideal": args.world.ideal, "distractors": base.sim.distractors, "sim": base.sim, "noise": base.noise, "max_steps": args.max_steps, "init_frames": args.init_frames, "geometry": args.geometry, "truth": args.truth, "hide_robot": args.hide_robot, "executor": base.executor, "conditions": conditions});
+    let settings = serde_json::json!({"episodes": args.episodes, "seed": args.seed, "clutter": args.clutter, "ideal": args.world.ideal, "distractors": base.sim.distractors, "sim": base.sim, "noise": base.noise, "max_steps": args.max_steps, "init_frames": args.init_frames, "geometry": args.geometry, "truth": args.truth, "hide_robot": args.hide_robot, "executor": base.executor, "conditions": conditions, "synthesized": synthesized});
     if let Some(out) = &args.out {
         write_report(
             out,
