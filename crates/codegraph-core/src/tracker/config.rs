@@ -36,6 +36,10 @@ pub struct TrackerConfig {
     /// ([`GraphTracker::identify_held`](super::GraphTracker::identify_held)): after a pick or
     /// place of X, a held look-alike of X takes X's id. Default on.
     pub identify_held: bool,
+    /// The rule "where an object was set down, it stays"
+    /// ([`rest`](super::rest)): a node away from its resting support trades ids with the one
+    /// look-alike standing there. Default on.
+    pub identify_by_support: bool,
 }
 
 impl Default for TrackerConfig {
@@ -52,6 +56,7 @@ impl Default for TrackerConfig {
             max_nodes: 128,
             max_detections_per_view: 256,
             identify_held: true,
+            identify_by_support: true,
         }
     }
 }

@@ -59,7 +59,7 @@ impl GraphTracker {
 
     /// Swaps the two ids in every per-node table (appearance, sightings, lifecycle), so each
     /// record stays with its object.
-    fn swap_tables(&mut self, a: &ObjectId, b: &ObjectId) {
+    pub(super) fn swap_tables(&mut self, a: &ObjectId, b: &ObjectId) {
         let other = |id: &ObjectId| -> ObjectId {
             if id == a {
                 b.clone()

@@ -16,6 +16,7 @@ mod pending;
 mod recolour;
 mod refresh;
 mod release;
+mod rest;
 mod state;
 mod still;
 mod support;
@@ -25,6 +26,7 @@ pub use intent::handled_object;
 pub use merge::{rename_in_memory, MERGE_MIN_OVERLAP, MERGE_STEPS};
 use pending::Pending;
 pub use recolour::{RECOLOUR_MIN_OVERLAP, RECOLOUR_STEPS};
+pub use rest::SETTLE_STEPS;
 pub use state::{TrackerState, TRACKER_STATE_SCHEMA};
 
 use crate::association::{associate_views, Cluster, Detection, ViewDetections};
@@ -66,6 +68,10 @@ pub struct UpdateReport {
     /// the graph's task memory already names the survivor, a caller's own copy must follow
     /// ([`rename_in_memory`]).
     pub merged: Vec<(ObjectId, ObjectId)>,
+    /// `(a, b)`: two look-alikes that traded ids, each now named where its object rests
+    /// ([`rest`]); task memory is unchanged (it names the ids, which now name the right
+    /// objects).
+    pub reidentified: Vec<(ObjectId, ObjectId)>,
 }
 
 /// Owns `G_t` and the state needed to update it.
@@ -94,6 +100,10 @@ pub struct GraphTracker {
     /// ([`merge`]) with it and the steps in a row.
     moved: BTreeSet<ObjectId>,
     merging: BTreeMap<ObjectId, (ObjectId, u32)>,
+    /// Each node's resting support, by id, and the object let go that is still settling with
+    /// the steps it has left ([`rest`]).
+    rest: BTreeMap<ObjectId, ObjectId>,
+    settling: Option<(ObjectId, u32)>,
 }
 
 impl GraphTracker {
@@ -120,6 +130,8 @@ impl GraphTracker {
             recolour: BTreeMap::new(),
             moved: BTreeSet::new(),
             merging: BTreeMap::new(),
+            rest: BTreeMap::new(),
+            settling: None,
         };
         let observed = tracker.accept(observation)?;
         // Every detection takes part in association, so the irrelevant objects anchor the
@@ -136,6 +148,7 @@ impl GraphTracker {
             }
         }
         tracker.finish_step(&observed, observation.gripper_closed, &BTreeMap::new())?;
+        tracker.rest_from_graph();
         Ok(tracker)
     }
 
@@ -350,6 +363,7 @@ impl GraphTracker {
         report.matched.dedup();
         self.finish_step(&observed, observation.gripper_closed, &previous)?;
         report.dropped = self.settle_provisional(&report.matched);
+        report.reidentified = self.keep_rest(released.as_ref())?;
         Ok(report)
     }
 

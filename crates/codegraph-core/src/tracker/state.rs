@@ -50,6 +50,12 @@ pub struct TrackerState {
     /// Stale nodes that look like another node, with it and the steps in a row (absent: none).
     #[serde(default)]
     merging: BTreeMap<ObjectId, (ObjectId, u32)>,
+    /// Each node's resting support (absent: none).
+    #[serde(default)]
+    rest: BTreeMap<ObjectId, ObjectId>,
+    /// The object let go that is still settling, with the steps left (absent: none).
+    #[serde(default)]
+    settling: Option<(ObjectId, u32)>,
 }
 
 impl GraphTracker {
@@ -70,6 +76,8 @@ impl GraphTracker {
             recolour: self.recolour.clone(),
             moved: self.moved.clone(),
             merging: self.merging.clone(),
+            rest: self.rest.clone(),
+            settling: self.settling.clone(),
         })
     }
 
@@ -153,6 +161,12 @@ impl GraphTracker {
         {
             return Err(bad(format!("a merge count for `{a}` and `{b}`")));
         }
+        if let Some((a, b)) = state.rest.iter().find(|(a, b)| !known(a) || !known(b)) {
+            return Err(bad(format!("the resting support `{b}` of `{a}`")));
+        }
+        if let Some((id, _)) = state.settling.as_ref().filter(|(id, _)| !known(id)) {
+            return Err(bad(format!("the unknown settling node `{id}`")));
+        }
         Ok(Self {
             graph,
             config: state.config,
@@ -167,6 +181,8 @@ impl GraphTracker {
             recolour: state.recolour,
             moved: state.moved,
             merging: state.merging,
+            rest: state.rest,
+            settling: state.settling,
         })
     }
 }
