@@ -127,6 +127,9 @@ pub struct EpisodeConfig {
     /// The `vlm-loop` method's VLM (absent otherwise).
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub vlm: Option<crate::VlmLoopSpec>,
+    /// The tracker's thresholds and rules (`eval --tracker-config`; absent: the defaults).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub tracker: Option<codegraph_core::TrackerConfig>,
 }
 
 /// What perception hands the relation rules besides masks (see `codegraph_core::ViewGeometry`).
@@ -196,6 +199,7 @@ impl EpisodeConfig {
             geometry: GeometryInput::None,
             truth: false,
             vlm: None,
+            tracker: None,
         }
     }
 }
@@ -223,8 +227,14 @@ impl EpisodeConfig {
             None => "releases snapped into place".to_owned(),
             Some(t) => format!("releases corrected by at most {:.1} cm", 100.0 * t),
         };
+        let tracker = match &self.tracker {
+            Some(t) if *t != codegraph_core::TrackerConfig::default() => {
+                ", tracker config not the default (see the settings)"
+            }
+            _ => "",
+        };
         format!(
-            "Conditions: {episodes} episodes per cell (seeds {first_seed}-{}), clutter {} (distractors: {distractors}), {perception}, grasp failure {:.0} %, placement noise {:.1} mm, grasp tolerance {:.1} cm, {release}, geometry {}, planner budget {} ms CPU; Wilson 95 % intervals.",
+            "Conditions: {episodes} episodes per cell (seeds {first_seed}-{}), clutter {} (distractors: {distractors}), {perception}, grasp failure {:.0} %, placement noise {:.1} mm, grasp tolerance {:.1} cm, {release}, geometry {}, planner budget {} ms CPU{tracker}; Wilson 95 % intervals.",
             first_seed + episodes.saturating_sub(1) as u64,
             sim.clutter,
             100.0 * sim.grasp_failure,

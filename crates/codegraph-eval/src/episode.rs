@@ -45,6 +45,8 @@ struct Loop {
     depth_noise_seed: Option<u64>,
     /// Whether the gripper was closed on something when `frames` were rendered.
     gripper_closed: bool,
+    /// The tracker's configuration (`EpisodeConfig::tracker`).
+    tracker: TrackerConfig,
 }
 
 impl Loop {
@@ -68,6 +70,7 @@ impl Loop {
             robot_masks: Vec::new(),
             frames: Vec::new(),
             gripper_closed: false,
+            tracker: TrackerConfig::default(),
             sim,
         })
     }
@@ -96,7 +99,7 @@ impl Loop {
             self.views.clone(),
             &all,
             &self.relevance,
-            TrackerConfig::default(),
+            self.tracker.clone(),
         )?;
         Ok((tracker, [perception_us, render_us, elapsed_us(started)]))
     }
@@ -108,7 +111,7 @@ impl Loop {
             self.views.clone(),
             obs,
             &self.relevance,
-            TrackerConfig::default(),
+            self.tracker.clone(),
         )?)
     }
 
@@ -288,6 +291,7 @@ pub fn run_loop_observed(
         config.noise.clone(),
         config.geometry,
     )?;
+    lp.tracker = config.tracker.clone().unwrap_or_default();
     let (file, source) = if let Some((f, s)) = &config.planner {
         (f.clone(), s.clone())
     } else {
@@ -537,6 +541,7 @@ pub fn initial_graph_of(config: &EpisodeConfig) -> Result<SemanticGraph> {
         config.noise.clone(),
         config.geometry,
     )?;
+    lp.tracker = config.tracker.clone().unwrap_or_default();
     Ok(lp.initial_tracker(config.init_frames)?.0.graph().clone())
 }
 

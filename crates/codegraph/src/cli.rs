@@ -352,6 +352,10 @@ pub(crate) struct EvalArgs {
     /// relations decided in 3D).
     #[arg(long, value_enum, default_value = "none")]
     pub(crate) geometry: codegraph_eval::GeometryInput,
+    /// The tracker's thresholds and rules as JSON (`codegraph_core::TrackerConfig`; fields
+    /// left out keep their defaults), e.g. `{"identify_held": false}` to ablate a rule.
+    #[arg(long, value_name = "FILE")]
+    pub(crate) tracker_config: Option<std::path::PathBuf>,
     /// Write the simulator's ground truth into every step of the episode logs (which object
     /// each node's groundings really show, what the gripper really holds) to audit a run; the
     /// method sees none of it.

@@ -112,3 +112,144 @@ impl GraphTracker {
         }
     }
 }
+
+#[cfg(test)]
+mod tests {
+    #![allow(clippy::unwrap_used)]
+    use super::*;
+    use crate::association::Detection;
+    use crate::graph::{Edge, RobotState};
+    use crate::tracker::tests::{boxed, obs};
+    use crate::tracker::{AllRelevant, TrackerConfig};
+
+    fn det(class: &str, colour: &str, x: u32) -> Detection {
+        let mut d = Detection::new(class, boxed(x, 60, 16, 20));
+        d.attributes.insert("color".into(), colour.into());
+        d
+    }
+
+    /// Three black cups and two plates; returns the tracker and the ids (cups, plates).
+    fn scene() -> (GraphTracker, Vec<ObjectId>, Vec<ObjectId>) {
+        let first = obs(vec![
+            det("cup", "black", 10),
+            det("cup", "black", 40),
+            det("cup", "black", 70),
+            det("plate", "green", 100),
+            det("plate", "red", 130),
+        ]);
+        let views = vec![crate::ids::ViewId::new("side")];
+        let t =
+            GraphTracker::init("t", views, &first, &AllRelevant, TrackerConfig::default()).unwrap();
+        let of = |class: &str| -> Vec<ObjectId> {
+            t.graph()
+                .nodes()
+                .iter()
+                .filter(|n| n.class == class)
+                .map(|n| n.id.clone())
+                .collect()
+        };
+        let (cups, plates) = (of("cup"), of("plate"));
+        assert_eq!((cups.len(), plates.len()), (3, 2));
+        (t, cups, plates)
+    }
+
+    fn on(t: &mut GraphTracker, pairs: &[(&ObjectId, &ObjectId)]) {
+        let edges = pairs
+            .iter()
+            .map(|(a, b)| Edge::new((*a).clone(), Relation::On, (*b).clone()))
+            .collect();
+        t.graph_mut().set_edges(edges).unwrap();
+    }
+
+    fn left_px(t: &GraphTracker, id: &ObjectId) -> u32 {
+        let node = t.graph().node(id.as_str()).unwrap();
+        node.views.values().next().unwrap().bbox().x0
+    }
+
+    #[test]
+    fn a_node_away_from_its_rest_trades_with_the_one_look_alike_there() {
+        let (mut t, c, p) = scene();
+        on(&mut t, &[(&c[0], &p[0])]);
+        t.rest_from_graph();
+        assert_eq!(t.rest.get(&c[0]), Some(&p[0]));
+        // The track of c0 drifted: c1's node now stands on the plate, c0's does not.
+        on(&mut t, &[(&c[1], &p[0])]);
+        let before = left_px(&t, &c[1]);
+        assert_eq!(t.keep_rest(None).unwrap(), vec![(c[0].clone(), c[1].clone())]);
+        // c0 names the object on the plate again.
+        assert_eq!(t.support_of(&c[0]), Some(p[0].clone()));
+        assert_eq!(left_px(&t, &c[0]), before);
+        // Nothing left to trade.
+        assert!(t.keep_rest(None).unwrap().is_empty());
+    }
+
+    #[test]
+    fn twins_on_the_support_or_a_resting_look_alike_never_trade() {
+        let (mut t, c, p) = scene();
+        on(&mut t, &[(&c[0], &p[0])]);
+        t.rest_from_graph();
+        on(&mut t, &[(&c[1], &p[0]), (&c[2], &p[0])]);
+        assert!(t.keep_rest(None).unwrap().is_empty());
+
+        // A look-alike known to rest on the plate is itself, not the lost one.
+        let (mut t, c, p) = scene();
+        on(&mut t, &[(&c[0], &p[0]), (&c[1], &p[0])]);
+        t.rest_from_graph();
+        on(&mut t, &[(&c[1], &p[0])]);
+        assert!(t.keep_rest(None).unwrap().is_empty());
+
+        // Objects that differ never trade: the cup's rest is a plate, not the other plate.
+        let (mut t, c, p) = scene();
+        on(&mut t, &[(&c[0], &p[0])]);
+        t.rest_from_graph();
+        on(&mut t, &[(&p[1], &p[0])]);
+        assert!(t.keep_rest(None).unwrap().is_empty());
+    }
+
+    #[test]
+    fn a_grasp_ends_the_rest_and_a_release_settles_a_new_one() {
+        let (mut t, c, p) = scene();
+        on(&mut t, &[(&c[0], &p[0])]);
+        t.rest_from_graph();
+        let hold = |t: &mut GraphTracker, id: Option<&ObjectId>| {
+            let robot = RobotState {
+                gripper_closed: id.is_some(),
+                holding: id.cloned(),
+            };
+            t.graph_mut().set_robot(robot).unwrap();
+        };
+        // Picked up: it rests nowhere, and a look-alike left on the plate stays itself.
+        hold(&mut t, Some(&c[0]));
+        on(&mut t, &[(&c[1], &p[0])]);
+        assert!(t.keep_rest(None).unwrap().is_empty());
+        assert_eq!(t.rest.get(&c[0]), None);
+        // Let go on the other plate: it lands a step late, and rests there.
+        hold(&mut t, None);
+        on(&mut t, &[]);
+        assert!(t.keep_rest(Some(&c[0])).unwrap().is_empty());
+        assert_eq!(t.rest.get(&c[0]), None);
+        on(&mut t, &[(&c[0], &p[1])]);
+        t.keep_rest(None).unwrap();
+        assert_eq!(t.rest.get(&c[0]), Some(&p[1]));
+        // The release step and the SETTLE_STEPS - 1 after it read the support; then the
+        // rest is kept, whatever the relations read.
+        for _ in 2..SETTLE_STEPS {
+            t.keep_rest(None).unwrap();
+        }
+        assert_eq!(t.settling, None);
+        on(&mut t, &[(&c[0], &p[0])]);
+        assert!(t.keep_rest(None).unwrap().is_empty());
+        assert_eq!(t.rest.get(&c[0]), Some(&p[1]));
+    }
+
+    #[test]
+    fn the_rule_can_be_switched_off_and_still_keeps_the_rests() {
+        let (mut t, c, p) = scene();
+        t.config.identify_by_support = false;
+        on(&mut t, &[(&c[0], &p[0])]);
+        t.rest_from_graph();
+        on(&mut t, &[(&c[1], &p[0])]);
+        assert!(t.keep_rest(None).unwrap().is_empty());
+        assert_eq!(t.rest.get(&c[0]), Some(&p[0]));
+    }
+}

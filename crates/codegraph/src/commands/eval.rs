@@ -144,6 +144,9 @@ pub(crate) fn run(args: &EvalArgs) -> anyhow::Result<()> {
     base.init_frames = args.init_frames;
     base.geometry = args.geometry;
     base.truth = args.truth;
+    if let Some(path) = &args.tracker_config {
+        base.tracker = Some(read_tracker_config(path)?);
+    }
     base.keep_robot_visible = !args.hide_robot;
     base.executor = executor(args)?;
     if matches!(base.executor, ExecutorSpec::Serve { .. }) {
@@ -160,7 +163,7 @@ pub(crate) fn run(args: &EvalArgs) -> anyhow::Result<()> {
     let rows = table(&results);
     let conditions = base.conditions(args.episodes, args.seed);
     let table2 = codegraph_eval::latency_markdown(&results);
-    let settings = serde_json::json!({"episodes": args.episodes, "seed": args.seed, "clutter": args.clutter, "ideal": args.world.ideal, "distractors": base.sim.distractors, "sim": base.sim, "noise": base.noise, "max_steps": args.max_steps, "init_frames": args.init_frames, "geometry": args.geometry, "truth": args.truth, "hide_robot": args.hide_robot, "executor": base.executor, "conditions": conditions, "synthesized": synthesized});
+    let settings = serde_json::json!({"episodes": args.episodes, "seed": args.seed, "clutter": args.clutter, "ideal": args.world.ideal, "distractors": base.sim.distractors, "sim": base.sim, "noise": base.noise, "max_steps": args.max_steps, "init_frames": args.init_frames, "geometry": args.geometry, "truth": args.truth, "tracker": base.tracker, "hide_robot": args.hide_robot, "executor": base.executor, "conditions": conditions, "synthesized": synthesized});
     if let Some(out) = &args.out {
         write_report(
             out,
@@ -183,6 +186,18 @@ pub(crate) fn run(args: &EvalArgs) -> anyhow::Result<()> {
         println!("\n{conditions}");
     }
     Ok(())
+}
+
+/// A `--tracker-config` file: a JSON `TrackerConfig` (unknown fields refused), validated.
+fn read_tracker_config(path: &Path) -> anyhow::Result<codegraph_core::TrackerConfig> {
+    let text = std::fs::read_to_string(path)
+        .with_context(|| format!("cannot read the tracker config {}", path.display()))?;
+    let config: codegraph_core::TrackerConfig = serde_json::from_str(&text)
+        .with_context(|| format!("{} is not a tracker config", path.display()))?;
+    config
+        .validate()
+        .with_context(|| format!("the tracker config {}", path.display()))?;
+    Ok(config)
 }
 
 /// The base episode of `demo` and `eval`: the realistic world (or the ideal one), `clutter`
