@@ -92,12 +92,38 @@ fn a_planner_error_mid_episode_ends_it_with_the_cause() {
     config.planner = Some(("flaky.py".into(), planner.into()));
     let r = run_episode(&config, None, None).unwrap();
     assert!(!r.success);
-    assert_eq!(r.steps, 2);
+    // It raises at every step from 2 on: the robot holds for PLANNER_RETRY_STEPS steps, each
+    // recorded with the error, then the error ends the episode.
+    let retries = codegraph_planner::PLANNER_RETRY_STEPS as usize;
+    assert_eq!(r.records.len(), 2 + retries);
+    for held in &r.records[2..] {
+        assert!(held.subtask.is_empty(), "{:?}", held.subtask);
+        let error = held.planner_error.as_deref().unwrap_or_default();
+        assert!(error.contains("planner gave up"), "{error}");
+    }
     let cause = r.failure.unwrap();
     assert!(
         cause.starts_with("planner_error") && cause.contains("RuntimeError"),
         "{cause}"
     );
+}
+
+#[test]
+fn a_planner_that_raises_on_an_incomplete_graph_is_asked_again_on_the_next_one() {
+    // Raises at the first two steps (as a planner does when G_0 lacks an object), then plans.
+    let planner = "def policy(graph):\n    if graph.step < 2:\n        raise RuntimeError('no cube yet')\n    cube = graph.find('cube')[0]\n    return ('pick up the ' + cube.name, [cube.id])\n";
+    let mut config = EpisodeConfig::new(TaskKind::PickPlaceTwice, 0, Method::CodeGraph);
+    config.planner = Some(("late.py".into(), planner.into()));
+    config.max_steps = 4;
+    let r = run_episode(&config, None, None).unwrap();
+    assert_eq!(r.records.len(), 4, "{:?}", r.failure);
+    assert!(r.records[..2].iter().all(|s| s.planner_error.is_some()));
+    assert!(r.records[2..]
+        .iter()
+        .all(|s| s.planner_error.is_none() && s.subtask.starts_with("pick up the")));
+    // Held steps still observe: the step counter the planner sees goes on.
+    assert_eq!(r.records[3].step, 3);
+    assert_eq!(r.failure.as_deref(), Some("step_cap"));
 }
 
 #[test]

@@ -342,3 +342,42 @@ fn a_g0_object_seen_once_in_one_view_is_dropped_and_the_planner_binds_again() {
     t.rewrite(&mut third).unwrap_or_else(|e| panic!("{e}"));
     assert_eq!(t.graph().map(|g| g.nodes().len()), Some(real));
 }
+
+fn serving(name: &str, source: &str) -> CodeGraphTransform {
+    CodeGraphServe::new(ServeConfig::new(
+        PlannerSource::File(name.into(), source.into()),
+        None,
+    ))
+    .transform()
+}
+
+#[test]
+fn a_planner_that_raises_keeps_the_robot_on_its_last_subtask_for_a_few_frames() {
+    let planner = "def policy(graph):\n    if graph.step == 0:\n        cube = graph.find('cube')[0]\n        return ('pick up the ' + cube.name, [cube.id])\n    raise RuntimeError('lost the cube')\n";
+    let mut t = serving("flaky.py", planner);
+    let mut r = request(TaskKind::PickPlaceTwice);
+    let first = t.rewrite(&mut r).unwrap_or_else(|e| panic!("{e}"));
+    assert!(first.subtask.starts_with("pick up the"), "{}", first.subtask);
+    for step in 1..=u64::from(codegraph_planner::PLANNER_RETRY_STEPS) {
+        let mut r = request(TaskKind::PickPlaceTwice);
+        let held = t.rewrite(&mut r).unwrap_or_else(|e| panic!("{e}"));
+        assert_eq!((held.step, &held.subtask), (step, &first.subtask));
+        assert_eq!(held.relevant, first.relevant);
+    }
+    // One raise more than the budget: the error reaches the robot.
+    let said = error(&mut t, request(TaskKind::PickPlaceTwice));
+    assert!(said.contains("lost the cube"), "{said}");
+}
+
+#[test]
+fn a_planner_that_raises_before_its_first_subtask_is_asked_again_at_the_next_frame() {
+    let planner = "def policy(graph):\n    if graph.step == 0:\n        raise RuntimeError('no cube yet')\n    cube = graph.find('cube')[0]\n    return ('pick up the ' + cube.name, [cube.id])\n";
+    let mut t = serving("late.py", planner);
+    // Nothing to keep doing yet: the robot is told why.
+    let said = error(&mut t, request(TaskKind::PickPlaceTwice));
+    assert!(said.contains("no cube yet"), "{said}");
+    let mut r = request(TaskKind::PickPlaceTwice);
+    let entry = t.rewrite(&mut r).unwrap_or_else(|e| panic!("{e}"));
+    assert!(entry.subtask.starts_with("pick up the"), "{}", entry.subtask);
+    assert_eq!(entry.step, 1, "the same task, one frame later");
+}

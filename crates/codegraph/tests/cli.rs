@@ -644,6 +644,49 @@ fn eval_runs_the_planner_it_is_given_and_names_it() {
 }
 
 #[test]
+fn eval_tracker_config_switches_a_rule_off_and_says_so() {
+    let tmp = TempDir::new("eval-tracker-config");
+    let config = tmp.write("tracker.json", r#"{"identify_held": false}"#);
+    let (stdout, stderr, code) = codegraph(&[
+        "eval",
+        "--task",
+        "place-and-stack",
+        "--method",
+        "codegraph",
+        "--episodes",
+        "1",
+        "--tracker-config",
+        &config.to_string_lossy(),
+        "--json",
+    ]);
+    assert_eq!(code, 0, "{stderr}");
+    let doc: serde_json::Value = serde_json::from_str(&stdout).unwrap();
+    let tracker = &doc["settings"]["tracker"];
+    assert_eq!(tracker["identify_held"], false, "{tracker}");
+    assert_eq!(tracker["identify_by_support"], true, "{tracker}");
+    let conditions = doc["settings"]["conditions"].as_str().unwrap();
+    assert!(conditions.contains("tracker config not the default"), "{conditions}");
+    // A misspelt rule or a threshold out of range is a one-line error naming the file.
+    for (name, text, says) in [
+        ("typo.json", r#"{"identify_hold": false}"#, "identify_hold"),
+        ("range.json", r#"{"min_score": 3.0}"#, "min_score"),
+    ] {
+        let bad = tmp.write(name, text);
+        let (_, stderr, code) = codegraph(&[
+            "eval",
+            "--task",
+            "place-and-stack",
+            "--episodes",
+            "1",
+            "--tracker-config",
+            &bad.to_string_lossy(),
+        ]);
+        assert_eq!(code, 1, "{stderr}");
+        assert!(stderr.contains(name) && stderr.contains(says), "{stderr}");
+    }
+}
+
+#[test]
 fn eval_synth_writes_one_planner_per_instruction_and_runs_it() {
     let planner = std::fs::read_to_string(plain_planner("place_and_stack.py")).unwrap();
     let chat = FakeChat::answering(&codegraph_test_support::fenced(&planner));
