@@ -357,7 +357,11 @@ fn a_planner_that_raises_keeps_the_robot_on_its_last_subtask_for_a_few_frames() 
     let mut t = serving("flaky.py", planner);
     let mut r = request(TaskKind::PickPlaceTwice);
     let first = t.rewrite(&mut r).unwrap_or_else(|e| panic!("{e}"));
-    assert!(first.subtask.starts_with("pick up the"), "{}", first.subtask);
+    assert!(
+        first.subtask.starts_with("pick up the"),
+        "{}",
+        first.subtask
+    );
     for step in 1..=u64::from(codegraph_planner::PLANNER_RETRY_STEPS) {
         let mut r = request(TaskKind::PickPlaceTwice);
         let held = t.rewrite(&mut r).unwrap_or_else(|e| panic!("{e}"));
@@ -378,6 +382,10 @@ fn a_planner_that_raises_before_its_first_subtask_is_asked_again_at_the_next_fra
     assert!(said.contains("no cube yet"), "{said}");
     let mut r = request(TaskKind::PickPlaceTwice);
     let entry = t.rewrite(&mut r).unwrap_or_else(|e| panic!("{e}"));
-    assert!(entry.subtask.starts_with("pick up the"), "{}", entry.subtask);
+    assert!(
+        entry.subtask.starts_with("pick up the"),
+        "{}",
+        entry.subtask
+    );
     assert_eq!(entry.step, 1, "the same task, one frame later");
 }

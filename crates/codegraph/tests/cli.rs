@@ -665,7 +665,10 @@ fn eval_tracker_config_switches_a_rule_off_and_says_so() {
     assert_eq!(tracker["identify_held"], false, "{tracker}");
     assert_eq!(tracker["identify_by_support"], true, "{tracker}");
     let conditions = doc["settings"]["conditions"].as_str().unwrap();
-    assert!(conditions.contains("tracker config not the default"), "{conditions}");
+    assert!(
+        conditions.contains("tracker config not the default"),
+        "{conditions}"
+    );
     // A misspelt rule or a threshold out of range is a one-line error naming the file.
     for (name, text, says) in [
         ("typo.json", r#"{"identify_hold": false}"#, "identify_hold"),

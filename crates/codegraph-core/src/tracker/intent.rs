@@ -60,6 +60,12 @@ impl GraphTracker {
     /// Swaps the two ids in every per-node table (appearance, sightings, lifecycle), so each
     /// record stays with its object.
     pub(super) fn swap_tables(&mut self, a: &ObjectId, b: &ObjectId) {
+        fn rekey<V>(
+            map: std::collections::BTreeMap<ObjectId, V>,
+            f: &dyn Fn(&ObjectId) -> ObjectId,
+        ) -> std::collections::BTreeMap<ObjectId, V> {
+            map.into_iter().map(|(k, v)| (f(&k), v)).collect()
+        }
         let other = |id: &ObjectId| -> ObjectId {
             if id == a {
                 b.clone()
@@ -69,12 +75,6 @@ impl GraphTracker {
                 id.clone()
             }
         };
-        fn rekey<V>(
-            map: std::collections::BTreeMap<ObjectId, V>,
-            f: &dyn Fn(&ObjectId) -> ObjectId,
-        ) -> std::collections::BTreeMap<ObjectId, V> {
-            map.into_iter().map(|(k, v)| (f(&k), v)).collect()
-        }
         self.embeddings = rekey(std::mem::take(&mut self.embeddings), &other);
         self.provisional = rekey(std::mem::take(&mut self.provisional), &other);
         self.recolour = rekey(std::mem::take(&mut self.recolour), &other);

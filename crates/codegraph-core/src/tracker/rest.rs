@@ -175,7 +175,10 @@ mod tests {
         // The track of c0 drifted: c1's node now stands on the plate, c0's does not.
         on(&mut t, &[(&c[1], &p[0])]);
         let before = left_px(&t, &c[1]);
-        assert_eq!(t.keep_rest(None).unwrap(), vec![(c[0].clone(), c[1].clone())]);
+        assert_eq!(
+            t.keep_rest(None).unwrap(),
+            vec![(c[0].clone(), c[1].clone())]
+        );
         // c0 names the object on the plate again.
         assert_eq!(t.support_of(&c[0]), Some(p[0].clone()));
         assert_eq!(left_px(&t, &c[0]), before);
