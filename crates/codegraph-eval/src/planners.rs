@@ -25,17 +25,16 @@ pub struct PlannerName {
 impl PlannerName {
     /// The planner `config` runs.
     pub fn of(config: &EpisodeConfig) -> Self {
-        match &config.planner {
-            Some((file, source)) => Self {
+        if let Some((file, source)) = &config.planner {
+            Self {
                 file: file.clone(),
                 fingerprint: fingerprint(source),
-            },
-            None => {
-                let p = config.task.reference_planner();
-                Self {
-                    file: format!("planners/{}", p.file),
-                    fingerprint: fingerprint(p.source),
-                }
+            }
+        } else {
+            let p = config.task.reference_planner();
+            Self {
+                file: format!("planners/{}", p.file),
+                fingerprint: fingerprint(p.source),
             }
         }
     }
@@ -62,22 +61,19 @@ impl PlannerOverride {
     /// Parses one `--planner` value, `FILE` or `TASK=FILE`, and reads the file. A bare `FILE`
     /// needs `selected` to name one task family (the one it is for).
     pub fn parse(value: &str, selected: &[TaskSelection]) -> Result<Self> {
-        let (tasks, path) = match value.split_once('=') {
-            Some((task, path)) => {
-                let tasks = TaskSelection::parse(task.trim())
-                    .map_err(|e| EvalError::Invalid(format!("--planner {value}: {e}")))?;
-                (tasks, path)
-            }
-            None => {
-                let families: std::collections::BTreeSet<_> =
-                    selected.iter().flat_map(|s| s.families()).collect();
-                let [family] = families.into_iter().collect::<Vec<_>>()[..] else {
-                    return Err(EvalError::Invalid(format!(
-                        "--planner {value}: several task families are selected; say which this planner is for, as --planner TASK={value}"
-                    )));
-                };
-                (TaskSelection::Family(family), value)
-            }
+        let (tasks, path) = if let Some((task, path)) = value.split_once('=') {
+            let tasks = TaskSelection::parse(task.trim())
+                .map_err(|e| EvalError::Invalid(format!("--planner {value}: {e}")))?;
+            (tasks, path)
+        } else {
+            let families: std::collections::BTreeSet<_> =
+                selected.iter().flat_map(|s| s.families()).collect();
+            let [family] = families.into_iter().collect::<Vec<_>>()[..] else {
+                return Err(EvalError::Invalid(format!(
+                    "--planner {value}: several task families are selected; say which this planner is for, as --planner TASK={value}"
+                )));
+            };
+            (TaskSelection::Family(family), value)
         };
         let source = read_planner(Path::new(path))?;
         Ok(Self {

@@ -32,12 +32,13 @@ fn choose_planners(
     configs: &mut [EpisodeConfig],
 ) -> anyhow::Result<Vec<SynthesizedPlanner>> {
     let overrides = args
+        .planners
         .planner
         .iter()
         .map(|p| PlannerOverride::parse(p, &args.task))
         .collect::<Result<Vec<_>, _>>()?;
     assign_planners(configs, &overrides)?;
-    if !args.synth {
+    if !args.planners.synth {
         return Ok(Vec::new());
     }
     if args.base_url.is_none() && std::env::var_os(codegraph_planner::BASE_URL_ENV).is_none() {
@@ -45,9 +46,9 @@ fn choose_planners(
     }
     let endpoint = Endpoint::configure(args.base_url.clone(), Some(args.model.clone()))?;
     let settings = SynthSettings {
-        max_rounds: args.synth_rounds,
+        max_rounds: args.planners.synth_rounds,
         trials: 12,
-        cache_dir: args.synth_cache.clone(),
+        cache_dir: args.planners.synth_cache.clone(),
         worker: Some(super::worker_command()?),
     };
     let chat = HttpChat::new(endpoint);
@@ -56,7 +57,7 @@ fn choose_planners(
             "synthesizing the {} planner with {} (up to {} rounds)",
             kind.name(),
             args.model,
-            args.synth_rounds
+            args.planners.synth_rounds
         );
     })?;
     for s in &done {
@@ -129,7 +130,10 @@ pub(crate) fn write_report(
 }
 
 pub(crate) fn run(args: &EvalArgs) -> anyhow::Result<()> {
-    let methods = methods(&args.method, args.base_url.is_some() && !args.synth)?;
+    let methods = methods(
+        &args.method,
+        args.base_url.is_some() && !args.planners.synth,
+    )?;
     let mut base = world_base(&args.world, args.clutter)?;
     if methods.contains(&Method::VlmLoop) {
         let Some(base_url) = &args.base_url else {
