@@ -25,6 +25,7 @@
 //! A new task (new `G_0`, empty task memory) starts when the prompt or the episode id changes,
 //! on a reset, or after the planner said done. This crate does not depend on the simulator.
 
+mod config;
 mod contract;
 mod error;
 mod geometry;
@@ -35,6 +36,7 @@ mod request;
 mod state;
 mod transform;
 
+pub use config::{InstructionPlanner, PlannerSource, ServeConfig};
 pub use contract::{
     decode, encode, from_json, to_json, LogTimings, SegmentationObject, ServeEntry, ServeLogLine,
     ServeTimings,
@@ -48,6 +50,4 @@ pub use keys::{
 pub use perceive::{ServePerception, VlmSettings};
 pub use request::{image_of, segment_view};
 pub use state::{StateDirConfig, TASK_STATE_SCHEMA};
-pub use transform::{
-    CodeGraphServe, CodeGraphTransform, InstructionPlanner, PlannerSource, ServeConfig,
-};
+pub use transform::{CodeGraphServe, CodeGraphTransform};

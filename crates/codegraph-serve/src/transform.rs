@@ -2,101 +2,33 @@
 //! semantic graph, runs the planner, masks the camera images to the relevant objects, and
 //! replaces the prompt with the subtask before the proxy forwards it to the real VLA.
 
+use crate::config::{PlannerSource, ServeConfig};
 use crate::contract::{encode, ServeEntry, ServeTimings};
 use crate::error::{RequestError, Result, ServeError};
 use crate::keys::{
     ViewKeys, CAMERAS_KEY, DEPTH_KEY, EPISODE_KEY, GRIPPER_KEY, RESET_KEY, SEGMENTATION_KEY,
 };
 use crate::log::{ConnectionLog, Entry};
-use crate::perceive::ServePerception;
 use crate::request::{droid_gripper_closed, image_of, segment_view, take_bool};
 use crate::state::{
     episode_json, now_unix_ms, StateDirConfig, StateStore, TaskFile, TASK_STATE_SCHEMA,
 };
 use codegraph_core::{
     handled_object, relevant_mask, GraphTracker, ImageRef, Observation, SemanticGraph,
-    TrackerConfig,
 };
 use codegraph_perception::{InstructionRelevance, Relevance};
 use codegraph_planner::{
-    synthesize, Endpoint, GraphView, HttpChat, Planned, PlannerBackend, PlannerLimits,
-    PlannerSession, RaiseStreak, SynthRequest, WorkerCommand,
+    synthesize, GraphView, HttpChat, Planned, PlannerBackend, PlannerSession, RaiseStreak,
+    SynthRequest,
 };
 use codegraph_policy::{HandlerError, Transform, Value};
 use std::collections::BTreeMap;
-use std::path::PathBuf;
 use std::sync::atomic::{AtomicU64, Ordering};
 use std::sync::{Arc, Mutex};
 use std::time::Instant;
 
 fn elapsed_us(t: Instant) -> u64 {
     u64::try_from(t.elapsed().as_micros()).unwrap_or(u64::MAX)
-}
-
-/// A planner for one instruction.
-#[derive(Clone, Debug, PartialEq, Eq)]
-pub struct InstructionPlanner {
-    /// The instruction (the robot's prompt), exactly.
-    pub instruction: String,
-    /// File name (for tracebacks).
-    pub file: String,
-    /// Python source.
-    pub source: String,
-}
-
-/// Where the planner comes from.
-#[derive(Clone, Debug)]
-pub enum PlannerSource {
-    /// A planner file for every instruction: `(file name, source)`.
-    File(String, String),
-    /// One planner per instruction (e.g. the simulator's reference planners); another
-    /// instruction is an error that lists the known ones.
-    ByInstruction(Vec<InstructionPlanner>),
-    /// Synthesized by an LLM at the first request of each new instruction (verified for goal
-    /// consistency), cached in memory and in `cache_dir`.
-    Synthesize {
-        /// The OpenAI-compatible endpoint.
-        endpoint: Endpoint,
-        /// Synthesis cache directory.
-        cache_dir: Option<PathBuf>,
-    },
-}
-
-/// Settings of the serve transform.
-#[derive(Clone, Debug)]
-pub struct ServeConfig {
-    /// View keys; `None` detects LIBERO or DROID keys from each connection's first request.
-    pub keys: Option<ViewKeys>,
-    /// The planner.
-    pub planner: PlannerSource,
-    /// Run planners in this sandbox worker (recommended); `None` runs them in process.
-    pub worker: Option<WorkerCommand>,
-    /// Planner limits.
-    pub limits: PlannerLimits,
-    /// Keep the robot's own pixels (ids listed under `robot`) in the masked images.
-    pub keep_robot_visible: bool,
-    /// Tracker settings.
-    pub tracker: TrackerConfig,
-    /// Per-connection JSON-lines logs and masked-view PNGs go here.
-    pub log_dir: Option<PathBuf>,
-    /// Serve's own segmenter and VLM (default: none; requests must carry segmentation).
-    pub perception: Arc<ServePerception>,
-}
-
-impl ServeConfig {
-    /// Defaults for a planner source: detected keys, sandboxed in `worker`, robot kept visible.
-    pub fn new(planner: PlannerSource, worker: Option<WorkerCommand>) -> Self {
-        Self {
-            keys: None,
-            planner,
-            worker,
-            limits: PlannerLimits::default(),
-            keep_robot_visible: true,
-            tracker: TrackerConfig::default(),
-            log_dir: None,
-            perception: Arc::default(),
-        }
-    }
 }
 
 /// Makes one [`CodeGraphTransform`] per connection; synthesized planners are shared.
