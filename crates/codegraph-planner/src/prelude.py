@@ -18,8 +18,11 @@ graph (read-only; rebuilt for every call):
                       evaluation's `history` baseline
   graph.task_memory   list, YOURS: append to it (str, int, float, bool, None, list, dict);
                       it persists across calls and is the only state that does
-Obj:   .id (str, stable; when two nodes turn out to be one object, the younger id is
-       retired and task_memory is rewritten to name the older), .name (e.g. "black cup"),
+Obj:   .id (str, stable: it follows the object, so bind roles to ids once; when two nodes
+       turn out to be one object, the younger id is retired and task_memory is rewritten to
+       name the older; after a pick of X, or a put of the held X, a held look-alike of X is
+       X; an object set down keeps its id where it rests until it is picked up again: no
+       planner needs to chase an object by where it should be), .name (e.g. "black cup"),
        .cls (e.g. "cup"), .attrs (dict, e.g. {"color": "black"}), .visible (bool: seen now;
        an occluded object keeps its node and its last relations)
 Edge:  .src, .rel ("in" | "on" | "near"), .dst (object ids); "near" appears in both directions
