@@ -389,3 +389,28 @@ fn a_planner_that_raises_before_its_first_subtask_is_asked_again_at_the_next_fra
     );
     assert_eq!(entry.step, 1, "the same task, one frame later");
 }
+
+#[test]
+fn a_reset_discards_the_task_parked_for_that_episode() {
+    let (name, source) = reference_planner(TaskKind::PickPlaceTwice);
+    let serve = CodeGraphServe::new(ServeConfig::new(
+        PlannerSource::File(name.into(), source.into()),
+        None,
+    ));
+    let id = (EPISODE_KEY, Value::Str("e".into()));
+    let reset = (RESET_KEY, Value::Bool(true));
+    // A first connection gets three steps into the task, then drops: the task is parked.
+    let mut first = serve.transform();
+    for _ in 0..3 {
+        step_of(&mut first, std::slice::from_ref(&id));
+    }
+    drop(first);
+    // The robot reconnects and resets: a new task, one step in, then that connection drops.
+    let mut second = serve.transform();
+    assert_eq!(step_of(&mut second, &[id.clone(), reset]), (0, false));
+    assert_eq!(step_of(&mut second, std::slice::from_ref(&id)), (1, false));
+    drop(second);
+    // The next connection resumes the task after the reset, not the one it abandoned.
+    let mut third = serve.transform();
+    assert_eq!(step_of(&mut third, std::slice::from_ref(&id)), (2, true));
+}

@@ -175,7 +175,7 @@ impl StateStore {
         Some(task)
     }
 
-    /// Deletes a task's state (it finished).
+    /// Deletes a task's state (it finished, or its robot reset it).
     pub(crate) fn remove(&self, instruction: &str, episode: &serde_json::Value) {
         let path = self.path_for(instruction, episode);
         self.delete(&path);

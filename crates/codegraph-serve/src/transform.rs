@@ -75,9 +75,15 @@ impl CodeGraphServe {
         }
     }
 
+    /// Parks an unfinished task until its robot reconnects; it replaces any task parked
+    /// earlier for the same instruction and episode id (the newer one is the robot's).
     fn park(&self, task: Task) {
         if let Ok(mut parked) = self.parked.lock() {
-            parked.retain(|p| p.since.elapsed().as_secs() < PARK_SECS);
+            parked.retain(|p| {
+                p.since.elapsed().as_secs() < PARK_SECS
+                    && !(p.task.instruction() == task.instruction()
+                        && p.task.episode == task.episode)
+            });
             if parked.len() >= MAX_PARKED {
                 parked.remove(0);
             }
@@ -85,6 +91,19 @@ impl CodeGraphServe {
                 since: Instant::now(),
                 task,
             });
+        }
+    }
+
+    /// A reset of `episode`: the task parked for it, and its saved state, are gone, so no
+    /// later connection with that id resumes what the robot was told to abandon.
+    fn forget(&self, instruction: &str, episode: &Value) {
+        if let Ok(mut parked) = self.parked.lock() {
+            parked.retain(|p| {
+                !(p.task.instruction() == instruction && p.task.episode.as_ref() == Some(episode))
+            });
+        }
+        if let (Some(store), Some(id)) = (&self.state, episode_json(episode)) {
+            store.remove(instruction, &id);
         }
     }
 
@@ -401,6 +420,9 @@ impl CodeGraphTransform {
         let perception_us = elapsed_us(started);
 
         let started = Instant::now();
+        if let (true, Some(id)) = (reset, &episode) {
+            self.serve.forget(&instruction, id);
+        }
         let mut resumed = false;
         if let (None, Some(id), false) = (&self.episode, &episode, reset) {
             self.episode = self.serve.unpark(&instruction, id);
