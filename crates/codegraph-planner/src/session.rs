@@ -127,23 +127,34 @@ impl PlannerSnapshot {
 }
 
 /// Writes `bytes` to `path` so that a reader (or a process killed midway) sees the old file or
-/// the new one, never half: a temporary file beside it (`PATH.tmp`), synced, then renamed over.
-/// The temporary file is removed if any step fails. (Planner snapshots and serve's task states
-/// are written this way.)
+/// the new one, never half: a temporary file beside it, synced, then renamed over. The
+/// temporary file has a name of its own (`PATH.<pid>.<n>.tmp`) and is created exclusively, so
+/// a file or symlink planted at any name is never written through, and two writers of one
+/// path never rename each other's half-written file (the last rename wins). It is removed if
+/// any step fails. (Planner snapshots and serve's task states are written this way.)
 pub fn write_atomically(path: &Path, bytes: &[u8]) -> std::io::Result<()> {
     use std::io::Write;
+    use std::sync::atomic::{AtomicU64, Ordering};
+    static NEXT: AtomicU64 = AtomicU64::new(0);
     let mut tmp = path.as_os_str().to_owned();
-    tmp.push(".tmp");
+    tmp.push(format!(
+        ".{}.{}.tmp",
+        std::process::id(),
+        NEXT.fetch_add(1, Ordering::Relaxed)
+    ));
     let tmp = PathBuf::from(tmp);
-    let write = || -> std::io::Result<()> {
-        let mut f = std::fs::File::create(&tmp)?;
-        f.write_all(bytes)?;
-        f.sync_all()?;
-        std::fs::rename(&tmp, path)
-    };
-    write().inspect_err(|_| {
+    let mut f = std::fs::OpenOptions::new()
+        .write(true)
+        .create_new(true)
+        .open(&tmp)?;
+    let written = f
+        .write_all(bytes)
+        .and_then(|()| f.sync_all())
+        .and_then(|()| std::fs::rename(&tmp, path));
+    if written.is_err() {
         let _ = std::fs::remove_file(&tmp);
-    })
+    }
+    written
 }
 
 /// A planner plus its persisted state.
@@ -291,5 +302,38 @@ mod tests {
     fn fingerprints_are_stable_and_distinct() {
         assert_eq!(fingerprint(""), "fnv1a64:cbf29ce484222325");
         assert_ne!(fingerprint("a"), fingerprint("b"));
+    }
+
+    #[test]
+    fn an_atomic_write_never_writes_through_a_planted_file_and_writers_do_not_collide() {
+        let dir = std::env::temp_dir().join(format!("codegraph-atomic-{}", std::process::id()));
+        std::fs::create_dir_all(&dir).unwrap();
+        let path = dir.join("state.json");
+        let victim = dir.join("victim");
+        std::fs::write(&victim, "precious").unwrap();
+        // A symlink planted where a fixed temporary name would be.
+        std::os::unix::fs::symlink(&victim, dir.join("state.json.tmp")).unwrap();
+        write_atomically(&path, b"new").unwrap();
+        assert_eq!(std::fs::read_to_string(&victim).unwrap(), "precious");
+        assert_eq!(std::fs::read_to_string(&path).unwrap(), "new");
+        assert!(!std::fs::symlink_metadata(&path).unwrap().is_symlink());
+        // Two writers of one path, many times: every write succeeds, the file is whole.
+        let writers: Vec<_> = ["a", "b"]
+            .into_iter()
+            .map(|w| {
+                let path = path.clone();
+                std::thread::spawn(move || {
+                    for _ in 0..200 {
+                        write_atomically(&path, w.repeat(1000).as_bytes()).unwrap();
+                    }
+                })
+            })
+            .collect();
+        for w in writers {
+            w.join().unwrap();
+        }
+        let text = std::fs::read_to_string(&path).unwrap();
+        assert!(text == "a".repeat(1000) || text == "b".repeat(1000));
+        let _ = std::fs::remove_dir_all(&dir);
     }
 }

@@ -52,14 +52,20 @@ fn classify(head: &str) -> Route {
     if path == "/readyz" {
         return Route::Ready;
     }
-    let (mut upgrade, mut authorization) = (false, None);
+    let (mut upgrade, mut authorization, mut authorizations) = (false, None, 0u32);
     for (k, v) in lines.filter_map(|l| l.split_once(':')) {
         let key = k.trim();
         if key.eq_ignore_ascii_case("upgrade") && v.to_ascii_lowercase().contains("websocket") {
             upgrade = true;
         } else if key.eq_ignore_ascii_case("authorization") {
+            authorizations += 1;
             authorization = Some(v.trim().to_owned());
         }
+    }
+    // Two `Authorization` headers are no authorization: which one counts would be a guess
+    // (and a proxy in front may have added one).
+    if authorizations > 1 {
+        authorization = None;
     }
     if upgrade {
         Route::Websocket { authorization }
@@ -104,6 +110,13 @@ mod tests {
         assert_eq!(classify("GET /healthz HTTP/1.1\r\nHost: x"), Route::Health);
         assert_eq!(classify("GET /healthz?probe=1 HTTP/1.1"), Route::Health);
         assert_eq!(classify("GET /readyz HTTP/1.1\r\nHost: x"), Route::Ready);
+        let twice = "GET / HTTP/1.1\r\nUpgrade: websocket\r\nAuthorization: Api-Key a\r\nAuthorization: Api-Key b";
+        assert_eq!(
+            classify(twice),
+            Route::Websocket {
+                authorization: None
+            }
+        );
         assert_eq!(
             classify("GET / HTTP/1.1\r\nHost: x\r\nConnection: Upgrade\r\nUpgrade: WebSocket"),
             Route::Websocket {

@@ -24,7 +24,7 @@ pub use client::{
 pub use codec::{CodecError, CodecLimits, DType, NdArray, Value};
 pub use decode::{decode, decode_shared, SHARE_MIN_BYTES};
 pub use encode::{encode, encode_into, encoded_len};
-pub use proxy::{Passthrough, Proxy, ProxyError, Transform, TransformFactory};
+pub use proxy::{Passthrough, Proxy, ProxyError, Transform, TransformFactory, READY_CACHE};
 pub use server::{
     Handler, HandlerError, Server, ServerConfig, ServerHandle, Service, DEFAULT_MAX_FRAME_BYTES,
 };

@@ -57,6 +57,8 @@ pub struct Proxy {
     client: ClientConfig,
     entry_key: String,
     make: TransformFactory,
+    /// The last `/readyz` probe: when it ran and what it found.
+    last_probe: std::sync::Mutex<Option<(Instant, Result<(), String>)>>,
 }
 
 impl std::fmt::Debug for Proxy {
@@ -82,6 +84,7 @@ impl Proxy {
             client,
             entry_key: entry_key.into(),
             make,
+            last_probe: std::sync::Mutex::new(None),
         }
     }
 }
@@ -89,18 +92,33 @@ impl Proxy {
 /// Longest a `/readyz` probe waits for the upstream.
 const READY_PROBE: std::time::Duration = std::time::Duration::from_secs(2);
 
+/// How long a `/readyz` answer is reused: however often it is probed, the upstream sees at
+/// most one probe connection per this interval.
+pub const READY_CACHE: std::time::Duration = std::time::Duration::from_secs(1);
+
 impl Service for Proxy {
-    /// Ready when the upstream answers a websocket handshake with its metadata within 2 s (each
-    /// probe opens, and closes, one upstream connection).
+    /// Ready when the upstream answered a websocket handshake with its metadata within 2 s, at
+    /// the last probe (one upstream connection, opened and closed, per [`READY_CACHE`]; probes
+    /// in between, and concurrent ones, get its answer).
     fn ready(&self) -> Result<(), String> {
+        let Ok(mut last) = self.last_probe.lock() else {
+            return Err("readiness probe state poisoned".into());
+        };
+        if let Some((at, answer)) = &*last {
+            if at.elapsed() < READY_CACHE {
+                return answer.clone();
+            }
+        }
         let probe = ClientConfig {
             connect_attempts: 1,
             connect_timeout: READY_PROBE.min(self.client.connect_timeout),
             ..self.client.clone()
         };
-        PolicyClient::connect(&self.upstream, probe)
+        let answer = PolicyClient::connect(&self.upstream, probe)
             .map(drop)
-            .map_err(|e| format!("upstream {}: {e}", self.upstream))
+            .map_err(|e| format!("upstream {}: {e}", self.upstream));
+        *last = Some((Instant::now(), answer.clone()));
+        answer
     }
 
     /// Connects upstream for the new client. When the upstream is down, the client still gets

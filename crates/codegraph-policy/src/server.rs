@@ -293,14 +293,14 @@ fn connection(stream: TcpStream, ticket: &Ticket, shared: &Shared<'_>) {
     match route {
         Route::Health => return http_reply(&stream, peeked, "200 OK", "OK\n"),
         Route::Ready => {
+            // The reason goes to the log, not to whoever can reach the port (it may name
+            // the upstream's address).
             return match service.ready() {
                 Ok(()) => http_reply(&stream, peeked, "200 OK", "READY\n"),
-                Err(reason) => http_reply(
-                    &stream,
-                    peeked,
-                    "503 Service Unavailable",
-                    &format!("NOT READY: {reason}\n"),
-                ),
+                Err(reason) => {
+                    tracing::warn!("not ready: {reason}");
+                    http_reply(&stream, peeked, "503 Service Unavailable", "NOT READY\n")
+                }
             }
         }
         Route::NotWebsocket => {

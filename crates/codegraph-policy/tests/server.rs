@@ -542,10 +542,9 @@ fn readyz_says_whether_the_upstream_answers_and_healthz_stays_ok() {
     );
     let not_ready = http_get(dead.addr(), "/readyz");
     assert!(not_ready.starts_with("HTTP/1.1 503"), "{not_ready}");
-    assert!(
-        not_ready.contains("NOT READY: upstream ws://127.0.0.1:"),
-        "{not_ready}"
-    );
+    // Only ready or not: the reason (it names the upstream) goes to the log.
+    assert!(not_ready.ends_with("\r\n\r\nNOT READY\n"), "{not_ready}");
+    assert!(!not_ready.contains("ws://"), "{not_ready}");
     assert!(http_get(dead.addr(), "/healthz").starts_with("HTTP/1.1 200 OK"));
     let upstream = spawn(Counting { sleep_ms: 0 }, ServerConfig::default());
     let live = spawn(
@@ -564,6 +563,43 @@ fn readyz_says_whether_the_upstream_answers_and_healthz_stays_ok() {
     );
     // A plain service is always ready.
     assert!(http_get(upstream.addr(), "/readyz").starts_with("HTTP/1.1 200 OK"));
+}
+
+/// Counts the websocket connections it is given.
+struct Connections(Arc<std::sync::atomic::AtomicUsize>);
+
+impl Service for Connections {
+    fn connect(&self) -> (Value, Box<dyn Handler>) {
+        self.0.fetch_add(1, std::sync::atomic::Ordering::SeqCst);
+        Counting { sleep_ms: 0 }.connect()
+    }
+}
+
+#[test]
+fn readyz_probes_reach_the_upstream_at_most_once_per_cache_interval() {
+    let count = Arc::new(std::sync::atomic::AtomicUsize::new(0));
+    let upstream = spawn(Connections(Arc::clone(&count)), ServerConfig::default());
+    let proxy = spawn(
+        Proxy::new(
+            upstream.url(),
+            fast(),
+            "codegraph",
+            Box::new(|| Box::new(Passthrough)),
+        ),
+        ServerConfig::default(),
+    );
+    let connections = || count.load(std::sync::atomic::Ordering::SeqCst);
+    for _ in 0..5 {
+        assert!(http_get(proxy.addr(), "/readyz").starts_with("HTTP/1.1 200 OK"));
+    }
+    assert_eq!(connections(), 1, "five probes, one upstream connection");
+    std::thread::sleep(codegraph_policy::READY_CACHE + Duration::from_millis(100));
+    assert!(http_get(proxy.addr(), "/readyz").starts_with("HTTP/1.1 200 OK"));
+    assert_eq!(
+        connections(),
+        2,
+        "a probe after the interval asks the upstream again"
+    );
 }
 
 #[test]

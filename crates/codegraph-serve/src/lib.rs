@@ -49,5 +49,5 @@ pub use keys::{
 };
 pub use perceive::{ServePerception, VlmSettings};
 pub use request::{image_of, segment_view};
-pub use state::{StateDirConfig, TASK_STATE_SCHEMA};
+pub use state::{StateDirConfig, MAX_STATE_FILE_BYTES, TASK_STATE_SCHEMA};
 pub use transform::{CodeGraphServe, CodeGraphTransform};

@@ -8,6 +8,10 @@
 //! when the directory's task files exceed `max_bytes`, the oldest others are deleted. A task
 //! that the planner finished is deleted at once. A state that cannot be resumed (unreadable,
 //! or written by another planner) is not deleted but renamed to `...json.rejected`.
+//!
+//! Every read is bounded: only a regular file is read (a symlink, a FIFO, a device or a
+//! directory at a task's path is set aside unread, opened without following links and
+//! without blocking), and only up to [`MAX_STATE_FILE_BYTES`]; a bigger one is set aside.
 
 use crate::error::{Result, ServeError};
 use codegraph_core::{fnv1a64, ObjectId, TrackerState};
@@ -18,6 +22,10 @@ use std::collections::BTreeMap;
 use std::path::{Path, PathBuf};
 use std::sync::{Mutex, PoisonError};
 use std::time::{Duration, SystemTime, UNIX_EPOCH};
+
+/// Largest task state read back; a bigger file is set aside unread (a real one is a few
+/// hundred KiB: the graph's masks as RLE, the planner's memory).
+pub const MAX_STATE_FILE_BYTES: u64 = 64 << 20;
 
 /// The `schema` of a task state file this build reads and writes.
 pub const TASK_STATE_SCHEMA: &str = "codegraph.serve-task/v1";
@@ -141,11 +149,16 @@ impl StateStore {
     /// The saved state of this task, if there is one that is not expired and reads back.
     pub(crate) fn load(&self, instruction: &str, episode: &serde_json::Value) -> Option<TaskFile> {
         let path = self.path_for(instruction, episode);
-        let text = match std::fs::read(&path) {
-            Ok(t) => t,
-            Err(e) if e.kind() == std::io::ErrorKind::NotFound => return None,
-            Err(e) => {
+        let text = match read_bounded(&path) {
+            Ok(Some(t)) => t,
+            Ok(None) => return None,
+            Err(Unreadable::Io(e)) => {
                 tracing::warn!("cannot read the task state {}: {e}", path.display());
+                return None;
+            }
+            Err(Unreadable::Unusable(why)) => {
+                tracing::warn!("the task state {} is {why}", path.display());
+                self.set_aside(&path);
                 return None;
             }
         };
@@ -256,6 +269,59 @@ impl StateStore {
     }
 }
 
+/// Why a task state was not read.
+enum Unreadable {
+    /// The file system said no (permissions, I/O).
+    Io(std::io::Error),
+    /// What is there is no task state this store would read: set it aside.
+    Unusable(String),
+}
+
+/// The bytes of the regular file at `path` (`None`: nothing there), never following a
+/// symlink, never blocking on a FIFO, never reading past [`MAX_STATE_FILE_BYTES`].
+fn read_bounded(path: &Path) -> std::result::Result<Option<Vec<u8>>, Unreadable> {
+    use std::io::Read;
+    use std::os::unix::fs::OpenOptionsExt;
+    let regular = |meta: &std::fs::Metadata| {
+        if !meta.file_type().is_file() {
+            return Err(Unreadable::Unusable(format!(
+                "not a regular file ({:?})",
+                meta.file_type()
+            )));
+        }
+        if meta.len() > MAX_STATE_FILE_BYTES {
+            return Err(Unreadable::Unusable(format!(
+                "{} bytes, more than the {MAX_STATE_FILE_BYTES} a task state may have",
+                meta.len()
+            )));
+        }
+        Ok(())
+    };
+    match std::fs::symlink_metadata(path) {
+        Ok(meta) => regular(&meta)?,
+        Err(e) if e.kind() == std::io::ErrorKind::NotFound => return Ok(None),
+        Err(e) => return Err(Unreadable::Io(e)),
+    }
+    // Checked again on the open file: what is at the path may have changed since.
+    let file = std::fs::OpenOptions::new()
+        .read(true)
+        .custom_flags(libc::O_NOFOLLOW | libc::O_NONBLOCK)
+        .open(path)
+        .map_err(|e| match e.raw_os_error() {
+            Some(libc::ELOOP) => Unreadable::Unusable("a symlink".into()),
+            _ => Unreadable::Io(e),
+        })?;
+    regular(&file.metadata().map_err(Unreadable::Io)?)?;
+    let mut text = Vec::new();
+    file.take(MAX_STATE_FILE_BYTES + 1)
+        .read_to_end(&mut text)
+        .map_err(Unreadable::Io)?;
+    if text.len() as u64 > MAX_STATE_FILE_BYTES {
+        return Err(Unreadable::Unusable("growing past the bound".into()));
+    }
+    Ok(Some(text))
+}
+
 fn state_error(path: &Path, reason: &str) -> ServeError {
     ServeError::State {
         path: path.display().to_string(),
@@ -326,6 +392,45 @@ mod tests {
             "files that are not task states are left alone"
         );
         assert_eq!(store.files.lock().unwrap().len(), 2);
+    }
+
+    #[test]
+    fn a_state_that_is_no_regular_file_or_too_big_is_set_aside_unread() {
+        let dir = Dir::new("hostile");
+        let store = StateStore::open(StateDirConfig::new(&dir.0)).unwrap();
+        let episode = serde_json::json!("e");
+        let path = store.path_for("task", &episode);
+        let aside = dir.0.join(format!(
+            "{}.rejected",
+            path.file_name().unwrap().to_string_lossy()
+        ));
+        let set_aside = |what: &str| {
+            // Reading any of these whole would block forever or exhaust memory.
+            assert!(store.load("task", &episode).is_none(), "{what}");
+            assert!(
+                std::fs::symlink_metadata(&aside).is_ok() && !path.exists(),
+                "{what} is set aside"
+            );
+            if aside.is_dir() {
+                std::fs::remove_dir(&aside).unwrap();
+            } else {
+                std::fs::remove_file(&aside).unwrap();
+            }
+        };
+        let made = std::process::Command::new("mkfifo")
+            .arg(&path)
+            .status()
+            .unwrap();
+        assert!(made.success());
+        set_aside("a FIFO");
+        std::os::unix::fs::symlink("/dev/zero", &path).unwrap();
+        set_aside("a symlink to /dev/zero");
+        std::fs::create_dir(&path).unwrap();
+        set_aside("a directory");
+        let big = std::fs::File::create(&path).unwrap();
+        big.set_len(MAX_STATE_FILE_BYTES + 1).unwrap(); // sparse: nothing is written
+        set_aside("a file past the bound");
+        assert!(store.load("task", &episode).is_none(), "nothing there");
     }
 
     #[test]

@@ -424,6 +424,39 @@ fn synth_writes_the_planner_and_its_report() {
 }
 
 #[test]
+fn serve_refuses_an_empty_api_key_instead_of_running_open() {
+    for (flag, env) in [
+        ("--api-key", "CODEGRAPH_API_KEY"),
+        ("--upstream-api-key", "CODEGRAPH_UPSTREAM_API_KEY"),
+    ] {
+        let args = [
+            "serve",
+            "--upstream",
+            "ws://127.0.0.1:1",
+            "--reference-planners",
+            flag,
+            "",
+        ];
+        let out = Command::new(env!("CARGO_BIN_EXE_codegraph"))
+            .args(args)
+            .output()
+            .unwrap();
+        let stderr = String::from_utf8_lossy(&out.stderr);
+        assert_eq!(out.status.code(), Some(1), "{stderr}");
+        assert!(stderr.contains(&format!("{flag} is empty")), "{stderr}");
+        // The same from the environment variable.
+        let out = Command::new(env!("CARGO_BIN_EXE_codegraph"))
+            .args(&args[..4])
+            .env(env, "")
+            .output()
+            .unwrap();
+        let stderr = String::from_utf8_lossy(&out.stderr);
+        assert_eq!(out.status.code(), Some(1), "{stderr}");
+        assert!(stderr.contains(env), "{stderr}");
+    }
+}
+
+#[test]
 fn serve_refuses_bad_options_before_listening() {
     let broken = temp_file("broken.py", "def policy(graph)\n    return 1\n");
     let bad_threshold = temp_file("relations-nan.json", r#"{"near_max_distance": -1.0}"#);

@@ -26,6 +26,22 @@ fn mib(n: u64) -> usize {
 }
 
 pub(crate) fn run(args: &ServeArgs) -> anyhow::Result<()> {
+    // An empty key is a mistake (`--api-key "$KEY"` with KEY unset), never "no key": running
+    // open by accident would let anyone who reaches the port drive the robot.
+    for (flag, env, key) in [
+        ("--api-key", crate::env::API_KEY, &args.api_key),
+        (
+            "--upstream-api-key",
+            crate::env::UPSTREAM_API_KEY,
+            &args.upstream_api_key,
+        ),
+    ] {
+        if key.as_deref().is_some_and(|k| k.trim().is_empty()) {
+            anyhow::bail!(
+                "{flag} is empty (from the command line or {env}): give the key, or leave it out to run without one"
+            );
+        }
+    }
     if !args.upstream.starts_with("ws://") {
         anyhow::bail!(
             "--upstream must be a ws:// URL of an openpi policy server, got `{}`",
@@ -93,10 +109,10 @@ pub(crate) fn run(args: &ServeArgs) -> anyhow::Result<()> {
         backoff_ms: 250,
         infer_timeout: Duration::from_secs(args.upstream_timeout_secs),
         connect_timeout: Duration::from_secs(args.upstream_connect_timeout_secs),
-        api_key: args.upstream_api_key.clone().filter(|k| !k.is_empty()),
+        api_key: args.upstream_api_key.clone(),
         ..ClientConfig::default()
     };
-    let api_key = args.api_key.clone().filter(|k| !k.is_empty());
+    let api_key = args.api_key.clone();
     let proxy = Proxy::new(
         &args.upstream,
         client,
