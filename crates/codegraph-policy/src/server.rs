@@ -299,7 +299,7 @@ fn connection(stream: TcpStream, ticket: &Ticket, shared: &Shared<'_>) {
                 Ok(()) => http_reply(&stream, peeked, "200 OK", "READY\n"),
                 Err(reason) => {
                     tracing::warn!("not ready: {reason}");
-                    http_reply(&stream, peeked, "503 Service Unavailable", "NOT READY\n")
+                    http_reply(&stream, peeked, "503 Service Unavailable", "NOT READY\n");
                 }
             }
         }
