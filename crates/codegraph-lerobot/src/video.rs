@@ -227,8 +227,19 @@ impl VideoEncoder {
             .unwrap_or_default()
     }
 
-    /// Closes the stream, waits for ffmpeg and renames the file into place.
+    /// Closes the stream, waits for ffmpeg and renames the file into place. A stream that was
+    /// given no frame is an error, and its ffmpeg is killed: SVT-AV1 flushing an empty stream
+    /// never returns (libsvtav1 1.4), and an empty video is no episode's video anyway.
     pub fn finish(mut self) -> Result<usize> {
+        if self.frames == 0 {
+            let _ = self.child.kill();
+            self.stop();
+            let _ = std::fs::remove_file(&self.tmp);
+            return Err(LeRobotError::Invalid(format!(
+                "{}: no frame was given to encode",
+                self.path.display()
+            )));
+        }
         drop(self.stdin.take());
         let status = self.child.wait().map_err(io_err(&self.path))?;
         let err = self
@@ -256,5 +267,32 @@ impl Drop for VideoEncoder {
             self.stop();
             let _ = std::fs::remove_file(&self.tmp);
         }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    #[ignore = "needs ffmpeg with libsvtav1 (.ci/run installs it)"]
+    fn an_encoder_given_no_frame_fails_at_once_instead_of_hanging() {
+        let Some(()) = codegraph_test_support::ffmpeg_av1() else {
+            return;
+        };
+        let dir = codegraph_test_support::TempDir::new("empty-video");
+        let path = dir.join("empty.mp4");
+        let encoder = Ffmpeg::detect()
+            .unwrap()
+            .encoder(&path, 64, 48, 10)
+            .unwrap();
+        let err = encoder.finish().unwrap_err();
+        assert!(err.to_string().contains("no frame"), "{err}");
+        assert!(!path.exists());
+        assert_eq!(
+            std::fs::read_dir(dir.path()).unwrap().count(),
+            0,
+            "no temporary file left"
+        );
     }
 }

@@ -322,6 +322,19 @@ fn relabel_episode(
         .iter()
         .map(|(_, key)| input.read_video(ffmpeg, episode, key))
         .collect::<std::result::Result<_, _>>()?;
+    // Cameras left out of `--cameras` are written as they were recorded (every video feature
+    // of the input is one of the output's).
+    let kept: Vec<(String, Vec<Vec<u8>>)> = input
+        .info
+        .features
+        .video_keys()
+        .into_iter()
+        .filter(|k| !keys.views.iter().any(|(_, v)| v == k))
+        .map(|k| {
+            let frames = input.read_video(ffmpeg, episode, &k)?;
+            Ok((k, frames))
+        })
+        .collect::<Result<_>>()?;
     let sizes: Vec<(usize, usize)> = keys
         .views
         .iter()
@@ -434,6 +447,15 @@ fn relabel_episode(
                     )))
                 }
             }
+        }
+        for (key, frames) in &kept {
+            let rgb = frames.get(frame).ok_or_else(|| {
+                RelabelError::Invalid(format!(
+                    "episode {}: video {key} ends before frame {frame}",
+                    episode.index
+                ))
+            })?;
+            out.push_video_frame(key, rgb)?;
         }
         let subtask = request
             .get(&keys.prompt)

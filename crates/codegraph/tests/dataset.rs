@@ -288,6 +288,79 @@ fn recorded_demonstrations_relabel_into_masked_subtask_data_and_shards_merge_ide
 
 #[test]
 #[ignore = "needs ffmpeg with libsvtav1/libdav1d (.ci/run installs it)"]
+fn relabel_of_some_cameras_finishes_and_keeps_the_others_as_recorded() {
+    let Some(()) = ffmpeg_av1() else { return };
+    let ffmpeg = Ffmpeg::detect().unwrap();
+    let tmp = TempDir::new("dataset-cameras");
+    let (rec, out) = (tmp.join("rec"), tmp.join("out"));
+    ok(&[
+        "sim",
+        "record",
+        "--task",
+        "pick-place-twice",
+        "--episodes",
+        "1",
+        "--ideal",
+        "--with-ids",
+        "--out",
+        s(&rec),
+    ]);
+    let planner = repo().join("planners/pick_place_twice.py");
+    // It used to hang at 0 % CPU (the left-out camera's encoder never got a frame): give it a
+    // generous deadline and fail rather than hang the suite.
+    let mut child = Command::new(env!("CARGO_BIN_EXE_codegraph"))
+        .args([
+            "relabel",
+            "--dataset",
+            s(&rec),
+            "--out",
+            s(&out),
+            "--planner",
+            s(&planner),
+            "--segmentation-key",
+            "observation.ids",
+            "--cameras",
+            "observation.images.shoulder",
+        ])
+        .env("RUST_LOG", "warn")
+        .spawn()
+        .unwrap();
+    let deadline = std::time::Instant::now() + std::time::Duration::from_secs(300);
+    let status = loop {
+        if let Some(status) = child.try_wait().unwrap() {
+            break status;
+        }
+        if std::time::Instant::now() > deadline {
+            let _ = child.kill();
+            panic!("relabel --cameras with a camera left out did not finish");
+        }
+        std::thread::sleep(std::time::Duration::from_millis(200));
+    };
+    assert!(status.success());
+    let (recorded, relabelled) = (Dataset::open(&rec).unwrap(), Dataset::open(&out).unwrap());
+    let episode = &recorded.episodes[0];
+    let key = "observation.images.wrist";
+    let (before, after) = (
+        recorded.read_video(&ffmpeg, episode, key).unwrap(),
+        relabelled
+            .read_video(&ffmpeg, &relabelled.episodes[0], key)
+            .unwrap(),
+    );
+    assert_eq!(before.len(), after.len());
+    // Not masked: the same frames, up to the video codec's loss.
+    for (a, b) in before.iter().zip(&after) {
+        let diff: u64 = a
+            .iter()
+            .zip(b)
+            .map(|(x, y)| u64::from(x.abs_diff(*y)))
+            .sum();
+        let mean = diff as f64 / a.len() as f64;
+        assert!(mean < 8.0, "the wrist view changed by {mean:.1} per byte");
+    }
+}
+
+#[test]
+#[ignore = "needs ffmpeg with libsvtav1/libdav1d (.ci/run installs it)"]
 fn relabel_refuses_bad_input_in_one_line_naming_it() {
     let Some(()) = ffmpeg_av1() else { return };
     let tmp = TempDir::new("dataset-errors");
