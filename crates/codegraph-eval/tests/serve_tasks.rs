@@ -414,3 +414,30 @@ fn a_reset_discards_the_task_parked_for_that_episode() {
     let mut third = serve.transform();
     assert_eq!(step_of(&mut third, std::slice::from_ref(&id)), (2, true));
 }
+
+#[test]
+fn of_two_serves_sharing_a_state_dir_the_further_task_state_wins() {
+    let (name, source) = reference_planner(TaskKind::PickPlaceTwice);
+    let dir = TempDir::new("state-dir-shared");
+    let serve = || {
+        CodeGraphServe::new(ServeConfig::new(
+            PlannerSource::File(name.into(), source.into()),
+            None,
+        ))
+        .with_state_dir(StateDirConfig::new(dir.path()))
+        .unwrap()
+    };
+    let (a, b) = (serve(), serve());
+    let id = (EPISODE_KEY, Value::Str("shared".into()));
+    let mut on_a = a.transform();
+    step_of(&mut on_a, std::slice::from_ref(&id));
+    step_of(&mut on_a, std::slice::from_ref(&id));
+    drop(on_a); // parked in a at step 1
+    let mut on_b = b.transform();
+    assert_eq!(step_of(&mut on_b, std::slice::from_ref(&id)), (2, true));
+    assert_eq!(step_of(&mut on_b, std::slice::from_ref(&id)), (3, false));
+    drop(on_b);
+    // Back to a: its parked copy is two steps behind the saved state b wrote.
+    let mut again = a.transform();
+    assert_eq!(step_of(&mut again, std::slice::from_ref(&id)), (4, true));
+}

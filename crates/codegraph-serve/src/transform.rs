@@ -425,10 +425,16 @@ impl CodeGraphTransform {
         }
         let mut resumed = false;
         if let (None, Some(id), false) = (&self.episode, &episode, reset) {
-            self.episode = self.serve.unpark(&instruction, id);
-            if self.episode.is_none() {
-                self.episode = self.serve.thaw(&instruction, id);
-            }
+            // Parked here or saved in the state directory: the further one wins (another
+            // serve sharing the directory may have carried the task on since it was parked).
+            let parked = self.serve.unpark(&instruction, id);
+            let saved = self.serve.thaw(&instruction, id);
+            let step = |t: &Option<Task>| t.as_ref().map(|t| t.tracker.graph().step);
+            self.episode = if step(&saved) > step(&parked) {
+                saved
+            } else {
+                parked.or(saved)
+            };
             resumed = self.episode.is_some();
             if resumed {
                 tracing::info!("resumed task {instruction:?} (episode {id:?})");
