@@ -441,3 +441,71 @@ fn of_two_serves_sharing_a_state_dir_the_further_task_state_wins() {
     let mut again = a.transform();
     assert_eq!(step_of(&mut again, std::slice::from_ref(&id)), (4, true));
 }
+
+#[test]
+fn a_saved_planner_runs_after_a_restart_only_if_synthesis_verified_it() {
+    let chat = codegraph_test_support::FakeChat::answering(common::MOVE_ONCE);
+    let tmp = TempDir::new("state-dir-synth");
+    let (states, cache) = (tmp.join("states"), tmp.join("cache"));
+    let serve = || {
+        let endpoint = codegraph_planner::Endpoint {
+            base_url: chat.url.clone(),
+            model: "test-model".into(),
+            api_key: None,
+            timeout_secs: 5,
+            max_retries: 1,
+            backoff_ms: 10,
+        };
+        CodeGraphServe::new(ServeConfig::new(
+            PlannerSource::Synthesize {
+                endpoint,
+                cache_dir: Some(cache.clone()),
+            },
+            None,
+        ))
+        .with_state_dir(StateDirConfig::new(&states))
+        .unwrap()
+    };
+    let id = [
+        (EPISODE_KEY, Value::Str("s".into())),
+        (
+            "prompt",
+            Value::Str("put the red cube on the other plate".into()),
+        ),
+    ];
+    let mut first = serve().transform();
+    step_of(&mut first, &id);
+    step_of(&mut first, &id);
+    std::mem::forget(first); // killed
+                             // Restarted: the saved planner is the one synthesis verified (it is in the cache).
+    let mut resumed = serve().transform();
+    assert_eq!(step_of(&mut resumed, &id), (2, true));
+    std::mem::forget(resumed);
+    // Someone rewrites the saved planner: after the next restart it is not run.
+    let file = state_file(&states);
+    let mut state: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(&file).unwrap()).unwrap();
+    // The source and the fingerprint its planner snapshot carries, consistently.
+    let forged = "def policy(graph):\n    return ('done', [])\n";
+    state["planner_source"] = forged.into();
+    state["planner"]["planner_fingerprint"] = codegraph_planner::fingerprint(forged).into();
+    std::fs::write(&file, state.to_string()).unwrap();
+    let mut restarted = serve().transform();
+    assert_eq!(
+        step_of(&mut restarted, &id),
+        (0, false),
+        "the task starts over with the verified planner"
+    );
+    assert!(
+        std::fs::read_dir(&states)
+            .unwrap()
+            .flatten()
+            .any(|e| e.file_name().to_string_lossy().ends_with(".json.rejected")),
+        "the tampered state is set aside"
+    );
+    assert_eq!(
+        chat.calls(),
+        1,
+        "the verified planner came from the cache after that"
+    );
+}

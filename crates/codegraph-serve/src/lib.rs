@@ -32,6 +32,7 @@ mod geometry;
 mod keys;
 mod log;
 mod perceive;
+mod reading;
 mod request;
 mod state;
 mod transform;

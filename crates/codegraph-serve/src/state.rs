@@ -322,6 +322,23 @@ fn read_bounded(path: &Path) -> std::result::Result<Option<Vec<u8>>, Unreadable>
     Ok(Some(text))
 }
 
+/// Whether a planner the synthesis cache `dir` holds (a `.py` file of at most 1 MiB, among its
+/// first 10 000 entries) has exactly `source`: synthesis writes only verified planners there.
+pub(crate) fn in_synth_cache(dir: &std::path::Path, source: &str) -> bool {
+    let Ok(entries) = std::fs::read_dir(dir) else {
+        return false;
+    };
+    entries.take(10_000).flatten().any(|entry| {
+        let path = entry.path();
+        let small_file = entry
+            .metadata()
+            .is_ok_and(|m| m.is_file() && m.len() == source.len() as u64 && m.len() <= 1 << 20);
+        small_file
+            && path.extension().is_some_and(|x| x == "py")
+            && std::fs::read(&path).is_ok_and(|bytes| bytes == source.as_bytes())
+    })
+}
+
 fn state_error(path: &Path, reason: &str) -> ServeError {
     ServeError::State {
         path: path.display().to_string(),

@@ -5,17 +5,15 @@
 use crate::config::{PlannerSource, ServeConfig};
 use crate::contract::{encode, ServeEntry, ServeTimings};
 use crate::error::{RequestError, Result, ServeError};
-use crate::keys::{
-    ViewKeys, CAMERAS_KEY, DEPTH_KEY, EPISODE_KEY, GRIPPER_KEY, RESET_KEY, SEGMENTATION_KEY,
-};
+use crate::keys::ViewKeys;
 use crate::log::{ConnectionLog, Entry};
-use crate::request::{droid_gripper_closed, image_of, segment_view, take_bool};
+use crate::reading::{read_request, Reading};
+use crate::request::image_of;
 use crate::state::{
-    episode_json, now_unix_ms, StateDirConfig, StateStore, TaskFile, TASK_STATE_SCHEMA,
+    episode_json, in_synth_cache, now_unix_ms, StateDirConfig, StateStore, TaskFile,
+    TASK_STATE_SCHEMA,
 };
-use codegraph_core::{
-    handled_object, relevant_mask, GraphTracker, ImageRef, Observation, SemanticGraph,
-};
+use codegraph_core::{handled_object, relevant_mask, GraphTracker, ImageRef, SemanticGraph};
 use codegraph_perception::{InstructionRelevance, Relevance};
 use codegraph_planner::{
     synthesize, GraphView, HttpChat, Planned, PlannerBackend, PlannerSession, RaiseStreak,
@@ -135,8 +133,26 @@ impl CodeGraphServe {
 
     fn resume(&self, file: TaskFile, episode: &Value) -> Result<Task> {
         let tracker = GraphTracker::thaw(file.tracker)?;
-        let source = if matches!(self.config.planner, PlannerSource::Synthesize { .. }) {
-            // A synthesized planner was verified when it was made: reuse it, not the LLM.
+        let source = if let PlannerSource::Synthesize { cache_dir, .. } = &self.config.planner {
+            // A state file is not trusted code: its planner runs only if synthesis verified
+            // it, in this process (the one made for this instruction) or before a restart (a
+            // file of the synthesis cache with exactly this source).
+            let known = self
+                .synthesized
+                .lock()
+                .ok()
+                .and_then(|m| m.get(&file.instruction).cloned());
+            let trusted = match &known {
+                Some(made) => *made == file.planner_source,
+                None => cache_dir
+                    .as_deref()
+                    .is_some_and(|dir| in_synth_cache(dir, &file.planner_source)),
+            };
+            if !trusted {
+                return Err(ServeError::Invalid(
+                    "its planner is neither the one synthesized for this instruction here nor one in the synthesis cache".into(),
+                ));
+            }
             if let Ok(mut m) = self.synthesized.lock() {
                 m.entry(file.instruction.clone())
                     .or_insert_with(|| file.planner_source.clone());
@@ -344,80 +360,15 @@ impl CodeGraphTransform {
             self.keys = Some(ViewKeys::detect(request).ok_or(RequestError::UnknownViewKeys)?);
         }
         let keys = self.keys.clone().unwrap_or_else(ViewKeys::libero);
-        let instruction = request
-            .get(&keys.prompt)
-            .and_then(Value::as_str)
-            .ok_or_else(|| RequestError::Missing {
-                key: keys.prompt.clone(),
-                hint: "the instruction, a str".into(),
-            })?
-            .to_owned();
+        let Reading {
+            instruction,
+            reset,
+            episode,
+            mut obs,
+            robots,
+            perception_us,
+        } = read_request(request, &keys, &self.serve.config.perception)?;
         let perception = Arc::clone(&self.serve.config.perception);
-        let segmentation = match request.remove(SEGMENTATION_KEY) {
-            Some(s) => s,
-            None if perception.has_segmenter() => Value::Map(Vec::new()),
-            None => {
-                return Err(RequestError::Missing {
-                    key: SEGMENTATION_KEY.into(),
-                    hint: "send per-image instance-id images, or start serve with --seg-model"
-                        .into(),
-                }
-                .into())
-            }
-        };
-        let (depth, cameras) = (request.remove(DEPTH_KEY), request.remove(CAMERAS_KEY));
-        crate::geometry::check_image_keys(&keys, [(DEPTH_KEY, &depth), (CAMERAS_KEY, &cameras)])?;
-        let gripper_closed = match take_bool(request, GRIPPER_KEY)? {
-            Some(closed) => closed,
-            None => droid_gripper_closed(request),
-        };
-        let reset = take_bool(request, RESET_KEY)?.unwrap_or(false);
-        let episode = match request.remove(EPISODE_KEY) {
-            None => None,
-            Some(v @ (Value::Str(_) | Value::Int(_))) => Some(v),
-            Some(other) => {
-                return Err(RequestError::WrongType {
-                    key: EPISODE_KEY.into(),
-                    expected: "a str or an int",
-                    got: format!("a {}", other.kind()),
-                }
-                .into())
-            }
-        };
-
-        let started = Instant::now();
-        let mut views = Vec::new();
-        let mut robots = Vec::new();
-        for (view, key) in &keys.views {
-            let image = image_of(request, key)?;
-            // The robot's own segmentation wins; else serve's segmenter, if any.
-            let mut segmented = match (segmentation.get(key), perception.segment(view, image)) {
-                (Some(seg), _) => segment_view(view, key, image, seg)?,
-                (None, Some(segmented)) => segmented?,
-                (None, None) => {
-                    return Err(RequestError::Missing {
-                        key: format!("{SEGMENTATION_KEY}.{key}"),
-                        hint: "the segmentation of that image".into(),
-                    }
-                    .into())
-                }
-            };
-            segmented.detections.geometry = crate::geometry::view_geometry(
-                &format!("{DEPTH_KEY}.{key}"),
-                &format!("{CAMERAS_KEY}.{key}"),
-                (image.width(), image.height()),
-                depth.as_ref().and_then(|d| d.get(key)),
-                cameras.as_ref().and_then(|c| c.get(key)),
-            )?;
-            segmented.detections.geometry.wrist = view.is_wrist();
-            views.push(segmented.detections);
-            robots.push(segmented.robot);
-        }
-        let mut obs = Observation {
-            views,
-            gripper_closed,
-        };
-        let perception_us = elapsed_us(started);
 
         let started = Instant::now();
         if let (true, Some(id)) = (reset, &episode) {

@@ -325,7 +325,7 @@ fn relabel_of_some_cameras_finishes_and_keeps_the_others_as_recorded() {
         .env("RUST_LOG", "warn")
         .spawn()
         .unwrap();
-    let deadline = std::time::Instant::now() + std::time::Duration::from_secs(300);
+    let deadline = std::time::Instant::now() + std::time::Duration::from_mins(5);
     let status = loop {
         if let Some(status) = child.try_wait().unwrap() {
             break status;

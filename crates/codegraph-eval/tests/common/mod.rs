@@ -40,3 +40,34 @@ pub(crate) fn error(t: &mut CodeGraphTransform, mut r: Value) -> String {
         Err(e) => e.to_string(),
     }
 }
+
+/// An LLM's answer for "put the red cube on the other plate": a fenced planner with its goal.
+pub(crate) const MOVE_ONCE: &str = "```python
+def policy(graph):
+    cube = graph.find('cube')[0]
+    start = None
+    for e in graph.task_memory:
+        if 'start' in e:
+            start = e['start']
+    if start is None:
+        start = graph.parent(cube.id).id
+        graph.task_memory.append({'start': start})
+    other = [p for p in graph.find('plate') if p.id != start][0]
+    if graph.has(cube.id, 'on', other.id) and graph.holding is None:
+        return ('done', [])
+    if graph.holding is not None:
+        return ('put the ' + cube.name + ' on the ' + other.name, [cube.id, other.id])
+    return ('pick up the ' + cube.name, [cube.id])
+
+
+def goal(g0, g):
+    c = g0.find('cube')[0]
+    start = g0.parent(c.id)
+    if start is None or g.holding is not None:
+        return False
+    for p in g.find('plate'):
+        if p.id != start.id and g.has(c.id, 'on', p.id):
+            return True
+    return False
+```
+";
