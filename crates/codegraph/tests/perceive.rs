@@ -330,3 +330,48 @@ fn a_robot_that_sends_only_images_and_the_gripper_state_gets_holding_from_the_wr
         "the cup is held"
     );
 }
+
+/// Hostile or mistaken arguments fail at once, before any model is loaded (no ONNX Runtime
+/// needed): nothing is read without bound, nothing is written outside `--out`.
+#[test]
+fn perceive_refuses_unbounded_inputs_and_escaping_view_names() {
+    let tmp = TempDir::new("perceive-hostile");
+    let out = tmp.join("out");
+    let out = out.to_string_lossy();
+    let png = tmp.join("tiny.png");
+    std::fs::write(
+        &png,
+        codegraph_core::encode_png(2, 2, codegraph_core::PngColour::Rgb, &[0; 12]).unwrap(),
+    )
+    .unwrap();
+    let png = format!("v={}", png.display());
+    let cases: [(&[&str], &str); 6] = [
+        (&["--image", "v=/dev/zero"], "not a regular file"),
+        (&["--image", "../escape=/dev/null"], "view name"),
+        (&["--image", &png, "--conf", "NaN"], "--conf"),
+        (&["--image", &png, "--conf", "1.5"], "--conf"),
+        (
+            &["--image", &png, "--input-size", "8192x8192"],
+            "--input-size",
+        ),
+        (&["--image", &png, "--input-size", "0x640"], "--input-size"),
+    ];
+    for (args, says) in cases {
+        let output = codegraph()
+            .args([
+                "perceive",
+                "--instruction",
+                "x",
+                "--model",
+                "/nonexistent.onnx",
+            ])
+            .args(["--out", &out])
+            .args(args)
+            .output()
+            .unwrap();
+        let stderr = String::from_utf8_lossy(&output.stderr);
+        assert_eq!(output.status.code(), Some(1), "{args:?}: {stderr}");
+        assert!(stderr.contains(says), "{args:?}: {stderr}");
+    }
+    assert!(!tmp.join("escape").exists() && !tmp.join("out").exists());
+}

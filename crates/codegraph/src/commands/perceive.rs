@@ -1,11 +1,10 @@
 //! `codegraph perceive`: G_0 from real photos (segment, embed, pick the relevant objects).
 
-use super::perception::load_segmenter;
+use super::perception::{check_onnx_args, load_segmenter};
 use crate::cli::PerceiveArgs;
 use anyhow::{bail, Context};
 use codegraph_core::{
     decode_png_rgb, GraphTracker, ImageRef, Observation, RelevanceFilter, TrackerConfig, ViewId,
-    MAX_MASK_SIDE_PX,
 };
 use codegraph_perception::{
     apply_selection, mark_ids, InstructionRelevance, MarkedView, Relevance, SegmentInput,
@@ -31,13 +30,19 @@ fn read_views(specs: &[String]) -> anyhow::Result<Vec<View>> {
             .filter(|(n, p)| !n.trim().is_empty() && !p.is_empty())
             .with_context(|| format!("--image {spec}: expected VIEW=PATH, e.g. front=front.png"))?;
         let name = name.trim();
+        // The name becomes part of file names under --out (`som_<view>.png`).
+        if !name
+            .chars()
+            .all(|c| c.is_ascii_alphanumeric() || c == '_' || c == '-')
+        {
+            bail!("--image {spec}: a view name is letters, digits, `_` and `-` only");
+        }
         if views.iter().any(|v| v.id.as_str() == name) {
             bail!("--image {spec}: view `{name}` is given twice");
         }
         let path = PathBuf::from(path);
-        let bytes =
-            std::fs::read(&path).with_context(|| format!("cannot read {}", path.display()))?;
-        let (width, height, rgb) = decode_png_rgb(&bytes, MAX_MASK_SIDE_PX)
+        let bytes = read_image_file(&path)?;
+        let (width, height, rgb) = decode_png_rgb(&bytes, MAX_IMAGE_SIDE_PX)
             .with_context(|| format!("{}: not a PNG CodeGraph can read", path.display()))?;
         views.push(View {
             id: ViewId::new(name),
@@ -50,7 +55,40 @@ fn read_views(specs: &[String]) -> anyhow::Result<Vec<View>> {
     Ok(views)
 }
 
+/// Largest image side `perceive` decodes (a 16384 px square peaked at 1.85 GB).
+const MAX_IMAGE_SIDE_PX: u32 = 8192;
+
+/// Largest image file `perceive` reads.
+const MAX_IMAGE_FILE_BYTES: u64 = 256 << 20;
+
+/// The bytes of a regular file of at most [`MAX_IMAGE_FILE_BYTES`] (not a device or a FIFO,
+/// whose reading would never end).
+fn read_image_file(path: &std::path::Path) -> anyhow::Result<Vec<u8>> {
+    use std::io::Read;
+    let meta =
+        std::fs::metadata(path).with_context(|| format!("cannot read {}", path.display()))?;
+    if !meta.is_file() {
+        bail!("{}: not a regular file", path.display());
+    }
+    if meta.len() > MAX_IMAGE_FILE_BYTES {
+        bail!(
+            "{}: {} bytes, more than the {MAX_IMAGE_FILE_BYTES} an image may have",
+            path.display(),
+            meta.len()
+        );
+    }
+    let mut bytes = Vec::new();
+    std::fs::File::open(path)
+        .and_then(|f| f.take(MAX_IMAGE_FILE_BYTES + 1).read_to_end(&mut bytes))
+        .with_context(|| format!("cannot read {}", path.display()))?;
+    if bytes.len() as u64 > MAX_IMAGE_FILE_BYTES {
+        bail!("{}: grew past {MAX_IMAGE_FILE_BYTES} bytes", path.display());
+    }
+    Ok(bytes)
+}
+
 pub(crate) fn run(args: &PerceiveArgs) -> anyhow::Result<()> {
+    check_onnx_args(&args.onnx)?;
     let views = read_views(&args.images)?;
     std::fs::create_dir_all(&args.out)
         .with_context(|| format!("cannot create {}", args.out.display()))?;

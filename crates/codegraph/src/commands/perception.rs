@@ -12,19 +12,37 @@ fn onnx_options(args: &OnnxArgs) -> OnnxOptions {
     }
 }
 
-/// `WxH` -> `(W, H)`.
+/// Largest model input side `--input-size` may ask for: YOLO-seg models are trained at 640;
+/// 8192x8192 ran for minutes at 5.9 GB.
+const MAX_INPUT_SIDE_PX: u32 = 2048;
+
+/// `WxH` -> `(W, H)`, each side in `32..=MAX_INPUT_SIDE_PX`.
 fn parse_size(text: &str) -> anyhow::Result<(u32, u32)> {
     let (w, h) = text
         .split_once(['x', 'X'])
         .with_context(|| format!("--input-size {text}: expected WxH, e.g. 640x480"))?;
-    Ok((
-        w.trim()
+    let side = |s: &str| -> anyhow::Result<u32> {
+        let n: u32 = s
+            .trim()
             .parse()
-            .with_context(|| format!("--input-size {text}"))?,
-        h.trim()
-            .parse()
-            .with_context(|| format!("--input-size {text}"))?,
-    ))
+            .with_context(|| format!("--input-size {text}"))?;
+        if !(32..=MAX_INPUT_SIDE_PX).contains(&n) {
+            anyhow::bail!("--input-size {text}: each side must be 32 to {MAX_INPUT_SIDE_PX} px");
+        }
+        Ok(n)
+    };
+    Ok((side(w)?, side(h)?))
+}
+
+/// Checks the segmenter's flags before anything is read or loaded.
+pub(crate) fn check_onnx_args(args: &OnnxArgs) -> anyhow::Result<()> {
+    if !(args.conf.is_finite() && (0.0..=1.0).contains(&args.conf)) {
+        anyhow::bail!("--conf {}: a confidence between 0 and 1", args.conf);
+    }
+    if let Some(size) = &args.input_size {
+        parse_size(size)?;
+    }
+    Ok(())
 }
 
 /// The YOLO-seg segmenter of `model` (with `labels` and `embedder` if given).
@@ -34,6 +52,7 @@ pub(crate) fn load_segmenter(
     embedder: Option<&Path>,
     args: &OnnxArgs,
 ) -> anyhow::Result<YoloSegmenter> {
+    check_onnx_args(args)?;
     let mut config = YoloConfig::new(model);
     config.labels = labels.map(Path::to_owned);
     config.conf_threshold = args.conf;
