@@ -509,3 +509,70 @@ fn a_saved_planner_runs_after_a_restart_only_if_synthesis_verified_it() {
         "the verified planner came from the cache after that"
     );
 }
+
+/// `a` cut to its top-left quarter (an image `[h, w, c]` or an id image `[h, w]`).
+fn quarter(a: &codegraph_policy::NdArray) -> codegraph_policy::NdArray {
+    let (h, w) = (a.shape[0], a.shape[1]);
+    let cell = a.data.len() / (h * w); // bytes per pixel
+    let (h2, w2) = (h / 2, w / 2);
+    let mut data = Vec::with_capacity(h2 * w2 * cell);
+    for row in 0..h2 {
+        data.extend_from_slice(&a.data[row * w * cell..(row * w + w2) * cell]);
+    }
+    let mut shape = a.shape.clone();
+    shape[0] = h2;
+    shape[1] = w2;
+    codegraph_policy::NdArray {
+        dtype: a.dtype,
+        shape,
+        data: data.into(),
+    }
+}
+
+#[test]
+fn a_request_that_fails_changes_no_task() {
+    let (name, source) = reference_planner(TaskKind::PickPlaceTwice);
+    let dir = TempDir::new("state-dir-fail");
+    let mut t = CodeGraphServe::new(ServeConfig::new(
+        PlannerSource::File(name.into(), source.into()),
+        None,
+    ))
+    .with_state_dir(StateDirConfig::new(dir.path()))
+    .unwrap()
+    .transform();
+    let id = (EPISODE_KEY, Value::Str("f".into()));
+    assert_eq!(step_of(&mut t, std::slice::from_ref(&id)), (0, false));
+    assert_eq!(step_of(&mut t, std::slice::from_ref(&id)), (1, false));
+    let saved = std::fs::read(state_file(dir.path())).unwrap();
+    // The state cannot be written (a directory stands at its path): the request fails, says
+    // why, and the task stays at step 1, in memory as on disk.
+    let path = state_file(dir.path());
+    std::fs::remove_file(&path).unwrap();
+    std::fs::create_dir(&path).unwrap();
+    std::fs::write(path.join("occupied"), "").unwrap();
+    let mut r = request(TaskKind::PickPlaceTwice);
+    r.insert(id.0, id.1.clone());
+    let said = error(&mut t, r);
+    assert!(said.contains("task state"), "{said}");
+    std::fs::remove_dir_all(&path).unwrap();
+    std::fs::write(&path, &saved).unwrap();
+    assert_eq!(step_of(&mut t, std::slice::from_ref(&id)), (2, false));
+    // The cameras change resolution mid-task: refused, and the task stays where it was.
+    let mut r = request(TaskKind::PickPlaceTwice);
+    r.insert(id.0, id.1.clone());
+    for key in ["observation/image", "observation/wrist_image"] {
+        if let Some(Value::NdArray(image)) = r.get_mut(key) {
+            *image = quarter(image);
+        }
+        if let Some(Value::NdArray(ids)) = r
+            .get_mut(codegraph_serve::SEGMENTATION_KEY)
+            .and_then(|s| s.get_mut(key))
+            .and_then(|s| s.get_mut("ids"))
+        {
+            *ids = quarter(ids);
+        }
+    }
+    let said = error(&mut t, r);
+    assert!(!said.is_empty());
+    assert_eq!(step_of(&mut t, std::slice::from_ref(&id)), (3, false));
+}

@@ -223,6 +223,22 @@ impl PlannerSession {
         Ok(())
     }
 
+    /// Goes back to an earlier snapshot of this session (a step its caller undid); saves. A
+    /// snapshot of another planner is refused.
+    pub fn rewind(&mut self, snapshot: PlannerSnapshot) -> Result<()> {
+        if snapshot.planner_fingerprint != self.snapshot.planner_fingerprint {
+            return Err(PlannerError::Snapshot {
+                path: String::new(),
+                reason: "a snapshot of another planner".into(),
+            });
+        }
+        self.snapshot = snapshot;
+        if let Some(path) = &self.snapshot_path {
+            self.snapshot.save(path)?;
+        }
+        Ok(())
+    }
+
     /// Follows the tracker's merges (`UpdateReport::merged`, `(retired, survivor)` pairs):
     /// the task memory and the last step name each survivor wherever they named the retired
     /// node ([`codegraph_core::rename_in_memory`]); saves.

@@ -35,6 +35,7 @@ mod perceive;
 mod reading;
 mod request;
 mod state;
+mod task;
 mod transform;
 
 pub use config::{InstructionPlanner, PlannerSource, ServeConfig};

@@ -9,10 +9,8 @@ use crate::keys::ViewKeys;
 use crate::log::{ConnectionLog, Entry};
 use crate::reading::{read_request, Reading};
 use crate::request::image_of;
-use crate::state::{
-    episode_json, in_synth_cache, now_unix_ms, StateDirConfig, StateStore, TaskFile,
-    TASK_STATE_SCHEMA,
-};
+use crate::state::{episode_json, in_synth_cache, StateDirConfig, StateStore, TaskFile};
+use crate::task::Task;
 use codegraph_core::{handled_object, relevant_mask, GraphTracker, ImageRef, SemanticGraph};
 use codegraph_perception::{InstructionRelevance, Relevance};
 use codegraph_planner::{
@@ -65,6 +63,8 @@ impl CodeGraphServe {
             serve: self.clone(),
             keys: self.config.keys.clone(),
             episode: None,
+            answered_with_error: false,
+            started_task: false,
             log: self
                 .config
                 .log_dir
@@ -232,62 +232,6 @@ impl CodeGraphServe {
     }
 }
 
-/// One task on one connection.
-#[derive(Debug)]
-struct Task {
-    /// The request's episode id, if it sends one.
-    episode: Option<Value>,
-    relevance: Relevance,
-    tracker: GraphTracker,
-    planner: PlannerSession,
-    last_subtask: String,
-    /// The relevant ids of `last_subtask`.
-    last_relevant: Vec<codegraph_core::ObjectId>,
-    planner_file: String,
-    planner_source: String,
-    /// The planner's raises in a row (in memory: a resumed task starts a new streak).
-    raises: RaiseStreak,
-}
-
-impl Task {
-    fn instruction(&self) -> &str {
-        &self.tracker.graph().instruction
-    }
-
-    /// Writes this task to the state directory (a finished one is deleted instead).
-    fn persist(&self, store: &StateStore, done: bool) -> Result<()> {
-        let Some(episode) = self.episode.as_ref().and_then(episode_json) else {
-            return Ok(()); // without an episode id no reconnect could claim it
-        };
-        if done {
-            store.remove(self.instruction(), &episode);
-            return Ok(());
-        }
-        store.save(&TaskFile {
-            schema: TASK_STATE_SCHEMA.to_owned(),
-            saved_unix_ms: now_unix_ms(),
-            instruction: self.instruction().to_owned(),
-            episode,
-            planner_file: self.planner_file.clone(),
-            planner_source: self.planner_source.clone(),
-            tracker: self.tracker.freeze()?,
-            planner: self.planner.snapshot().clone(),
-            last_subtask: self.last_subtask.clone(),
-            last_relevant: self.last_relevant.clone(),
-            relevance: Some(self.relevance.clone()),
-        })
-    }
-
-    /// The planner said done: the next request starts a new task.
-    fn done(&self) -> bool {
-        self.planner
-            .snapshot()
-            .last
-            .as_ref()
-            .is_some_and(|p| p.done)
-    }
-}
-
 /// An unfinished task whose connection dropped, kept for a reconnect with its episode id.
 #[derive(Debug)]
 struct Parked {
@@ -306,6 +250,10 @@ pub struct CodeGraphTransform {
     keys: Option<ViewKeys>,
     episode: Option<Task>,
     log: Option<ConnectionLog>,
+    /// This request's error is its answer (the task goes on; [`Self::rewrite_at`]).
+    answered_with_error: bool,
+    /// This request started the current task.
+    started_task: bool,
 }
 
 impl std::fmt::Debug for CodeGraphTransform {
@@ -355,7 +303,30 @@ impl CodeGraphTransform {
     /// [`rewrite`](Self::rewrite), running the planner only when `replan` (or at a task's first
     /// frame); otherwise the graph is updated and the frame masked to the last plan's objects
     /// with its subtask (frames between two replanning steps, as `relabel` writes them).
+    ///
+    /// A request that fails changes no task: the task it continued is as before it (graph,
+    /// step, planner memory, last subtask), and a task it started is dropped; with a state
+    /// directory that includes a state that could not be written. The one exception is a
+    /// planner that raises before its first subtask: that error is the answer, and the task
+    /// (its observation, its count of raises) goes on.
     pub fn rewrite_at(&mut self, request: &mut Value, replan: bool) -> Result<ServeEntry> {
+        let before = self.episode.as_ref().map(Task::checkpoint);
+        self.answered_with_error = false;
+        self.started_task = false;
+        let outcome = self.rewrite_unchecked(request, replan);
+        if outcome.is_err() && !self.answered_with_error {
+            match (before, &mut self.episode) {
+                (Some(before), Some(task)) if !self.started_task && task.is(&before) => {
+                    task.restore(before)?;
+                }
+                (_, episode) if self.started_task => *episode = None,
+                _ => {}
+            }
+        }
+        outcome
+    }
+
+    fn rewrite_unchecked(&mut self, request: &mut Value, replan: bool) -> Result<ServeEntry> {
         if self.keys.is_none() {
             self.keys = Some(ViewKeys::detect(request).ok_or(RequestError::UnknownViewKeys)?);
         }
@@ -455,6 +426,7 @@ impl CodeGraphTransform {
                 &name,
                 config.limits.clone(),
             )?;
+            self.started_task = true;
             self.episode = Some(Task {
                 planner: PlannerSession::new(backend, &source, None)?,
                 episode,
@@ -494,7 +466,10 @@ impl CodeGraphTransform {
                     keep_last(task)
                 }
                 // Nothing to keep doing yet: the robot is told, and the next frame retries.
-                Planned::Hold { error, .. } => return Err(error.into()),
+                Planned::Hold { error, .. } => {
+                    self.answered_with_error = true;
+                    return Err(error.into());
+                }
             }
         } else {
             keep_last(task)

@@ -276,8 +276,12 @@ impl Mask {
     }
 
     /// `|self ∩ other|`, counting only rows and words that `region` touches. The caller knows
-    /// both masks are empty outside `region` (e.g. the intersection of their boxes).
+    /// both masks are empty outside `region` (e.g. the intersection of their boxes). Masks of
+    /// different sizes are of different images: they share no pixel (0, never a panic).
     pub(crate) fn intersection_area_within(&self, other: &Mask, region: PixelBox) -> u64 {
+        if self.size() != other.size() {
+            return 0;
+        }
         let (w0, w1) = self.word_range(region);
         let mut total = 0u64;
         for y in region.y0..region.y1.min(self.height) {

@@ -392,6 +392,24 @@ impl GraphTracker {
                 )));
             }
             let size = view.detections.first().map(|d| d.mask.size());
+            // A view keeps its resolution: the nodes' groundings there are of that size (a
+            // camera that changes it mid-task is a new task, not a step).
+            let known = self
+                .graph
+                .nodes()
+                .iter()
+                .find_map(|n| n.views.get(&view.view))
+                .map(|g| g.mask().size());
+            if let (Some(expected), Some(actual)) = (known, size) {
+                if actual != expected {
+                    return Err(CoreError::MaskSizeMismatch {
+                        left_width: actual.0,
+                        left_height: actual.1,
+                        right_width: expected.0,
+                        right_height: expected.1,
+                    });
+                }
+            }
             for d in &view.detections {
                 if let Some(expected) = size {
                     let actual = d.mask.size();

@@ -333,3 +333,22 @@ fn a_support_claim_the_claimant_cannot_take_up_does_not_keep_its_look_alike_off_
         t.graph().edges()
     );
 }
+
+#[test]
+fn a_view_that_changes_resolution_is_refused_not_matched() {
+    let mut first = obs(vec![Detection::new("cup", boxed(10, 10, 20, 20))]);
+    let t = GraphTracker::init(
+        "t",
+        vec![ViewId::new("side")],
+        &first,
+        &AllRelevant,
+        TrackerConfig::default(),
+    );
+    let mut t = t.unwrap();
+    let mut small = Mask::new(80, 60).unwrap();
+    small.fill_box(PixelBox::new(5, 5, 15, 15));
+    first.views[0].detections = vec![Detection::new("cup", small)];
+    let err = t.update(&first, &AllRelevant).unwrap_err();
+    assert!(matches!(err, CoreError::MaskSizeMismatch { .. }), "{err}");
+    assert_eq!(t.graph().step.0, 0, "the step did not happen");
+}
