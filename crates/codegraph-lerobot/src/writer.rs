@@ -257,6 +257,42 @@ impl DatasetWriter {
         ))
     }
 
+    /// Binds the dataset to the run writing it (`run`: the settings and input it is made
+    /// from, as JSON): the first run records it, a later one resumes only with the same
+    /// identity, so a resume never mixes two runs' episodes. The error names what differs.
+    pub fn bind_run(&self, run: &serde_json::Value) -> Result<()> {
+        let path = self.root.join(PROGRESS_DIR).join("run.json");
+        if path.is_file() {
+            let text = std::fs::read_to_string(&path).map_err(io_err(&path))?;
+            let old: serde_json::Value =
+                serde_json::from_str(&text).map_err(|e| LeRobotError::Json {
+                    path: path.clone(),
+                    message: e.to_string(),
+                })?;
+            if &old != run {
+                let differs = match (old.as_object(), run.as_object()) {
+                    (Some(a), Some(b)) => a
+                        .keys()
+                        .chain(b.keys())
+                        .find(|k| a.get(*k) != b.get(*k))
+                        .map_or_else(String::new, |k| {
+                            let show = |v: Option<&serde_json::Value>| {
+                                v.map_or_else(|| "absent".to_owned(), ToString::to_string)
+                            };
+                            format!(": {k} was {}, now {}", show(a.get(k)), show(b.get(k)))
+                        }),
+                    _ => String::new(),
+                };
+                return Err(LeRobotError::Invalid(format!(
+                    "{} was written by another run{differs}; use another output, or start over (relabel --force)",
+                    self.root.display()
+                )));
+            }
+            return Ok(());
+        }
+        crate::fsx::write_bytes(&path, run.to_string().as_bytes())
+    }
+
     /// Starts episode `index` (the next one: episodes are written in order).
     pub fn begin(&mut self, index: u64) -> Result<EpisodeWriter> {
         let next = self.records.len() as u64;

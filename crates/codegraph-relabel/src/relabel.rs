@@ -8,7 +8,9 @@ use codegraph_lerobot::{
 };
 use codegraph_planner::PlannerLimits;
 use codegraph_policy::{DType, NdArray, Value};
-use codegraph_serve::{CodeGraphServe, ServeConfig, ViewKeys, GRIPPER_KEY, SEGMENTATION_KEY};
+use codegraph_serve::{
+    CodeGraphServe, PlannerSource, ServeConfig, ViewKeys, GRIPPER_KEY, SEGMENTATION_KEY,
+};
 use std::path::{Path, PathBuf};
 use std::time::Instant;
 
@@ -239,6 +241,7 @@ pub fn relabel(
     }
     let ffmpeg = Ffmpeg::detect()?;
     let mut writer = DatasetWriter::create(&config.output, output_info(&input.info))?;
+    writer.bind_run(&run_identity(config, &input, &cameras))?;
     let range = shard_range(input.episodes.len(), config.shard);
     let episodes = &input.episodes[range];
     let keys = view_keys(&cameras);
@@ -289,6 +292,37 @@ pub fn relabel(
     report.tasks = info.total_tasks;
     report.elapsed_s = started.elapsed().as_secs_f64();
     Ok(report)
+}
+
+/// What makes this run's output what it is (`DatasetWriter::bind_run`): the input (its
+/// metadata and episodes, by content), the planner (by source, or the synthesis endpoint),
+/// the cameras, ids, horizon, shard, gripper rule and the serve settings that change labels.
+fn run_identity(config: &RelabelConfig, input: &Dataset, cameras: &[String]) -> serde_json::Value {
+    let episodes: Vec<(u64, usize)> = input.episodes.iter().map(|e| (e.index, e.length)).collect();
+    let input_key = format!("{}\0{episodes:?}", input.info.to_json());
+    let planner = match &config.serve.planner {
+        PlannerSource::File(name, source) => {
+            serde_json::json!({"file": name, "fingerprint": codegraph_planner::fingerprint(source)})
+        }
+        PlannerSource::ByInstruction(table) => serde_json::json!(table
+            .iter()
+            .map(|p| serde_json::json!({"instruction": p.instruction, "fingerprint": codegraph_planner::fingerprint(&p.source)}))
+            .collect::<Vec<_>>()),
+        PlannerSource::Synthesize { endpoint, .. } => {
+            serde_json::json!({"synthesized_by": endpoint.model, "at": endpoint.base_url})
+        }
+    };
+    serde_json::json!({
+        "input": format!("fnv1a64:{:016x}", codegraph_core::fnv1a64(input_key.as_bytes())),
+        "planner": planner,
+        "cameras": cameras,
+        "segmentation_key": config.segmentation_key,
+        "horizon": config.horizon,
+        "shard": [config.shard.index, config.shard.count],
+        "gripper": format!("{:?}", config.gripper),
+        "tracker": serde_json::to_value(&config.serve.tracker).unwrap_or_default(),
+        "keep_robot_visible": config.serve.keep_robot_visible,
+    })
 }
 
 fn gripper_closed(rule: GripperRule, state: Option<&[f32]>) -> Option<bool> {

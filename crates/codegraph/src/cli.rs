@@ -514,6 +514,10 @@ pub(crate) struct RelabelArgs {
     /// Run planners in this process instead of the sandbox worker.
     #[arg(long)]
     pub(crate) in_process: bool,
+    /// Start over: delete the output dataset first (only one a relabel run wrote). Without
+    /// it, a rerun resumes only a run with the same input and settings.
+    #[arg(long)]
+    pub(crate) force: bool,
 }
 
 #[derive(Debug, Subcommand)]

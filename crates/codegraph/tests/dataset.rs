@@ -357,6 +357,39 @@ fn relabel_of_some_cameras_finishes_and_keeps_the_others_as_recorded() {
         let mean = diff as f64 / a.len() as f64;
         assert!(mean < 8.0, "the wrist view changed by {mean:.1} per byte");
     }
+    // A rerun resumes only the same run: other settings are refused, naming what differs,
+    // until --force starts over.
+    let rerun = |extra: &[&str]| {
+        let mut args = vec![
+            "relabel",
+            "--dataset",
+            s(&rec),
+            "--out",
+            s(&out),
+            "--planner",
+            s(&planner),
+            "--segmentation-key",
+            "observation.ids",
+            "--cameras",
+            "observation.images.shoulder",
+        ];
+        args.extend_from_slice(extra);
+        codegraph(&args)
+    };
+    let same = rerun(&[]);
+    assert!(same.status.success());
+    assert!(String::from_utf8_lossy(&same.stderr).contains("(1 already done)"));
+    let other = rerun(&["--horizon", "5"]);
+    let said = String::from_utf8_lossy(&other.stderr);
+    assert_eq!(other.status.code(), Some(1), "{said}");
+    assert!(
+        said.contains("another run") && said.contains("horizon"),
+        "{said}"
+    );
+    let forced = rerun(&["--horizon", "5", "--force"]);
+    let said = String::from_utf8_lossy(&forced.stderr);
+    assert!(forced.status.success(), "{said}");
+    assert!(said.contains("(0 already done)"), "{said}");
 }
 
 #[test]

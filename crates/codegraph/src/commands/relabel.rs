@@ -1,7 +1,7 @@
 //! `codegraph relabel` and `codegraph relabel merge`.
 
 use crate::cli::{RelabelArgs, RelabelCommand};
-use anyhow::bail;
+use anyhow::{bail, Context};
 use codegraph_planner::Endpoint;
 use codegraph_relabel::{merge, relabel, GripperRule, RelabelConfig, Shard};
 use codegraph_serve::{PlannerSource, ServeConfig, ServePerception};
@@ -24,6 +24,10 @@ pub(crate) fn run(args: &RelabelArgs) -> anyhow::Result<()> {
     let (Some(dataset), Some(out)) = (&args.dataset, &args.out) else {
         bail!("relabel needs --dataset IN and --out OUT (or: relabel merge OUT SHARD...)");
     };
+    if args.force && out.join(codegraph_lerobot::PROGRESS_DIR).is_dir() {
+        std::fs::remove_dir_all(out)
+            .with_context(|| format!("--force: cannot delete {}", out.display()))?;
+    }
     let planner = match (&args.planner, &args.base_url) {
         (Some(path), _) => super::perception::compiled_planner_file(path)?,
         (None, Some(_)) => PlannerSource::Synthesize {
