@@ -24,4 +24,4 @@ pub use meta::{fill_template, EpisodeMeta, VideoSpan};
 pub use stats::{sample_indices, DatasetStats, FeatureStats, QUANTILES};
 pub use table::{Column, FrameTable, ImageCell};
 pub use video::{Ffmpeg, VideoEncoder, CRF, FFMPEG_ENV, GOP, PRESET};
-pub use writer::{DatasetWriter, EpisodeRecord, EpisodeWriter, PROGRESS_DIR};
+pub use writer::{first_difference, DatasetWriter, EpisodeRecord, EpisodeWriter, PROGRESS_DIR};

@@ -139,6 +139,18 @@ pub struct DatasetWriter {
     records: BTreeMap<u64, EpisodeRecord>,
 }
 
+/// The first top-level field in which two run identities differ, as "`field` was A, now B"
+/// ([`DatasetWriter::bind_run`]); `None` when they are equal or not objects.
+pub fn first_difference(old: &serde_json::Value, new: &serde_json::Value) -> Option<String> {
+    let (a, b) = (old.as_object()?, new.as_object()?);
+    let show =
+        |v: Option<&serde_json::Value>| v.map_or_else(|| "absent".to_owned(), ToString::to_string);
+    a.keys()
+        .chain(b.keys())
+        .find(|k| a.get(*k) != b.get(*k))
+        .map(|k| format!("{k} was {}, now {}", show(a.get(k)), show(b.get(k))))
+}
+
 impl DatasetWriter {
     /// Creates the dataset at `root` or resumes one written with the same `info`; a directory
     /// holding something else is an error.
@@ -270,19 +282,8 @@ impl DatasetWriter {
                     message: e.to_string(),
                 })?;
             if &old != run {
-                let differs = match (old.as_object(), run.as_object()) {
-                    (Some(a), Some(b)) => a
-                        .keys()
-                        .chain(b.keys())
-                        .find(|k| a.get(*k) != b.get(*k))
-                        .map_or_else(String::new, |k| {
-                            let show = |v: Option<&serde_json::Value>| {
-                                v.map_or_else(|| "absent".to_owned(), ToString::to_string)
-                            };
-                            format!(": {k} was {}, now {}", show(a.get(k)), show(b.get(k)))
-                        }),
-                    _ => String::new(),
-                };
+                let differs =
+                    first_difference(&old, run).map_or_else(String::new, |d| format!(": {d}"));
                 return Err(LeRobotError::Invalid(format!(
                     "{} was written by another run{differs}; use another output, or start over (relabel --force)",
                     self.root.display()

@@ -314,6 +314,7 @@ fn run_identity(config: &RelabelConfig, input: &Dataset, cameras: &[String]) -> 
     };
     serde_json::json!({
         "input": format!("fnv1a64:{:016x}", codegraph_core::fnv1a64(input_key.as_bytes())),
+        "input_episodes": input.episodes.len(),
         "planner": planner,
         "cameras": cameras,
         "segmentation_key": config.segmentation_key,

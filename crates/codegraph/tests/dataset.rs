@@ -394,6 +394,77 @@ fn relabel_of_some_cameras_finishes_and_keeps_the_others_as_recorded() {
 
 #[test]
 #[ignore = "needs ffmpeg with libsvtav1/libdav1d (.ci/run installs it)"]
+fn merge_takes_only_the_complete_shards_of_one_run_in_order() {
+    let Some(()) = ffmpeg_av1() else { return };
+    let tmp = TempDir::new("dataset-merge");
+    let rec = tmp.join("rec");
+    ok(&[
+        "sim",
+        "record",
+        "--task",
+        "pick-place-twice",
+        "--episodes",
+        "2",
+        "--ideal",
+        "--with-ids",
+        "--out",
+        s(&rec),
+    ]);
+    let planner = repo().join("planners/pick_place_twice.py");
+    let shard = |index: &str, extra: &[&str]| {
+        let out = tmp.join(&format!("shard{index}{}", extra.join("")));
+        let mut args = vec![
+            "relabel",
+            "--dataset",
+            s(&rec),
+            "--out",
+            s(&out),
+            "--planner",
+            s(&planner),
+            "--segmentation-key",
+            "observation.ids",
+            "--num-shards",
+            "2",
+            "--shard-index",
+            index,
+        ];
+        args.extend_from_slice(extra);
+        ok(&args);
+        out
+    };
+    let (s0, s1, s1_other) = (
+        shard("0", &[]),
+        shard("1", &[]),
+        shard("1", &["--horizon", "5"]),
+    );
+    let merge = |name: &str, shards: &[&PathBuf]| {
+        let out = tmp.join(name);
+        let mut args = vec!["relabel", "merge", s(&out)];
+        args.extend(shards.iter().map(|p| s(p)));
+        codegraph(&args)
+    };
+    for (name, shards, says) in [
+        ("reversed", vec![&s1, &s0], "is shard [1,2]"),
+        ("twice", vec![&s0, &s0], "is shard [0,2]"),
+        ("missing", vec![&s0], "merge takes shards 0..1"),
+        ("mixed", vec![&s0, &s1_other], "horizon was 10, now 5"),
+    ] {
+        let out = merge(name, &shards);
+        let said = String::from_utf8_lossy(&out.stderr);
+        assert_eq!(out.status.code(), Some(1), "{name}: {said}");
+        assert!(said.contains(says), "{name}: {said}");
+        assert!(!tmp.join(name).exists(), "{name}: nothing written");
+    }
+    let out = merge("merged", &[&s0, &s1]);
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+}
+
+#[test]
+#[ignore = "needs ffmpeg with libsvtav1/libdav1d (.ci/run installs it)"]
 fn relabel_refuses_bad_input_in_one_line_naming_it() {
     let Some(()) = ffmpeg_av1() else { return };
     let tmp = TempDir::new("dataset-errors");
