@@ -77,6 +77,18 @@ impl Dataset {
             CodebaseVersion::V2_1 => Self::meta_v21(root, &info)?,
             CodebaseVersion::V3_0 => crate::v3::read_meta(root, &info)?,
         };
+        // Each episode once: a listing that names one twice would write it twice and skip
+        // another under its index.
+        let mut seen = std::collections::BTreeSet::new();
+        for e in &episodes {
+            if !seen.insert(e.index) {
+                return Err(LeRobotError::Invalid(format!(
+                    "{}: episode {} is listed twice in its episode metadata",
+                    root.display(),
+                    e.index
+                )));
+            }
+        }
         Ok(Self {
             root: root.to_owned(),
             info,
@@ -197,7 +209,22 @@ impl Dataset {
                 episode.length
             )));
         }
-        Ok(table.slice(start, end))
+        let table = table.slice(start, end);
+        // Vector features hold what info.json says they hold (a state of 8 values read as 7
+        // would shift every index a gripper rule reads).
+        for (key, feature) in &self.info.features.0 {
+            if let Some(Column::F32List { len, .. }) = table.get(key) {
+                let declared: usize = feature.shape.iter().product();
+                if *len != declared {
+                    return Err(LeRobotError::Invalid(format!(
+                        "{}: {key} has {len} values per frame, meta/info.json says shape {:?}",
+                        episode.data_path.display(),
+                        feature.shape
+                    )));
+                }
+            }
+        }
+        Ok(table)
     }
 
     /// Decodes the episode's frames of video feature `key` (RGB, `h * w * 3` bytes each).

@@ -117,7 +117,8 @@ impl Ffmpeg {
         })
     }
 
-    /// Decodes `frames` frames from `start_s` of an AV1 video into `width x height` RGB frames.
+    /// Decodes `frames` frames from `start_s` of an AV1 video of `width x height` into RGB
+    /// frames. A video of another size is an error, never rescaled (its metadata is wrong).
     pub fn decode(
         &self,
         path: &Path,
@@ -142,7 +143,7 @@ impl Ffmpeg {
                 "-pix_fmt",
                 "rgb24",
             ])
-            .args(["-s", &format!("{width}x{height}"), "-"])
+            .arg("-")
             .stdin(Stdio::null())
             .output()
             .map_err(io_err(&self.bin))?;
@@ -154,6 +155,12 @@ impl Ffmpeg {
             )));
         }
         let frame_len = width * height * 3;
+        if out.stdout.len() % frame_len.max(1) != 0 {
+            return Err(LeRobotError::Invalid(format!(
+                "{}: its frames are not {width}x{height}, the size its metadata gives",
+                path.display()
+            )));
+        }
         let got: Vec<Vec<u8>> = out
             .stdout
             .chunks_exact(frame_len)

@@ -567,6 +567,96 @@ fn relabel_refuses_bad_input_in_one_line_naming_it() {
     assert!(e.contains("v1.6"), "{e}");
 }
 
+fn copy_tree(from: &Path, to: &Path) {
+    for f in files(from) {
+        let dst = to.join(&f);
+        std::fs::create_dir_all(dst.parent().unwrap()).unwrap();
+        std::fs::copy(from.join(&f), dst).unwrap();
+    }
+}
+
+#[test]
+#[ignore = "needs ffmpeg with libsvtav1/libdav1d (.ci/run installs it)"]
+fn relabel_refuses_metadata_that_disagrees_with_the_data() {
+    let Some(()) = ffmpeg_av1() else { return };
+    let tmp = TempDir::new("dataset-metadata");
+    let rec = tmp.join("rec");
+    ok(&[
+        "sim",
+        "record",
+        "--task",
+        "pick-place-twice",
+        "--episodes",
+        "2",
+        "--ideal",
+        "--with-ids",
+        "--out",
+        s(&rec),
+    ]);
+    let planner = repo().join("planners/pick_place_twice.py");
+    let relabel = |dataset: &Path| {
+        let out = codegraph(&[
+            "relabel",
+            "--dataset",
+            s(dataset),
+            "--out",
+            s(&dataset.with_extension("out")),
+            "--planner",
+            s(&planner),
+            "--segmentation-key",
+            "observation.ids",
+        ]);
+        assert_eq!(
+            out.status.code(),
+            Some(1),
+            "{} was accepted",
+            dataset.display()
+        );
+        String::from_utf8_lossy(&out.stderr).into_owned()
+    };
+    let tampered = |name: &str, edit: &dyn Fn(&Path)| {
+        let copy = tmp.join(name);
+        copy_tree(&rec, &copy);
+        edit(&copy);
+        relabel(&copy)
+    };
+    // One episode listed twice (and so another not at all).
+    let e = tampered("twice", &|d| {
+        let path = d.join("meta/episodes.jsonl");
+        let text = std::fs::read_to_string(&path).unwrap();
+        let first = text.lines().next().unwrap().to_owned();
+        std::fs::write(&path, format!("{first}\n{first}\n")).unwrap();
+    });
+    assert!(e.contains("episode 0 is listed twice"), "{e}");
+    // A state shape that is not the data's.
+    let e = tampered("shape", &|d| {
+        let path = d.join("meta/info.json");
+        let mut info: serde_json::Value =
+            serde_json::from_str(&std::fs::read_to_string(&path).unwrap()).unwrap();
+        info["features"]["observation.state"]["shape"] = serde_json::json!([7]);
+        std::fs::write(&path, info.to_string()).unwrap();
+    });
+    assert!(
+        e.contains("observation.state has 8 values per frame"),
+        "{e}"
+    );
+    // A video of another size than its metadata says: refused, not rescaled.
+    let e = tampered("size", &|d| {
+        let video = d.join("videos/chunk-000/observation.images.shoulder/episode_000000.mp4");
+        let small = d.join("small.mp4");
+        let status = Command::new("ffmpeg")
+            .args(["-hide_banner", "-loglevel", "error", "-i"])
+            .arg(&video)
+            .args(["-vf", "scale=160:120", "-c:v", "libsvtav1", "-preset", "12"])
+            .arg(&small)
+            .status()
+            .unwrap();
+        assert!(status.success());
+        std::fs::rename(&small, &video).unwrap();
+    });
+    assert!(e.contains("are not 320x240"), "{e}");
+}
+
 #[test]
 #[ignore = "needs Ray (CODEGRAPH_RAY_PYTHON, a Python with tools/requirements-ray.txt) and ffmpeg; .ci/run installs both"]
 fn the_ray_driver_fans_shards_out_and_equals_the_single_run() {
