@@ -78,6 +78,7 @@ fn config(input: &Path, output: &Path) -> RelabelConfig {
             width: 6,
             min_width: 0.005,
         },
+        interrupted: std::sync::Arc::default(),
     }
 }
 

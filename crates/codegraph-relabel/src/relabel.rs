@@ -87,6 +87,9 @@ pub struct RelabelConfig {
     pub shard: Shard,
     /// The gripper state.
     pub gripper: GripperRule,
+    /// Set (e.g. by a signal handler) to stop between frames: the episode being written is
+    /// abandoned (its encoders killed, nothing committed) and `relabel` returns an error.
+    pub interrupted: std::sync::Arc<std::sync::atomic::AtomicBool>,
 }
 
 /// Progress after each episode.
@@ -418,6 +421,15 @@ fn relabel_episode(
     let mut subtasks = Vec::with_capacity(episode.length);
     let mut done = false;
     for frame in 0..episode.length {
+        if config
+            .interrupted
+            .load(std::sync::atomic::Ordering::Relaxed)
+        {
+            return Err(RelabelError::Invalid(format!(
+                "interrupted at episode {}, frame {frame}: that episode is not written; a rerun resumes from it",
+                episode.index
+            )));
+        }
         let mut entries: Vec<(String, Value)> = Vec::new();
         for ((_, key), (video, (h, w))) in keys.views.iter().zip(videos.iter().zip(&sizes)) {
             entries.push((

@@ -567,6 +567,71 @@ fn relabel_refuses_bad_input_in_one_line_naming_it() {
     assert!(e.contains("v1.6"), "{e}");
 }
 
+#[test]
+#[ignore = "needs ffmpeg with libsvtav1/libdav1d (.ci/run installs it)"]
+fn an_interrupted_relabel_stops_between_frames_and_leaves_no_ffmpeg_running() {
+    let Some(()) = ffmpeg_av1() else { return };
+    let tmp = TempDir::new("dataset-sigint");
+    let (rec, out) = (tmp.join("rec"), tmp.join("out"));
+    ok(&[
+        "sim",
+        "record",
+        "--task",
+        "pick-place-twice",
+        "--episodes",
+        "3",
+        "--ideal",
+        "--with-ids",
+        "--out",
+        s(&rec),
+    ]);
+    let planner = repo().join("planners/pick_place_twice.py");
+    let child = Command::new(env!("CARGO_BIN_EXE_codegraph"))
+        .args([
+            "relabel",
+            "--dataset",
+            s(&rec),
+            "--out",
+            s(&out),
+            "--planner",
+        ])
+        .arg(&planner)
+        .args(["--segmentation-key", "observation.ids"])
+        .env("RUST_LOG", "warn")
+        .stderr(std::process::Stdio::piped())
+        .spawn()
+        .unwrap();
+    // Interrupt once the first episode's videos are being encoded.
+    let encoding = out.join("videos/chunk-000/observation.images.shoulder");
+    let deadline = std::time::Instant::now() + std::time::Duration::from_mins(1);
+    while std::fs::read_dir(&encoding).map_or(true, |d| d.count() == 0) {
+        assert!(
+            std::time::Instant::now() < deadline,
+            "relabel never started encoding"
+        );
+        std::thread::sleep(std::time::Duration::from_millis(20));
+    }
+    let killed = Command::new("kill")
+        .args(["-INT", &child.id().to_string()])
+        .status()
+        .unwrap();
+    assert!(killed.success());
+    let output = child.wait_with_output().unwrap();
+    let said = String::from_utf8_lossy(&output.stderr);
+    assert_eq!(output.status.code(), Some(1), "{said}");
+    assert!(said.contains("interrupted at episode"), "{said}");
+    // No encoder outlives it (they would be writing under `out`).
+    let left = Command::new("pgrep")
+        .args(["-f", s(&out)])
+        .output()
+        .unwrap();
+    assert!(
+        left.stdout.is_empty(),
+        "still running: {}",
+        String::from_utf8_lossy(&left.stdout)
+    );
+}
+
 fn copy_tree(from: &Path, to: &Path) {
     for f in files(from) {
         let dst = to.join(&f);

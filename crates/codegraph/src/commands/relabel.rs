@@ -76,6 +76,7 @@ pub(crate) fn run(args: &RelabelArgs) -> anyhow::Result<()> {
         horizon: args.horizon,
         shard,
         gripper,
+        interrupted: interrupt_flag()?,
     };
     let bar = ProgressBar::new(episodes as u64);
     bar.set_style(
@@ -102,4 +103,18 @@ pub(crate) fn run(args: &RelabelArgs) -> anyhow::Result<()> {
         report.tasks
     );
     Ok(())
+}
+
+/// A flag SIGINT and SIGTERM set, so relabel stops between frames and its ffmpeg children
+/// die with it (a signal's default action would end the process without running the
+/// destructors that kill them). A second signal ends the process at once.
+fn interrupt_flag() -> anyhow::Result<Arc<std::sync::atomic::AtomicBool>> {
+    use signal_hook::consts::{SIGINT, SIGTERM};
+    let flag = Arc::new(std::sync::atomic::AtomicBool::new(false));
+    for signal in [SIGINT, SIGTERM] {
+        signal_hook::flag::register_conditional_shutdown(signal, 1, Arc::clone(&flag))
+            .context("cannot handle signals")?;
+        signal_hook::flag::register(signal, Arc::clone(&flag)).context("cannot handle signals")?;
+    }
+    Ok(flag)
 }
