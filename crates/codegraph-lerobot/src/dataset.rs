@@ -253,6 +253,15 @@ impl Dataset {
                     .collect::<Vec<_>>()
                     .join(", "),
             })?;
+        if let Some(rate) = ffmpeg.frame_rate(&span.path)? {
+            let fps = f64::from(self.info.fps);
+            if (rate - fps).abs() > 0.01 * fps {
+                return Err(LeRobotError::Invalid(format!(
+                    "{}: the video runs at {rate} fps, meta/info.json says {fps}",
+                    span.path.display()
+                )));
+            }
+        }
         ffmpeg.decode(&span.path, span.from_s, episode.length, w, h)
     }
 

@@ -25,6 +25,8 @@ pub const FFMPEG_ENV: &str = "CODEGRAPH_FFMPEG";
 #[derive(Clone, Debug)]
 pub struct Ffmpeg {
     bin: PathBuf,
+    /// `ffprobe` beside it (what reads a video's own frame rate), when there is one.
+    probe: Option<PathBuf>,
 }
 
 impl Ffmpeg {
@@ -55,7 +57,25 @@ impl Ffmpeg {
                 )));
             }
         }
-        Ok(Self { bin })
+        let probe = bin
+            .parent()
+            .filter(|d| !d.as_os_str().is_empty())
+            .map_or_else(|| PathBuf::from("ffprobe"), |d| d.join("ffprobe"));
+        let probe = Command::new(&probe)
+            .arg("-version")
+            .stdin(Stdio::null())
+            .stdout(Stdio::null())
+            .stderr(Stdio::null())
+            .status()
+            .is_ok_and(|s| s.success())
+            .then_some(probe);
+        if probe.is_none() {
+            tracing::warn!(
+                "no ffprobe beside {}: videos' frame rates are not checked against the metadata",
+                bin.display()
+            );
+        }
+        Ok(Self { bin, probe })
     }
 
     /// Starts encoding `width x height` RGB frames at `fps` into `path` (written to a temporary
@@ -115,6 +135,38 @@ impl Ffmpeg {
             frame_len: width * height * 3,
             frames: 0,
         })
+    }
+
+    /// The frame rate a video's first stream declares (ffprobe's `r_frame_rate`); `None`
+    /// without ffprobe.
+    pub fn frame_rate(&self, path: &Path) -> Result<Option<f64>> {
+        let Some(probe) = &self.probe else {
+            return Ok(None);
+        };
+        let out = Command::new(probe)
+            .args(["-v", "error", "-select_streams", "v:0", "-show_entries"])
+            .args([
+                "stream=r_frame_rate",
+                "-of",
+                "default=noprint_wrappers=1:nokey=1",
+            ])
+            .arg(path)
+            .stdin(Stdio::null())
+            .output()
+            .map_err(io_err(probe))?;
+        let text = String::from_utf8_lossy(&out.stdout);
+        let rate = text.trim().split_once('/').and_then(|(n, d)| {
+            let (n, d): (f64, f64) = (n.parse().ok()?, d.parse().ok()?);
+            (d > 0.0).then(|| n / d)
+        });
+        match rate {
+            Some(r) if out.status.success() => Ok(Some(r)),
+            _ => Err(LeRobotError::Ffmpeg(format!(
+                "{}: no frame rate ({})",
+                path.display(),
+                String::from_utf8_lossy(&out.stderr).trim()
+            ))),
+        }
     }
 
     /// Decodes `frames` frames from `start_s` of an AV1 video of `width x height` into RGB

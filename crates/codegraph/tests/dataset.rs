@@ -720,6 +720,15 @@ fn relabel_refuses_metadata_that_disagrees_with_the_data() {
         std::fs::rename(&small, &video).unwrap();
     });
     assert!(e.contains("are not 320x240"), "{e}");
+    // An fps that is not the videos'.
+    let e = tampered("fps", &|d| {
+        let path = d.join("meta/info.json");
+        let mut info: serde_json::Value =
+            serde_json::from_str(&std::fs::read_to_string(&path).unwrap()).unwrap();
+        info["fps"] = serde_json::json!(20);
+        std::fs::write(&path, info.to_string()).unwrap();
+    });
+    assert!(e.contains("runs at 10 fps, meta/info.json says 20"), "{e}");
 }
 
 #[test]
