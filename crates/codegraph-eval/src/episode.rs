@@ -50,6 +50,19 @@ struct Loop {
 }
 
 impl Loop {
+    /// The loop of episode `config`: its world, perception and tracker settings.
+    fn of(config: &EpisodeConfig) -> Result<Self> {
+        let mut lp = Self::new(
+            config.task,
+            config.seed,
+            config.sim.clone(),
+            config.noise.clone(),
+            config.geometry,
+        )?;
+        lp.tracker = config.tracker.clone().unwrap_or_default();
+        Ok(lp)
+    }
+
     /// A simulator episode with its segmenter and relevance rule.
     fn new(
         task: TaskKind,
@@ -284,14 +297,7 @@ pub fn run_loop_observed(
     mut ticks: Option<&mut dyn TickSink>,
 ) -> Result<EpisodeResult> {
     write_header(&mut log, config)?;
-    let mut lp = Loop::new(
-        config.task,
-        config.seed,
-        config.sim.clone(),
-        config.noise.clone(),
-        config.geometry,
-    )?;
-    lp.tracker = config.tracker.clone().unwrap_or_default();
+    let mut lp = Loop::of(config)?;
     let (file, source) = if let Some((f, s)) = &config.planner {
         (f.clone(), s.clone())
     } else {
@@ -534,14 +540,7 @@ pub fn initial_graph(task: TaskKind, seed: u64, sim: SimConfig) -> Result<Semant
 /// `G_0` exactly as the episode `config` starts from it: its world, perception (noise and
 /// geometry) and confirmation frames (what `eval --synth` writes a planner from).
 pub fn initial_graph_of(config: &EpisodeConfig) -> Result<SemanticGraph> {
-    let mut lp = Loop::new(
-        config.task,
-        config.seed,
-        config.sim.clone(),
-        config.noise.clone(),
-        config.geometry,
-    )?;
-    lp.tracker = config.tracker.clone().unwrap_or_default();
+    let mut lp = Loop::of(config)?;
     Ok(lp.initial_tracker(config.init_frames)?.0.graph().clone())
 }
 

@@ -448,14 +448,7 @@ fn a_saved_planner_runs_after_a_restart_only_if_synthesis_verified_it() {
     let tmp = TempDir::new("state-dir-synth");
     let (states, cache) = (tmp.join("states"), tmp.join("cache"));
     let serve = || {
-        let endpoint = codegraph_planner::Endpoint {
-            base_url: chat.url.clone(),
-            model: "test-model".into(),
-            api_key: None,
-            timeout_secs: 5,
-            max_retries: 1,
-            backoff_ms: 10,
-        };
+        let endpoint = common::fake_endpoint(&chat.url);
         CodeGraphServe::new(ServeConfig::new(
             PlannerSource::Synthesize {
                 endpoint,

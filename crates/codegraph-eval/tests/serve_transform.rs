@@ -2,7 +2,6 @@
 //! here because `codegraph-serve` does not depend on the simulator, not even for its tests.
 
 use codegraph_core::ViewId;
-use codegraph_planner::Endpoint;
 use codegraph_policy::{NdArray, Value};
 use codegraph_serve::{
     CodeGraphServe, PlannerSource, ServeConfig, ViewKeys, GRIPPER_KEY, SEGMENTATION_KEY,
@@ -117,14 +116,7 @@ fn bad_requests_say_what_is_wrong() {
 #[test]
 fn without_a_planner_file_one_is_synthesized_at_the_first_request_and_shared() {
     let chat = FakeChat::answering(common::MOVE_ONCE);
-    let endpoint = Endpoint {
-        base_url: chat.url.clone(),
-        model: "test-model".into(),
-        api_key: None,
-        timeout_secs: 5,
-        max_retries: 1,
-        backoff_ms: 10,
-    };
+    let endpoint = common::fake_endpoint(&chat.url);
     let serve = CodeGraphServe::new(ServeConfig::new(
         PlannerSource::Synthesize {
             endpoint,

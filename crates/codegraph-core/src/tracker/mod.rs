@@ -391,25 +391,15 @@ impl GraphTracker {
                     self.config.max_detections_per_view
                 )));
             }
-            let size = view.detections.first().map(|d| d.mask.size());
-            // A view keeps its resolution: the nodes' groundings there are of that size (a
-            // camera that changes it mid-task is a new task, not a step).
-            let known = self
+            // One mask size per view, and a view keeps its resolution: the nodes' groundings
+            // there give it (a camera that changes it mid-task is a new task, not a step).
+            let size = self
                 .graph
                 .nodes()
                 .iter()
                 .find_map(|n| n.views.get(&view.view))
-                .map(|g| g.mask().size());
-            if let (Some(expected), Some(actual)) = (known, size) {
-                if actual != expected {
-                    return Err(CoreError::MaskSizeMismatch {
-                        left_width: actual.0,
-                        left_height: actual.1,
-                        right_width: expected.0,
-                        right_height: expected.1,
-                    });
-                }
-            }
+                .map(|g| g.mask().size())
+                .or_else(|| view.detections.first().map(|d| d.mask.size()));
             for d in &view.detections {
                 if let Some(expected) = size {
                     let actual = d.mask.size();

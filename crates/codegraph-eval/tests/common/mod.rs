@@ -71,3 +71,15 @@ def goal(g0, g):
     return False
 ```
 ";
+
+/// The endpoint of a scripted chat server at `url` (fast timeouts, one retry).
+pub(crate) fn fake_endpoint(url: &str) -> codegraph_planner::Endpoint {
+    codegraph_planner::Endpoint {
+        base_url: url.to_owned(),
+        model: "test-model".into(),
+        api_key: None,
+        timeout_secs: 5,
+        max_retries: 1,
+        backoff_ms: 10,
+    }
+}
