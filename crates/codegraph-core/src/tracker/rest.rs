@@ -79,7 +79,9 @@ impl GraphTracker {
             .map(|(a, b)| (a.clone(), b.clone()))
             .collect();
         for (x, s) in rests {
-            if let Some(y) = self.look_alike_resting(&x, &s) {
+            // Read after every trade: a trade moves two ids' supports.
+            let supports = self.supports();
+            if let Some(y) = self.look_alike_resting(&x, &s, &supports) {
                 self.graph.swap_ids(&x, &y)?;
                 self.swap_tables(&x, &y);
                 traded.push((x, y));
@@ -88,13 +90,33 @@ impl GraphTracker {
         Ok(traded)
     }
 
+    /// Every node's support now, when it has exactly one ([`Self::support_of`] for all, from
+    /// one pass over the edges).
+    fn supports(&self) -> std::collections::BTreeMap<&ObjectId, Option<&ObjectId>> {
+        let mut map = std::collections::BTreeMap::new();
+        for e in self.graph.edges() {
+            if matches!(e.rel, Relation::On | Relation::In) {
+                map.entry(&e.src)
+                    .and_modify(|s| *s = None)
+                    .or_insert(Some(&e.dst));
+            }
+        }
+        map
+    }
+
     /// The one visible look-alike of `x` on `x`'s resting support `s` that is not known to
     /// rest there itself, when `x` is not seen there (not visible, or visible elsewhere).
-    fn look_alike_resting(&self, x: &ObjectId, s: &ObjectId) -> Option<ObjectId> {
+    fn look_alike_resting(
+        &self,
+        x: &ObjectId,
+        s: &ObjectId,
+        supports: &std::collections::BTreeMap<&ObjectId, Option<&ObjectId>>,
+    ) -> Option<ObjectId> {
         let graph = &self.graph;
         let node = graph.node(x.as_str())?;
         let held = graph.robot().holding.as_ref();
-        if held == Some(x) || (node.visible && self.support_of(x).as_ref() == Some(s)) {
+        let on_s = |id: &ObjectId| supports.get(id).copied().flatten() == Some(s);
+        if held == Some(x) || (node.visible && on_s(x)) {
             return None;
         }
         let mut alike = graph.nodes().iter().filter(|n| {
@@ -103,7 +125,7 @@ impl GraphTracker {
                 && Some(&n.id) != held
                 && n.class == node.class
                 && n.attributes == node.attributes
-                && self.support_of(&n.id).as_ref() == Some(s)
+                && on_s(&n.id)
                 && self.rest.get(&n.id) != Some(s)
         });
         match (alike.next(), alike.next()) {
