@@ -416,7 +416,7 @@ fn a_reset_discards_the_task_parked_for_that_episode() {
 }
 
 #[test]
-fn of_two_serves_sharing_a_state_dir_the_further_task_state_wins() {
+fn of_two_serves_sharing_a_state_dir_the_newest_task_state_wins() {
     let (name, source) = reference_planner(TaskKind::PickPlaceTwice);
     let dir = TempDir::new("state-dir-shared");
     let serve = || {
@@ -440,6 +440,18 @@ fn of_two_serves_sharing_a_state_dir_the_further_task_state_wins() {
     // Back to a: its parked copy is two steps behind the saved state b wrote.
     let mut again = a.transform();
     assert_eq!(step_of(&mut again, std::slice::from_ref(&id)), (4, true));
+    drop(again); // parked in a at step 4
+                 // The robot resets its episode on b: a's parked copy is further on, but abandoned.
+    let reset = [id.clone(), (RESET_KEY, Value::Bool(true))];
+    let mut on_b = b.transform();
+    assert_eq!(step_of(&mut on_b, &reset), (0, false));
+    drop(on_b);
+    let mut after_reset = a.transform();
+    assert_eq!(
+        step_of(&mut after_reset, std::slice::from_ref(&id)),
+        (1, true),
+        "a resumed the task the robot abandoned on b"
+    );
 }
 
 #[test]

@@ -51,5 +51,5 @@ pub use keys::{
 };
 pub use perceive::{ServePerception, VlmSettings};
 pub use request::{image_of, segment_view};
-pub use state::{StateDirConfig, MAX_STATE_FILE_BYTES, TASK_STATE_SCHEMA};
+pub use state::{StateDirConfig, MAX_STATE_FILE_BYTES, STALE_TMP_SECS, TASK_STATE_SCHEMA};
 pub use transform::{CodeGraphServe, CodeGraphTransform};

@@ -27,6 +27,11 @@ use std::time::{Duration, SystemTime, UNIX_EPOCH};
 /// hundred KiB: the graph's masks as RLE, the planner's memory).
 pub const MAX_STATE_FILE_BYTES: u64 = 64 << 20;
 
+/// A temporary state file (`task-<hash>.json.<pid>.<n>.tmp`) older than this is a leftover of
+/// a writer that died between creating and renaming it, and is deleted at startup; a live
+/// writer renames its own within milliseconds.
+pub const STALE_TMP_SECS: u64 = 600;
+
 /// The `schema` of a task state file this build reads and writes.
 pub const TASK_STATE_SCHEMA: &str = "codegraph.serve-task/v1";
 
@@ -71,6 +76,26 @@ pub(crate) struct TaskFile {
     /// apart, or what a VLM picked); absent in older files: the instruction rule.
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub(crate) relevance: Option<codegraph_perception::Relevance>,
+    /// Unique to this write ([`fresh_write_id`]): a copy of the task parked in memory that
+    /// remembers the id of its last write knows whether the file is still that write or a newer
+    /// one of another serve sharing the directory. 0 in files of older builds.
+    #[serde(default)]
+    pub(crate) write_id: u64,
+}
+
+/// An id no other write of any process is likely to share: this process, a counter and the
+/// clock, hashed.
+pub(crate) fn fresh_write_id() -> u64 {
+    use std::sync::atomic::{AtomicU64, Ordering};
+    static NEXT: AtomicU64 = AtomicU64::new(0);
+    let nanos = SystemTime::now()
+        .duration_since(UNIX_EPOCH)
+        .map_or(0, |d| d.as_nanos());
+    let mut bytes = Vec::with_capacity(28);
+    bytes.extend_from_slice(&std::process::id().to_le_bytes());
+    bytes.extend_from_slice(&NEXT.fetch_add(1, Ordering::Relaxed).to_le_bytes());
+    bytes.extend_from_slice(&nanos.to_le_bytes());
+    fnv1a64(&bytes).max(1)
 }
 
 /// The episode id as JSON (`None` for values that cannot be episode ids).
@@ -105,6 +130,18 @@ impl StateStore {
             let Ok(entry) = entry else { continue };
             let path = entry.path();
             let name = entry.file_name().to_string_lossy().into_owned();
+            let Ok(meta) = entry.metadata() else { continue };
+            if name.starts_with("task-")
+                && path.extension().is_some_and(|x| x == "tmp")
+                && meta.is_file()
+            {
+                let age = meta.modified().ok().and_then(|t| t.elapsed().ok());
+                if age.is_some_and(|a| a.as_secs() > STALE_TMP_SECS) {
+                    tracing::info!("deleting the leftover temporary file {}", path.display());
+                    let _ = std::fs::remove_file(&path);
+                }
+                continue;
+            }
             let is_task = name.starts_with("task-")
                 && path
                     .extension()
@@ -112,7 +149,6 @@ impl StateStore {
             if !is_task {
                 continue;
             }
-            let Ok(meta) = entry.metadata() else { continue };
             let written = meta.modified().map_or(0, unix_ms);
             files.insert(path, (meta.len(), written));
         }
@@ -395,6 +431,9 @@ mod tests {
         let middle = dir.file("task-0000000000000003.json", 100, 2 * hour);
         let newest = dir.file("task-0000000000000004.json", 100, hour);
         let other = dir.file("notes.txt", 1000, 100 * hour);
+        // A writer killed between creating its temporary file and renaming it left these.
+        let stale_tmp = dir.file("task-0000000000000004.json.77.0.tmp", 10, hour);
+        let live_tmp = dir.file("task-0000000000000004.json.78.0.tmp", 10, Duration::ZERO);
         let store = StateStore::open(StateDirConfig {
             dir: dir.0.clone(),
             ttl: Duration::from_hours(24),
@@ -409,6 +448,8 @@ mod tests {
             "files that are not task states are left alone"
         );
         assert_eq!(store.files.lock().unwrap().len(), 2);
+        assert!(!stale_tmp.exists(), "a leftover temporary file is deleted");
+        assert!(live_tmp.exists(), "a writer may still rename a fresh one");
     }
 
     #[test]

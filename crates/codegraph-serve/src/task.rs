@@ -2,7 +2,9 @@
 //! to the state directory, and how a failed request is undone (a checkpoint).
 
 use crate::error::Result;
-use crate::state::{episode_json, now_unix_ms, StateStore, TaskFile, TASK_STATE_SCHEMA};
+use crate::state::{
+    episode_json, fresh_write_id, now_unix_ms, StateStore, TaskFile, TASK_STATE_SCHEMA,
+};
 use codegraph_core::GraphTracker;
 use codegraph_perception::Relevance;
 use codegraph_planner::{PlannerSession, RaiseStreak};
@@ -23,6 +25,8 @@ pub(crate) struct Task {
     pub(crate) planner_source: String,
     /// The planner's raises in a row (in memory: a resumed task starts a new streak).
     pub(crate) raises: RaiseStreak,
+    /// The write id of this task's last state file (read or written), if it has one.
+    pub(crate) written: Option<u64>,
 }
 
 /// A task as it was before a request ([`CodeGraphTransform::rewrite_at`]).
@@ -68,7 +72,7 @@ impl Task {
     }
 
     /// Writes this task to the state directory (a finished one is deleted instead).
-    pub(crate) fn persist(&self, store: &StateStore, done: bool) -> Result<()> {
+    pub(crate) fn persist(&mut self, store: &StateStore, done: bool) -> Result<()> {
         let Some(episode) = self.episode.as_ref().and_then(episode_json) else {
             return Ok(()); // without an episode id no reconnect could claim it
         };
@@ -76,6 +80,7 @@ impl Task {
             store.remove(self.instruction(), &episode);
             return Ok(());
         }
+        let write_id = fresh_write_id();
         store.save(&TaskFile {
             schema: TASK_STATE_SCHEMA.to_owned(),
             saved_unix_ms: now_unix_ms(),
@@ -88,7 +93,10 @@ impl Task {
             last_subtask: self.last_subtask.clone(),
             last_relevant: self.last_relevant.clone(),
             relevance: Some(self.relevance.clone()),
-        })
+            write_id,
+        })?;
+        self.written = Some(write_id);
+        Ok(())
     }
 
     /// The planner said done: the next request starts a new task.

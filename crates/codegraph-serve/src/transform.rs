@@ -114,19 +114,31 @@ impl CodeGraphServe {
         Some(parked.remove(i).task)
     }
 
-    /// The task `episode` of `instruction` from the state directory, if it was saved there.
-    /// A state that cannot be resumed (damaged, or written for another planner than the one
-    /// configured now) is logged and set aside, and the task starts over.
-    fn thaw(&self, instruction: &str, episode: &Value) -> Option<Task> {
-        let store = self.state.as_ref()?;
-        let id = episode_json(episode)?;
-        let file = store.load(instruction, &id)?;
+    /// The task `episode` of `instruction` to resume, if any: the copy parked here, unless the
+    /// state directory holds a newer one, i.e. a write other than the parked copy's last one:
+    /// another serve sharing the directory carried the task on or reset it since. A state that
+    /// cannot be resumed (damaged, or written for another planner than the one configured now)
+    /// is logged and set aside, and the parked copy, if any, goes on.
+    fn claim(&self, instruction: &str, episode: &Value) -> Option<Task> {
+        let parked = self.unpark(instruction, episode);
+        let Some((store, id)) = self.state.as_ref().zip(episode_json(episode)) else {
+            return parked;
+        };
+        let Some(file) = store.load(instruction, &id) else {
+            return parked;
+        };
+        if parked
+            .as_ref()
+            .is_some_and(|p| p.written == Some(file.write_id))
+        {
+            return parked;
+        }
         match self.resume(file, episode) {
             Ok(task) => Some(task),
             Err(e) => {
                 tracing::warn!("cannot resume task {instruction:?} (episode {id}): {e}");
                 store.reject(instruction, &id);
-                None
+                parked
             }
         }
     }
@@ -181,6 +193,7 @@ impl CodeGraphServe {
             planner_file: file.planner_file,
             planner_source: source,
             raises: RaiseStreak::default(),
+            written: Some(file.write_id),
         })
     }
 
@@ -347,16 +360,7 @@ impl CodeGraphTransform {
         }
         let mut resumed = false;
         if let (None, Some(id), false) = (&self.episode, &episode, reset) {
-            // Parked here or saved in the state directory: the further one wins (another
-            // serve sharing the directory may have carried the task on since it was parked).
-            let parked = self.serve.unpark(&instruction, id);
-            let saved = self.serve.thaw(&instruction, id);
-            let step = |t: &Option<Task>| t.as_ref().map(|t| t.tracker.graph().step);
-            self.episode = if step(&saved) > step(&parked) {
-                saved
-            } else {
-                parked.or(saved)
-            };
+            self.episode = self.serve.claim(&instruction, id);
             resumed = self.episode.is_some();
             if resumed {
                 tracing::info!("resumed task {instruction:?} (episode {id:?})");
@@ -437,6 +441,7 @@ impl CodeGraphTransform {
                 planner_file: name,
                 planner_source: source,
                 raises: RaiseStreak::default(),
+                written: None,
             });
         }
         let graph_us = elapsed_us(started);

@@ -4,9 +4,13 @@
 //! websockets and oversized frames arrive and `/healthz` is probed. Every request must be
 //! answered or get an openpi error (text frame, close 1011); afterwards no slot has leaked,
 //! serve is healthy and ready, and its peak RSS stayed under a stated bound. The figures are
-//! printed (`cargo test -p codegraph --test soak -- --nocapture`).
+//! printed (`cargo test -p codegraph --test soak -- --nocapture`). `state.rs` soaks the state
+//! directory: hostile files at task paths, resets, two serves sharing one directory, hostile
+//! `Authorization` headers.
 
 #![allow(clippy::unwrap_used)]
+
+mod state;
 
 use codegraph_eval::ground_truth_request;
 use codegraph_policy::{encode, ClientConfig, NdArray, PolicyClient, PolicyError, Value};
