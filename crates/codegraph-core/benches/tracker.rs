@@ -1,6 +1,7 @@
 //! `cargo bench -p codegraph-core --bench tracker`: one full online update step (2 views at
 //! 640x480, 10 tracked objects, 12 detections a view: matching, pending candidates, carry,
-//! relation refresh).
+//! relation refresh), against the tracker's clone: what serve's per-request checkpoint (the
+//! rollback of a failed request) costs, as a ratio to the update it guards.
 
 #![allow(missing_docs)]
 
@@ -44,4 +45,26 @@ fn init_2_views_10_objects(bencher: divan::Bencher<'_, '_>) {
             TrackerConfig::default(),
         )
     });
+}
+
+/// A tracker clone after some updates: serve checkpoints the task this way before each request.
+#[divan::bench]
+fn clone_2_views_10_objects(bencher: divan::Bencher<'_, '_>) {
+    let observation = scene::observation();
+    let relevant = |d: &Detection| d.label != "bottle";
+    let views = vec![ViewId::new("shoulder"), ViewId::new("wrist")];
+    let mut tracker = GraphTracker::init(
+        "bench",
+        views,
+        &observation,
+        &relevant,
+        TrackerConfig::default(),
+    )
+    .unwrap_or_else(|e| panic!("{e}"));
+    for _ in 0..5 {
+        tracker
+            .update(&observation, &relevant)
+            .unwrap_or_else(|e| panic!("{e}"));
+    }
+    bencher.bench_local(|| divan::black_box(&tracker).clone());
 }
