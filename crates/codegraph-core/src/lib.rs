@@ -38,6 +38,6 @@ pub use subtask::{
 };
 pub use tracker::{
     handled_object, rename_in_memory, AllRelevant, GraphTracker, Observation, RelevanceFilter,
-    TrackerConfig, TrackerState, UpdateReport, MERGE_MIN_OVERLAP, MERGE_STEPS,
+    TrackerConfig, TrackerRule, TrackerState, UpdateReport, MERGE_MIN_OVERLAP, MERGE_STEPS,
     RECOLOUR_MIN_OVERLAP, RECOLOUR_STEPS, SETTLE_STEPS, TRACKER_STATE_SCHEMA,
 };

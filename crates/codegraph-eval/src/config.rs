@@ -229,9 +229,21 @@ impl EpisodeConfig {
         };
         let tracker = match &self.tracker {
             Some(t) if *t != codegraph_core::TrackerConfig::default() => {
-                ", tracker config not the default (see the settings)"
+                let off: Vec<&str> = t.rules_off.iter().map(|r| r.name()).collect();
+                let defaults = codegraph_core::TrackerConfig {
+                    rules_off: t.rules_off.clone(),
+                    ..codegraph_core::TrackerConfig::default()
+                };
+                let mut said = Vec::new();
+                if !off.is_empty() {
+                    said.push(format!("tracker rules off: {}", off.join(", ")));
+                }
+                if *t != defaults {
+                    said.push("tracker thresholds not the default (see the settings)".to_owned());
+                }
+                format!(", {}", said.join(", "))
             }
-            _ => "",
+            _ => String::new(),
         };
         format!(
             "Conditions: {episodes} episodes per cell (seeds {first_seed}-{}), clutter {} (distractors: {distractors}), {perception}, grasp failure {:.0} %, placement noise {:.1} mm, grasp tolerance {:.1} cm, {release}, geometry {}, planner budget {} ms CPU{tracker}; Wilson 95 % intervals.",

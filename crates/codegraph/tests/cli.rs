@@ -679,7 +679,10 @@ fn eval_runs_the_planner_it_is_given_and_names_it() {
 #[test]
 fn eval_tracker_config_switches_a_rule_off_and_says_so() {
     let tmp = TempDir::new("eval-tracker-config");
-    let config = tmp.write("tracker.json", r#"{"identify_held": false}"#);
+    let config = tmp.write(
+        "tracker.json",
+        r#"{"rules_off": ["identify_held", "merge"]}"#,
+    );
     let (stdout, stderr, code) = codegraph(&[
         "eval",
         "--task",
@@ -695,16 +698,21 @@ fn eval_tracker_config_switches_a_rule_off_and_says_so() {
     assert_eq!(code, 0, "{stderr}");
     let doc: serde_json::Value = serde_json::from_str(&stdout).unwrap();
     let tracker = &doc["settings"]["tracker"];
-    assert_eq!(tracker["identify_held"], false, "{tracker}");
-    assert_eq!(tracker["identify_by_support"], true, "{tracker}");
+    assert_eq!(
+        tracker["rules_off"],
+        serde_json::json!(["identify_held", "merge"]),
+        "{tracker}"
+    );
     let conditions = doc["settings"]["conditions"].as_str().unwrap();
     assert!(
-        conditions.contains("tracker config not the default"),
+        conditions.contains("tracker rules off: identify_held, merge")
+            && !conditions.contains("thresholds"),
         "{conditions}"
     );
     // A misspelt rule or a threshold out of range is a one-line error naming the file.
     for (name, text, says) in [
         ("typo.json", r#"{"identify_hold": false}"#, "identify_hold"),
+        ("rule.json", r#"{"rules_off": ["sliver"]}"#, "sliver"),
         ("range.json", r#"{"min_score": 3.0}"#, "min_score"),
     ] {
         let bad = tmp.write(name, text);

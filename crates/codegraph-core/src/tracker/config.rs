@@ -1,5 +1,6 @@
 //! Tracker thresholds and the relevance decision.
 
+use super::rules::TrackerRule;
 use crate::association::{AssociationConfig, Detection};
 use crate::error::{CoreError, Result};
 use crate::relations::RelationConfig;
@@ -32,14 +33,9 @@ pub struct TrackerConfig {
     pub max_nodes: usize,
     /// Most detections per view per step. Default 256.
     pub max_detections_per_view: usize,
-    /// The rule "the hand holds what it was told to handle"
-    /// ([`GraphTracker::identify_held`](super::GraphTracker::identify_held)): after a pick or
-    /// place of X, a held look-alike of X takes X's id. Default on.
-    pub identify_held: bool,
-    /// The rule "where an object was set down, it stays"
-    /// ([`rest`](super::rest)): a node away from its resting support trades ids with the one
-    /// look-alike standing there. Default on.
-    pub identify_by_support: bool,
+    /// Rules switched off ([`TrackerRule`]: what each decides), for ablations; default none.
+    /// In JSON, names such as `["merge", "identify_held"]`.
+    pub rules_off: Vec<TrackerRule>,
 }
 
 impl Default for TrackerConfig {
@@ -55,13 +51,17 @@ impl Default for TrackerConfig {
             embedding_momentum: 0.8,
             max_nodes: 128,
             max_detections_per_view: 256,
-            identify_held: true,
-            identify_by_support: true,
+            rules_off: Vec::new(),
         }
     }
 }
 
 impl TrackerConfig {
+    /// Whether `rule` is on (not in [`rules_off`](Self::rules_off)).
+    pub fn is_on(&self, rule: TrackerRule) -> bool {
+        !self.rules_off.contains(&rule)
+    }
+
     /// Checks every threshold.
     pub fn validate(&self) -> Result<()> {
         self.association.validate()?;

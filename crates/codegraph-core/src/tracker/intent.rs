@@ -37,7 +37,7 @@ impl GraphTracker {
     /// has, or `None` when nothing changed (the rule is off, nothing or `handled` itself is
     /// held, `handled` is gone, or the held node differs from it).
     pub fn identify_held(&mut self, handled: &ObjectId) -> Result<Option<ObjectId>> {
-        if !self.config.identify_held {
+        if !self.config.is_on(super::TrackerRule::IdentifyHeld) {
             return Ok(None);
         }
         let Some(held) = self.graph.robot().holding.clone() else {
@@ -167,7 +167,7 @@ mod tests {
     fn the_rule_can_be_switched_off() {
         let mut t = tracker("black");
         let ids: Vec<ObjectId> = t.graph().nodes().iter().map(|n| n.id.clone()).collect();
-        t.config.identify_held = false;
+        t.config.rules_off = vec![crate::TrackerRule::IdentifyHeld];
         hold(&mut t, ids[1].as_str());
         assert_eq!(t.identify_held(&ids[0]).unwrap(), None);
     }

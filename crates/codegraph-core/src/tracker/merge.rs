@@ -319,6 +319,17 @@ mod tests {
     }
 
     #[test]
+    fn with_the_rule_off_nothing_is_merged() {
+        let mut t = split();
+        t.config.rules_off = vec![crate::TrackerRule::Merge];
+        for _ in 0..6 {
+            let r = t.update(&green_now(), &AllRelevant).unwrap();
+            assert!(r.merged.is_empty(), "{:?}", r.merged);
+        }
+        assert_eq!(t.graph().nodes().len(), 2, "{:?}", ids(&t));
+    }
+
+    #[test]
     fn a_count_survives_a_freeze_and_thaw() {
         let mut t = split();
         t.update(&green_now(), &AllRelevant).unwrap();

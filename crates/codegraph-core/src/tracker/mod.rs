@@ -17,6 +17,7 @@ mod recolour;
 mod refresh;
 mod release;
 mod rest;
+mod rules;
 mod state;
 mod still;
 mod support;
@@ -27,6 +28,7 @@ pub use merge::{rename_in_memory, MERGE_MIN_OVERLAP, MERGE_STEPS};
 use pending::Pending;
 pub use recolour::{RECOLOUR_MIN_OVERLAP, RECOLOUR_STEPS};
 pub use rest::SETTLE_STEPS;
+pub use rules::TrackerRule;
 pub use state::{TrackerState, TRACKER_STATE_SCHEMA};
 
 use crate::association::{associate_views, Cluster, Detection, ViewDetections};
@@ -233,30 +235,41 @@ impl GraphTracker {
         let diag = context::diagonal(&observed);
         let (mut matches, costs) =
             matching::match_views(self, &observed, &summaries, &loci, &prediction, &context);
-        if let Some(x) = &landing {
-            release::fell_straight(self, x, (&observed, &summaries), &mut matches, diag);
-            release::land_among_twins(
-                self,
-                (x, &kin),
-                (&observed, &summaries),
-                &mut matches,
-                &costs,
-                diag,
-            );
-        }
-        completion::complete_across_views(
-            self,
-            &observed,
-            &summaries,
-            &loci,
-            &mut matches,
-            &context,
+        let (fell_straight, land_among_twins, land) = (
+            self.config.is_on(TrackerRule::FellStraight),
+            self.config.is_on(TrackerRule::LandAmongTwins),
+            self.config.is_on(TrackerRule::Land),
         );
         if let Some(x) = &landing {
+            if fell_straight {
+                release::fell_straight(self, x, (&observed, &summaries), &mut matches, diag);
+            }
+            if land_among_twins {
+                release::land_among_twins(
+                    self,
+                    (x, &kin),
+                    (&observed, &summaries),
+                    &mut matches,
+                    &costs,
+                    diag,
+                );
+            }
+        }
+        if self.config.is_on(TrackerRule::CompleteAcrossViews) {
+            completion::complete_across_views(
+                self,
+                &observed,
+                &summaries,
+                &loci,
+                &mut matches,
+                &context,
+            );
+        }
+        if let (Some(x), true) = (&landing, fell_straight) {
             // Again: completion may have given it a detection in a static view through another.
             release::fell_straight(self, x, (&observed, &summaries), &mut matches, diag);
         }
-        let lifted = if grasped {
+        let lifted = if grasped && self.config.is_on(TrackerRule::Lifted) {
             grasp::lifted(self, &observed, &context.twins)?
         } else {
             None
@@ -265,22 +278,26 @@ impl GraphTracker {
             for (v, d) in held {
                 grasp::give(&mut matches, &node, v, d);
             }
-        } else if observation.gripper_closed {
+        } else if observation.gripper_closed && self.config.is_on(TrackerRule::AgreeOnHeld) {
             grasp::agree_on_held(self, &observed, &context.twins, &costs, &mut matches)?;
         }
-        if let Some(x) = &landing {
+        if let (Some(x), true) = (&landing, land) {
             release::land(self, (x, &kin), (&observed, &summaries), &mut matches, diag);
         }
         // Last, what nothing else claimed: a node whose colour was read wrong, seen again.
-        let recoloured = recolour::rematch(
-            self,
-            &observed,
-            &summaries,
-            &prediction,
-            &context,
-            relevance,
-            &mut matches,
-        );
+        let recoloured = if self.config.is_on(TrackerRule::Recolour) {
+            recolour::rematch(
+                self,
+                &observed,
+                &summaries,
+                &prediction,
+                &context,
+                relevance,
+                &mut matches,
+            )
+        } else {
+            BTreeMap::new()
+        };
 
         let mut report = UpdateReport {
             step,
@@ -311,8 +328,14 @@ impl GraphTracker {
         let clusters = associate_views(&leftovers, &self.config.association)?;
         let (confirmed, unconfirmed) = self.track_pending(&leftovers, &clusters);
         report.unmatched_detections = unconfirmed;
+        let reidentify = self.config.is_on(TrackerRule::Reidentify);
         for cluster in confirmed {
-            match self.reidentify(&leftovers, &cluster) {
+            let known = if reidentify {
+                self.reidentify(&leftovers, &cluster)
+            } else {
+                None
+            };
+            match known {
                 Some(id) => {
                     for (&v, &d) in &cluster.members {
                         self.apply_match(
@@ -331,7 +354,7 @@ impl GraphTracker {
             }
         }
 
-        if let Some(x) = &landing {
+        if let (Some(x), true) = (&landing, self.config.is_on(TrackerRule::Reclaim)) {
             if let Some(impostor) = release::reclaim(self, x, &kin, diag) {
                 // The report names who was seen: the released object, not its look-alike.
                 report.reappeared.retain(|id| id != &impostor);
@@ -343,7 +366,9 @@ impl GraphTracker {
             }
         }
         self.landing = release::still_landing(self, landing, released.is_some(), &observed);
-        self.merge_split(&observed, &mut report)?;
+        if self.config.is_on(TrackerRule::Merge) {
+            self.merge_split(&observed, &mut report)?;
+        }
         self.graph.step = step;
         let ids: Vec<ObjectId> = self.graph.nodes().iter().map(|n| n.id.clone()).collect();
         for id in ids {

@@ -69,7 +69,7 @@ impl GraphTracker {
         }
         self.rest
             .retain(|id, s| self.graph.contains(id.as_str()) && self.graph.contains(s.as_str()));
-        if !self.config.identify_by_support {
+        if !self.config.is_on(super::TrackerRule::IdentifyBySupport) {
             return Ok(Vec::new());
         }
         let mut traded = Vec::new();
@@ -270,7 +270,7 @@ mod tests {
     #[test]
     fn the_rule_can_be_switched_off_and_still_keeps_the_rests() {
         let (mut t, c, p) = scene();
-        t.config.identify_by_support = false;
+        t.config.rules_off = vec![crate::TrackerRule::IdentifyBySupport];
         on(&mut t, &[(&c[0], &p[0])]);
         t.rest_from_graph();
         on(&mut t, &[(&c[1], &p[0])]);

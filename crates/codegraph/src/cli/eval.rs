@@ -48,7 +48,10 @@ pub(crate) struct EvalArgs {
     #[arg(long, value_enum, default_value = "none")]
     pub(crate) geometry: codegraph_eval::GeometryInput,
     /// The tracker's thresholds and rules as JSON (`codegraph_core::TrackerConfig`; fields
-    /// left out keep their defaults), e.g. `{"identify_held": false}` to ablate a rule.
+    /// left out keep their defaults), e.g. `{"rules_off": ["identify_held"]}` to ablate a
+    /// rule. Rules (`codegraph_core::TrackerRule`): fell_straight, land_among_twins,
+    /// complete_across_views, lifted, agree_on_held, land, recolour, reidentify, reclaim,
+    /// merge, identify_held, identify_by_support.
     #[arg(long, value_name = "FILE")]
     pub(crate) tracker_config: Option<std::path::PathBuf>,
     /// Write the simulator's ground truth into every step of the episode logs (which object
