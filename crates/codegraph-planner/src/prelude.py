@@ -32,6 +32,12 @@ Helpers:
   graph.has(src, rel, dst) -> bool                 e.g. graph.has(cube.id, "in", cup.id)
   graph.parent(id) -> Obj or None                  what the object is in or on
   graph.children(id) -> list[Obj]                  what is in or on the object
+  graph.is_held(id) -> bool                        the gripper holds it
+  graph.placed(src, rel, dst) -> bool              has(src, rel, dst) and src is not held:
+                                                   a put is done only once the hand let go
+Task memory by key (entries are dicts; these keep one entry per key):
+  graph.memory(key, default=None) -> value         what remember stored under key, else default
+  graph.remember(key, value)                       store value under key (replacing it)
 
 Return (subtask, relevant):
   subtask   a short imperative instruction in the executor's grammar:
@@ -43,9 +49,11 @@ Return (subtask, relevant):
             on (graph.parent), which shows the robot how high it stands
 Return ("done", []) when the task is complete.
 
-Pattern: bind roles once and store the plan in graph.task_memory; each call, check with graph
-predicates (holding, in, on) whether the current subtask is satisfied; if so record it as
-completed in task_memory and move on; otherwise re-issue it. Never repeat a completed subtask.
+Pattern: bind roles once and store the plan (graph.remember("plan", plan)); each call, read
+it back (graph.memory("plan")), check with graph predicates (graph.placed, graph.is_held)
+whether the current subtask is satisfied; if so record it as completed (e.g.
+graph.remember("done", k)) and move on; otherwise re-issue it. Never repeat a completed
+subtask, and say done only with the hand empty.
 
 When the graph lacks what the task needs (no object fits a role), raise an exception that says
 what is missing (e.g. raise ValueError("no black cup on a plate")). Then no new subtask is given
@@ -126,6 +134,28 @@ class _CgGraph:
 
     def children(self, id):
         return [self.get(e.src) for e in self.edges if e.dst == id and e.rel != "near"]
+
+    def is_held(self, id):
+        return self.holding is not None and self.holding.id == id
+
+    def placed(self, src, rel, dst):
+        return self.has(src, rel, dst) and not self.is_held(src)
+
+    def memory(self, key, default=None):
+        for entry in reversed(self.task_memory):
+            if isinstance(entry, dict) and key in entry:
+                return entry[key]
+        return default
+
+    def remember(self, key, value):
+        # In place: a planner may hold graph.task_memory in a variable.
+        i = len(self.task_memory) - 1
+        while i >= 0:
+            entry = self.task_memory[i]
+            if isinstance(entry, dict) and len(entry) == 1 and key in entry:
+                self.task_memory.pop(i)
+            i -= 1
+        self.task_memory.append({key: value})
 
 
 def __cg_call(data):

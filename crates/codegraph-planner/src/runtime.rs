@@ -505,6 +505,62 @@ mod tests {
     }
 
     #[test]
+    fn memory_by_key_and_the_placed_predicate() {
+        let source = r#"
+def policy(graph):
+    graph.task_memory.append("note")
+    graph.task_memory.append({"plan": [1], "other": 2})
+    before = graph.memory("k", "none")
+    graph.remember("k", 1)
+    graph.remember("k", graph.memory("k") + 1)
+    flags = [graph.placed("cube_1", "on", "plate_1"), graph.placed("cube_2", "on", "plate_1"),
+             graph.is_held("cube_2"), graph.is_held("plate_1"), graph.memory("plan")]
+    graph.remember("flags", flags)
+    return ("memory " + str(before), [])
+"#;
+        let p = Planner::compile(source, "p.py", PlannerLimits::default()).unwrap();
+        use crate::view::{EdgeView, ObjView};
+        let obj = |id: &str, cls: &str| ObjView {
+            id: id.into(),
+            name: id.into(),
+            cls: cls.into(),
+            attrs: Default::default(),
+            visible: true,
+        };
+        let on = |src: &str| EdgeView {
+            src: src.into(),
+            rel: "on".into(),
+            dst: "plate_1".into(),
+        };
+        let view = GraphView {
+            step: 1,
+            instruction: String::new(),
+            objects: vec![
+                obj("cube_1", "cube"),
+                obj("cube_2", "cube"),
+                obj("plate_1", "plate"),
+            ],
+            edges: vec![on("cube_1"), on("cube_2")],
+            holding: Some("cube_2".into()),
+            task_memory: vec![serde_json::json!({"k": 0})],
+            seed: 0,
+            history: Vec::new(),
+        };
+        let step = p.step(&view).unwrap();
+        assert_eq!(step.subtask, "memory 0", "memory reads the stored value");
+        assert_eq!(
+            step.task_memory,
+            vec![
+                serde_json::json!("note"),
+                serde_json::json!({"plan": [1], "other": 2}),
+                serde_json::json!({"k": 2}),
+                serde_json::json!({"flags": [true, false, true, false, [1]]}),
+            ],
+            "one entry per remembered key, other entries kept in order"
+        );
+    }
+
+    #[test]
     fn printed_output_is_kept_and_done_is_recognized() {
         let p = Planner::compile(
             "def policy(graph):\n    print('hi', graph.step)\n    return (' done ', [])\n",

@@ -2,21 +2,6 @@
 # first goes to the free plate, the other cup onto its plate, then the first onto the other's.
 # The plates are bound once from the graph and kept in graph.task_memory.
 
-def held(graph, oid):
-    return graph.holding is not None and graph.holding.id == oid
-
-
-def placed(graph, oid, dst):
-    return graph.has(oid, "on", dst) and not held(graph, oid)
-
-
-def remembered(graph, key):
-    for entry in graph.task_memory:
-        if isinstance(entry, dict) and key in entry:
-            return entry[key]
-    return None
-
-
 def cup_on_a_plate(graph, color):
     for cup in graph.find("cup", color=color):
         parent = graph.parent(cup.id)
@@ -26,7 +11,7 @@ def cup_on_a_plate(graph, color):
 
 
 def bind(graph):
-    plan = remembered(graph, "plan")
+    plan = graph.memory("plan")
     if plan is not None:
         return plan
     first_color = "black" if "start with the black" in graph.instruction else "blue"
@@ -37,21 +22,21 @@ def bind(graph):
     if not free:
         raise ValueError("no free plate")
     plan = [[first.id, free[0].id], [second.id, first_plate.id], [first.id, second_plate.id]]
-    graph.task_memory.append({"plan": plan})
+    graph.remember("plan", plan)
     return plan
 
 
 def policy(graph):
     plan = bind(graph)
-    k = len([e for e in graph.task_memory if isinstance(e, dict) and "done" in e])
-    while k < len(plan) and placed(graph, plan[k][0], plan[k][1]):
-        graph.task_memory.append({"done": k})
+    k = graph.memory("done", 0)
+    while k < len(plan) and graph.placed(plan[k][0], "on", plan[k][1]):
         k += 1
+        graph.remember("done", k)
     if k == len(plan):
         return ("done", [])
     cup, plate = plan[k]
     name = graph.get(cup).name
-    if held(graph, cup):
+    if graph.is_held(cup):
         return ("put the " + name + " on the " + graph.get(plate).name, [cup, plate])
     parent = graph.parent(cup)
     return ("pick up the " + name, [cup] + ([parent.id] if parent is not None else []))
