@@ -23,7 +23,7 @@ pub use geometry::{
     MAX_POINTS_PER_MASK,
 };
 pub use graph::{
-    relevant_mask, Edge, Grounding, Node, Relation, RobotState, SemanticGraph, GRAPH_SCHEMA,
+    relevant_mask, Edge, Grounding, Held, Node, Relation, RobotState, SemanticGraph, GRAPH_SCHEMA,
 };
 pub use ids::{ObjectId, StepIndex, ViewId};
 pub use image::{black_out, ImageRef};

@@ -514,7 +514,16 @@ fn observe_next(
     match config.method {
         Method::Markovian | Method::History => {
             *tracker = lp.fresh_graph(&obs)?;
-            tracker.graph_mut().step = codegraph_core::StepIndex(step + 1);
+            let graph = tracker.graph_mut();
+            graph.step = codegraph_core::StepIndex(step + 1);
+            // A graph of one observation knows only that the hand holds something now.
+            let holding = graph.robot().holding.clone();
+            if let Some(n) = holding.and_then(|h| graph.node_mut(h.as_str())) {
+                n.held = Some(codegraph_core::Held::at(
+                    None,
+                    codegraph_core::StepIndex(step + 1),
+                ));
+            }
         }
         _ => {
             tracker.update(&obs, &lp.relevance)?;

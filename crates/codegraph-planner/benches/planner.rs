@@ -15,13 +15,7 @@ fn obj(id: &str, name: &str, cls: &str, color: Option<&str>) -> ObjView {
     let attrs: BTreeMap<String, String> = color
         .map(|c| [("color".to_owned(), c.to_owned())].into())
         .unwrap_or_default();
-    ObjView {
-        id: id.into(),
-        name: name.into(),
-        cls: cls.into(),
-        attrs,
-        visible: true,
-    }
+    ObjView::new(id, name, cls, attrs)
 }
 
 fn edge(src: &str, rel: &str, dst: &str) -> EdgeView {

@@ -24,7 +24,10 @@ Obj:   .id (str, stable: it follows the object, so bind roles to ids once; when 
        X; an object set down keeps its id where it rests until it is picked up again: no
        planner needs to chase an object by where it should be), .name (e.g. "black cup"),
        .cls (e.g. "cup"), .attrs (dict, e.g. {"color": "black"}), .visible (bool: seen now;
-       an occluded object keeps its node and its last relations)
+       an occluded object keeps its node and its last relations), .held_at (int or None: the
+       last step at which the hand held it), .held_for (int: steps in a row the hand has held
+       it up to now; 0 when not held). A move of X is real only if X.held_at is at or after
+       the step the move began (an object standing behind a plate can look "on" it unmoved).
 Edge:  .src, .rel ("in" | "on" | "near"), .dst (object ids); "near" appears in both directions
 Helpers:
   graph.get(id) -> Obj or None
@@ -35,6 +38,8 @@ Helpers:
   graph.is_held(id) -> bool                        the gripper holds it
   graph.placed(src, rel, dst) -> bool              has(src, rel, dst) and src is not held:
                                                    a put is done only once the hand let go
+  graph.pick(id) -> (subtask, relevant)            ("pick up the <name>", [id] + what it
+                                                   stands on: that shows how high it stands)
 Task memory by key (entries are dicts; these keep one entry per key):
   graph.memory(key, default=None) -> value         what remember stored under key, else default
   graph.remember(key, value)                       store value under key (replacing it)
@@ -70,6 +75,8 @@ class _CgObj:
         self.cls = t[2]
         self.attrs = t[3]
         self.visible = t[4]
+        self.held_at = t[5]
+        self.held_for = t[6]
 
     def __repr__(self):
         return "Obj(" + repr(self.id) + ")"
@@ -140,6 +147,10 @@ class _CgGraph:
 
     def placed(self, src, rel, dst):
         return self.has(src, rel, dst) and not self.is_held(src)
+
+    def pick(self, id):
+        parent = self.parent(id)
+        return ("pick up the " + self.get(id).name, [id] + ([parent.id] if parent is not None else []))
 
     def memory(self, key, default=None):
         for entry in reversed(self.task_memory):

@@ -505,7 +505,8 @@ mod tests {
     }
 
     #[test]
-    fn memory_by_key_and_the_placed_predicate() {
+    fn memory_by_key_the_placed_predicate_picks_and_held_steps() {
+        use crate::view::{EdgeView, ObjView};
         let source = r#"
 def policy(graph):
     graph.task_memory.append("note")
@@ -514,19 +515,15 @@ def policy(graph):
     graph.remember("k", 1)
     graph.remember("k", graph.memory("k") + 1)
     flags = [graph.placed("cube_1", "on", "plate_1"), graph.placed("cube_2", "on", "plate_1"),
-             graph.is_held("cube_2"), graph.is_held("plate_1"), graph.memory("plan")]
+             graph.is_held("cube_2"), graph.is_held("plate_1"), graph.memory("plan"),
+             list(graph.pick("cube_1")), graph.get("cube_1").held_at, graph.get("cube_2").held_at,
+             graph.get("cube_2").held_for]
     graph.remember("flags", flags)
     return ("memory " + str(before), [])
 "#;
         let p = Planner::compile(source, "p.py", PlannerLimits::default()).unwrap();
-        use crate::view::{EdgeView, ObjView};
-        let obj = |id: &str, cls: &str| ObjView {
-            id: id.into(),
-            name: id.into(),
-            cls: cls.into(),
-            attrs: Default::default(),
-            visible: true,
-        };
+        let obj =
+            |id: &str, cls: &str| ObjView::new(id, id, cls, std::collections::BTreeMap::default());
         let on = |src: &str| EdgeView {
             src: src.into(),
             rel: "on".into(),
@@ -537,7 +534,11 @@ def policy(graph):
             instruction: String::new(),
             objects: vec![
                 obj("cube_1", "cube"),
-                obj("cube_2", "cube"),
+                ObjView {
+                    held_at: Some(1),
+                    held_for: 2,
+                    ..obj("cube_2", "cube")
+                },
                 obj("plate_1", "plate"),
             ],
             edges: vec![on("cube_1"), on("cube_2")],
@@ -554,7 +555,10 @@ def policy(graph):
                 serde_json::json!("note"),
                 serde_json::json!({"plan": [1], "other": 2}),
                 serde_json::json!({"k": 2}),
-                serde_json::json!({"flags": [true, false, true, false, [1]]}),
+                serde_json::json!({"flags": [
+                    true, false, true, false, [1],
+                    ["pick up the cube_1", ["cube_1", "plate_1"]], null, 1, 2
+                ]}),
             ],
             "one entry per remembered key, other entries kept in order"
         );

@@ -50,7 +50,8 @@ pub(crate) fn json_to_monty(value: &Value) -> MontyObject {
 }
 
 /// The planner input read by the prelude's `_CgGraph`: tuples, which convert faster than
-/// dicts: `(step, instruction, [(id, name, cls, attrs, visible)], [(src, rel, dst)], holding,
+/// dicts: `(step, instruction, [(id, name, cls, attrs, visible, held_at, held_for)],
+/// [(src, rel, dst)], holding,
 /// task_memory, seed, [(step, objects, edges, holding)])`.
 pub(crate) fn view_to_monty(view: &GraphView) -> MontyObject {
     let history = view
@@ -92,6 +93,10 @@ fn objects_to_monty(objects: &[crate::view::ObjView]) -> MontyObject {
                 str_obj(&o.cls),
                 MontyObject::dict(attrs),
                 MontyObject::Bool(o.visible),
+                o.held_at.map_or(MontyObject::None, |s| {
+                    MontyObject::Int(i64::try_from(s).unwrap_or(i64::MAX))
+                }),
+                MontyObject::Int(i64::from(o.held_for)),
             ])
         })
         .collect();

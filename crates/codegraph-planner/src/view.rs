@@ -19,6 +19,27 @@ pub struct ObjView {
     pub attrs: BTreeMap<String, String>,
     /// Seen now.
     pub visible: bool,
+    /// The last step at which the graph showed it held (`None`: never).
+    #[serde(default)]
+    pub held_at: Option<u64>,
+    /// Steps in a row it has been held up to now (0 when not held now).
+    #[serde(default)]
+    pub held_for: u32,
+}
+
+impl ObjView {
+    /// An object seen now and never held.
+    pub fn new(id: &str, name: &str, cls: &str, attrs: BTreeMap<String, String>) -> Self {
+        Self {
+            id: id.to_owned(),
+            name: name.to_owned(),
+            cls: cls.to_owned(),
+            attrs,
+            visible: true,
+            held_at: None,
+            held_for: 0,
+        }
+    }
 }
 
 /// One edge as the planner sees it.
@@ -92,12 +113,17 @@ impl GraphView {
             objects: graph
                 .nodes()
                 .iter()
-                .map(|n| ObjView {
-                    id: n.id.to_string(),
-                    name: n.name.clone(),
-                    cls: n.class.clone(),
-                    attrs: n.attributes.clone(),
-                    visible: n.visible,
+                .map(|n| {
+                    let held_now = graph.robot().holding.as_ref() == Some(&n.id);
+                    ObjView {
+                        id: n.id.to_string(),
+                        name: n.name.clone(),
+                        cls: n.class.clone(),
+                        attrs: n.attributes.clone(),
+                        visible: n.visible,
+                        held_at: n.held.map(|h| h.last_step.0),
+                        held_for: n.held.filter(|_| held_now).map_or(0, |h| h.steps),
+                    }
                 })
                 .collect(),
             edges: graph

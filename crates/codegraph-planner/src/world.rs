@@ -137,6 +137,12 @@ impl SymbolicWorld {
     pub fn apply(&mut self, step: &PlanStep, fail: bool) -> Result<bool, Infeasible> {
         self.task_memory.clone_from(&step.task_memory);
         self.step += 1;
+        let changed = self.act(step, fail);
+        self.mark_held();
+        changed
+    }
+
+    fn act(&mut self, step: &PlanStep, fail: bool) -> Result<bool, Infeasible> {
         if step.done || fail {
             return Ok(false);
         }
@@ -198,5 +204,22 @@ impl SymbolicWorld {
         self.parents.insert(first, (rel.into(), dst));
         self.holding = None;
         Ok(true)
+    }
+
+    /// Marks the held object as held at the current step (after `apply`).
+    fn mark_held(&mut self) {
+        for o in &mut self.objects {
+            if self.holding.as_deref() == Some(o.id.as_str()) {
+                let continued = o.held_for > 0 && o.held_at == self.step.checked_sub(1);
+                o.held_for = if continued {
+                    o.held_for.saturating_add(1)
+                } else {
+                    1
+                };
+                o.held_at = Some(self.step);
+            } else {
+                o.held_for = 0;
+            }
+        }
     }
 }

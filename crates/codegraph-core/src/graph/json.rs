@@ -35,6 +35,8 @@ struct NodeDoc {
     attributes: BTreeMap<String, String>,
     visible: bool,
     last_seen_step: StepIndex,
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    held: Option<super::Held>,
     #[serde(default)]
     views: BTreeMap<ViewId, GroundingDoc>,
 }
@@ -90,6 +92,7 @@ impl SemanticGraph {
                     attributes: n.attributes.clone(),
                     visible: n.visible,
                     last_seen_step: n.last_seen_step,
+                    held: n.held,
                     views: n
                         .views
                         .iter()
@@ -155,6 +158,7 @@ impl SemanticGraph {
                 attributes: node.attributes,
                 visible: node.visible,
                 last_seen_step: node.last_seen_step,
+                held: node.held,
                 views,
             })?;
         }

@@ -148,8 +148,40 @@ pub struct Node {
     pub visible: bool,
     /// The last step at which some view saw it.
     pub last_seen_step: StepIndex,
+    /// When the gripper last held it (`None`: never in this graph).
+    pub held: Option<Held>,
     /// Per-view grounding (the last one seen, kept while occluded).
     pub views: BTreeMap<ViewId, Grounding>,
+}
+
+/// When the gripper held a node: state on the node, so it follows the object through id trades
+/// and is frozen with the graph. Planners read it as `obj.held_at` and `obj.held_for`.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct Held {
+    /// The last step at which the graph showed it held.
+    pub last_step: StepIndex,
+    /// Steps in a row it was held, ending at `last_step` (at least 1).
+    pub steps: u32,
+}
+
+impl Held {
+    /// The record after the graph shows the node held at `step`: the run goes on when the
+    /// step before was held too, else a new run starts.
+    #[must_use]
+    pub fn at(previous: Option<Self>, step: StepIndex) -> Self {
+        match previous {
+            Some(h) if h.last_step == step => h,
+            Some(h) if h.last_step.next() == step => Self {
+                last_step: step,
+                steps: h.steps.saturating_add(1),
+            },
+            _ => Self {
+                last_step: step,
+                steps: 1,
+            },
+        }
+    }
 }
 
 impl Node {
@@ -162,6 +194,7 @@ impl Node {
             attributes: BTreeMap::new(),
             visible: true,
             last_seen_step: StepIndex(0),
+            held: None,
             views: BTreeMap::new(),
         }
     }

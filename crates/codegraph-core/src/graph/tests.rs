@@ -182,3 +182,16 @@ fn lookups_stay_right_when_node_mut_renames_and_large_graphs_read_back() {
         Some("cube_1999")
     );
 }
+
+#[test]
+fn a_hold_run_goes_on_step_by_step_and_restarts_after_a_gap() {
+    use crate::graph::Held;
+    let at = |previous, step| Held::at(previous, StepIndex(step));
+    let first = at(None, 3);
+    assert_eq!((first.last_step, first.steps), (StepIndex(3), 1));
+    let next = at(Some(first), 4);
+    assert_eq!((next.last_step, next.steps), (StepIndex(4), 2));
+    assert_eq!(at(Some(next), 4), next, "the same step twice is one step");
+    let later = at(Some(next), 9);
+    assert_eq!((later.last_step, later.steps), (StepIndex(9), 1));
+}

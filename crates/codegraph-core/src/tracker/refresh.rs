@@ -4,7 +4,7 @@
 use super::GraphTracker;
 use crate::association::ViewDetections;
 use crate::error::Result;
-use crate::graph::{Edge, Grounding, Relation, RobotState, SemanticGraph};
+use crate::graph::{Edge, Grounding, Held, Relation, RobotState, SemanticGraph};
 use crate::ids::{ObjectId, ViewId};
 use crate::mask::{Mask, PixelBox, PixelPoint};
 use crate::relations::{induce_relations, SceneObject, ViewScene};
@@ -225,6 +225,13 @@ pub(super) fn refresh_relations(
         }),
     );
     tracker.graph.set_edges(edges)?;
+    let step = tracker.graph.step;
+    if let Some(node) = holding
+        .as_ref()
+        .and_then(|h| tracker.graph.node_mut(h.as_str()))
+    {
+        node.held = Some(Held::at(node.held, step));
+    }
     tracker.graph.set_robot(RobotState {
         gripper_closed,
         holding,

@@ -154,12 +154,14 @@ fn a_released_cube_lands_under_where_it_was_let_go() {
     let mut t = tracker(&g0);
     let moved = id_at(&t, 40.0);
     // Lifted and carried high over plate B.
+    let mut holding = Vec::new();
     for y in [30, 10] {
         t.update(
             &side(vec![cube(80, y + 2), cube(135, 70)], y, true),
             &AllRelevant,
         )
         .unwrap();
+        holding.push(t.graph().robot().holding.clone());
     }
     assert_eq!(t.graph().robot().holding.as_ref(), Some(&moved));
     // Released from there: it lands on plate B, far below its held grounding, while the
@@ -177,6 +179,30 @@ fn a_released_cube_lands_under_where_it_was_let_go() {
         "the moved cube is grounded at {landed:?}, not where it landed"
     );
     assert!(report.added.is_empty(), "no new cube: {report:?}");
+    // The node remembers when the graph last showed it held, and for how many steps in a row;
+    // the other cube never was.
+    let held = t.graph().node(moved.as_str()).unwrap().held;
+    let in_a_row = holding
+        .iter()
+        .filter(|h| h.as_ref() == Some(&moved))
+        .count();
+    assert_eq!(holding.last(), Some(&Some(moved.clone())), "{holding:?}");
+    assert_eq!(
+        held,
+        Some(crate::graph::Held {
+            last_step: crate::ids::StepIndex(2),
+            steps: u32::try_from(in_a_row).unwrap()
+        }),
+        "held at steps 1-2: {holding:?}"
+    );
+    let other = id_at(&t, 140.0);
+    assert_eq!(t.graph().node(other.as_str()).unwrap().held, None);
+    // ... through a freeze and thaw, and in the graph's JSON.
+    let thawed = GraphTracker::thaw(t.freeze().unwrap()).unwrap();
+    assert_eq!(thawed.graph().node(moved.as_str()).unwrap().held, held);
+    let json = t.graph().to_json().unwrap();
+    let back = crate::graph::SemanticGraph::from_json(&json).unwrap();
+    assert_eq!(back.node(moved.as_str()).unwrap().held, held);
 }
 
 /// [`side`] with plate A green and plate B yellow (told apart, so matched first).

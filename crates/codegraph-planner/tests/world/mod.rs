@@ -11,13 +11,7 @@ pub(crate) fn obj(id: &str, name: &str, cls: &str, color: Option<&str>) -> ObjVi
     if let Some(c) = color {
         attrs.insert("color".to_owned(), c.to_owned());
     }
-    ObjView {
-        id: id.into(),
-        name: name.into(),
-        cls: cls.into(),
-        attrs,
-        visible: true,
-    }
+    ObjView::new(id, name, cls, attrs)
 }
 
 pub(crate) trait WorldExt: Sized {
