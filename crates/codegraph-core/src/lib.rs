@@ -13,6 +13,7 @@ mod image;
 mod mask;
 mod png;
 mod relations;
+mod streak;
 mod subtask;
 mod tracker;
 
@@ -33,6 +34,7 @@ pub use relations::{
     induce_relations, RelationConfig, RelationEvidence, SceneObject, SceneRelations, ViewScene,
     DEFAULT_CLASS_ALIASES, DEFAULT_CONTAINER_CLASSES, DEFAULT_FLAT_SUPPORT_CLASSES,
 };
+pub use streak::Streak;
 pub use subtask::{
     ObjectPhrase, Placement, Subtask, SubtaskAction, DONE as SUBTASK_DONE, MAX_SUBTASK_CHARS,
 };

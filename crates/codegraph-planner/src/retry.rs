@@ -14,6 +14,7 @@
 
 use crate::error::{PlannerError, Result};
 use crate::runtime::PlanStep;
+use codegraph_core::Streak;
 use serde::{Deserialize, Serialize};
 
 /// Most steps in a row a planner may raise (a graph-dependent error) before the task ends.
@@ -47,8 +48,8 @@ pub enum Planned {
 /// The planner's raises in a row (state on the task: persisted with it, reset by a plan).
 #[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Serialize, Deserialize)]
 pub struct RaiseStreak {
-    /// Steps in a row whose call raised.
-    pub in_a_row: u32,
+    /// The steps in a row whose call raised (`None`: the last call planned).
+    raised: Option<Streak<()>>,
 }
 
 impl RaiseStreak {
@@ -58,14 +59,18 @@ impl RaiseStreak {
     pub fn absorb(&mut self, outcome: Result<PlanStep>) -> Result<Planned> {
         match outcome {
             Ok(plan) => {
-                self.in_a_row = 0;
+                self.raised = None;
                 Ok(Planned::Plan(plan))
             }
-            Err(error) if error.depends_on_the_graph() && self.in_a_row < PLANNER_RETRY_STEPS => {
-                self.in_a_row += 1;
+            Err(error)
+                if error.depends_on_the_graph()
+                    && !self.raised.is_some_and(|r| r.reached(PLANNER_RETRY_STEPS)) =>
+            {
+                let raised = Streak::next(self.raised, ());
+                self.raised = Some(raised);
                 Ok(Planned::Hold {
                     error,
-                    retries_left: PLANNER_RETRY_STEPS - self.in_a_row,
+                    retries_left: PLANNER_RETRY_STEPS - raised.steps,
                 })
             }
             Err(error) => Err(error),
@@ -119,7 +124,7 @@ mod tests {
             ));
             assert_eq!(streak.absorb(Ok(plan())), Ok(Planned::Plan(plan())));
         }
-        assert_eq!(streak.in_a_row, 0);
+        assert_eq!(streak, RaiseStreak::default());
     }
 
     #[test]

@@ -161,7 +161,7 @@ impl GraphTracker {
         self.provisional.remove(id);
         self.recolour.remove(id);
         self.moved.remove(id);
-        self.merging.retain(|a, (b, _)| a != id && b != id);
+        self.merging.retain(|a, s| a != id && &s.of != id);
     }
 }
 

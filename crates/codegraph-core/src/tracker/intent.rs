@@ -80,7 +80,10 @@ impl GraphTracker {
         self.recolour = rekey(std::mem::take(&mut self.recolour), &other);
         self.merging = rekey(std::mem::take(&mut self.merging), &other)
             .into_iter()
-            .map(|(k, (v, n))| (k, (other(&v), n)))
+            .map(|(k, s)| {
+                let of = other(&s.of);
+                (k, crate::Streak { of, ..s })
+            })
             .collect();
         self.seen_now = std::mem::take(&mut self.seen_now)
             .into_iter()

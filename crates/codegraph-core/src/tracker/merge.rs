@@ -26,6 +26,7 @@ use crate::association::ViewDetections;
 use crate::error::{CoreError, Result};
 use crate::graph::{Edge, Node, Relation};
 use crate::ids::{ObjectId, ViewId};
+use crate::streak::Streak;
 use std::collections::BTreeSet;
 
 /// Least overlap (intersection over the smaller mask) of a stale node's last mask and another
@@ -105,16 +106,12 @@ impl GraphTracker {
     ) -> Result<()> {
         let streaks = std::mem::take(&mut self.merging);
         for (stale, live) in pairs(self, observed) {
-            let count = match streaks.get(&stale) {
-                // Saturating: a thawed state's count is outside data.
-                Some((l, k)) if *l == live => k.saturating_add(1),
-                _ => 1,
-            };
-            if count < MERGE_STEPS {
-                self.merging.insert(stale, (live, count));
+            let streak = Streak::next(streaks.get(&stale).cloned(), live);
+            if !streak.reached(MERGE_STEPS) {
+                self.merging.insert(stale, streak);
                 continue;
             }
-            let (retired, survivor) = self.merge(&stale, &live)?;
+            let (retired, survivor) = self.merge(&stale, &streak.of)?;
             for list in [
                 &mut report.matched,
                 &mut report.added,
@@ -192,8 +189,7 @@ impl GraphTracker {
         }
         self.recolour.remove(&retired);
         self.recolour.remove(&survivor);
-        self.merging
-            .retain(|a, (b, _)| *a != retired && *b != retired);
+        self.merging.retain(|a, s| *a != retired && s.of != retired);
         if let Some((id, _)) = &mut self.landing {
             *id = rename(id);
         }

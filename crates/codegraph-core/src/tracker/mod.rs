@@ -37,6 +37,7 @@ use crate::geometry::CameraModel;
 use crate::graph::{Grounding, Node, SemanticGraph};
 use crate::ids::{ObjectId, StepIndex, ViewId};
 use crate::mask::PixelPoint;
+use crate::streak::Streak;
 use std::collections::{BTreeMap, BTreeSet};
 
 /// What the robot delivers each step: per-view detections and the gripper state.
@@ -97,11 +98,11 @@ pub struct GraphTracker {
     landing: Option<(ObjectId, u32)>,
     /// Nodes seen only in another colour at the latest steps: that colour and for how many
     /// steps in a row ([`recolour`]).
-    recolour: BTreeMap<ObjectId, (String, u32)>,
+    recolour: BTreeMap<ObjectId, Streak<String>>,
     /// Nodes ever carried (never [`merge`]d), and stale nodes that look like another one
     /// ([`merge`]) with it and the steps in a row.
     moved: BTreeSet<ObjectId>,
-    merging: BTreeMap<ObjectId, (ObjectId, u32)>,
+    merging: BTreeMap<ObjectId, Streak<ObjectId>>,
     /// Each node's resting support, by id, and the object let go that is still settling with
     /// the steps it has left ([`rest`]).
     rest: BTreeMap<ObjectId, ObjectId>,

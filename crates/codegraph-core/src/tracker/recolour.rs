@@ -15,6 +15,7 @@ use super::matching::{overlap_of_smaller, taken_in, Matches, Predictions, Summar
 use super::{GraphTracker, RelevanceFilter};
 use crate::association::ViewDetections;
 use crate::ids::ObjectId;
+use crate::streak::Streak;
 use std::collections::{BTreeMap, BTreeSet};
 
 /// Least overlap (intersection over the smaller mask) between a node's expected mask and a
@@ -113,13 +114,9 @@ impl GraphTracker {
     pub(super) fn settle_colours(&mut self, seen: &BTreeMap<ObjectId, String>) {
         let streaks = std::mem::take(&mut self.recolour);
         for (id, colour) in seen {
-            let count = match streaks.get(id) {
-                // Saturating: a thawed state's count is outside data.
-                Some((c, k)) if c == colour => k.saturating_add(1),
-                _ => 1,
-            };
-            if count < RECOLOUR_STEPS {
-                self.recolour.insert(id.clone(), (colour.clone(), count));
+            let streak = Streak::next(streaks.get(id).cloned(), colour.clone());
+            if !streak.reached(RECOLOUR_STEPS) {
+                self.recolour.insert(id.clone(), streak);
                 continue;
             }
             if let Some(node) = self.graph.node_mut(id.as_str()) {

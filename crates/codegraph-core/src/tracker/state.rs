@@ -9,6 +9,7 @@ use crate::geometry::CameraModel;
 use crate::graph::SemanticGraph;
 use crate::ids::{ObjectId, ViewId};
 use crate::mask::PixelPoint;
+use crate::streak::Streak;
 use serde::{Deserialize, Serialize};
 use std::collections::{BTreeMap, BTreeSet};
 
@@ -58,6 +59,21 @@ pub struct TrackerState {
     settling: Option<(ObjectId, u32)>,
 }
 
+/// Streaks as the state file writes them: `[of, steps]`.
+fn wire<K: Clone>(streaks: &BTreeMap<ObjectId, Streak<K>>) -> BTreeMap<ObjectId, (K, u32)> {
+    streaks
+        .iter()
+        .map(|(id, s)| (id.clone(), (s.of.clone(), s.steps)))
+        .collect()
+}
+
+fn unwire<K>(streaks: BTreeMap<ObjectId, (K, u32)>) -> BTreeMap<ObjectId, Streak<K>> {
+    streaks
+        .into_iter()
+        .map(|(id, (of, steps))| (id, Streak { of, steps }))
+        .collect()
+}
+
 impl GraphTracker {
     /// Everything needed to continue this tracker elsewhere or later.
     pub fn freeze(&self) -> Result<TrackerState> {
@@ -73,9 +89,9 @@ impl GraphTracker {
             provisional: self.provisional.clone(),
             cameras: self.cameras.clone(),
             landing: self.landing.clone(),
-            recolour: self.recolour.clone(),
+            recolour: wire(&self.recolour),
             moved: self.moved.clone(),
-            merging: self.merging.clone(),
+            merging: wire(&self.merging),
             rest: self.rest.clone(),
             settling: self.settling.clone(),
         })
@@ -178,9 +194,9 @@ impl GraphTracker {
             provisional: state.provisional,
             cameras: state.cameras,
             landing: state.landing,
-            recolour: state.recolour,
+            recolour: unwire(state.recolour),
             moved: state.moved,
-            merging: state.merging,
+            merging: unwire(state.merging),
             rest: state.rest,
             settling: state.settling,
         })
