@@ -19,6 +19,7 @@ mod release;
 mod rest;
 mod rules;
 mod state;
+mod step;
 mod still;
 mod support;
 
@@ -194,202 +195,20 @@ impl GraphTracker {
             .collect()
     }
 
-    /// Advances the graph by one observation.
+    /// Advances the graph by one observation: the step's frame, the assignment (matching and
+    /// the rules), applying it, new objects, closing the step (`step.rs`).
     pub fn update(
         &mut self,
         observation: &Observation,
         relevance: &dyn RelevanceFilter,
     ) -> Result<UpdateReport> {
         let observed = self.accept(observation)?;
-        let step = self.graph.step.next();
-        let previous = refresh::centroids(&self.graph);
-        let was_visible: BTreeSet<ObjectId> = self
-            .graph
-            .nodes()
-            .iter()
-            .filter(|n| n.visible)
-            .map(|n| n.id.clone())
-            .collect();
-
-        // Match detections to nodes, per view and then across views.
-        let summaries = crate::association::summarize(&observed)?;
-        // The object the gripper held at the last step, if it has let go since.
-        let released = (!observation.gripper_closed)
-            .then(|| self.graph.robot().holding.clone())
-            .flatten();
-        // What is looked for where it was let go: the object just released, or one released
-        // at an earlier step that no static view has found since (the detector missed it).
-        let landing = if observation.gripper_closed {
-            None
-        } else {
-            released
-                .clone()
-                .or_else(|| self.landing.as_ref().map(|(id, _)| id.clone()))
-        };
-        let kin = release::kin_before(self, landing.as_ref());
-        // The gripper closed since the last step: something may just have been lifted.
-        let grasped = observation.gripper_closed && !self.graph.robot().gripper_closed;
-        let context = context::StepContext::new(self, &observed, grasped, released.as_ref());
-        self.moved.extend(context.carried.iter().cloned());
-        let prediction = matching::predict(self, &observed, &context);
-        let loci = crate::association::metric::loci(&observed, &summaries);
-        let diag = context::diagonal(&observed);
-        let (mut matches, costs) =
-            matching::match_views(self, &observed, &summaries, &loci, &prediction, &context);
-        let (fell_straight, land_among_twins, land) = (
-            self.config.is_on(TrackerRule::FellStraight),
-            self.config.is_on(TrackerRule::LandAmongTwins),
-            self.config.is_on(TrackerRule::Land),
-        );
-        if let Some(x) = &landing {
-            if fell_straight {
-                release::fell_straight(self, x, (&observed, &summaries), &mut matches, diag);
-            }
-            if land_among_twins {
-                release::land_among_twins(
-                    self,
-                    (x, &kin),
-                    (&observed, &summaries),
-                    &mut matches,
-                    &costs,
-                    diag,
-                );
-            }
-        }
-        if self.config.is_on(TrackerRule::CompleteAcrossViews) {
-            completion::complete_across_views(
-                self,
-                &observed,
-                &summaries,
-                &loci,
-                &mut matches,
-                &context,
-            );
-        }
-        if let (Some(x), true) = (&landing, fell_straight) {
-            // Again: completion may have given it a detection in a static view through another.
-            release::fell_straight(self, x, (&observed, &summaries), &mut matches, diag);
-        }
-        let lifted = if grasped && self.config.is_on(TrackerRule::Lifted) {
-            grasp::lifted(self, &observed, &context.twins)?
-        } else {
-            None
-        };
-        if let Some(grasp::Lifted { node, held }) = lifted {
-            for (v, d) in held {
-                grasp::give(&mut matches, &node, v, d);
-            }
-        } else if observation.gripper_closed && self.config.is_on(TrackerRule::AgreeOnHeld) {
-            grasp::agree_on_held(self, &observed, &context.twins, &costs, &mut matches)?;
-        }
-        if let (Some(x), true) = (&landing, land) {
-            release::land(self, (x, &kin), (&observed, &summaries), &mut matches, diag);
-        }
-        // Last, what nothing else claimed: a node whose colour was read wrong, seen again.
-        let recoloured = if self.config.is_on(TrackerRule::Recolour) {
-            recolour::rematch(
-                self,
-                &observed,
-                &summaries,
-                &prediction,
-                &context,
-                relevance,
-                &mut matches,
-            )
-        } else {
-            BTreeMap::new()
-        };
-
-        let mut report = UpdateReport {
-            step,
-            ..UpdateReport::default()
-        };
-        self.seen_now.clear();
-        for ((id, v), d) in &matches {
-            let detection = &observed[*v].detections[*d];
-            self.apply_match(id, &observed[*v].view, detection, step)?;
-        }
-        self.settle_colours(&recoloured);
-        report.matched = matches
-            .keys()
-            .map(|(id, _)| id.clone())
-            .collect::<BTreeSet<_>>()
-            .into_iter()
-            .collect();
-
-        // Leftover relevant detections: candidates for new (or re-identified) objects.
-        let taken: BTreeSet<(usize, usize)> = matches.iter().map(|((_, v), d)| (*v, *d)).collect();
-        let leftovers: Vec<ViewDetections> = observed
-            .iter()
-            .enumerate()
-            .map(|(v, view)| {
-                view.filtered(|d, det| !taken.contains(&(v, d)) && relevance.is_relevant(det))
-            })
-            .collect();
-        let clusters = associate_views(&leftovers, &self.config.association)?;
-        let (confirmed, unconfirmed) = self.track_pending(&leftovers, &clusters);
-        report.unmatched_detections = unconfirmed;
-        let reidentify = self.config.is_on(TrackerRule::Reidentify);
-        for cluster in confirmed {
-            let known = if reidentify {
-                self.reidentify(&leftovers, &cluster)
-            } else {
-                None
-            };
-            match known {
-                Some(id) => {
-                    for (&v, &d) in &cluster.members {
-                        self.apply_match(
-                            &id,
-                            &leftovers[v].view,
-                            &leftovers[v].detections[d],
-                            step,
-                        )?;
-                    }
-                    report.matched.push(id.clone());
-                    report.reappeared.push(id);
-                }
-                None => report
-                    .added
-                    .push(self.add_node(&leftovers, &cluster, step)?),
-            }
-        }
-
-        if let (Some(x), true) = (&landing, self.config.is_on(TrackerRule::Reclaim)) {
-            if let Some(impostor) = release::reclaim(self, x, &kin, diag) {
-                // The report names who was seen: the released object, not its look-alike.
-                report.reappeared.retain(|id| id != &impostor);
-                for id in &mut report.matched {
-                    if id == &impostor {
-                        id.clone_from(x);
-                    }
-                }
-            }
-        }
-        self.landing = release::still_landing(self, landing, released.is_some(), &observed);
-        if self.config.is_on(TrackerRule::Merge) {
-            self.merge_split(&observed, &mut report)?;
-        }
-        self.graph.step = step;
-        let ids: Vec<ObjectId> = self.graph.nodes().iter().map(|n| n.id.clone()).collect();
-        for id in ids {
-            let visible = self.seen_now.iter().any(|(seen, _)| seen == &id);
-            if let Some(n) = self.graph.node_mut(id.as_str()) {
-                n.visible = visible;
-            }
-            if visible && !was_visible.contains(&id) && !report.added.contains(&id) {
-                if !report.reappeared.contains(&id) {
-                    report.reappeared.push(id);
-                }
-            } else if !visible && was_visible.contains(&id) {
-                report.hidden.push(id);
-            }
-        }
-        report.matched.sort();
-        report.matched.dedup();
-        self.finish_step(&observed, observation.gripper_closed, &previous)?;
-        report.dropped = self.settle_provisional(&report.matched);
-        report.reidentified = self.keep_rest(released.as_ref())?;
+        let frame = self.frame(&observed, observation.gripper_closed)?;
+        self.moved.extend(frame.context.carried.iter().cloned());
+        let (matches, recoloured) = self.assign(&frame, &observed, relevance)?;
+        let mut report = self.apply_assignment(&frame, &observed, &matches, &recoloured)?;
+        self.add_new_objects(&frame, &observed, &matches, relevance, &mut report)?;
+        self.close_step(frame, &observed, &mut report)?;
         Ok(report)
     }
 
