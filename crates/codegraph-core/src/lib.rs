@@ -39,7 +39,8 @@ pub use subtask::{
     ObjectPhrase, Placement, Subtask, SubtaskAction, DONE as SUBTASK_DONE, MAX_SUBTASK_CHARS,
 };
 pub use tracker::{
-    handled_object, rename_in_memory, AllRelevant, GraphTracker, Observation, RelevanceFilter,
-    TrackerConfig, TrackerRule, TrackerState, UpdateReport, MERGE_MIN_OVERLAP, MERGE_STEPS,
-    RECOLOUR_MIN_OVERLAP, RECOLOUR_STEPS, SETTLE_STEPS, TRACKER_STATE_SCHEMA,
+    handled_object, rename_in_memory, AllRelevant, DecisionKind, GraphTracker, Observation,
+    RelevanceFilter, RuleDecision, TrackerConfig, TrackerRule, TrackerState, UpdateReport,
+    MERGE_MIN_OVERLAP, MERGE_STEPS, RECOLOUR_MIN_OVERLAP, RECOLOUR_STEPS, SETTLE_STEPS,
+    TRACKER_STATE_SCHEMA,
 };

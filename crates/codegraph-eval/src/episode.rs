@@ -328,6 +328,8 @@ pub fn run_loop_observed(
     let mut done = false;
     let mut last_subtask = String::new();
     let mut raises = RaiseStreak::default();
+    // The tracker rules' decisions in the update that made the next step's graph.
+    let mut decisions: Vec<codegraph_core::RuleDecision> = Vec::new();
     // The history baseline's earlier graphs, oldest first.
     let mut history: std::collections::VecDeque<PastGraph> = std::collections::VecDeque::new();
     for step in 0..config.max_steps as u64 {
@@ -372,10 +374,11 @@ pub fn run_loop_observed(
                         },
                         planner_error: Some(first_line(&error.to_string())),
                         truth: config.truth.then(|| lp.truth(tracker.graph())),
+                        decisions: std::mem::take(&mut decisions),
                     };
                     write_record(&mut log, &record)?;
                     records.push(record);
-                    [perception_us, sim_us, graph_us] =
+                    ([perception_us, sim_us, graph_us], decisions) =
                         observe_next(&mut lp, &mut tracker, config, (step, None), 0)?;
                     continue;
                 }
@@ -410,6 +413,7 @@ pub fn run_loop_observed(
             timings,
             planner_error: None,
             truth: config.truth.then(|| lp.truth(tracker.graph())),
+            decisions: std::mem::take(&mut decisions),
         };
         if plan.done {
             done = true;
@@ -481,7 +485,7 @@ pub fn run_loop_observed(
         }
         let chunk_us = elapsed_us(started);
         let handled = codegraph_core::handled_object(&plan.subtask, &plan.relevant);
-        [perception_us, sim_us, graph_us] =
+        ([perception_us, sim_us, graph_us], decisions) =
             observe_next(&mut lp, &mut tracker, config, (step, handled), chunk_us)?;
     }
     if let Some(frames) = key_frames {
@@ -508,9 +512,10 @@ fn observe_next(
     config: &EpisodeConfig,
     (step, handled): (u64, Option<&ObjectId>),
     chunk_us: u64,
-) -> Result<[u64; 3]> {
+) -> Result<([u64; 3], Vec<codegraph_core::RuleDecision>)> {
     let (obs, perception_us, render_us) = lp.perceive(step + 1)?;
     let started = Instant::now();
+    let mut decisions = Vec::new();
     match config.method {
         Method::Markovian | Method::History => {
             *tracker = lp.fresh_graph(&obs)?;
@@ -526,13 +531,24 @@ fn observe_next(
             }
         }
         _ => {
-            tracker.update(&obs, &lp.relevance)?;
+            decisions = tracker.update(&obs, &lp.relevance)?.decisions;
             if let Some(x) = handled {
-                tracker.identify_held(x)?;
+                if let Some(other) = tracker.identify_held(x)? {
+                    decisions.push(codegraph_core::RuleDecision {
+                        rule: codegraph_core::TrackerRule::IdentifyHeld,
+                        kind: codegraph_core::DecisionKind::Traded,
+                        node: x.clone(),
+                        view: None,
+                        other: Some(other),
+                    });
+                }
             }
         }
     }
-    Ok([perception_us, chunk_us + render_us, elapsed_us(started)])
+    Ok((
+        [perception_us, chunk_us + render_us, elapsed_us(started)],
+        decisions,
+    ))
 }
 
 fn first_line(text: &str) -> String {

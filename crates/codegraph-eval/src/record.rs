@@ -52,6 +52,10 @@ pub struct StepRecord {
     /// never sees it. Absent unless asked for.
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub truth: Option<StepTruth>,
+    /// What the tracker's named rules decided in the update that made this step's graph
+    /// (`codegraph_core::RuleDecision`; absent: none, plain matching only).
+    #[serde(default, skip_serializing_if = "Vec::is_empty")]
+    pub decisions: Vec<codegraph_core::RuleDecision>,
 }
 
 /// The simulator's ground truth at one step (`EpisodeConfig::truth`): who the graph's nodes

@@ -67,6 +67,7 @@ pub fn run_served_episode(
             // `eval --truth` audits the graph, which lives in the server here.
             planner_error: None,
             truth: None,
+            decisions: Vec::new(),
             timings: StageTimings {
                 perception_us: us(t.perception),
                 graph_us: us(t.graph),

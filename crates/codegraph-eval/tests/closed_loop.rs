@@ -250,13 +250,22 @@ fn every_log_line_validates_against_the_episode_log_schema() {
         config.truth = method == Method::CodeGraph;
         run_episode(&config, Some(&mut log), None).unwrap();
         let text = String::from_utf8(log).unwrap();
+        let mut decisions = 0;
         for line in text.lines() {
             let value: serde_json::Value = serde_json::from_str(line).unwrap();
             let errors = codegraph_test_support::schema_errors(&validator, &value);
             assert!(errors.is_empty(), "{errors:?}\n{line:.300}");
+            decisions += value["decisions"].as_array().map_or(0, Vec::len);
             // And the typed reader takes it.
             serde_json::from_str::<codegraph_eval::EpisodeLogLine>(line).unwrap();
         }
+        // The tracker's rules say what they decided (the method's own; a baseline rebuilds
+        // its graph every step, so no rule acts).
+        assert_eq!(
+            decisions > 0,
+            method == Method::CodeGraph,
+            "{decisions} decisions"
+        );
     }
     // The schema is not vacuous: a step without timings fails it.
     let bad = serde_json::json!({"step": 0, "subtask": "pick up the cube", "relevant": [], "done": false, "task_memory": [], "graph": null});

@@ -294,6 +294,16 @@ mod tests {
         for step in 1..=6 {
             let r = t.update(&green_now(), &AllRelevant).unwrap();
             merged.extend(r.merged.clone());
+            // The report names the rule that merged them.
+            for (retired, survivor) in &r.merged {
+                assert!(r.decisions.contains(&crate::RuleDecision {
+                    rule: crate::TrackerRule::Merge,
+                    kind: crate::DecisionKind::Merged,
+                    node: survivor.clone(),
+                    view: None,
+                    other: Some(retired.clone()),
+                }));
+            }
             if step < 3 {
                 assert_eq!(t.graph().nodes().len(), 2, "step {step}: {:?}", ids(&t));
             }

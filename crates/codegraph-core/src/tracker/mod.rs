@@ -29,7 +29,7 @@ pub use merge::{rename_in_memory, MERGE_MIN_OVERLAP, MERGE_STEPS};
 use pending::Pending;
 pub use recolour::{RECOLOUR_MIN_OVERLAP, RECOLOUR_STEPS};
 pub use rest::SETTLE_STEPS;
-pub use rules::TrackerRule;
+pub use rules::{DecisionKind, RuleDecision, TrackerRule};
 pub use state::{TrackerState, TRACKER_STATE_SCHEMA};
 
 use crate::association::{associate_views, Cluster, Detection, ViewDetections};
@@ -76,6 +76,8 @@ pub struct UpdateReport {
     /// ([`rest`]); task memory is unchanged (it names the ids, which now name the right
     /// objects).
     pub reidentified: Vec<(ObjectId, ObjectId)>,
+    /// What the named rules decided, in the order they ran (plain matching not listed).
+    pub decisions: Vec<RuleDecision>,
 }
 
 /// Owns `G_t` and the state needed to update it.
@@ -205,8 +207,8 @@ impl GraphTracker {
         let observed = self.accept(observation)?;
         let frame = self.frame(&observed, observation.gripper_closed)?;
         self.moved.extend(frame.context.carried.iter().cloned());
-        let (matches, recoloured) = self.assign(&frame, &observed, relevance)?;
-        let mut report = self.apply_assignment(&frame, &observed, &matches, &recoloured)?;
+        let assignment = self.assign(&frame, &observed, relevance)?;
+        let (mut report, matches) = self.apply_assignment(&frame, &observed, assignment)?;
         self.add_new_objects(&frame, &observed, &matches, relevance, &mut report)?;
         self.close_step(frame, &observed, &mut report)?;
         Ok(report)

@@ -86,6 +86,39 @@ impl TrackerRule {
     }
 }
 
+/// What a rule did to a node in one update ([`RuleDecision`]).
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum DecisionKind {
+    /// Gave the node a detection in the view (or another one than matching gave it).
+    Gave,
+    /// Took the node's detection in the view away.
+    Took,
+    /// Merged `other` (retired) into the node.
+    Merged,
+    /// The node and `other` traded ids.
+    Traded,
+}
+
+/// One decision of a named rule in one update, so an audit (`eval --truth`) can name the rule
+/// that went wrong. Plain matching's matches are not listed.
+#[derive(Clone, Debug, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct RuleDecision {
+    /// The rule.
+    pub rule: TrackerRule,
+    /// What it did.
+    pub kind: DecisionKind,
+    /// The node it decided for (its id after the update).
+    pub node: crate::ids::ObjectId,
+    /// The view, for a detection given or taken.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub view: Option<crate::ids::ViewId>,
+    /// The other node of a merge (the retired one) or a trade.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub other: Option<crate::ids::ObjectId>,
+}
+
 impl std::fmt::Display for TrackerRule {
     fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
         f.write_str(self.name())

@@ -8,7 +8,7 @@
 
 use super::matching::Matches;
 use super::{completion, context, grasp, matching, recolour, refresh, release};
-use super::{GraphTracker, RelevanceFilter, TrackerRule, UpdateReport};
+use super::{DecisionKind, GraphTracker, RelevanceFilter, RuleDecision, TrackerRule, UpdateReport};
 use crate::association::{associate_views, ViewDetections};
 use crate::error::Result;
 use crate::graph::Node;
@@ -37,6 +37,40 @@ pub(super) struct Frame {
     /// The gripper closed since the last step: something may just have been lifted.
     pub(super) grasped: bool,
     pub(super) context: context::StepContext,
+}
+
+/// The assignment of one step: which detection each node gets, the nodes seen in another
+/// colour, and what the named rules decided.
+pub(super) struct Assignment {
+    pub(super) matches: Matches,
+    pub(super) recoloured: BTreeMap<ObjectId, String>,
+    pub(super) decisions: Vec<RuleDecision>,
+}
+
+/// Records what `rule` changed between `before` and `after`: each node and view whose
+/// detection it gave (or changed), and each whose detection it took away.
+fn attribute(
+    rule: TrackerRule,
+    before: &Matches,
+    after: &Matches,
+    observed: &[ViewDetections],
+    out: &mut Vec<RuleDecision>,
+) {
+    let decision = |(id, v): &(ObjectId, usize), kind| RuleDecision {
+        rule,
+        kind,
+        node: id.clone(),
+        view: observed.get(*v).map(|o| o.view.clone()),
+        other: None,
+    };
+    for (key, d) in after {
+        if before.get(key) != Some(d) {
+            out.push(decision(key, DecisionKind::Gave));
+        }
+    }
+    for key in before.keys().filter(|k| !after.contains_key(*k)) {
+        out.push(decision(key, DecisionKind::Took));
+    }
 }
 
 impl GraphTracker {
@@ -82,8 +116,9 @@ impl GraphTracker {
         frame: &Frame,
         observed: &[ViewDetections],
         relevance: &dyn RelevanceFilter,
-    ) -> Result<(Matches, BTreeMap<ObjectId, String>)> {
+    ) -> Result<Assignment> {
         let on = |rule| self.config.is_on(rule);
+        let mut decisions = Vec::new();
         let (summaries, diag, kin) = (&frame.summaries, frame.diag, &frame.kin);
         let prediction = matching::predict(self, observed, &frame.context);
         let (mut matches, costs) = matching::match_views(
@@ -97,13 +132,25 @@ impl GraphTracker {
         let views = (observed, &summaries[..]);
         if let Some(x) = &frame.landing {
             if on(TrackerRule::FellStraight) {
+                let before = matches.clone();
                 release::fell_straight(self, x, views, &mut matches, diag);
+                attribute(
+                    TrackerRule::FellStraight,
+                    &before,
+                    &matches,
+                    observed,
+                    &mut decisions,
+                );
             }
             if on(TrackerRule::LandAmongTwins) {
+                let before = matches.clone();
                 release::land_among_twins(self, (x, kin), views, &mut matches, &costs, diag);
+                let rule = TrackerRule::LandAmongTwins;
+                attribute(rule, &before, &matches, observed, &mut decisions);
             }
         }
         if on(TrackerRule::CompleteAcrossViews) {
+            let before = matches.clone();
             completion::complete_across_views(
                 self,
                 observed,
@@ -112,10 +159,20 @@ impl GraphTracker {
                 &mut matches,
                 &frame.context,
             );
+            let rule = TrackerRule::CompleteAcrossViews;
+            attribute(rule, &before, &matches, observed, &mut decisions);
         }
         if let (Some(x), true) = (&frame.landing, on(TrackerRule::FellStraight)) {
             // Again: completion may have given it a detection in a static view through another.
+            let before = matches.clone();
             release::fell_straight(self, x, views, &mut matches, diag);
+            attribute(
+                TrackerRule::FellStraight,
+                &before,
+                &matches,
+                observed,
+                &mut decisions,
+            );
         }
         let twins = &frame.context.twins;
         let lifted = if frame.grasped && on(TrackerRule::Lifted) {
@@ -124,16 +181,41 @@ impl GraphTracker {
             None
         };
         if let Some(grasp::Lifted { node, held }) = lifted {
+            let before = matches.clone();
             for (v, d) in held {
                 grasp::give(&mut matches, &node, v, d);
             }
+            attribute(
+                TrackerRule::Lifted,
+                &before,
+                &matches,
+                observed,
+                &mut decisions,
+            );
         } else if frame.gripper_closed && on(TrackerRule::AgreeOnHeld) {
+            let before = matches.clone();
             grasp::agree_on_held(self, observed, twins, &costs, &mut matches)?;
+            attribute(
+                TrackerRule::AgreeOnHeld,
+                &before,
+                &matches,
+                observed,
+                &mut decisions,
+            );
         }
         if let (Some(x), true) = (&frame.landing, on(TrackerRule::Land)) {
+            let before = matches.clone();
             release::land(self, (x, kin), views, &mut matches, diag);
+            attribute(
+                TrackerRule::Land,
+                &before,
+                &matches,
+                observed,
+                &mut decisions,
+            );
         }
         // Last, what nothing else claimed: a node whose colour was read wrong, seen again.
+        let before = matches.clone();
         let recoloured = if on(TrackerRule::Recolour) {
             recolour::rematch(
                 self,
@@ -147,7 +229,18 @@ impl GraphTracker {
         } else {
             BTreeMap::new()
         };
-        Ok((matches, recoloured))
+        attribute(
+            TrackerRule::Recolour,
+            &before,
+            &matches,
+            observed,
+            &mut decisions,
+        );
+        Ok(Assignment {
+            matches,
+            recoloured,
+            decisions,
+        })
     }
 
     /// Gives every matched node its detection; counts the colours seen.
@@ -155,16 +248,20 @@ impl GraphTracker {
         &mut self,
         frame: &Frame,
         observed: &[ViewDetections],
-        matches: &Matches,
-        recoloured: &BTreeMap<ObjectId, String>,
-    ) -> Result<UpdateReport> {
+        assignment: Assignment,
+    ) -> Result<(UpdateReport, Matches)> {
+        let Assignment {
+            matches,
+            recoloured,
+            decisions,
+        } = assignment;
         self.seen_now.clear();
-        for ((id, v), d) in matches {
+        for ((id, v), d) in &matches {
             let detection = &observed[*v].detections[*d];
             self.apply_match(id, &observed[*v].view, detection, frame.step)?;
         }
-        self.settle_colours(recoloured);
-        Ok(UpdateReport {
+        self.settle_colours(&recoloured);
+        let report = UpdateReport {
             step: frame.step,
             matched: matches
                 .keys()
@@ -172,8 +269,10 @@ impl GraphTracker {
                 .collect::<BTreeSet<_>>()
                 .into_iter()
                 .collect(),
+            decisions,
             ..UpdateReport::default()
-        })
+        };
+        Ok((report, matches))
     }
 
     /// Leftover relevant detections, confirmed over `confirm_steps`: an unseen node seen again
@@ -209,6 +308,13 @@ impl GraphTracker {
                     for (&v, &d) in &cluster.members {
                         let (view, detection) = (&leftovers[v].view, &leftovers[v].detections[d]);
                         self.apply_match(&id, view, detection, frame.step)?;
+                        report.decisions.push(RuleDecision {
+                            rule: TrackerRule::Reidentify,
+                            kind: DecisionKind::Gave,
+                            node: id.clone(),
+                            view: Some(view.clone()),
+                            other: None,
+                        });
                     }
                     report.matched.push(id.clone());
                     report.reappeared.push(id);
@@ -242,6 +348,15 @@ impl GraphTracker {
         } = frame;
         if let (Some(x), true) = (&landing, self.config.is_on(TrackerRule::Reclaim)) {
             if let Some(impostor) = release::reclaim(self, x, &kin, diag) {
+                for (_, view) in self.seen_now.iter().filter(|(id, _)| id == x) {
+                    report.decisions.push(RuleDecision {
+                        rule: TrackerRule::Reclaim,
+                        kind: DecisionKind::Gave,
+                        node: x.clone(),
+                        view: Some(view.clone()),
+                        other: Some(impostor.clone()),
+                    });
+                }
                 // The report names who was seen: the released object, not its look-alike.
                 report.reappeared.retain(|id| id != &impostor);
                 for id in &mut report.matched {
@@ -253,7 +368,18 @@ impl GraphTracker {
         }
         self.landing = release::still_landing(self, landing, released.is_some(), observed);
         if self.config.is_on(TrackerRule::Merge) {
+            let before = report.merged.len();
             self.merge_split(observed, report)?;
+            let merged: Vec<_> = report.merged[before..].to_vec();
+            for (retired, survivor) in merged {
+                report.decisions.push(RuleDecision {
+                    rule: TrackerRule::Merge,
+                    kind: DecisionKind::Merged,
+                    node: survivor,
+                    view: None,
+                    other: Some(retired),
+                });
+            }
         }
         self.graph.step = step;
         let ids: Vec<ObjectId> = self.graph.nodes().iter().map(|n| n.id.clone()).collect();
@@ -275,6 +401,15 @@ impl GraphTracker {
         self.finish_step(observed, gripper_closed, &previous)?;
         report.dropped = self.settle_provisional(&report.matched);
         report.reidentified = self.keep_rest(released.as_ref())?;
+        for (a, b) in &report.reidentified {
+            report.decisions.push(RuleDecision {
+                rule: TrackerRule::IdentifyBySupport,
+                kind: DecisionKind::Traded,
+                node: a.clone(),
+                view: None,
+                other: Some(b.clone()),
+            });
+        }
         Ok(())
     }
 }
