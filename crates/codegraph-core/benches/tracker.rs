@@ -14,12 +14,15 @@ fn main() {
     divan::main();
 }
 
-#[divan::bench]
-fn update_step_2_views_10_objects_12_detections(bencher: divan::Bencher<'_, '_>) {
+fn relevant(d: &Detection) -> bool {
+    d.label != "bottle"
+}
+
+/// The scene's tracker at step 0 (10 nodes) and its observation.
+fn tracker() -> (GraphTracker, codegraph_core::Observation) {
     let observation = scene::observation();
-    let relevant = |d: &Detection| d.label != "bottle";
     let views = vec![ViewId::new("shoulder"), ViewId::new("wrist")];
-    let mut tracker = GraphTracker::init(
+    let tracker = GraphTracker::init(
         "bench",
         views,
         &observation,
@@ -28,13 +31,18 @@ fn update_step_2_views_10_objects_12_detections(bencher: divan::Bencher<'_, '_>)
     )
     .unwrap_or_else(|e| panic!("{e}"));
     assert_eq!(tracker.graph().nodes().len(), 10);
+    (tracker, observation)
+}
+
+#[divan::bench]
+fn update_step_2_views_10_objects_12_detections(bencher: divan::Bencher<'_, '_>) {
+    let (mut tracker, observation) = tracker();
     bencher.bench_local(|| tracker.update(divan::black_box(&observation), &relevant));
 }
 
 #[divan::bench]
 fn init_2_views_10_objects(bencher: divan::Bencher<'_, '_>) {
     let observation = scene::observation();
-    let relevant = |d: &Detection| d.label != "bottle";
     let views = vec![ViewId::new("shoulder"), ViewId::new("wrist")];
     bencher.bench_local(|| {
         GraphTracker::init(
@@ -50,17 +58,7 @@ fn init_2_views_10_objects(bencher: divan::Bencher<'_, '_>) {
 /// A tracker clone after some updates: serve checkpoints the task this way before each request.
 #[divan::bench]
 fn clone_2_views_10_objects(bencher: divan::Bencher<'_, '_>) {
-    let observation = scene::observation();
-    let relevant = |d: &Detection| d.label != "bottle";
-    let views = vec![ViewId::new("shoulder"), ViewId::new("wrist")];
-    let mut tracker = GraphTracker::init(
-        "bench",
-        views,
-        &observation,
-        &relevant,
-        TrackerConfig::default(),
-    )
-    .unwrap_or_else(|e| panic!("{e}"));
+    let (mut tracker, observation) = tracker();
     for _ in 0..5 {
         tracker
             .update(&observation, &relevant)

@@ -47,6 +47,21 @@ pub(super) struct Assignment {
     pub(super) decisions: Vec<RuleDecision>,
 }
 
+impl Assignment {
+    /// Runs `rule` on the matches and records what it changed ([`attribute`]).
+    fn by(
+        &mut self,
+        rule: TrackerRule,
+        observed: &[ViewDetections],
+        run: impl FnOnce(&mut Matches) -> Result<()>,
+    ) -> Result<()> {
+        let before = self.matches.clone();
+        run(&mut self.matches)?;
+        attribute(rule, &before, &self.matches, observed, &mut self.decisions);
+        Ok(())
+    }
+}
+
 /// Records what `rule` changed between `before` and `after`: each node and view whose
 /// detection it gave (or changed), and each whose detection it took away.
 fn attribute(
@@ -118,10 +133,9 @@ impl GraphTracker {
         relevance: &dyn RelevanceFilter,
     ) -> Result<Assignment> {
         let on = |rule| self.config.is_on(rule);
-        let mut decisions = Vec::new();
         let (summaries, diag, kin) = (&frame.summaries, frame.diag, &frame.kin);
         let prediction = matching::predict(self, observed, &frame.context);
-        let (mut matches, costs) = matching::match_views(
+        let (matches, costs) = matching::match_views(
             self,
             observed,
             summaries,
@@ -129,50 +143,38 @@ impl GraphTracker {
             &prediction,
             &frame.context,
         );
+        let mut a = Assignment {
+            matches,
+            recoloured: BTreeMap::new(),
+            decisions: Vec::new(),
+        };
         let views = (observed, &summaries[..]);
-        if let Some(x) = &frame.landing {
-            if on(TrackerRule::FellStraight) {
-                let before = matches.clone();
-                release::fell_straight(self, x, views, &mut matches, diag);
-                attribute(
-                    TrackerRule::FellStraight,
-                    &before,
-                    &matches,
-                    observed,
-                    &mut decisions,
-                );
-            }
-            if on(TrackerRule::LandAmongTwins) {
-                let before = matches.clone();
-                release::land_among_twins(self, (x, kin), views, &mut matches, &costs, diag);
-                let rule = TrackerRule::LandAmongTwins;
-                attribute(rule, &before, &matches, observed, &mut decisions);
-            }
+        let landing = frame.landing.as_ref();
+        if let (Some(x), true) = (landing, on(TrackerRule::FellStraight)) {
+            a.by(TrackerRule::FellStraight, observed, |m| {
+                release::fell_straight(self, x, views, m, diag);
+                Ok(())
+            })?;
+        }
+        if let (Some(x), true) = (landing, on(TrackerRule::LandAmongTwins)) {
+            a.by(TrackerRule::LandAmongTwins, observed, |m| {
+                release::land_among_twins(self, (x, kin), views, m, &costs, diag);
+                Ok(())
+            })?;
         }
         if on(TrackerRule::CompleteAcrossViews) {
-            let before = matches.clone();
-            completion::complete_across_views(
-                self,
-                observed,
-                summaries,
-                &frame.loci,
-                &mut matches,
-                &frame.context,
-            );
-            let rule = TrackerRule::CompleteAcrossViews;
-            attribute(rule, &before, &matches, observed, &mut decisions);
+            a.by(TrackerRule::CompleteAcrossViews, observed, |m| {
+                let (loci, context) = (&frame.loci, &frame.context);
+                completion::complete_across_views(self, observed, summaries, loci, m, context);
+                Ok(())
+            })?;
         }
-        if let (Some(x), true) = (&frame.landing, on(TrackerRule::FellStraight)) {
+        if let (Some(x), true) = (landing, on(TrackerRule::FellStraight)) {
             // Again: completion may have given it a detection in a static view through another.
-            let before = matches.clone();
-            release::fell_straight(self, x, views, &mut matches, diag);
-            attribute(
-                TrackerRule::FellStraight,
-                &before,
-                &matches,
-                observed,
-                &mut decisions,
-            );
+            a.by(TrackerRule::FellStraight, observed, |m| {
+                release::fell_straight(self, x, views, m, diag);
+                Ok(())
+            })?;
         }
         let twins = &frame.context.twins;
         let lifted = if frame.grasped && on(TrackerRule::Lifted) {
@@ -181,66 +183,42 @@ impl GraphTracker {
             None
         };
         if let Some(grasp::Lifted { node, held }) = lifted {
-            let before = matches.clone();
-            for (v, d) in held {
-                grasp::give(&mut matches, &node, v, d);
-            }
-            attribute(
-                TrackerRule::Lifted,
-                &before,
-                &matches,
-                observed,
-                &mut decisions,
-            );
+            a.by(TrackerRule::Lifted, observed, |m| {
+                for (v, d) in held {
+                    grasp::give(m, &node, v, d);
+                }
+                Ok(())
+            })?;
         } else if frame.gripper_closed && on(TrackerRule::AgreeOnHeld) {
-            let before = matches.clone();
-            grasp::agree_on_held(self, observed, twins, &costs, &mut matches)?;
-            attribute(
-                TrackerRule::AgreeOnHeld,
-                &before,
-                &matches,
-                observed,
-                &mut decisions,
-            );
+            a.by(TrackerRule::AgreeOnHeld, observed, |m| {
+                grasp::agree_on_held(self, observed, twins, &costs, m)
+            })?;
         }
-        if let (Some(x), true) = (&frame.landing, on(TrackerRule::Land)) {
-            let before = matches.clone();
-            release::land(self, (x, kin), views, &mut matches, diag);
-            attribute(
-                TrackerRule::Land,
-                &before,
-                &matches,
-                observed,
-                &mut decisions,
-            );
+        if let (Some(x), true) = (landing, on(TrackerRule::Land)) {
+            a.by(TrackerRule::Land, observed, |m| {
+                release::land(self, (x, kin), views, m, diag);
+                Ok(())
+            })?;
         }
         // Last, what nothing else claimed: a node whose colour was read wrong, seen again.
-        let before = matches.clone();
-        let recoloured = if on(TrackerRule::Recolour) {
-            recolour::rematch(
-                self,
-                observed,
-                summaries,
-                &prediction,
-                &frame.context,
-                relevance,
-                &mut matches,
-            )
-        } else {
-            BTreeMap::new()
-        };
-        attribute(
-            TrackerRule::Recolour,
-            &before,
-            &matches,
-            observed,
-            &mut decisions,
-        );
-        Ok(Assignment {
-            matches,
-            recoloured,
-            decisions,
-        })
+        if on(TrackerRule::Recolour) {
+            let mut recoloured = BTreeMap::new();
+            a.by(TrackerRule::Recolour, observed, |m| {
+                let context = &frame.context;
+                recoloured = recolour::rematch(
+                    self,
+                    observed,
+                    summaries,
+                    &prediction,
+                    context,
+                    relevance,
+                    m,
+                );
+                Ok(())
+            })?;
+            a.recoloured = recoloured;
+        }
+        Ok(a)
     }
 
     /// Gives every matched node its detection; counts the colours seen.
