@@ -77,6 +77,44 @@ pub fn decode_png_rgb(bytes: &[u8], max_side_px: u32) -> Result<(u32, u32, Vec<u
     Ok((width, height, rgb))
 }
 
+/// Decodes a single-channel 16-bit PNG (e.g. depth in millimetres, as RGB-D drivers and
+/// `tools/libero` write it) into its samples, row-major, refusing images with a side over
+/// `max_side_px` and any other colour type or depth. Returns `(width, height, samples)`.
+pub fn decode_png_u16(bytes: &[u8], max_side_px: u32) -> Result<(u32, u32, Vec<u16>)> {
+    let mut reader = png::Decoder::new(std::io::Cursor::new(bytes))
+        .read_info()
+        .map_err(|e| CoreError::Png(e.to_string()))?;
+    let info = reader.info();
+    let (width, height) = (info.width, info.height);
+    if (info.color_type, info.bit_depth) != (png::ColorType::Grayscale, png::BitDepth::Sixteen) {
+        return Err(CoreError::Png(format!(
+            "a 16-bit greyscale PNG is expected, this one is {:?} at {:?} bits",
+            info.color_type, info.bit_depth
+        )));
+    }
+    if width > max_side_px || height > max_side_px {
+        return Err(CoreError::Png(format!(
+            "{width}x{height} image: sides of at most {max_side_px} px are accepted"
+        )));
+    }
+    let size = reader
+        .output_buffer_size()
+        .ok_or_else(|| CoreError::Png("image too large to decode".into()))?;
+    let mut buffer = vec![0u8; size];
+    let frame = reader
+        .next_frame(&mut buffer)
+        .map_err(|e| CoreError::Png(e.to_string()))?;
+    let mut samples = Vec::with_capacity(width as usize * height as usize);
+    for y in 0..height as usize {
+        let row = &buffer[y * frame.line_size..y * frame.line_size + width as usize * 2];
+        samples.extend(
+            row.chunks_exact(2)
+                .map(|b| u16::from_be_bytes([b[0], b[1]])),
+        );
+    }
+    Ok((width, height, samples))
+}
+
 /// FNV-1a 64 over bytes: the workspace's one stable, dependency-free hash (seeds, cache keys,
 /// fingerprints). Not cryptographic.
 pub fn fnv1a64(bytes: &[u8]) -> u64 {
@@ -102,7 +140,28 @@ mod tests {
         assert!(decode_png_rgb(&png, 1).is_err(), "too wide");
         assert!(decode_png_rgb(b"not a png", 16).is_err());
         assert!(encode_png(2, 1, PngColour::Rgb, &[1, 2, 3]).is_err());
+        assert!(decode_png_u16(&png, 16).is_err(), "8-bit RGB is not depth");
         assert_eq!(fnv1a64(b""), 0xcbf2_9ce4_8422_2325);
         assert_eq!(fnv1a64(b"a"), 0xaf63_dc4c_8601_ec8c);
+    }
+
+    #[test]
+    fn sixteen_bit_grey_round_trips() {
+        let samples: [u16; 3] = [0, 1234, 65535];
+        let mut bytes = Vec::new();
+        let mut encoder = png::Encoder::new(&mut bytes, 3, 1);
+        encoder.set_color(png::ColorType::Grayscale);
+        encoder.set_depth(png::BitDepth::Sixteen);
+        let data: Vec<u8> = samples.iter().flat_map(|s| s.to_be_bytes()).collect();
+        let written = encoder
+            .write_header()
+            .and_then(|mut w| w.write_image_data(&data).and_then(|()| w.finish()));
+        assert!(written.is_ok());
+        assert_eq!(
+            decode_png_u16(&bytes, 16).ok(),
+            Some((3, 1, samples.to_vec()))
+        );
+        assert!(decode_png_u16(&bytes, 2).is_err(), "too wide");
+        assert!(decode_png_u16(b"junk", 16).is_err());
     }
 }

@@ -56,6 +56,11 @@ pub use record::{
     EndRecord, EpisodeLogLine, EpisodeResult, KeyFrame, LogHeader, StageTimings, StepRecord,
     StepTruth,
 };
+pub use relbench::external::{
+    external_bench_table, load_scene, load_scenes, run_external_benchmark, write_pictures,
+    Disagreement, ErrorClass, ExternalBenchReport, ExternalCondition, ExternalScene, LoadedView,
+    ObjectEntry, Pair, SceneFile, TruthEdge, ViewEntry, MAX_SCENES, SCENE_FILE_VERSION,
+};
 pub use relbench::{
     relation_bench_table, run_relation_benchmark, scene as relation_bench_scene, BenchScene,
     ConditionReport, Counts, GeometryLevel, GroupErrors, GroupKind, RelationBenchConfig,

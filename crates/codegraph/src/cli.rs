@@ -37,6 +37,10 @@ pub(crate) enum Command {
     /// Turn recorded LeRobot demonstrations into CodeGraph training data: every camera frame
     /// masked to the planner's relevant objects, every frame's task its subtask.
     Relabel(Box<RelabelArgs>),
+    /// The relation benchmark on scenes another simulator rendered (LIBERO, by
+    /// tools/libero/render_scenes.py): `on` and `in` precision and recall against its own
+    /// predicates, with masks only, cameras and depth, errors by class, a picture of each.
+    Relations(RelationsArgs),
     /// The built-in simulator.
     #[command(subcommand)]
     Sim(SimCommand),
@@ -366,6 +370,26 @@ pub(crate) struct SimRelationsArgs {
     /// Relation thresholds (a `RelationConfig` JSON, as `serve --relations` takes).
     #[arg(long)]
     pub(crate) relations: Option<std::path::PathBuf>,
+    /// Print the report as one JSON document instead of the table.
+    #[arg(long)]
+    pub(crate) json: bool,
+}
+
+#[derive(Debug, clap::Args)]
+pub(crate) struct RelationsArgs {
+    /// A directory of scene directories (each with a scene.json), as
+    /// tools/libero/render_scenes.py writes them.
+    #[arg(long)]
+    pub(crate) scenes: std::path::PathBuf,
+    /// Relation thresholds (a `RelationConfig` JSON, as `serve --relations` takes).
+    #[arg(long)]
+    pub(crate) relations: Option<std::path::PathBuf>,
+    /// Seed of the noisy conditions' mask and depth noise.
+    #[arg(long, default_value_t = 0)]
+    pub(crate) seed: u64,
+    /// Write a picture of every wrong or missed edge here, with an index.md.
+    #[arg(long)]
+    pub(crate) pictures: Option<std::path::PathBuf>,
     /// Print the report as one JSON document instead of the table.
     #[arg(long)]
     pub(crate) json: bool,

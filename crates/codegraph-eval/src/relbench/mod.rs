@@ -6,6 +6,7 @@
 //! Association is not under test here: each object's masks carry its true id, so every error
 //! is the relation rules'. `codegraph sim relations` prints the table.
 
+pub(crate) mod external;
 mod scenes;
 
 pub use scenes::{scene, BenchScene, GroupKind};
@@ -41,7 +42,8 @@ impl GeometryLevel {
         GeometryLevel::Depth,
     ];
 
-    fn name(self) -> &'static str {
+    /// Its name in tables.
+    pub fn name(self) -> &'static str {
         match self {
             GeometryLevel::None => "masks",
             GeometryLevel::Cameras => "masks + cameras",

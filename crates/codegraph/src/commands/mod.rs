@@ -7,6 +7,7 @@ mod perception;
 mod plan;
 mod record;
 mod relabel;
+mod relations;
 mod serve;
 mod sim;
 mod synth;
@@ -27,6 +28,7 @@ pub(crate) fn run(cli: Cli) -> anyhow::Result<()> {
         Command::Synth(args) => synth::run(&args),
         Command::Serve(args) => serve::run(&args),
         Command::Relabel(args) => relabel::run(&args),
+        Command::Relations(args) => relations::run(&args),
         Command::Sim(SimCommand::Render(args)) => sim::render(&args),
         Command::Sim(SimCommand::Vla(args)) => sim::vla(&args),
         Command::Sim(SimCommand::Relations(args)) => sim::relations(&args),
