@@ -45,9 +45,9 @@ from PIL import Image
 
 # LIBERO's view names -> the names CodeGraph's views get (the wrist view is marked as such).
 CAMERAS = {"agentview": "agentview", "robot0_eye_in_hand": "wrist"}
-# Instances that are the robot, not objects: the gripper's mask is passed as the gripper.
-ROBOT_PREFIXES = ("MountedPanda", "RethinkMount", "Panda", "Sawyer", "UR5e")
-GRIPPER_PREFIX = "PandaGripper"
+# The gripper's instance (its name contains this); every instance that is neither one of
+# LIBERO's objects nor one of its fixtures is the robot (arm, mount, base) and left out.
+GRIPPER_MARK = "Gripper"
 # Physics steps after an object is dropped (robosuite's sim runs at 500 Hz: 1.5 s).
 SETTLE_STEPS = 750
 SCENE_VERSION = 1
@@ -290,11 +290,11 @@ class Scene:
         objects, gripper = [], None
         for index, name in enumerate(self.instances):
             instance = index + 1  # robosuite's instance segmentation: 0 is the background
-            if name.startswith(GRIPPER_PREFIX):
+            if GRIPPER_MARK in name:
                 gripper = instance
                 continue
-            if name.startswith(ROBOT_PREFIXES):
-                continue
+            if name not in self.env.objects_dict and name not in self.env.fixtures_dict:
+                continue  # the robot
             objects.append(
                 {
                     "instance": instance,

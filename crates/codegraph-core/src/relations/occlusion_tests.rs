@@ -258,3 +258,29 @@ fn a_plate_seen_only_as_a_sliver_at_a_cups_base_is_under_it() {
     assert!(!has(&sliver(true, &no_flat), "cup", Relation::On, "plate"));
     assert!(!has(&sliver(false, &config), "cup", Relation::On, "plate"));
 }
+
+/// From the side, a bottle standing right behind a can (LIBERO's ketchup behind its soup can):
+/// the can's round top hides the bottle's base, so the bottle's lowest pixels follow the can's
+/// outline, higher in the middle than at the sides, a few pixels into the can's box. Not on
+/// the can. The same bottle standing on a book in front of the book's top face shows its own
+/// base, lower in the middle: on it.
+#[test]
+fn a_bottle_cut_off_by_the_top_of_a_can_in_front_is_not_on_the_can() {
+    let mut behind = Painter::new();
+    let bottle = behind.object("bottle", "ketchup");
+    let can = behind.object("can", "alphabet soup");
+    behind.rect(bottle, 290, 250, 345, 400);
+    behind.rect(can, 278, 395, 357, 440);
+    behind.ellipse(can, 317.5, 395.0, 39.0, 20.0);
+    let rel = induce(&[&behind], None, false);
+    assert!(!has(&rel, "bottle", Relation::On, "can"), "{rel:#?}");
+
+    let mut resting = Painter::new();
+    let book = resting.object("book", "black book");
+    let bottle = resting.object("bottle", "ketchup");
+    resting.rect(book, 250, 360, 380, 430);
+    resting.rect(bottle, 284, 250, 347, 390);
+    resting.ellipse(bottle, 315.5, 390.0, 31.5, 8.0);
+    let rel = induce(&[&resting], None, false);
+    assert!(has(&rel, "bottle", Relation::On, "book"), "{rel:#?}");
+}

@@ -183,6 +183,27 @@ impl<'a> Features<'a> {
         }
     }
 
+    /// Whether `self`'s top edge is what ends `other` below: in at least
+    /// [`CUT_MIN_COLUMNS`] of `other`'s columns, `self` has a pixel within the contact
+    /// tolerance under `other`'s lowest pixel. With a base that rises in the middle
+    /// ([`base_bulge`]), that is the outline of `self` in front of `other` cutting it off.
+    fn cuts_base_of(&self, other: &Features<'_>) -> bool {
+        let a = other.bbox;
+        let (_, h) = self.mask.size();
+        let (mut columns, mut cut) = (0u32, 0u32);
+        for x in a.x0..a.x1 {
+            let Some(lowest) = (a.y0..a.y1).rev().find(|&y| other.mask.get(x, y)) else {
+                continue;
+            };
+            columns += 1;
+            let below = (lowest + 1)..(lowest + 1 + other.tolerance_px).min(h);
+            if below.into_iter().any(|y| self.mask.get(x, y)) {
+                cut += 1;
+            }
+        }
+        columns > 0 && cut as f32 >= CUT_MIN_COLUMNS * columns as f32
+    }
+
     /// Whether the two could be in a support relation at all in this view: their boxes,
     /// grown by the contact tolerance, meet (far-apart objects are a clear no, cut or not).
     fn support_like(&self, other: &Features<'_>) -> bool {
@@ -198,6 +219,10 @@ impl<'a> Features<'a> {
         self.area as f32 <= config.in_max_area_ratio * container.hull_area as f32
     }
 }
+
+/// Share of an object's columns in which a support's pixels lie right under its lowest
+/// pixel for the support's outline to be what cuts the object off ([`Features::cuts_base_of`]).
+const CUT_MIN_COLUMNS: f32 = 0.8;
 
 /// Fewest pixels of a support on each side of an object for it to surround the object.
 const SURROUND_MIN_PX: u64 = 3;
@@ -325,8 +350,9 @@ pub(super) fn on(
                 Verdict::No
             } else if b.container && !within_top(config.on_rim_region) {
                 Verdict::Abstain
-            } else if b.container && a.base_bulge > config.on_max_base_bulge {
-                // Its base is cut off by the rim of `b` in front of it, not resting on it.
+            } else if a.base_bulge > config.on_max_base_bulge && (b.container || b.cuts_base_of(a))
+            {
+                // Its base is cut off by the top of `b` in front of it, not resting on it.
                 Verdict::Abstain
             } else {
                 Verdict::Yes(contact)

@@ -69,13 +69,25 @@ fn write_scene(dir: &Path, json: &serde_json::Value, ids: &[u32]) {
     std::fs::create_dir_all(dir).unwrap();
     std::fs::write(dir.join("scene.json"), json.to_string()).unwrap();
     let rgb = vec![128u8; (W * H * 3) as usize];
-    std::fs::write(dir.join("agentview_rgb.png"), encode_png(W, H, PngColour::Rgb, &rgb).unwrap())
-        .unwrap();
-    let id_rgb: Vec<u8> = ids.iter().flat_map(|&i| [i as u8, (i >> 8) as u8, (i >> 16) as u8]).collect();
-    std::fs::write(dir.join("agentview_ids.png"), encode_png(W, H, PngColour::Rgb, &id_rgb).unwrap())
-        .unwrap();
-    std::fs::write(dir.join("agentview_depth.png"), depth_png(&vec![1500u16; (W * H) as usize]))
-        .unwrap();
+    std::fs::write(
+        dir.join("agentview_rgb.png"),
+        encode_png(W, H, PngColour::Rgb, &rgb).unwrap(),
+    )
+    .unwrap();
+    let id_rgb: Vec<u8> = ids
+        .iter()
+        .flat_map(|&i| [i as u8, (i >> 8) as u8, (i >> 16) as u8])
+        .collect();
+    std::fs::write(
+        dir.join("agentview_ids.png"),
+        encode_png(W, H, PngColour::Rgb, &id_rgb).unwrap(),
+    )
+    .unwrap();
+    std::fs::write(
+        dir.join("agentview_depth.png"),
+        depth_png(&vec![1500u16; (W * H) as usize]),
+    )
+    .unwrap();
 }
 
 #[test]
@@ -88,16 +100,26 @@ fn a_written_scene_is_read_back_and_its_true_edge_found() {
     assert_eq!(view.masks.keys().copied().collect::<Vec<_>>(), [1, 2, 3]);
     assert!((view.depth_m[0] - 1.5).abs() < 1e-6);
     let report = run_external_benchmark(&scenes, &RelationConfig::default(), 0).unwrap();
-    assert_eq!((report.scenes, report.objects, report.true_edges), (1, 3, 1));
+    assert_eq!(
+        (report.scenes, report.objects, report.true_edges),
+        (1, 3, 1)
+    );
     let masks = report
         .conditions
         .iter()
         .find(|c| c.geometry == GeometryLevel::None && !c.noisy)
         .unwrap();
-    assert_eq!(masks.on.true_positives, 1, "{}", external_bench_table(&report));
+    assert_eq!(
+        masks.on.true_positives,
+        1,
+        "{}",
+        external_bench_table(&report)
+    );
     assert_eq!(masks.on.false_positives + masks.inside.false_positives, 0);
     for c in &report.conditions {
-        let truth = c.on.true_positives + c.on.false_negatives + c.inside.true_positives
+        let truth = c.on.true_positives
+            + c.on.false_negatives
+            + c.inside.true_positives
             + c.inside.false_negatives;
         assert_eq!(truth, 1);
     }
@@ -149,7 +171,11 @@ fn wrong_and_missed_edges_are_classed_from_the_truth_and_the_boxes() {
         Some(ErrorClass::OnReadAsIn)
     );
     assert_eq!(
-        (condition.on.false_positives, condition.inside.false_positives, condition.on.false_negatives),
+        (
+            condition.on.false_positives,
+            condition.inside.false_positives,
+            condition.on.false_negatives
+        ),
         (2, 1, 1)
     );
     // Said on an ambiguous pair: counted apart, not as wrong.
@@ -160,7 +186,10 @@ fn wrong_and_missed_edges_are_classed_from_the_truth_and_the_boxes() {
     let truth = Truth::of(&scene, &seen.iter().collect());
     let before = condition.on.false_positives;
     truth.score(&scene, &said[1..2], &mut condition);
-    assert_eq!((condition.on.false_positives, condition.ambiguous_said), (before, 1));
+    assert_eq!(
+        (condition.on.false_positives, condition.ambiguous_said),
+        (before, 1)
+    );
 }
 
 #[test]
@@ -185,5 +214,8 @@ fn bad_scene_files_are_refused_with_the_file_named() {
     json["surprise"] = true.into();
     assert!(err(json, &ids()).contains("scene.json"));
     let empty = TempDir::new("external-empty");
-    assert!(load_scenes(empty.path()).unwrap_err().to_string().contains("render_scenes.py"));
+    assert!(load_scenes(empty.path())
+        .unwrap_err()
+        .to_string()
+        .contains("render_scenes.py"));
 }
