@@ -15,7 +15,8 @@
 //! objects both have points is decided once in 3D (`solid.rs`: support surface under the
 //! subject's lowest points, containment in the container's footprint and height range, metric
 //! distance). A 3D decision replaces the pair's 2D votes, except where 3D abstains (the
-//! subject's sides were never seen): there the 2D votes stand.
+//! subject's sides were never seen): there the 2D votes stand. A container nested in a
+//! container of its own class (a bowl in a bowl, a cup in a cup) is a stack: `on`, not `in`.
 //!
 //! **Consistency.** An object rests on or in at most one parent (the best-scoring candidate; `in`
 //! beats `on` for the same pair), two objects never support each other (the weaker direction is
@@ -205,6 +206,13 @@ pub fn induce_relations(
     let mut points: Vec<Vec<Vec<[f32; 3]>>> = vec![Vec::new(); ballot.ids.len()];
     // (container, support) of each object, from its features in a view with depth.
     let mut kinds: Vec<(bool, bool)> = vec![(false, false); ballot.ids.len()];
+    // Each object's container class, if it is one (for stacks of one class).
+    let mut stack_class: Vec<Option<&str>> = vec![None; ballot.ids.len()];
+    for o in views.iter().flat_map(|v| &v.objects) {
+        if let Ok(i) = ballot.ids.binary_search(o.id) {
+            stack_class[i] = config.class_of(o.class, &config.container_classes);
+        }
+    }
     for scene in views {
         let features = view_features(scene, config)?;
         let index: Vec<usize> = features
@@ -275,8 +283,16 @@ pub fn induce_relations(
             if a == b {
                 continue;
             }
-            ballot.decide_in_3d(a, Relation::In, b, solid::inside(sa, sb, config));
-            ballot.decide_in_3d(a, Relation::On, b, solid::on(sa, sb, config));
+            let inside = solid::inside(sa, sb, config);
+            // Nested in a container of its own class (a bowl in a bowl): a stack, `on`.
+            let stacked = stack_class[a].is_some() && stack_class[a] == stack_class[b];
+            if let (true, Verdict::Yes(score)) = (stacked, inside) {
+                ballot.decide_in_3d(a, Relation::In, b, Verdict::No);
+                ballot.decide_in_3d(a, Relation::On, b, Verdict::Yes(score));
+            } else {
+                ballot.decide_in_3d(a, Relation::In, b, inside);
+                ballot.decide_in_3d(a, Relation::On, b, solid::on(sa, sb, config));
+            }
             if a < b {
                 ballot.decide_in_3d(a, Relation::Near, b, solid::near(sa, sb, config));
             }
@@ -479,5 +495,7 @@ fn resolve(ballot: &Ballot) -> SceneRelations {
 
 #[cfg(test)]
 mod occlusion_tests;
+#[cfg(test)]
+mod stack_tests;
 #[cfg(test)]
 mod tests;
