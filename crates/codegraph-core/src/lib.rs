@@ -29,7 +29,7 @@ pub use graph::{
 pub use ids::{ObjectId, StepIndex, ViewId};
 pub use image::{black_out, ImageRef};
 pub use mask::{CocoRle, IdBuffer, Mask, MaskSummary, PixelBox, PixelPoint, MAX_MASK_SIDE_PX};
-pub use png::{decode_png_rgb, decode_png_u16, encode_png, fnv1a64, PngColour};
+pub use png::{decode_image_rgb, decode_png_rgb, decode_png_u16, encode_png, fnv1a64, PngColour};
 pub use relations::{
     induce_relations, RelationConfig, RelationEvidence, SceneObject, SceneRelations, ViewScene,
     DEFAULT_CLASS_ALIASES, DEFAULT_CONTAINER_CLASSES, DEFAULT_FLAT_SUPPORT_CLASSES,

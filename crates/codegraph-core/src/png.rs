@@ -1,5 +1,6 @@
 //! The workspace's one PNG writer and its one stable hash (both small and dependency-free here,
-//! so every crate agrees on bytes and seeds).
+//! so every crate agrees on bytes and seeds), and its one bounded image-file decoder (PNG with
+//! the `png` crate, JPEG with `zune-jpeg`: photos and many robot logs are JPEG).
 
 use crate::error::{CoreError, Result};
 
@@ -77,6 +78,57 @@ pub fn decode_png_rgb(bytes: &[u8], max_side_px: u32) -> Result<(u32, u32, Vec<u
     Ok((width, height, rgb))
 }
 
+/// Decodes a PNG or a JPEG file (by its signature) into 8-bit RGB, refusing images with a side
+/// over `max_side_px` before decoding their pixels. Returns `(width, height, rgb)`.
+pub fn decode_image_rgb(bytes: &[u8], max_side_px: u32) -> Result<(u32, u32, Vec<u8>)> {
+    if bytes.starts_with(&[0x89, b'P', b'N', b'G']) {
+        decode_png_rgb(bytes, max_side_px)
+    } else if bytes.starts_with(&[0xFF, 0xD8, 0xFF]) {
+        decode_jpeg_rgb(bytes, max_side_px)
+    } else {
+        Err(CoreError::Png(
+            "neither a PNG nor a JPEG (no PNG or JPEG signature)".into(),
+        ))
+    }
+}
+
+/// A JPEG (baseline or progressive; greyscale, YCbCr or CMYK) into 8-bit RGB; its EXIF
+/// orientation is not applied (robot cameras write none).
+fn decode_jpeg_rgb(bytes: &[u8], max_side_px: u32) -> Result<(u32, u32, Vec<u8>)> {
+    use zune_jpeg::zune_core::{
+        bytestream::ZCursor, colorspace::ColorSpace, options::DecoderOptions,
+    };
+    let jpeg_err = |e: zune_jpeg::errors::DecodeErrors| CoreError::Png(format!("JPEG: {e}"));
+    // The headers are read without the pixels; the size bound is checked before decoding them
+    // (JPEG's own limit, 65535, is the decoder's).
+    let options = DecoderOptions::default()
+        .jpeg_set_out_colorspace(ColorSpace::RGB)
+        .set_max_width(usize::from(u16::MAX))
+        .set_max_height(usize::from(u16::MAX));
+    let mut decoder = zune_jpeg::JpegDecoder::new_with_options(ZCursor::new(bytes), options);
+    decoder.decode_headers().map_err(jpeg_err)?;
+    let (width, height) = decoder
+        .info()
+        .map(|i| (u32::from(i.width), u32::from(i.height)))
+        .ok_or_else(|| CoreError::Png("JPEG without a frame header".into()))?;
+    if width == 0 || height == 0 {
+        return Err(CoreError::Png(format!("JPEG of {width}x{height} pixels")));
+    }
+    if width > max_side_px || height > max_side_px {
+        return Err(CoreError::Png(format!(
+            "{width}x{height} image: sides of at most {max_side_px} px are accepted"
+        )));
+    }
+    let rgb = decoder.decode().map_err(jpeg_err)?;
+    if rgb.len() != width as usize * height as usize * 3 {
+        return Err(CoreError::Png(format!(
+            "JPEG of {width}x{height} decoded to {} bytes, not RGB",
+            rgb.len()
+        )));
+    }
+    Ok((width, height, rgb))
+}
+
 /// Decodes a single-channel 16-bit PNG (e.g. depth in millimetres, as RGB-D drivers and
 /// `tools/libero` write it) into its samples, row-major, refusing images with a side over
 /// `max_side_px` and any other colour type or depth. Returns `(width, height, samples)`.
@@ -143,6 +195,53 @@ mod tests {
         assert!(decode_png_u16(&png, 16).is_err(), "8-bit RGB is not depth");
         assert_eq!(fnv1a64(b""), 0xcbf2_9ce4_8422_2325);
         assert_eq!(fnv1a64(b"a"), 0xaf63_dc4c_8601_ec8c);
+    }
+
+    /// A `w` x `h` gradient as a JPEG of quality 95.
+    fn jpeg(w: u16, h: u16) -> (Vec<u8>, Vec<u8>) {
+        let rgb: Vec<u8> = (0..h)
+            .flat_map(|y| (0..w).flat_map(move |x| [(x * 8) as u8, (y * 8) as u8, 128]))
+            .collect();
+        let mut bytes = Vec::new();
+        let encoded = jpeg_encoder::Encoder::new(&mut bytes, 95).encode(
+            &rgb,
+            w,
+            h,
+            jpeg_encoder::ColorType::Rgb,
+        );
+        assert!(encoded.is_ok());
+        (bytes, rgb)
+    }
+
+    #[test]
+    fn jpeg_and_png_files_decode_to_rgb_within_the_size_bound() {
+        let (bytes, rgb) = jpeg(24, 16);
+        let (w, h, decoded) = decode_image_rgb(&bytes, 64).unwrap_or_default();
+        assert_eq!((w, h, decoded.len()), (24, 16, rgb.len()));
+        let worst = rgb.iter().zip(&decoded).map(|(a, b)| a.abs_diff(*b)).max();
+        assert!(
+            worst.is_some_and(|d| d <= 12),
+            "lossy, but close: {worst:?}"
+        );
+        let e = decode_image_rgb(&bytes, 20)
+            .map(|_| ())
+            .unwrap_err()
+            .to_string();
+        assert!(e.contains("24x16 image: sides of at most 20 px"), "{e}");
+        assert!(
+            decode_image_rgb(&bytes[..bytes.len() / 2], 64).is_err(),
+            "truncated"
+        );
+        let png = encode_png(2, 1, PngColour::Rgb, &[1, 2, 3, 4, 5, 6]).unwrap_or_default();
+        assert_eq!(
+            decode_image_rgb(&png, 16).ok(),
+            Some((2, 1, vec![1, 2, 3, 4, 5, 6]))
+        );
+        let e = decode_image_rgb(b"GIF89a", 16)
+            .map(|_| ())
+            .unwrap_err()
+            .to_string();
+        assert!(e.contains("neither a PNG nor a JPEG"), "{e}");
     }
 
     #[test]

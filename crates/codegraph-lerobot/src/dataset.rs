@@ -286,11 +286,13 @@ impl Dataset {
 /// The largest side of an image cell this crate decodes (lerobot's images are camera frames).
 pub const MAX_IMAGE_SIDE_PX: u32 = 8192;
 
-/// Decodes a PNG image cell to RGB `(width, height, rgb)` with the workspace's one bounded PNG
-/// decoder (`codegraph_core::decode_png_rgb`).
+/// Decodes an image cell (PNG, or JPEG: a datasets `Image` feature keeps the bytes it was given)
+/// to RGB `(width, height, rgb)` with the workspace's one bounded decoder
+/// (`codegraph_core::decode_image_rgb`).
 pub fn decode_png(bytes: &[u8]) -> Result<(usize, usize, Vec<u8>)> {
-    let (w, h, rgb) = codegraph_core::decode_png_rgb(bytes, MAX_IMAGE_SIDE_PX)
-        .map_err(|e| LeRobotError::Invalid(format!("an image cell is not a readable PNG: {e}")))?;
+    let (w, h, rgb) = codegraph_core::decode_image_rgb(bytes, MAX_IMAGE_SIDE_PX).map_err(|e| {
+        LeRobotError::Invalid(format!("an image cell is not a readable PNG or JPEG: {e}"))
+    })?;
     Ok((w as usize, h as usize, rgb))
 }
 

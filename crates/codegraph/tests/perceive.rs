@@ -123,6 +123,40 @@ fn perceive_on_a_real_photo_writes_g0_som_and_every_detection() {
     assert!(summary["timings"][0]["run_ms"].as_f64().unwrap() > 0.0);
 }
 
+/// The same photo as a JPEG (quality 92, as cameras write them): read, segmented, and the same
+/// G_0 as from the PNG.
+#[test]
+#[ignore = "needs ONNX Runtime (ORT_DYLIB_PATH) and ../shared (.ci/run installs both and runs it)"]
+fn perceive_reads_a_jpeg_photo_as_it_reads_the_png() {
+    let Some(m) = models() else { return };
+    let dir = TempDir::new("perceive-jpeg");
+    let (w, h, rgb) = decode_png_rgb(&std::fs::read(&m.coffee).unwrap(), 4096).unwrap();
+    let jpeg = dir.join("coffee.jpg");
+    let mut bytes = Vec::new();
+    jpeg_encoder::Encoder::new(&mut bytes, 92)
+        .encode(&rgb, w as u16, h as u16, jpeg_encoder::ColorType::Rgb)
+        .unwrap();
+    std::fs::write(&jpeg, bytes).unwrap();
+    let out = perceive(
+        &m,
+        &dir.join("out"),
+        &[format!("front={}", jpeg.display())],
+        &["--json"],
+    );
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    let graph =
+        SemanticGraph::from_json(&read_json(&dir.join("out/graph.json")).to_string()).unwrap();
+    let mut classes: Vec<&str> = graph.nodes().iter().map(|n| n.class.as_str()).collect();
+    classes.sort_unstable();
+    assert_eq!(classes, ["cup", "spoon"]);
+    let som = std::fs::read(dir.join("out/som_front.png")).unwrap();
+    assert_eq!(decode_png_rgb(&som, 4096).unwrap().0, 600);
+}
+
 #[test]
 #[ignore = "needs ONNX Runtime (ORT_DYLIB_PATH) and ../shared (.ci/run installs both and runs it)"]
 fn perceive_asks_the_vlm_and_keeps_what_it_picked() {
@@ -345,8 +379,12 @@ fn perceive_refuses_unbounded_inputs_and_escaping_view_names() {
     )
     .unwrap();
     let png = format!("v={}", png.display());
-    let cases: [(&[&str], &str); 6] = [
+    let gif = tmp.join("photo.gif");
+    std::fs::write(&gif, b"GIF89a\x02\x00\x02\x00").unwrap();
+    let gif = format!("v={}", gif.display());
+    let cases: [(&[&str], &str); 7] = [
         (&["--image", "v=/dev/zero"], "not a regular file"),
+        (&["--image", &gif], "not a PNG or JPEG CodeGraph can read"),
         (&["--image", "../escape=/dev/null"], "view name"),
         (&["--image", &png, "--conf", "NaN"], "--conf"),
         (&["--image", &png, "--conf", "1.5"], "--conf"),

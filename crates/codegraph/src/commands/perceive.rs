@@ -4,7 +4,7 @@ use super::perception::{check_onnx_args, load_segmenter};
 use crate::cli::PerceiveArgs;
 use anyhow::{bail, Context};
 use codegraph_core::{
-    decode_png_rgb, GraphTracker, ImageRef, Observation, RelevanceFilter, TrackerConfig, ViewId,
+    decode_image_rgb, GraphTracker, ImageRef, Observation, RelevanceFilter, TrackerConfig, ViewId,
 };
 use codegraph_perception::{
     apply_selection, mark_ids, InstructionRelevance, MarkedView, Relevance, SegmentInput,
@@ -42,8 +42,8 @@ fn read_views(specs: &[String]) -> anyhow::Result<Vec<View>> {
         }
         let path = PathBuf::from(path);
         let bytes = read_image_file(&path)?;
-        let (width, height, rgb) = decode_png_rgb(&bytes, MAX_IMAGE_SIDE_PX)
-            .with_context(|| format!("{}: not a PNG CodeGraph can read", path.display()))?;
+        let (width, height, rgb) = decode_image_rgb(&bytes, MAX_IMAGE_SIDE_PX)
+            .with_context(|| format!("{}: not a PNG or JPEG CodeGraph can read", path.display()))?;
         views.push(View {
             id: ViewId::new(name),
             path,
