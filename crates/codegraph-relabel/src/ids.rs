@@ -19,6 +19,26 @@ pub fn objects_key(prefix: &str) -> String {
     format!("{prefix}.objects")
 }
 
+/// The id prefix of the segmentation a dataset carries, if it carries exactly one: `KEY` with
+/// a string feature `KEY.objects` and an image feature `KEY.<camera>` for every video feature
+/// (`observation.ids` in what `sim record --with-ids` writes). `None` when there is none or
+/// more than one (then the caller must be told which to use).
+pub fn carried_segmentation(features: &codegraph_lerobot::Features) -> Option<String> {
+    let cameras = features.video_keys();
+    let mut found = features.0.iter().filter_map(|(key, f)| {
+        let prefix = key.strip_suffix(".objects")?;
+        let all_cameras = !cameras.is_empty()
+            && cameras.iter().all(|c| {
+                features
+                    .get(&ids_key(prefix, c))
+                    .is_some_and(|i| i.dtype == "image")
+            });
+        (f.dtype == "string" && all_cameras).then(|| prefix.to_owned())
+    });
+    let first = found.next()?;
+    found.next().is_none().then_some(first)
+}
+
 /// Instance ids (row-major, `width * height`) as an RGB PNG; ids must be below 2^24.
 pub fn ids_png(width: u32, height: u32, ids: &[u32]) -> Result<Vec<u8>> {
     if let Some(id) = ids.iter().find(|&&id| id >= 1 << 24) {
@@ -44,6 +64,38 @@ pub fn ids_of_rgb(rgb: &[u8]) -> Vec<u32> {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn the_segmentation_a_dataset_carries_is_found_when_it_is_the_only_one() {
+        use codegraph_lerobot::{Feature, Features};
+        let feature = |dtype: &str| Feature {
+            dtype: dtype.into(),
+            shape: vec![1],
+            names: serde_json::Value::Null,
+            info: None,
+        };
+        let mut features = Features(vec![
+            ("observation.images.front".into(), feature("video")),
+            ("observation.images.wrist".into(), feature("video")),
+            ("observation.ids.front".into(), feature("image")),
+            ("observation.ids.wrist".into(), feature("image")),
+            ("observation.ids.objects".into(), feature("string")),
+        ]);
+        assert_eq!(
+            carried_segmentation(&features).as_deref(),
+            Some("observation.ids")
+        );
+        // Two candidates: ambiguous, so none is picked.
+        features.0.push(("gt.front".into(), feature("image")));
+        features.0.push(("gt.wrist".into(), feature("image")));
+        features.0.push(("gt.objects".into(), feature("string")));
+        assert_eq!(carried_segmentation(&features), None);
+        // A camera without its id image: none.
+        features
+            .0
+            .retain(|(k, _)| !k.starts_with("gt.") && k != "observation.ids.wrist");
+        assert_eq!(carried_segmentation(&features), None);
+    }
 
     #[test]
     fn ids_round_trip_through_the_png() {

@@ -13,7 +13,7 @@ mod merge;
 mod relabel;
 
 pub use error::{RelabelError, Result};
-pub use ids::{ids_key, ids_of_rgb, ids_png, objects_key};
+pub use ids::{carried_segmentation, ids_key, ids_of_rgb, ids_png, objects_key};
 pub use merge::merge;
 pub use relabel::{
     relabel, shard_range, GripperRule, Progress, RelabelConfig, RelabelReport, Shard,

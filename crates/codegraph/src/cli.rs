@@ -512,7 +512,8 @@ pub(crate) struct RelabelArgs {
     #[arg(long, default_value = ".codegraph-cache/planners")]
     pub(crate) cache: std::path::PathBuf,
     /// Ground-truth segmentation from the dataset: image features KEY.<camera> (instance ids)
-    /// and the string column KEY.objects, as `sim record --with-ids` writes them.
+    /// and the string column KEY.objects, as `sim record --with-ids` writes them. Default
+    /// (without --seg-model): the one the dataset carries, if it carries exactly one.
     #[arg(long, conflicts_with = "seg_model")]
     pub(crate) segmentation_key: Option<String>,
     #[command(flatten)]

@@ -217,6 +217,14 @@ fn recorded_demonstrations_relabel_into_masked_subtask_data_and_shards_merge_ide
             ok(&args)
         };
         relabel(&single, &[]);
+        // Without --segmentation-key, relabel finds the ids the dataset carries and says so.
+        let found = tmp.join("found");
+        let said = ok(&["relabel", "--dataset", s(&rec), "--out", s(&found)]);
+        assert!(
+            said.contains("--segmentation-key observation.ids"),
+            "{said}"
+        );
+        assert_same_tree(&single, &found);
         let shards: Vec<PathBuf> = (0..2).map(|i| tmp.join(&format!("shard{i}"))).collect();
         for (i, shard) in shards.iter().enumerate() {
             relabel(

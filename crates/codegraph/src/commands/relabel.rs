@@ -43,13 +43,19 @@ pub(crate) fn run(args: &RelabelArgs) -> anyhow::Result<()> {
     };
     let mut config = ServeConfig::new(planner, worker);
     let mut perception = ServePerception::default();
+    let input = codegraph_lerobot::Dataset::open(dataset)?;
+    let mut segmentation_key = args.segmentation_key.clone();
     if let Some(segmenter) = super::perception::seg_model_segmenter(&args.seg, &args.onnx)? {
         perception = perception.with_segmenter(Box::new(segmenter));
-    } else if args.segmentation_key.is_none() {
-        bail!("relabel needs a segmentation: --segmentation-key KEY (ids recorded in the dataset) or --seg-model ONNX");
+    } else if segmentation_key.is_none() {
+        // The segmentation the dataset carries (`sim record --with-ids`), if it is unambiguous.
+        let Some(found) = codegraph_relabel::carried_segmentation(&input.info.features) else {
+            bail!("relabel needs a segmentation: this dataset carries none (features KEY.objects and KEY.<camera>); pass --segmentation-key KEY or --seg-model ONNX");
+        };
+        eprintln!("segmentation: the dataset's own ids, {found}.<camera> and {found}.objects (--segmentation-key {found})");
+        segmentation_key = Some(found);
     }
     config.perception = Arc::new(perception);
-    let input = codegraph_lerobot::Dataset::open(dataset)?;
     let gripper = match (args.gripper_index, input.info.robot_type.as_deref()) {
         (Some(index), _) => GripperRule::AtLeast {
             index,
@@ -72,7 +78,7 @@ pub(crate) fn run(args: &RelabelArgs) -> anyhow::Result<()> {
         output: out.clone(),
         serve: config,
         cameras: args.cameras.clone(),
-        segmentation_key: args.segmentation_key.clone(),
+        segmentation_key,
         horizon: args.horizon,
         shard,
         gripper,
