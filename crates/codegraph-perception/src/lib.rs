@@ -48,6 +48,7 @@ pub use vlm::{
     RelevantObject, SelectedRelevance, VlmRelevance, MAX_RELEVANT, RELEVANCE_SCHEMA_NAME,
 };
 pub use yolo::{
-    decode_outputs, parse_names_metadata, read_labels_file, Letterbox, SegmentedObject, YoloConfig,
-    YoloLayout, YoloSegmenter, YoloTimings, DEFAULT_LONG_SIDE_PX, PAD_VALUE, YOLO_STRIDE_PX,
+    decode_outputs, dynamic_input_size, parse_names_metadata, read_labels_file, Letterbox,
+    SegmentedObject, YoloConfig, YoloLayout, YoloSegmenter, YoloTimings, DEFAULT_LONG_SIDE_PX,
+    PAD_VALUE, YOLO_STRIDE_PX,
 };

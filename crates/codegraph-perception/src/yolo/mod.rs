@@ -19,10 +19,22 @@ use codegraph_core::{ImageRef, Mask, PixelBox, ViewDetections};
 use std::path::PathBuf;
 use std::time::{Duration, Instant};
 
+/// A dynamic-input model's input for an image of `image_wh`: its own size, scaled down (never
+/// up) to a [`DEFAULT_LONG_SIDE_PX`] long side, each side rounded up to a multiple of
+/// [`YOLO_STRIDE_PX`] (the letterbox pads the rest).
+pub fn dynamic_input_size(image_wh: (u32, u32)) -> (u32, u32) {
+    let (w, h) = (image_wh.0.max(1) as f32, image_wh.1.max(1) as f32);
+    let scale = (DEFAULT_LONG_SIDE_PX as f32 / w.max(h)).min(1.0);
+    let up = |v: f32| ((v * scale).round() as u32).div_ceil(YOLO_STRIDE_PX) * YOLO_STRIDE_PX;
+    (up(w).max(YOLO_STRIDE_PX), up(h).max(YOLO_STRIDE_PX))
+}
+
 /// The stride every YOLO input side must be a multiple of.
 pub const YOLO_STRIDE_PX: u32 = 32;
 
-/// The long side a dynamic-input model is run at unless configured (ultralytics' 640).
+/// The longest side a dynamic-input model is run at unless configured (ultralytics' 640);
+/// smaller images run at their own size (never upscaled: a 256 px robot frame scaled to 640
+/// costs about 6x the compute and adds no pixel).
 pub const DEFAULT_LONG_SIDE_PX: u32 = 640;
 
 /// How a YOLO-seg model is loaded and its outputs decoded.
@@ -32,8 +44,9 @@ pub struct YoloConfig {
     pub model: PathBuf,
     /// A labels file, used when the model has no `names` metadata (or to override it).
     pub labels: Option<PathBuf>,
-    /// Input `(width, height)` for models with dynamic input; `None`: the image scaled to a
-    /// 640 long side, each side rounded up to a multiple of 32. A fixed-size model must match.
+    /// Input `(width, height)` for models with dynamic input; `None`: the image's own size
+    /// (scaled down to a 640 long side if larger, never up), each side rounded up to a multiple
+    /// of 32. A fixed-size model must match.
     pub input_wh: Option<(u32, u32)>,
     /// Detections under this confidence are dropped (ultralytics' default 0.25).
     pub conf_threshold: f32,
@@ -207,10 +220,7 @@ impl YoloSegmenter {
         if let Some(wh) = self.fixed_input_wh.or(self.config.input_wh) {
             return wh;
         }
-        let (w, h) = (image_wh.0.max(1) as f32, image_wh.1.max(1) as f32);
-        let scale = DEFAULT_LONG_SIDE_PX as f32 / w.max(h);
-        let up = |v: f32| ((v * scale).round() as u32).div_ceil(YOLO_STRIDE_PX) * YOLO_STRIDE_PX;
-        (up(w).max(YOLO_STRIDE_PX), up(h).max(YOLO_STRIDE_PX))
+        dynamic_input_size(image_wh)
     }
 
     /// Segments one image: every object over the confidence threshold, best first.
@@ -347,5 +357,28 @@ impl Segmenter for YoloSegmenter {
             },
             robot: Mask::new(input.image.width(), input.image.height())?,
         })
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn dynamic_input_is_the_image_own_size_never_upscaled() {
+        assert_eq!(dynamic_input_size((256, 256)), (256, 256));
+        assert_eq!(
+            dynamic_input_size((320, 240)),
+            (320, 256),
+            "rounded up to 32"
+        );
+        assert_eq!(dynamic_input_size((600, 400)), (608, 416));
+        assert_eq!(
+            dynamic_input_size((1280, 720)),
+            (640, 384),
+            "scaled down to 640"
+        );
+        assert_eq!(dynamic_input_size((4000, 10)), (640, 32));
+        assert_eq!(dynamic_input_size((0, 0)), (32, 32));
     }
 }
