@@ -284,16 +284,24 @@ fn serve_with_seg_model(
 
 /// An openpi request of `photo` as both LIBERO views, the prompt and `extra` keys.
 fn photo_request(photo: &(u32, u32, Vec<u8>), extra: Vec<(String, Value)>) -> Value {
-    let (w, h, rgb) = photo;
-    let image = || {
+    views_request(photo, photo, extra)
+}
+
+/// An openpi request of `agent` and `wrist` as the LIBERO views, the prompt and `extra` keys.
+fn views_request(
+    agent: &(u32, u32, Vec<u8>),
+    wrist: &(u32, u32, Vec<u8>),
+    extra: Vec<(String, Value)>,
+) -> Value {
+    let image = |(w, h, rgb): &(u32, u32, Vec<u8>)| {
         Value::NdArray(NdArray::from_u8(
             vec![*h as usize, *w as usize, 3],
             rgb.clone(),
         ))
     };
     let mut entries = vec![
-        ("observation/image".into(), image()),
-        ("observation/wrist_image".into(), image()),
+        ("observation/image".into(), image(agent)),
+        ("observation/wrist_image".into(), image(wrist)),
         (
             "prompt".into(),
             Value::Str("put the spoon in the cup".into()),
@@ -340,11 +348,21 @@ fn serve_with_seg_model_segments_requests_that_carry_no_segmentation() {
 fn a_robot_that_sends_only_images_and_the_gripper_state_gets_holding_from_the_wrist_view() {
     let Some(m) = models() else { return };
     let dir = TempDir::new("serve-wrist");
-    // The wrist camera sees the cup filling the centre of its lower half; no finger ids.
+    // The wrist camera sees the cup filling the centre of its lower half (coffee.png cropped to
+    // x 44-544, y 0-300 around the cup, whose box is x 169-419, y 21-278); no finger ids.
     let (_server, _upstream, _seen, mut client, photo) = serve_with_seg_model(&m, &dir);
+    let (w, _, rgb) = &photo;
+    let wrist: Vec<u8> = (0..300usize)
+        .flat_map(|y| {
+            let row = (y * *w as usize + 44) * 3;
+            rgb[row..row + 500 * 3].to_vec()
+        })
+        .collect();
+    let wrist = (500, 300, wrist);
     let request = |closed: bool, episode: &str| {
-        photo_request(
+        views_request(
             &photo,
+            &wrist,
             vec![
                 ("codegraph/gripper_closed".into(), Value::Bool(closed)),
                 ("codegraph/episode".into(), Value::Str(episode.into())),
