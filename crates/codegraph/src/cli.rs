@@ -198,15 +198,18 @@ pub(crate) struct OnnxArgs {
     /// Detections under this confidence are dropped.
     #[arg(long, default_value_t = 0.25)]
     pub(crate) conf: f32,
-    /// Model input WxH for models with dynamic input (multiples of 32; default: the image
-    /// scaled to a 640 px long side).
+    /// Model input WxH for models with dynamic input (multiples of 32; default: the image's
+    /// own size, scaled down to a 640 px long side if larger, never up).
     #[arg(long)]
     pub(crate) input_size: Option<String>,
+    /// ONNX Runtime threads per model run (1 to 256; default: the machine's cores).
+    #[arg(long, value_parser = clap::value_parser!(u16).range(1..=256))]
+    pub(crate) ort_threads: Option<u16>,
 }
 
 #[derive(Debug, clap::Args)]
 pub(crate) struct PerceiveArgs {
-    /// A view's image: VIEW=PATH (PNG), repeated per view (`wrist` names the gripper camera).
+    /// A view's image: VIEW=PATH (PNG or JPEG), repeated per view (`wrist` names the gripper camera).
     #[arg(long = "image", required = true, value_name = "VIEW=PATH")]
     pub(crate) images: Vec<String>,
     /// The task instruction.

@@ -429,5 +429,20 @@ fn perceive_refuses_unbounded_inputs_and_escaping_view_names() {
         assert_eq!(output.status.code(), Some(1), "{args:?}: {stderr}");
         assert!(stderr.contains(says), "{args:?}: {stderr}");
     }
+    // Out-of-range ONNX Runtime threads: refused by the argument parser (exit code 2).
+    let output = codegraph()
+        .args([
+            "perceive",
+            "--instruction",
+            "x",
+            "--model",
+            "/nonexistent.onnx",
+        ])
+        .args(["--out", &out, "--image", &png, "--ort-threads", "0"])
+        .output()
+        .unwrap();
+    let stderr = String::from_utf8_lossy(&output.stderr);
+    assert_eq!(output.status.code(), Some(2), "{stderr}");
+    assert!(stderr.contains("--ort-threads"), "{stderr}");
     assert!(!tmp.join("escape").exists() && !tmp.join("out").exists());
 }

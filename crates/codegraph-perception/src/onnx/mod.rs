@@ -67,7 +67,7 @@ pub struct OnnxOptions {
     pub dylib: Option<PathBuf>,
     /// Where to run.
     pub provider: ExecutionProvider,
-    /// Threads per model run.
+    /// Threads per model run (default: the machine's available parallelism).
     pub intra_threads: usize,
 }
 
@@ -76,7 +76,7 @@ impl Default for OnnxOptions {
         Self {
             dylib: None,
             provider: ExecutionProvider::Cpu,
-            intra_threads: 2,
+            intra_threads: std::thread::available_parallelism().map_or(2, std::num::NonZero::get),
         }
     }
 }

@@ -6,9 +6,11 @@ use codegraph_perception::{EmbedderConfig, OnnxEmbedder, OnnxOptions, YoloConfig
 use std::path::Path;
 
 fn onnx_options(args: &OnnxArgs) -> OnnxOptions {
+    let defaults = OnnxOptions::default();
     OnnxOptions {
         provider: args.ort_provider,
-        ..OnnxOptions::default()
+        intra_threads: args.ort_threads.map_or(defaults.intra_threads, usize::from),
+        ..defaults
     }
 }
 
