@@ -40,21 +40,33 @@ pub fn encode_png(width: u32, height: u32, colour: PngColour, pixels: &[u8]) -> 
     Ok(out)
 }
 
-/// Decodes a PNG of any colour type and depth into 8-bit RGB (grey is replicated, alpha is
-/// dropped, 16-bit is reduced), refusing images with a side over `max_side_px`. Returns
-/// `(width, height, rgb)`.
-pub fn decode_png_rgb(bytes: &[u8], max_side_px: u32) -> Result<(u32, u32, Vec<u8>)> {
-    let mut decoder = png::Decoder::new(std::io::Cursor::new(bytes));
-    decoder.set_transformations(png::Transformations::EXPAND | png::Transformations::STRIP_16);
-    let mut reader = decoder
-        .read_info()
-        .map_err(|e| CoreError::Png(e.to_string()))?;
-    let (width, height) = (reader.info().width, reader.info().height);
+/// `width x height` within `max_side_px` a side, else the error every decoder here gives.
+fn check_sides(width: u32, height: u32, max_side_px: u32) -> Result<()> {
     if width > max_side_px || height > max_side_px {
         return Err(CoreError::Png(format!(
             "{width}x{height} image: sides of at most {max_side_px} px are accepted"
         )));
     }
+    Ok(())
+}
+
+/// A PNG's first frame with `transformations` applied, after `accept` has seen its header and
+/// the size bound was checked (nothing is allocated for a refused image): `(width, height,
+/// frame, buffer)`.
+fn read_png_frame(
+    bytes: &[u8],
+    max_side_px: u32,
+    transformations: png::Transformations,
+    accept: impl FnOnce(&png::Info<'_>) -> Result<()>,
+) -> Result<(u32, u32, png::OutputInfo, Vec<u8>)> {
+    let mut decoder = png::Decoder::new(std::io::Cursor::new(bytes));
+    decoder.set_transformations(transformations);
+    let mut reader = decoder
+        .read_info()
+        .map_err(|e| CoreError::Png(e.to_string()))?;
+    let (width, height) = (reader.info().width, reader.info().height);
+    accept(reader.info())?;
+    check_sides(width, height, max_side_px)?;
     let size = reader
         .output_buffer_size()
         .ok_or_else(|| CoreError::Png("image too large to decode".into()))?;
@@ -62,6 +74,19 @@ pub fn decode_png_rgb(bytes: &[u8], max_side_px: u32) -> Result<(u32, u32, Vec<u
     let frame = reader
         .next_frame(&mut buffer)
         .map_err(|e| CoreError::Png(e.to_string()))?;
+    Ok((width, height, frame, buffer))
+}
+
+/// Decodes a PNG of any colour type and depth into 8-bit RGB (grey is replicated, alpha is
+/// dropped, 16-bit is reduced), refusing images with a side over `max_side_px`. Returns
+/// `(width, height, rgb)`.
+pub fn decode_png_rgb(bytes: &[u8], max_side_px: u32) -> Result<(u32, u32, Vec<u8>)> {
+    let (width, height, frame, buffer) = read_png_frame(
+        bytes,
+        max_side_px,
+        png::Transformations::EXPAND | png::Transformations::STRIP_16,
+        |_| Ok(()),
+    )?;
     let channels = frame.color_type.samples();
     let mut rgb = Vec::with_capacity(width as usize * height as usize * 3);
     for y in 0..height as usize {
@@ -114,11 +139,7 @@ fn decode_jpeg_rgb(bytes: &[u8], max_side_px: u32) -> Result<(u32, u32, Vec<u8>)
     if width == 0 || height == 0 {
         return Err(CoreError::Png(format!("JPEG of {width}x{height} pixels")));
     }
-    if width > max_side_px || height > max_side_px {
-        return Err(CoreError::Png(format!(
-            "{width}x{height} image: sides of at most {max_side_px} px are accepted"
-        )));
-    }
+    check_sides(width, height, max_side_px)?;
     let rgb = decoder.decode().map_err(jpeg_err)?;
     if rgb.len() != width as usize * height as usize * 3 {
         return Err(CoreError::Png(format!(
@@ -133,29 +154,19 @@ fn decode_jpeg_rgb(bytes: &[u8], max_side_px: u32) -> Result<(u32, u32, Vec<u8>)
 /// `tools/libero` write it) into its samples, row-major, refusing images with a side over
 /// `max_side_px` and any other colour type or depth. Returns `(width, height, samples)`.
 pub fn decode_png_u16(bytes: &[u8], max_side_px: u32) -> Result<(u32, u32, Vec<u16>)> {
-    let mut reader = png::Decoder::new(std::io::Cursor::new(bytes))
-        .read_info()
-        .map_err(|e| CoreError::Png(e.to_string()))?;
-    let info = reader.info();
-    let (width, height) = (info.width, info.height);
-    if (info.color_type, info.bit_depth) != (png::ColorType::Grayscale, png::BitDepth::Sixteen) {
-        return Err(CoreError::Png(format!(
-            "a 16-bit greyscale PNG is expected, this one is {:?} at {:?} bits",
-            info.color_type, info.bit_depth
-        )));
-    }
-    if width > max_side_px || height > max_side_px {
-        return Err(CoreError::Png(format!(
-            "{width}x{height} image: sides of at most {max_side_px} px are accepted"
-        )));
-    }
-    let size = reader
-        .output_buffer_size()
-        .ok_or_else(|| CoreError::Png("image too large to decode".into()))?;
-    let mut buffer = vec![0u8; size];
-    let frame = reader
-        .next_frame(&mut buffer)
-        .map_err(|e| CoreError::Png(e.to_string()))?;
+    let (width, height, frame, buffer) =
+        read_png_frame(bytes, max_side_px, png::Transformations::IDENTITY, |info| {
+            if (info.color_type, info.bit_depth)
+                == (png::ColorType::Grayscale, png::BitDepth::Sixteen)
+            {
+                Ok(())
+            } else {
+                Err(CoreError::Png(format!(
+                    "a 16-bit greyscale PNG is expected, this one is {:?} at {:?} bits",
+                    info.color_type, info.bit_depth
+                )))
+            }
+        })?;
     let mut samples = Vec::with_capacity(width as usize * height as usize);
     for y in 0..height as usize {
         let row = &buffer[y * frame.line_size..y * frame.line_size + width as usize * 2];

@@ -400,19 +400,31 @@ fn perceive_refuses_unbounded_inputs_and_escaping_view_names() {
     let gif = tmp.join("photo.gif");
     std::fs::write(&gif, b"GIF89a\x02\x00\x02\x00").unwrap();
     let gif = format!("v={}", gif.display());
-    let cases: [(&[&str], &str); 7] = [
-        (&["--image", "v=/dev/zero"], "not a regular file"),
-        (&["--image", &gif], "not a PNG or JPEG CodeGraph can read"),
-        (&["--image", "../escape=/dev/null"], "view name"),
-        (&["--image", &png, "--conf", "NaN"], "--conf"),
-        (&["--image", &png, "--conf", "1.5"], "--conf"),
+    // (arguments, what stderr says, exit code: 1 for ours, 2 for the argument parser's).
+    let cases: [(&[&str], &str, i32); 8] = [
+        (&["--image", "v=/dev/zero"], "not a regular file", 1),
+        (
+            &["--image", &gif],
+            "not a PNG or JPEG CodeGraph can read",
+            1,
+        ),
+        (&["--image", "../escape=/dev/null"], "view name", 1),
+        (&["--image", &png, "--conf", "NaN"], "--conf", 1),
+        (&["--image", &png, "--conf", "1.5"], "--conf", 1),
         (
             &["--image", &png, "--input-size", "8192x8192"],
             "--input-size",
+            1,
         ),
-        (&["--image", &png, "--input-size", "0x640"], "--input-size"),
+        (
+            &["--image", &png, "--input-size", "0x640"],
+            "--input-size",
+            1,
+        ),
+        // Out-of-range ONNX Runtime threads.
+        (&["--image", &png, "--ort-threads", "0"], "--ort-threads", 2),
     ];
-    for (args, says) in cases {
+    for (args, says, code) in cases {
         let output = codegraph()
             .args([
                 "perceive",
@@ -426,23 +438,8 @@ fn perceive_refuses_unbounded_inputs_and_escaping_view_names() {
             .output()
             .unwrap();
         let stderr = String::from_utf8_lossy(&output.stderr);
-        assert_eq!(output.status.code(), Some(1), "{args:?}: {stderr}");
+        assert_eq!(output.status.code(), Some(code), "{args:?}: {stderr}");
         assert!(stderr.contains(says), "{args:?}: {stderr}");
     }
-    // Out-of-range ONNX Runtime threads: refused by the argument parser (exit code 2).
-    let output = codegraph()
-        .args([
-            "perceive",
-            "--instruction",
-            "x",
-            "--model",
-            "/nonexistent.onnx",
-        ])
-        .args(["--out", &out, "--image", &png, "--ort-threads", "0"])
-        .output()
-        .unwrap();
-    let stderr = String::from_utf8_lossy(&output.stderr);
-    assert_eq!(output.status.code(), Some(2), "{stderr}");
-    assert!(stderr.contains("--ort-threads"), "{stderr}");
     assert!(!tmp.join("escape").exists() && !tmp.join("out").exists());
 }

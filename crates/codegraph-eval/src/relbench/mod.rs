@@ -202,19 +202,44 @@ pub fn run_relation_benchmark(config: &RelationBenchConfig) -> Result<RelationBe
             score(&bench, &rendered, &predicted, condition)?;
         }
     }
-    for (condition, mut t) in conditions.iter_mut().zip(timings) {
-        t.sort_unstable();
-        let at = |q: f64| {
-            t.get(((t.len().max(1) - 1) as f64 * q).round() as usize)
-                .copied()
-        };
-        condition.induce_us = [at(0.5).unwrap_or(0), at(0.95).unwrap_or(0)];
+    for (condition, t) in conditions.iter_mut().zip(timings) {
+        condition.induce_us = median_p95(t);
     }
     Ok(RelationBenchReport {
         config: config.clone(),
         objects,
         conditions,
     })
+}
+
+/// The median and 95th percentile of `samples` (0 for none).
+fn median_p95(mut samples: Vec<u64>) -> [u64; 2] {
+    samples.sort_unstable();
+    let at = |q: f64| {
+        samples
+            .get(((samples.len().max(1) - 1) as f64 * q).round() as usize)
+            .copied()
+            .unwrap_or(0)
+    };
+    [at(0.5), at(0.95)]
+}
+
+/// `precision (tp/said)` and `recall (tp/true)` of `c` as the tables print them.
+fn precision_recall_cells(c: &Counts) -> (String, String) {
+    (
+        format!(
+            "{:.3} ({}/{})",
+            c.precision(),
+            c.true_positives,
+            c.true_positives + c.false_positives
+        ),
+        format!(
+            "{:.3} ({}/{})",
+            c.recall(),
+            c.true_positives,
+            c.true_positives + c.false_negatives
+        ),
+    )
 }
 
 fn render(bench: &BenchScene, seed: u64) -> Result<Rendered> {
@@ -421,22 +446,7 @@ pub fn relation_bench_table(report: &RelationBenchReport) -> String {
         report.config.scenes, report.objects
     );
     out.push_str("| given | masks | on precision | on recall | in precision | in recall | induce us (median / p95) |\n|---|---|---|---|---|---|---|\n");
-    let pr = |c: &Counts| {
-        (
-            format!(
-                "{:.3} ({}/{})",
-                c.precision(),
-                c.true_positives,
-                c.true_positives + c.false_positives
-            ),
-            format!(
-                "{:.3} ({}/{})",
-                c.recall(),
-                c.true_positives,
-                c.true_positives + c.false_negatives
-            ),
-        )
-    };
+    let pr = precision_recall_cells;
     for c in &report.conditions {
         let (op, or) = pr(&c.on);
         let (ip, ir) = pr(&c.inside);

@@ -14,7 +14,7 @@ pub use scene::{
     ViewEntry, MAX_SCENES, SCENE_FILE_VERSION,
 };
 
-use super::{noisy_mask, Counts, GeometryLevel};
+use super::{median_p95, noisy_mask, precision_recall_cells, Counts, GeometryLevel};
 use crate::error::Result;
 use codegraph_core::{
     induce_relations, DepthMap, Edge, Mask, ObjectId, Relation, RelationConfig, SceneObject,
@@ -225,13 +225,8 @@ pub fn run_external_benchmark(
             }
         }
     }
-    for (condition, mut t) in conditions.iter_mut().zip(timings) {
-        t.sort_unstable();
-        let at = |q: f64| {
-            t.get(((t.len().max(1) - 1) as f64 * q).round() as usize)
-                .copied()
-        };
-        condition.induce_us = [at(0.5).unwrap_or(0), at(0.95).unwrap_or(0)];
+    for (condition, t) in conditions.iter_mut().zip(timings) {
+        condition.induce_us = median_p95(t);
     }
     Ok(ExternalBenchReport {
         scenes: scenes.len(),
@@ -505,14 +500,7 @@ pub fn external_bench_table(report: &ExternalBenchReport) -> String {
         report.true_edges
     );
     out.push_str("| given | masks | on precision | on recall | in precision | in recall | ambiguous said | induce us (median / p95) |\n|---|---|---|---|---|---|---|---|\n");
-    let pr = |c: &Counts| {
-        let said = c.true_positives + c.false_positives;
-        let truth = c.true_positives + c.false_negatives;
-        (
-            format!("{:.3} ({}/{said})", c.precision(), c.true_positives),
-            format!("{:.3} ({}/{truth})", c.recall(), c.true_positives),
-        )
-    };
+    let pr = precision_recall_cells;
     for c in &report.conditions {
         let (op, or) = pr(&c.on);
         let (ip, ir) = pr(&c.inside);

@@ -22,7 +22,9 @@ fn io(path: &Path) -> impl FnOnce(std::io::Error) -> EvalError + '_ {
 
 /// The views of `scene` side by side with `subject` and `support` marked (instance ids).
 fn draw(scene: &ExternalScene, subject: Option<u32>, support: Option<u32>) -> Result<Vec<u8>> {
-    let width: u32 = scene.views.iter().map(|v| v.size.0 + GAP_PX).sum::<u32>() - GAP_PX;
+    let width = (scene.views.iter().map(|v| v.size.0 + GAP_PX).sum::<u32>())
+        .saturating_sub(GAP_PX)
+        .max(1);
     let height = scene.views.iter().map(|v| v.size.1).max().unwrap_or(1);
     let mut out = vec![255u8; width as usize * height as usize * 3];
     let mut x0 = 0u32;

@@ -191,6 +191,9 @@ pub fn load_scene(dir: &Path) -> Result<ExternalScene> {
             }
         }
     }
+    if file.views.is_empty() {
+        return Err(invalid(&json_path, "a scene needs at least one view"));
+    }
     let mut views = Vec::new();
     for entry in &file.views {
         entry
@@ -216,10 +219,7 @@ pub fn load_scene(dir: &Path) -> Result<ExternalScene> {
                 ),
             ));
         }
-        let ids: Vec<u32> = id_rgb
-            .chunks_exact(3)
-            .map(|p| u32::from(p[0]) | (u32::from(p[1]) << 8) | (u32::from(p[2]) << 16))
-            .collect();
+        let ids = codegraph_relabel::ids_of_rgb(&id_rgb);
         let masks = Mask::split_instance_ids(&ids, w, h)?;
         views.push(LoadedView {
             entry: entry.clone(),

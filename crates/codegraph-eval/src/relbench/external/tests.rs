@@ -211,6 +211,9 @@ fn bad_scene_files_are_refused_with_the_file_named() {
     json["views"][0]["camera"]["intrinsics"]["width"] = 41.into();
     assert!(err(json, &ids()).contains("must agree"));
     let mut json = scene_json();
+    json["views"] = serde_json::json!([]);
+    assert!(err(json, &ids()).contains("at least one view"));
+    let mut json = scene_json();
     json["surprise"] = true.into();
     assert!(err(json, &ids()).contains("scene.json"));
     let empty = TempDir::new("external-empty");
