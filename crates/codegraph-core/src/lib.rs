@@ -42,5 +42,5 @@ pub use tracker::{
     handled_object, rename_in_memory, AllRelevant, DecisionKind, GraphTracker, Observation,
     RelevanceFilter, RuleDecision, TrackerConfig, TrackerRule, TrackerState, UpdateReport,
     MERGE_MIN_OVERLAP, MERGE_STEPS, RECOLOUR_MIN_OVERLAP, RECOLOUR_STEPS, SETTLE_STEPS,
-    TRACKER_STATE_SCHEMA,
+    TRACKED_MIN_IOU, TRACKER_STATE_SCHEMA,
 };

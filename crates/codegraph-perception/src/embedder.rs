@@ -123,17 +123,24 @@ impl OnnxEmbedder {
         self.config.input_px
     }
 
-    /// One L2-normalised embedding per mask, in order (an empty mask gets the embedding of an
-    /// all-background crop).
+    /// One L2-normalised embedding per mask of `image`, in order (an empty mask gets the
+    /// embedding of an all-background crop).
     pub fn embed(&mut self, image: ImageRef<'_>, masks: &[&Mask]) -> Result<Vec<Vec<f32>>> {
+        let crops: Vec<(ImageRef<'_>, &Mask)> = masks.iter().map(|m| (image, *m)).collect();
+        self.embed_crops(&crops)
+    }
+
+    /// One L2-normalised embedding per `(image, mask)` crop, in order, in runs of up to
+    /// [`EmbedderConfig::batch`] crops (crops of several views share a run).
+    pub fn embed_crops(&mut self, crops: &[(ImageRef<'_>, &Mask)]) -> Result<Vec<Vec<f32>>> {
         let side = self.config.input_px as usize;
         let per_crop = 3 * side * side;
-        let mut out = Vec::with_capacity(masks.len());
-        for chunk in masks.chunks(self.config.batch) {
+        let mut out = Vec::with_capacity(crops.len());
+        for chunk in crops.chunks(self.config.batch) {
             self.batch.clear();
             self.batch.resize(per_crop * chunk.len(), 0.0);
-            for (mask, slot) in chunk.iter().zip(self.batch.chunks_mut(per_crop)) {
-                write_crop(image, mask, &self.config, slot);
+            for ((image, mask), slot) in chunk.iter().zip(self.batch.chunks_mut(per_crop)) {
+                write_crop(*image, mask, &self.config, slot);
             }
             let shape = [chunk.len(), 3, side, side];
             let wanted = self.config.output.clone();

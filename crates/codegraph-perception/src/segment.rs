@@ -65,6 +65,14 @@ pub struct SegmentInput<'a> {
 pub trait Segmenter: Send {
     /// Segments one view.
     fn segment(&mut self, input: &SegmentInput<'_>) -> Result<Segmented>;
+
+    /// Appearance embeddings for `(image, mask)` crops of detections this segmenter left
+    /// without one (a segmenter whose image encoder runs on demand, see
+    /// [`crate::YoloSegmenter::on_demand_appearance`]); `None` when it has no such encoder.
+    fn embed(&mut self, crops: &[(ImageRef<'_>, &Mask)]) -> Option<Result<Vec<Vec<f32>>>> {
+        let _ = crops;
+        None
+    }
 }
 
 /// A colour read from pixels is an attribute only when its match is at least this clear

@@ -32,6 +32,7 @@ mod geometry;
 mod keys;
 mod log;
 mod perceive;
+mod pool;
 mod reading;
 mod request;
 mod state;

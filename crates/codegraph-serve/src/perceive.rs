@@ -2,15 +2,15 @@
 //! (robot-sent segmentation still wins where present), and relevance by a VLM over
 //! Set-of-Mark views at the first request of each task.
 
-use crate::error::Result;
-use codegraph_core::{ImageRef, Observation, ViewId};
+use crate::error::{Result, ServeError};
+use crate::pool::Pool;
+use codegraph_core::{ImageRef, Mask, Observation, ViewId};
 use codegraph_perception::{
     apply_selection, mark_ids, InstructionRelevance, MarkedView, Relevance, SegmentInput,
     Segmented, Segmenter, VlmRelevance,
 };
 use codegraph_planner::{Endpoint, HttpChat};
 use std::path::PathBuf;
-use std::sync::Mutex;
 
 /// Where serve asks a VLM which objects matter.
 #[derive(Clone, Debug)]
@@ -21,28 +21,50 @@ pub struct VlmSettings {
     pub cache_dir: Option<PathBuf>,
 }
 
-/// Serve's segmenter and VLM, shared by every connection (one model in memory; runs are
-/// serialized by a lock).
+/// Serve's segmenters and VLM, shared by every connection: a pool of segmenter sessions
+/// leased first come, first served ([`crate::pool`]), each request's views spread over up to
+/// [`ServePerception::with_parallel_views`] of them.
 #[derive(Default)]
 pub struct ServePerception {
-    segmenter: Option<Mutex<Box<dyn Segmenter>>>,
+    segmenters: Option<Pool<Box<dyn Segmenter>>>,
+    parallel_views: usize,
     vlm: Option<VlmSettings>,
 }
 
 impl std::fmt::Debug for ServePerception {
     fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
         f.debug_struct("ServePerception")
-            .field("segmenter", &self.segmenter.is_some())
+            .field("segmenters", &self.segmenters.as_ref().map_or(0, Pool::len))
+            .field("parallel_views", &self.parallel_views)
             .field("vlm", &self.vlm)
             .finish()
     }
 }
 
+const PANICKED: &str = "the segmenter panicked on an earlier request";
+
 impl ServePerception {
     /// Segments requests without `codegraph/segmentation` with `segmenter`.
     #[must_use]
-    pub fn with_segmenter(mut self, segmenter: Box<dyn Segmenter>) -> Self {
-        self.segmenter = Some(Mutex::new(segmenter));
+    pub fn with_segmenter(self, segmenter: Box<dyn Segmenter>) -> Self {
+        self.with_segmenters(vec![segmenter])
+    }
+
+    /// Segments requests without `codegraph/segmentation` with a pool of `segmenters` (loaded
+    /// alike): requests of different connections run on different sessions at once. An empty
+    /// list configures none.
+    #[must_use]
+    pub fn with_segmenters(mut self, segmenters: Vec<Box<dyn Segmenter>>) -> Self {
+        self.segmenters = (!segmenters.is_empty()).then(|| Pool::new(segmenters));
+        self
+    }
+
+    /// Spreads one request's views over up to `n` sessions of the pool at once (default 1:
+    /// a request's views run in turn on one session, whose runtime threads already share the
+    /// cores, and other robots' requests use the other sessions).
+    #[must_use]
+    pub fn with_parallel_views(mut self, n: usize) -> Self {
+        self.parallel_views = n.max(1);
         self
     }
 
@@ -55,24 +77,122 @@ impl ServePerception {
 
     /// Whether a segmenter is configured.
     pub fn has_segmenter(&self) -> bool {
-        self.segmenter.is_some()
+        self.segmenters.is_some()
     }
 
-    /// Segments one view with the configured segmenter (`None` when there is none).
-    pub(crate) fn segment(&self, view: &ViewId, image: ImageRef<'_>) -> Option<Result<Segmented>> {
-        let segmenter = self.segmenter.as_ref()?;
-        let input = SegmentInput {
-            view,
-            image,
-            step: 0,
-            given: None,
+    /// Segments `views` (in order) with the configured segmenters; `None` when there are none.
+    /// Waits for its turn at the pool, then runs the views on the leased sessions, in parallel
+    /// when it leased more than one.
+    pub(crate) fn segment_views(
+        &self,
+        views: &[(&ViewId, ImageRef<'_>)],
+    ) -> Option<Result<Vec<Segmented>>> {
+        let pool = self.segmenters.as_ref()?;
+        if views.is_empty() {
+            return Some(Ok(Vec::new()));
+        }
+        let lease = pool.lease(self.parallel_views.max(1).min(views.len()));
+        let sessions: Vec<_> = lease.sessions().collect();
+        let run = |session: &std::sync::Mutex<Box<dyn Segmenter>>, mine: &[usize]| {
+            let mut segmenter = session
+                .lock()
+                .map_err(|_| ServeError::Invalid(PANICKED.into()))?;
+            mine.iter()
+                .map(|&i| {
+                    let (view, image) = views[i];
+                    let input = SegmentInput {
+                        view,
+                        image,
+                        step: 0,
+                        given: None,
+                    };
+                    Ok((i, segmenter.segment(&input)?))
+                })
+                .collect::<Result<Vec<_>>>()
         };
-        Some(match segmenter.lock() {
-            Ok(mut s) => s.segment(&input).map_err(Into::into),
-            Err(_) => Err(crate::error::ServeError::Invalid(
-                "the segmenter panicked on an earlier request".into(),
-            )),
-        })
+        // View i runs on session i mod k.
+        let k = sessions.len();
+        let shares: Vec<Vec<usize>> = (0..k)
+            .map(|s| (s..views.len()).step_by(k).collect())
+            .collect();
+        let results: Vec<Result<Vec<(usize, Segmented)>>> = if k == 1 {
+            vec![run(sessions[0], &shares[0])]
+        } else {
+            std::thread::scope(|scope| {
+                let handles: Vec<_> = sessions
+                    .iter()
+                    .zip(&shares)
+                    .skip(1)
+                    .map(|(session, share)| scope.spawn(|| run(session, share)))
+                    .collect();
+                let mut results = vec![run(sessions[0], &shares[0])];
+                results.extend(handles.into_iter().map(|h| {
+                    h.join()
+                        .unwrap_or_else(|_| Err(ServeError::Invalid(PANICKED.into())))
+                }));
+                results
+            })
+        };
+        let mut segmented: Vec<Option<Segmented>> = (0..views.len()).map(|_| None).collect();
+        for result in results {
+            match result {
+                Ok(done) => {
+                    for (i, s) in done {
+                        segmented[i] = Some(s);
+                    }
+                }
+                Err(e) => return Some(Err(e)),
+            }
+        }
+        Some(
+            segmented
+                .into_iter()
+                .map(|s| s.ok_or_else(|| ServeError::Invalid("internal: a view not segmented".into())))
+                .collect(),
+        )
+    }
+
+    /// Gives the detections `wanted` marks (per view, per detection) an appearance embedding
+    /// from the pool's image encoder, one batched run for all views; nothing when the
+    /// segmenters have no on-demand encoder or nothing is wanted.
+    pub(crate) fn add_appearance(
+        &self,
+        obs: &mut Observation,
+        images: &[ImageRef<'_>],
+        wanted: &[Vec<bool>],
+    ) -> Result<()> {
+        let Some(pool) = &self.segmenters else {
+            return Ok(());
+        };
+        let mut at = Vec::new();
+        for (v, (view, image)) in obs.views.iter().zip(images).enumerate() {
+            for (d, det) in view.detections.iter().enumerate() {
+                if wanted.get(v).and_then(|w| w.get(d)).copied().unwrap_or(false) {
+                    at.push((v, d, *image, &det.mask));
+                }
+            }
+        }
+        if at.is_empty() {
+            return Ok(());
+        }
+        let crops: Vec<(ImageRef<'_>, &Mask)> = at.iter().map(|&(_, _, i, m)| (i, m)).collect();
+        let lease = pool.lease(1);
+        let Some(session) = lease.sessions().next() else {
+            return Ok(());
+        };
+        let embedded = session
+            .lock()
+            .map_err(|_| ServeError::Invalid(PANICKED.into()))?
+            .embed(&crops);
+        drop(lease);
+        let Some(embeddings) = embedded.transpose()? else {
+            return Ok(());
+        };
+        let places: Vec<(usize, usize)> = at.iter().map(|&(v, d, _, _)| (v, d)).collect();
+        for ((v, d), e) in places.into_iter().zip(embeddings) {
+            obs.views[v].detections[d].embedding = Some(e);
+        }
+        Ok(())
     }
 
     /// The relevance rule of a new task. With a VLM: every view's detections are marked, the

@@ -8,7 +8,7 @@ use crate::keys::{
 };
 use crate::perceive::ServePerception;
 use crate::request::{droid_gripper_closed, image_of, segment_view, take_bool};
-use codegraph_core::{Mask, Observation};
+use codegraph_core::{ImageRef, Mask, Observation, ViewId};
 use codegraph_policy::Value;
 use std::time::Instant;
 
@@ -74,21 +74,34 @@ pub(crate) fn read_request(
     };
 
     let started = Instant::now();
+    let images = keys
+        .views
+        .iter()
+        .map(|(_, key)| image_of(request, key))
+        .collect::<std::result::Result<Vec<_>, _>>()?;
+    // The robot's own segmentation wins; serve's segmenter, if any, runs on the other views
+    // (all of them in one lease of its pool).
+    let unsegmented: Vec<(&ViewId, ImageRef<'_>)> = keys
+        .views
+        .iter()
+        .zip(&images)
+        .filter(|((_, key), _)| segmentation.get(key).is_none())
+        .map(|((view, _), image)| (view, *image))
+        .collect();
+    let mut segmented_here = match perception.segment_views(&unsegmented) {
+        Some(result) => result?.into_iter(),
+        None => Vec::new().into_iter(),
+    };
     let mut views = Vec::new();
     let mut robots = Vec::new();
-    for (view, key) in &keys.views {
-        let image = image_of(request, key)?;
-        // The robot's own segmentation wins; else serve's segmenter, if any.
-        let mut segmented = match (segmentation.get(key), perception.segment(view, image)) {
-            (Some(seg), _) => segment_view(view, key, image, seg)?,
-            (None, Some(segmented)) => segmented?,
-            (None, None) => {
-                return Err(RequestError::Missing {
-                    key: format!("{SEGMENTATION_KEY}.{key}"),
-                    hint: "the segmentation of that image".into(),
-                }
-                .into())
-            }
+    for ((view, key), image) in keys.views.iter().zip(&images) {
+        let image = *image;
+        let mut segmented = match segmentation.get(key) {
+            Some(seg) => segment_view(view, key, image, seg)?,
+            None => segmented_here.next().ok_or_else(|| RequestError::Missing {
+                key: format!("{SEGMENTATION_KEY}.{key}"),
+                hint: "the segmentation of that image".into(),
+            })?,
         };
         segmented.detections.geometry = crate::geometry::view_geometry(
             &format!("{DEPTH_KEY}.{key}"),

@@ -11,7 +11,9 @@ use crate::reading::{read_request, Reading};
 use crate::request::image_of;
 use crate::state::{episode_json, in_synth_cache, StateDirConfig, StateStore, TaskFile};
 use crate::task::Task;
-use codegraph_core::{handled_object, relevant_mask, GraphTracker, ImageRef, SemanticGraph};
+use codegraph_core::{
+    handled_object, relevant_mask, GraphTracker, ImageRef, RelevanceFilter, SemanticGraph,
+};
 use codegraph_perception::{InstructionRelevance, Relevance};
 use codegraph_planner::{
     synthesize, GraphView, HttpChat, Planned, PlannerBackend, PlannerSession, RaiseStreak,
@@ -372,8 +374,19 @@ impl CodeGraphTransform {
                     && (!t.done() || !replan)
                     && (episode.is_none() || t.episode == episode)
             });
+        let images = keys
+            .views
+            .iter()
+            .map(|(_, key)| image_of(request, key))
+            .collect::<std::result::Result<Vec<_>, _>>()?;
+        let mut perception_us = perception_us;
         if same_task {
             if let Some(task) = &mut self.episode {
+                // Appearance only where the association has a choice to make.
+                let embedding = Instant::now();
+                let wanted = task.tracker.wants_appearance(&obs, &task.relevance);
+                perception.add_appearance(&mut obs, &images, &wanted)?;
+                perception_us += elapsed_us(embedding);
                 let report = task.tracker.update(&obs, &task.relevance)?;
                 // The hand holds what the last subtask handled (GraphTracker::identify_held).
                 if let Some(x) = handled_object(&task.last_subtask, &task.last_relevant).cloned() {
@@ -404,12 +417,16 @@ impl CodeGraphTransform {
             }
         } else {
             self.episode = None;
-            let images = keys
+            let relevance = perception.relevance(&instruction, &mut obs, &images)?;
+            // G_0: every relevant object is new, so each gets its appearance.
+            let embedding = Instant::now();
+            let wanted: Vec<Vec<bool>> = obs
                 .views
                 .iter()
-                .map(|(_, key)| image_of(request, key))
-                .collect::<std::result::Result<Vec<_>, _>>()?;
-            let relevance = perception.relevance(&instruction, &mut obs, &images)?;
+                .map(|v| v.detections.iter().map(|d| relevance.is_relevant(d)).collect())
+                .collect();
+            perception.add_appearance(&mut obs, &images, &wanted)?;
+            perception_us += elapsed_us(embedding);
             // One frame per request: an object seen in one view only must be seen again.
             let tracker = GraphTracker::init_provisional(
                 &instruction,

@@ -144,6 +144,15 @@ pub(crate) struct ServeArgs {
     pub(crate) log_dir: Option<std::path::PathBuf>,
     #[command(flatten)]
     pub(crate) seg: SegModelArgs,
+    /// --seg-model sessions loaded, so requests of different robots segment at once (each
+    /// with --ort-threads threads; default: the machine's cores / --ort-threads, at least
+    /// --parallel-views). Requests wait for a free session in arrival order.
+    #[arg(long, requires = "seg_model", value_parser = clap::value_parser!(u16).range(1..=64))]
+    pub(crate) seg_sessions: Option<u16>,
+    /// Run one request's views on up to this many --seg-model sessions at once (default 1:
+    /// its views in turn on one session, whose --ort-threads share the cores).
+    #[arg(long, default_value_t = 1, requires = "seg_model", value_parser = clap::value_parser!(u16).range(1..=16))]
+    pub(crate) parallel_views: u16,
     #[command(flatten)]
     pub(crate) vlm: VlmArgs,
     #[command(flatten)]

@@ -3,6 +3,7 @@
 //! relations, confirming new objects, and refreshing relations. The rules are written out in
 //! ARCHITECTURE.md ("Online update").
 
+mod appearance;
 mod completion;
 mod config;
 mod confirm;
@@ -23,6 +24,7 @@ mod step;
 mod still;
 mod support;
 
+pub use appearance::TRACKED_MIN_IOU;
 pub use config::{AllRelevant, RelevanceFilter, TrackerConfig};
 pub use intent::handled_object;
 pub use merge::{rename_in_memory, MERGE_MIN_OVERLAP, MERGE_STEPS};

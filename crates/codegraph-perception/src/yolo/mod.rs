@@ -108,6 +108,7 @@ pub struct YoloSegmenter {
     fixed_input_wh: Option<(u32, u32)>,
     layout: Option<YoloLayout>,
     embedder: Option<OnnxEmbedder>,
+    on_demand_appearance: bool,
     input: Vec<f32>,
     scratch: Vec<f32>,
     timings: YoloTimings,
@@ -181,6 +182,7 @@ impl YoloSegmenter {
             fixed_input_wh,
             layout: None,
             embedder: None,
+            on_demand_appearance: false,
             input: Vec::new(),
             scratch: Vec::new(),
             timings: YoloTimings::default(),
@@ -192,6 +194,16 @@ impl YoloSegmenter {
     #[must_use]
     pub fn with_embedder(mut self, embedder: OnnxEmbedder) -> Self {
         self.embedder = Some(embedder);
+        self
+    }
+
+    /// With an embedder: [`Segmenter::segment`] leaves detections without an embedding and
+    /// [`Segmenter::embed`] embeds the crops the caller asks for (those whose association is
+    /// ambiguous, [`codegraph_core::GraphTracker::wants_appearance`]), instead of every crop of
+    /// every frame.
+    #[must_use]
+    pub fn on_demand_appearance(mut self) -> Self {
+        self.on_demand_appearance = true;
         self
     }
 
@@ -331,13 +343,14 @@ impl Segmenter for YoloSegmenter {
     fn segment(&mut self, input: &SegmentInput<'_>) -> Result<Segmented> {
         let objects = self.detect(input.image)?;
         let masks: Vec<&Mask> = objects.iter().map(|o| &o.mask).collect();
+        let deferred = self.on_demand_appearance && self.embedder.is_some();
         let mut embeddings = match &mut self.embedder {
-            Some(e) => e
+            Some(e) if !deferred => e
                 .embed(input.image, &masks)?
                 .into_iter()
                 .map(Some)
                 .collect(),
-            None => vec![None; objects.len()],
+            _ => vec![None; objects.len()],
         };
         let detections = objects
             .into_iter()
@@ -345,6 +358,10 @@ impl Segmenter for YoloSegmenter {
             .map(|(o, embedding)| {
                 let mut d = instance_detection(&o.label, None, embedding, o.mask, input.image);
                 d.score = o.score;
+                if deferred {
+                    // Not the mean-colour stand-in: the nodes hold the encoder's embeddings.
+                    d.embedding = None;
+                }
                 d
             })
             .collect();
@@ -357,6 +374,11 @@ impl Segmenter for YoloSegmenter {
             },
             robot: Mask::new(input.image.width(), input.image.height())?,
         })
+    }
+
+    fn embed(&mut self, crops: &[(ImageRef<'_>, &Mask)]) -> Option<Result<Vec<Vec<f32>>>> {
+        let embedder = self.embedder.as_mut().filter(|_| self.on_demand_appearance)?;
+        Some(embedder.embed_crops(crops))
     }
 }
 

@@ -109,6 +109,22 @@ pub(crate) fn seg_model_segmenter(
         .transpose()
 }
 
+/// How many --seg-model sessions serve loads: `--seg-sessions`, else the machine's cores
+/// divided by the threads per run (`--ort-threads`, default all cores), at least
+/// `--parallel-views` (a request leases that many at once).
+pub(crate) fn serve_sessions(
+    sessions: Option<u16>,
+    parallel_views: u16,
+    ort_threads: Option<u16>,
+) -> usize {
+    let cores = OnnxOptions::default().intra_threads.max(1);
+    let threads = ort_threads.map_or(cores, usize::from).max(1);
+    sessions.map_or_else(
+        || (cores / threads).max(usize::from(parallel_views)).max(1),
+        usize::from,
+    )
+}
+
 /// A planner file read and compiled now, so a broken one fails before any work starts.
 pub(crate) fn compiled_planner_file(path: &Path) -> anyhow::Result<codegraph_serve::PlannerSource> {
     let (name, source) = super::read_planner(path)?;

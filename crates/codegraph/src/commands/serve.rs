@@ -75,16 +75,32 @@ pub(crate) fn run(args: &ServeArgs) -> anyhow::Result<()> {
     }
     config.log_dir.clone_from(&args.log_dir);
     let mut perception = ServePerception::default();
-    if let (Some(model), Some(segmenter)) = (
-        &args.seg.seg_model,
-        super::perception::seg_model_segmenter(&args.seg, &args.onnx)?,
-    ) {
-        tracing::info!(
-            "segmenting requests without codegraph/segmentation with {} ({} classes)",
-            model.display(),
-            segmenter.labels().len()
+    if let Some(model) = &args.seg.seg_model {
+        let sessions = super::perception::serve_sessions(
+            args.seg_sessions,
+            args.parallel_views,
+            args.onnx.ort_threads,
         );
-        perception = perception.with_segmenter(Box::new(segmenter));
+        let mut segmenters: Vec<Box<dyn codegraph_perception::Segmenter>> = Vec::new();
+        for _ in 0..sessions {
+            let Some(segmenter) = super::perception::seg_model_segmenter(&args.seg, &args.onnx)?
+            else {
+                break;
+            };
+            if segmenters.is_empty() {
+                tracing::info!(
+                    "segmenting requests without codegraph/segmentation with {} ({} classes; \
+                     {sessions} sessions, {} views of a request at once)",
+                    model.display(),
+                    segmenter.labels().len(),
+                    args.parallel_views
+                );
+            }
+            segmenters.push(Box::new(segmenter.on_demand_appearance()));
+        }
+        perception = perception
+            .with_segmenters(segmenters)
+            .with_parallel_views(usize::from(args.parallel_views));
     }
     if let Some(endpoint) = super::perception::vlm_endpoint(&args.vlm)? {
         perception = perception.with_vlm(VlmSettings {
