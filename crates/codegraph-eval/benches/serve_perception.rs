@@ -12,13 +12,16 @@
 
 #![allow(missing_docs, clippy::unwrap_used, clippy::expect_used)]
 
+// Only the server helpers: the simulator request and serve are the other benches'.
+#[allow(dead_code)]
 #[path = "support/mod.rs"]
 mod support;
 
 use codegraph_core::{decode_png_rgb, ImageRef};
 use codegraph_eval::sim_request;
 use codegraph_perception::{
-    EmbedderConfig, Letterbox, OnnxEmbedder, OnnxModel, OnnxOptions, Segmenter, YoloConfig, YoloSegmenter,
+    EmbedderConfig, Letterbox, OnnxEmbedder, OnnxModel, OnnxOptions, Segmenter, YoloConfig,
+    YoloSegmenter,
 };
 use codegraph_policy::{ClientConfig, PolicyClient, Proxy, Transform, Value};
 use codegraph_serve::{
@@ -163,7 +166,10 @@ fn ort_concurrency(views: &[Vec<u8>; 2], n: usize) -> (f64, f64) {
         embedder: false,
         parallel_views: 1,
     };
-    let mut runs = [OrtRun::new(&one_thread, views), OrtRun::new(&one_thread, views)];
+    let mut runs = [
+        OrtRun::new(&one_thread, views),
+        OrtRun::new(&one_thread, views),
+    ];
     let started = Instant::now();
     runs[0].sample(n);
     let alone = n as f64 / started.elapsed().as_secs_f64();
@@ -279,10 +285,8 @@ fn main() {
         let perception = ServePerception::default()
             .with_segmenters(segmenters)
             .with_parallel_views(setting.parallel_views);
-        let mut config = ServeConfig::new(
-            PlannerSource::File("bench.py".into(), PLANNER.into()),
-            None,
-        );
+        let mut config =
+            ServeConfig::new(PlannerSource::File("bench.py".into(), PLANNER.into()), None);
         config.perception = Arc::new(perception);
         let serve = CodeGraphServe::new(config);
         let upstream = support::spawn(support::Fixed);

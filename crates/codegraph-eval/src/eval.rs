@@ -224,7 +224,8 @@ pub fn configs(
 
 /// Runs `configs` on `threads` worker threads, writing each episode's log into `log_dir` when
 /// given; `on_done` is called after each episode (for a progress bar). Results come back in
-/// input order.
+/// input order, each [`EpisodeResult::without_step_detail`] (the log holds the detail; a few
+/// hundred episodes' graphs would otherwise stay in memory until the tables are made).
 pub fn run_many(
     configs: &[EpisodeConfig],
     threads: usize,
@@ -269,6 +270,7 @@ pub fn run_many_with(
                         }
                     }
                 };
+                let result = result.map(EpisodeResult::without_step_detail);
                 if let Ok(r) = &result {
                     on_done(r);
                 }

@@ -109,6 +109,22 @@ pub struct EpisodeResult {
     pub records: Vec<StepRecord>,
 }
 
+impl EpisodeResult {
+    /// The result without what each step's log line already holds in full (the graph, task
+    /// memory, ground truth, rule decisions): what tables and reports read (outcome, steps,
+    /// subtasks, timings, planner errors) stays.
+    #[must_use]
+    pub fn without_step_detail(mut self) -> Self {
+        for r in &mut self.records {
+            r.graph = serde_json::Value::Null;
+            r.task_memory = Vec::new();
+            r.truth = None;
+            r.decisions = Vec::new();
+        }
+        self
+    }
+}
+
 /// The header line of an episode log.
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]

@@ -366,3 +366,34 @@ fn the_truth_audit_names_who_each_node_is_and_changes_nothing_else() {
         "the episode carried something: {held_steps}"
     );
 }
+
+/// A batch of episodes keeps only what the tables read in memory (the graphs of a few hundred
+/// episodes made `codegraph demo` peak at 1 GB); each step's log line still has it all.
+#[test]
+fn run_many_keeps_the_step_detail_in_the_logs_not_in_memory() {
+    let dir = codegraph_test_support::TempDir::new("run-many-lean");
+    let config = EpisodeConfig::new(TaskKind::PickPlaceTwice, 0, Method::CodeGraph);
+    let results =
+        codegraph_eval::run_many(std::slice::from_ref(&config), 1, Some(dir.path()), &|_| {})
+            .unwrap();
+    let r = &results[0];
+    assert!(r.success && !r.records.is_empty());
+    assert!(r
+        .records
+        .iter()
+        .all(|s| s.graph.is_null() && s.task_memory.is_empty()));
+    assert!(r.records.iter().all(|s| !s.subtask.is_empty() || s.done));
+    let log = std::fs::read_to_string(dir.join(&codegraph_eval::log_name(&config))).unwrap();
+    let steps: Vec<serde_json::Value> = log
+        .lines()
+        .map(|l| serde_json::from_str(l).unwrap())
+        .filter(|l: &serde_json::Value| l.get("graph").is_some())
+        .collect();
+    assert_eq!(steps.len(), r.records.len());
+    assert!(steps.iter().all(|s| s["graph"]["nodes"]
+        .as_array()
+        .is_some_and(|n| !n.is_empty())));
+    // The same episode alone keeps its detail.
+    let alone = run_episode(&config, None, None).unwrap();
+    assert!(alone.records.iter().all(|s| s.graph.is_object()));
+}

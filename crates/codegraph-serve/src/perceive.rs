@@ -147,7 +147,9 @@ impl ServePerception {
         Some(
             segmented
                 .into_iter()
-                .map(|s| s.ok_or_else(|| ServeError::Invalid("internal: a view not segmented".into())))
+                .map(|s| {
+                    s.ok_or_else(|| ServeError::Invalid("internal: a view not segmented".into()))
+                })
                 .collect(),
         )
     }
@@ -167,7 +169,12 @@ impl ServePerception {
         let mut at = Vec::new();
         for (v, (view, image)) in obs.views.iter().zip(images).enumerate() {
             for (d, det) in view.detections.iter().enumerate() {
-                if wanted.get(v).and_then(|w| w.get(d)).copied().unwrap_or(false) {
+                if wanted
+                    .get(v)
+                    .and_then(|w| w.get(d))
+                    .copied()
+                    .unwrap_or(false)
+                {
                     at.push((v, d, *image, &det.mask));
                 }
             }
@@ -238,5 +245,153 @@ impl ServePerception {
             &ids,
             &picked,
         )))
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use codegraph_core::{Detection, ViewDetections};
+    use codegraph_perception::SegmentInput;
+    use std::sync::atomic::{AtomicUsize, Ordering};
+    use std::sync::Arc;
+    use std::time::Duration;
+
+    /// A segmenter that finds one `cup` over the whole image, counting runs at once and crops
+    /// embedded.
+    struct Counting {
+        running: Arc<AtomicUsize>,
+        most_at_once: Arc<AtomicUsize>,
+        embedded: Arc<AtomicUsize>,
+    }
+
+    impl Segmenter for Counting {
+        fn segment(&mut self, input: &SegmentInput<'_>) -> codegraph_perception::Result<Segmented> {
+            let now = self.running.fetch_add(1, Ordering::SeqCst) + 1;
+            self.most_at_once.fetch_max(now, Ordering::SeqCst);
+            std::thread::sleep(Duration::from_millis(30));
+            self.running.fetch_sub(1, Ordering::SeqCst);
+            let (w, h) = (input.image.width(), input.image.height());
+            Ok(Segmented {
+                detections: ViewDetections {
+                    view: input.view.clone(),
+                    detections: vec![Detection::new("cup", Mask::from_fn(w, h, |_, _| true)?)],
+                    gripper: None,
+                    geometry: codegraph_core::ViewGeometry::default(),
+                },
+                robot: Mask::new(w, h)?,
+            })
+        }
+
+        fn embed(
+            &mut self,
+            crops: &[(ImageRef<'_>, &Mask)],
+        ) -> Option<codegraph_perception::Result<Vec<Vec<f32>>>> {
+            self.embedded.fetch_add(crops.len(), Ordering::SeqCst);
+            Some(Ok(crops.iter().map(|_| vec![1.0, 0.0]).collect()))
+        }
+    }
+
+    struct Counters {
+        most_at_once: Arc<AtomicUsize>,
+        embedded: Arc<AtomicUsize>,
+    }
+
+    fn perception(sessions: usize, parallel_views: usize) -> (ServePerception, Counters) {
+        let running = Arc::new(AtomicUsize::new(0));
+        let most_at_once = Arc::new(AtomicUsize::new(0));
+        let embedded = Arc::new(AtomicUsize::new(0));
+        let segmenters = (0..sessions)
+            .map(|_| {
+                Box::new(Counting {
+                    running: Arc::clone(&running),
+                    most_at_once: Arc::clone(&most_at_once),
+                    embedded: Arc::clone(&embedded),
+                }) as Box<dyn Segmenter>
+            })
+            .collect();
+        let p = ServePerception::default()
+            .with_segmenters(segmenters)
+            .with_parallel_views(parallel_views);
+        (
+            p,
+            Counters {
+                most_at_once,
+                embedded,
+            },
+        )
+    }
+
+    fn views() -> (Vec<ViewId>, Vec<u8>) {
+        let views = ["agent", "wrist", "side"].map(ViewId::new).to_vec();
+        (views, vec![0u8; 8 * 8 * 3])
+    }
+
+    #[test]
+    fn a_request_spreads_its_views_over_the_sessions_it_leased_in_order() {
+        let (names, rgb) = views();
+        let image = ImageRef::new(8, 8, &rgb).unwrap_or_else(|e| panic!("{e}"));
+        let request: Vec<(&ViewId, ImageRef<'_>)> = names.iter().map(|v| (v, image)).collect();
+        for (parallel, at_once) in [(1, 1), (2, 2), (3, 3)] {
+            let (p, counters) = perception(3, parallel);
+            let out = p
+                .segment_views(&request)
+                .unwrap_or_else(|| panic!("a segmenter is configured"))
+                .unwrap_or_else(|e| panic!("{e}"));
+            let order: Vec<&str> = out.iter().map(|s| s.detections.view.as_str()).collect();
+            assert_eq!(order, ["agent", "wrist", "side"], "views keep their order");
+            assert_eq!(counters.most_at_once.load(Ordering::SeqCst), at_once);
+        }
+    }
+
+    #[test]
+    fn requests_of_two_robots_segment_at_once_on_two_sessions() {
+        let (names, rgb) = views();
+        for (sessions, at_once) in [(1, 1), (2, 2)] {
+            let (p, counters) = perception(sessions, 1);
+            std::thread::scope(|scope| {
+                for _ in 0..2 {
+                    scope.spawn(|| {
+                        let image = ImageRef::new(8, 8, &rgb).unwrap_or_else(|e| panic!("{e}"));
+                        let request: Vec<(&ViewId, ImageRef<'_>)> =
+                            names.iter().map(|v| (v, image)).collect();
+                        p.segment_views(&request)
+                            .unwrap_or_else(|| panic!("configured"))
+                            .unwrap_or_else(|e| panic!("{e}"));
+                    });
+                }
+            });
+            assert_eq!(counters.most_at_once.load(Ordering::SeqCst), at_once);
+        }
+    }
+
+    #[test]
+    fn appearance_is_added_only_where_wanted_in_one_run() {
+        let (names, rgb) = views();
+        let image = ImageRef::new(8, 8, &rgb).unwrap_or_else(|e| panic!("{e}"));
+        let request: Vec<(&ViewId, ImageRef<'_>)> = names.iter().map(|v| (v, image)).collect();
+        let (p, counters) = perception(1, 1);
+        let segmented = p
+            .segment_views(&request)
+            .unwrap_or_else(|| panic!("configured"))
+            .unwrap_or_else(|e| panic!("{e}"));
+        let mut obs = Observation {
+            views: segmented.into_iter().map(|s| s.detections).collect(),
+            gripper_closed: false,
+        };
+        let wanted = vec![vec![true], vec![false], vec![true]];
+        p.add_appearance(&mut obs, &[image; 3], &wanted)
+            .unwrap_or_else(|e| panic!("{e}"));
+        assert_eq!(counters.embedded.load(Ordering::SeqCst), 2);
+        let has: Vec<bool> = obs
+            .views
+            .iter()
+            .map(|v| v.detections[0].embedding.is_some())
+            .collect();
+        assert_eq!(has, [true, false, true]);
+        // Nothing wanted: the encoder does not run.
+        p.add_appearance(&mut obs, &[image; 3], &vec![vec![false]; 3])
+            .unwrap_or_else(|e| panic!("{e}"));
+        assert_eq!(counters.embedded.load(Ordering::SeqCst), 2);
     }
 }

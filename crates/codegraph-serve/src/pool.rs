@@ -105,9 +105,9 @@ mod tests {
         // one runs at a time and the order they run in is the order they were served).
         let waiters: Vec<_> = (0..5)
             .map(|i| {
-                let (pool, order) = (Arc::clone(&pool), Arc::clone(&order));
+                let (mine, order) = (Arc::clone(&pool), Arc::clone(&order));
                 let handle = std::thread::spawn(move || {
-                    let lease = pool.lease(2);
+                    let lease = mine.lease(2);
                     order.lock().unwrap_or_else(PoisonError::into_inner).push(i);
                     std::thread::sleep(Duration::from_millis(5));
                     drop(lease);

@@ -423,7 +423,12 @@ impl CodeGraphTransform {
             let wanted: Vec<Vec<bool>> = obs
                 .views
                 .iter()
-                .map(|v| v.detections.iter().map(|d| relevance.is_relevant(d)).collect())
+                .map(|v| {
+                    v.detections
+                        .iter()
+                        .map(|d| relevance.is_relevant(d))
+                        .collect()
+                })
                 .collect();
             perception.add_appearance(&mut obs, &images, &wanted)?;
             perception_us += elapsed_us(embedding);

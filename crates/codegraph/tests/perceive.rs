@@ -254,6 +254,21 @@ fn serve_with_seg_model(
     PolicyClient,
     (u32, u32, Vec<u8>),
 ) {
+    serve_with_seg_model_and(m, dir, &[])
+}
+
+/// [`serve_with_seg_model`] with `extra` serve flags.
+fn serve_with_seg_model_and(
+    m: &Models,
+    dir: &TempDir,
+    extra: &[&str],
+) -> (
+    Listening,
+    codegraph_policy::ServerHandle,
+    codegraph_test_support::Seen,
+    PolicyClient,
+    (u32, u32, Vec<u8>),
+) {
     let planner = dir.write("spoon.py", SPOON_PLANNER);
     let (upstream, seen) = recorder();
     let url = upstream.url();
@@ -271,7 +286,10 @@ fn serve_with_seg_model(
             m.yolo.to_str().unwrap(),
             "--seg-labels",
             m.labels.to_str().unwrap(),
-        ],
+        ]
+        .into_iter()
+        .chain(extra.iter().copied())
+        .collect::<Vec<_>>(),
     );
     let config = ClientConfig {
         infer_timeout: Duration::from_mins(1),
@@ -341,6 +359,58 @@ fn serve_with_seg_model_segments_requests_that_carry_no_segmentation() {
     // The spoon lies right of and below the cup's centre in coffee.png.
     let cx = kept.iter().map(|&i| (i % w as usize) as f64).sum::<f64>() / kept.len() as f64;
     assert!(cx > 300.0, "spoon centroid x {cx}");
+}
+
+/// Two sessions, both views at once, the embedder on demand: the robot gets what one session
+/// without an embedder gives it, request after request.
+#[test]
+#[ignore = "needs ONNX Runtime (ORT_DYLIB_PATH) and ../shared (.ci/run installs both and runs it)"]
+fn serve_with_sessions_parallel_views_and_an_embedder_answers_as_one_session_does() {
+    let Some(m) = models() else { return };
+    let dir = TempDir::new("serve-sessions");
+    let embedder = m.embedder.to_str().unwrap();
+    // One runtime thread in both: a run's floats may differ in the last bits with another
+    // thread count, and a mask pixel on the 0.5 boundary with them.
+    let variants: [&[&str]; 2] = [
+        &["--ort-threads", "1"],
+        &[
+            "--seg-sessions",
+            "2",
+            "--parallel-views",
+            "2",
+            "--ort-threads",
+            "1",
+            "--embedder",
+            embedder,
+            "--embedder-preset",
+            "efficientnet-lite0",
+        ],
+    ];
+    let mut answers = Vec::new();
+    for extra in variants {
+        let (_server, _upstream, seen, mut client, photo) =
+            serve_with_seg_model_and(&m, &dir, extra);
+        let request = photo_request(&photo, Vec::new());
+        let subtasks: Vec<String> = (0..3)
+            .map(|_| {
+                let response = client.infer(&request).unwrap();
+                codegraph_serve::ServeEntry::from_response(&response)
+                    .unwrap()
+                    .subtask
+            })
+            .collect();
+        let seen = seen.lock().unwrap();
+        let images: Vec<Vec<u8>> = seen
+            .iter()
+            .map(|r| match r.get("observation/wrist_image") {
+                Some(Value::NdArray(a)) => a.data.to_vec(),
+                _ => panic!("no wrist image upstream"),
+            })
+            .collect();
+        answers.push((subtasks, images));
+    }
+    assert_eq!(answers[0].0, ["pick up the spoon"; 3]);
+    assert_eq!(answers[0], answers[1]);
 }
 
 #[test]

@@ -34,7 +34,9 @@ impl GraphTracker {
             .map(|view| {
                 view.detections
                     .iter()
-                    .map(|d| relevance.is_relevant(d) && !self.tracked(&view.view, d, &view.detections))
+                    .map(|d| {
+                        relevance.is_relevant(d) && !self.tracked(&view.view, d, &view.detections)
+                    })
                     .collect()
             })
             .collect()
@@ -126,10 +128,16 @@ mod tests {
     #[test]
     fn a_node_without_embedding_or_not_seen_last_step_is_not_tracked() {
         let t = tracker(vec![Detection::new("cup", boxed(10, 10, 20, 20))]);
-        assert_eq!(t.wants_appearance(&obs(vec![cup(10, 10)]), &AllRelevant), [[true]]);
+        assert_eq!(
+            t.wants_appearance(&obs(vec![cup(10, 10)]), &AllRelevant),
+            [[true]]
+        );
         let mut t = tracker(vec![cup(10, 10)]);
         t.update(&obs(Vec::new()), &AllRelevant)
             .unwrap_or_else(|e| panic!("{e}"));
-        assert_eq!(t.wants_appearance(&obs(vec![cup(10, 10)]), &AllRelevant), [[true]]);
+        assert_eq!(
+            t.wants_appearance(&obs(vec![cup(10, 10)]), &AllRelevant),
+            [[true]]
+        );
     }
 }

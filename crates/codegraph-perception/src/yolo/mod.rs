@@ -377,7 +377,10 @@ impl Segmenter for YoloSegmenter {
     }
 
     fn embed(&mut self, crops: &[(ImageRef<'_>, &Mask)]) -> Option<Result<Vec<Vec<f32>>>> {
-        let embedder = self.embedder.as_mut().filter(|_| self.on_demand_appearance)?;
+        let embedder = self
+            .embedder
+            .as_mut()
+            .filter(|_| self.on_demand_appearance)?;
         Some(embedder.embed_crops(crops))
     }
 }
