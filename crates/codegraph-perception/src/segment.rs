@@ -66,6 +66,12 @@ pub trait Segmenter: Send {
     /// Segments one view.
     fn segment(&mut self, input: &SegmentInput<'_>) -> Result<Segmented>;
 
+    /// Segments several views of one moment, in order (a segmenter whose model takes a batch
+    /// runs them together; by default, one after another).
+    fn segment_many(&mut self, inputs: &[SegmentInput<'_>]) -> Result<Vec<Segmented>> {
+        inputs.iter().map(|i| self.segment(i)).collect()
+    }
+
     /// Appearance embeddings for `(image, mask)` crops of detections this segmenter left
     /// without one (a segmenter whose image encoder runs on demand, see
     /// [`crate::YoloSegmenter::on_demand_appearance`]); `None` when it has no such encoder.

@@ -330,3 +330,82 @@ fn the_v8_layout_runs_end_to_end_on_a_photo() {
         assert!(o.score > 5e-5 && o.score < 1.0);
     }
 }
+
+/// The coffee and astronaut photos resized (nearest) to 256x256: two views of one size.
+fn two_views() -> Option<[(u32, u32, Vec<u8>); 2]> {
+    let resize = |(w, h, rgb): (u32, u32, Vec<u8>)| {
+        let side = 256u32;
+        let out: Vec<u8> = (0..side * side)
+            .flat_map(|i| {
+                let (x, y) = (i % side * w / side, i / side * h / side);
+                let at = ((y * w + x) * 3) as usize;
+                rgb[at..at + 3].to_vec()
+            })
+            .collect();
+        (side, side, out)
+    };
+    Some([
+        resize(image("coffee.png")?),
+        resize(image("astronaut.png")?),
+    ])
+}
+
+/// A model with a dynamic batch axis (the shared YOLOv5s-seg, its batch axis made dynamic by
+/// tools/onnx_dynamic_batch.py) runs two views in one run and finds in each what a run of its
+/// own finds; the fixed-batch original runs them one by one.
+#[test]
+#[ignore = "needs ONNX Runtime, ../shared and CODEGRAPH_PYTHON with onnx (.ci/run makes one and runs it)"]
+fn views_of_one_size_share_one_run_when_the_model_takes_a_batch() {
+    let (Some(mut fixed), Some(views)) = (yolov5(), two_views()) else {
+        return;
+    };
+    assert!(!fixed.takes_a_batch());
+    let python = std::env::var("CODEGRAPH_PYTHON").unwrap_or_else(|_| "python3".into());
+    let dir = codegraph_test_support::TempDir::new("yolo-batch");
+    let batched = dir.join("yolov5s-seg-batch.onnx");
+    let out = std::process::Command::new(&python)
+        .arg(codegraph_test_support::repo().join("tools/onnx_dynamic_batch.py"))
+        .arg(fixed.model_path())
+        .arg(&batched)
+        .output()
+        .unwrap_or_else(|e| panic!("{python}: {e}"));
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    let mut config = YoloConfig::new(&batched);
+    config.labels = shared_file("models/yolov5s-seg-dyn.names.json");
+    let mut batch = YoloSegmenter::load(config).unwrap_or_else(|e| panic!("{e}"));
+    assert!(batch.takes_a_batch());
+    let images: Vec<ImageRef<'_>> = views
+        .iter()
+        .map(|(w, h, rgb)| ImageRef::new(*w, *h, rgb).unwrap_or_else(|e| panic!("{e}")))
+        .collect();
+    let together = batch.detect_many(&images).unwrap_or_else(|e| panic!("{e}"));
+    let alone: Vec<_> = images
+        .iter()
+        .map(|i| fixed.detect(*i).unwrap_or_else(|e| panic!("{e}")))
+        .collect();
+    assert!(together.iter().any(|o| !o.is_empty()), "{together:?}");
+    for (t, a) in together.iter().zip(&alone) {
+        let labels = |o: &[codegraph_perception::SegmentedObject]| -> Vec<String> {
+            o.iter().map(|o| o.label.clone()).collect()
+        };
+        assert_eq!(labels(t), labels(a));
+        for (t, a) in t.iter().zip(a) {
+            assert!(
+                (t.score - a.score).abs() < 1e-3,
+                "{} vs {}",
+                t.score,
+                a.score
+            );
+            let iou = t.mask.iou(&a.mask).unwrap_or(0.0);
+            assert!(iou > 0.99, "{} mask IoU {iou}", t.label);
+        }
+    }
+    // The fixed model through the same call: one run per view, the same answer.
+    let one_by_one = fixed.detect_many(&images).unwrap_or_else(|e| panic!("{e}"));
+    assert_eq!(one_by_one.len(), 2);
+    assert_eq!(one_by_one[0].len(), alone[0].len());
+}

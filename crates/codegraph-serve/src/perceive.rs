@@ -97,18 +97,18 @@ impl ServePerception {
             let mut segmenter = session
                 .lock()
                 .map_err(|_| ServeError::Invalid(PANICKED.into()))?;
-            mine.iter()
-                .map(|&i| {
-                    let (view, image) = views[i];
-                    let input = SegmentInput {
-                        view,
-                        image,
-                        step: 0,
-                        given: None,
-                    };
-                    Ok((i, segmenter.segment(&input)?))
+            let inputs: Vec<SegmentInput<'_>> = mine
+                .iter()
+                .map(|&i| SegmentInput {
+                    view: views[i].0,
+                    image: views[i].1,
+                    step: 0,
+                    given: None,
                 })
-                .collect::<Result<Vec<_>>>()
+                .collect();
+            // One run for all of them where the model takes a batch.
+            let segmented = segmenter.segment_many(&inputs)?;
+            Ok::<_, ServeError>(mine.iter().copied().zip(segmented).collect::<Vec<_>>())
         };
         // View i runs on session i mod k.
         let k = sessions.len();

@@ -16,6 +16,7 @@ use crate::error::{PerceptionError, Result};
 use crate::onnx::{OnnxModel, OnnxOptions, TensorView};
 use crate::segment::{instance_detection, SegmentInput, Segmented, Segmenter};
 use codegraph_core::{ImageRef, Mask, PixelBox, ViewDetections};
+use std::collections::BTreeMap;
 use std::path::PathBuf;
 use std::time::{Duration, Instant};
 
@@ -106,6 +107,7 @@ pub struct YoloSegmenter {
     config: YoloConfig,
     labels: Vec<String>,
     fixed_input_wh: Option<(u32, u32)>,
+    batch_dynamic: bool,
     layout: Option<YoloLayout>,
     embedder: Option<OnnxEmbedder>,
     on_demand_appearance: bool,
@@ -126,6 +128,7 @@ impl YoloSegmenter {
             .inputs()
             .first()
             .ok_or_else(|| bad("the model has no input".into()))?;
+        let batch_dynamic = input.shape.first().is_some_and(Option::is_none);
         let fixed_input_wh = match input.shape.as_slice() {
             [_, Some(3), Some(h), Some(w)] => Some((*w as u32, *h as u32)),
             [_, Some(3), _, _] => None,
@@ -180,6 +183,7 @@ impl YoloSegmenter {
             config,
             labels,
             fixed_input_wh,
+            batch_dynamic,
             layout: None,
             embedder: None,
             on_demand_appearance: false,
@@ -237,21 +241,112 @@ impl YoloSegmenter {
 
     /// Segments one image: every object over the confidence threshold, best first.
     pub fn detect(&mut self, image: ImageRef<'_>) -> Result<Vec<SegmentedObject>> {
+        let input_wh = self.input_size_for((image.width(), image.height()));
+        let mut objects = self.run(&[image], input_wh)?;
+        Ok(objects.pop().unwrap_or_default())
+    }
+
+    /// Whether the model's first input axis is dynamic, so images share one run.
+    pub fn takes_a_batch(&self) -> bool {
+        self.batch_dynamic
+    }
+
+    /// Segments several images, in order: with a model that takes a batch, images of one input
+    /// size share one run ([`YoloTimings`] then describes the last run); else one run each.
+    pub fn detect_many(&mut self, images: &[ImageRef<'_>]) -> Result<Vec<Vec<SegmentedObject>>> {
+        if !self.batch_dynamic {
+            return images.iter().map(|i| self.detect(*i)).collect();
+        }
+        let mut groups: BTreeMap<(u32, u32), Vec<usize>> = BTreeMap::new();
+        for (i, image) in images.iter().enumerate() {
+            let size = self.input_size_for((image.width(), image.height()));
+            groups.entry(size).or_default().push(i);
+        }
+        let mut out: Vec<Vec<SegmentedObject>> = vec![Vec::new(); images.len()];
+        for (input_wh, members) in groups {
+            let batch: Vec<ImageRef<'_>> = members.iter().map(|&i| images[i]).collect();
+            for (i, objects) in members.into_iter().zip(self.run(&batch, input_wh)?) {
+                out[i] = objects;
+            }
+        }
+        Ok(out)
+    }
+
+    /// One model run on `images` (one unless the model takes a batch), all letterboxed to
+    /// `input_wh`; each image's objects.
+    fn run(
+        &mut self,
+        images: &[ImageRef<'_>],
+        input_wh: (u32, u32),
+    ) -> Result<Vec<Vec<SegmentedObject>>> {
         let start = Instant::now();
-        let lb = Letterbox::new(
-            (image.width(), image.height()),
-            self.input_size_for((image.width(), image.height())),
-        );
+        let boxes: Vec<Letterbox> = images
+            .iter()
+            .map(|i| Letterbox::new((i.width(), i.height()), input_wh))
+            .collect();
         let mut input = std::mem::take(&mut self.input);
-        lb.write_chw(image, &mut input);
-        let shape = [1, 3, lb.input_wh.1 as usize, lb.input_wh.0 as usize];
+        let mut one = std::mem::take(&mut self.scratch);
+        if let ([lb], [image]) = (boxes.as_slice(), images) {
+            lb.write_chw(*image, &mut input);
+        } else {
+            input.clear();
+            for (lb, image) in boxes.iter().zip(images) {
+                lb.write_chw(*image, &mut one);
+                input.extend_from_slice(&one);
+            }
+        }
+        let n = images.len();
+        let shape = [n, 3, input_wh.1 as usize, input_wh.0 as usize];
         let preprocessed = Instant::now();
         let mut run_end = preprocessed;
-        let mut scratch = std::mem::take(&mut self.scratch);
+        let mut scratch = one;
         let (labels, config, layout) = (&self.labels, &self.config, &mut self.layout);
         let result = self.model.run(&input, &shape, |outputs| {
             run_end = Instant::now();
-            decode_outputs(outputs, &lb, labels, config, layout, &mut scratch)
+            if n == 1 {
+                return Ok(vec![decode_outputs(
+                    outputs,
+                    &boxes[0],
+                    labels,
+                    config,
+                    layout,
+                    &mut scratch,
+                )?]);
+            }
+            // Each image's share of every output: the same shapes with a batch of one.
+            let shapes: Vec<Vec<usize>> = outputs
+                .iter()
+                .map(|o| {
+                    if o.shape.first() != Some(&n) {
+                        return Err(PerceptionError::Onnx(format!(
+                            "output `{}` of a batch of {n} has shape {:?}",
+                            o.name, o.shape
+                        )));
+                    }
+                    Ok(std::iter::once(1)
+                        .chain(o.shape[1..].iter().copied())
+                        .collect())
+                })
+                .collect::<Result<_>>()?;
+            boxes
+                .iter()
+                .enumerate()
+                .map(|(b, lb)| {
+                    let item: Vec<TensorView<'_>> = outputs
+                        .iter()
+                        .zip(&shapes)
+                        .map(|(o, shape)| {
+                            let per = o.data.len() / n;
+                            TensorView {
+                                name: o.name,
+                                shape,
+                                data: &o.data[b * per..(b + 1) * per],
+                            }
+                        })
+                        .collect();
+                    decode_outputs(&item, lb, labels, config, layout, &mut scratch)
+                })
+                .collect()
         });
         self.input = input;
         self.scratch = scratch;
@@ -339,9 +434,14 @@ pub fn decode_outputs(
     Ok(objects)
 }
 
-impl Segmenter for YoloSegmenter {
-    fn segment(&mut self, input: &SegmentInput<'_>) -> Result<Segmented> {
-        let objects = self.detect(input.image)?;
+impl YoloSegmenter {
+    /// One view's [`Segmented`] from its objects: embedded now, or left for
+    /// [`Segmenter::embed`] when appearance is on demand.
+    fn segmented(
+        &mut self,
+        input: &SegmentInput<'_>,
+        objects: Vec<SegmentedObject>,
+    ) -> Result<Segmented> {
         let masks: Vec<&Mask> = objects.iter().map(|o| &o.mask).collect();
         let deferred = self.on_demand_appearance && self.embedder.is_some();
         let mut embeddings = match &mut self.embedder {
@@ -374,6 +474,23 @@ impl Segmenter for YoloSegmenter {
             },
             robot: Mask::new(input.image.width(), input.image.height())?,
         })
+    }
+}
+
+impl Segmenter for YoloSegmenter {
+    fn segment(&mut self, input: &SegmentInput<'_>) -> Result<Segmented> {
+        let objects = self.detect(input.image)?;
+        self.segmented(input, objects)
+    }
+
+    fn segment_many(&mut self, inputs: &[SegmentInput<'_>]) -> Result<Vec<Segmented>> {
+        let images: Vec<ImageRef<'_>> = inputs.iter().map(|i| i.image).collect();
+        let objects = self.detect_many(&images)?;
+        inputs
+            .iter()
+            .zip(objects)
+            .map(|(input, objects)| self.segmented(input, objects))
+            .collect()
     }
 
     fn embed(&mut self, crops: &[(ImageRef<'_>, &Mask)]) -> Option<Result<Vec<Vec<f32>>>> {
