@@ -32,7 +32,8 @@ pub use mask::{CocoRle, IdBuffer, Mask, MaskSummary, PixelBox, PixelPoint, MAX_M
 pub use png::{decode_image_rgb, decode_png_rgb, decode_png_u16, encode_png, fnv1a64, PngColour};
 pub use relations::{
     induce_relations, RelationConfig, RelationEvidence, SceneObject, SceneRelations, ViewScene,
-    DEFAULT_CLASS_ALIASES, DEFAULT_CONTAINER_CLASSES, DEFAULT_FLAT_SUPPORT_CLASSES,
+    DEFAULT_CLASS_ALIASES, DEFAULT_CONTAINER_CLASSES, DEFAULT_ENCLOSURE_CLASSES,
+    DEFAULT_FLAT_SUPPORT_CLASSES,
 };
 pub use streak::Streak;
 pub use subtask::{

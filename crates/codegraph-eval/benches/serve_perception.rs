@@ -170,17 +170,21 @@ fn ort_concurrency(views: &[Vec<u8>; 2], n: usize) -> (f64, f64) {
         OrtRun::new(&one_thread, views),
         OrtRun::new(&one_thread, views),
     ];
-    let started = Instant::now();
-    runs[0].sample(n);
-    let alone = n as f64 / started.elapsed().as_secs_f64();
-    let started = Instant::now();
-    std::thread::scope(|scope| {
-        for run in &mut runs {
-            scope.spawn(|| run.sample(n));
-        }
-    });
-    let together = 2.0 * n as f64 / started.elapsed().as_secs_f64();
-    (alone, together)
+    // Alternated twice, as the serve rows are.
+    let (mut alone_secs, mut together_secs) = (0.0, 0.0);
+    for _round in 0..2 {
+        let started = Instant::now();
+        runs[0].sample(n);
+        alone_secs += started.elapsed().as_secs_f64();
+        let started = Instant::now();
+        std::thread::scope(|scope| {
+            for run in &mut runs {
+                scope.spawn(|| run.sample(n));
+            }
+        });
+        together_secs += started.elapsed().as_secs_f64();
+    }
+    (2.0 * n as f64 / alone_secs, 4.0 * n as f64 / together_secs)
 }
 
 fn request(views: &[Vec<u8>; 2]) -> Value {
@@ -212,10 +216,14 @@ fn stage_ms(response: &Value) -> [f64; 4] {
     })
 }
 
-/// `clients` closed-loop clients of `url`, `total` requests in all after a warm-up:
-/// (latencies in ms, requests per second in all, mean ms per serve stage).
-fn run(url: &str, request: &Value, clients: usize, total: usize) -> (Vec<f64>, f64, [f64; 4]) {
-    let started = Instant::now();
+/// One request's round trip (ms) and its serve stages (ms).
+type Sample = (f64, [f64; 4]);
+
+/// `clients` closed-loop clients of `url`, each on its own connection with two untimed
+/// requests first (its task's `G_0` and planner start), then all at once `total` requests in
+/// all: (the samples, the seconds the timed requests took).
+fn run(url: &str, request: &Value, clients: usize, total: usize) -> (Vec<Sample>, f64) {
+    let start = Arc::new(std::sync::Barrier::new(clients + 1));
     let threads: Vec<_> = (0..clients)
         .map(|c| {
             let (url, mut request) = (url.to_owned(), request.clone());
@@ -223,8 +231,13 @@ fn run(url: &str, request: &Value, clients: usize, total: usize) -> (Vec<f64>, f
                 entries.push((EPISODE_KEY.into(), Value::Int(c as i64)));
             }
             let per_client = total.div_ceil(clients);
+            let start = Arc::clone(&start);
             std::thread::spawn(move || {
                 let mut client = PolicyClient::connect(&url, ClientConfig::default()).unwrap();
+                for _ in 0..2 {
+                    client.infer(&request).unwrap();
+                }
+                start.wait();
                 (0..per_client)
                     .map(|_| {
                         let sent = Instant::now();
@@ -235,16 +248,13 @@ fn run(url: &str, request: &Value, clients: usize, total: usize) -> (Vec<f64>, f
             })
         })
         .collect();
-    let samples: Vec<(f64, [f64; 4])> = threads
+    start.wait();
+    let started = Instant::now();
+    let samples: Vec<Sample> = threads
         .into_iter()
         .flat_map(|t| t.join().unwrap())
         .collect();
-    let rate = samples.len() as f64 / started.elapsed().as_secs_f64();
-    let n = samples.len().max(1) as f64;
-    let stages = std::array::from_fn(|i| samples.iter().map(|(_, s)| s[i]).sum::<f64>() / n);
-    let mut latencies: Vec<f64> = samples.into_iter().map(|(l, _)| l).collect();
-    latencies.sort_by(f64::total_cmp);
-    (latencies, rate, stages)
+    (samples, started.elapsed().as_secs_f64())
 }
 
 fn percentile(sorted: &[f64], p: f64) -> f64 {
@@ -263,7 +273,7 @@ fn main() {
     let views = [view("coffee.png"), view("astronaut.png")];
     let request = request(&views);
     println!(
-        "| setting | sessions | clients | requests | ORT run, two views, ms | serve p50 / p99 ms | p50 / ORT run | requests/s | mean perception / graph / planner / prompt ms |"
+        "| setting | sessions | clients | requests | ORT run, two views, ms | serve p50 / p99 ms | p50 / ORT run | requests/s (x one client's) | mean perception / graph / planner / prompt ms |"
     );
     println!("|---|---|---|---|---|---|---|---|---|");
     let setting = |threads, embedder, parallel_views| Setting {
@@ -296,22 +306,45 @@ fn main() {
             ENTRY_KEY,
             Box::new(move || Box::new(serve.transform()) as Box<dyn Transform>),
         ));
-        let _warm_up = run(&proxy.url(), &request, 1, if quick { 1 } else { 10 });
-        for clients in [1, 2, 8] {
-            // ONNX Runtime's own time just before and after, pooled: the ratio's two sides
-            // are measured under the same machine conditions.
-            let mut ort_samples = ort.sample(ort_n);
-            let (latencies, rate, stages) = run(&proxy.url(), &request, clients, total);
-            ort_samples.extend(ort.sample(ort_n));
+        // Two rounds of 1, 2 and 8 clients, pooled per client count: this machine's speed
+        // drifts over minutes, and each count then sees the same drift.
+        let counts = [1usize, 2, 8];
+        let mut pooled: Vec<(Vec<Sample>, f64, Vec<f64>)> = counts
+            .iter()
+            .map(|_| (Vec::new(), 0.0, Vec::new()))
+            .collect();
+        for _round in 0..2 {
+            for (&clients, pool) in counts.iter().zip(&mut pooled) {
+                // ONNX Runtime's own time just before and after: the ratio's two sides are
+                // measured under the same machine conditions.
+                pool.2.extend(ort.sample(ort_n));
+                let (samples, secs) = run(&proxy.url(), &request, clients, total / 2);
+                pool.0.extend(samples);
+                pool.1 += secs;
+                pool.2.extend(ort.sample(ort_n));
+            }
+        }
+        let mut one_client_rate = f64::NAN;
+        for (&clients, (samples, secs, ort_samples)) in counts.iter().zip(&mut pooled) {
             ort_samples.sort_by(f64::total_cmp);
-            let ort_ms = percentile(&ort_samples, 0.5);
+            let ort_ms = percentile(ort_samples, 0.5);
+            let n = samples.len().max(1) as f64;
+            let stages: [f64; 4] =
+                std::array::from_fn(|i| samples.iter().map(|(_, s)| s[i]).sum::<f64>() / n);
+            let mut latencies: Vec<f64> = samples.iter().map(|(l, _)| *l).collect();
+            latencies.sort_by(f64::total_cmp);
             let (p50, p99) = (percentile(&latencies, 0.5), percentile(&latencies, 0.99));
+            let rate = latencies.len() as f64 / *secs;
+            if clients == 1 {
+                one_client_rate = rate;
+            }
             println!(
-                "| {} | {} | {clients} | {} | {ort_ms:.1} | {p50:.1} / {p99:.1} | {:.2} | {rate:.2} | {} |",
+                "| {} | {} | {clients} | {} | {ort_ms:.1} | {p50:.1} / {p99:.1} | {:.2} | {rate:.2} ({:.2}x) | {} |",
                 setting.name(),
                 setting.sessions(),
                 latencies.len(),
                 p50 / ort_ms,
+                rate / one_client_rate,
                 stages.map(|ms| format!("{ms:.1}")).join(" / "),
             );
         }

@@ -9,6 +9,16 @@ pub const DEFAULT_CONTAINER_CLASSES: [&str; 12] = [
     "cup", "mug", "bowl", "basket", "box", "tray", "drawer", "pot", "pan", "caddy", "bin", "jar",
 ];
 
+/// The default enclosure classes: fixtures with compartments (drawers, shelves, a door).
+pub const DEFAULT_ENCLOSURE_CLASSES: [&str; 6] = [
+    "cabinet",
+    "shelf",
+    "microwave",
+    "cupboard",
+    "oven",
+    "fridge",
+];
+
 /// The default flat support classes: what may show only as a sliver under what stands on it.
 pub const DEFAULT_FLAT_SUPPORT_CLASSES: [&str; 7] = [
     "plate", "saucer", "dish", "platter", "coaster", "mat", "board",
@@ -145,6 +155,12 @@ pub struct RelationConfig {
     /// behind an object shows so too, so not every support qualifies). Empty = none. Default
     /// [`DEFAULT_FLAT_SUPPORT_CLASSES`].
     pub flat_support_classes: Vec<String>,
+    /// Fixtures with compartments (a cabinet's drawers, a shelf's layers, a microwave): in 3D,
+    /// an object within such a fixture's footprint and entirely below its top (highest point
+    /// at most `in_max_above_rim_m` over it) is in it, one on its top is on it. A mask alone
+    /// cannot tell a compartment from the fixture's front, so the 2D rules take them as
+    /// supports. Default [`DEFAULT_ENCLOSURE_CLASSES`].
+    pub enclosure_classes: Vec<String>,
     /// A segmenter's labels mapped onto the classes above (lower-case label -> class), looked up
     /// before the container and support checks; see [`RelationConfig::class_of`]. Default
     /// [`DEFAULT_CLASS_ALIASES`].
@@ -183,6 +199,7 @@ impl Default for RelationConfig {
             container_classes: DEFAULT_CONTAINER_CLASSES.map(String::from).to_vec(),
             support_classes: Vec::new(),
             flat_support_classes: DEFAULT_FLAT_SUPPORT_CLASSES.map(String::from).to_vec(),
+            enclosure_classes: default_enclosure_classes(),
             class_aliases: DEFAULT_CLASS_ALIASES
                 .iter()
                 .map(|(label, class)| ((*label).to_owned(), (*class).to_owned()))
@@ -339,6 +356,11 @@ impl RelationConfig {
         self.support_classes.is_empty() || self.class_of(label, &self.support_classes).is_some()
     }
 
+    /// Whether a `label` is an enclosure (see `enclosure_classes`).
+    pub fn is_enclosure(&self, label: &str) -> bool {
+        self.class_of(label, &self.enclosure_classes).is_some()
+    }
+
     /// Whether a `label` is a flat support (see `flat_support_classes`).
     pub fn is_flat_support(&self, label: &str) -> bool {
         self.class_of(label, &self.flat_support_classes).is_some()
@@ -367,4 +389,8 @@ fn invalid(name: &'static str, value: f32, reason: &'static str) -> CoreError {
         value: f64::from(value),
         reason,
     }
+}
+
+fn default_enclosure_classes() -> Vec<String> {
+    DEFAULT_ENCLOSURE_CLASSES.map(String::from).to_vec()
 }

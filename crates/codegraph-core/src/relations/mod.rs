@@ -28,7 +28,8 @@ mod rules;
 mod solid;
 
 pub use config::{
-    RelationConfig, DEFAULT_CLASS_ALIASES, DEFAULT_CONTAINER_CLASSES, DEFAULT_FLAT_SUPPORT_CLASSES,
+    RelationConfig, DEFAULT_CLASS_ALIASES, DEFAULT_CONTAINER_CLASSES, DEFAULT_ENCLOSURE_CLASSES,
+    DEFAULT_FLAT_SUPPORT_CLASSES,
 };
 
 use crate::error::{CoreError, Result};
@@ -205,7 +206,7 @@ pub fn induce_relations(
     let mut ballot = Ballot::new(ids.into_iter().cloned().collect());
     let mut points: Vec<Vec<Vec<[f32; 3]>>> = vec![Vec::new(); ballot.ids.len()];
     // (container, support) of each object, from its features in a view with depth.
-    let mut kinds: Vec<(bool, bool)> = vec![(false, false); ballot.ids.len()];
+    let mut kinds: Vec<solid::Kind> = vec![solid::Kind::default(); ballot.ids.len()];
     // Each object's container class, if it is one (for stacks of one class).
     let mut stack_class: Vec<Option<&str>> = vec![None; ballot.ids.len()];
     for o in views.iter().flat_map(|v| &v.objects) {
@@ -261,17 +262,21 @@ pub fn induce_relations(
         if let Some((camera, depth)) = scene.geometry.and_then(ViewGeometry::camera_and_depth) {
             for (f, &i) in features.iter().zip(&index) {
                 points[i].push(world_points(f.mask, camera, depth)?);
-                kinds[i] = (f.container, f.support);
+                kinds[i] = solid::Kind {
+                    container: f.container,
+                    support: f.support,
+                    enclosure: f.enclosure,
+                };
             }
         }
     }
     let solids: Vec<Option<solid::Solid>> = points
         .into_iter()
         .zip(kinds)
-        .map(|(p, (container, support))| {
+        .map(|(p, kind)| {
             // No view with depth saw it (the common case without depth): nothing to build.
             (!p.is_empty())
-                .then(|| solid::Solid::new(p, container, support, config))
+                .then(|| solid::Solid::new(p, kind, config))
                 .flatten()
         })
         .collect();

@@ -11,11 +11,23 @@ const CELL_M: f32 = 0.01;
 /// Fewest points for an object to be judged in 3D (fewer: the 2D rules decide).
 pub(super) const MIN_POINTS: usize = 8;
 
+/// What an object's class makes it, for the 3D rules.
+#[derive(Clone, Copy, Debug, Default)]
+pub(super) struct Kind {
+    /// It can hold things ([`RelationConfig::is_container`]).
+    pub(super) container: bool,
+    /// It can support things ([`RelationConfig::is_support`]).
+    pub(super) support: bool,
+    /// A fixture with compartments ([`RelationConfig::is_enclosure`]).
+    pub(super) enclosure: bool,
+}
+
 /// One object's fused points and what the 3D rules need of them.
 pub(super) struct Solid {
     points: Vec<[f32; 3]>,
     container: bool,
     support: bool,
+    enclosure: bool,
     /// Robust lowest and highest z (see [`Solid::new`]).
     z_lo: f32,
     z_hi: f32,
@@ -42,8 +54,7 @@ impl Solid {
     /// object's), `z_hi` the highest of their 98th.
     pub(super) fn new(
         per_view: Vec<Vec<[f32; 3]>>,
-        container: bool,
-        support: bool,
+        kind: Kind,
         config: &RelationConfig,
     ) -> Option<Self> {
         let mut points = Vec::new();
@@ -103,8 +114,9 @@ impl Solid {
         }
         Some(Self {
             points,
-            container,
-            support,
+            container: kind.container,
+            support: kind.support,
+            enclosure: kind.enclosure,
             z_lo,
             z_hi,
             base_xy,
@@ -184,9 +196,16 @@ pub(super) fn on(a: &Solid, b: &Solid, config: &RelationConfig) -> Verdict {
 /// points are below `b`'s top (contents seen only over the rim have their lowest visible points
 /// just under it) and not below its bottom, and at least `in_min_containment` of
 /// `a`'s points lie within `b`'s footprint (hull, plus `xy_tolerance_m`) no higher than
-/// `in_max_above_rim_m` over `b`'s top.
+/// `in_max_above_rim_m` over `b`'s top. In an enclosure (a cabinet's drawer, a shelf) `a` is
+/// also below `b`'s top as a whole: its highest points at most `in_max_above_rim_m` over it
+/// and its middle height more than `on_max_gap_m` under it. An object standing on the
+/// fixture's top has its lowest points at the top, where depth noise puts some under it, and
+/// its middle above it.
 pub(super) fn inside(a: &Solid, b: &Solid, config: &RelationConfig) -> Verdict {
-    if !b.container
+    let enclosed = b.enclosure
+        && a.z_hi <= b.z_hi + config.in_max_above_rim_m
+        && 0.5 * (a.z_lo + a.z_hi) < b.z_hi - config.on_max_gap_m;
+    if !(b.container || enclosed)
         || !a.boxes_meet(b, config.xy_tolerance_m)
         || a.hull_area > config.in_max_area_ratio * b.hull_area
         || a.z_lo >= b.z_hi

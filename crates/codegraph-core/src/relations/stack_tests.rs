@@ -1,5 +1,6 @@
 //! In 3D, a container nested in a container of its own class is a stack (`on`), anything
-//! else nested in a container is `in` it.
+//! else nested in a container is `in` it; in an enclosure (a cabinet, a shelf) only what is
+//! below its top as a whole.
 
 use super::*;
 use crate::geometry::{CameraIntrinsics, CameraModel, DepthMap};
@@ -35,6 +36,17 @@ fn radius(x: u32, y: u32) -> f32 {
 /// The lower object's rim seen as a ring (50-60 px, 7 cm up) around the upper one (a disc of
 /// 50 px, 6 cm up, its base inside the lower one): `upper` in or on `lower` by class.
 fn nested(upper: &str, lower: &str) -> SceneRelations {
+    nested_at(upper, lower, &|_, _| 0.06, &|_, _| 0.07)
+}
+
+/// [`nested`] with the upper object's surface at `upper_z(x, y)` and the ring's at
+/// `lower_z(x, y)`, metres above the table.
+fn nested_at(
+    upper: &str,
+    lower: &str,
+    upper_z: &dyn Fn(u32, u32) -> f32,
+    lower_z: &dyn Fn(u32, u32) -> f32,
+) -> SceneRelations {
     let ring = Mask::from_fn(W, H, |x, y| (50.0..60.0).contains(&radius(x, y)));
     let disc = Mask::from_fn(W, H, |x, y| radius(x, y) < 50.0);
     let (ring, disc) = (
@@ -44,8 +56,8 @@ fn nested(upper: &str, lower: &str) -> SceneRelations {
     let metres: Vec<f32> = (0..H)
         .flat_map(|y| (0..W).map(move |x| (x, y)))
         .map(|(x, y)| match radius(x, y) {
-            r if r < 50.0 => 0.94,
-            r if r < 60.0 => 0.93,
+            r if r < 50.0 => 1.0 - upper_z(x, y),
+            r if r < 60.0 => 1.0 - lower_z(x, y),
             _ => 1.0,
         })
         .collect();
@@ -100,4 +112,26 @@ fn a_bowl_nested_in_a_bowl_is_stacked_on_it_and_a_cube_in_a_bowl_is_in_it() {
         has(&contents, Relation::In) && !has(&contents, Relation::On),
         "{contents:#?}"
     );
+}
+
+#[test]
+fn in_an_enclosure_is_what_lies_below_its_top_and_on_it_what_stands_on_its_top() {
+    // A cabinet seen from its 30 cm top (the ring's inner half) down its sides to 22 cm (the
+    // outer half; a view's points more than `MAX_DEPTH_SPREAD_M` from its median depth are
+    // dropped).
+    let cabinet = |x: u32, y: u32| if radius(x, y) < 55.0 { 0.30 } else { 0.22 };
+    // A drawer's contents, 6 cm under the cabinet's top: in it.
+    let drawer = nested_at("bowl", "wooden cabinet", &|_, _| 0.24, &cabinet);
+    assert!(
+        has(&drawer, Relation::In) && !has(&drawer, Relation::On),
+        "{drawer:#?}"
+    );
+    // A flat box lying on the top, depth noise putting half its points 5 mm under it: its
+    // middle is above the top, so not in.
+    let noisy = |x: u32, y: u32| if (x + y) % 2 == 0 { 0.295 } else { 0.315 };
+    let on_top = nested_at("butter", "wooden cabinet", &noisy, &cabinet);
+    assert!(!has(&on_top, Relation::In), "{on_top:#?}");
+    // The same as a plain support (not an enclosure class): never in.
+    let plain = nested_at("bowl", "table", &|_, _| 0.24, &cabinet);
+    assert!(!has(&plain, Relation::In), "{plain:#?}");
 }
