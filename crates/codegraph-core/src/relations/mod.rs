@@ -205,13 +205,16 @@ pub fn induce_relations(
         .collect();
     let mut ballot = Ballot::new(ids.into_iter().cloned().collect());
     let mut points: Vec<Vec<Vec<[f32; 3]>>> = vec![Vec::new(); ballot.ids.len()];
-    // (container, support) of each object, from its features in a view with depth.
+    // What each object's class makes it for the 3D rules, set in a view with depth.
     let mut kinds: Vec<solid::Kind> = vec![solid::Kind::default(); ballot.ids.len()];
-    // Each object's container class, if it is one (for stacks of one class).
+    // Each object's container class, if it is one (for stacks of one class), and whether it is
+    // an enclosure.
     let mut stack_class: Vec<Option<&str>> = vec![None; ballot.ids.len()];
+    let mut enclosure = vec![false; ballot.ids.len()];
     for o in views.iter().flat_map(|v| &v.objects) {
         if let Ok(i) = ballot.ids.binary_search(o.id) {
             stack_class[i] = config.class_of(o.class, &config.container_classes);
+            enclosure[i] = config.is_enclosure(o.class);
         }
     }
     for scene in views {
@@ -265,7 +268,7 @@ pub fn induce_relations(
                 kinds[i] = solid::Kind {
                     container: f.container,
                     support: f.support,
-                    enclosure: f.enclosure,
+                    enclosure: enclosure[i],
                 };
             }
         }

@@ -34,8 +34,6 @@ pub(super) struct Features<'a> {
     pub(super) mask: &'a Mask,
     pub(super) container: bool,
     pub(super) support: bool,
-    /// A fixture with compartments ([`RelationConfig::is_enclosure`]): a container in 3D only.
-    pub(super) enclosure: bool,
     /// A flat support class ([`RelationConfig::is_flat_support`]), so it may show only as a
     /// sliver under what stands on it ([`Features::sliver_under`]).
     flat: bool,
@@ -68,7 +66,6 @@ impl<'a> Features<'a> {
             mask,
             container: config.is_container(object.class),
             support: config.is_support(object.class),
-            enclosure: config.is_enclosure(object.class),
             flat: config.is_support(object.class) && config.is_flat_support(object.class),
             area: summary.area,
             bbox,

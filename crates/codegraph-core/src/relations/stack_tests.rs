@@ -128,7 +128,13 @@ fn in_an_enclosure_is_what_lies_below_its_top_and_on_it_what_stands_on_its_top()
     );
     // A flat box lying on the top, depth noise putting half its points 5 mm under it: its
     // middle is above the top, so not in.
-    let noisy = |x: u32, y: u32| if (x + y) % 2 == 0 { 0.295 } else { 0.315 };
+    let noisy = |x: u32, y: u32| {
+        if (x + y).is_multiple_of(2) {
+            0.295
+        } else {
+            0.315
+        }
+    };
     let on_top = nested_at("butter", "wooden cabinet", &noisy, &cabinet);
     assert!(!has(&on_top, Relation::In), "{on_top:#?}");
     // The same as a plain support (not an enclosure class): never in.
