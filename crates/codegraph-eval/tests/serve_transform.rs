@@ -391,3 +391,72 @@ fn depth_and_cameras_in_the_request_decide_relations_in_3d_and_are_stripped() {
     let e = common::error(&mut serve.transform(), r);
     assert!(e.contains("codegraph/depth") && e.contains("dict"), "{e}");
 }
+
+/// A segmenter that records the views it segments (finding nothing) and the crops it embeds.
+struct Recording {
+    views: std::sync::Arc<std::sync::Mutex<Vec<String>>>,
+    embedded: std::sync::Arc<std::sync::atomic::AtomicUsize>,
+}
+
+impl codegraph_perception::Segmenter for Recording {
+    fn segment(
+        &mut self,
+        input: &codegraph_perception::SegmentInput<'_>,
+    ) -> codegraph_perception::Result<codegraph_perception::Segmented> {
+        if let Ok(mut views) = self.views.lock() {
+            views.push(input.view.as_str().to_owned());
+        }
+        let (w, h) = (input.image.width(), input.image.height());
+        Ok(codegraph_perception::Segmented {
+            detections: codegraph_core::ViewDetections {
+                view: input.view.clone(),
+                detections: Vec::new(),
+                gripper: None,
+                geometry: codegraph_core::ViewGeometry::default(),
+            },
+            robot: codegraph_core::Mask::new(w, h)?,
+        })
+    }
+
+    fn embed(
+        &mut self,
+        crops: &[(codegraph_core::ImageRef<'_>, &codegraph_core::Mask)],
+    ) -> Option<codegraph_perception::Result<Vec<Vec<f32>>>> {
+        self.embedded
+            .fetch_add(crops.len(), std::sync::atomic::Ordering::SeqCst);
+        Some(Ok(crops.iter().map(|_| vec![1.0; 8]).collect()))
+    }
+}
+
+#[test]
+fn serve_segments_only_the_views_the_robot_did_not_and_embeds_none_the_robot_segmented() {
+    let views = std::sync::Arc::new(std::sync::Mutex::new(Vec::new()));
+    let embedded = std::sync::Arc::new(std::sync::atomic::AtomicUsize::new(0));
+    let (name, source) = reference_planner(TaskKind::PickPlaceTwice);
+    let mut config = ServeConfig::new(PlannerSource::File(name.into(), source.into()), None);
+    config.perception = std::sync::Arc::new(
+        codegraph_serve::ServePerception::default().with_segmenter(Box::new(Recording {
+            views: std::sync::Arc::clone(&views),
+            embedded: std::sync::Arc::clone(&embedded),
+        })),
+    );
+    let mut t = CodeGraphServe::new(config).transform();
+    for step in 0..2 {
+        // The robot segments its shoulder camera only; serve segments the wrist view.
+        let mut r = request(TaskKind::PickPlaceTwice);
+        let wrist = r
+            .get_mut(SEGMENTATION_KEY)
+            .and_then(|s| s.remove("observation/wrist_image"));
+        assert!(
+            wrist.is_some(),
+            "the simulator's request segments the wrist view"
+        );
+        let entry = t.rewrite(&mut r).unwrap_or_else(|e| panic!("{e}"));
+        assert_eq!(entry.step, step);
+        assert_eq!(entry.subtask, "pick up the red cube");
+    }
+    let seen = views.lock().map(|v| v.clone()).unwrap_or_default();
+    assert_eq!(seen, ["wrist", "wrist"], "the shoulder view came segmented");
+    // The wrist view found nothing, and the shoulder view's objects keep the robot's appearance.
+    assert_eq!(embedded.load(std::sync::atomic::Ordering::SeqCst), 0);
+}

@@ -156,18 +156,24 @@ impl ServePerception {
 
     /// Gives the detections `wanted` marks (per view, per detection) an appearance embedding
     /// from the pool's image encoder, one batched run for all views; nothing when the
-    /// segmenters have no on-demand encoder or nothing is wanted.
+    /// segmenters have no on-demand encoder or nothing is wanted. Only views `served` marks
+    /// (segmented by serve) are embedded: a view the robot segmented keeps the appearance it
+    /// came with, so one view's embeddings never mix two encoders.
     pub(crate) fn add_appearance(
         &self,
         obs: &mut Observation,
         images: &[ImageRef<'_>],
         wanted: &[Vec<bool>],
+        served: &[bool],
     ) -> Result<()> {
         let Some(pool) = &self.segmenters else {
             return Ok(());
         };
         let mut at = Vec::new();
         for (v, (view, image)) in obs.views.iter().zip(images).enumerate() {
+            if !served.get(v).copied().unwrap_or(false) {
+                continue;
+            }
             for (d, det) in view.detections.iter().enumerate() {
                 if wanted
                     .get(v)
@@ -380,7 +386,7 @@ mod tests {
             gripper_closed: false,
         };
         let wanted = vec![vec![true], vec![false], vec![true]];
-        p.add_appearance(&mut obs, &[image; 3], &wanted)
+        p.add_appearance(&mut obs, &[image; 3], &wanted, &[true; 3])
             .unwrap_or_else(|e| panic!("{e}"));
         assert_eq!(counters.embedded.load(Ordering::SeqCst), 2);
         let has: Vec<bool> = obs
@@ -390,8 +396,26 @@ mod tests {
             .collect();
         assert_eq!(has, [true, false, true]);
         // Nothing wanted: the encoder does not run.
-        p.add_appearance(&mut obs, &[image; 3], &vec![vec![false]; 3])
+        p.add_appearance(&mut obs, &[image; 3], &vec![vec![false]; 3], &[true; 3])
             .unwrap_or_else(|e| panic!("{e}"));
         assert_eq!(counters.embedded.load(Ordering::SeqCst), 2);
+        // A view the robot segmented keeps its own appearance even where wanted.
+        for view in &mut obs.views {
+            view.detections[0].embedding = Some(vec![0.5; 4]);
+        }
+        p.add_appearance(
+            &mut obs,
+            &[image; 3],
+            &vec![vec![true]; 3],
+            &[true, false, true],
+        )
+        .unwrap_or_else(|e| panic!("{e}"));
+        assert_eq!(counters.embedded.load(Ordering::SeqCst), 4);
+        let lengths: Vec<usize> = obs
+            .views
+            .iter()
+            .map(|v| v.detections[0].embedding.as_ref().map_or(0, Vec::len))
+            .collect();
+        assert_eq!(lengths, [2, 4, 2]);
     }
 }

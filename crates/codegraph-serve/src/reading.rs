@@ -24,6 +24,10 @@ pub(crate) struct Reading {
     pub(crate) obs: Observation,
     /// Each view's robot pixels, in view order.
     pub(crate) robots: Vec<Mask>,
+    /// Per view: serve's segmenter segmented it (else the robot sent its segmentation, with
+    /// the appearance the robot gave or the crop colour, which serve's encoder must not mix
+    /// with its own: a node's embeddings stay of one kind per view).
+    pub(crate) served: Vec<bool>,
     /// Time spent reading and segmenting the views.
     pub(crate) perception_us: u64,
 }
@@ -94,8 +98,10 @@ pub(crate) fn read_request(
     };
     let mut views = Vec::new();
     let mut robots = Vec::new();
+    let mut served = Vec::new();
     for ((view, key), image) in keys.views.iter().zip(&images) {
         let image = *image;
+        served.push(segmentation.get(key).is_none());
         let mut segmented = match segmentation.get(key) {
             Some(seg) => segment_view(view, key, image, seg)?,
             None => segmented_here.next().ok_or_else(|| RequestError::Missing {
@@ -124,6 +130,7 @@ pub(crate) fn read_request(
         episode,
         obs,
         robots,
+        served,
         perception_us: u64::try_from(started.elapsed().as_micros()).unwrap_or(u64::MAX),
     })
 }

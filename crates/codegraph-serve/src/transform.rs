@@ -352,6 +352,7 @@ impl CodeGraphTransform {
             episode,
             mut obs,
             robots,
+            served,
             perception_us,
         } = read_request(request, &keys, &self.serve.config.perception)?;
         let perception = Arc::clone(&self.serve.config.perception);
@@ -385,7 +386,7 @@ impl CodeGraphTransform {
                 // Appearance only where the association has a choice to make.
                 let embedding = Instant::now();
                 let wanted = task.tracker.wants_appearance(&obs, &task.relevance);
-                perception.add_appearance(&mut obs, &images, &wanted)?;
+                perception.add_appearance(&mut obs, &images, &wanted, &served)?;
                 perception_us += elapsed_us(embedding);
                 let report = task.tracker.update(&obs, &task.relevance)?;
                 // The hand holds what the last subtask handled (GraphTracker::identify_held).
@@ -430,7 +431,7 @@ impl CodeGraphTransform {
                         .collect()
                 })
                 .collect();
-            perception.add_appearance(&mut obs, &images, &wanted)?;
+            perception.add_appearance(&mut obs, &images, &wanted, &served)?;
             perception_us += elapsed_us(embedding);
             // One frame per request: an object seen in one view only must be seen again.
             let tracker = GraphTracker::init_provisional(
