@@ -61,7 +61,7 @@ impl GraphTracker {
         let Some(grounding) = node.views.get(view) else {
             return false;
         };
-        self.embeddings.contains_key(&node.id)
+        self.tracks.embedding(&node.id).is_some()
             && detections
                 .iter()
                 .filter(|d| d.label == detection.label && overlaps(d, grounding.mask()))

@@ -142,7 +142,7 @@ pub(super) fn complete_across_views(
                         // 4. Signatures, or the only ones of their kind.
                         if in_u.len() < config.min_anchors.max(1) {
                             let looks = cosine_distance(
-                                tracker.embeddings.get(&node.id).map(Vec::as_slice),
+                                tracker.tracks.embedding(&node.id),
                                 det.embedding.as_deref(),
                             )?;
                             let unique = unique_node(node) && unique_detection(d);

@@ -2,7 +2,7 @@
 //! the still scene, before the first action, so one frame's phantom detection or missed object
 //! does not decide which nodes and edges the planner binds its roles to.
 
-use super::{GraphTracker, Observation, RelevanceFilter, TrackerConfig};
+use super::{GraphTracker, Lifecycle, Observation, RelevanceFilter, TrackerConfig};
 use crate::error::{CoreError, Result};
 use crate::graph::Edge;
 use crate::ids::{ObjectId, StepIndex, ViewId};
@@ -122,13 +122,16 @@ impl GraphTracker {
         let mut tracker = Self::init(instruction, views, observation, relevance, config)?;
         let needed = tracker.config.confirm_steps.saturating_sub(1);
         if needed > 0 {
-            tracker.provisional = tracker
+            let single: Vec<ObjectId> = tracker
                 .graph
                 .nodes()
                 .iter()
                 .filter(|n| n.views.len() < 2)
-                .map(|n| (n.id.clone(), needed))
+                .map(|n| n.id.clone())
                 .collect();
+            for id in &single {
+                tracker.tracks.entry(id).lifecycle = Lifecycle::Provisional { sightings: needed };
+            }
         }
         Ok(tracker)
     }
@@ -136,13 +139,23 @@ impl GraphTracker {
     /// Provisional nodes: the ones matched now count down, the others are removed.
     pub(super) fn settle_provisional(&mut self, matched: &[ObjectId]) -> Vec<ObjectId> {
         let mut dropped = Vec::new();
-        let provisional = std::mem::take(&mut self.provisional);
+        let provisional: Vec<(ObjectId, u32)> = self
+            .tracks
+            .provisional()
+            .map(|(id, n)| (id.clone(), n))
+            .collect();
         for (id, needed) in provisional {
             if matched.binary_search(&id).is_err() {
                 self.forget(&id);
                 dropped.push(id);
-            } else if needed > 1 {
-                self.provisional.insert(id, needed - 1);
+            } else {
+                self.tracks.entry(&id).lifecycle = if needed > 1 {
+                    Lifecycle::Provisional {
+                        sightings: needed - 1,
+                    }
+                } else {
+                    Lifecycle::Confirmed
+                };
             }
         }
         dropped
@@ -150,18 +163,14 @@ impl GraphTracker {
 
     /// The `G_0` nodes still waiting to be seen again.
     pub fn provisional(&self) -> impl Iterator<Item = &ObjectId> {
-        self.provisional.keys()
+        self.tracks.provisional().map(|(id, _)| id)
     }
 
     /// Removes a node and everything the tracker knows of it.
     fn forget(&mut self, id: &ObjectId) {
         self.graph.remove_node(id.as_str());
-        self.embeddings.remove(id);
+        self.tracks.remove(id);
         self.seen_now.retain(|(n, _)| n != id);
-        self.provisional.remove(id);
-        self.recolour.remove(id);
-        self.moved.remove(id);
-        self.merging.retain(|a, s| a != id && &s.of != id);
     }
 }
 

@@ -179,10 +179,7 @@ pub(super) fn may_be(
         return None;
     }
     let tau = f64::from(tracker.config.association.tau_vis);
-    let appearance = cosine_distance(
-        tracker.embeddings.get(&node.id).map(Vec::as_slice),
-        det.embedding.as_deref(),
-    );
+    let appearance = cosine_distance(tracker.tracks.embedding(&node.id), det.embedding.as_deref());
     (!appearance.is_some_and(|x| x > 2.0 * tau)).then_some(Plausible { appearance })
 }
 

@@ -57,15 +57,10 @@ impl GraphTracker {
         Ok(Some(held))
     }
 
-    /// Swaps the two ids in every per-node table (appearance, sightings, lifecycle), so each
-    /// record stays with its object.
+    /// Swaps the two ids in the tracker's own state (the nodes' records, this step's matches,
+    /// the object looked for where it landed), so each stays with its object
+    /// ([`Tracks::swap`](super::Tracks::swap) says what stays with the name).
     pub(super) fn swap_tables(&mut self, a: &ObjectId, b: &ObjectId) {
-        fn rekey<V>(
-            map: std::collections::BTreeMap<ObjectId, V>,
-            f: &dyn Fn(&ObjectId) -> ObjectId,
-        ) -> std::collections::BTreeMap<ObjectId, V> {
-            map.into_iter().map(|(k, v)| (f(&k), v)).collect()
-        }
         let other = |id: &ObjectId| -> ObjectId {
             if id == a {
                 b.clone()
@@ -75,21 +70,11 @@ impl GraphTracker {
                 id.clone()
             }
         };
-        self.embeddings = rekey(std::mem::take(&mut self.embeddings), &other);
-        self.provisional = rekey(std::mem::take(&mut self.provisional), &other);
-        self.recolour = rekey(std::mem::take(&mut self.recolour), &other);
-        self.merging = rekey(std::mem::take(&mut self.merging), &other)
-            .into_iter()
-            .map(|(k, s)| {
-                let of = other(&s.of);
-                (k, crate::Streak { of, ..s })
-            })
-            .collect();
+        self.tracks.swap(a, b);
         self.seen_now = std::mem::take(&mut self.seen_now)
             .into_iter()
             .map(|(id, v)| (other(&id), v))
             .collect();
-        self.moved = std::mem::take(&mut self.moved).iter().map(other).collect();
         if let Some((id, _)) = &mut self.landing {
             *id = other(id);
         }

@@ -27,7 +27,7 @@ use crate::error::{CoreError, Result};
 use crate::graph::{Edge, Node, Relation};
 use crate::ids::{ObjectId, ViewId};
 use crate::streak::Streak;
-use std::collections::BTreeSet;
+use std::collections::{BTreeMap, BTreeSet};
 
 /// Least overlap (intersection over the smaller mask) of a stale node's last mask and another
 /// node's mask now, in a view not on the gripper, for the two to be one object. Not IoU: a
@@ -51,7 +51,7 @@ fn pairs(tracker: &GraphTracker, observed: &[ViewDetections]) -> Vec<(ObjectId, 
         .filter(|v| !v.geometry.wrist)
         .map(|v| &v.view)
         .collect();
-    let still = |n: &&Node| !tracker.moved.contains(&n.id);
+    let still = |n: &&Node| !tracker.tracks.carried(&n.id);
     let stale: Vec<&Node> = nodes
         .iter()
         .filter(still)
@@ -104,11 +104,15 @@ impl GraphTracker {
         observed: &[ViewDetections],
         report: &mut UpdateReport,
     ) -> Result<()> {
-        let streaks = std::mem::take(&mut self.merging);
+        let streaks: BTreeMap<ObjectId, Streak<ObjectId>> = self
+            .tracks
+            .iter_mut()
+            .filter_map(|(id, t)| Some((id.clone(), t.merging.take()?)))
+            .collect();
         for (stale, live) in pairs(self, observed) {
             let streak = Streak::next(streaks.get(&stale).cloned(), live);
             if !streak.reached(MERGE_STEPS) {
-                self.merging.insert(stale, streak);
+                self.tracks.entry(&stale).merging = Some(streak);
                 continue;
             }
             let (retired, survivor) = self.merge(&stale, &streak.of)?;
@@ -175,21 +179,11 @@ impl GraphTracker {
         node.visible = live_node.visible;
         node.last_seen_step = live_node.last_seen_step;
         self.graph.set_edges(edges)?;
-        if let Some(e) = self.embeddings.remove(live) {
-            self.embeddings.insert(survivor.clone(), e);
-        }
-        self.embeddings.remove(&retired);
+        self.tracks.merge(&retired, &survivor, live);
         self.seen_now = std::mem::take(&mut self.seen_now)
             .into_iter()
             .map(|(id, v)| (rename(&id), v))
             .collect();
-        // Provisional only if both were: one of them was confirmed.
-        if self.provisional.remove(&retired).is_none() {
-            self.provisional.remove(&survivor);
-        }
-        self.recolour.remove(&retired);
-        self.recolour.remove(&survivor);
-        self.merging.retain(|a, s| *a != retired && s.of != retired);
         if let Some((id, _)) = &mut self.landing {
             *id = rename(id);
         }
@@ -400,7 +394,7 @@ mod tests {
     #[test]
     fn an_object_once_carried_is_never_merged() {
         let mut t = split();
-        t.moved.insert(ObjectId::new("plate_1"));
+        t.tracks.entry(&ObjectId::new("plate_1")).carried = true;
         for _ in 0..6 {
             assert!(t
                 .update(&green_now(), &AllRelevant)

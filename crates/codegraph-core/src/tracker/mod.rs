@@ -23,6 +23,7 @@ mod state;
 mod step;
 mod still;
 mod support;
+mod track;
 
 pub use appearance::TRACKED_MIN_IOU;
 pub use config::{AllRelevant, RelevanceFilter, TrackerConfig};
@@ -33,6 +34,7 @@ pub use recolour::{RECOLOUR_MIN_OVERLAP, RECOLOUR_STEPS};
 pub use rest::SETTLE_STEPS;
 pub use rules::{DecisionKind, RuleDecision, TrackerRule};
 pub use state::{TrackerState, TRACKER_STATE_SCHEMA};
+use track::{Lifecycle, Tracks};
 
 use crate::association::{associate_views, Cluster, Detection, ViewDetections};
 use crate::error::{CoreError, Result};
@@ -40,7 +42,6 @@ use crate::geometry::CameraModel;
 use crate::graph::{Grounding, Node, SemanticGraph};
 use crate::ids::{ObjectId, StepIndex, ViewId};
 use crate::mask::PixelPoint;
-use crate::streak::Streak;
 use std::collections::{BTreeMap, BTreeSet};
 
 /// What the robot delivers each step: per-view detections and the gripper state.
@@ -87,7 +88,9 @@ pub struct UpdateReport {
 pub struct GraphTracker {
     graph: SemanticGraph,
     config: TrackerConfig,
-    embeddings: BTreeMap<ObjectId, Vec<f32>>,
+    /// One record per node: appearance, lifecycle, resting support, evidence streaks
+    /// ([`track`]).
+    tracks: Tracks,
     /// `(node, view)` pairs matched at the latest step.
     seen_now: BTreeSet<(ObjectId, ViewId)>,
     gripper_centroids: BTreeMap<ViewId, PixelPoint>,
@@ -96,21 +99,10 @@ pub struct GraphTracker {
     cameras: BTreeMap<ViewId, CameraModel>,
     pending: Vec<Pending>,
     next_index: BTreeMap<String, u32>,
-    /// `G_0` nodes seen in one view only, with the further consecutive sightings they need.
-    provisional: BTreeMap<ObjectId, u32>,
     /// The object let go of that no static view has found where it landed yet, with the
     /// further steps it is looked for there ([`release`]).
     landing: Option<(ObjectId, u32)>,
-    /// Nodes seen only in another colour at the latest steps: that colour and for how many
-    /// steps in a row ([`recolour`]).
-    recolour: BTreeMap<ObjectId, Streak<String>>,
-    /// Nodes ever carried (never [`merge`]d), and stale nodes that look like another one
-    /// ([`merge`]) with it and the steps in a row.
-    moved: BTreeSet<ObjectId>,
-    merging: BTreeMap<ObjectId, Streak<ObjectId>>,
-    /// Each node's resting support, by id, and the object let go that is still settling with
-    /// the steps it has left ([`rest`]).
-    rest: BTreeMap<ObjectId, ObjectId>,
+    /// The object let go that is still settling, with the steps it has left ([`rest`]).
     settling: Option<(ObjectId, u32)>,
 }
 
@@ -127,18 +119,13 @@ impl GraphTracker {
         let mut tracker = Self {
             graph: SemanticGraph::new(instruction, views),
             config,
-            embeddings: BTreeMap::new(),
+            tracks: Tracks::default(),
             seen_now: BTreeSet::new(),
             gripper_centroids: BTreeMap::new(),
             cameras: BTreeMap::new(),
             pending: Vec::new(),
             next_index: BTreeMap::new(),
-            provisional: BTreeMap::new(),
             landing: None,
-            recolour: BTreeMap::new(),
-            moved: BTreeSet::new(),
-            merging: BTreeMap::new(),
-            rest: BTreeMap::new(),
             settling: None,
         };
         let observed = tracker.accept(observation)?;
@@ -208,7 +195,9 @@ impl GraphTracker {
     ) -> Result<UpdateReport> {
         let observed = self.accept(observation)?;
         let frame = self.frame(&observed, observation.gripper_closed)?;
-        self.moved.extend(frame.context.carried.iter().cloned());
+        for id in &frame.context.carried {
+            self.tracks.entry(id).carried = true;
+        }
         let assignment = self.assign(&frame, &observed, relevance)?;
         let (mut report, matches) = self.apply_assignment(&frame, &observed, assignment)?;
         self.add_new_objects(&frame, &observed, &matches, relevance, &mut report)?;
@@ -347,15 +336,14 @@ impl GraphTracker {
         }
         if let Some(new) = &detection.embedding {
             let momentum = self.config.embedding_momentum;
-            match self.embeddings.get_mut(id) {
+            let track = self.tracks.entry(id);
+            match &mut track.embedding {
                 Some(old) if old.len() == new.len() => {
                     for (o, n) in old.iter_mut().zip(new) {
                         *o = momentum * *o + (1.0 - momentum) * n;
                     }
                 }
-                _ => {
-                    self.embeddings.insert(id.clone(), new.clone());
-                }
+                _ => track.embedding = Some(new.clone()),
             }
         }
         self.seen_now.insert((id.clone(), view.clone()));

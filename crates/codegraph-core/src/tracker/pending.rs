@@ -99,10 +99,8 @@ impl GraphTracker {
                     && context::attributes_agree(&n.attributes, &first.attributes)
             })
             .filter_map(|n| {
-                let distance = cosine_distance(
-                    self.embeddings.get(&n.id).map(Vec::as_slice),
-                    first.embedding.as_deref(),
-                );
+                let distance =
+                    cosine_distance(self.tracks.embedding(&n.id), first.embedding.as_deref());
                 match distance {
                     Some(d) if d < tau => Some((d, n.id.clone())),
                     Some(_) => None,

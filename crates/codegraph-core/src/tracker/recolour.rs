@@ -112,11 +112,15 @@ impl GraphTracker {
     /// [`RECOLOUR_STEPS`] steps in a row, always in the same colour, takes it (and its name, when
     /// that was its colour and class). Any other node's count starts over.
     pub(super) fn settle_colours(&mut self, seen: &BTreeMap<ObjectId, String>) {
-        let streaks = std::mem::take(&mut self.recolour);
+        let streaks: BTreeMap<ObjectId, Streak<String>> = self
+            .tracks
+            .iter_mut()
+            .filter_map(|(id, t)| Some((id.clone(), t.recolour.take()?)))
+            .collect();
         for (id, colour) in seen {
             let streak = Streak::next(streaks.get(id).cloned(), colour.clone());
             if !streak.reached(RECOLOUR_STEPS) {
-                self.recolour.insert(id.clone(), streak);
+                self.tracks.entry(id).recolour = Some(streak);
                 continue;
             }
             if let Some(node) = self.graph.node_mut(id.as_str()) {

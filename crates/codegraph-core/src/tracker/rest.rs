@@ -39,10 +39,14 @@ impl GraphTracker {
     /// Every node's resting support as the graph shows it now (`G_0`).
     pub(super) fn rest_from_graph(&mut self) {
         let ids: Vec<ObjectId> = self.graph.nodes().iter().map(|n| n.id.clone()).collect();
-        self.rest = ids
-            .into_iter()
-            .filter_map(|id| Some((id.clone(), self.support_of(&id)?)))
-            .collect();
+        for (_, track) in self.tracks.iter_mut() {
+            track.rest = None;
+        }
+        for id in ids {
+            if let Some(s) = self.support_of(&id) {
+                self.tracks.entry(&id).rest = Some(s);
+            }
+        }
     }
 
     /// Keeps the resting supports up to date after a step (`released`: the object let go at
@@ -53,7 +57,7 @@ impl GraphTracker {
         released: Option<&ObjectId>,
     ) -> Result<Vec<(ObjectId, ObjectId)>> {
         if let Some(held) = self.graph.robot().holding.clone() {
-            self.rest.remove(&held);
+            self.tracks.entry(&held).rest = None;
             self.settling = None;
         }
         if let Some(r) = released {
@@ -61,22 +65,27 @@ impl GraphTracker {
         }
         if let Some((r, left)) = self.settling.take() {
             if let Some(s) = self.support_of(&r) {
-                self.rest.insert(r.clone(), s);
+                self.tracks.entry(&r).rest = Some(s);
             }
             if left > 1 {
                 self.settling = Some((r, left - 1));
             }
         }
-        self.rest
-            .retain(|id, s| self.graph.contains(id.as_str()) && self.graph.contains(s.as_str()));
+        let graph = &self.graph;
+        for (id, track) in self.tracks.iter_mut() {
+            let gone = |s: &ObjectId| !graph.contains(id.as_str()) || !graph.contains(s.as_str());
+            if track.rest.as_ref().is_some_and(gone) {
+                track.rest = None;
+            }
+        }
         if !self.config.is_on(super::TrackerRule::IdentifyBySupport) {
             return Ok(Vec::new());
         }
         let mut traded = Vec::new();
         let rests: Vec<(ObjectId, ObjectId)> = self
-            .rest
+            .tracks
             .iter()
-            .map(|(a, b)| (a.clone(), b.clone()))
+            .filter_map(|(a, t)| Some((a.clone(), t.rest.clone()?)))
             .collect();
         for (x, s) in rests {
             // Read after every trade: a trade moves two ids' supports.
@@ -126,7 +135,7 @@ impl GraphTracker {
                 && n.class == node.class
                 && n.attributes == node.attributes
                 && on_s(&n.id)
-                && self.rest.get(&n.id) != Some(s)
+                && self.tracks.rest(&n.id) != Some(s)
         });
         match (alike.next(), alike.next()) {
             (Some(y), None) => Some(y.id.clone()),
@@ -193,7 +202,7 @@ mod tests {
         let (mut t, c, p) = scene();
         on(&mut t, &[(&c[0], &p[0])]);
         t.rest_from_graph();
-        assert_eq!(t.rest.get(&c[0]), Some(&p[0]));
+        assert_eq!(t.tracks.rest(&c[0]), Some(&p[0]));
         // The track of c0 drifted: c1's node now stands on the plate, c0's does not.
         on(&mut t, &[(&c[1], &p[0])]);
         let before = left_px(&t, &c[1]);
@@ -247,15 +256,15 @@ mod tests {
         hold(&mut t, Some(&c[0]));
         on(&mut t, &[(&c[1], &p[0])]);
         assert!(t.keep_rest(None).unwrap().is_empty());
-        assert_eq!(t.rest.get(&c[0]), None);
+        assert_eq!(t.tracks.rest(&c[0]), None);
         // Let go on the other plate: it lands a step late, and rests there.
         hold(&mut t, None);
         on(&mut t, &[]);
         assert!(t.keep_rest(Some(&c[0])).unwrap().is_empty());
-        assert_eq!(t.rest.get(&c[0]), None);
+        assert_eq!(t.tracks.rest(&c[0]), None);
         on(&mut t, &[(&c[0], &p[1])]);
         t.keep_rest(None).unwrap();
-        assert_eq!(t.rest.get(&c[0]), Some(&p[1]));
+        assert_eq!(t.tracks.rest(&c[0]), Some(&p[1]));
         // The release step and the SETTLE_STEPS - 1 after it read the support; then the
         // rest is kept, whatever the relations read.
         for _ in 2..SETTLE_STEPS {
@@ -264,7 +273,7 @@ mod tests {
         assert_eq!(t.settling, None);
         on(&mut t, &[(&c[0], &p[0])]);
         assert!(t.keep_rest(None).unwrap().is_empty());
-        assert_eq!(t.rest.get(&c[0]), Some(&p[1]));
+        assert_eq!(t.tracks.rest(&c[0]), Some(&p[1]));
     }
 
     #[test]
@@ -275,6 +284,6 @@ mod tests {
         t.rest_from_graph();
         on(&mut t, &[(&c[1], &p[0])]);
         assert!(t.keep_rest(None).unwrap().is_empty());
-        assert_eq!(t.rest.get(&c[0]), Some(&p[0]));
+        assert_eq!(t.tracks.rest(&c[0]), Some(&p[0]));
     }
 }

@@ -3,7 +3,8 @@
 //! the same graph and the same next update.
 
 use super::pending::Pending;
-use super::{GraphTracker, TrackerConfig};
+use super::track::{Track, Tracks};
+use super::{GraphTracker, Lifecycle, TrackerConfig};
 use crate::error::{CoreError, Result};
 use crate::geometry::CameraModel;
 use crate::graph::SemanticGraph;
@@ -59,19 +60,18 @@ pub struct TrackerState {
     settling: Option<(ObjectId, u32)>,
 }
 
-/// Streaks as the state file writes them: `[of, steps]`.
-fn wire<K: Clone>(streaks: &BTreeMap<ObjectId, Streak<K>>) -> BTreeMap<ObjectId, (K, u32)> {
-    streaks
+/// One field of every node's record, as the state file writes it (one table per field, so
+/// files written before the records existed still read).
+fn table<V>(tracks: &Tracks, field: impl Fn(&Track) -> Option<V>) -> BTreeMap<ObjectId, V> {
+    tracks
         .iter()
-        .map(|(id, s)| (id.clone(), (s.of.clone(), s.steps)))
+        .filter_map(|(id, t)| Some((id.clone(), field(t)?)))
         .collect()
 }
 
-fn unwire<K>(streaks: BTreeMap<ObjectId, (K, u32)>) -> BTreeMap<ObjectId, Streak<K>> {
-    streaks
-        .into_iter()
-        .map(|(id, (of, steps))| (id, Streak { of, steps }))
-        .collect()
+/// A streak as the state file writes it: `[of, steps]`.
+fn wire<K: Clone>(streak: Option<&Streak<K>>) -> Option<(K, u32)> {
+    streak.map(|s| (s.of.clone(), s.steps))
 }
 
 impl GraphTracker {
@@ -81,18 +81,24 @@ impl GraphTracker {
             schema: TRACKER_STATE_SCHEMA.to_owned(),
             graph: self.graph.to_json_value()?,
             config: self.config.clone(),
-            embeddings: self.embeddings.clone(),
+            embeddings: table(&self.tracks, |t| t.embedding.clone()),
             seen_now: self.seen_now.iter().cloned().collect(),
             gripper_centroids: self.gripper_centroids.clone(),
             pending: self.pending.clone(),
             next_index: self.next_index.clone(),
-            provisional: self.provisional.clone(),
+            provisional: self
+                .tracks
+                .provisional()
+                .map(|(id, n)| (id.clone(), n))
+                .collect(),
             cameras: self.cameras.clone(),
             landing: self.landing.clone(),
-            recolour: wire(&self.recolour),
-            moved: self.moved.clone(),
-            merging: wire(&self.merging),
-            rest: self.rest.clone(),
+            recolour: table(&self.tracks, |t| wire(t.recolour.as_ref())),
+            moved: table(&self.tracks, |t| t.carried.then_some(()))
+                .into_keys()
+                .collect(),
+            merging: table(&self.tracks, |t| wire(t.merging.as_ref())),
+            rest: table(&self.tracks, |t| t.rest.clone()),
             settling: self.settling.clone(),
         })
     }
@@ -141,10 +147,13 @@ impl GraphTracker {
         }
         if let Some(id) = state
             .provisional
-            .keys()
-            .find(|id| graph.node(id.as_str()).is_none())
+            .iter()
+            .find(|(id, n)| graph.node(id.as_str()).is_none() || **n == 0)
+            .map(|(id, _)| id)
         {
-            return Err(bad(format!("the unknown provisional node `{id}`")));
+            return Err(bad(format!(
+                "the provisional node `{id}`, unknown or seen enough"
+            )));
         }
         for (view, camera) in &state.cameras {
             if !known_view(view) {
@@ -183,21 +192,35 @@ impl GraphTracker {
         if let Some((id, _)) = state.settling.as_ref().filter(|(id, _)| !known(id)) {
             return Err(bad(format!("the unknown settling node `{id}`")));
         }
+        let mut tracks = Tracks::default();
+        for (id, e) in state.embeddings {
+            tracks.entry(&id).embedding = Some(e);
+        }
+        for (id, sightings) in state.provisional {
+            tracks.entry(&id).lifecycle = Lifecycle::Provisional { sightings };
+        }
+        for (id, (of, steps)) in state.recolour {
+            tracks.entry(&id).recolour = Some(Streak { of, steps });
+        }
+        for id in state.moved {
+            tracks.entry(&id).carried = true;
+        }
+        for (id, (of, steps)) in state.merging {
+            tracks.entry(&id).merging = Some(Streak { of, steps });
+        }
+        for (id, s) in state.rest {
+            tracks.entry(&id).rest = Some(s);
+        }
         Ok(Self {
             graph,
             config: state.config,
-            embeddings: state.embeddings,
+            tracks,
             seen_now: state.seen_now.into_iter().collect(),
             gripper_centroids: state.gripper_centroids,
             pending: state.pending,
             next_index: state.next_index,
-            provisional: state.provisional,
             cameras: state.cameras,
             landing: state.landing,
-            recolour: unwire(state.recolour),
-            moved: state.moved,
-            merging: unwire(state.merging),
-            rest: state.rest,
             settling: state.settling,
         })
     }
