@@ -33,7 +33,7 @@ pub use png::{decode_image_rgb, decode_png_rgb, decode_png_u16, encode_png, fnv1
 pub use relations::{
     induce_relations, RelationConfig, RelationEvidence, SceneObject, SceneRelations, ViewScene,
     DEFAULT_CLASS_ALIASES, DEFAULT_CONTAINER_CLASSES, DEFAULT_ENCLOSURE_CLASSES,
-    DEFAULT_FLAT_SUPPORT_CLASSES,
+    DEFAULT_FIXTURE_CLASSES, DEFAULT_FLAT_SUPPORT_CLASSES,
 };
 pub use streak::Streak;
 pub use subtask::{

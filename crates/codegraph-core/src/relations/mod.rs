@@ -29,7 +29,7 @@ mod solid;
 
 pub use config::{
     RelationConfig, DEFAULT_CLASS_ALIASES, DEFAULT_CONTAINER_CLASSES, DEFAULT_ENCLOSURE_CLASSES,
-    DEFAULT_FLAT_SUPPORT_CLASSES,
+    DEFAULT_FIXTURE_CLASSES, DEFAULT_FLAT_SUPPORT_CLASSES,
 };
 
 use crate::error::{CoreError, Result};
@@ -182,6 +182,17 @@ impl Ballot {
         self.pairs[slot] = vote;
     }
 
+    /// Replaces the pair's votes by one no that nothing overrides (a physical impossibility).
+    fn rule_out(&mut self, a: usize, rel: Relation, b: usize) {
+        let slot = self.slot(a, rel, b);
+        let in_3d = self.pairs[slot].in_3d;
+        self.pairs[slot] = Vote {
+            no: 1,
+            in_3d,
+            ..Vote::default()
+        };
+    }
+
     fn vote(&self, edge: &Edge) -> Vote {
         let index = |id: &ObjectId| self.ids.binary_search(id).ok();
         match (index(&edge.src), index(&edge.dst)) {
@@ -211,10 +222,12 @@ pub fn induce_relations(
     // an enclosure.
     let mut stack_class: Vec<Option<&str>> = vec![None; ballot.ids.len()];
     let mut enclosure = vec![false; ballot.ids.len()];
+    let mut fixture = vec![false; ballot.ids.len()];
     for o in views.iter().flat_map(|v| &v.objects) {
         if let Ok(i) = ballot.ids.binary_search(o.id) {
             stack_class[i] = config.class_of(o.class, &config.container_classes);
             enclosure[i] = config.is_enclosure(o.class);
+            fixture[i] = config.is_fixture(o.class);
         }
     }
     for scene in views {
@@ -303,6 +316,16 @@ pub fn induce_relations(
             }
             if a < b {
                 ballot.decide_in_3d(a, Relation::Near, b, solid::near(sa, sb, config));
+            }
+        }
+    }
+    // A fixture is built into the scene: it rests on no movable object, whatever a view made
+    // of one standing in front of it.
+    for (a, &fa) in fixture.iter().enumerate() {
+        for (b, &fb) in fixture.iter().enumerate() {
+            if fa && !fb {
+                ballot.rule_out(a, Relation::In, b);
+                ballot.rule_out(a, Relation::On, b);
             }
         }
     }

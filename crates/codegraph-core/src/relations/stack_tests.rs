@@ -141,3 +141,19 @@ fn in_an_enclosure_is_what_lies_below_its_top_and_on_it_what_stands_on_its_top()
     let plain = nested_at("bowl", "table", &|_, _| 0.24, &cabinet);
     assert!(!has(&plain, Relation::In), "{plain:#?}");
 }
+
+#[test]
+fn a_fixture_rests_on_no_movable_object() {
+    // The geometry that puts a cube in a pan says nothing of a stove and a pan.
+    let cube = nested("cube", "pan");
+    assert!(has(&cube, Relation::In), "{cube:#?}");
+    let stove = nested("flat stove", "pan");
+    assert!(
+        !has(&stove, Relation::In) && !has(&stove, Relation::On),
+        "{stove:#?}"
+    );
+    // Labels are read by their last word.
+    let config = RelationConfig::default();
+    assert!(config.is_fixture("wooden cabinet") && config.is_fixture("flat stove"));
+    assert!(!config.is_fixture("frying pan"));
+}
