@@ -68,21 +68,6 @@ def rename(plan, old, new):
             step[0] = new
 
 
-def follow_the_hand(graph, plan):
-    """Identical objects can trade ids in the tracker (a lifted cube seen as a new one): when
-    the hand holds an object that looks like one the plan moves, and that one is nowhere to be
-    seen, the held one is it (the plan, kept in task_memory, is rewritten to its id)."""
-    h = graph.holding
-    if h is None:
-        return plan
-    for step in plan:
-        o = graph.get(step[0])
-        if o is not None and o.id != h.id and not o.visible and o.cls == h.cls and o.attrs == h.attrs:
-            rename(plan, o.id, h.id)
-            break
-    return plan
-
-
 def follow_the_plate(graph, plan, k):
     """The cube move `k` carries, when the one bound is not where the plan has it and the hand
     is empty. Unseen (the tracker lost its node; the cube came back as a new one): the one cube
@@ -157,25 +142,6 @@ def memory_entry(graph, key):
     return entry[key]
 
 
-WRONG_HAND_STEPS = 3
-
-
-def holds_another(graph, obj, classes):
-    """Whether the hand has held an object of one of `classes` other than `obj` for
-    `WRONG_HAND_STEPS` steps in a row (counted in task_memory). The tracker may name the held
-    object wrongly for a step or two around a grasp; for longer, the hand holds a look-alike
-    grasped by mistake, and no pick can follow until it is set down."""
-    count = memory_entry(graph, "wrong_hand")
-    h = graph.holding
-    if h is None or h.cls not in classes or h.id == obj:
-        count.clear()
-        return False
-    n = count.get(h.id, 0) + 1
-    count.clear()
-    count[h.id] = n
-    return n >= WRONG_HAND_STEPS
-
-
 def note_a_lift(graph, classes):
     """Remembers (until the next move completes) that the hand has held an object of one of
     `classes`: no move is done without one, whatever perception says (an object standing
@@ -226,7 +192,6 @@ def policy(graph):
                 plate = plates[graph.seed % len(plates)]
             return ("put the " + cube.name + " on the " + plate.name, [cube.id, plate.id])
         return ("pick up the " + cube.name, pick_view(graph, cube.id))
-    plan = follow_the_hand(graph, plan)
     lifted = note_a_lift(graph, ("cube",))
     k = len(completed(graph))
     while k < len(plan):
@@ -247,9 +212,6 @@ def policy(graph):
         return ("done", [])
     plan = follow_the_destination(graph, plan, k)
     obj, rel, dst = plan[k]
-    if holds_another(graph, obj, ("cube",)):
-        # A cube like it, held instead: set it down where it was picked up, then go on.
-        return ("put down the " + graph.holding.name, [graph.holding.id])
     if is_held(graph, obj):
         return ("put the " + name(graph, obj) + " on the " + name(graph, dst), [obj, dst])
     return ("pick up the " + name(graph, obj), pick_view(graph, obj))

@@ -200,40 +200,6 @@ def rename(plan, old, new):
             step[0] = new
 
 
-def follow_the_hand(graph, plan):
-    """Identical objects can trade ids in the tracker (a lifted cube seen as a new one): when
-    the hand holds an object that looks like one the plan moves, and that one is nowhere to be
-    seen, the held one is it (the plan, kept in task_memory, is rewritten to its id)."""
-    h = graph.holding
-    if h is None:
-        return plan
-    for step in plan:
-        o = graph.get(step[0])
-        if o is not None and o.id != h.id and not o.visible and o.cls == h.cls and o.attrs == h.attrs:
-            rename(plan, o.id, h.id)
-            break
-    return plan
-
-
-WRONG_HAND_STEPS = 3
-
-
-def holds_another(graph, obj):
-    """Whether the hand has held a cup other than `obj` for `WRONG_HAND_STEPS` steps in a row
-    (counted in task_memory). The tracker may name the held cup wrongly for a step or two
-    around a grasp; for longer, the hand holds a look-alike grasped by mistake, or a cup whose
-    transfer is done, and no pick can follow until it is set down."""
-    count = memory_entry(graph, "wrong_hand")
-    h = graph.holding
-    if h is None or h.cls != "cup" or h.id == obj:
-        count.clear()
-        return False
-    n = count.get(h.id, 0) + 1
-    count.clear()
-    count[h.id] = n
-    return n >= WRONG_HAND_STEPS
-
-
 def follow_the_plate(graph, plan, k):
     """The cup transfer `k` moves, when the one bound is not where the plan has it and the hand
     is empty. Unseen (the tracker lost its node, left stale where it was last seen; the cup came
@@ -343,7 +309,6 @@ def policy(graph):
         if graph.holding is None and first is not None:
             return ("pick up the " + first.name, pick_view(graph, first.id))
         raise ValueError("swap cups needs a black and a blue cup on two plates and an empty plate")
-    plan = follow_the_hand(graph, plan)
     k = len([e for e in graph.task_memory if isinstance(e, dict) and "done" in e])
     while k < len(plan):
         plan = follow_the_plate(graph, plan, k)
@@ -361,17 +326,6 @@ def policy(graph):
         return ("done", [])
     plan = follow_the_destination(graph, plan, k)
     obj, dst = plan[k]
-    if holds_another(graph, obj):
-        held, o = graph.holding, graph.get(obj)
-        if k > 0 or o is None or held.attrs != o.attrs:
-            # Set down where it was picked up, then go on.
-            return ("put down the " + held.name, [held.id])
-        # In the first transfer, a cup like the first one held for steps is most often that
-        # one under another node's name (its node drifted onto the look-alike), and setting
-        # the first cup down anywhere but the buffer would break the swap's first move: the
-        # hand is followed.
-        rename(plan, obj, held.id)
-        obj = held.id
     name, dst_name = graph.get(obj).name, graph.get(dst).name
     if is_held(graph, obj):
         return ("put the " + name + " on the " + dst_name, [obj, dst])
