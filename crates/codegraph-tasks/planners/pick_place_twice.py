@@ -142,6 +142,25 @@ def memory_entry(graph, key):
     return entry[key]
 
 
+WRONG_HAND_STEPS = 3
+
+
+def holds_another(graph, obj, classes):
+    """Whether the hand has held an object of one of `classes` other than `obj` for
+    `WRONG_HAND_STEPS` steps in a row (counted in task_memory). The tracker may name the held
+    object wrongly for a step or two around a grasp; for longer, the hand holds a look-alike
+    grasped by mistake, and no pick can follow until it is set down."""
+    count = memory_entry(graph, "wrong_hand")
+    h = graph.holding
+    if h is None or h.cls not in classes or h.id == obj:
+        count.clear()
+        return False
+    n = count.get(h.id, 0) + 1
+    count.clear()
+    count[h.id] = n
+    return n >= WRONG_HAND_STEPS
+
+
 def note_a_lift(graph, classes):
     """Remembers (until the next move completes) that the hand has held an object of one of
     `classes`: no move is done without one, whatever perception says (an object standing
@@ -212,6 +231,9 @@ def policy(graph):
         return ("done", [])
     plan = follow_the_destination(graph, plan, k)
     obj, rel, dst = plan[k]
+    if holds_another(graph, obj, ("cube",)):
+        # A cube like it, held instead: set it down where it was picked up, then go on.
+        return ("put down the " + graph.holding.name, [graph.holding.id])
     if is_held(graph, obj):
         return ("put the " + name(graph, obj) + " on the " + name(graph, dst), [obj, dst])
     return ("pick up the " + name(graph, obj), pick_view(graph, obj))

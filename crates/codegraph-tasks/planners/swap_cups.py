@@ -200,6 +200,25 @@ def rename(plan, old, new):
             step[0] = new
 
 
+WRONG_HAND_STEPS = 3
+
+
+def holds_another(graph, obj):
+    """Whether the hand has held a cup other than `obj` for `WRONG_HAND_STEPS` steps in a row
+    (counted in task_memory). The tracker may name the held cup wrongly for a step or two
+    around a grasp; for longer, the hand holds a look-alike grasped by mistake, or a cup whose
+    transfer is done, and no pick can follow until it is set down."""
+    count = memory_entry(graph, "wrong_hand")
+    h = graph.holding
+    if h is None or h.cls != "cup" or h.id == obj:
+        count.clear()
+        return False
+    n = count.get(h.id, 0) + 1
+    count.clear()
+    count[h.id] = n
+    return n >= WRONG_HAND_STEPS
+
+
 def follow_the_plate(graph, plan, k):
     """The cup transfer `k` moves, when the one bound is not where the plan has it and the hand
     is empty. Unseen (the tracker lost its node, left stale where it was last seen; the cup came
@@ -326,6 +345,17 @@ def policy(graph):
         return ("done", [])
     plan = follow_the_destination(graph, plan, k)
     obj, dst = plan[k]
+    if holds_another(graph, obj):
+        held, o = graph.holding, graph.get(obj)
+        if k > 0 or o is None or held.attrs != o.attrs:
+            # Set down where it was picked up, then go on.
+            return ("put down the " + held.name, [held.id])
+        # In the first transfer, a cup like the first one held for steps is most often that
+        # one under another node's name (its node drifted onto the look-alike), and setting
+        # the first cup down anywhere but the buffer would break the swap's first move: the
+        # hand is followed.
+        rename(plan, obj, held.id)
+        obj = held.id
     name, dst_name = graph.get(obj).name, graph.get(dst).name
     if is_held(graph, obj):
         return ("put the " + name + " on the " + dst_name, [obj, dst])
