@@ -383,11 +383,14 @@ impl CodeGraphTransform {
         let mut perception_us = perception_us;
         if same_task {
             if let Some(task) = &mut self.episode {
-                // Appearance only where the association has a choice to make.
-                let embedding = Instant::now();
-                let wanted = task.tracker.wants_appearance(&obs, &task.relevance);
-                perception.add_appearance(&mut obs, &images, &wanted, &served)?;
-                perception_us += elapsed_us(embedding);
+                // Appearance only where the association has a choice to make, on the views
+                // serve segmented (a robot-segmented request asks nothing of the tracker here).
+                if served.contains(&true) {
+                    let embedding = Instant::now();
+                    let wanted = task.tracker.wants_appearance(&obs, &task.relevance);
+                    perception.add_appearance(&mut obs, &images, &wanted, &served)?;
+                    perception_us += elapsed_us(embedding);
+                }
                 let report = task.tracker.update(&obs, &task.relevance)?;
                 // The hand holds what the last subtask handled (GraphTracker::identify_held).
                 if let Some(x) = handled_object(&task.last_subtask, &task.last_relevant).cloned() {

@@ -242,33 +242,24 @@ def policy(graph):
     return ("pick up the spoon", [spoons[0].id])
 "#;
 
-/// `codegraph serve --seg-model` with `SPOON_PLANNER` in front of a recording upstream, a
-/// client for it, and coffee.png as a request image.
-fn serve_with_seg_model(
-    m: &Models,
-    dir: &TempDir,
-) -> (
+/// A running serve, its recording upstream, what the upstream saw, a client, and a request
+/// image (width, height, RGB).
+type ServeRig = (
     Listening,
     codegraph_policy::ServerHandle,
     codegraph_test_support::Seen,
     PolicyClient,
     (u32, u32, Vec<u8>),
-) {
+);
+
+/// `codegraph serve --seg-model` with `SPOON_PLANNER` in front of a recording upstream, a
+/// client for it, and coffee.png as a request image.
+fn serve_with_seg_model(m: &Models, dir: &TempDir) -> ServeRig {
     serve_with_seg_model_and(m, dir, &[])
 }
 
 /// [`serve_with_seg_model`] with `extra` serve flags.
-fn serve_with_seg_model_and(
-    m: &Models,
-    dir: &TempDir,
-    extra: &[&str],
-) -> (
-    Listening,
-    codegraph_policy::ServerHandle,
-    codegraph_test_support::Seen,
-    PolicyClient,
-    (u32, u32, Vec<u8>),
-) {
+fn serve_with_seg_model_and(m: &Models, dir: &TempDir, extra: &[&str]) -> ServeRig {
     let planner = dir.write("spoon.py", SPOON_PLANNER);
     let (upstream, seen) = recorder();
     let url = upstream.url();

@@ -19,21 +19,9 @@ pub const DEFAULT_ENCLOSURE_CLASSES: [&str; 6] = [
     "fridge",
 ];
 
-/// The default fixture classes: what is built into the scene. The enclosures, and stoves,
-/// tables, counters, sinks.
-pub const DEFAULT_FIXTURE_CLASSES: [&str; 11] = [
-    "cabinet",
-    "shelf",
-    "microwave",
-    "cupboard",
-    "oven",
-    "fridge",
-    "stove",
-    "table",
-    "counter",
-    "countertop",
-    "sink",
-];
+/// The default fixture classes besides the enclosures (which are fixtures too): what is built
+/// into the scene.
+pub const DEFAULT_FIXTURE_CLASSES: [&str; 5] = ["stove", "table", "counter", "countertop", "sink"];
 
 /// The default flat support classes: what may show only as a sliver under what stands on it.
 pub const DEFAULT_FLAT_SUPPORT_CLASSES: [&str; 7] = [
@@ -177,9 +165,9 @@ pub struct RelationConfig {
     /// cannot tell a compartment from the fixture's front, so the 2D rules take them as
     /// supports. Default [`DEFAULT_ENCLOSURE_CLASSES`].
     pub enclosure_classes: Vec<String>,
-    /// Fixtures: built into the scene, so never `on` or `in` anything that is not a fixture
-    /// itself, in any view or in 3D (a stove seen behind a pan's handle is not on the pan).
-    /// Default [`DEFAULT_FIXTURE_CLASSES`].
+    /// Fixtures besides the `enclosure_classes` (which are fixtures too): built into the scene,
+    /// so never `on` or `in` anything that is not a fixture itself, in any view or in 3D (a
+    /// stove seen behind a pan's handle is not on the pan). Default [`DEFAULT_FIXTURE_CLASSES`].
     pub fixture_classes: Vec<String>,
     /// A segmenter's labels mapped onto the classes above (lower-case label -> class), looked up
     /// before the container and support checks; see [`RelationConfig::class_of`]. Default
@@ -382,9 +370,9 @@ impl RelationConfig {
         self.class_of(label, &self.enclosure_classes).is_some()
     }
 
-    /// Whether a `label` is a fixture (see `fixture_classes`).
+    /// Whether a `label` is a fixture (an enclosure, or see `fixture_classes`).
     pub fn is_fixture(&self, label: &str) -> bool {
-        self.class_of(label, &self.fixture_classes).is_some()
+        self.is_enclosure(label) || self.class_of(label, &self.fixture_classes).is_some()
     }
 
     /// Whether a `label` is a flat support (see `flat_support_classes`).

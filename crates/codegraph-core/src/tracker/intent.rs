@@ -61,15 +61,7 @@ impl GraphTracker {
     /// the object looked for where it landed), so each stays with its object
     /// ([`Tracks::swap`](super::Tracks::swap) says what stays with the name).
     pub(super) fn swap_tables(&mut self, a: &ObjectId, b: &ObjectId) {
-        let other = |id: &ObjectId| -> ObjectId {
-            if id == a {
-                b.clone()
-            } else if id == b {
-                a.clone()
-            } else {
-                id.clone()
-            }
-        };
+        let other = |id: &ObjectId| super::track::swapped(id, a, b);
         self.tracks.swap(a, b);
         self.seen_now = std::mem::take(&mut self.seen_now)
             .into_iter()

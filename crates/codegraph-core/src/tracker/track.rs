@@ -11,6 +11,17 @@ use crate::ids::ObjectId;
 use crate::streak::Streak;
 use std::collections::BTreeMap;
 
+/// `id` after `a` and `b` traded names: the other of the two, else itself.
+pub(crate) fn swapped(id: &ObjectId, a: &ObjectId, b: &ObjectId) -> ObjectId {
+    if id == a {
+        b.clone()
+    } else if id == b {
+        a.clone()
+    } else {
+        id.clone()
+    }
+}
+
 /// Where a node is in its life.
 #[derive(Clone, Copy, Debug, Default, PartialEq, Eq)]
 pub(crate) enum Lifecycle {
@@ -130,15 +141,6 @@ impl Tracks {
     /// naming one of them), except the resting supports, which are facts about names (see
     /// [`Track::rest`]): `a`'s rest stays `a`'s, and a rest on `a` stays on `a`.
     pub(crate) fn swap(&mut self, a: &ObjectId, b: &ObjectId) {
-        let other = |id: &ObjectId| -> ObjectId {
-            if id == a {
-                b.clone()
-            } else if id == b {
-                a.clone()
-            } else {
-                id.clone()
-            }
-        };
         let (mut ta, mut tb) = (
             self.0.remove(a).unwrap_or_default(),
             self.0.remove(b).unwrap_or_default(),
@@ -151,7 +153,7 @@ impl Tracks {
         }
         for track in self.0.values_mut() {
             if let Some(s) = &mut track.merging {
-                s.of = other(&s.of);
+                s.of = swapped(&s.of, a, b);
             }
         }
     }
