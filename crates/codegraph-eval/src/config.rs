@@ -116,6 +116,17 @@ pub struct EpisodeConfig {
     /// logs without it read as 1 (how they were made).
     #[serde(default = "one_frame")]
     pub init_frames: usize,
+    /// Further frames of the still scene taken one at a time, at most this many, while the
+    /// votes over the frames so far are tied (an object seen in half of them, or read as a cup
+    /// once and a bowl once: `GraphTracker::still_frames_settled`). Default
+    /// [`DEFAULT_SETTLE_FRAMES`]; old logs without it read as 0 (how they were made).
+    #[serde(default)]
+    pub settle_frames: usize,
+    /// While the planner raises on a graph that may be incomplete, the executor looks from
+    /// elsewhere (`Executor::look`: the scripted one moves to its next survey pose; a VLA
+    /// holds). Default true; old logs without it read as false (the robot held).
+    #[serde(default)]
+    pub look: bool,
     /// What the graph is given besides masks: nothing (the paper's setting, the default),
     /// the calibrated cameras, or cameras and depth. Old logs without it read as nothing.
     #[serde(default)]
@@ -169,6 +180,10 @@ fn one_frame() -> usize {
 /// Frames `G_0` is confirmed over by default.
 pub const DEFAULT_INIT_FRAMES: usize = 3;
 
+/// Further frames `G_0` may take by default while the votes are tied
+/// ([`EpisodeConfig::settle_frames`]): with 3 frames, up to 7 in all.
+pub const DEFAULT_SETTLE_FRAMES: usize = 4;
+
 impl EpisodeConfig {
     /// The headline setting for a task, seed and method (`codegraph demo`, `eval` without
     /// `--ideal`): [`SimConfig::realistic`] physics and [`SegmentationNoise::realistic`]
@@ -196,6 +211,8 @@ impl EpisodeConfig {
             planner: None,
             executor: ExecutorSpec::Scripted,
             init_frames: DEFAULT_INIT_FRAMES,
+            settle_frames: DEFAULT_SETTLE_FRAMES,
+            look: true,
             geometry: GeometryInput::None,
             truth: false,
             vlm: None,

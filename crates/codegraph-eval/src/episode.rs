@@ -22,8 +22,8 @@ use codegraph_planner::{
 /// is only a 10 s backstop against a planner that never returns.
 pub const EVAL_PLANNER_LIMITS: PlannerLimits = PlannerLimits::OFFLINE;
 use codegraph_sim::{
-    noisy_depth_m, Frame, GroundTruthSegmenter, Rng, SegmentationNoise, Sim, SimConfig, Support,
-    TaskKind,
+    noisy_depth_m, Action, Frame, GroundTruthSegmenter, Rng, SegmentationNoise, Sim, SimConfig,
+    Support, TaskKind,
 };
 use std::io::Write;
 use std::time::Instant;
@@ -88,12 +88,17 @@ impl Loop {
         })
     }
 
-    /// `G_0`, confirmed over `frames` frames of the still scene: rendered once, segmented
-    /// once per frame with that frame's own noise; the step-0 segmentation (its robot masks
-    /// serve the step-0 prompt) is the first frame.
+    /// `G_0`, confirmed over `frames` frames of the still scene (and up to `settle` more, one
+    /// at a time, while their votes are tied): rendered once, segmented once per frame with
+    /// that frame's own noise; the step-0 segmentation (its robot masks serve the step-0
+    /// prompt) is the first frame.
     ///
     /// Returns the tracker and the perception, render and graph times (all frames).
-    fn initial_tracker(&mut self, frames: usize) -> Result<(GraphTracker, [u64; 3])> {
+    fn initial_tracker(
+        &mut self,
+        frames: usize,
+        settle: usize,
+    ) -> Result<(GraphTracker, [u64; 3])> {
         let render_us = self.render();
         let mut perception_us = 0;
         let mut extra = Vec::new();
@@ -106,6 +111,14 @@ impl Loop {
         perception_us += us;
         let mut all = vec![obs];
         all.extend(extra);
+        for i in frames.max(1)..frames.max(1) + settle {
+            if GraphTracker::still_frames_settled(&all, &self.tracker) {
+                break;
+            }
+            let (obs, us) = self.segment(INIT_FRAME_STEP_BASE + i as u64)?;
+            all.push(obs);
+            perception_us += us;
+        }
         let started = Instant::now();
         let tracker = GraphTracker::init_confirmed(
             self.sim.task().instruction(),
@@ -136,6 +149,50 @@ impl Loop {
     }
 
     /// Renders both views into `frames`; returns the render time.
+    /// Simulates `actions`, each control tick shown to `ticks` first.
+    fn play(
+        &mut self,
+        actions: &[Action],
+        mut ticks: Option<&mut (dyn TickSink + '_)>,
+    ) -> Result<()> {
+        for action in actions {
+            if let Some(sink) = ticks.as_deref_mut() {
+                sink.tick(&self.sim, action)?;
+            }
+            self.sim.step(action);
+        }
+        Ok(())
+    }
+
+    /// What `executor` does to look from elsewhere while the planner raises
+    /// ([`Executor::look`]). A look is told where its cameras are, not what they see: the
+    /// images it gets are blank.
+    fn look(&self, executor: &mut dyn Executor) -> std::result::Result<Vec<Action>, String> {
+        let blank: Vec<Vec<u8>> = self
+            .frames
+            .iter()
+            .take(2)
+            .map(|f| vec![0u8; (f.width * f.height * 3) as usize])
+            .collect();
+        let cameras = [self.sim.shoulder_camera(), self.sim.wrist_camera()];
+        let views = self
+            .frames
+            .iter()
+            .zip(&blank)
+            .zip(cameras)
+            .map(|((f, pixels), camera)| {
+                Ok(ExecutorInput {
+                    image: ImageRef::new(f.width, f.height, pixels)?,
+                    camera,
+                })
+            })
+            .collect::<std::result::Result<Vec<_>, codegraph_core::CoreError>>()
+            .map_err(|e| e.to_string())?;
+        executor
+            .look(&views, &self.sim.proprio())
+            .map_err(|e| e.to_string())
+    }
+
     fn render(&mut self) -> u64 {
         let started = Instant::now();
         let obs = self.sim.observe();
@@ -320,7 +377,7 @@ pub fn run_loop_observed(
         )?),
     };
     let (mut tracker, [perception_us, render_us, mut graph_us]) =
-        lp.initial_tracker(config.init_frames)?;
+        lp.initial_tracker(config.init_frames, config.settle_frames)?;
     let mut perception_us = perception_us;
     let mut sim_us = render_us;
     let mut records = Vec::new();
@@ -358,7 +415,8 @@ pub fn run_loop_observed(
             StepPlanner::Code(planner) => match raises.absorb(planner.step(&view)) {
                 Ok(Planned::Plan(p)) => Ok(p),
                 Ok(Planned::Hold { error, .. }) => {
-                    // The robot holds and looks again (codegraph_planner::RaiseStreak).
+                    // The robot looks from elsewhere where its executor can (else it holds),
+                    // and the planner is called on the next graph (RaiseStreak).
                     let record = StepRecord {
                         step,
                         subtask: String::new(),
@@ -378,8 +436,19 @@ pub fn run_loop_observed(
                     };
                     write_record(&mut log, &record)?;
                     records.push(record);
+                    let started = Instant::now();
+                    if config.look {
+                        match lp.look(executor) {
+                            Ok(actions) => lp.play(&actions, ticks.as_deref_mut())?,
+                            Err(e) => {
+                                failure = Some(format!("executor_error: {e}"));
+                                break;
+                            }
+                        }
+                    }
+                    let chunk_us = elapsed_us(started);
                     ([perception_us, sim_us, graph_us], decisions) =
-                        observe_next(&mut lp, &mut tracker, config, (step, None), 0)?;
+                        observe_next(&mut lp, &mut tracker, config, (step, None), chunk_us)?;
                     continue;
                 }
                 Err(e) => Err(("planner_error", e.to_string())),
@@ -477,12 +546,7 @@ pub fn run_loop_observed(
         write_record(&mut log, &record)?;
         records.push(record);
         let started = Instant::now();
-        for action in &actions {
-            if let Some(sink) = ticks.as_deref_mut() {
-                sink.tick(&lp.sim, action)?;
-            }
-            lp.sim.step(action);
-        }
+        lp.play(&actions, ticks.as_deref_mut())?;
         let chunk_us = elapsed_us(started);
         let handled = codegraph_core::handled_object(&plan.subtask, &plan.relevant);
         ([perception_us, sim_us, graph_us], decisions) =
@@ -559,14 +623,18 @@ fn first_line(text: &str) -> String {
 /// (exactly), filtered by the instruction and associated across views.
 pub fn initial_graph(task: TaskKind, seed: u64, sim: SimConfig) -> Result<SemanticGraph> {
     let mut lp = Loop::new(task, seed, sim, None, GeometryInput::None)?;
-    Ok(lp.initial_tracker(1)?.0.graph().clone())
+    Ok(lp.initial_tracker(1, 0)?.0.graph().clone())
 }
 
 /// `G_0` exactly as the episode `config` starts from it: its world, perception (noise and
 /// geometry) and confirmation frames (what `eval --synth` writes a planner from).
 pub fn initial_graph_of(config: &EpisodeConfig) -> Result<SemanticGraph> {
     let mut lp = Loop::of(config)?;
-    Ok(lp.initial_tracker(config.init_frames)?.0.graph().clone())
+    Ok(lp
+        .initial_tracker(config.init_frames, config.settle_frames)?
+        .0
+        .graph()
+        .clone())
 }
 
 /// What decides each step's subtask: the planner code (every method but one), or the

@@ -23,6 +23,15 @@ pub trait Executor: Send {
         views: &[ExecutorInput<'_>],
         proprio: &Proprio,
     ) -> Result<Vec<Action>>;
+
+    /// The chunk for a step the planner could not plan (it raised on a graph that may still
+    /// be incomplete; `codegraph_planner::RaiseStreak`): where the executor can move its
+    /// cameras on its own, it looks from elsewhere, so the next observation can complete the
+    /// graph. By default it holds (no actions): a VLA is only ever given subtasks.
+    fn look(&mut self, views: &[ExecutorInput<'_>], proprio: &Proprio) -> Result<Vec<Action>> {
+        let _ = (views, proprio);
+        Ok(Vec::new())
+    }
 }
 
 /// The simulator's scripted executor, in process.
@@ -47,5 +56,9 @@ impl Executor for Scripted {
         };
         let wrist = views.get(1).map(view);
         Ok(ScriptedExecutor.act(subtask, &shoulder, wrist.as_ref(), proprio)?)
+    }
+
+    fn look(&mut self, views: &[ExecutorInput<'_>], proprio: &Proprio) -> Result<Vec<Action>> {
+        Ok(ScriptedExecutor.look(views.get(1).map(|v| &v.camera), proprio))
     }
 }

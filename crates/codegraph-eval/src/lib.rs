@@ -28,7 +28,8 @@ mod vlm_loop;
 
 pub use clutter::{clutter_cells, clutter_markdown, clutter_sweep, ClutterCell, CLUTTER_METHODS};
 pub use config::{
-    EpisodeConfig, ExecutorSpec, GeometryInput, Method, DEFAULT_INIT_FRAMES, HISTORY_GRAPHS,
+    EpisodeConfig, ExecutorSpec, GeometryInput, Method, DEFAULT_INIT_FRAMES, DEFAULT_SETTLE_FRAMES,
+    HISTORY_GRAPHS,
 };
 pub use dataset::{
     record_episode, sim_dataset_info, sim_features, IDS_PREFIX, SHOULDER_KEY, SIM_FPS,

@@ -126,6 +126,58 @@ fn a_planner_that_raises_on_an_incomplete_graph_is_asked_again_on_the_next_one()
     assert_eq!(r.failure.as_deref(), Some("step_cap"));
 }
 
+/// Where the arm's tool point is at each control tick.
+struct Tcp(Vec<glam::Vec3>);
+
+impl codegraph_eval::TickSink for Tcp {
+    fn tick(
+        &mut self,
+        sim: &codegraph_sim::Sim,
+        _action: &codegraph_sim::Action,
+    ) -> codegraph_eval::Result<()> {
+        self.0.push(sim.proprio().tcp_position);
+        Ok(())
+    }
+}
+
+#[test]
+fn while_the_planner_raises_the_arm_looks_from_elsewhere_unless_told_not_to() {
+    // A planner that never binds its roles: three raises are absorbed, the fourth ends it.
+    let planner = "def policy(graph):\n    raise ValueError('no black cup on a plate')\n";
+    let ticks = |look: bool| {
+        let mut config = EpisodeConfig::new(TaskKind::SwapCupsBlueFirst, 3, Method::CodeGraph);
+        config.planner = Some(("never.py".into(), planner.into()));
+        config.look = look;
+        let mut sink = Tcp(Vec::new());
+        let r = codegraph_eval::run_loop_observed(
+            &config,
+            None,
+            &mut codegraph_eval::Scripted,
+            None,
+            None,
+            Some(&mut sink),
+        )
+        .unwrap();
+        assert!(r.failure.as_deref().unwrap().starts_with("planner_error"));
+        assert_eq!(r.records.len(), 3, "three held steps; the fourth raise ends it");
+        sink.0
+    };
+    assert!(ticks(false).is_empty(), "no look: the arm holds");
+    let moved = ticks(true);
+    let home = codegraph_sim::START_TCP;
+    let far = moved
+        .iter()
+        .map(|p| (p.truncate() - home.truncate()).length())
+        .fold(0.0_f32, f32::max);
+    // It shifts (at most one step beyond the reach it turns back at), at the height it had.
+    assert!(far > 0.05, "the arm looked from where it was: {far} m");
+    assert!(
+        far <= codegraph_sim::LOOK_REACH_M + codegraph_sim::LOOK_STEP_M + 0.01,
+        "{far} m"
+    );
+    assert!(moved.iter().all(|p| (p.z - home.z).abs() < 0.02));
+}
+
 #[test]
 fn episodes_are_deterministic_and_logged() {
     let config = EpisodeConfig::new(TaskKind::SwapCupsBlueFirst, 1, Method::CodeGraph);

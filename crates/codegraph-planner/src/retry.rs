@@ -4,8 +4,8 @@
 //! missed), not the planner being wrong, and the next observation of the same still scene
 //! often completes it. So an error that depends on the graph (an exception, an invalid return
 //! value, an unknown id) is absorbed for up to [`PLANNER_RETRY_STEPS`] steps in a row: the
-//! robot holds (no new subtask; an executor that must act keeps the last one), the scene is
-//! observed again and the planner is called on the updated graph. A step that plans resets
+//! robot holds (no new subtask; an executor may move its cameras meanwhile, as the
+//! simulator's scripted one looks past its own gripper), the scene is observed again and the planner is called on the updated graph. A step that plans resets
 //! the streak. Errors of the sandbox (time, memory, recursion, forbidden calls, the worker)
 //! and a planner that does not compile end the task at once: more observations cannot help.
 //!

@@ -210,6 +210,63 @@ impl ScriptedExecutor {
     }
 }
 
+impl ScriptedExecutor {
+    /// The chunk that looks again while the planner cannot plan (its graph lacks what the task
+    /// needs, e.g. a cup whose plate is hidden behind another cup from the shoulder while the
+    /// gripper hides it from the wrist). Within [`LOOK_REACH_M`] of the start pose
+    /// ([`START_TCP`](crate::START_TCP)) the arm shifts the wrist camera towards the side of
+    /// its image the gripper covers ([`LOOK_PIXEL`]), by what separates that side from the
+    /// image centre on the table (at most [`LOOK_STEP_M`]), so what the gripper hid comes into
+    /// the middle of the view; from farther it goes back to the start pose. From the start that
+    /// is: shift, shift further, back. The executor keeps no state: the pose says which look
+    /// is next. The gripper stays as it is.
+    pub fn look(&self, wrist: Option<&crate::Camera>, proprio: &Proprio) -> Vec<Action> {
+        let tcp = proprio.tcp_position;
+        let gripper = if proprio.gripper_closed {
+            GripperCommand::Close
+        } else {
+            GripperCommand::Open
+        };
+        let home = crate::sim::START_TCP;
+        let target = match wrist {
+            Some(camera) if horizontal(tcp, home) < LOOK_REACH_M => {
+                let (w, h) = (
+                    camera.intrinsics.width as f32,
+                    camera.intrinsics.height as f32,
+                );
+                let hidden =
+                    camera.back_project_to_plane(LOOK_PIXEL[0] * w, LOOK_PIXEL[1] * h, 0.0);
+                let centre = camera.back_project_to_plane(0.5 * w, 0.5 * h, 0.0);
+                match (hidden, centre) {
+                    (Some(a), Some(b)) => {
+                        let mut shift = (a - b).truncate();
+                        if shift.length() > LOOK_STEP_M {
+                            shift = shift.normalize() * LOOK_STEP_M;
+                        }
+                        Vec3::new(tcp.x + shift.x, tcp.y + shift.y, tcp.z)
+                    }
+                    _ => home,
+                }
+            }
+            _ => home,
+        };
+        let mut plan = Plan::new(tcp, proprio.gripper_closed);
+        plan.go(target, gripper);
+        plan.finish()
+    }
+}
+
+/// Where in the wrist image (fractions of width and height) the gripper hides most of the
+/// table: the middle of its left side.
+pub const LOOK_PIXEL: [f32; 2] = [0.12, 0.5];
+
+/// The longest shift one [`ScriptedExecutor::look`] makes.
+pub const LOOK_STEP_M: f32 = 0.15;
+
+/// Within this horizontal distance of the start pose, [`ScriptedExecutor::look`] shifts on;
+/// beyond it, it goes back.
+pub const LOOK_REACH_M: f32 = 0.2;
+
 /// Within this horizontal distance of the TCP, a whole wrist sighting of the object being
 /// reached for decides where it is (see [`ScriptedExecutor::locate`]). Measured on 30 seeds at
 /// clutter 8 (ideal world, cameras): wrist median error 1.0 cm (p90 1.1) against the
@@ -234,14 +291,17 @@ fn horizontal(a: Vec3, b: Vec3) -> f32 {
     a.truncate().distance(b.truncate())
 }
 
+/// The TCP's survey poses: centre, left, right.
+const SURVEY_POSES: [Vec3; 3] = [
+    Vec3::new(0.62, 0.0, 0.45),
+    Vec3::new(0.62, 0.28, 0.45),
+    Vec3::new(0.62, -0.28, 0.45),
+];
+
 /// Where to look next when the target is in no image: cycle home -> left -> right -> home,
 /// read off where the arm is now (the executor keeps no state between chunks).
 fn search_pose(tcp: Vec3) -> Vec3 {
-    let poses = [
-        Vec3::new(0.62, 0.0, 0.45),
-        Vec3::new(0.62, 0.28, 0.45),
-        Vec3::new(0.62, -0.28, 0.45),
-    ];
+    let poses = SURVEY_POSES;
     let nearest = (0..poses.len())
         .min_by(|&a, &b| poses[a].distance(tcp).total_cmp(&poses[b].distance(tcp)))
         .unwrap_or(0);

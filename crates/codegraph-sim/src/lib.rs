@@ -25,7 +25,8 @@ pub use clutter::{both_applies, DistractorKind, MAX_IDENTICAL};
 pub use codegraph_tasks::{TaskFamily, TaskSelection};
 pub use error::{Result, SimError};
 pub use executor::{
-    targets, ScriptedExecutor, Targets, CHUNK, WRIST_AGREE_M, WRIST_SERVO_RADIUS_M,
+    targets, ScriptedExecutor, Targets, CHUNK, LOOK_PIXEL, LOOK_REACH_M, LOOK_STEP_M,
+    WRIST_AGREE_M, WRIST_SERVO_RADIUS_M,
 };
 pub use image::{id_colour, rgb_png};
 pub use layout::{layout, layout_with};
@@ -45,6 +46,6 @@ pub use sight::{ExecutorView, ObjectRef};
 pub use sim::{
     shoulder_camera, wrist_camera, Action, GripperCommand, Observation, Placement, Proprio, Sim,
     SimConfig, CONTROL_HZ, REALISTIC_GRASP_FAILURE, REALISTIC_GRASP_TOLERANCE_M,
-    REALISTIC_PLACEMENT_NOISE_M, REALISTIC_RELEASE_TOLERANCE_M,
+    REALISTIC_PLACEMENT_NOISE_M, REALISTIC_RELEASE_TOLERANCE_M, START_TCP,
 };
 pub use tasks::{progress, Progress};

@@ -222,6 +222,10 @@ fn intrinsics(width: u32, height: u32) -> Intrinsics {
     Intrinsics::with_fov(width, height, 60.0)
 }
 
+/// Where the TCP starts every episode (world frame, metres): above the middle of the
+/// workspace, the tool pointing down.
+pub const START_TCP: Vec3 = Vec3::new(0.6, 0.0, 0.42);
+
 /// The fixed over-shoulder camera for images `width` x `height`.
 pub fn shoulder_camera(width: u32, height: u32) -> Camera {
     Camera::look_at(
@@ -263,7 +267,7 @@ impl Sim {
     ) -> Result<Self> {
         config.validate()?;
         let mut arm = Arm::home();
-        arm.solve_ik(Vec3::new(0.6, 0.0, 0.42), 0.0, 200);
+        arm.solve_ik(START_TCP, 0.0, 200);
         Ok(Self {
             task,
             initial: objects.clone(),

@@ -131,3 +131,43 @@ fn a_cup_that_tips_off_a_rim_never_lands_on_what_is_inside() {
     // the cup (still under its centre at 2.6 cm, but out of reach: the cup does not fit in).
     assert_eq!(stack_on_a_filled_cup(0.026), Support::Table);
 }
+
+#[test]
+fn a_look_brings_what_the_gripper_hides_to_the_middle_of_the_wrist_view_then_goes_home() {
+    use codegraph_sim::{ScriptedExecutor, LOOK_PIXEL, LOOK_REACH_M, LOOK_STEP_M};
+    let mut sim = Sim::new(TaskKind::SwapCupsBlackFirst, 3, SimConfig::default()).unwrap();
+    let look = |sim: &mut Sim| {
+        for action in ScriptedExecutor.look(Some(&sim.wrist_camera()), &sim.proprio()) {
+            assert_eq!(action.gripper, GripperCommand::Open);
+            sim.step(&action);
+        }
+        sim.proprio().tcp_position
+    };
+    let camera = sim.wrist_camera();
+    let (w, h) = (
+        camera.intrinsics.width as f32,
+        camera.intrinsics.height as f32,
+    );
+    let hidden = camera
+        .back_project_to_plane(LOOK_PIXEL[0] * w, LOOK_PIXEL[1] * h, 0.0)
+        .unwrap();
+    let start = sim.proprio().tcp_position;
+    let first = look(&mut sim);
+    let shift = (first - start).truncate().length();
+    assert!(shift > 0.02 && shift <= LOOK_STEP_M + 0.01, "{shift}");
+    assert!((first.z - start.z).abs() < 0.01);
+    // Where the gripper hid a point of the table, the camera now sees it nearer the middle.
+    let (u, _) = sim.wrist_camera().project(hidden).unwrap();
+    assert!(
+        (u - 0.5 * w).abs() < (LOOK_PIXEL[0] * w - 0.5 * w).abs() * 0.5,
+        "{u}"
+    );
+    // Further the same way while within reach of the start pose, then back to it.
+    let second = look(&mut sim);
+    let further = (second - start).truncate();
+    assert!(further.length() > shift + 0.02, "{further}");
+    assert!(further.dot((first - start).truncate()) > 0.0);
+    assert!(further.length() >= LOOK_REACH_M);
+    let third = look(&mut sim);
+    assert!((third - start).length() < 0.02, "{start} {third}");
+}

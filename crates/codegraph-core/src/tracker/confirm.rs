@@ -106,6 +106,15 @@ impl GraphTracker {
         Ok(tracker)
     }
 
+    /// Whether the first frames of a still scene agree enough for [`Self::init_confirmed`]: no
+    /// object seen in exactly half of them, and each object's label and attributes carried by
+    /// a strict majority of its detections. Where they are tied, the caller may observe the
+    /// still scene once more (a frame costs nothing while nothing moves) rather than let the
+    /// tie-break decide what an object is.
+    pub fn still_frames_settled(frames: &[Observation], config: &TrackerConfig) -> bool {
+        super::still::settled(frames, config.max_detections_per_view)
+    }
+
     /// `G_0` from one frame where no more frames are at hand (a server sees one per request): a
     /// node seen in two or more views is confirmed; one seen in a single view is provisional
     /// and must be seen again in each of the next `confirm_steps - 1` updates, else it is

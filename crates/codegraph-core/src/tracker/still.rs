@@ -61,11 +61,79 @@ pub(crate) fn consensus(frames: &[Observation], max_detections: usize) -> Vec<Ob
     out
 }
 
+/// Whether the votes over `frames` are settled: no object of any view was seen in exactly half
+/// of the frames, and every object kept (seen in a strict majority) has a label, and a value of
+/// each attribute, that a strict majority of its detections carry. A tie means the frames do
+/// not yet say what the object is (a cup read as a bowl in one frame and missed in another:
+/// one vote each), and the tie-break (the earliest frame) would decide it; the caller can
+/// observe the still scene once more instead. Frames [`consensus`] leaves unchanged (one
+/// frame, views that differ, crowded views) are settled: there is no vote to settle.
+pub(crate) fn settled(frames: &[Observation], max_detections: usize) -> bool {
+    let Some(first) = frames.first() else {
+        return true;
+    };
+    let comparable = frames.len() >= 2
+        && frames.iter().all(|f| {
+            f.views.len() == first.views.len()
+                && f.views
+                    .iter()
+                    .zip(&first.views)
+                    .all(|(a, b)| a.view == b.view)
+                && f.views.iter().all(|v| v.detections.len() <= max_detections)
+        });
+    if !comparable {
+        return true;
+    }
+    let k = frames.len();
+    (0..first.views.len()).all(|v| {
+        let per_frame: Vec<&[Detection]> = frames
+            .iter()
+            .map(|f| f.views[v].detections.as_slice())
+            .collect();
+        linked(&per_frame).iter().all(|members| {
+            let seen = members.iter().flatten().count();
+            if seen * 2 == k {
+                return false;
+            }
+            if seen * 2 < k {
+                return true;
+            }
+            let all: Vec<&Detection> = members
+                .iter()
+                .enumerate()
+                .filter_map(|(g, d)| d.map(|d| &per_frame[g][d]))
+                .collect();
+            let majority = |values: Vec<&str>| {
+                let n = values.len();
+                vote(values.iter().copied())
+                    .is_none_or(|top| values.iter().filter(|v| **v == top).count() * 2 > n)
+            };
+            let keys: BTreeSet<&String> = all.iter().flat_map(|d| d.attributes.keys()).collect();
+            majority(all.iter().map(|d| d.label.as_str()).collect())
+                && keys.into_iter().all(|key| {
+                    majority(
+                        all.iter()
+                            .filter_map(|d| d.attributes.get(key).map(String::as_str))
+                            .collect(),
+                    )
+                })
+        })
+    })
+}
+
 /// Per object of the still scene: its detection index in each frame, if any. Each frame's
 /// detections are assigned to the objects found so far (optimally, by mask IoU of at least
 /// [`STILL_MIN_IOU`] with the object's earliest detection); the rest are new objects. Only
 /// objects seen in a strict majority of the frames are returned.
 fn link(per_frame: &[&[Detection]]) -> Vec<Vec<Option<usize>>> {
+    let k = per_frame.len();
+    let mut objects = linked(per_frame);
+    objects.retain(|members| members.iter().flatten().count() * 2 > k);
+    objects
+}
+
+/// Every object of the still scene, however few frames saw it ([`link`]'s linking).
+fn linked(per_frame: &[&[Detection]]) -> Vec<Vec<Option<usize>>> {
     let k = per_frame.len();
     let mut objects: Vec<Vec<Option<usize>>> = Vec::new();
     for (f, detections) in per_frame.iter().enumerate() {
@@ -99,7 +167,6 @@ fn link(per_frame: &[&[Detection]]) -> Vec<Vec<Option<usize>>> {
             objects.push(members);
         }
     }
-    objects.retain(|members| members.iter().flatten().count() * 2 > k);
     objects
 }
 
@@ -217,6 +284,41 @@ mod tests {
         assert!(consensus(&frames, 256)
             .iter()
             .all(|o| labels(o)[0].0 == "cup"));
+    }
+
+    #[test]
+    fn a_tie_is_unsettled_until_a_further_frame_breaks_it() {
+        // A cup read as a bowl in frame 0 and missed in frame 2: one vote each.
+        let mut frames = vec![
+            obs(vec![det("bowl", 40, 40, None), det("plate", 100, 80, None)]),
+            obs(vec![det("cup", 40, 40, None), det("plate", 100, 80, None)]),
+            obs(vec![det("plate", 100, 80, None)]),
+        ];
+        assert!(!settled(&frames, 256));
+        frames.push(obs(vec![
+            det("cup", 41, 40, None),
+            det("plate", 100, 80, None),
+        ]));
+        assert!(settled(&frames, 256));
+        assert_eq!(labels(&consensus(&frames, 256)[0])[0].0, "cup");
+        // A colour tie is unsettled too; an object seen in half the frames as well.
+        let colours = [
+            obs(vec![det("cup", 40, 40, Some("black"))]),
+            obs(vec![det("cup", 40, 40, Some("blue"))]),
+            obs(vec![]),
+        ];
+        assert!(!settled(&colours, 256));
+        let half = [obs(vec![det("cup", 40, 40, None)]), obs(vec![])];
+        assert!(!settled(&half, 256));
+        // A phantom seen once in three frames is no tie; nor is one frame.
+        let phantom = [
+            obs(vec![det("cup", 40, 40, None), det("cup", 90, 40, None)]),
+            obs(vec![det("cup", 40, 40, None)]),
+            obs(vec![det("cup", 40, 40, None)]),
+        ];
+        assert!(settled(&phantom, 256));
+        assert!(settled(&frames[..1], 256));
+        assert!(settled(&[], 256));
     }
 
     #[test]

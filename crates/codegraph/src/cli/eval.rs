@@ -38,10 +38,8 @@ pub(crate) struct EvalArgs {
     /// Step cap per episode.
     #[arg(long, default_value_t = 40)]
     pub(crate) max_steps: usize,
-    /// Frames of the still scene segmented before the first action; G_0 keeps what a strict
-    /// majority of them show (1 = the first frame alone).
-    #[arg(long, default_value_t = codegraph_eval::DEFAULT_INIT_FRAMES, value_parser = at_least_one)]
-    pub(crate) init_frames: usize,
+    #[command(flatten)]
+    pub(crate) start: EvalStartArgs,
     /// What the graph gets besides masks: none (the paper's setting), cameras (calibrated
     /// intrinsics and poses: top-down views are known), depth (cameras and each view's depth:
     /// relations decided in 3D).
@@ -78,6 +76,24 @@ pub(crate) struct EvalArgs {
     /// Print one JSON document on stdout.
     #[arg(long)]
     pub(crate) json: bool,
+}
+
+/// How an episode starts: the frames `G_0` is confirmed over, and what the robot does while the
+/// planner cannot plan yet.
+#[derive(Debug, clap::Args)]
+pub(crate) struct EvalStartArgs {
+    /// Frames of the still scene segmented before the first action; G_0 keeps what a strict
+    /// majority of them show (1 = the first frame alone).
+    #[arg(long, default_value_t = codegraph_eval::DEFAULT_INIT_FRAMES, value_parser = at_least_one)]
+    pub(crate) init_frames: usize,
+    /// Further frames G_0 may take, one at a time, while the votes over the frames so far are
+    /// tied (an object seen in half of them, or read as a cup once and a bowl once).
+    #[arg(long, default_value_t = codegraph_eval::DEFAULT_SETTLE_FRAMES)]
+    pub(crate) settle_frames: usize,
+    /// While the planner raises (its graph may be incomplete), the robot holds still instead
+    /// of looking from elsewhere (the scripted executor's survey move; a VLA always holds).
+    #[arg(long)]
+    pub(crate) no_look: bool,
 }
 
 /// Which planner `eval` runs where it does not run the reference planner.

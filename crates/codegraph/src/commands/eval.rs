@@ -145,7 +145,9 @@ pub(crate) fn run(args: &EvalArgs) -> anyhow::Result<()> {
         });
     }
     base.max_steps = args.max_steps;
-    base.init_frames = args.init_frames;
+    base.init_frames = args.start.init_frames;
+    base.settle_frames = args.start.settle_frames;
+    base.look = !args.start.no_look;
     base.geometry = args.geometry;
     base.truth = args.truth;
     if let Some(path) = &args.tracker_config {
@@ -167,7 +169,7 @@ pub(crate) fn run(args: &EvalArgs) -> anyhow::Result<()> {
     let rows = table(&results);
     let conditions = base.conditions(args.episodes, args.seed);
     let table2 = codegraph_eval::latency_markdown(&results);
-    let settings = serde_json::json!({"episodes": args.episodes, "seed": args.seed, "clutter": args.clutter, "ideal": args.world.ideal, "distractors": base.sim.distractors, "sim": base.sim, "noise": base.noise, "max_steps": args.max_steps, "init_frames": args.init_frames, "geometry": args.geometry, "truth": args.truth, "tracker": base.tracker, "hide_robot": args.hide_robot, "executor": base.executor, "conditions": conditions, "synthesized": synthesized});
+    let settings = serde_json::json!({"episodes": args.episodes, "seed": args.seed, "clutter": args.clutter, "ideal": args.world.ideal, "distractors": base.sim.distractors, "sim": base.sim, "noise": base.noise, "max_steps": args.max_steps, "init_frames": args.start.init_frames, "settle_frames": args.start.settle_frames, "look": !args.start.no_look, "geometry": args.geometry, "truth": args.truth, "tracker": base.tracker, "hide_robot": args.hide_robot, "executor": base.executor, "conditions": conditions, "synthesized": synthesized});
     if let Some(out) = &args.out {
         write_report(
             out,
