@@ -142,7 +142,8 @@ impl codegraph_eval::TickSink for Tcp {
 
 #[test]
 fn while_the_planner_raises_the_arm_looks_from_elsewhere_unless_told_not_to() {
-    // A planner that never binds its roles: three raises are absorbed, the fourth ends it.
+    // A planner that never binds its roles: PLANNER_RETRY_STEPS raises are absorbed, the next
+    // one ends it.
     let planner = "def policy(graph):\n    raise ValueError('no black cup on a plate')\n";
     let ticks = |look: bool| {
         let mut config = EpisodeConfig::new(TaskKind::SwapCupsBlueFirst, 3, Method::CodeGraph);
@@ -159,7 +160,8 @@ fn while_the_planner_raises_the_arm_looks_from_elsewhere_unless_told_not_to() {
         )
         .unwrap();
         assert!(r.failure.as_deref().unwrap().starts_with("planner_error"));
-        assert_eq!(r.records.len(), 3, "three held steps; the fourth raise ends it");
+        let held = codegraph_planner::PLANNER_RETRY_STEPS as usize;
+        assert_eq!(r.records.len(), held, "held steps, then the raise that ends it");
         sink.0
     };
     assert!(ticks(false).is_empty(), "no look: the arm holds");

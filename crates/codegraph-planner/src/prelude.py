@@ -63,8 +63,8 @@ subtask, and say done only with the hand empty.
 When the graph lacks what the task needs (no object fits a role), raise an exception that says
 what is missing (e.g. raise ValueError("no black cup on a plate")). Then no new subtask is given
 (the robot holds, or moves its cameras to see what is hidden), the scene is observed again and
-policy is called on the updated graph, up to 3 steps in a row; task_memory keeps what the last call that
-returned stored. A 4th raise in a row ends the task with that error.
+policy is called on the updated graph, up to 5 steps in a row; task_memory keeps what the last
+call that returned stored. A 6th raise in a row ends the task with that error.
 """
 
 

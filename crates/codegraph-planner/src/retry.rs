@@ -18,7 +18,7 @@ use codegraph_core::Streak;
 use serde::{Deserialize, Serialize};
 
 /// Most steps in a row a planner may raise (a graph-dependent error) before the task ends.
-pub const PLANNER_RETRY_STEPS: u32 = 3;
+pub const PLANNER_RETRY_STEPS: u32 = 5;
 
 impl PlannerError {
     /// Whether the error may go away on a later graph (module docs): an exception, an invalid
