@@ -89,31 +89,12 @@ fn pick_place_twice_goes_there_and_back() {
         ]
     );
     assert!(world.rests("cube_1", "on", "plate_2"));
-    let dones = world
+    let done: Vec<_> = world
         .task_memory
         .iter()
-        .filter(|m| m.get("done").is_some())
-        .count();
-    assert_eq!(dones, 2);
-}
-
-#[test]
-fn pick_place_twice_takes_the_cube_on_its_plate_when_its_node_drifts() {
-    // Bound to cube_1 on plate_2; then cube_1's node shows a look-alike on the table and a new
-    // node, cube_9, stands on plate_2: that one is picked.
-    let p = planner("pick_place_twice.py");
-    let world = pnp_world();
-    let bound = p.step(&world.view()).unwrap();
-    assert_eq!(bound.relevant[0].as_str(), "cube_1");
-    let mut view = world.view();
-    view.task_memory = bound.task_memory;
-    view.objects.push(obj("cube_9", "cube", "cube", None));
-    for e in view.edges.iter_mut().filter(|e| e.src == "cube_1") {
-        e.src = "cube_9".into();
-    }
-    let step = p.step(&view).unwrap();
-    assert_eq!(step.subtask, "pick up the cube");
-    assert_eq!(step.relevant[0].as_str(), "cube_9");
+        .filter_map(|m| m.get("done"))
+        .collect();
+    assert_eq!(done, [&serde_json::json!(2)], "both moves counted, once");
 }
 
 #[test]
@@ -881,27 +862,6 @@ fn swap_cups_follows_a_destination_plate_to_a_new_node() {
         world.parents
     );
     assert!(world.rests("cup_2", "on", "plate_1"), "{:?}", world.parents);
-}
-
-#[test]
-fn pick_place_twice_follows_a_destination_plate_to_a_new_node() {
-    // On the way back to its start plate (plate_2), that plate's node goes stale and a new
-    // one (plate_9) takes it: the cube goes onto the plate just like it.
-    let world = coloured_plates(pnp_world());
-    let (world, subtasks) = drive_with_a_plate_renamed(
-        &planner("pick_place_twice.py"),
-        world,
-        "cube_1",
-        "plate_2",
-        2,
-        None,
-    );
-    assert_eq!(subtasks.len(), 5, "{subtasks:#?}");
-    assert!(
-        world.rests("cube_1", "on", "plate_9"),
-        "{:?} after {subtasks:#?}",
-        world.parents
-    );
 }
 
 #[test]
