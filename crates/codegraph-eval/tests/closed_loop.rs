@@ -161,7 +161,11 @@ fn while_the_planner_raises_the_arm_looks_from_elsewhere_unless_told_not_to() {
         .unwrap();
         assert!(r.failure.as_deref().unwrap().starts_with("planner_error"));
         let held = codegraph_planner::PLANNER_RETRY_STEPS as usize;
-        assert_eq!(r.records.len(), held, "held steps, then the raise that ends it");
+        assert_eq!(
+            r.records.len(),
+            held,
+            "held steps, then the raise that ends it"
+        );
         sink.0
     };
     assert!(ticks(false).is_empty(), "no look: the arm holds");

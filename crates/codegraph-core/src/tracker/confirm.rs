@@ -95,6 +95,12 @@ impl GraphTracker {
             .map(|(e, _)| e)
             .collect();
         tracker.graph.set_edges(kept)?;
+        if tracker.config.is_on(super::TrackerRule::MergeAcrossViews) {
+            // One object, one node per view, on one support in every frame: one node now.
+            for (a, b) in super::merge::across_views(&tracker) {
+                tracker.merge(&a, &b)?;
+            }
+        }
         tracker.graph.step = StepIndex(0);
         tracker.config.confirm_steps = confirm_steps;
         let ids: Vec<ObjectId> = tracker.graph.nodes().iter().map(|n| n.id.clone()).collect();

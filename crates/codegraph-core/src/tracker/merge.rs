@@ -19,9 +19,19 @@
 //! relations, and the planner's task memory names it wherever it named the other
 //! ([`rename_in_memory`]; [`UpdateReport::merged`](super::UpdateReport::merged) tells a caller
 //! that keeps its own copy).
+//!
+//! Across views ([`across_views`]): association leaves identical objects that no geometry pairs
+//! unlinked rather than swap them, so one cup can stand as one node per view. Two still nodes
+//! of one class and attributes, each matched this step only in views the other is not
+//! matched in, both on (or in) one support, which is matched this step in all of those views,
+//! with no third node of their kind seen on it, are one object: each view that sees the
+//! support sees one such object on it. The same [`MERGE_STEPS`] streak, then the same merge;
+//! in a `G_0` confirmed over still frames the frames are the streak, and such a pair there is
+//! merged at once ([`GraphTracker::init_confirmed`]), before a planner binds a role to half
+//! of it.
 
 use super::matching::overlap_of_smaller;
-use super::{GraphTracker, UpdateReport};
+use super::{GraphTracker, TrackerRule, UpdateReport};
 use crate::association::ViewDetections;
 use crate::error::{CoreError, Result};
 use crate::graph::{Edge, Node, Relation};
@@ -95,21 +105,97 @@ fn pairs(tracker: &GraphTracker, observed: &[ViewDetections]) -> Vec<(ObjectId, 
         .collect()
 }
 
+/// This step's `(older, younger)` pairs of nodes that are one object seen as one node per view
+/// (module docs), one to one.
+pub(super) fn across_views(tracker: &GraphTracker) -> Vec<(ObjectId, ObjectId)> {
+    let graph = &tracker.graph;
+    let mut seen_in: BTreeMap<&ObjectId, BTreeSet<&ViewId>> = BTreeMap::new();
+    for (id, view) in &tracker.seen_now {
+        seen_in.entry(id).or_default().insert(view);
+    }
+    let supports = tracker.supports();
+    let held = graph.robot().holding.as_ref();
+    let still = |n: &Node| !tracker.tracks.carried(&n.id) && Some(&n.id) != held;
+    let support = |n: &Node| supports.get(&n.id).copied().flatten();
+    let nodes = graph.nodes();
+    let mut found = Vec::new();
+    for (i, a) in nodes.iter().enumerate() {
+        let (Some(va), Some(s)) = (seen_in.get(&a.id), support(a)) else {
+            continue;
+        };
+        if !still(a) {
+            continue;
+        }
+        for b in &nodes[i + 1..] {
+            let Some(vb) = seen_in.get(&b.id) else {
+                continue;
+            };
+            if b.class != a.class
+                || b.attributes != a.attributes
+                || !still(b)
+                || support(b) != Some(s)
+                || !va.is_disjoint(vb)
+            {
+                continue;
+            }
+            let support_seen = seen_in
+                .get(s)
+                .is_some_and(|vs| va.is_subset(vs) && vb.is_subset(vs));
+            // A third one seen on it (a node only remembered there is no sighting).
+            let third = nodes.iter().any(|c| {
+                c.id != a.id
+                    && c.id != b.id
+                    && seen_in.contains_key(&c.id)
+                    && c.class == a.class
+                    && c.attributes == a.attributes
+                    && support(c) == Some(s)
+            });
+            if support_seen && !third {
+                found.push((a.id.clone(), b.id.clone()));
+            }
+        }
+    }
+    let count = |f: &dyn Fn(&(ObjectId, ObjectId)) -> bool| found.iter().filter(|p| f(p)).count();
+    let once = |id: &ObjectId| count(&|p| &p.0 == id || &p.1 == id) == 1;
+    found
+        .iter()
+        .filter(|(a, b)| once(a) && once(b))
+        .cloned()
+        .collect()
+}
+
 impl GraphTracker {
-    /// Counts this step's pairs and merges those seen for [`MERGE_STEPS`] steps in a row;
-    /// records the merges in `report` (its lists name the surviving ids). Any other pair's
-    /// count starts over.
+    /// Counts this step's pairs (a stale node and a live one where it was, when `Merge` is on;
+    /// one node per view, when `MergeAcrossViews` is) and merges those seen for
+    /// [`MERGE_STEPS`] steps in a row; records the merges in `report` (its lists name the
+    /// surviving ids) and returns the rule of each. Any other pair's count starts over.
     pub(super) fn merge_split(
         &mut self,
         observed: &[ViewDetections],
         report: &mut UpdateReport,
-    ) -> Result<()> {
+    ) -> Result<Vec<TrackerRule>> {
         let streaks: BTreeMap<ObjectId, Streak<ObjectId>> = self
             .tracks
             .iter_mut()
             .filter_map(|(id, t)| Some((id.clone(), t.merging.take()?)))
             .collect();
-        for (stale, live) in pairs(self, observed) {
+        let mut candidates = Vec::new();
+        if self.config.is_on(TrackerRule::Merge) {
+            candidates.extend(
+                pairs(self, observed)
+                    .into_iter()
+                    .map(|p| (p, TrackerRule::Merge)),
+            );
+        }
+        if self.config.is_on(TrackerRule::MergeAcrossViews) {
+            let across = across_views(self).into_iter();
+            candidates.extend(across.map(|p| (p, TrackerRule::MergeAcrossViews)));
+        }
+        let mut rules = Vec::new();
+        for ((stale, live), rule) in candidates {
+            if !self.graph.contains(stale.as_str()) || !self.graph.contains(live.as_str()) {
+                continue; // one of them was merged into a third node just now
+            }
             let streak = Streak::next(streaks.get(&stale).cloned(), live);
             if !streak.reached(MERGE_STEPS) {
                 self.tracks.entry(&stale).merging = Some(streak);
@@ -130,12 +216,17 @@ impl GraphTracker {
                 list.dedup();
             }
             report.merged.push((retired, survivor));
+            rules.push(rule);
         }
-        Ok(())
+        Ok(rules)
     }
 
     /// Makes `stale` and `live` one node, the older of the two; returns `(retired, survivor)`.
-    fn merge(&mut self, stale: &ObjectId, live: &ObjectId) -> Result<(ObjectId, ObjectId)> {
+    pub(super) fn merge(
+        &mut self,
+        stale: &ObjectId,
+        live: &ObjectId,
+    ) -> Result<(ObjectId, ObjectId)> {
         let unknown = |id: &ObjectId| CoreError::UnknownObject {
             id: id.to_string(),
             context: "merge".into(),
@@ -216,192 +307,5 @@ pub fn rename_in_memory(memory: &mut [serde_json::Value], from: &ObjectId, to: &
 }
 
 #[cfg(test)]
-mod tests {
-    #![allow(clippy::unwrap_used)]
-    use super::*;
-    use crate::association::Detection;
-    use crate::tracker::tests::boxed;
-    use crate::tracker::{AllRelevant, Observation, TrackerConfig};
-
-    /// A plate, with an appearance embedding (one per colour, so the views can link a green
-    /// plate's detections by appearance).
-    fn plate(colour: &str, x: u32, w: u32) -> Detection {
-        let mut d = Detection::new("plate", boxed(x, 60, w, 12));
-        d.attributes.insert("color".into(), colour.into());
-        d.embedding = Some(if colour == "green" {
-            vec![1.0, 0.0]
-        } else {
-            vec![0.0, 1.0]
-        });
-        d
-    }
-
-    /// What the side and the top view see (neither is on the gripper).
-    fn seen(side: Vec<Detection>, top: Vec<Detection>) -> Observation {
-        let view = |name: &str, detections| ViewDetections {
-            view: ViewId::new(name),
-            detections,
-            gripper: None,
-            geometry: crate::ViewGeometry::default(),
-        };
-        Observation {
-            views: vec![view("side", side), view("top", top)],
-            gripper_closed: false,
-        }
-    }
-
-    /// `G_0` with one plate split in two: "cyan" in the side view, "green" in the top view
-    /// (attributes that disagree are never linked across views).
-    fn split() -> GraphTracker {
-        GraphTracker::init(
-            "t",
-            vec![ViewId::new("side"), ViewId::new("top")],
-            &seen(vec![plate("cyan", 20, 40)], vec![plate("green", 90, 40)]),
-            &AllRelevant,
-            TrackerConfig::default(),
-        )
-        .unwrap()
-    }
-
-    fn ids(t: &GraphTracker) -> Vec<(String, String)> {
-        t.graph()
-            .nodes()
-            .iter()
-            .map(|n| (n.id.to_string(), n.name.clone()))
-            .collect()
-    }
-
-    /// From step 1 on both views see the plate green; the side view shows a little less of it
-    /// (something stands on it).
-    fn green_now() -> Observation {
-        seen(vec![plate("green", 22, 34)], vec![plate("green", 90, 40)])
-    }
-
-    #[test]
-    fn a_stale_node_where_another_of_its_class_now_stands_is_merged_after_three_steps() {
-        let mut t = split();
-        assert_eq!(t.graph().nodes().len(), 2, "{:?}", ids(&t));
-        t.graph_mut()
-            .task_memory
-            .push(serde_json::json!({"plan": [["cup_1", "plate_1"]], "plate_2": true}));
-        let mut merged = Vec::new();
-        for step in 1..=6 {
-            let r = t.update(&green_now(), &AllRelevant).unwrap();
-            merged.extend(r.merged.clone());
-            // The report names the rule that merged them.
-            for (retired, survivor) in &r.merged {
-                assert!(r.decisions.contains(&crate::RuleDecision {
-                    rule: crate::TrackerRule::Merge,
-                    kind: crate::DecisionKind::Merged,
-                    node: survivor.clone(),
-                    view: None,
-                    other: Some(retired.clone()),
-                }));
-            }
-            if step < 3 {
-                assert_eq!(t.graph().nodes().len(), 2, "step {step}: {:?}", ids(&t));
-            }
-        }
-        let (plate_1, plate_2) = (ObjectId::new("plate_1"), ObjectId::new("plate_2"));
-        assert_eq!(merged, vec![(plate_2, plate_1.clone())]);
-        assert_eq!(ids(&t), vec![("plate_1".into(), "green plate".into())]);
-        let node = &t.graph().nodes()[0];
-        assert!(node.visible);
-        assert_eq!(node.views.len(), 2);
-        assert!(t.is_seen_in(&plate_1, &ViewId::new("top")));
-        assert_eq!(
-            t.graph().task_memory,
-            vec![serde_json::json!({"plan": [["cup_1", "plate_1"]], "plate_1": true})]
-        );
-        // And the merged tracker survives a freeze/thaw.
-        let thawed = GraphTracker::thaw(t.freeze().unwrap()).unwrap();
-        assert_eq!(ids(&thawed), ids(&t));
-    }
-
-    #[test]
-    fn with_the_rule_off_nothing_is_merged() {
-        let mut t = split();
-        t.config.rules_off = vec![crate::TrackerRule::Merge];
-        for _ in 0..6 {
-            let r = t.update(&green_now(), &AllRelevant).unwrap();
-            assert!(r.merged.is_empty(), "{:?}", r.merged);
-        }
-        assert_eq!(t.graph().nodes().len(), 2, "{:?}", ids(&t));
-    }
-
-    #[test]
-    fn a_count_survives_a_freeze_and_thaw() {
-        let mut t = split();
-        t.update(&green_now(), &AllRelevant).unwrap();
-        t.update(&green_now(), &AllRelevant).unwrap();
-        let mut t = GraphTracker::thaw(t.freeze().unwrap()).unwrap();
-        let r = t.update(&green_now(), &AllRelevant).unwrap();
-        assert_eq!(r.merged.len(), 1, "{:?}", ids(&t));
-    }
-
-    #[test]
-    fn memory_is_rewritten_wherever_it_named_the_retired_node() {
-        let mut memory = vec![
-            serde_json::json!({"starts": {"plate_2": "x", "cup_1": "plate_2"}, "l": ["plate_2", 3]}),
-            serde_json::json!("plate_2"),
-            serde_json::json!({"plate_1": 1, "plate_2": 2}),
-        ];
-        rename_in_memory(
-            &mut memory,
-            &ObjectId::new("plate_2"),
-            &ObjectId::new("plate_1"),
-        );
-        assert_eq!(
-            memory,
-            vec![
-                serde_json::json!({"starts": {"plate_1": "x", "cup_1": "plate_1"}, "l": ["plate_1", 3]}),
-                serde_json::json!("plate_1"),
-                serde_json::json!({"plate_1": 1}),
-            ]
-        );
-    }
-
-    #[test]
-    fn the_stale_node_seen_again_in_between_starts_the_count_over() {
-        let mut t = split();
-        for k in 0..8 {
-            let side = if k % 3 == 2 {
-                plate("cyan", 20, 40)
-            } else {
-                plate("green", 22, 34)
-            };
-            let r = t
-                .update(
-                    &seen(vec![side], vec![plate("green", 90, 40)]),
-                    &AllRelevant,
-                )
-                .unwrap();
-            assert!(r.merged.is_empty(), "step {k}");
-        }
-        assert_eq!(t.graph().nodes().len(), 2);
-    }
-
-    #[test]
-    fn an_object_seen_elsewhere_is_another_object() {
-        let mut t = split();
-        for _ in 0..6 {
-            let o = seen(vec![plate("green", 100, 40)], vec![plate("green", 90, 40)]);
-            assert!(t.update(&o, &AllRelevant).unwrap().merged.is_empty());
-        }
-        assert_eq!(t.graph().nodes().len(), 2);
-    }
-
-    #[test]
-    fn an_object_once_carried_is_never_merged() {
-        let mut t = split();
-        t.tracks.entry(&ObjectId::new("plate_1")).carried = true;
-        for _ in 0..6 {
-            assert!(t
-                .update(&green_now(), &AllRelevant)
-                .unwrap()
-                .merged
-                .is_empty());
-        }
-        assert_eq!(t.graph().nodes().len(), 2);
-    }
-}
+#[path = "merge_tests.rs"]
+mod tests;

@@ -101,7 +101,7 @@ impl GraphTracker {
 
     /// Every node's support now, when it has exactly one ([`Self::support_of`] for all, from
     /// one pass over the edges).
-    fn supports(&self) -> std::collections::BTreeMap<&ObjectId, Option<&ObjectId>> {
+    pub(super) fn supports(&self) -> std::collections::BTreeMap<&ObjectId, Option<&ObjectId>> {
         let mut map = std::collections::BTreeMap::new();
         for e in self.graph.edges() {
             if matches!(e.rel, Relation::On | Relation::In) {

@@ -42,6 +42,10 @@ pub enum TrackerRule {
     /// Two nodes that are one object for `MERGE_STEPS` steps become one; the younger id is
     /// retired (`merge`).
     Merge,
+    /// Two still nodes of one kind, each seen only in views the other is not seen in, both on
+    /// one support that both views see with no other of their kind on it, are one object for
+    /// `MERGE_STEPS` steps, then one node (`merge::across_views`).
+    MergeAcrossViews,
     /// After a pick or place of X, a held look-alike of X takes X's id
     /// (`GraphTracker::identify_held`, run by the caller that knows the subtask).
     IdentifyHeld,
@@ -52,7 +56,7 @@ pub enum TrackerRule {
 
 impl TrackerRule {
     /// Every rule, in the order the update runs them.
-    pub const ALL: [Self; 12] = [
+    pub const ALL: [Self; 13] = [
         Self::FellStraight,
         Self::LandAmongTwins,
         Self::CompleteAcrossViews,
@@ -63,6 +67,7 @@ impl TrackerRule {
         Self::Reidentify,
         Self::Reclaim,
         Self::Merge,
+        Self::MergeAcrossViews,
         Self::IdentifyHeld,
         Self::IdentifyBySupport,
     ];
@@ -80,6 +85,7 @@ impl TrackerRule {
             Self::Reidentify => "reidentify",
             Self::Reclaim => "reclaim",
             Self::Merge => "merge",
+            Self::MergeAcrossViews => "merge_across_views",
             Self::IdentifyHeld => "identify_held",
             Self::IdentifyBySupport => "identify_by_support",
         }

@@ -345,19 +345,17 @@ impl GraphTracker {
             }
         }
         self.landing = release::still_landing(self, landing, released.is_some(), observed);
-        if self.config.is_on(TrackerRule::Merge) {
-            let before = report.merged.len();
-            self.merge_split(observed, report)?;
-            let merged: Vec<_> = report.merged[before..].to_vec();
-            for (retired, survivor) in merged {
-                report.decisions.push(RuleDecision {
-                    rule: TrackerRule::Merge,
-                    kind: DecisionKind::Merged,
-                    node: survivor,
-                    view: None,
-                    other: Some(retired),
-                });
-            }
+        let before = report.merged.len();
+        let rules = self.merge_split(observed, report)?;
+        let merged: Vec<_> = report.merged[before..].to_vec();
+        for ((retired, survivor), rule) in merged.into_iter().zip(rules) {
+            report.decisions.push(RuleDecision {
+                rule,
+                kind: DecisionKind::Merged,
+                node: survivor,
+                view: None,
+                other: Some(retired),
+            });
         }
         self.graph.step = step;
         let ids: Vec<ObjectId> = self.graph.nodes().iter().map(|n| n.id.clone()).collect();
