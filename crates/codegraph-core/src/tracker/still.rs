@@ -28,28 +28,12 @@ pub(crate) const STILL_MIN_IOU: f64 = 0.3;
 /// of more than `max_detections` detections (the tracker refuses those anyway, and the
 /// assignment must stay bounded), are returned unchanged.
 pub(crate) fn consensus(frames: &[Observation], max_detections: usize) -> Vec<Observation> {
-    let Some(first) = frames.first() else {
-        return Vec::new();
-    };
-    let same_views = frames.iter().all(|f| {
-        f.views.len() == first.views.len()
-            && f.views
-                .iter()
-                .zip(&first.views)
-                .all(|(a, b)| a.view == b.view)
-    });
-    let bounded = frames
-        .iter()
-        .all(|f| f.views.iter().all(|v| v.detections.len() <= max_detections));
-    if frames.len() < 2 || !same_views || !bounded {
+    if !votes_apply(frames, max_detections) {
         return frames.to_vec();
     }
     let mut out = frames.to_vec();
-    for v in 0..first.views.len() {
-        let per_frame: Vec<&[Detection]> = frames
-            .iter()
-            .map(|f| f.views[v].detections.as_slice())
-            .collect();
+    for v in 0..frames[0].views.len() {
+        let per_frame = of_view(frames, v);
         let objects = link(&per_frame);
         for (f, frame) in out.iter_mut().enumerate() {
             frame.views[v].detections = objects
@@ -69,27 +53,12 @@ pub(crate) fn consensus(frames: &[Observation], max_detections: usize) -> Vec<Ob
 /// observe the still scene once more instead. Frames [`consensus`] leaves unchanged (one
 /// frame, views that differ, crowded views) are settled: there is no vote to settle.
 pub(crate) fn settled(frames: &[Observation], max_detections: usize) -> bool {
-    let Some(first) = frames.first() else {
-        return true;
-    };
-    let comparable = frames.len() >= 2
-        && frames.iter().all(|f| {
-            f.views.len() == first.views.len()
-                && f.views
-                    .iter()
-                    .zip(&first.views)
-                    .all(|(a, b)| a.view == b.view)
-                && f.views.iter().all(|v| v.detections.len() <= max_detections)
-        });
-    if !comparable {
+    if !votes_apply(frames, max_detections) {
         return true;
     }
     let k = frames.len();
-    (0..first.views.len()).all(|v| {
-        let per_frame: Vec<&[Detection]> = frames
-            .iter()
-            .map(|f| f.views[v].detections.as_slice())
-            .collect();
+    (0..frames[0].views.len()).all(|v| {
+        let per_frame = of_view(frames, v);
         linked(&per_frame).iter().all(|members| {
             let seen = members.iter().flatten().count();
             if seen * 2 == k {
@@ -119,6 +88,31 @@ pub(crate) fn settled(frames: &[Observation], max_detections: usize) -> bool {
                 })
         })
     })
+}
+
+/// Whether [`consensus`] votes over `frames` at all: two or more frames, the same views (names
+/// and order) in each, none with more than `max_detections` detections.
+fn votes_apply(frames: &[Observation], max_detections: usize) -> bool {
+    let Some(first) = frames.first() else {
+        return false;
+    };
+    frames.len() >= 2
+        && frames.iter().all(|f| {
+            f.views.len() == first.views.len()
+                && f.views
+                    .iter()
+                    .zip(&first.views)
+                    .all(|(a, b)| a.view == b.view)
+                && f.views.iter().all(|v| v.detections.len() <= max_detections)
+        })
+}
+
+/// View `v`'s detections in each frame (the frames have the same views: [`votes_apply`]).
+fn of_view(frames: &[Observation], v: usize) -> Vec<&[Detection]> {
+    frames
+        .iter()
+        .map(|f| f.views[v].detections.as_slice())
+        .collect()
 }
 
 /// Per object of the still scene: its detection index in each frame, if any. Each frame's
